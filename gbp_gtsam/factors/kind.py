@@ -1,0 +1,359 @@
+"""Declaring a factor kind once: vectorised residual + Jacobian, noise, flags.
+
+A :class:`FactorKind` holds the math of one family of factors on vector-valued
+variables, written over a *batch* of instances (every array has a leading batch
+axis ``B``). From that single definition come
+
+* :meth:`FactorKind.custom_factor`: a ``gtsam.CustomFactor`` for one instance
+  (keys + per-instance parameters), whose error function checks every shape
+  before GTSAM sees it (GTSAM segfaults on a wrong-shaped Jacobian);
+* :meth:`FactorKind.linearize`: the batched kernel the GBP solver calls for all
+  instances of the kind at once, returning information-form potentials.
+
+Conventions
+-----------
+* ``xs`` is a tuple with one array per connected variable, ``xs[i]`` of shape
+  ``(B, dims[i])``.
+* ``params`` maps a parameter name to an array of shape ``(B, *param_shape)``.
+* :meth:`FactorKind.error` returns the *unwhitened* error ``e = h(x) - z`` of
+  shape ``(B, m)`` and the Jacobians ``de/dx_i`` of shape ``(B, m, dims[i])``.
+* :meth:`FactorKind.information` returns the noise precision ``(B, m, m)``.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import ClassVar
+
+import gtsam
+import numpy as np
+
+Array = np.ndarray
+Params = Mapping[str, Array]
+
+
+class FactorShapeError(ValueError):
+    """A factor kind returned an array of the wrong shape (or a non-finite value)."""
+
+
+@dataclass(frozen=True)
+class Linearization:
+    """Batched information-form potentials of ``B`` factor instances.
+
+    Attributes:
+        eta: ``(B, D)`` information vector in *absolute* coordinates of the stacked
+            variables (``D = sum(dims)``): ``J^T Λ (J x0 - e(x0))``.
+        lam: ``(B, D, D)`` information matrix ``J^T Λ J``.
+        active: ``(B,)`` bool, False where the kind's skip predicate fired (the
+            potential is then zero and the factor sends no message).
+        error: ``(B,)`` the factor-graph error ``0.5 e^T Λ e`` at ``x0`` (robust
+            kinds: ``rho``).
+    """
+
+    eta: Array
+    lam: Array
+    active: Array
+    error: Array
+
+
+class _Probe(threading.local):
+    active: bool = False
+    found: object | None = None
+
+
+_PROBE = _Probe()
+
+
+class _KindErrorFunction:
+    """The Python callable stored inside a CustomFactor made from a kind.
+
+    It keeps the kind and the instance's parameters, so that the GBP solver can
+    recover them from a ``gtsam.NonlinearFactorGraph`` (see :func:`kind_of`).
+    """
+
+    __slots__ = ("kind", "params")
+
+    def __init__(self, kind: FactorKind, params: dict[str, Array]) -> None:
+        self.kind = kind
+        self.params = params
+
+    def __call__(self, this: gtsam.CustomFactor, values: gtsam.Values, H: object) -> Array:
+        kind = self.kind
+        if _PROBE.active:
+            _PROBE.found = self
+            return np.zeros(kind.residual_dim)
+        keys = this.keys()
+        xs = tuple(
+            np.asarray(values.atVector(k), dtype=float).reshape(1, d)
+            for k, d in zip(keys, kind.dims, strict=True)
+        )
+        batched = {name: value[None] for name, value in self.params.items()}
+        e, jacobians = kind.checked_error(xs, batched)
+        if H is not None:
+            for i, jac in enumerate(jacobians):
+                H[i] = np.asfortranarray(jac[0])
+        return e[0]
+
+
+def kind_of(factor: object) -> tuple[FactorKind, dict[str, Array]] | None:
+    """Return ``(kind, params)`` if ``factor`` was made by :meth:`FactorKind.custom_factor`."""
+    if not isinstance(factor, gtsam.CustomFactor):
+        return None
+    _PROBE.active, _PROBE.found = True, None
+    try:
+        factor.unwhitenedError(gtsam.Values())
+    except Exception:  # a user's own CustomFactor: it tried to read the empty Values
+        return None
+    finally:
+        _PROBE.active = False
+    found, _PROBE.found = _PROBE.found, None
+    if isinstance(found, _KindErrorFunction):
+        return found.kind, found.params
+    return None
+
+
+def noise_model_from_information(info: Array) -> gtsam.noiseModel.Base:
+    """A GTSAM noise model with precision ``info`` ``(m, m)``.
+
+    Diagonal precisions become ``Isotropic``/``Diagonal`` models with
+    ``smart=False`` semantics, so a σ = 1e-15 anchor is *not* silently turned
+    into a ``Constrained`` model; full matrices become ``Gaussian.Information``.
+    """
+    info = np.asarray(info, dtype=float)
+    m = info.shape[0]
+    if not np.all(np.isfinite(info)):
+        raise ValueError(f"noise information must be finite, got {info!r}")
+    off = info - np.diag(np.diag(info))
+    if np.all(off == 0.0):
+        d = np.diag(info)
+        if np.any(d <= 0):
+            raise ValueError(f"noise precisions must be positive, got {d!r}")
+        sigmas = 1.0 / np.sqrt(d)
+        if np.all(sigmas == sigmas[0]):
+            return gtsam.noiseModel.Isotropic.Sigma(m, float(sigmas[0]))
+        return gtsam.noiseModel.Diagonal.Sigmas(sigmas, False)
+    return gtsam.noiseModel.Gaussian.Information(info)
+
+
+def _robust_weight(kind_robust: tuple[str, float] | None, r: Array) -> Array:
+    """Weight ``w(r)`` of the M-estimator on whitened residual norms ``r`` ``(B,)``."""
+    if kind_robust is None:
+        return np.ones_like(r)
+    name, k = kind_robust
+    a = np.abs(r)
+    if name == "huber":
+        return np.where(a <= k, 1.0, k / np.maximum(a, 1e-300))
+    if name == "cauchy":
+        return 1.0 / (1.0 + (a / k) ** 2)
+    if name == "tukey":
+        return np.where(a <= k, (1.0 - (a / k) ** 2) ** 2, 0.0)
+    raise ValueError(f"unknown robust loss {name!r}; expected 'huber', 'cauchy' or 'tukey'")
+
+
+def _robust_rho(kind_robust: tuple[str, float] | None, r: Array) -> Array:
+    """The M-estimator's loss ``rho(r)`` (GTSAM's convention: ``0.5 r^2`` near 0)."""
+    if kind_robust is None:
+        return 0.5 * r**2
+    name, k = kind_robust
+    a = np.abs(r)
+    if name == "huber":
+        return np.where(a <= k, 0.5 * a**2, k * a - 0.5 * k**2)
+    if name == "cauchy":
+        return 0.5 * k**2 * np.log1p((a / k) ** 2)
+    if name == "tukey":
+        inside = k**2 / 6.0 * (1.0 - (1.0 - (a / k) ** 2) ** 3)
+        return np.where(a <= k, inside, k**2 / 6.0)
+    raise ValueError(f"unknown robust loss {name!r}")
+
+
+def _robust_gtsam(kind_robust: tuple[str, float], base: gtsam.noiseModel.Base):
+    name, k = kind_robust
+    est = {
+        "huber": gtsam.noiseModel.mEstimator.Huber,
+        "cauchy": gtsam.noiseModel.mEstimator.Cauchy,
+        "tukey": gtsam.noiseModel.mEstimator.Tukey,
+    }[name].Create(k)
+    return gtsam.noiseModel.Robust.Create(est, base)
+
+
+class FactorKind:
+    """Base class of a factor kind on vector variables.
+
+    Subclasses set :attr:`name`, and per instance :attr:`dims` (tangent dimension of
+    each connected variable) and :attr:`residual_dim`, and implement
+    :meth:`error` and :meth:`information`. Optional hooks: :meth:`skip` (factor
+    sends no message in this state) and :meth:`advance` (stateful kinds, e.g. the
+    tracking factor's segment index, updated by the GBP solver before each
+    relinearisation). Set :attr:`linear` when the Jacobian does not depend on
+    the state, so the solver linearises the factor once. Set :attr:`robust` to
+    ``("huber" | "cauchy" | "tukey", k)`` for an M-estimator on the whitened
+    residual norm (weights re-evaluated at every relinearisation).
+    """
+
+    name: ClassVar[str] = "factor"
+    linear: ClassVar[bool] = False
+    #: Names and trailing shapes of the per-instance parameters, e.g. ``{"dt": ()}``.
+    param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {}
+    robust: tuple[str, float] | None = None
+
+    # -- to implement ------------------------------------------------------------------
+    @property
+    def dims(self) -> tuple[int, ...]:
+        """Tangent dimension of each connected variable."""
+        raise NotImplementedError
+
+    @property
+    def residual_dim(self) -> int:
+        """Length ``m`` of the residual."""
+        raise NotImplementedError
+
+    def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
+        """Unwhitened error ``(B, m)`` and Jacobians ``((B, m, d_i), ...)``."""
+        raise NotImplementedError
+
+    def information(self, params: Params, batch: int) -> Array:
+        """Noise precision ``(B, m, m)`` for ``batch`` instances."""
+        raise NotImplementedError
+
+    def skip(self, xs: Sequence[Array], params: Params) -> Array | None:
+        """``(B,)`` bool, True where the factor sends no message; None = never skip."""
+        return None
+
+    def advance(self, xs: Sequence[Array], params: Params) -> dict[str, Array] | None:
+        """Updated per-instance state before a relinearisation; None = stateless."""
+        return None
+
+    # -- derived -----------------------------------------------------------------------
+    def check_params(self, params: Params, batch: int | None = None) -> dict[str, Array]:
+        """Validate per-instance parameters against :attr:`param_shapes`; returns arrays."""
+        out: dict[str, Array] = {}
+        missing = set(self.param_shapes) - set(params)
+        unknown = set(params) - set(self.param_shapes)
+        if missing or unknown:
+            raise ValueError(
+                f"{self.name} factor: parameters {sorted(params)} do not match the expected "
+                f"{sorted(self.param_shapes)} (missing {sorted(missing)}, unknown {sorted(unknown)})"
+            )
+        for key, tail in self.param_shapes.items():
+            arr = np.asarray(params[key])
+            if arr.dtype.kind in "biuf":
+                arr = arr.astype(float) if arr.dtype.kind == "f" else arr
+            if batch is None:
+                expected = tuple(tail)
+            else:
+                expected = (batch, *tail)
+            if arr.shape != expected:
+                raise ValueError(
+                    f"{self.name} factor: parameter {key!r} has shape {arr.shape}, "
+                    f"expected {expected}"
+                )
+            if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+                raise ValueError(f"{self.name} factor: parameter {key!r} is not finite: {arr!r}")
+            out[key] = arr
+        return out
+
+    def checked_error(
+        self, xs: Sequence[Array], params: Params
+    ) -> tuple[Array, tuple[Array, ...]]:
+        """:meth:`error` with every returned shape and value checked.
+
+        Raises:
+            FactorShapeError: naming the kind and the expected/received shapes.
+        """
+        batch = xs[0].shape[0]
+        e, jacs = self.error(xs, params)
+        e = np.asarray(e, dtype=float)
+        m = self.residual_dim
+        if e.shape != (batch, m):
+            raise FactorShapeError(
+                f"{self.name} factor: residual has shape {e.shape}, expected {(batch, m)}"
+            )
+        jacs = tuple(np.asarray(j, dtype=float) for j in jacs)
+        if len(jacs) != len(self.dims):
+            raise FactorShapeError(
+                f"{self.name} factor: {len(jacs)} Jacobians returned, expected {len(self.dims)}"
+            )
+        for i, (j, d) in enumerate(zip(jacs, self.dims, strict=True)):
+            if j.shape != (batch, m, d):
+                raise FactorShapeError(
+                    f"{self.name} factor: Jacobian {i} has shape {j.shape}, "
+                    f"expected {(batch, m, d)}"
+                )
+        if not np.all(np.isfinite(e)):
+            raise FactorShapeError(f"{self.name} factor: residual is not finite: {e!r}")
+        for i, j in enumerate(jacs):
+            if not np.all(np.isfinite(j)):
+                raise FactorShapeError(f"{self.name} factor: Jacobian {i} is not finite")
+        return e, jacs
+
+    def checked_information(self, params: Params, batch: int) -> Array:
+        """:meth:`information` with its shape checked: ``(B, m, m)``."""
+        info = np.asarray(self.information(params, batch), dtype=float)
+        m = self.residual_dim
+        if info.shape != (batch, m, m):
+            raise FactorShapeError(
+                f"{self.name} factor: information has shape {info.shape}, expected {(batch, m, m)}"
+            )
+        return info
+
+    def noise_model(self, params: Params) -> gtsam.noiseModel.Base:
+        """GTSAM noise model of one instance (``params`` without a batch axis)."""
+        batched = {k: np.asarray(v)[None] for k, v in params.items()}
+        base = noise_model_from_information(self.checked_information(batched, 1)[0])
+        if self.robust is not None:
+            return _robust_gtsam(self.robust, base)
+        return base
+
+    def custom_factor(self, keys: Sequence[int], **params: object) -> gtsam.CustomFactor:
+        """A ``gtsam.CustomFactor`` for one instance on ``keys``.
+
+        ``params`` are this instance's parameters (no batch axis). The factor's
+        error function checks the shapes of what it returns and raises a
+        :class:`FactorShapeError` (a ``ValueError``) naming the kind instead of
+        handing GTSAM a wrong-shaped Jacobian.
+        """
+        keys = [int(k) for k in keys]
+        if len(keys) != len(self.dims):
+            raise ValueError(
+                f"{self.name} factor: {len(keys)} keys given, expected {len(self.dims)}"
+            )
+        checked = self.check_params(params)
+        fn = _KindErrorFunction(self, checked)
+        return gtsam.CustomFactor(self.noise_model(checked), keys, fn)
+
+    def linearize(self, xs: Sequence[Array], params: Params) -> Linearization:
+        """Batched potentials of all instances at ``xs`` (absolute coordinates).
+
+        ``xs[i]``: ``(B, dims[i])``; ``params``: per-instance arrays ``(B, ...)``.
+        """
+        xs = tuple(np.asarray(x, dtype=float) for x in xs)
+        batch = xs[0].shape[0]
+        e, jacs = self.checked_error(xs, params)
+        info = self.checked_information(params, batch)
+        J = np.concatenate(jacs, axis=2) if len(jacs) > 1 else jacs[0]  # (B, m, D)
+        x0 = np.concatenate(xs, axis=1) if len(xs) > 1 else xs[0]  # (B, D)
+        Jt_info = np.einsum("bmd,bmn->bdn", J, info)  # (B, D, m)
+        lam = Jt_info @ J
+        rhs = np.einsum("bmd,bd->bm", J, x0) - e  # J x0 - e
+        eta = np.einsum("bdm,bm->bd", Jt_info, rhs)
+        sq = np.einsum("bm,bmn,bn->b", e, info, e)
+        r = np.sqrt(np.maximum(sq, 0.0))
+        if self.robust is not None:
+            w = _robust_weight(self.robust, r)
+            lam = lam * w[:, None, None]
+            eta = eta * w[:, None]
+        err = _robust_rho(self.robust, r)
+        skip = self.skip(xs, params)
+        if skip is None:
+            active = np.ones(batch, dtype=bool)
+        else:
+            active = ~np.asarray(skip, dtype=bool)
+            if active.shape != (batch,):
+                raise FactorShapeError(
+                    f"{self.name} factor: skip mask has shape {active.shape}, expected {(batch,)}"
+                )
+            lam = np.where(active[:, None, None], lam, 0.0)
+            eta = np.where(active[:, None], eta, 0.0)
+        return Linearization(eta=eta, lam=lam, active=active, error=err)

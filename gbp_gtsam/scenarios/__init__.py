@@ -1,0 +1,1 @@
+"""Multi-robot planning scenarios: maps, global planners, robots, simulator, metrics."""

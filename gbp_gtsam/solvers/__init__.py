@@ -1,0 +1,5 @@
+"""Solvers: batched GBP, the centralised LM reference, and their comparison."""
+
+from gbp_gtsam.solvers.result import IterationRecord, SolveResult
+
+__all__ = ["IterationRecord", "SolveResult"]

@@ -1,0 +1,62 @@
+"""The result every solver returns: means, marginals, history."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One solver iteration.
+
+    Attributes:
+        iteration: 1-based iteration number.
+        error: total factor-graph error ``sum 0.5 |e|^2_Σ`` at the means after it.
+        max_change: largest tangent-space change of any variable's mean in it.
+    """
+
+    iteration: int
+    error: float
+    max_change: float
+
+
+@dataclass
+class SolveResult:
+    """What :func:`solve_gbp` and :func:`solve_lm` return.
+
+    Attributes:
+        values: the means (or optimum) as ``gtsam.Values``.
+        covariances: marginal covariance per key, in the tangent space at the mean
+            (``(d, d)`` arrays). May be filled lazily by ``covariance_fn``.
+        history: one :class:`IterationRecord` per iteration.
+        iterations: number of iterations run.
+        wall_time: seconds spent solving.
+        converged: whether the convergence tolerance was met.
+        solver: ``"gbp"``, ``"lm"`` or ``"gtsam-lm"``.
+    """
+
+    values: gtsam.Values
+    history: list[IterationRecord]
+    iterations: int
+    wall_time: float
+    converged: bool
+    solver: str
+    covariances: dict[int, np.ndarray] = field(default_factory=dict)
+    covariance_fn: object | None = None
+
+    def marginal_covariance(self, key: int) -> np.ndarray:
+        """Marginal covariance ``(d, d)`` of ``key`` (tangent space at the mean)."""
+        key = int(key)
+        if key not in self.covariances:
+            if self.covariance_fn is None:
+                raise KeyError(f"no marginal covariance for key {gtsam.DefaultKeyFormatter(key)}")
+            self.covariances[key] = np.asarray(self.covariance_fn(key))
+        return self.covariances[key]
+
+    @property
+    def final_error(self) -> float:
+        """Factor-graph error at the final means (``nan`` if no iteration ran)."""
+        return self.history[-1].error if self.history else float("nan")
