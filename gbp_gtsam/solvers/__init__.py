@@ -1,5 +1,19 @@
 """Solvers: batched GBP, the centralised LM reference, and their comparison."""
 
+from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngine
+from gbp_gtsam.solvers.gbp import GBPConfig, solve_gbp
+from gbp_gtsam.solvers.graph import FactorGroup, Variables, analyse
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
 
-__all__ = ["IterationRecord", "SolveResult"]
+__all__ = [
+    "EngineOptions",
+    "FactorGroup",
+    "GBPConfig",
+    "GBPDivergenceError",
+    "GBPEngine",
+    "IterationRecord",
+    "SolveResult",
+    "Variables",
+    "analyse",
+    "solve_gbp",
+]

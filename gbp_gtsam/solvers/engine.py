@@ -1,0 +1,488 @@
+"""The batched GBP message-passing engine over stacked factor groups.
+
+Layout: every batch is stored with the batch axis *last* (see
+:mod:`gbp_gtsam.gaussian`). Variables are grouped by tangent dimension into
+*classes*; each class owns the beliefs of its variables and every message that
+flows into them:
+
+* ``msg``: factor → variable messages, one per (factor, slot);
+* ``inc``: the variable → factor messages each factor last received (kept when
+  a factor does not refresh them, e.g. a robot whose radio is off).
+
+One iteration (synchronous flooding, or only the factors a schedule names):
+variable → factor messages are refreshed as belief minus the echo message,
+factors are relinearised as the policy says, every updated factor computes its
+outgoing messages by Schur complement (batched over the factors of a group),
+and beliefs are summed back by scatter-add.
+
+Vector variables use absolute coordinates; manifold variables (Pose2, Rot3, ...)
+use tangent coordinates at an origin that is moved to the current mean before
+every iteration (messages are shifted accordingly).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+
+from gbp_gtsam.gaussian import PIVOT_TOL, chol_inverse, chol_solve, matvec, schur_message
+from gbp_gtsam.solvers.graph import FactorGroup, Variables, key_name
+
+Array = np.ndarray
+
+
+class GBPDivergenceError(FloatingPointError):
+    """The GBP means went non-finite; ``partial`` holds the last finite state."""
+
+    def __init__(self, message: str, partial: object = None) -> None:
+        super().__init__(message)
+        self.partial = partial
+
+
+@dataclass
+class _Class:
+    """Variables of one tangent dimension ``d`` and the messages into them."""
+
+    d: int
+    var: Array  # (V_c,) global variable ids
+    mean: Array  # (d, V_c)
+    bel_lam: Array  # (d, d, V_c)
+    bel_eta: Array  # (d, V_c)
+    target: Array  # (N_c,) local variable index of each message
+    echo: Array  # (N_c,) message subtracted to form the variable -> factor message
+    msg_lam: Array  # (d, d, N_c)
+    msg_eta: Array  # (d, N_c)
+    inc_lam: Array  # (d, d, N_c)
+    inc_eta: Array  # (d, N_c)
+    deficient: Array  # (V_c,) bool: belief singular at the last update
+
+
+class _GroupState:
+    """A factor group plus its potentials and where its messages live."""
+
+    def __init__(self, group: FactorGroup, cls_of_dim: dict[int, int], offsets: list[int]):
+        self.g = group
+        self.cls = [cls_of_dim[d] for d in group.dims]
+        self.off = offsets
+        self.D = int(sum(group.dims))
+        starts = np.cumsum((0, *group.dims))
+        self.slot_idx = [np.arange(starts[s], starts[s + 1]) for s in range(len(group.dims))]
+        B = group.size
+        self.pot_lam = np.zeros((self.D, self.D, B))
+        self.pot_eta = np.zeros((self.D, B))
+        self.active = np.ones(B, dtype=bool)
+        self.linearised = np.zeros(B, dtype=bool)
+        self.lin_mean = np.zeros((self.D, B))
+        self.error = np.zeros(B)
+
+
+@dataclass(frozen=True)
+class EngineOptions:
+    """Knobs of the engine (see :class:`gbp_gtsam.solvers.GBPConfig` for meanings)."""
+
+    damping: float = 0.0
+    dropout: float = 0.0
+    relinearize: str = "always"
+    relinearize_threshold: float = 0.1
+    pivot_tolerance: float = PIVOT_TOL
+
+
+class GBPEngine:
+    """Batched GBP over :class:`Variables` and :class:`FactorGroup` s."""
+
+    def __init__(
+        self,
+        variables: Variables,
+        groups: list[FactorGroup],
+        options: EngineOptions | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        self.vars = variables
+        self.opt = options or EngineOptions()
+        if self.opt.relinearize not in ("always", "threshold", "never"):
+            raise ValueError(
+                f"relinearize={self.opt.relinearize!r}; expected 'always', 'threshold' or 'never'"
+            )
+        if not 0.0 <= self.opt.damping < 1.0:
+            raise ValueError(f"damping={self.opt.damping}; expected 0 <= damping < 1")
+        if not 0.0 <= self.opt.dropout < 1.0:
+            raise ValueError(f"dropout={self.opt.dropout}; expected 0 <= dropout < 1")
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        dims = variables.dims
+        self.classes: list[_Class] = []
+        cls_of_dim: dict[int, int] = {}
+        self.loc = np.zeros(len(dims), dtype=np.int64)
+        self.cls_of_var = np.zeros(len(dims), dtype=np.int64)
+        for d in sorted(set(int(x) for x in dims)):
+            ids = np.flatnonzero(dims == d)
+            cls_of_dim[d] = len(self.classes)
+            self.loc[ids] = np.arange(ids.size)
+            self.cls_of_var[ids] = len(self.classes)
+            mean = np.stack([variables.start[i] for i in ids], axis=1) if ids.size else None
+            V = ids.size
+            self.classes.append(_Class(d, ids, mean, np.zeros((d, d, V)), np.zeros((d, V)),
+                                       None, None, None, None, None, None,
+                                       np.zeros(V, dtype=bool)))
+        counts = [0] * len(self.classes)
+        self.groups: list[_GroupState] = []
+        targets: list[list[Array]] = [[] for _ in self.classes]
+        echoes: list[list[Array]] = [[] for _ in self.classes]
+        for g in groups:
+            offs = []
+            for s, d in enumerate(g.dims):
+                c = cls_of_dim[d]
+                offs.append(counts[c])
+                counts[c] += g.size
+                targets[c].append(self.loc[g.var[:, s]])
+            gs = _GroupState(g, cls_of_dim, offs)
+            a = len(g.dims)
+            for s, d in enumerate(g.dims):
+                c = cls_of_dim[d]
+                flat = g.echo[:, s]
+                eslot, erow = flat % a, flat // a
+                if np.any(np.asarray(g.dims)[eslot] != d):
+                    raise ValueError(f"group {g.label}: echo points to a slot of another dimension")
+                echoes[c].append(np.asarray(offs)[eslot] + erow)
+            self.groups.append(gs)
+        for c, cl in enumerate(self.classes):
+            N = counts[c]
+            d = cl.d
+            cl.target = np.concatenate(targets[c]) if targets[c] else np.zeros(0, np.int64)
+            cl.echo = np.concatenate(echoes[c]) if echoes[c] else np.zeros(0, np.int64)
+            cl.msg_lam, cl.msg_eta = np.zeros((d, d, N)), np.zeros((d, N))
+            cl.inc_lam, cl.inc_eta = np.zeros((d, d, N)), np.zeros((d, N))
+        self.manifold = np.flatnonzero(~variables.vector)
+        self.origins = gtsam.Values(variables.origins)
+        self.iteration = 0
+        self.lam_change = 0.0
+        self._values_cache: gtsam.Values | None = None
+
+    # -- state access ------------------------------------------------------------------
+    def mean_of(self, i: int) -> Array:
+        """Tangent-space mean ``(d,)`` of variable ``i`` (absolute for vectors)."""
+        cl = self.classes[self.cls_of_var[i]]
+        return cl.mean[:, self.loc[i]].copy()
+
+    def _slot_means(self, gs: _GroupState, rows: Array | slice) -> Array:
+        """Stacked means ``(D, b)`` of the variables of ``rows`` of a group."""
+        parts = []
+        for s in range(len(gs.g.dims)):
+            cl = self.classes[gs.cls[s]]
+            parts.append(cl.mean[:, self.loc[gs.g.var[rows, s]]])
+        return np.concatenate(parts, axis=0) if len(parts) > 1 else parts[0]
+
+    def values(self) -> gtsam.Values:
+        """The current means as ``gtsam.Values``."""
+        if self.manifold.size:
+            delta = gtsam.VectorValues()
+            for i in self.manifold:
+                delta.insert(int(self.vars.keys[i]), self.mean_of(i))
+            out = self.origins.retract(delta)
+        else:
+            out = gtsam.Values()
+        for cl in self.classes:
+            for j, v in enumerate(cl.var):
+                if self.vars.vector[v]:
+                    out.insert(int(self.vars.keys[v]), cl.mean[:, j].copy())
+        return out
+
+    # -- manifold re-centring ----------------------------------------------------------
+    def recentre(self) -> None:
+        """Move manifold origins to the current means and shift every message on them."""
+        if not self.manifold.size:
+            return
+        delta = gtsam.VectorValues()
+        shift = {}
+        for i in self.manifold:
+            m = self.mean_of(i)
+            if np.any(m != 0.0):
+                delta.insert(int(self.vars.keys[i]), m)
+                shift[int(i)] = m
+        if not shift:
+            return
+        self.origins = self.origins.retract(_complete(delta, self.origins, self.vars))
+        for cl in self.classes:
+            glob = cl.var
+            moved = np.array([int(v) in shift for v in glob])
+            if not moved.any():
+                continue
+            dv = np.zeros((cl.d, glob.size))
+            for j in np.flatnonzero(moved):
+                dv[:, j] = shift[int(glob[j])]
+            dm = dv[:, cl.target]
+            cl.msg_eta -= matvec(cl.msg_lam, dm)
+            cl.inc_eta -= matvec(cl.inc_lam, dm)
+            cl.bel_eta -= matvec(cl.bel_lam, dv)
+            cl.mean[:, moved] = 0.0
+        for gs in self.groups:
+            parts = []
+            for s in range(len(gs.g.dims)):
+                ids = gs.g.var[:, s]
+                part = np.zeros((gs.g.dims[s], ids.size))
+                for r, v in enumerate(ids):
+                    if int(v) in shift:
+                        part[:, r] = shift[int(v)]
+                parts.append(part)
+            dstack = np.concatenate(parts, axis=0)
+            if np.any(dstack):
+                gs.pot_eta -= matvec(gs.pot_lam, dstack)
+                gs.lin_mean -= dstack
+        self._values_cache = None
+
+    # -- linearisation -----------------------------------------------------------------
+    def _linearise(self, gs: _GroupState, rows: Array) -> None:
+        g = gs.g
+        x = self._slot_means(gs, rows)  # (D, b)
+        if g.kind is not None:
+            xs = []
+            for s in range(len(g.dims)):
+                xs.append(np.ascontiguousarray(x[gs.slot_idx[s]].T))
+            params = {k: v[rows] for k, v in g.params.items()}
+            new = g.kind.advance(xs, params)
+            if new:
+                for k, v in new.items():
+                    g.params[k][rows] = v
+                params = {k: v[rows] for k, v in g.params.items()}
+            lin = g.kind.linearize(xs, params)
+            gs.pot_lam[:, :, rows] = np.moveaxis(lin.lam, 0, -1)
+            gs.pot_eta[:, rows] = lin.eta.T
+            gs.active[rows] = lin.active
+        else:
+            vals = self._gtsam_values()
+            for j, r in enumerate(rows):
+                f = g.factors[r]
+                jf = f.linearize(vals)
+                A, b = jf.jacobian()
+                if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
+                    names = ", ".join(key_name(self.vars.keys[v]) for v in g.var[r])
+                    raise ValueError(
+                        f"factor {g.source[r]} ({g.label} on {names}) linearised to a "
+                        "non-finite Jacobian or error"
+                    )
+                lam = A.T @ A
+                gs.pot_lam[:, :, r] = lam
+                gs.pot_eta[:, r] = A.T @ b + lam @ x[:, j]
+                gs.active[r] = True
+        if not (np.all(np.isfinite(gs.pot_lam[:, :, rows]))
+                and np.all(np.isfinite(gs.pot_eta[:, rows]))):
+            raise ValueError(f"group {g.label}: non-finite potential after linearisation")
+        gs.linearised[rows] = True
+        gs.lin_mean[:, rows] = x
+
+    def _gtsam_values(self) -> gtsam.Values:
+        if self._values_cache is None:
+            self._values_cache = self.values()
+        return self._values_cache
+
+    # -- one iteration -----------------------------------------------------------------
+    def iterate(
+        self,
+        update: Mapping[int, Array] | None = None,
+        refresh: Mapping[int, Array] | None = None,
+    ) -> float:
+        """Run one GBP iteration; returns the largest change of any mean.
+
+        Args:
+            update: per group index, a ``(B,)`` bool mask of the factors that
+                update their outgoing messages (default: all).
+            refresh: per class index, an ``(N_c,)`` bool mask of the variable →
+                factor messages that are refreshed (default: all; False keeps
+                the stale message, e.g. across a failed radio link).
+        """
+        self.iteration += 1
+        self.recentre()
+        # 1. variable -> factor messages
+        for c, cl in enumerate(self.classes):
+            if cl.target.size == 0:
+                continue
+            cav_lam = cl.bel_lam[:, :, cl.target] - cl.msg_lam[:, :, cl.echo]
+            cav_eta = cl.bel_eta[:, cl.target] - cl.msg_eta[:, cl.echo]
+            mask = None if refresh is None else refresh.get(c)
+            if mask is None:
+                cl.inc_lam, cl.inc_eta = cav_lam, cav_eta
+            else:
+                cl.inc_lam = np.where(mask, cav_lam, cl.inc_lam)
+                cl.inc_eta = np.where(mask, cav_eta, cl.inc_eta)
+        # 2. factor -> variable messages
+        for gi, gs in enumerate(self.groups):
+            B = gs.g.size
+            if B == 0:
+                continue
+            mask = None if update is None else update.get(gi)
+            if mask is None:
+                upd = np.ones(B, dtype=bool)
+            else:
+                upd = np.asarray(mask, dtype=bool).copy()
+            if self.opt.dropout > 0.0:
+                upd &= self.rng.random(B) >= self.opt.dropout
+            if not upd.any():
+                continue
+            need = upd & ~gs.linearised
+            if not gs.g.linear and self.opt.relinearize != "never":
+                if self.opt.relinearize == "always":
+                    need |= upd
+                else:
+                    moved = np.abs(self._slot_means(gs, slice(None)) - gs.lin_mean).max(0)
+                    need |= upd & (moved > self.opt.relinearize_threshold)
+            if need.any():
+                self._linearise(gs, np.flatnonzero(need))
+            rows = None if upd.all() else np.flatnonzero(upd)
+            self._update_messages(gs, rows)
+        # 3. beliefs and means
+        change = 0.0
+        self.lam_change = 0.0
+        for cl in self.classes:
+            change = max(change, self._update_beliefs(cl))
+        self._values_cache = None
+        return change
+
+    def _update_messages(self, gs: _GroupState, rows: Array | None) -> None:
+        g = gs.g
+        a = len(g.dims)
+        sel = slice(None) if rows is None else rows
+        lam = gs.pot_lam[:, :, sel]
+        eta = gs.pot_eta[:, sel]
+        active = gs.active[sel]
+        send = g.send[sel]
+        if a > 1:
+            lam = lam.copy()
+            eta = eta.copy()
+            for s in range(a):
+                cl = self.classes[gs.cls[s]]
+                idx = gs.off[s] + (np.arange(g.size) if rows is None else rows)
+                ix = gs.slot_idx[s]
+                lam[ix[0] : ix[-1] + 1, ix[0] : ix[-1] + 1] += cl.inc_lam[:, :, idx]
+                eta[ix[0] : ix[-1] + 1] += cl.inc_eta[:, idx]
+        damp = self.opt.damping
+        for s in range(a):
+            if not send[:, s].any():
+                continue
+            cl = self.classes[gs.cls[s]]
+            idx = gs.off[s] + (np.arange(g.size) if rows is None else rows)
+            ix = gs.slot_idx[s]
+            if a == 1:
+                new_lam, new_eta = lam, eta
+            else:
+                # the slot's own incoming message is excluded from its outgoing one
+                lo, hi = ix[0], ix[-1] + 1
+                own_lam = cl.inc_lam[:, :, idx]
+                own_eta = cl.inc_eta[:, idx]
+                lam[lo:hi, lo:hi] -= own_lam
+                eta[lo:hi] -= own_eta
+                new_lam, new_eta = schur_message(lam, eta, ix, self.opt.pivot_tolerance)
+                new_lam, new_eta = _clean(new_lam, new_eta, lam[lo:hi, lo:hi])
+                lam[lo:hi, lo:hi] += own_lam
+                eta[lo:hi] += own_eta
+            ok = active & send[:, s]
+            new_lam = np.where(ok, new_lam, 0.0)
+            new_eta = np.where(ok, new_eta, 0.0)
+            if damp > 0.0:
+                new_lam = (1.0 - damp) * new_lam + damp * cl.msg_lam[:, :, idx]
+                new_eta = (1.0 - damp) * new_eta + damp * cl.msg_eta[:, idx]
+            cl.msg_lam[:, :, idx] = new_lam
+            cl.msg_eta[:, idx] = new_eta
+
+    def _update_beliefs(self, cl: _Class) -> float:
+        d, V = cl.d, cl.var.size
+        if V == 0:
+            return 0.0
+        lam = np.empty((d, d, V))
+        eta = np.empty((d, V))
+        for i in range(d):
+            eta[i] = np.bincount(cl.target, weights=cl.msg_eta[i], minlength=V)
+            for j in range(i, d):
+                lam[i, j] = np.bincount(cl.target, weights=cl.msg_lam[i, j], minlength=V)
+                if j != i:
+                    lam[j, i] = lam[i, j]
+        scale = np.abs(lam).max(axis=(0, 1))
+        rel = np.abs(lam - cl.bel_lam).max(axis=(0, 1)) / np.where(scale > 0, scale, 1.0)
+        self.lam_change = max(self.lam_change, float(rel.max()))
+        cl.bel_lam, cl.bel_eta = lam, eta
+        resid = eta - matvec(lam, cl.mean)
+        step, deficient = chol_solve(
+            lam, resid[:, None, :], self.opt.pivot_tolerance, singular="hold"
+        )
+        cl.deficient = deficient
+        new = cl.mean + step[:, 0, :]
+        if not np.all(np.isfinite(new)):
+            bad = np.flatnonzero(~np.all(np.isfinite(new), axis=0))
+            key = key_name(self.vars.keys[cl.var[bad[0]]])
+            raise GBPDivergenceError(
+                f"GBP mean of {key} became non-finite at iteration {self.iteration}"
+            )
+        change = float(np.abs(step).max()) if step.size else 0.0
+        cl.mean = new
+        return change
+
+    # -- results -----------------------------------------------------------------------
+    def covariances(self) -> dict[int, Array]:
+        """Marginal covariance ``(d, d)`` per key, from the current beliefs."""
+        out: dict[int, Array] = {}
+        for cl in self.classes:
+            if cl.var.size == 0:
+                continue
+            inv, _ = chol_inverse(cl.bel_lam, self.opt.pivot_tolerance)
+            for j, v in enumerate(cl.var):
+                out[int(self.vars.keys[v])] = inv[:, :, j].copy()
+        return out
+
+    def deficient_keys(self) -> list[int]:
+        """Keys whose belief precision is singular (no information in some direction)."""
+        out = []
+        for cl in self.classes:
+            out.extend(int(self.vars.keys[v]) for v in cl.var[cl.deficient])
+        return out
+
+    def total_error(self) -> float:
+        """Factor-graph error ``sum 0.5 e^T Λ e`` (robust: ``rho``) at the current means."""
+        total = 0.0
+        vals = None
+        for gs in self.groups:
+            g = gs.g
+            if g.size == 0:
+                continue
+            if g.kind is not None:
+                x = self._slot_means(gs, slice(None))
+                xs = [np.ascontiguousarray(x[gs.slot_idx[s]].T) for s in range(len(g.dims))]
+                lin = g.kind.linearize(xs, g.params)
+                total += float(lin.error.sum())
+            else:
+                if vals is None:
+                    vals = self._gtsam_values()
+                total += float(sum(f.error(vals) for f in g.factors))
+        return total
+
+
+#: Message entries below this fraction of the factor's own block are cancellation noise.
+_NOISE = 1e-12
+
+
+def _clean(lam: Array, eta: Array, ref: Array) -> tuple[Array, Array]:
+    """Zero the cancellation noise of Schur-complement messages.
+
+    A message that should carry no information in some direction comes out of
+    the subtraction ``Λ_ss - Λ_sr M⁻¹ Λ_rs`` as rounding noise (~1e-16 of the
+    factor's own block ``ref``), possibly indefinite. Entries below ``_NOISE`` of
+    ``ref``'s largest entry are set to zero, and ``η`` is zeroed on rows whose
+    precision vanished, so such a direction carries exactly no information.
+    """
+    scale = np.abs(ref).max(axis=(0, 1))  # (B,)
+    small = np.abs(lam) <= _NOISE * scale
+    if small.any():
+        lam = np.where(small, 0.0, lam)
+        dead = ~np.any(lam != 0.0, axis=1)  # (d, B)
+        eta = np.where(dead, 0.0, eta)
+    return lam, eta
+
+
+def _complete(delta: gtsam.VectorValues, origins: gtsam.Values, variables: Variables):
+    """``delta`` with zero entries for every key of ``origins`` it lacks."""
+    out = gtsam.VectorValues(delta)
+    for i in np.flatnonzero(~variables.vector):
+        k = int(variables.keys[i])
+        if not out.exists(k):
+            out.insert(k, np.zeros(int(variables.dims[i])))
+    return out

@@ -1,0 +1,209 @@
+"""The "analyse" step: a ``gtsam.NonlinearFactorGraph`` + ``Values`` → stacked groups.
+
+Factors made by a :class:`~gbp_gtsam.factors.FactorKind` are grouped by kind and
+linearised by the kind's batched kernel; every other factor (GTSAM built-ins, a
+user's own ``CustomFactor``) is grouped by its type and variable dimensions and
+linearised through its own ``linearize()``.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+
+from gbp_gtsam.factors.kind import FactorKind, kind_of
+
+Array = np.ndarray
+
+
+def key_name(key: int) -> str:
+    """GTSAM's readable form of a key (``x3``, or the integer)."""
+    return gtsam.DefaultKeyFormatter(int(key))
+
+
+@dataclass
+class Variables:
+    """The variables of a graph, in a fixed order.
+
+    Attributes:
+        keys: ``(V,)`` GTSAM keys.
+        dims: ``(V,)`` tangent dimensions.
+        vector: ``(V,)`` True for vector-valued variables (absolute coordinates);
+            False for manifold types (tangent coordinates at an origin in ``origins``).
+        start: initial mean per variable (vector variables) or zeros (manifolds).
+        origins: ``gtsam.Values`` holding the manifold variables' origins.
+    """
+
+    keys: Array
+    dims: Array
+    vector: Array
+    start: list[Array]
+    origins: gtsam.Values = field(default_factory=gtsam.Values)
+
+    def __post_init__(self) -> None:
+        self.index = {int(k): i for i, k in enumerate(self.keys)}
+
+    @classmethod
+    def from_values(cls, initial: gtsam.Values, keys: list[int]) -> Variables:
+        """Read ``keys`` out of ``initial``; errors name a missing or non-finite key."""
+        zero = initial.localCoordinates(initial)
+        dims, vector, start = [], [], []
+        origins = gtsam.Values()
+        for k in keys:
+            if not initial.exists(k):
+                raise KeyError(f"graph key {key_name(k)} has no initial value in `initial`")
+            d = int(zero.at(k).shape[0])
+            try:
+                v = np.asarray(initial.atVector(k), dtype=float)
+                is_vec = True
+            except RuntimeError:
+                is_vec = False
+            if is_vec:
+                if not np.all(np.isfinite(v)):
+                    raise ValueError(f"initial value of {key_name(k)} is not finite: {v}")
+                start.append(v.copy())
+            else:
+                start.append(np.zeros(d))
+            dims.append(d)
+            vector.append(is_vec)
+        manifold_keys = [k for k, is_vec in zip(keys, vector, strict=True) if not is_vec]
+        if manifold_keys:
+            origins = _subset(initial, manifold_keys)
+            if not np.all(np.isfinite(origins.localCoordinates(origins).vector())):
+                raise ValueError("non-finite manifold initial value")
+        return cls(np.asarray(keys, dtype=np.int64), np.asarray(dims), np.asarray(vector),
+                   start, origins)
+
+
+def _subset(values: gtsam.Values, keys: list[int]) -> gtsam.Values:
+    """A copy of ``values`` restricted to ``keys``."""
+    out = gtsam.Values(values)
+    keep = set(keys)
+    all_keys = values.keys()
+    for k in all_keys:
+        if k not in keep:
+            out.erase(k)
+    return out
+
+
+@dataclass
+class FactorGroup:
+    """Factors of one kind and shape, stacked.
+
+    Attributes:
+        label: readable name (kind name or GTSAM type and dims).
+        dims: tangent dimension of each slot.
+        var: ``(B, a)`` variable indices (into :class:`Variables`).
+        kind: the factor kind, or None for factors linearised through GTSAM.
+        params: per-instance parameters ``(B, ...)`` (kinds only).
+        factors: the GTSAM factors (generic groups only).
+        source: ``(B,)`` index of each factor in the source graph (or -1).
+        send: ``(B, a)`` bool, whether the factor sends a message to that slot.
+        echo: ``(B, a)`` group-local flat index ``row * a + slot`` of the message
+            subtracted from the slot's belief to form the variable-to-factor
+            message (default: the factor's own message to that slot).
+    """
+
+    label: str
+    dims: tuple[int, ...]
+    var: Array
+    kind: FactorKind | None = None
+    params: dict[str, Array] | None = None
+    factors: list | None = None
+    source: Array | None = None
+    send: Array | None = None
+    echo: Array | None = None
+
+    def __post_init__(self) -> None:
+        self.var = np.asarray(self.var, dtype=np.int64).reshape(-1, len(self.dims))
+        B, a = self.var.shape
+        if self.source is None:
+            self.source = np.full(B, -1, dtype=np.int64)
+        if self.send is None:
+            self.send = np.ones((B, a), dtype=bool)
+        if self.echo is None:
+            self.echo = np.arange(B * a, dtype=np.int64).reshape(B, a)
+
+    @property
+    def size(self) -> int:
+        return int(self.var.shape[0])
+
+    @property
+    def linear(self) -> bool:
+        return bool(self.kind is not None and self.kind.linear)
+
+
+def _group_key(kind: FactorKind):
+    try:
+        hash(kind)
+        return ("kind", kind)
+    except TypeError:
+        return ("kind-id", id(kind))
+
+
+def analyse(
+    graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values
+) -> tuple[Variables, list[FactorGroup]]:
+    """Group the factors of ``graph`` by kind and shape.
+
+    Raises:
+        KeyError: a graph key missing from ``initial``.
+        ValueError: a non-finite initial value, a variable touched by no factor
+            with information, a kind factor on a non-vector variable, or a
+            constrained (σ = 0) noise model, naming the key or factor.
+    """
+    keyvec = graph.keyVector()
+    keys = sorted(int(k) for k in keyvec)
+    variables = Variables.from_values(initial, keys)
+    index = variables.index
+    buckets: dict = defaultdict(list)
+    for i in range(graph.size()):
+        f = graph.at(i)
+        if f is None:
+            continue
+        fkeys = [int(k) for k in f.keys()]
+        found = kind_of(f)
+        if found is not None:
+            kind, params = found
+            for k in fkeys:
+                if not variables.vector[index[k]]:
+                    raise ValueError(
+                        f"factor {i} ({kind.name}) is on {key_name(k)}, which is not a vector "
+                        "value: factor kinds work on vector variables; use a GTSAM factor"
+                    )
+            buckets[_group_key(kind)].append((i, fkeys, kind, params))
+        else:
+            if isinstance(f, gtsam.NoiseModelFactor) and f.noiseModel().isConstrained():
+                raise ValueError(
+                    f"factor {i} ({type(f).__name__} on "
+                    f"{', '.join(key_name(k) for k in fkeys)}) has a constrained (sigma = 0) "
+                    "noise model: GBP needs finite precision"
+                )
+            dims = tuple(int(variables.dims[index[k]]) for k in fkeys)
+            buckets[("gtsam", type(f).__name__, dims)].append((i, fkeys, None, f))
+    groups = []
+    for bkey, items in buckets.items():
+        src = np.array([it[0] for it in items], dtype=np.int64)
+        var = np.array([[index[k] for k in it[1]] for it in items], dtype=np.int64)
+        if bkey[0] == "gtsam":
+            label = f"{bkey[1]}{bkey[2]}"
+            groups.append(FactorGroup(label, bkey[2], var, factors=[it[3] for it in items],
+                                      source=src))
+        else:
+            kind = items[0][2]
+            params = {
+                name: np.stack([np.asarray(it[3][name]) for it in items])
+                for name in kind.param_shapes
+            }
+            groups.append(FactorGroup(kind.name, tuple(kind.dims), var, kind=kind,
+                                      params=params, source=src))
+    touched = np.zeros(len(keys), dtype=bool)
+    for g in groups:
+        touched[g.var.ravel()] = True
+    if not touched.all():
+        missing = [key_name(k) for k in variables.keys[~touched]]
+        raise ValueError(f"variables with no factor: {', '.join(missing)}")
+    return variables, groups
