@@ -234,7 +234,8 @@ class FactorKind:
         if missing or unknown:
             raise ValueError(
                 f"{self.name} factor: parameters {sorted(params)} do not match the expected "
-                f"{sorted(self.param_shapes)} (missing {sorted(missing)}, unknown {sorted(unknown)})"
+                f"{sorted(self.param_shapes)} "
+                f"(missing {sorted(missing)}, unknown {sorted(unknown)})"
             )
         for key, tail in self.param_shapes.items():
             arr = np.asarray(params[key])

@@ -123,9 +123,22 @@ class GBPEngine:
             self.cls_of_var[ids] = len(self.classes)
             mean = np.stack([variables.start[i] for i in ids], axis=1) if ids.size else None
             V = ids.size
-            self.classes.append(_Class(d, ids, mean, np.zeros((d, d, V)), np.zeros((d, V)),
-                                       None, None, None, None, None, None,
-                                       np.zeros(V, dtype=bool)))
+            self.classes.append(
+                _Class(
+                    d,
+                    ids,
+                    mean,
+                    np.zeros((d, d, V)),
+                    np.zeros((d, V)),
+                    None,
+                    None,
+                    None,
+                    None,
+                    None,
+                    None,
+                    np.zeros(V, dtype=bool),
+                )
+            )
         counts = [0] * len(self.classes)
         self.groups: list[_GroupState] = []
         targets: list[list[Array]] = [[] for _ in self.classes]
@@ -266,8 +279,9 @@ class GBPEngine:
                 gs.pot_lam[:, :, r] = lam
                 gs.pot_eta[:, r] = A.T @ b + lam @ x[:, j]
                 gs.active[r] = True
-        if not (np.all(np.isfinite(gs.pot_lam[:, :, rows]))
-                and np.all(np.isfinite(gs.pot_eta[:, rows]))):
+        if not (
+            np.all(np.isfinite(gs.pot_lam[:, :, rows])) and np.all(np.isfinite(gs.pot_eta[:, rows]))
+        ):
             raise ValueError(f"group {g.label}: non-finite potential after linearisation")
         gs.linearised[rows] = True
         gs.lin_mean[:, rows] = x

@@ -115,8 +115,12 @@ def solve_gbp(
             change = engine.iterate(update=masks)
         except GBPDivergenceError as exc:
             exc.partial = SolveResult(
-                values=engine.values(), history=history, iterations=t - 1,
-                wall_time=time.perf_counter() - t0, converged=False, solver="gbp",
+                values=engine.values(),
+                history=history,
+                iterations=t - 1,
+                wall_time=time.perf_counter() - t0,
+                converged=False,
+                solver="gbp",
             )
             raise
         err = engine.total_error() if config.track_error else float("nan")

@@ -74,8 +74,9 @@ class Variables:
             origins = _subset(initial, manifold_keys)
             if not np.all(np.isfinite(origins.localCoordinates(origins).vector())):
                 raise ValueError("non-finite manifold initial value")
-        return cls(np.asarray(keys, dtype=np.int64), np.asarray(dims), np.asarray(vector),
-                   start, origins)
+        return cls(
+            np.asarray(keys, dtype=np.int64), np.asarray(dims), np.asarray(vector), start, origins
+        )
 
 
 def _subset(values: gtsam.Values, keys: list[int]) -> gtsam.Values:
@@ -190,16 +191,18 @@ def analyse(
         var = np.array([[index[k] for k in it[1]] for it in items], dtype=np.int64)
         if bkey[0] == "gtsam":
             label = f"{bkey[1]}{bkey[2]}"
-            groups.append(FactorGroup(label, bkey[2], var, factors=[it[3] for it in items],
-                                      source=src))
+            groups.append(
+                FactorGroup(label, bkey[2], var, factors=[it[3] for it in items], source=src)
+            )
         else:
             kind = items[0][2]
             params = {
                 name: np.stack([np.asarray(it[3][name]) for it in items])
                 for name in kind.param_shapes
             }
-            groups.append(FactorGroup(kind.name, tuple(kind.dims), var, kind=kind,
-                                      params=params, source=src))
+            groups.append(
+                FactorGroup(kind.name, tuple(kind.dims), var, kind=kind, params=params, source=src)
+            )
     touched = np.zeros(len(keys), dtype=bool)
     for g in groups:
         touched[g.var.ravel()] = True

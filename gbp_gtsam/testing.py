@@ -1,0 +1,171 @@
+"""Checks for users' own factors and graphs (and for this package's tests).
+
+* :func:`assert_jacobians_match`: a kind's analytic Jacobians equal central
+  finite differences of its error.
+* :func:`assert_kernel_matches_custom_factor`: the kind's batched GBP kernel and
+  its ``gtsam.CustomFactor`` give the same linearisation.
+* :func:`assert_gbp_matches_lm`: GBP's fixed point equals the centralised LM
+  optimum (and, on trees, its marginal covariances).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import gtsam
+import numpy as np
+
+from gbp_gtsam.factors.kind import FactorKind
+from gbp_gtsam.solvers.gbp import GBPConfig, solve_gbp
+from gbp_gtsam.solvers.graph import key_name
+from gbp_gtsam.solvers.result import SolveResult
+
+Array = np.ndarray
+
+
+def numerical_jacobians(
+    kind: FactorKind, xs: Sequence[Array], params: Mapping[str, Array], eps: float = 1e-6
+) -> tuple[Array, ...]:
+    """Central-difference Jacobians ``((B, m, d_i), ...)`` of ``kind.error`` at ``xs``."""
+    xs = [np.asarray(x, dtype=float) for x in xs]
+    out = []
+    for i, x in enumerate(xs):
+        B, d = x.shape
+        J = np.zeros((B, kind.residual_dim, d))
+        for j in range(d):
+            plus = [y.copy() for y in xs]
+            minus = [y.copy() for y in xs]
+            plus[i][:, j] += eps
+            minus[i][:, j] -= eps
+            ep, _ = kind.checked_error(plus, params)
+            em, _ = kind.checked_error(minus, params)
+            J[:, :, j] = (ep - em) / (2 * eps)
+        out.append(J)
+    return tuple(out)
+
+
+def assert_jacobians_match(
+    kind: FactorKind,
+    xs: Sequence[Array],
+    params: Mapping[str, Array],
+    *,
+    eps: float = 1e-6,
+    rtol: float = 1e-5,
+    atol: float = 1e-6,
+) -> None:
+    """Assert the analytic Jacobians of ``kind`` equal central differences.
+
+    Args:
+        xs: ``(B, d_i)`` per variable: the points to check (keep them away from
+            non-smooth points of the factor).
+        params: per-instance parameters ``(B, ...)``.
+    """
+    _, analytic = kind.checked_error(xs, params)
+    numeric = numerical_jacobians(kind, xs, params, eps)
+    for i, (a, n) in enumerate(zip(analytic, numeric, strict=True)):
+        if not np.allclose(a, n, rtol=rtol, atol=atol):
+            worst = np.unravel_index(np.argmax(np.abs(a - n)), a.shape)
+            raise AssertionError(
+                f"{kind.name}: Jacobian {i} differs from central differences; worst at "
+                f"instance {worst[0]}, entry {worst[1:]}: analytic {a[worst]:.6g} vs "
+                f"numerical {n[worst]:.6g}"
+            )
+
+
+def assert_kernel_matches_custom_factor(
+    kind: FactorKind,
+    xs: Sequence[Array],
+    params: Mapping[str, Array],
+    *,
+    rtol: float = 1e-9,
+    atol: float = 1e-9,
+) -> None:
+    """Assert ``kind.linearize`` equals each instance's ``CustomFactor.linearize()``.
+
+    Compared in information form: ``AᵀA`` vs ``lam`` and ``Aᵀ(A x0 + b)`` vs ``eta``.
+    """
+    lin = kind.linearize(xs, params)
+    B = xs[0].shape[0]
+    for b in range(B):
+        keys = list(range(1, len(xs) + 1))
+        factor = kind.custom_factor(keys, **{k: np.asarray(v)[b] for k, v in params.items()})
+        values = gtsam.Values()
+        for k, x in zip(keys, xs, strict=True):
+            values.insert(k, np.asarray(x[b], dtype=float))
+        A, rhs = factor.linearize(values).jacobian()
+        x0 = np.concatenate([np.asarray(x[b], dtype=float) for x in xs])
+        lam = A.T @ A
+        eta = A.T @ (A @ x0 + rhs)
+        if lin.active[b]:
+            np.testing.assert_allclose(
+                lin.lam[b],
+                lam,
+                rtol=rtol,
+                atol=atol * max(1, abs(lam).max()),
+                err_msg=f"{kind.name} instance {b}: information",
+            )
+            np.testing.assert_allclose(
+                lin.eta[b],
+                eta,
+                rtol=rtol,
+                atol=atol * max(1, abs(eta).max()),
+                err_msg=f"{kind.name} instance {b}: information vector",
+            )
+        np.testing.assert_allclose(
+            lin.error[b],
+            factor.error(values),
+            rtol=rtol,
+            atol=atol,
+            err_msg=f"{kind.name} instance {b}: error",
+        )
+
+
+def assert_gbp_matches_lm(
+    graph: gtsam.NonlinearFactorGraph,
+    initial: gtsam.Values,
+    gbp: GBPConfig | None = None,
+    *,
+    atol: float = 1e-6,
+    covariance_rtol: float | None = None,
+    reference: SolveResult | None = None,
+) -> tuple[SolveResult, SolveResult]:
+    """Assert GBP's means equal the centralised LM optimum from the same start.
+
+    Args:
+        gbp: GBP options (default: :class:`GBPConfig` with 1,000 iterations).
+        atol: largest allowed tangent-space difference of any mean component.
+        covariance_rtol: if given, also assert GBP's marginal covariances equal
+            GTSAM's ``Marginals`` at the optimum to this relative tolerance (exact
+            on trees; on loopy graphs GBP is overconfident).
+        reference: a precomputed reference solve (default: :func:`solve_lm`).
+
+    Returns:
+        ``(gbp_result, reference)``.
+    """
+    from gbp_gtsam.solvers.lm import solve_lm
+
+    ref = reference if reference is not None else solve_lm(graph, initial)
+    res = solve_gbp(graph, initial, gbp or GBPConfig(max_iterations=1000))
+    delta = ref.values.localCoordinates(res.values)
+    keys = ref.values.keys()
+    worst, worst_key = 0.0, None
+    for k in keys:
+        gap = float(np.abs(delta.at(k)).max())
+        if gap > worst:
+            worst, worst_key = gap, k
+    if worst > atol:
+        raise AssertionError(
+            f"GBP mean of {key_name(worst_key)} differs from LM by {worst:.3g} > {atol:g} "
+            f"after {res.iterations} iterations (converged={res.converged})"
+        )
+    if covariance_rtol is not None:
+        marginals = gtsam.Marginals(graph, ref.values)
+        for k in keys:
+            ours, theirs = res.marginal_covariance(k), marginals.marginalCovariance(k)
+            scale = np.abs(theirs).max()
+            if not np.allclose(ours, theirs, rtol=covariance_rtol, atol=covariance_rtol * scale):
+                raise AssertionError(
+                    f"GBP marginal covariance of {key_name(k)} differs from GTSAM's: "
+                    f"largest gap {np.abs(ours - theirs).max():.3g} (scale {scale:.3g})"
+                )
+    return res, ref
