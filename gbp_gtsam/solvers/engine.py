@@ -296,6 +296,7 @@ class GBPEngine:
         self,
         update: Mapping[int, Array] | None = None,
         refresh: Mapping[int, Array] | None = None,
+        relinearise_all: bool = False,
     ) -> float:
         """Run one GBP iteration; returns the largest change of any mean.
 
@@ -336,7 +337,7 @@ class GBPEngine:
                 continue
             need = upd & ~gs.linearised
             if not gs.g.linear and self.opt.relinearize != "never":
-                if self.opt.relinearize == "always":
+                if self.opt.relinearize == "always" or relinearise_all:
                     need |= upd
                 else:
                     moved = np.abs(self._slot_means(gs, slice(None)) - gs.lin_mean).max(0)
@@ -442,6 +443,16 @@ class GBPEngine:
             for j, v in enumerate(cl.var):
                 out[int(self.vars.keys[v])] = inv[:, :, j].copy()
         return out
+
+    def staleness(self) -> float:
+        """Largest distance between a nonlinear factor's linearisation point and the means."""
+        worst = 0.0
+        for gs in self.groups:
+            if gs.g.linear or gs.g.size == 0:
+                continue
+            gap = np.abs(self._slot_means(gs, slice(None)) - gs.lin_mean)
+            worst = max(worst, float(gap.max()))
+        return worst
 
     def deficient_keys(self) -> list[int]:
         """Keys whose belief precision is singular (no information in some direction)."""

@@ -109,10 +109,11 @@ def solve_gbp(
     )
     history: list[IterationRecord] = []
     converged = False
+    refresh_all = False
     for t in range(1, config.max_iterations + 1):
         masks = None if config.schedule is None else _schedule_masks(engine, config.schedule, t)
         try:
-            change = engine.iterate(update=masks)
+            change = engine.iterate(update=masks, relinearise_all=refresh_all)
         except GBPDivergenceError as exc:
             exc.partial = SolveResult(
                 values=engine.values(),
@@ -130,8 +131,13 @@ def solve_gbp(
             and engine.lam_change < config.precision_tolerance
             and not engine.deficient_keys()
         ):
+            # a lazily relinearised graph must also be at its own linearisation point
+            if config.relinearize == "threshold" and engine.staleness() > config.tolerance:
+                refresh_all = True
+                continue
             converged = True
             break
+        refresh_all = False
     engine.recentre()
     bad = engine.deficient_keys()
     if bad:

@@ -138,9 +138,10 @@ class FactorGroup:
 
 
 def _group_key(kind: FactorKind):
+    """Kinds that compare equal (same type, same hyperparameters) share a group."""
     try:
         hash(kind)
-        return ("kind", kind)
+        return ("kind", type(kind), kind, kind.robust, kind.linear)
     except TypeError:
         return ("kind-id", id(kind))
 
