@@ -37,11 +37,13 @@ def chol_solve(
     """
     n, _, B = A.shape
     deficient = np.zeros(B, dtype=bool)
-    L = np.empty((n, n, B))
-    inv = np.empty((n, B))  # 1 / L_jj (0 for held directions)
+    L = [[None] * n for _ in range(n)]  # lower factor, rows of (B,)
+    inv = [None] * n  # 1 / L_jj (0 for held directions)
     for j in range(n):
         d0 = A[j, j]
-        s = d0 - (L[j, :j] * L[j, :j]).sum(0) if j else d0.copy()
+        s = d0.copy()
+        for q in range(j):
+            s -= L[j][q] * L[j][q]
         floor = tol * np.abs(d0)
         bad = ~(s > floor)
         if bad.any():
@@ -50,21 +52,29 @@ def chol_solve(
                 s = np.where(bad, 1.0, s)
             else:
                 s = np.where(bad, np.where(d0 > 0, np.maximum(floor, 1e-300), 1.0), s)
-        inv[j] = 1.0 / np.sqrt(s)
+        r = 1.0 / np.sqrt(s)
         if singular == "hold" and bad.any():
-            inv[j] = np.where(bad, 0.0, inv[j])
-        L[j, j] = np.where(inv[j] > 0, 1.0 / np.where(inv[j] > 0, inv[j], 1.0), 0.0)
-        if j + 1 < n:
-            t = A[j + 1 :, j] - (L[j + 1 :, :j] * L[j, :j]).sum(1) if j else A[j + 1 :, j]
-            L[j + 1 :, j] = t * inv[j]
-    X = np.empty(Y.shape)
+            r = np.where(bad, 0.0, r)
+        inv[j] = r
+        for i in range(j + 1, n):
+            t = A[i, j].copy()
+            for q in range(j):
+                t -= L[i][q] * L[j][q]
+            t *= r
+            L[i][j] = t
+    X = [None] * n
     for i in range(n):
-        t = Y[i] - (L[i, :i, None] * X[:i]).sum(0) if i else Y[i]
-        X[i] = t * inv[i]
+        t = Y[i].copy()
+        for q in range(i):
+            t -= L[i][q] * X[q]
+        t *= inv[i]
+        X[i] = t
     for i in range(n - 1, -1, -1):
-        t = X[i] - (L[i + 1 :, i, None] * X[i + 1 :]).sum(0) if i + 1 < n else X[i]
-        X[i] = t * inv[i]
-    return X, deficient
+        t = X[i]
+        for q in range(i + 1, n):
+            t -= L[q][i] * X[q]
+        t *= inv[i]
+    return np.stack(X), deficient
 
 
 def chol_inverse(A: Array, tol: float = PIVOT_TOL) -> tuple[Array, Array]:
