@@ -1,5 +1,8 @@
 """Factor kinds: each written once, vectorised, yielding a CustomFactor and a GBP kernel."""
 
+from gbp_gtsam.factors.distance_field import DistanceField
+from gbp_gtsam.factors.dynamics import DynamicsFactor
+from gbp_gtsam.factors.inter_robot import InterRobotFactor
 from gbp_gtsam.factors.kind import (
     FactorKind,
     FactorShapeError,
@@ -7,11 +10,20 @@ from gbp_gtsam.factors.kind import (
     kind_of,
     noise_model_from_information,
 )
+from gbp_gtsam.factors.obstacle import ObstacleFactor
+from gbp_gtsam.factors.pose import PoseFactor
+from gbp_gtsam.factors.tracking import TrackingFactor
 
 __all__ = [
+    "DistanceField",
+    "DynamicsFactor",
     "FactorKind",
     "FactorShapeError",
+    "InterRobotFactor",
     "Linearization",
+    "ObstacleFactor",
+    "PoseFactor",
+    "TrackingFactor",
     "kind_of",
     "noise_model_from_information",
 ]

@@ -1,0 +1,106 @@
+"""Obstacle factor: a unary scalar that grows toward obstacles.
+
+``mode="sdf"`` (default, the paper's definition on a true signed distance field)::
+
+    h = max(0, 1 - sdf(p) / d_o)          (h = 1 on the obstacle boundary, > 1 inside)
+    dh/dp = -∇sdf(p) / d_o  where sdf < d_o, else 0;  dh/dv = 0;  z = 0
+
+and the factor is skipped (sends no message) where ``sdf(p) >= d_o``. At
+``sdf = d_o`` exactly (the kink) the Jacobian is 0, matching the skip.
+
+``mode="gbpplanner"`` reproduces gbpplanner / magics: ``h = 1 - image(p)`` with the
+field's grey image in ``[0, 1]`` (1 = free) sampled at the pixel holding ``p``
+(:meth:`DistanceField.pixel_of`, nearest-pixel, no interpolation), ``h = 0`` outside the
+image, and a forward-difference Jacobian with a step of one pixel in ``x`` and in ``y``.
+Departures of this mode from the paper's: the image is a blurred occupancy image, not a
+distance, so ``h`` saturates inside obstacles and its scale depends on the blur; the
+Jacobian is a one-pixel finite difference of a piecewise-constant function (it is zero
+inside a flat region and jumps at pixel edges); it never skips.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from gbp_gtsam.factors.distance_field import DistanceField
+from gbp_gtsam.factors.kind import Array, FactorKind, Params
+
+_MODES = ("sdf", "gbpplanner")
+
+
+@dataclass(frozen=True)
+class ObstacleFactor(FactorKind):
+    """Unary obstacle-avoidance factor on an ``[x, y, vx, vy]`` variable.
+
+    Args:
+        field: the map's :class:`DistanceField`.
+        d_o: activation distance in metres (mode ``"sdf"``): active where
+            ``sdf(p) < d_o``. Default 2.0.
+        sigma: ``σ_o`` of the scalar residual, default 0.005.
+        mode: ``"sdf"`` (paper) or ``"gbpplanner"`` (their image lookup).
+
+    No per-instance params.
+    """
+
+    field: DistanceField
+    d_o: float = 2.0
+    sigma: float = 0.005
+    mode: str = "sdf"
+
+    name: ClassVar[str] = "obstacle"
+    param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {}
+
+    def __post_init__(self) -> None:
+        if self.mode not in _MODES:
+            raise ValueError(f"obstacle factor: mode must be one of {_MODES}, got {self.mode!r}")
+        if not (np.isfinite(self.d_o) and self.d_o > 0):
+            raise ValueError(f"obstacle factor: d_o must be positive, got {self.d_o}")
+        if not (np.isfinite(self.sigma) and self.sigma > 0):
+            raise ValueError(f"obstacle factor: sigma must be positive, got {self.sigma}")
+
+    @property
+    def dims(self) -> tuple[int, ...]:
+        return (4,)
+
+    @property
+    def residual_dim(self) -> int:
+        return 1
+
+    def _image_h(self, p: Array) -> Array:
+        """gbpplanner measurement ``1 - image(p)``, 0 outside the image, ``(n,)``."""
+        row, col, inside = self.field.pixel_of(p)
+        return np.where(inside, 1.0 - self.field.image[row, col], 0.0)
+
+    def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
+        """``h`` ``(B, 1)`` and its Jacobian ``(B, 1, 4)``."""
+        x = np.asarray(xs[0], dtype=float)
+        p = x[:, :2]
+        jac = np.zeros((x.shape[0], 1, 4))
+        if self.mode == "sdf":
+            sdf, grad = self.field._lookup(p)
+            active = sdf < self.d_o
+            h = np.where(active, 1.0 - sdf / self.d_o, 0.0)
+            jac[:, 0, :2] = np.where(active[:, None], -grad / self.d_o, 0.0)
+        else:
+            delta = self.field.resolution
+            h = self._image_h(p)
+            for k in range(2):
+                step = np.zeros(2)
+                step[k] = delta
+                jac[:, 0, k] = (self._image_h(p + step) - h) / delta
+        return h[:, None], (jac,)
+
+    def information(self, params: Params, batch: int) -> Array:
+        """``σ_o⁻²`` ``(B, 1, 1)``."""
+        return np.full((batch, 1, 1), 1.0 / self.sigma**2)
+
+    def skip(self, xs: Sequence[Array], params: Params) -> Array | None:
+        """Mode ``"sdf"``: True where ``sdf(p) >= d_o``; mode ``"gbpplanner"``: never."""
+        if self.mode != "sdf":
+            return None
+        x = np.asarray(xs[0], dtype=float)
+        return self.field.distance(x[:, :2]) >= self.d_o

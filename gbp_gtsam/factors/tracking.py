@@ -1,0 +1,272 @@
+"""Tracking factor (the paper's section III-C, eqs. 1-5): pull a horizon variable onto
+and along a global path.
+
+For an instance on polyline ``p_0 … p_{n-1}`` (0-based here; the paper counts from 1)
+with current segment ``i`` (from ``p_i`` to ``p_{i+1}``), position ``x`` and velocity
+``v``:
+
+* eq. 1, projection on the *line* of segment ``i`` (as printed: not clamped to the
+  segment): ``P_i = p_i + ((x - p_i)·l_i / |l_i|²) l_i``, ``l_i = p_{i+1} - p_i``;
+* eq. 2, corner condition (only for ``i >= 1``):
+  ``q = |P_i - p_i| < r_switch  and  |P_{i-1} - p_i| < r_switch``;
+* eq. 3, measurement point: ``x_meas = x + ½((P_i - x) - (P_{i-1} - x))`` if ``q``
+  (as printed, i.e. ``x + ½(P_i - P_{i-1})``), else ``x_meas = P_i + d |v| / s_v``,
+  ``d = l_i / |l_i|``;
+* eq. 4: ``h = min(1, |x - x_meas| / d_a)``, ``z = 0``.
+
+The corner formula of eq. 3 as printed gives ``x_meas - x = ½(P_i - P_{i-1})``, which
+for a right-angle turn points along the turn (toward the new segment and forward), not
+at the corner; the text says the corner case "pulls the system toward the corner". The
+reading ``x + ½((P_i - x) + (P_{i-1} - x))`` does that (for a right angle it is exactly
+halfway to the corner). ``corner="printed"`` (default) is the equation as printed,
+``corner="toward_corner"`` the other reading.
+
+Jacobians (``jacobian=``):
+
+* ``"paper"`` (default): eq. 5 with the sign that pulls toward the path,
+  ``J = [(x - x_meas)/h, 0, 0]``. As printed, eq. 5 is ``(x_meas - x)/h``: with
+  residual ``h >= 0`` a Gauss-Newton step ``-J h / |J|²`` would then move the variable
+  *away* from ``x_meas``; magics codes ``(x - x_meas)/h`` and so do we. This is not the
+  derivative of ``h`` (below the clamp its norm is ``d_a`` instead of ``≤ 1/d_a``) and it
+  keeps pulling where ``h`` is clamped at 1. ``J = 0`` where ``h = 0``.
+* ``"exact"``: ``dh/d[x, v]`` with the segment index held fixed (for LM and validation):
+  ``(r̂ᵀ ∂r/∂x, r̂ᵀ ∂r/∂v) / d_a`` with ``r = x - x_meas``; ``0`` where the clamp is
+  active (``|r| > d_a``; at ``|r| = d_a`` the unclamped side is used); ``0`` at
+  ``|r| = 0`` (the cone's tip: the zero subgradient, the factor is satisfied there);
+  ``∂r/∂v = 0`` at ``v = 0`` (kink of ``|v|``) and in the corner case. At the edges of
+  the ``q`` region ``h`` jumps; there is no derivative.
+
+Segment index (per-instance param ``segment``):
+
+* :meth:`TrackingFactor.advance`, called by the GBP solver before every
+  relinearisation, increments ``segment`` by **one** where the variable is within
+  ``r_switch`` of the segment's end waypoint ``p_{i+1}`` and ``i+1`` is not the last
+  waypoint; it never decreases. So a variable passes at most one waypoint per
+  relinearisation, and a path that doubles back is followed leg by leg (a point close to
+  a later leg is not captured by it).
+* Across timesteps the instance keeps its ``segment``: horizon variables have fixed
+  relative times, so the same instance keeps tracking forward.
+* A new path: build params with :meth:`TrackingFactor.reset` (segment 0) for the new
+  ``path`` id (a kind holds all its paths; make a new kind for paths not in it).
+* The ``gtsam.CustomFactor`` (``custom_factor``) uses ``segment`` as given: LM sees a
+  fixed segment and never advances it within a solve.
+
+Paths are validated at construction: at least two points, finite, no repeated
+consecutive points; otherwise :class:`ValueError` naming the path and the problem.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+from gbp_gtsam.factors.kind import Array, FactorKind, Params
+
+_JACOBIANS = ("paper", "exact")
+_CORNERS = ("printed", "toward_corner")
+
+
+def _as_index(value: Array, what: str) -> Array:
+    arr = np.asarray(value).reshape(-1)
+    if arr.dtype.kind == "f":
+        if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)):
+            raise ValueError(f"tracking factor: {what} must be integers, got {arr!r}")
+    elif arr.dtype.kind not in "iub":
+        raise ValueError(f"tracking factor: {what} must be integers, got dtype {arr.dtype}")
+    return arr.astype(np.intp)
+
+
+@dataclass(frozen=True, eq=False)
+class TrackingFactor(FactorKind):
+    """Unary path-tracking factor on ``[x, y, vx, vy]`` variables.
+
+    Args:
+        paths: the global paths, a sequence of ``(n_j, 2)`` polylines in metres (a single
+            ``(n, 2)`` array is one path). Stored as a padded table; instances select
+            one with their ``path`` param.
+        r_switch: waypoint switching / corner radius (m), default 1.
+        d_a: distance (m) at which the pull saturates, default 2.
+        s_v: forward-pull divisor (s), default 5: the pull ahead is ``|v| / s_v`` metres.
+        sigma: ``σ_t`` of the scalar residual, default 0.15.
+        jacobian: ``"paper"`` (eq. 5, sign toward the path) or ``"exact"``.
+        corner: ``"printed"`` (eq. 3 as printed) or ``"toward_corner"``, see above.
+
+    Per-instance params: ``path`` ``()`` int, index into ``paths``; ``segment`` ``()``
+    int, current segment ``0 <= segment <= n_path - 2``.
+    """
+
+    paths: Sequence[Array]
+    r_switch: float = 1.0
+    d_a: float = 2.0
+    s_v: float = 5.0
+    sigma: float = 0.15
+    jacobian: str = "paper"
+    corner: str = "printed"
+    table: Array = field(init=False, repr=False)
+    lengths: Array = field(init=False, repr=False)
+
+    name: ClassVar[str] = "tracking"
+    param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {"path": (), "segment": ()}
+
+    def __post_init__(self) -> None:
+        paths = self.paths
+        if isinstance(paths, np.ndarray) and paths.ndim == 2:
+            paths = [paths]
+        polylines = []
+        for j, raw in enumerate(paths):
+            pts = np.asarray(raw, dtype=float)
+            if pts.ndim != 2 or pts.shape[1] != 2:
+                raise ValueError(f"tracking factor: path {j} must be (n, 2), got {pts.shape}")
+            if pts.shape[0] < 2:
+                raise ValueError(
+                    f"tracking factor: path {j} has {pts.shape[0]} point(s); at least two needed"
+                )
+            if not np.all(np.isfinite(pts)):
+                bad = np.flatnonzero(~np.all(np.isfinite(pts), axis=1))
+                raise ValueError(f"tracking factor: path {j} has non-finite points at {bad}")
+            seg_len = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+            if np.any(seg_len == 0.0):
+                bad = np.flatnonzero(seg_len == 0.0)
+                raise ValueError(
+                    f"tracking factor: path {j} repeats consecutive points at indices {bad}"
+                    " and their successors (zero-length segment)"
+                )
+            polylines.append(pts)
+        if not polylines:
+            raise ValueError("tracking factor: no paths given")
+        for name in ("r_switch", "d_a", "s_v", "sigma"):
+            val = getattr(self, name)
+            if not (np.isfinite(val) and val > 0):
+                raise ValueError(f"tracking factor: {name} must be positive, got {val}")
+        if self.jacobian not in _JACOBIANS:
+            raise ValueError(
+                f"tracking factor: jacobian must be one of {_JACOBIANS}, got {self.jacobian!r}"
+            )
+        if self.corner not in _CORNERS:
+            raise ValueError(
+                f"tracking factor: corner must be one of {_CORNERS}, got {self.corner!r}"
+            )
+        lengths = np.array([p.shape[0] for p in polylines], dtype=np.intp)
+        table = np.zeros((len(polylines), int(lengths.max()), 2))
+        for j, pts in enumerate(polylines):
+            table[j, : pts.shape[0]] = pts
+            table[j, pts.shape[0] :] = pts[-1]
+        table.setflags(write=False)
+        lengths.setflags(write=False)
+        object.__setattr__(self, "paths", tuple(polylines))
+        object.__setattr__(self, "table", table)
+        object.__setattr__(self, "lengths", lengths)
+
+    @property
+    def dims(self) -> tuple[int, ...]:
+        return (4,)
+
+    @property
+    def residual_dim(self) -> int:
+        return 1
+
+    # -- per-instance state ----------------------------------------------------------------
+    def reset(self, path: int | Array) -> dict[str, Array]:
+        """Params for instances starting on ``path`` (int or ``(B,)`` ints): segment 0."""
+        p = _as_index(path, "path")
+        self._indices(p, np.zeros_like(p))
+        return {"path": p, "segment": np.zeros_like(p)}
+
+    def _indices(self, path: Array, segment: Array) -> tuple[Array, Array]:
+        path = _as_index(path, "path")
+        segment = _as_index(segment, "segment")
+        if np.any((path < 0) | (path >= self.lengths.shape[0])):
+            raise ValueError(
+                f"tracking factor: path ids must be in [0, {self.lengths.shape[0]}), got {path}"
+            )
+        last = self.lengths[path] - 2
+        if np.any((segment < 0) | (segment > last)):
+            raise ValueError(
+                f"tracking factor: segment out of range: {segment} (max per instance {last})"
+            )
+        return path, segment
+
+    def advance(self, xs: Sequence[Array], params: Params) -> dict[str, Array]:
+        """Move each instance to the next segment when within ``r_switch`` of its end.
+
+        Returns ``{"path", "segment"}`` ``(B,)`` ints (path unchanged).
+        """
+        x = np.asarray(xs[0], dtype=float)
+        path, seg = self._indices(params["path"], params["segment"])
+        end = self.table[path, seg + 1]
+        near = np.linalg.norm(x[:, :2] - end, axis=1) < self.r_switch
+        can = seg + 1 <= self.lengths[path] - 2
+        return {"path": path, "segment": np.where(near & can, seg + 1, seg)}
+
+    # -- measurement -----------------------------------------------------------------------
+    def measure(self, xs: Sequence[Array], params: Params) -> dict[str, Array]:
+        """Intermediate quantities of eqs. 1-4, all batched.
+
+        Returns a dict with ``x_meas`` ``(B, 2)``, ``r = x_pos - x_meas`` ``(B, 2)``,
+        ``h`` ``(B,)``, ``q`` ``(B,)`` bool, ``dr_dx`` and ``dr_dv`` ``(B, 2, 2)``.
+        """
+        x = np.asarray(xs[0], dtype=float)
+        pos, vel = x[:, :2], x[:, 2:]
+        path, seg = self._indices(params["path"], params["segment"])
+        a = self.table[path, seg]
+        b = self.table[path, seg + 1]
+        prev = self.table[path, np.maximum(seg - 1, 0)]
+        has_prev = seg > 0
+
+        d = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
+        proj = a + np.einsum("bi,bi->b", pos - a, d)[:, None] * d
+        lp = a - prev
+        lp_norm = np.linalg.norm(lp, axis=1, keepdims=True)
+        dp = np.where(has_prev[:, None], lp / np.where(lp_norm > 0, lp_norm, 1.0), 0.0)
+        proj_prev = prev + np.einsum("bi,bi->b", pos - prev, dp)[:, None] * dp
+        q = (
+            has_prev
+            & (np.linalg.norm(proj - a, axis=1) < self.r_switch)
+            & (np.linalg.norm(proj_prev - a, axis=1) < self.r_switch)
+        )
+
+        speed = np.linalg.norm(vel, axis=1)
+        meas_line = proj + d * (speed / self.s_v)[:, None]
+        sign = -1.0 if self.corner == "printed" else 1.0
+        meas_corner = pos + 0.5 * ((proj - pos) + sign * (proj_prev - pos))
+        x_meas = np.where(q[:, None], meas_corner, meas_line)
+        r = pos - x_meas
+        h = np.minimum(1.0, np.linalg.norm(r, axis=1) / self.d_a)
+
+        eye = np.eye(2)
+        ddT = np.einsum("bi,bj->bij", d, d)
+        dpdpT = np.einsum("bi,bj->bij", dp, dp)
+        vhat = np.where((speed > 0)[:, None], vel / np.where(speed > 0, speed, 1.0)[:, None], 0.0)
+        if self.corner == "printed":  # r = -(P_i - P_{i-1}) / 2
+            dr_corner = -0.5 * (ddT - dpdpT)
+        else:  # r = x - (P_i + P_{i-1}) / 2
+            dr_corner = eye - 0.5 * (ddT + dpdpT)
+        dr_dx = np.where(q[:, None, None], dr_corner, eye - ddT)
+        dr_dv = np.where(
+            q[:, None, None], 0.0, -np.einsum("bi,bj->bij", d, vhat) / self.s_v
+        )
+        return {"x_meas": x_meas, "r": r, "h": h, "q": q, "dr_dx": dr_dx, "dr_dv": dr_dv}
+
+    def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
+        """``h`` ``(B, 1)`` and the Jacobian ``(B, 1, 4)`` of the chosen mode."""
+        m = self.measure(xs, params)
+        r, h = m["r"], m["h"]
+        batch = h.shape[0]
+        dist = np.linalg.norm(r, axis=1)
+        jac = np.zeros((batch, 1, 4))
+        if self.jacobian == "paper":
+            nz = h > 0
+            jac[:, 0, :2] = np.where(nz[:, None], r / np.where(nz, h, 1.0)[:, None], 0.0)
+        else:
+            live = (dist > 0) & (dist <= self.d_a)
+            rhat = np.where(live[:, None], r / np.where(live, dist, 1.0)[:, None], 0.0)
+            jac[:, 0, :2] = np.einsum("bi,bij->bj", rhat, m["dr_dx"]) / self.d_a
+            jac[:, 0, 2:] = np.einsum("bi,bij->bj", rhat, m["dr_dv"]) / self.d_a
+        return h[:, None], (jac,)
+
+    def information(self, params: Params, batch: int) -> Array:
+        """``σ_t⁻²`` ``(B, 1, 1)``."""
+        return np.full((batch, 1, 1), 1.0 / self.sigma**2)
