@@ -1,0 +1,101 @@
+import numpy as np
+import pytest
+from conftest import BATCHES, assert_custom_factor_matches_kernel, assert_shapes, numerical_jacobians
+
+from gbp_gtsam.factors import DistanceField, ObstacleFactor
+
+RES = 0.1
+
+
+@pytest.fixture(scope="module")
+def field():
+    c = (np.arange(100) + 0.5) * RES
+    X, Y = np.meshgrid(c - 5.0, 5.0 - c)  # centred world, 10 m wide
+    occ = np.hypot(X - 1.0, Y + 0.5) <= 1.5
+    return DistanceField.from_occupancy(occ, (-5.0, 5.0, -5.0, 5.0), blur=0.5)
+
+
+def _states(rng, n, lo=-4.5, hi=4.5):
+    return np.concatenate([rng.uniform(lo, hi, (n, 2)), rng.normal(size=(n, 2))], axis=1)
+
+
+@pytest.mark.parametrize("mode", ["sdf", "gbpplanner"])
+@pytest.mark.parametrize("batch", BATCHES)
+def test_shapes(field, mode, batch):
+    rng = np.random.default_rng(batch)
+    assert_shapes(ObstacleFactor(field, mode=mode), (_states(rng, batch),), {})
+
+
+def test_measurement_matches_definition_and_skip(field):
+    rng = np.random.default_rng(0)
+    kind = ObstacleFactor(field, d_o=1.5)
+    x = _states(rng, 400)
+    sdf = field.distance(x[:, :2])
+    e, _ = kind.error((x,), {})
+    np.testing.assert_allclose(e[:, 0], np.maximum(0.0, 1.0 - sdf / 1.5))
+    np.testing.assert_array_equal(kind.skip((x,), {}), sdf >= 1.5)
+    lin = kind.linearize((x,), {})
+    assert np.all(lin.lam[sdf >= 1.5] == 0) and np.all(lin.lam[sdf < 1.4].any(axis=(1, 2)))
+    # on the disc boundary h = 1 (within a pixel), inside h > 1
+    bnd = np.array([[1.0 + 1.5, -0.5, 0, 0], [1.0, -0.5 + 1.5, 0, 0]])
+    np.testing.assert_allclose(kind.error((bnd,), {})[0][:, 0], 1.0, atol=RES / 1.5)
+    assert kind.error((np.array([[1.0, -0.5, 0, 0]]),), {})[0][0, 0] > 1.9
+
+
+def test_sdf_jacobian_against_finite_differences(field):
+    rng = np.random.default_rng(1)
+    kind = ObstacleFactor(field, d_o=1.5)
+    x = _states(rng, 600)
+    frac = (x[:, :2] / RES - 0.5) % 1.0  # stay off the interpolant's cell edges
+    sdf = field.distance(x[:, :2])
+    ok = np.all((frac > 0.01) & (frac < 0.99), axis=1) & (np.abs(sdf - 1.5) > 1e-3)
+    x = x[ok]
+    (j,) = kind.error((x,), {})[1]
+    (n,) = numerical_jacobians(kind, (x,), {}, eps=1e-6)
+    np.testing.assert_allclose(j, n, atol=1e-6)
+    np.testing.assert_allclose(j[:, 0, :2], -field.gradient(x[:, :2]) / 1.5 * (sdf[ok] < 1.5)[:, None])
+    assert np.all(j[:, 0, 2:] == 0)
+
+
+def test_custom_factor_matches_kernel(field):
+    rng = np.random.default_rng(2)
+    for mode in ("sdf", "gbpplanner"):
+        kind = ObstacleFactor(field, mode=mode)
+        x = _states(rng, 40, -2.0, 3.0)
+        assert_custom_factor_matches_kernel(kind, (x,), {})
+
+
+def test_gbpplanner_mode_pixel_mapping_and_forward_difference(field):
+    rng = np.random.default_rng(3)
+    kind = ObstacleFactor(field, mode="gbpplanner")
+    W = H = 10.0
+    h_img, w_img = field.image.shape
+    x = _states(rng, 200, -6.0, 6.0)  # some points outside the image
+
+    def by_hand(p):
+        col = np.floor((p[:, 0] + W / 2) * w_img / W).astype(int)
+        row = np.floor((-p[:, 1] + H / 2) * h_img / H).astype(int)
+        inside = (col >= 0) & (col < w_img) & (row >= 0) & (row < h_img)
+        val = np.zeros(len(p))
+        val[inside] = 1.0 - field.image[row[inside], col[inside]]
+        return val
+
+    e, (j,) = kind.error((x,), {})
+    np.testing.assert_allclose(e[:, 0], by_hand(x[:, :2]))
+    out = np.any(np.abs(x[:, :2]) > 5.0, axis=1)
+    assert out.any() and np.all(e[out, 0] == 0)
+    delta = W / w_img
+    for k in range(2):
+        shifted = x[:, :2].copy()
+        shifted[:, k] += delta
+        np.testing.assert_allclose(j[:, 0, k], (by_hand(shifted) - by_hand(x[:, :2])) / delta)
+    assert kind.skip((x,), {}) is None
+    # the image is 1 far from the obstacle and low inside it
+    assert field.image[20, 20] > 0.99 and field.image[55, 60] < 0.01
+
+
+def test_bad_arguments(field):
+    with pytest.raises(ValueError, match="mode"):
+        ObstacleFactor(field, mode="magic")
+    with pytest.raises(ValueError, match="d_o"):
+        ObstacleFactor(field, d_o=-1.0)
