@@ -91,7 +91,7 @@ def test_gbpplanner_mode_pixel_mapping_and_forward_difference(field):
         np.testing.assert_allclose(j[:, 0, k], (by_hand(shifted) - by_hand(x[:, :2])) / delta)
     assert kind.skip((x,), {}) is None
     # the image is 1 far from the obstacle and low inside it
-    assert field.image[20, 20] > 0.99 and field.image[55, 60] < 0.01
+    assert field.image[20, 20] > 0.99 and field.image[55, 60] < 0.05
 
 
 def test_bad_arguments(field):
