@@ -185,8 +185,8 @@ class DistanceField:
         if pts.ndim != 2 or pts.shape[1] != 2:
             raise ValueError(f"points must have shape (n, 2), got {pts.shape}")
         xmin, xmax, ymin, ymax = self.extent
-        inside = (pts[:, 0] >= xmin) & (pts[:, 0] <= xmax) & (pts[:, 1] >= ymin) & (
-            pts[:, 1] <= ymax
+        inside = (
+            (pts[:, 0] >= xmin) & (pts[:, 0] <= xmax) & (pts[:, 1] >= ymin) & (pts[:, 1] <= ymax)
         )
         q = np.stack([np.clip(pts[:, 0], xmin, xmax), np.clip(pts[:, 1], ymin, ymax)], axis=1)
         s = self.resolution

@@ -79,9 +79,7 @@ class InterRobotFactor(FactorKind):
             np.array([1.0, 0.0]),
         )
         coincident = rho < COINCIDENT_EPS
-        u = np.where(
-            coincident[:, None], fallback, r / np.maximum(rho, COINCIDENT_EPS)[:, None]
-        )
+        u = np.where(coincident[:, None], fallback, r / np.maximum(rho, COINCIDENT_EPS)[:, None])
         return rho, u, d_safe
 
     def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:

@@ -245,9 +245,7 @@ class TrackingFactor(FactorKind):
         else:  # r = x - (P_i + P_{i-1}) / 2
             dr_corner = eye - 0.5 * (ddT + dpdpT)
         dr_dx = np.where(q[:, None, None], dr_corner, eye - ddT)
-        dr_dv = np.where(
-            q[:, None, None], 0.0, -np.einsum("bi,bj->bij", d, vhat) / self.s_v
-        )
+        dr_dv = np.where(q[:, None, None], 0.0, -np.einsum("bi,bj->bij", d, vhat) / self.s_v)
         return {"x_meas": x_meas, "r": r, "h": h, "q": q, "dr_dx": dr_dx, "dr_dv": dr_dv}
 
     def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:

@@ -1,7 +1,12 @@
 import gtsam
 import numpy as np
 import pytest
-from conftest import BATCHES, assert_custom_factor_matches_kernel, assert_shapes, numerical_jacobians
+from conftest import (
+    BATCHES,
+    assert_custom_factor_matches_kernel,
+    assert_shapes,
+    numerical_jacobians,
+)
 
 from gbp_gtsam.factors import InterRobotFactor
 

@@ -1,6 +1,11 @@
 import numpy as np
 import pytest
-from conftest import BATCHES, assert_custom_factor_matches_kernel, assert_shapes, numerical_jacobians
+from conftest import (
+    BATCHES,
+    assert_custom_factor_matches_kernel,
+    assert_shapes,
+    numerical_jacobians,
+)
 
 from gbp_gtsam.factors import DistanceField, ObstacleFactor
 
@@ -53,7 +58,9 @@ def test_sdf_jacobian_against_finite_differences(field):
     (j,) = kind.error((x,), {})[1]
     (n,) = numerical_jacobians(kind, (x,), {}, eps=1e-6)
     np.testing.assert_allclose(j, n, atol=1e-6)
-    np.testing.assert_allclose(j[:, 0, :2], -field.gradient(x[:, :2]) / 1.5 * (sdf[ok] < 1.5)[:, None])
+    np.testing.assert_allclose(
+        j[:, 0, :2], -field.gradient(x[:, :2]) / 1.5 * (sdf[ok] < 1.5)[:, None]
+    )
     assert np.all(j[:, 0, 2:] == 0)
 
 

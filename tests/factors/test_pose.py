@@ -51,7 +51,9 @@ def test_default_sigma_is_the_papers_and_noise_model_stays_finite():
     assert kind.sigma == 1e-15
     f = kind.custom_factor([gtsam.symbol("x", 0)], target=np.zeros(4))
     assert not isinstance(f.noiseModel(), gtsam.noiseModel.Constrained)
-    np.testing.assert_allclose(kind.information({"target": np.zeros((1, 4))}, 1)[0], 1e30 * np.eye(4))
+    np.testing.assert_allclose(
+        kind.information({"target": np.zeros((1, 4))}, 1)[0], 1e30 * np.eye(4)
+    )
 
 
 def test_anchored_chain_solved_by_lm_keeps_anchors_and_no_nan():
@@ -69,7 +71,9 @@ def test_anchored_chain_solved_by_lm_keeps_anchors_and_no_nan():
     init = gtsam.Values()
     for i, k in enumerate(keys):
         init.insert(k, start + (goal - start) * i / (n - 1) + rng.normal(scale=0.5, size=4))
-    result = gtsam.LevenbergMarquardtOptimizer(graph, init, gtsam.LevenbergMarquardtParams()).optimize()
+    result = gtsam.LevenbergMarquardtOptimizer(
+        graph, init, gtsam.LevenbergMarquardtParams()
+    ).optimize()
     xs = np.array([result.atVector(k) for k in keys])
     assert np.all(np.isfinite(xs))
     np.testing.assert_allclose(xs[0], start, atol=1e-9)

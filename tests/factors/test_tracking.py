@@ -1,0 +1,242 @@
+import gtsam
+import numpy as np
+import pytest
+from conftest import (
+    BATCHES,
+    assert_custom_factor_matches_kernel,
+    assert_shapes,
+    numerical_jacobians,
+)
+
+from gbp_gtsam.factors import PoseFactor, TrackingFactor, kind_of
+
+PATHS = [
+    np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 12.0]]),
+    np.array([[-5.0, -5.0], [5.0, 5.0]]),  # exactly two points
+    np.array([[0.0, 0.0], [8.0, 0.0], [0.0, 1.0], [3.0, -6.0], [4.0, 4.0]]),  # doubles back
+]
+
+
+def _instances(rng, n, kind):
+    path = rng.integers(0, len(PATHS), n)
+    seg = np.array([rng.integers(0, kind.lengths[p] - 1) for p in path])
+    a = kind.table[path, seg]
+    b = kind.table[path, seg + 1]
+    t = rng.uniform(-0.2, 1.2, n)[:, None]
+    pos = a + t * (b - a) + rng.normal(scale=1.5, size=(n, 2))
+    x = np.concatenate([pos, rng.normal(scale=3.0, size=(n, 2))], axis=1)
+    return x, {"path": path, "segment": seg}
+
+
+@pytest.mark.parametrize("jacobian", ["paper", "exact"])
+@pytest.mark.parametrize("batch", BATCHES)
+def test_shapes(batch, jacobian):
+    rng = np.random.default_rng(batch)
+    kind = TrackingFactor(PATHS, jacobian=jacobian)
+    x, params = _instances(rng, batch, kind)
+    assert_shapes(kind, (x,), params)
+
+
+def test_batched_over_paths_equals_single_path_kinds():
+    rng = np.random.default_rng(0)
+    kind = TrackingFactor(PATHS, jacobian="exact")
+    x, params = _instances(rng, 300, kind)
+    e, (j,) = kind.error((x,), params)
+    for p, pts in enumerate(PATHS):
+        sel = params["path"] == p
+        single = TrackingFactor([pts], jacobian="exact")
+        es, (js,) = single.error(
+            (x[sel],), {"path": np.zeros(sel.sum(), int), "segment": params["segment"][sel]}
+        )
+        np.testing.assert_array_equal(e[sel], es)
+        np.testing.assert_array_equal(j[sel], js)
+
+
+def test_straight_segment_closed_form():
+    kind = TrackingFactor([PATHS[0]], jacobian="exact")
+    x = np.array([[3.0, 0.8, 1.0, 2.0]])
+    params = {"path": np.array([0]), "segment": np.array([0])}
+    m = kind.measure((x,), params)
+    fwd = np.sqrt(5.0) / 5.0
+    np.testing.assert_allclose(m["x_meas"], [[3.0 + fwd, 0.0]])
+    assert not m["q"][0]
+    np.testing.assert_allclose(kind.error((x,), params)[0], [[np.hypot(fwd, 0.8) / 2.0]])
+
+
+@pytest.mark.parametrize(
+    ("corner", "expected"), [("printed", [-0.15, 0.3]), ("toward_corner", [-0.15, 0.1])]
+)
+def test_corner_condition_closed_form(corner, expected):
+    path = np.array([[-10.0, 0.0], [0.0, 0.0], [0.0, 10.0]])
+    kind = TrackingFactor([path], corner=corner)
+    x = np.array([[-0.3, 0.2, 1.0, 0.0], [-0.3, 1.2, 1.0, 0.0], [-0.3, 0.2, 1.0, 0.0]])
+    params = {"path": np.zeros(3, int), "segment": np.array([1, 1, 0])}
+    m = kind.measure((x,), params)
+    np.testing.assert_array_equal(m["q"], [True, False, False])  # |P_i - p_i| = 1.2 > 1
+    np.testing.assert_allclose(m["x_meas"][0], expected)
+    np.testing.assert_allclose(m["h"][0], np.linalg.norm(np.array(expected) - x[0, :2]) / 2.0)
+
+
+@pytest.mark.parametrize("corner", ["printed", "toward_corner"])
+def test_exact_jacobian_against_finite_differences(corner):
+    rng = np.random.default_rng(1)
+    kind = TrackingFactor(PATHS, jacobian="exact", corner=corner, d_a=3.0)
+    x, params = _instances(rng, 2000, kind)
+    eps = 1e-6
+    m = kind.measure((x,), params)
+    dist = np.linalg.norm(m["r"], axis=1)
+    keep = (np.abs(dist - 3.0) > 1e-3) & (dist > 1e-3) & (np.linalg.norm(x[:, 2:], axis=1) > 1e-3)
+    for k in range(4):  # the corner branch must not flip under the perturbation
+        for s in (-eps, eps):
+            xp = x.copy()
+            xp[:, k] += s
+            keep &= kind.measure((xp,), params)["q"] == m["q"]
+    x = x[keep]
+    params = {k: v[keep] for k, v in params.items()}
+    assert m["q"][keep].sum() > 20 and (~m["q"][keep]).sum() > 200
+    (j,) = kind.error((x,), params)[1]
+    (n,) = numerical_jacobians(kind, (x,), params, eps=eps)
+    np.testing.assert_allclose(j, n, atol=1e-6)
+
+
+def test_exact_jacobian_at_non_smooth_points():
+    kind = TrackingFactor([PATHS[0]], jacobian="exact")
+    params = {"path": np.zeros(3, int), "segment": np.zeros(3, int)}
+    x = np.array(
+        [
+            [4.0, 0.0, 0.0, 0.0],  # on the path, at rest: |x - x_meas| = 0
+            [4.0, 5.0, 1.0, 0.0],  # far: clamp active
+            [4.0, 0.5, 0.0, 0.0],  # v = 0: kink of |v|
+        ]
+    )
+    e, (j,) = kind.error((x,), params)
+    np.testing.assert_allclose(e[:, 0], [0.0, 1.0, 0.25])
+    np.testing.assert_array_equal(j[0], 0.0)
+    np.testing.assert_array_equal(j[1], 0.0)
+    np.testing.assert_allclose(j[2, 0], [0.0, 0.5, 0.0, 0.0])
+
+
+def test_paper_jacobian_pulls_toward_measurement_point():
+    rng = np.random.default_rng(2)
+    kind = TrackingFactor(PATHS, jacobian="paper")
+    x, params = _instances(rng, 200, kind)
+    m = kind.measure((x,), params)
+    e, (j,) = kind.error((x,), params)
+    np.testing.assert_allclose(j[:, 0, :2], m["r"] / m["h"][:, None])
+    assert np.all(j[:, 0, 2:] == 0)
+    # a Gauss-Newton step on h with this Jacobian moves toward x_meas ...
+    step = -j[:, 0, :2] * (e[:, 0] / np.einsum("bi,bi->b", j[:, 0, :2], j[:, 0, :2]))[:, None]
+    to_meas = m["x_meas"] - x[:, :2]
+    assert np.all(np.einsum("bi,bi->b", step, to_meas) > 0)
+    # ... and with eq. 5's printed sign it would move away
+    assert np.all(np.einsum("bi,bi->b", -step, to_meas) < 0)
+    # unlike the exact one, it keeps pulling under the clamp
+    far = m["h"] == 1.0
+    assert far.any() and np.all(np.linalg.norm(j[far, 0, :2], axis=1) > 2.0)
+
+
+def test_custom_factor_matches_kernel():
+    rng = np.random.default_rng(3)
+    for jacobian in ("paper", "exact"):
+        kind = TrackingFactor(PATHS, jacobian=jacobian)
+        x, params = _instances(rng, 25, kind)
+        assert_custom_factor_matches_kernel(kind, (x,), params)
+
+
+def test_advance_one_segment_per_call_and_stops_at_last():
+    kind = TrackingFactor([PATHS[0]])
+    near_p1 = np.array([[9.5, 0.3, 1.0, 0.0]])
+    params = {"path": np.array([0]), "segment": np.array([0])}
+    out = kind.advance((near_p1,), params)
+    assert out["segment"].tolist() == [1] and out["path"].tolist() == [0]
+    # not near p_2 = (10, 10): stays on segment 1
+    assert kind.advance((near_p1,), out)["segment"].tolist() == [1]
+    # near every waypoint at once is impossible here; use a path with short segments
+    short = TrackingFactor([np.array([[0.0, 0.0], [0.5, 0.0], [1.0, 0.0], [1.5, 0.0]])])
+    p = {"path": np.array([0]), "segment": np.array([0])}
+    x = np.array([[1.4, 0.0, 0.0, 0.0]])
+    seen = []
+    for _ in range(4):
+        p = short.advance((x,), p)
+        seen.append(int(p["segment"][0]))
+    assert seen == [1, 2, 2, 2]  # one step per call, never beyond the last segment
+
+
+def test_advance_two_point_path_never_moves():
+    kind = TrackingFactor([PATHS[1]])
+    x = np.array([[5.0, 5.0, 0.0, 0.0], [-5.0, -5.0, 0.0, 0.0]])
+    params = kind.reset(np.zeros(2, int))
+    assert kind.advance((x,), params)["segment"].tolist() == [0, 0]
+    assert not kind.measure((x,), params)["q"].any()
+
+
+def test_advance_path_that_doubles_back():
+    kind = TrackingFactor([PATHS[2]])
+    params = kind.reset(0)
+    # near the start of the return leg's end (0, 1) but on segment 0: must stay on 0
+    x = np.array([[0.3, 0.6, 1.0, 0.0]])
+    assert kind.advance((x,), params)["segment"].tolist() == [0]
+    # moving along: reach (8, 0), then (0, 1), then (3, -6)
+    route = [[8.2, 0.1], [2.0, 0.8], [0.4, 0.9], [3.0, -5.5], [3.0, -5.5]]
+    segs = []
+    for p in route:
+        params = kind.advance((np.array([[*p, 0.0, 0.0]]),), params)
+        segs.append(int(params["segment"][0]))
+    assert segs == [1, 1, 2, 3, 3]
+    # on the return leg (segment 1) with a velocity along it the pull is backwards (-x)
+    x = np.array([[4.0, 0.5, -1.0, 0.0]])
+    m = kind.measure((x,), {"path": np.array([0]), "segment": np.array([1])})
+    d = np.array([-8.0, 1.0]) / np.hypot(8.0, 1.0)
+    P = np.array([0.0, 1.0]) + np.dot(x[0, :2] - [0.0, 1.0], d) * d
+    np.testing.assert_allclose(m["x_meas"][0], P + d / 5.0)
+
+
+def test_reset_and_index_validation():
+    kind = TrackingFactor(PATHS)
+    params = kind.reset(np.array([0, 2, 1]))
+    assert params["segment"].tolist() == [0, 0, 0]
+    x = np.zeros((1, 4))
+    with pytest.raises(ValueError, match="segment"):
+        kind.error((x,), {"path": np.array([1]), "segment": np.array([1])})
+    with pytest.raises(ValueError, match="path"):
+        kind.error((x,), {"path": np.array([3]), "segment": np.array([0])})
+    # integral floats (as a solver may store them) are accepted
+    e_f = kind.error((x,), {"path": np.array([0.0]), "segment": np.array([2.0])})[0]
+    e_i = kind.error((x,), {"path": np.array([0]), "segment": np.array([2])})[0]
+    np.testing.assert_array_equal(e_f, e_i)
+
+
+@pytest.mark.parametrize(
+    ("path", "match"),
+    [
+        (np.array([[0.0, 0.0]]), "at least two"),
+        (np.array([[0.0, 0.0], [1.0, 1.0], [1.0, 1.0], [2.0, 0.0]]), "repeats consecutive"),
+        (np.array([[0.0, 0.0], [np.nan, 1.0]]), "non-finite"),
+        (np.array([[0.0, 0.0], [np.inf, 1.0]]), "non-finite"),
+        (np.zeros((3, 3)), r"\(n, 2\)"),
+    ],
+)
+def test_bad_paths_rejected(path, match):
+    with pytest.raises(ValueError, match=match):
+        TrackingFactor([PATHS[0], path])
+
+
+def test_lm_uses_the_given_segment_and_does_not_advance():
+    kind = TrackingFactor([PATHS[0]], jacobian="exact")
+    key = gtsam.symbol("x", 1)
+    start = np.array([9.6, 0.6, 2.0, 0.0])  # within r_switch of p_1, still on segment 0
+    graph = gtsam.NonlinearFactorGraph()
+    tf = kind.custom_factor([key], path=0, segment=0)
+    graph.add(tf)
+    graph.add(PoseFactor(sigma=1.0).custom_factor([key], target=start))
+    init = gtsam.Values()
+    init.insert(key, start)
+    result = gtsam.LevenbergMarquardtOptimizer(
+        graph, init, gtsam.LevenbergMarquardtParams()
+    ).optimize()
+    x = result.atVector(key)
+    assert np.all(np.isfinite(x))
+    assert kind_of(tf)[1]["segment"] == 0
+    # pulled toward segment 0's line y = 0 (segment 1 would pull toward x = 10 instead)
+    assert abs(x[1]) < 0.6 and x[0] < 10.0
+    assert graph.error(result) < graph.error(init)
