@@ -217,6 +217,7 @@ def pose_figure() -> None:
         title="Anchored horizon: pose + dynamics factors",
     )
     ax.legend(fontsize=8, loc="upper left")
+    ax.margins(0.12)
     fig.tight_layout()
     fig.savefig(OUT / "pose_factor.png", dpi=DPI)
     plt.close(fig)
