@@ -102,3 +102,14 @@ def test_nonpositive_d_safe_rejected():
     x = np.zeros((1, 4))
     with pytest.raises(ValueError, match="d_safe"):
         kind.error((x, x), {"d_safe": np.array([0.0])})
+
+
+def test_at_exactly_d_safe_the_factor_is_skipped_with_zero_jacobian():
+    kind = InterRobotFactor()
+    xa = np.array([[0.0, 0.0, 0.0, 0.0]])
+    xb = np.array([[1.3, 0.7, 0.0, 0.0]])
+    d = float(np.linalg.norm(xb[0, :2]))
+    params = {"d_safe": np.array([d])}
+    e, (ja, jb) = kind.error((xa, xb), params)
+    assert e[0, 0] == 0.0 and np.all(ja == 0) and np.all(jb == 0)
+    assert kind.skip((xa, xb), params)[0]

@@ -106,3 +106,17 @@ def test_bad_arguments(field):
         ObstacleFactor(field, mode="magic")
     with pytest.raises(ValueError, match="d_o"):
         ObstacleFactor(field, d_o=-1.0)
+
+
+def test_sdf_mode_at_the_activation_kink():
+    field = DistanceField.from_occupancy(np.zeros((50, 50), bool), (-2.5, 2.5, -2.5, 2.5))
+    p = np.array([[1.5, 0.03]])  # 1 m from the (obstacle) right border, linear region
+    d_o = float(field.distance(p)[0])
+    assert d_o == pytest.approx(1.0, abs=1e-6)
+    kind = ObstacleFactor(field, d_o=d_o)
+    x = np.array([[1.5, 0.03, 0.0, 0.0], [1.5 + 1e-3, 0.03, 0.0, 0.0]])
+    e, (j,) = kind.error((x,), {})
+    assert e[0, 0] == 0.0 and np.all(j[0] == 0.0) and kind.skip((x,), {})[0]
+    # just inside the active zone: the one-sided derivative, -grad/d_o = (+1/d_o, 0)
+    np.testing.assert_allclose(j[1, 0], [1.0 / d_o, 0.0, 0.0, 0.0], atol=1e-6)
+    assert not kind.skip((x,), {})[1]

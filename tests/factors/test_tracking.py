@@ -240,3 +240,17 @@ def test_lm_uses_the_given_segment_and_does_not_advance():
     # pulled toward segment 0's line y = 0 (segment 1 would pull toward x = 10 instead)
     assert abs(x[1]) < 0.6 and x[0] < 10.0
     assert graph.error(result) < graph.error(init)
+
+
+def test_exact_jacobian_at_the_clamp_boundary_uses_the_unclamped_side():
+    kind = TrackingFactor([PATHS[0]], jacobian="exact")
+    params = {"path": np.array([0]), "segment": np.array([1])}
+    x = np.array([[12.0, 5.0, 0.0, 0.0]])  # 2 m = d_a from segment 1's line x = 10
+    e, (j,) = kind.error((x,), params)
+    assert e[0, 0] == 1.0
+    np.testing.assert_allclose(j[0, 0], [0.5, 0.0, 0.0, 0.0])
+    # left-sided difference agrees, right-sided is 0 (clamped)
+    xl = x - [[1e-6, 0, 0, 0]]
+    xr = x + [[1e-6, 0, 0, 0]]
+    assert (e[0, 0] - kind.error((xl,), params)[0][0, 0]) / 1e-6 == pytest.approx(0.5, rel=1e-4)
+    assert kind.error((xr,), params)[0][0, 0] == 1.0
