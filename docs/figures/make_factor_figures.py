@@ -134,10 +134,21 @@ def inter_robot_figure() -> None:
         e, (ja, _) = kind.error((xa, xb), params)
         active = ~kind.skip((xa, xb), params)
         axes[0].plot(dist, e[:, 0], label=f"r = {r:g} m, d_safe = {d_safe:g} m")
-        axes[1].plot(dist, np.where(active, ja[:, 0, 0], np.nan), label=f"d_safe = {d_safe:g} m")
+        jx = np.where(active, ja[:, 0, 0], np.nan)
+        line = axes[1].plot(dist[1:], jx[1:], label=f"d_safe = {d_safe:g} m")[0]
+        axes[1].plot(0.0, jx[0], "o", color=line.get_color(), mfc="none")
+    axes[1].annotate(
+        "coincident: fallback direction\n(rel. velocity, else +x)",
+        (0.0, -1 / 2.2),
+        xytext=(0.6, -0.3),
+        fontsize=8,
+        arrowprops={"arrowstyle": "->"},
+    )
     axes[0].set(xlabel="|p_a - p_b| [m]", ylabel="h", title="h = 1 - |p_a - p_b| / d_safe")
     axes[1].set(
-        xlabel="|p_a - p_b| [m]", ylabel="dh/dx_a [1/m]", title="Jacobian (skipped beyond d_safe)"
+        xlabel="|p_a - p_b| [m] (b on +x of a)",
+        ylabel="dh/dx_a [1/m]",
+        title="Jacobian (skipped beyond d_safe)",
     )
     for ax in axes:
         ax.grid(alpha=0.3)
