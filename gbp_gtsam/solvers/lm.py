@@ -1,0 +1,459 @@
+"""Centralised Levenberg–Marquardt reference solve of a whole factor graph.
+
+Two back ends give the same optimum:
+
+* ``method="python"`` (default): the LM loop runs in Python on GTSAM's linear
+  algebra: ``graph.linearize`` → add damping ``JacobianFactor`` s to a clone →
+  sparse ``optimize()`` → ``Values.retract``. On CustomFactor graphs this is
+  far faster than GTSAM's optimiser, which scales quadratically there (see
+  ``docs/gtsam-notes.md``).
+* ``method="gtsam"``: ``gtsam.LevenbergMarquardtOptimizer`` with matching
+  parameters, history recorded through ``params.iterationHook``.
+
+Every variable type GTSAM can linearise and retract (vectors, Point2/3, Rot2/3,
+Pose2/3, ...) works, since all manifold handling stays inside GTSAM.
+
+LM's damping makes every linear system solvable, which hides variables that
+carry no information. After solving, :func:`solve_lm` therefore checks the
+undamped system at the optimum and raises a ``ValueError`` naming the key.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Literal
+
+import gtsam
+import numpy as np
+
+from gbp_gtsam.solvers.result import IterationRecord, SolveResult
+
+_NEAR_VARIABLE = re.compile(r"near variable\s+(\d+)")
+_MAX_KEYS_SHOWN = 10
+
+
+@dataclass(frozen=True)
+class LMConfig:
+    """Settings of :func:`solve_lm`. Errors are GTSAM's ``sum 0.5 |e|^2_Σ`` (unitless)."""
+
+    max_iterations: int = 100
+    """Maximum number of outer iterations (each ends in an accepted step or a stop)."""
+
+    relative_tolerance: float = 1e-10
+    """Stop when an accepted step lowers the error by at most this fraction of it."""
+
+    absolute_tolerance: float = 1e-12
+    """Stop when an accepted step lowers the error by at most this amount."""
+
+    lambda_initial: float = 1e-5
+    """Initial damping λ (the damping adds ``λ·|δ|²`` to the linearised cost)."""
+
+    lambda_factor: float = 10.0
+    """λ is divided by this after an accepted step and multiplied by it after a rejected one."""
+
+    lambda_max: float = 1e5
+    """Stop (no decrease possible) once λ would exceed this (GTSAM's ``lambdaUpperBound``)."""
+
+    lambda_min: float = 0.0
+    """λ is never lowered below this (GTSAM's ``lambdaLowerBound``)."""
+
+    method: Literal["python", "gtsam"] = "python"
+    """``"python"``: LM loop in Python on GTSAM's linear solver; ``"gtsam"``: GTSAM's optimiser."""
+
+    diagonal_damping: bool = False
+    """Scale the damping of each tangent direction by the Hessian diagonal (clamped to
+    ``[min_diagonal, max_diagonal]``), as GTSAM's ``diagonalDamping`` does, instead of ``λ·I``."""
+
+    min_diagonal: float = 1e-6
+    """Lower clamp of the Hessian diagonal used by ``diagonal_damping``."""
+
+    max_diagonal: float = 1e32
+    """Upper clamp of the Hessian diagonal used by ``diagonal_damping``."""
+
+    marginals: bool = True
+    """Give the result a lazy ``covariance_fn`` (``gtsam.Marginals``, built on first use)."""
+
+    check_information: bool = True
+    """After solving, raise ``ValueError`` if a variable has no (or too little) information,
+    i.e. the undamped system at the optimum is singular. Variables in ``initial`` that no
+    factor touches are rejected before solving."""
+
+    ordering: gtsam.Ordering | None = None
+    """Elimination ordering of the linear solves; ``None`` = COLAMD, computed once."""
+
+    verbose: bool = False
+    """Print one line per iteration."""
+
+    def __post_init__(self) -> None:
+        if self.method not in ("python", "gtsam"):
+            raise ValueError(f"method must be 'python' or 'gtsam', got {self.method!r}")
+        if self.max_iterations < 0:
+            raise ValueError(f"max_iterations must be >= 0, got {self.max_iterations}")
+        if not self.lambda_factor > 1.0:
+            raise ValueError(f"lambda_factor must be > 1, got {self.lambda_factor}")
+        if not 0.0 <= self.lambda_min <= self.lambda_initial <= self.lambda_max:
+            raise ValueError(
+                "need 0 <= lambda_min <= lambda_initial <= lambda_max, got "
+                f"{self.lambda_min}, {self.lambda_initial}, {self.lambda_max}"
+            )
+        if self.relative_tolerance < 0 or self.absolute_tolerance < 0:
+            raise ValueError("tolerances must be >= 0")
+        if not 0.0 < self.min_diagonal <= self.max_diagonal:
+            raise ValueError("need 0 < min_diagonal <= max_diagonal")
+
+
+# -- key helpers ---------------------------------------------------------------------------
+
+
+def _fmt(key: int) -> str:
+    return gtsam.DefaultKeyFormatter(int(key))
+
+
+def _fmt_keys(keys: Iterable[int]) -> str:
+    keys = list(keys)
+    shown = ", ".join(_fmt(k) for k in keys[:_MAX_KEYS_SHOWN])
+    if len(keys) > _MAX_KEYS_SHOWN:
+        shown += f", ... ({len(keys)} in all)"
+    return shown
+
+
+def _graph_keys(graph: gtsam.NonlinearFactorGraph) -> list[int]:
+    # keyVector(), not keys(): iterating the temporary KeySet segfaults (gtsam-notes.md).
+    return sorted(int(k) for k in graph.keyVector())
+
+
+def _nonfinite_keys(values: gtsam.Values, keys: Iterable[int]) -> list[int]:
+    """Keys whose value is not finite (NaN/inf propagate through ``localCoordinates``)."""
+    local = values.localCoordinates(values)
+    return [k for k in keys if not np.all(np.isfinite(local.at(k)))]
+
+
+def _check_inputs(
+    graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, config: LMConfig
+) -> list[int]:
+    """Validate the problem; return the graph's keys (sorted)."""
+    if not isinstance(graph, gtsam.NonlinearFactorGraph):
+        raise TypeError(f"graph must be a gtsam.NonlinearFactorGraph, got {type(graph).__name__}")
+    if not isinstance(initial, gtsam.Values):
+        raise TypeError(f"initial must be a gtsam.Values, got {type(initial).__name__}")
+    keys = _graph_keys(graph)
+    have = {int(k) for k in initial.keys()}
+    missing = [k for k in keys if k not in have]
+    if missing:
+        raise ValueError(f"initial values are missing graph key(s) {_fmt_keys(missing)}")
+    bad = _nonfinite_keys(initial, sorted(have))
+    if bad:
+        raise ValueError(f"initial value of key(s) {_fmt_keys(bad)} is not finite")
+    if config.check_information:
+        unused = sorted(have - set(keys))
+        if unused:
+            raise ValueError(
+                f"key(s) {_fmt_keys(unused)} in initial values have no factor, hence no "
+                "information (remove them or pass check_information=False)"
+            )
+    error = graph.error(initial)
+    if not math.isfinite(error):
+        culprits = []
+        for i in range(graph.size()):
+            factor = graph.at(i)
+            if factor is not None and not math.isfinite(factor.error(initial)):
+                culprits.append(f"#{i} on {_fmt_keys(factor.keys())}")
+        raise ValueError(
+            f"graph error at the initial values is {error}; non-finite factor(s): "
+            + "; ".join(culprits[:_MAX_KEYS_SHOWN])
+        )
+    return keys
+
+
+# -- linear-system helpers -----------------------------------------------------------------
+
+
+def _hessian_diagonal(
+    lin: gtsam.GaussianFactorGraph, keys: list[int], dims: dict[int, int]
+) -> dict[int, np.ndarray]:
+    """Diagonal of ``AᵀA`` per key (``(d,)`` each) from the sparse whitened Jacobian."""
+    # sparseJacobian_(): (3, nnz) rows i, j, value; 1-based; columns in sorted key
+    # order, the right-hand side b as the last column.
+    triplets = np.asarray(lin.sparseJacobian_())
+    total = sum(dims[k] for k in keys)
+    cols = triplets[1].astype(np.int64) - 1
+    keep = cols < total
+    diag = np.bincount(cols[keep], weights=triplets[2][keep] ** 2, minlength=total)
+    out: dict[int, np.ndarray] = {}
+    offset = 0
+    for k in keys:
+        out[k] = diag[offset : offset + dims[k]]
+        offset += dims[k]
+    return out
+
+
+def _near_variable(exc: RuntimeError) -> str:
+    match = _NEAR_VARIABLE.search(str(exc))
+    return _fmt(int(match.group(1))) if match else "unknown"
+
+
+def _check_information(
+    graph: gtsam.NonlinearFactorGraph,
+    values: gtsam.Values,
+    keys: list[int],
+    dims: dict[int, int],
+    lin: gtsam.GaussianFactorGraph | None = None,
+) -> None:
+    """Raise ``ValueError`` naming a key if the undamped system at ``values`` is singular."""
+    if lin is None:
+        lin = graph.linearize(values)
+    diag = _hessian_diagonal(lin, keys, dims)
+    empty = [k for k in keys if np.any(diag[k] == 0.0)]
+    if empty:
+        detail = ", ".join(
+            f"{_fmt(k)} (tangent dims {np.flatnonzero(diag[k] == 0.0).tolist()})"
+            for k in empty[:_MAX_KEYS_SHOWN]
+        )
+        raise ValueError(
+            f"variable(s) with no information at the optimum: {detail}; LM's damping hid "
+            "this, the undamped system is singular"
+        )
+    try:
+        lin.optimize()
+    except RuntimeError as exc:
+        raise ValueError(
+            f"the undamped linear system at the optimum is singular near variable "
+            f"{_near_variable(exc)}: a variable (or a gauge direction) has no information"
+        ) from exc
+
+
+class _LazyMarginals:
+    """``covariance_fn`` of a result: builds ``gtsam.Marginals`` on first use."""
+
+    def __init__(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
+        self._graph = gtsam.NonlinearFactorGraph(graph)
+        self._values = values
+        self._marginals: gtsam.Marginals | None = None
+
+    def __call__(self, key: int) -> np.ndarray:
+        """Marginal covariance ``(d, d)`` of ``key`` in the tangent space at the optimum."""
+        if self._marginals is None:
+            try:
+                self._marginals = gtsam.Marginals(self._graph, self._values)
+            except RuntimeError as exc:
+                raise ValueError(
+                    f"marginals failed near variable {_near_variable(exc)}: the system at the "
+                    "optimum is singular (a variable has no information)"
+                ) from exc
+        try:
+            return np.asarray(self._marginals.marginalCovariance(int(key)))
+        except RuntimeError as exc:
+            raise ValueError(f"no marginal covariance for key {_fmt(key)}: {exc}") from exc
+
+
+# -- the two back ends ---------------------------------------------------------------------
+
+
+def _converged(before: float, after: float, config: LMConfig) -> bool:
+    """GTSAM's rule: stop when the decrease is within the absolute or relative tolerance."""
+    if after <= 0.0:
+        return True
+    decrease = before - after
+    return decrease <= config.absolute_tolerance or decrease <= config.relative_tolerance * before
+
+
+def _damping_blocks(
+    keys: list[int], dims: dict[int, int], lam: float, config: LMConfig, hdiag: dict | None
+) -> list[gtsam.JacobianFactor]:
+    """One ``JacobianFactor`` ``||sqrt(λ D) δ_k||²`` per key (``D = I`` or clamped diag)."""
+    blocks = []
+    root = math.sqrt(lam)
+    for k in keys:
+        d = dims[k]
+        if hdiag is None:
+            a = np.eye(d) * root
+        else:
+            a = np.diag(np.sqrt(lam * np.clip(hdiag[k], config.min_diagonal, config.max_diagonal)))
+        blocks.append(gtsam.JacobianFactor(k, a, np.zeros(d), gtsam.noiseModel.Unit.Create(d)))
+    return blocks
+
+
+def _solve_python(
+    graph: gtsam.NonlinearFactorGraph,
+    initial: gtsam.Values,
+    config: LMConfig,
+    keys: list[int],
+    dims: dict[int, int],
+) -> tuple[gtsam.Values, list[IterationRecord], int, bool, gtsam.GaussianFactorGraph | None]:
+    """The Python-driven LM loop. Returns values, history, iterations, converged, lin."""
+    values = gtsam.Values(initial)
+    error = graph.error(values)
+    zero = values.zeroVectors()
+    lam = config.lambda_initial
+    ordering = config.ordering
+    history: list[IterationRecord] = []
+    converged = False
+    iterations = 0
+    lin: gtsam.GaussianFactorGraph | None = None  # linearisation at `values`, if current
+    for iteration in range(1, config.max_iterations + 1):
+        iterations = iteration
+        if error <= 0.0:
+            converged = True
+            break
+        lin = graph.linearize(values)
+        hdiag = _hessian_diagonal(lin, keys, dims) if config.diagonal_damping else None
+        model_error = lin.error(zero)
+        accepted = stop = False
+        while True:
+            damped = lin.clone()
+            for block in _damping_blocks(keys, dims, lam, config, hdiag):
+                damped.add(block)
+            if ordering is None:
+                ordering = gtsam.Ordering.ColamdGaussianFactorGraph(damped)
+            delta = damped.optimize(ordering)
+            step = delta.vector()
+            if not np.all(np.isfinite(step)):
+                bad = [k for k in keys if not np.all(np.isfinite(delta.at(k)))]
+                raise ValueError(
+                    f"LM step went non-finite at iteration {iteration} for key(s) "
+                    f"{_fmt_keys(bad)} (λ = {lam:g})"
+                )
+            new_values = values.retract(delta)
+            new_error = graph.error(new_values)
+            if math.isfinite(new_error) and new_error < error:
+                accepted = True
+                break
+            predicted = model_error - lin.error(delta)
+            if predicted <= max(config.absolute_tolerance, config.relative_tolerance * error):
+                converged = stop = True  # the local model promises no further decrease
+                break
+            lam *= config.lambda_factor
+            if lam > config.lambda_max:
+                stop = True
+                break
+        if config.verbose:
+            status = "accepted" if accepted else "stopped"
+            shown = new_error if accepted else error
+            print(
+                f"[lm] iteration {iteration:3d}  error {shown:.6e}  λ {lam:.1e}  "
+                f"max|δ| {np.max(np.abs(step), initial=0.0):.3e}  {status}"
+            )
+        if not accepted:
+            break
+        max_change = float(np.max(np.abs(step), initial=0.0))
+        history.append(IterationRecord(iteration, float(new_error), max_change))
+        done = _converged(error, new_error, config)
+        values, error, lin = new_values, new_error, None
+        lam = max(lam / config.lambda_factor, config.lambda_min)
+        if done:
+            converged = True
+            break
+        if stop:
+            break
+    return values, history, iterations, converged, lin
+
+
+def _solve_gtsam(
+    graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, config: LMConfig
+) -> tuple[gtsam.Values, list[IterationRecord], int, bool]:
+    """GTSAM's ``LevenbergMarquardtOptimizer`` with the same settings."""
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(config.max_iterations)
+    params.setRelativeErrorTol(config.relative_tolerance)
+    params.setAbsoluteErrorTol(config.absolute_tolerance)
+    params.setErrorTol(0.0)
+    params.setlambdaInitial(config.lambda_initial)
+    params.setlambdaFactor(config.lambda_factor)
+    params.setlambdaUpperBound(config.lambda_max)
+    params.setlambdaLowerBound(config.lambda_min)
+    params.setDiagonalDamping(config.diagonal_damping)
+    if config.ordering is not None:
+        params.setOrdering(config.ordering)
+    history: list[IterationRecord] = []
+    state: dict[str, object] = {"previous": gtsam.Values(initial), "last": None}
+
+    def hook(iteration: int, error_before: float, error_after: float) -> None:
+        # Called after each iterate(); the optimiser already holds the new values.
+        # values() is a view into the optimiser's state, which the next iterate()
+        # frees: copy it, or a later read segfaults.
+        state["last"] = (error_before, error_after)
+        if error_after < error_before:
+            current = gtsam.Values(state["optimizer"].values())
+            change = state["previous"].localCoordinates(current).vector()
+            history.append(
+                IterationRecord(
+                    int(iteration), float(error_after), float(np.max(np.abs(change), initial=0.0))
+                )
+            )
+            state["previous"] = current
+        if config.verbose:
+            print(f"[gtsam-lm] iteration {iteration:3d}  error {error_after:.6e}")
+
+    params.iterationHook = hook
+    optimizer = gtsam.LevenbergMarquardtOptimizer(graph, initial, params)
+    state["optimizer"] = optimizer
+    values = gtsam.Values(optimizer.optimize())
+    iterations = int(optimizer.iterations())
+    last = state["last"]
+    if last is None:
+        converged = graph.error(initial) <= 0.0
+    else:
+        before, after = last
+        converged = after >= before or _converged(before, after, config)
+    return values, history, iterations, converged
+
+
+# -- public entry point --------------------------------------------------------------------
+
+
+def solve_lm(
+    graph: gtsam.NonlinearFactorGraph,
+    initial: gtsam.Values,
+    config: LMConfig | None = None,
+) -> SolveResult:
+    """Minimise ``graph.error`` from ``initial`` with Levenberg–Marquardt.
+
+    Args:
+        graph: the whole factor graph (any GTSAM factors, CustomFactor included).
+        initial: a value for every key of ``graph`` (any GTSAM type).
+        config: settings; defaults to :class:`LMConfig` ``()``.
+
+    Returns:
+        A :class:`SolveResult` with the optimum, one :class:`IterationRecord` per
+        accepted step (``max_change``: largest tangent-space entry of the step),
+        ``wall_time`` in seconds (optimisation only, without checks or marginals),
+        ``solver`` ``"lm"`` or ``"gtsam-lm"``, and, if ``config.marginals``, a lazy
+        ``covariance_fn`` (``(d, d)`` marginal covariance per key).
+
+    Raises:
+        ValueError: naming the key, if a graph key is missing from ``initial``, an
+            initial value is not finite, the step goes non-finite (with the iteration),
+            or (``check_information``) a variable has no information.
+    """
+    config = LMConfig() if config is None else config
+    keys = _check_inputs(graph, initial, config)
+    dims = {int(k): int(d) for k, d in initial.dims().items()}
+    lin = None
+    start = time.perf_counter()
+    if config.method == "python":
+        values, history, iterations, converged, lin = _solve_python(
+            graph, initial, config, keys, dims
+        )
+        solver = "lm"
+    else:
+        values, history, iterations, converged = _solve_gtsam(graph, initial, config)
+        solver = "gtsam-lm"
+    wall_time = time.perf_counter() - start
+    bad = _nonfinite_keys(values, keys)
+    if bad:
+        raise ValueError(f"LM result is not finite for key(s) {_fmt_keys(bad)}")
+    if config.check_information and keys:
+        _check_information(graph, values, keys, dims, lin)
+    return SolveResult(
+        values=values,
+        history=history,
+        iterations=iterations,
+        wall_time=wall_time,
+        converged=converged,
+        solver=solver,
+        covariance_fn=_LazyMarginals(graph, values) if config.marginals else None,
+    )
