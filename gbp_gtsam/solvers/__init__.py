@@ -1,5 +1,6 @@
 """Solvers: batched GBP, the centralised LM reference, and their comparison."""
 
+from gbp_gtsam.solvers.lm import LMConfig, solve_lm
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
 
-__all__ = ["IterationRecord", "SolveResult"]
+__all__ = ["IterationRecord", "LMConfig", "SolveResult", "solve_lm"]

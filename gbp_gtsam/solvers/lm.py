@@ -175,7 +175,11 @@ def _check_inputs(
 def _hessian_diagonal(
     lin: gtsam.GaussianFactorGraph, keys: list[int], dims: dict[int, int]
 ) -> dict[int, np.ndarray]:
-    """Diagonal of ``AᵀA`` per key (``(d,)`` each) from the sparse whitened Jacobian."""
+    """Diagonal of ``AᵀA`` per key (``(d,)`` each) from the sparse whitened Jacobian.
+
+    GTSAM's ``sparseJacobian_()`` keeps only entries with ``|a| > 1e-12`` (NaN dropped
+    too), so smaller whitened entries count as zero here.
+    """
     # sparseJacobian_(): (3, nnz) rows i, j, value; 1-based; columns in sorted key
     # order, the right-hand side b as the last column.
     triplets = np.asarray(lin.sparseJacobian_())
@@ -189,6 +193,33 @@ def _hessian_diagonal(
         out[k] = diag[offset : offset + dims[k]]
         offset += dims[k]
     return out
+
+
+def _nonfinite_columns(
+    lin: gtsam.GaussianFactorGraph, keys: list[int], dims: dict[int, int]
+) -> str | None:
+    """Formatted keys whose whitened Jacobian blocks hold NaN/inf (None if all finite).
+
+    Walks the factors in Python (only called after a failed solve): the sparse
+    triplets of ``sparseJacobian_()`` silently drop NaN entries.
+    """
+    bad: set[int] = set()
+    rhs_bad = False
+    for i in range(lin.size()):
+        factor = lin.at(i)
+        if factor is None:
+            continue
+        a, b = factor.jacobian()
+        rhs_bad = rhs_bad or not np.all(np.isfinite(b))
+        offset = 0
+        for k in factor.keys():
+            d = dims[int(k)]
+            if not np.all(np.isfinite(a[:, offset : offset + d])):
+                bad.add(int(k))
+            offset += d
+    if bad:
+        return _fmt_keys(sorted(bad))
+    return "none (the error vector itself)" if rhs_bad else None
 
 
 def _near_variable(exc: RuntimeError) -> str:
@@ -214,8 +245,8 @@ def _check_information(
             for k in empty[:_MAX_KEYS_SHOWN]
         )
         raise ValueError(
-            f"variable(s) with no information at the optimum: {detail}; LM's damping hid "
-            "this, the undamped system is singular"
+            f"variable(s) with no information at the optimum: {detail} (every whitened "
+            "Jacobian entry <= 1e-12); LM's damping hid this, the undamped system is singular"
         )
     try:
         lin.optimize()
@@ -309,7 +340,22 @@ def _solve_python(
                 damped.add(block)
             if ordering is None:
                 ordering = gtsam.Ordering.ColamdGaussianFactorGraph(damped)
-            delta = damped.optimize(ordering)
+            try:
+                delta = damped.optimize(ordering)
+            except RuntimeError as exc:  # GTSAM's "Indeterminate linear system"
+                bad = _nonfinite_columns(lin, keys, dims)
+                if bad is not None:
+                    raise ValueError(
+                        f"LM linearisation went non-finite at iteration {iteration} for "
+                        f"key(s) {bad}"
+                    ) from exc
+                lam *= config.lambda_factor  # still too ill-conditioned: damp harder
+                if lam > config.lambda_max:
+                    raise ValueError(
+                        f"damped linear system singular near variable {_near_variable(exc)} "
+                        f"at iteration {iteration} even at λ = {config.lambda_max:g}"
+                    ) from exc
+                continue
             step = delta.vector()
             if not np.all(np.isfinite(step)):
                 bad = [k for k in keys if not np.all(np.isfinite(delta.at(k)))]

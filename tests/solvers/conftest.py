@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import partial
+from types import SimpleNamespace
 
 import gtsam
 import numpy as np
@@ -117,7 +118,9 @@ def lm_pose2_loop(seed: int = 1, n: int = 8, noise: float = 0.05) -> LmProblem:
         truth.insert(X(i), pose)
         pose = pose.compose(step)
     graph = gtsam.NonlinearFactorGraph()
-    graph.add(gtsam.PriorFactorPose2(X(0), gtsam.Pose2(), gtsam.noiseModel.Isotropic.Sigma(3, 1e-3)))
+    graph.add(
+        gtsam.PriorFactorPose2(X(0), gtsam.Pose2(), gtsam.noiseModel.Isotropic.Sigma(3, 1e-3))
+    )
     odo = gtsam.noiseModel.Diagonal.Sigmas(np.array([0.1, 0.1, 0.05]))
     for i in range(n):
         j = (i + 1) % n
@@ -140,7 +143,11 @@ class LmLinearChain(LmProblem):
 
 
 def lm_linear_chain(
-    n: int = 6, dim: int = 2, seed: int = 0, prior_sigma: float = 0.5, anchor_sigma: float | None = None
+    n: int = 6,
+    dim: int = 2,
+    seed: int = 0,
+    prior_sigma: float = 0.5,
+    anchor_sigma: float | None = None,
 ) -> LmLinearChain:
     """Prior on x0 (and on x_{n-1} with ``anchor_sigma``), between factors ``x_{i+1} - x_i = z_i``.
 
@@ -173,7 +180,9 @@ def lm_linear_chain(
     if anchor_sigma is not None:
         zn = rng.normal(size=dim)
         graph.add(
-            gtsam.PriorFactorVector(X(n - 1), zn, gtsam.noiseModel.Isotropic.Sigma(dim, anchor_sigma))
+            gtsam.PriorFactorVector(
+                X(n - 1), zn, gtsam.noiseModel.Isotropic.Sigma(dim, anchor_sigma)
+            )
         )
         add([(n - 1, eye)], zn, anchor_sigma)
     initial = gtsam.Values()
@@ -187,7 +196,9 @@ def lm_drift_chain(n: int = 30, dim: int = 4, seed: int = 0) -> LmProblem:
     rng = np.random.default_rng(seed)
     kind = LmDriftBetweenKind(dim, sigma=0.1, c=0.3)
     graph = gtsam.NonlinearFactorGraph()
-    graph.add(gtsam.PriorFactorVector(X(0), np.zeros(dim), gtsam.noiseModel.Isotropic.Sigma(dim, 0.1)))
+    graph.add(
+        gtsam.PriorFactorVector(X(0), np.zeros(dim), gtsam.noiseModel.Isotropic.Sigma(dim, 0.1))
+    )
     for i in range(n - 1):
         graph.add(kind.custom_factor([X(i), X(i + 1)], z=rng.normal(scale=0.5, size=dim)))
     initial = gtsam.Values()
@@ -197,15 +208,12 @@ def lm_drift_chain(n: int = 30, dim: int = 4, seed: int = 0) -> LmProblem:
 
 
 @pytest.fixture
-def lm_range() -> LmProblem:
-    return lm_range_problem()
-
-
-@pytest.fixture
-def lm_pose2() -> LmProblem:
-    return lm_pose2_loop()
-
-
-@pytest.fixture
-def lm_chain() -> LmLinearChain:
-    return lm_linear_chain()
+def lm_builders() -> SimpleNamespace:
+    """The problem builders of this file (tests must not import ``conftest`` by name)."""
+    return SimpleNamespace(
+        range_problem=lm_range_problem,
+        pose2_loop=lm_pose2_loop,
+        linear_chain=lm_linear_chain,
+        drift_chain=lm_drift_chain,
+        drift_kind=LmDriftBetweenKind,
+    )
