@@ -134,8 +134,8 @@ def _nonfinite_keys(values: gtsam.Values, keys: Iterable[int]) -> list[int]:
 
 def _check_inputs(
     graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, config: LMConfig
-) -> list[int]:
-    """Validate the problem; return the graph's keys (sorted)."""
+) -> tuple[list[int], float]:
+    """Validate the problem; return the graph's keys (sorted) and the initial error."""
     if not isinstance(graph, gtsam.NonlinearFactorGraph):
         raise TypeError(f"graph must be a gtsam.NonlinearFactorGraph, got {type(graph).__name__}")
     if not isinstance(initial, gtsam.Values):
@@ -166,7 +166,7 @@ def _check_inputs(
             f"graph error at the initial values is {error}; non-finite factor(s): "
             + "; ".join(culprits[:_MAX_KEYS_SHOWN])
         )
-    return keys
+    return keys, error
 
 
 # -- linear-system helpers -----------------------------------------------------------------
@@ -292,20 +292,22 @@ def _converged(before: float, after: float, config: LMConfig) -> bool:
     return decrease <= config.absolute_tolerance or decrease <= config.relative_tolerance * before
 
 
-def _damping_blocks(
+def _damping_graph(
     keys: list[int], dims: dict[int, int], lam: float, config: LMConfig, hdiag: dict | None
-) -> list[gtsam.JacobianFactor]:
+) -> gtsam.GaussianFactorGraph:
     """One ``JacobianFactor`` ``||sqrt(λ D) δ_k||²`` per key (``D = I`` or clamped diag)."""
-    blocks = []
+    damping = gtsam.GaussianFactorGraph()
     root = math.sqrt(lam)
+    parts: dict[int, tuple[np.ndarray, np.ndarray, gtsam.noiseModel.Base]] = {}
     for k in keys:
         d = dims[k]
-        if hdiag is None:
-            a = np.eye(d) * root
-        else:
+        if d not in parts:
+            parts[d] = (np.eye(d) * root, np.zeros(d), gtsam.noiseModel.Unit.Create(d))
+        a, b, unit = parts[d]
+        if hdiag is not None:
             a = np.diag(np.sqrt(lam * np.clip(hdiag[k], config.min_diagonal, config.max_diagonal)))
-        blocks.append(gtsam.JacobianFactor(k, a, np.zeros(d), gtsam.noiseModel.Unit.Create(d)))
-    return blocks
+        damping.add(gtsam.JacobianFactor(k, a, b, unit))
+    return damping
 
 
 def _solve_python(
@@ -314,10 +316,12 @@ def _solve_python(
     config: LMConfig,
     keys: list[int],
     dims: dict[int, int],
+    initial_error: float,
 ) -> tuple[gtsam.Values, list[IterationRecord], int, bool, gtsam.GaussianFactorGraph | None]:
     """The Python-driven LM loop. Returns values, history, iterations, converged, lin."""
     values = gtsam.Values(initial)
-    error = graph.error(values)
+    error = initial_error
+    damping_cache: dict[float, gtsam.GaussianFactorGraph] = {}
     zero = values.zeroVectors()
     lam = config.lambda_initial
     ordering = config.ordering
@@ -336,8 +340,12 @@ def _solve_python(
         accepted = stop = False
         while True:
             damped = lin.clone()
-            for block in _damping_blocks(keys, dims, lam, config, hdiag):
-                damped.add(block)
+            if hdiag is not None:
+                damped.push_back(_damping_graph(keys, dims, lam, config, hdiag))
+            else:  # λ often returns to an earlier value: reuse its damping factors
+                if lam not in damping_cache:
+                    damping_cache[lam] = _damping_graph(keys, dims, lam, config, None)
+                damped.push_back(damping_cache[lam])
             if ordering is None:
                 ordering = gtsam.Ordering.ColamdGaussianFactorGraph(damped)
             try:
@@ -476,13 +484,13 @@ def solve_lm(
             or (``check_information``) a variable has no information.
     """
     config = LMConfig() if config is None else config
-    keys = _check_inputs(graph, initial, config)
+    keys, initial_error = _check_inputs(graph, initial, config)
     dims = {int(k): int(d) for k, d in initial.dims().items()}
     lin = None
     start = time.perf_counter()
     if config.method == "python":
         values, history, iterations, converged, lin = _solve_python(
-            graph, initial, config, keys, dims
+            graph, initial, config, keys, dims, initial_error
         )
         solver = "lm"
     else:
