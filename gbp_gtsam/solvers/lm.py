@@ -330,10 +330,10 @@ def _solve_python(
     iterations = 0
     lin: gtsam.GaussianFactorGraph | None = None  # linearisation at `values`, if current
     for iteration in range(1, config.max_iterations + 1):
-        iterations = iteration
         if error <= 0.0:
             converged = True
             break
+        iterations = iteration
         lin = graph.linearize(values)
         hdiag = _hessian_diagonal(lin, keys, dims) if config.diagonal_damping else None
         model_error = lin.error(zero)
@@ -400,8 +400,6 @@ def _solve_python(
         lam = max(lam / config.lambda_factor, config.lambda_min)
         if done:
             converged = True
-            break
-        if stop:
             break
     return values, history, iterations, converged, lin
 
