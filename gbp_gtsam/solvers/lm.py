@@ -337,7 +337,7 @@ def _solve_python(
         lin = graph.linearize(values)
         hdiag = _hessian_diagonal(lin, keys, dims) if config.diagonal_damping else None
         model_error = lin.error(zero)
-        accepted = stop = False
+        accepted = False
         while True:
             damped = lin.clone()
             if hdiag is not None:
@@ -378,12 +378,11 @@ def _solve_python(
                 break
             predicted = model_error - lin.error(delta)
             if predicted <= max(config.absolute_tolerance, config.relative_tolerance * error):
-                converged = stop = True  # the local model promises no further decrease
+                converged = True  # the local model promises no further decrease
                 break
             lam *= config.lambda_factor
             if lam > config.lambda_max:
-                stop = True
-                break
+                break  # no decrease found even with the heaviest damping
         if config.verbose:
             status = "accepted" if accepted else "stopped"
             shown = new_error if accepted else error
