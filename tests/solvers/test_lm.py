@@ -203,6 +203,7 @@ def test_tiny_sigma_anchors_work_without_nan(method: str) -> None:
             rhs[a] += w[i] * an
     interior = np.linalg.solve(lap, rhs)
 
+    assert result.converged
     means = np.array([result.values.atVector(X(i)) for i in range(n)])
     assert np.all(np.isfinite(means))
     np.testing.assert_allclose(means[0], a0, atol=1e-12)
@@ -272,14 +273,15 @@ def test_zero_information_direction_is_named(method: str) -> None:
         solve_lm(graph, initial, LMConfig(method=method))
 
 
-def test_gauge_freedom_is_detected_and_named(lm_builders) -> None:
+@pytest.mark.parametrize("method", METHODS)
+def test_gauge_freedom_is_detected_and_named(lm_builders, method: str) -> None:
     """A Pose2 loop without a prior: every key has information, the system is still singular."""
     problem = lm_builders.pose2_loop()
     graph = gtsam.NonlinearFactorGraph()
     for i in range(1, problem.graph.size()):  # factor 0 is the prior
         graph.add(problem.graph.at(i))
     with pytest.raises(ValueError, match=r"singular near variable x\d"):
-        solve_lm(graph, problem.initial)
+        solve_lm(graph, problem.initial, LMConfig(method=method))
 
 
 def test_marginals_failure_names_the_key() -> None:
