@@ -55,17 +55,30 @@ class Prior4(FactorKind):
 def build(rows: int, cols: int, rng: np.random.Generator):
     n = rows * cols
     ids = np.arange(n).reshape(rows, cols)
-    pairs = np.concatenate([
-        np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1),
-        np.stack([ids[:-1, :].ravel(), ids[1:, :].ravel()], 1),
-    ])
-    variables = Variables(np.arange(n), np.full(n, 4), np.ones(n, bool),
-                          [rng.normal(size=4) for _ in range(n)])
+    pairs = np.concatenate(
+        [
+            np.stack([ids[:, :-1].ravel(), ids[:, 1:].ravel()], 1),
+            np.stack([ids[:-1, :].ravel(), ids[1:, :].ravel()], 1),
+        ]
+    )
+    variables = Variables(
+        np.arange(n), np.full(n, 4), np.ones(n, bool), [rng.normal(size=4) for _ in range(n)]
+    )
     groups = [
-        FactorGroup("prior", (4,), np.arange(n)[:, None], kind=Prior4(),
-                    params={"z": rng.normal(size=(n, 4))}),
-        FactorGroup("between", (4, 4), pairs, kind=Between4(),
-                    params={"z": rng.normal(size=(len(pairs), 4))}),
+        FactorGroup(
+            "prior",
+            (4,),
+            np.arange(n)[:, None],
+            kind=Prior4(),
+            params={"z": rng.normal(size=(n, 4))},
+        ),
+        FactorGroup(
+            "between",
+            (4, 4),
+            pairs,
+            kind=Between4(),
+            params={"z": rng.normal(size=(len(pairs), 4))},
+        ),
     ]
     return variables, groups, pairs
 
@@ -106,10 +119,14 @@ def main() -> None:
     beliefs = [np.eye(4) * 3.0 for _ in range(variables.keys.size)]
     per_loop = loop_baseline(pairs, lam_f, beliefs, min(2000, n_bin))
     per_batched = dt / n_bin
-    print(f"grid {args.rows}x{args.cols}: {n_un} variables (4-d), {n_bin} binary + {n_un} unary factors")
-    print(f"batched engine     : {dt * 1e3:8.2f} ms/iteration, "
-          f"{per_batched * 1e6:6.3f} us per binary factor-iteration "
-          f"({dt / (n_bin + n_un) * 1e6:.3f} us per factor-iteration, all factors)")
+    print(
+        f"grid {args.rows}x{args.cols}: {n_un} variables (4-d), {n_bin} binary + {n_un} unary factors"
+    )
+    print(
+        f"batched engine     : {dt * 1e3:8.2f} ms/iteration, "
+        f"{per_batched * 1e6:6.3f} us per binary factor-iteration "
+        f"({dt / (n_bin + n_un) * 1e6:.3f} us per factor-iteration, all factors)"
+    )
     print(f"per-factor loop    : {per_loop * 1e6:8.2f} us per binary factor-iteration (baseline)")
     print(f"speed-up           : {per_loop / per_batched:8.1f}x")
     print("target             : <= 1 us per factor-iteration")
