@@ -120,7 +120,8 @@ def main() -> None:
     per_loop = loop_baseline(pairs, lam_f, beliefs, min(2000, n_bin))
     per_batched = dt / n_bin
     print(
-        f"grid {args.rows}x{args.cols}: {n_un} variables (4-d), {n_bin} binary + {n_un} unary factors"
+        f"grid {args.rows}x{args.cols}: {n_un} variables (4-d), "
+        f"{n_bin} binary + {n_un} unary factors"
     )
     print(
         f"batched engine     : {dt * 1e3:8.2f} ms/iteration, "
