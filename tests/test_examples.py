@@ -1,0 +1,30 @@
+"""The examples run and say what they claim."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_centralised_vs_distributed_example(tmp_path, capsys):
+    example = _load("01_centralised_vs_distributed")
+    example.main(["--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert "max mean difference" in out
+    report = json.loads((tmp_path / "comparison.json").read_text())
+    assert (tmp_path / "error_vs_iteration.png").stat().st_size > 1000
+    # GBP on this chain (a tree) reaches the LM optimum and its exact marginals
+    assert report["max_mean_difference"] < 1e-6
+    assert report["cost_gap"] == pytest.approx(0.0, abs=1e-6)
