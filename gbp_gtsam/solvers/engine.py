@@ -58,6 +58,7 @@ class _Class:
     inc_lam: Array  # (d, d, N_c)
     inc_eta: Array  # (d, N_c)
     deficient: Array  # (V_c,) bool: belief singular at the last update
+    echo_is_self: bool = True  # every echo is the message's own index
 
 
 class _GroupState:
@@ -165,6 +166,7 @@ class GBPEngine:
             d = cl.d
             cl.target = np.concatenate(targets[c]) if targets[c] else np.zeros(0, np.int64)
             cl.echo = np.concatenate(echoes[c]) if echoes[c] else np.zeros(0, np.int64)
+            cl.echo_is_self = bool(np.array_equal(cl.echo, np.arange(N)))
             cl.msg_lam, cl.msg_eta = np.zeros((d, d, N)), np.zeros((d, N))
             cl.inc_lam, cl.inc_eta = np.zeros((d, d, N)), np.zeros((d, N))
         self.manifold = np.flatnonzero(~variables.vector)
@@ -313,8 +315,14 @@ class GBPEngine:
         for c, cl in enumerate(self.classes):
             if cl.target.size == 0:
                 continue
-            cav_lam = cl.bel_lam[:, :, cl.target] - cl.msg_lam[:, :, cl.echo]
-            cav_eta = cl.bel_eta[:, cl.target] - cl.msg_eta[:, cl.echo]
+            if cl.echo_is_self:
+                cav_lam = np.take(cl.bel_lam, cl.target, axis=2)
+                cav_lam -= cl.msg_lam
+                cav_eta = np.take(cl.bel_eta, cl.target, axis=1)
+                cav_eta -= cl.msg_eta
+            else:
+                cav_lam = cl.bel_lam[:, :, cl.target] - cl.msg_lam[:, :, cl.echo]
+                cav_eta = cl.bel_eta[:, cl.target] - cl.msg_eta[:, cl.echo]
             mask = None if refresh is None else refresh.get(c)
             if mask is None:
                 cl.inc_lam, cl.inc_eta = cav_lam, cav_eta
