@@ -324,6 +324,27 @@ class FactorKind:
         fn = _KindErrorFunction(self, checked)
         return gtsam.CustomFactor(self.noise_model(checked), keys, fn)
 
+    def whitened(
+        self, xs: Sequence[Array], params: Params
+    ) -> tuple[tuple[Array, ...], Array, Array]:
+        """Whitened Jacobians and right-hand side, as GTSAM's ``linearize()`` gives them.
+
+        Returns:
+            ``A_i`` ``(B, m, d_i)`` per variable, ``b`` ``(B, m)`` with
+            ``|Σ A_i δ_i - b|²`` the factor's local quadratic (``b = -W e``,
+            ``WᵀW = Λ``, robust kinds scaled by ``sqrt(w)``), and the error ``(B,)``.
+        """
+        xs = tuple(np.asarray(x, dtype=float) for x in xs)
+        batch = xs[0].shape[0]
+        e, jacs = self.checked_error(xs, params)
+        info = self.checked_information(params, batch)
+        W = np.swapaxes(np.linalg.cholesky(info), 1, 2)  # upper: WᵀW = Λ
+        we = np.einsum("bij,bj->bi", W, e)
+        r = np.linalg.norm(we, axis=1)
+        scale = np.sqrt(_robust_weight(self.robust, r))[:, None]
+        A = tuple((W @ j) * scale[:, :, None] for j in jacs)
+        return A, -we * scale, _robust_rho(self.robust, r)
+
     def linearize(self, xs: Sequence[Array], params: Params) -> Linearization:
         """Batched potentials of all instances at ``xs`` (absolute coordinates).
 

@@ -30,6 +30,7 @@ from typing import Literal
 import gtsam
 import numpy as np
 
+from gbp_gtsam.factors.kind import kind_of
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
 
 _NEAR_VARIABLE = re.compile(r"near variable\s+(\d+)")
@@ -87,6 +88,12 @@ class LMConfig:
 
     verbose: bool = False
     """Print one line per iteration."""
+
+    batched_kinds: bool = True
+    """``"python"`` method: linearise and evaluate factors made from a
+    :class:`~gbp_gtsam.factors.FactorKind` with the kind's batched kernel (the same math
+    as their ``CustomFactor``; tests prove they agree) instead of one Python callback per
+    factor; other factors go through GTSAM."""
 
     def __post_init__(self) -> None:
         if self.method not in ("python", "gtsam"):
@@ -310,6 +317,82 @@ def _damping_graph(
     return damping
 
 
+class _BatchedGraph:
+    """``linearize``/``error`` of a graph with its kind factors evaluated in batches.
+
+    Kind factors of one kind (and hyperparameters) are stacked once; each
+    ``linearize`` evaluates them with :meth:`FactorKind.whitened` and hands GTSAM
+    one ``JacobianFactor`` per instance (unit noise: already whitened). Kinds of more
+    than three variables, and every other factor, go through GTSAM as they are.
+    """
+
+    def __init__(self, graph: gtsam.NonlinearFactorGraph) -> None:
+        self.rest = gtsam.NonlinearFactorGraph()
+        buckets: dict = {}
+        for i in range(graph.size()):
+            f = graph.at(i)
+            if f is None:
+                continue
+            found = kind_of(f)
+            if found is None or len(found[0].dims) > 3:
+                self.rest.add(f)
+                continue
+            kind, params = found
+            try:
+                bkey = (type(kind), kind, kind.robust)
+                hash(bkey)
+            except TypeError:
+                bkey = id(kind)
+            buckets.setdefault(bkey, (kind, [], []))
+            buckets[bkey][1].append([int(k) for k in f.keys()])
+            buckets[bkey][2].append(params)
+        self.groups = []
+        for kind, keys, plist in buckets.values():
+            params = {n: np.stack([np.asarray(p[n]) for p in plist]) for n in kind.param_shapes}
+            self.groups.append((kind, np.asarray(keys, dtype=np.int64), params))
+        self.unit = {}
+
+    def _xs(self, values: gtsam.Values, keys: np.ndarray) -> list[np.ndarray]:
+        cache: dict[int, np.ndarray] = {}
+        out = []
+        for s in range(keys.shape[1]):
+            col = []
+            for k in keys[:, s]:
+                k = int(k)
+                if k not in cache:
+                    cache[k] = values.atVector(k)
+                col.append(cache[k])
+            out.append(np.stack(col))
+        return out
+
+    def linearize(self, values: gtsam.Values) -> gtsam.GaussianFactorGraph:
+        lin = self.rest.linearize(values)
+        for kind, keys, params in self.groups:
+            A, b, _ = kind.whitened(self._xs(values, keys), params)
+            m = b.shape[1]
+            unit = self.unit.setdefault(m, gtsam.noiseModel.Unit.Create(m))
+            a = keys.shape[1]
+            for r in range(keys.shape[0]):
+                k = keys[r]
+                if a == 1:
+                    jf = gtsam.JacobianFactor(int(k[0]), A[0][r], b[r], unit)
+                elif a == 2:
+                    jf = gtsam.JacobianFactor(int(k[0]), A[0][r], int(k[1]), A[1][r], b[r], unit)
+                else:
+                    jf = gtsam.JacobianFactor(
+                        int(k[0]), A[0][r], int(k[1]), A[1][r], int(k[2]), A[2][r], b[r], unit
+                    )
+                lin.add(jf)
+        return lin
+
+    def error(self, values: gtsam.Values) -> float:
+        total = self.rest.error(values)
+        for kind, keys, params in self.groups:
+            _, _, err = kind.whitened(self._xs(values, keys), params)
+            total += float(err.sum())
+        return float(total)
+
+
 def _solve_python(
     graph: gtsam.NonlinearFactorGraph,
     initial: gtsam.Values,
@@ -319,6 +402,8 @@ def _solve_python(
     initial_error: float,
 ) -> tuple[gtsam.Values, list[IterationRecord], int, bool, gtsam.GaussianFactorGraph | None]:
     """The Python-driven LM loop. Returns values, history, iterations, converged, lin."""
+    if config.batched_kinds:
+        graph = _BatchedGraph(graph)  # same linearize/error, kind factors batched
     values = gtsam.Values(initial)
     error = initial_error
     damping_cache: dict[float, gtsam.GaussianFactorGraph] = {}
