@@ -1,0 +1,73 @@
+"""gbp_gtsam.testing catches what it is meant to catch."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import gtsam
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent / "solvers"))
+from gbp_graphs import RangeKind, range_graph, vector_chain  # noqa: E402
+
+from gbp_gtsam.solvers import GBPConfig  # noqa: E402
+from gbp_gtsam.testing import (  # noqa: E402
+    assert_gbp_matches_lm,
+    assert_jacobians_match,
+    assert_kernel_matches_custom_factor,
+)
+
+
+@dataclass(frozen=True)
+class _BadJacobian(RangeKind):
+    name = "bad-jacobian"
+
+    def error(self, xs, p):
+        e, (j0, j1) = super().error(xs, p)
+        return e, (j0, 1.1 * j1)  # 10 % off
+
+
+def _points(rng, B=5):
+    return (rng.normal(size=(B, 2)), rng.normal(size=(B, 2)) + 3.0)
+
+
+def test_jacobian_check_passes_on_a_correct_kind_and_fails_on_a_wrong_one():
+    rng = np.random.default_rng(0)
+    xs = _points(rng)
+    params = {"r": np.full(5, 2.0)}
+    assert_jacobians_match(RangeKind(), xs, params)
+    with pytest.raises(AssertionError, match="bad-jacobian: Jacobian 1"):
+        assert_jacobians_match(_BadJacobian(), xs, params)
+
+
+def test_kernel_matches_custom_factor():
+    rng = np.random.default_rng(1)
+    assert_kernel_matches_custom_factor(RangeKind(), _points(rng), {"r": np.full(5, 2.0)})
+
+
+def test_gbp_matches_lm_on_a_tree_with_covariances():
+    g, v = vector_chain(7, tree=True)
+    res, ref = assert_gbp_matches_lm(g, v, covariance_rtol=1e-8)
+    assert res.solver == "gbp" and ref.solver == "lm"
+
+
+def test_gbp_matches_lm_fails_when_gbp_stops_early():
+    g, v = range_graph()
+    with pytest.raises(AssertionError, match="differs from LM"):
+        assert_gbp_matches_lm(g, v, GBPConfig(max_iterations=2))
+
+
+def test_gbp_matches_lm_covariance_check_fails_on_a_loop():
+    g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    nm = gtsam.noiseModel.Isotropic.Sigma(2, 0.5)
+    g.add(gtsam.PriorFactorVector(0, np.zeros(2), nm))
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        g.add(gtsam.BetweenFactorVector(a, b, np.zeros(2), nm))
+    for k in range(3):
+        v.insert(k, np.ones(2) * k)
+    assert_gbp_matches_lm(g, v)  # means are exact on the loop
+    with pytest.raises(AssertionError, match="marginal covariance"):
+        assert_gbp_matches_lm(g, v, covariance_rtol=1e-6)  # variances are not
