@@ -1,0 +1,296 @@
+"""Metrics over recorded runs: collisions, perpendicular path deviation, times, lengths.
+
+A run is recorded as ``positions`` ``(T, N, 2)`` metres (NaN where robot ``i`` is absent at
+sample ``t``: not spawned yet, or despawned), ``radii`` ``(N,)`` metres and sample ``times``
+``(T,)`` seconds, increasing.
+
+Perpendicular path deviation (PPD). For a sampled position ``P_j`` and its planned polyline
+with segments ``L_i``, ``d_j = min_i |P_j − p(P_j, L_i)|``. The paper's eq. 6 as printed,
+``sqrt(mean((min_i |·|²)²))``, squares the already-squared distance; we read it as the RMSE of
+the distance, ``sqrt(mean(d²))``. magics' analysis script (whose numbers the paper's Table I
+reports) computes ``sqrt(mean(|d|))`` over positions resampled every 100 ms; both are returned,
+over the same resampled positions.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from gbp_gtsam.scenarios.maps import point_segment_distance
+
+if TYPE_CHECKING:
+    from gbp_gtsam.scenarios.maps import Map
+
+
+def _check_run(positions: np.ndarray, radii: np.ndarray | None = None) -> np.ndarray:
+    p = np.asarray(positions, float)
+    if p.ndim != 3 or p.shape[2] != 2:
+        raise ValueError(f"positions must have shape (T, N, 2), got {p.shape}")
+    if radii is not None and np.shape(radii) != (p.shape[1],):
+        raise ValueError(f"radii must have shape ({p.shape[1]},), got {np.shape(radii)}")
+    return p
+
+
+def inter_robot_collisions(
+    positions: np.ndarray, radii: np.ndarray, times: np.ndarray | None = None
+) -> tuple[int, list[tuple[float, int, int]]]:
+    """Rising-edge collisions between robots' bounding circles.
+
+    A pair ``(a, b)`` collides at sample ``t`` when ``|p_a − p_b| < r_a + r_b``; a collision is
+    counted when the pair collides at ``t`` but not at ``t − 1`` (a pair in contact at the first
+    sample counts once). Uses a KD-tree per sample, not all pairs.
+
+    Args:
+        positions: ``(T, N, 2)`` m, NaN where absent.
+        radii: ``(N,)`` m.
+        times: ``(T,)`` s for the events (default: sample indices).
+
+    Returns:
+        The number of collisions and the events ``(time, a, b)`` with ``a < b``.
+    """
+    p = _check_run(positions, radii)
+    r = np.asarray(radii, float)
+    t_axis = np.arange(len(p), dtype=float) if times is None else np.asarray(times, float)
+    reach = 2 * float(r.max()) if len(r) else 0.0
+    events: list[tuple[float, int, int]] = []
+    previous: set[tuple[int, int]] = set()
+    for t in range(len(p)):
+        present = np.flatnonzero(~np.isnan(p[t]).any(axis=1))
+        current: set[tuple[int, int]] = set()
+        if len(present) > 1:
+            pairs = cKDTree(p[t, present]).query_pairs(reach, output_type="ndarray")
+            if len(pairs):
+                a, b = present[pairs[:, 0]], present[pairs[:, 1]]
+                dist = np.linalg.norm(p[t, a] - p[t, b], axis=1)
+                hit = dist < r[a] + r[b]
+                lo, hi = np.minimum(a, b)[hit], np.maximum(a, b)[hit]
+                current = {(int(i), int(j)) for i, j in zip(lo, hi, strict=True)}
+        events.extend((float(t_axis[t]), i, j) for i, j in sorted(current - previous))
+        previous = current
+    return len(events), events
+
+
+def environment_collisions(
+    positions: np.ndarray, radii: np.ndarray, world: Map, times: np.ndarray | None = None
+) -> tuple[int, list[tuple[float, int]]]:
+    """Rising-edge collisions of robots' bounding circles with the map's exact geometry.
+
+    Robot ``i`` collides at ``t`` when :meth:`Map.collides_circle` says so; counted when it
+    collides at ``t`` but not at ``t − 1``.
+
+    Returns:
+        The number of collisions and the events ``(time, robot)``.
+    """
+    p = _check_run(positions, radii)
+    r = np.asarray(radii, float)
+    t_axis = np.arange(len(p), dtype=float) if times is None else np.asarray(times, float)
+    T, N = p.shape[:2]
+    hit = np.zeros((T, N), bool)
+    present = ~np.isnan(p).any(axis=2)
+    tt, ii = np.nonzero(present)
+    if len(tt):
+        hit[tt, ii] = world.collides_circle(p[tt, ii], r[ii])
+    rising = hit & ~np.vstack([np.zeros((1, N), bool), hit[:-1]])
+    tt, ii = np.nonzero(rising)
+    events = sorted((float(t_axis[t]), int(i)) for t, i in zip(tt, ii, strict=True))
+    return len(events), events
+
+
+def distance_to_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Distance (m) from points ``(n, 2)`` to the nearest segment of polyline ``path`` ``(m, 2)``.
+
+    Returns ``(n,)``. A one-point path is a point.
+    """
+    pts = np.asarray(points, float).reshape(-1, 2)
+    path = np.asarray(path, float).reshape(-1, 2)
+    a, b = (path[:-1], path[1:]) if len(path) > 1 else (path, path)
+    out = np.empty(len(pts))
+    for i in range(0, len(pts), 4096):
+        out[i : i + 4096] = point_segment_distance(pts[i : i + 4096], a, b).min(axis=1)
+    return out
+
+
+def resample(track: np.ndarray, times: np.ndarray, period: float) -> np.ndarray:
+    """One robot's positions every ``period`` s by linear interpolation.
+
+    Args:
+        track: ``(T, 2)`` m, NaN where absent.
+        times: ``(T,)`` s.
+        period: resampling period (s).
+
+    Returns:
+        ``(k, 2)`` positions at ``t_first + j·period`` (``t_first`` = first present sample),
+        interpolating only between consecutive present samples (gaps are skipped).
+    """
+    track = np.asarray(track, float)
+    times = np.asarray(times, float)
+    present = ~np.isnan(track).any(axis=1)
+    idx = np.flatnonzero(present)
+    if len(idx) == 0:
+        return np.zeros((0, 2))
+    grid = np.arange(times[idx[0]], times[idx[-1]] + 1e-9 * max(1.0, period), period)
+    k = np.clip(np.searchsorted(times, grid, side="right") - 1, 0, len(times) - 1)
+    k1 = np.minimum(k + 1, len(times) - 1)
+    span = times[k1] - times[k]
+    frac = np.where(span > 0, (grid - times[k]) / np.where(span > 0, span, 1.0), 0.0)
+    exact = frac <= 1e-12
+    ok = present[k] & (exact | present[k1])
+    p1 = np.where(exact[:, None], track[k], track[k1])
+    out = track[k] + frac[:, None] * (p1 - track[k])
+    return out[ok]
+
+
+def ppd_rmse(d: np.ndarray) -> float:
+    """``sqrt(mean(d²))`` (m): our reading of the paper's eq. 6. NaN for no samples."""
+    d = np.asarray(d, float)
+    return float(np.sqrt(np.mean(d**2))) if d.size else math.nan
+
+
+def ppd_magics(d: np.ndarray) -> float:
+    """``sqrt(mean(|d|))``: magics' analysis formula (units √m). NaN for no samples."""
+    d = np.asarray(d, float)
+    return float(np.sqrt(np.mean(np.abs(d)))) if d.size else math.nan
+
+
+def path_deviations(
+    positions: np.ndarray,
+    times: np.ndarray,
+    paths: Sequence[np.ndarray | None],
+    period: float = 0.1,
+) -> list[np.ndarray]:
+    """Per robot, the distances ``(k_i,)`` m of its positions resampled every ``period`` s to
+    its planned polyline (empty for a robot without a path or without samples)."""
+    p = _check_run(positions)
+    if len(paths) != p.shape[1]:
+        raise ValueError(f"need one path per robot ({p.shape[1]}), got {len(paths)}")
+    out = []
+    for i, path in enumerate(paths):
+        if path is None:
+            out.append(np.zeros(0))
+            continue
+        out.append(distance_to_path(resample(p[:, i], times, period), path))
+    return out
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """The metrics of one run.
+
+    Attributes:
+        inter_robot_collisions: rising-edge robot–robot contacts, counted per pair.
+        inter_robot_events: ``(time s, a, b)`` per contact.
+        environment_collisions: rising-edge robot–obstacle contacts, counted per robot.
+        environment_events: ``(time s, robot)`` per contact.
+        ppd_rmse: ``sqrt(mean(d²))`` over all robots' resampled positions pooled (m).
+        ppd_magics: ``sqrt(mean(|d|))`` over the same samples (√m).
+        ppd_rmse_per_robot, ppd_magics_per_robot: the same per robot (NaN: no path/samples).
+        ppd_rmse_mean, ppd_rmse_std: mean and standard deviation over robots of the per-robot
+            RMSE (like the paper's Table I columns); likewise for magics' formula.
+        makespan: last time any robot is present minus the first time any is (s).
+        travel_times: per robot, its last present time minus its first (s).
+        path_lengths: per robot, length travelled over consecutive present samples (m).
+        sample_period: resampling period used for PPD (s).
+    """
+
+    inter_robot_collisions: int
+    inter_robot_events: tuple[tuple[float, int, int], ...]
+    environment_collisions: int
+    environment_events: tuple[tuple[float, int], ...]
+    ppd_rmse: float
+    ppd_magics: float
+    ppd_rmse_per_robot: tuple[float, ...]
+    ppd_magics_per_robot: tuple[float, ...]
+    ppd_rmse_mean: float
+    ppd_rmse_std: float
+    ppd_magics_mean: float
+    ppd_magics_std: float
+    makespan: float
+    travel_times: tuple[float, ...]
+    path_lengths: tuple[float, ...]
+    sample_period: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly: lists instead of tuples, None instead of NaN."""
+
+        def clean(v: Any) -> Any:
+            if isinstance(v, float):
+                return None if math.isnan(v) else v
+            if isinstance(v, (tuple, list)):
+                return [clean(x) for x in v]
+            return v
+
+        return {k: clean(v) for k, v in asdict(self).items()}
+
+
+def _mean_std(values: Sequence[float]) -> tuple[float, float]:
+    v = np.array([x for x in values if not math.isnan(x)])
+    return (float(v.mean()), float(v.std())) if len(v) else (math.nan, math.nan)
+
+
+def compute_run_metrics(
+    positions: np.ndarray,
+    radii: np.ndarray,
+    times: np.ndarray,
+    world: Map | None = None,
+    paths: Sequence[np.ndarray | None] | None = None,
+    sample_period: float = 0.1,
+) -> RunMetrics:
+    """All metrics of one run.
+
+    Args:
+        positions: ``(T, N, 2)`` m, NaN where absent.
+        radii: ``(N,)`` m.
+        times: ``(T,)`` s.
+        world: map for environment collisions (None: not counted, 0).
+        paths: per robot its planned ``(m, 2)`` polyline (None: no PPD).
+        sample_period: PPD resampling period (s).
+    """
+    p = _check_run(positions, radii)
+    times = np.asarray(times, float)
+    if times.shape != (len(p),):
+        raise ValueError(f"times must have shape ({len(p)},), got {times.shape}")
+    n_ir, ev_ir = inter_robot_collisions(p, radii, times)
+    n_env, ev_env = (0, []) if world is None else environment_collisions(p, radii, world, times)
+    N = p.shape[1]
+    devs = path_deviations(p, times, paths, sample_period) if paths is not None else [
+        np.zeros(0)
+    ] * N
+    rmse_i = tuple(ppd_rmse(d) for d in devs)
+    mag_i = tuple(ppd_magics(d) for d in devs)
+    pooled = np.concatenate(devs) if devs else np.zeros(0)
+    present = ~np.isnan(p).any(axis=2)
+    travel, lengths = [], []
+    for i in range(N):
+        idx = np.flatnonzero(present[:, i])
+        travel.append(float(times[idx[-1]] - times[idx[0]]) if len(idx) else math.nan)
+        both = present[1:, i] & present[:-1, i]
+        step = np.linalg.norm(np.diff(p[:, i], axis=0), axis=1)
+        lengths.append(float(step[both].sum()))
+    any_t = np.flatnonzero(present.any(axis=1))
+    makespan = float(times[any_t[-1]] - times[any_t[0]]) if len(any_t) else math.nan
+    rm, rs = _mean_std(rmse_i)
+    mm, ms = _mean_std(mag_i)
+    return RunMetrics(
+        inter_robot_collisions=n_ir,
+        inter_robot_events=tuple(ev_ir),
+        environment_collisions=n_env,
+        environment_events=tuple(ev_env),
+        ppd_rmse=ppd_rmse(pooled),
+        ppd_magics=ppd_magics(pooled),
+        ppd_rmse_per_robot=rmse_i,
+        ppd_magics_per_robot=mag_i,
+        ppd_rmse_mean=rm,
+        ppd_rmse_std=rs,
+        ppd_magics_mean=mm,
+        ppd_magics_std=ms,
+        makespan=makespan,
+        travel_times=tuple(travel),
+        path_lengths=tuple(lengths),
+        sample_period=sample_period,
+    )

@@ -1,0 +1,268 @@
+"""RRT* (Karaman & Frazzoli 2011) on a :class:`~gbp_gtsam.scenarios.maps.Map`.
+
+Per iteration: sample (the goal with probability ``goal_bias``, else uniform in the map
+bounds), steer from the nearest node by at most ``step``, reject the new node if its clearance
+is below the robot's, gather the nodes within ``r_n = min(γ (log n / n)^(1/2), step)``,
+choose the cheapest collision-free parent, then rewire the neighbours through the new node
+when cheaper, propagating the cost change to their descendants. Every edge is checked with
+:meth:`Map.segment_clear` at the robot's clearance. Nodes that can see the goal within
+``step`` are remembered; the tree keeps improving until the budget runs out, and the best
+goal connection is then smoothed by collision-checked shortcuts.
+
+Neighbour queries use a ``cKDTree`` rebuilt whenever the nodes added since the last build
+exceed a quarter of the tree (those few are searched by brute force), so a few thousand
+iterations take well under a second on corridor maps.
+
+Determinism: randomness comes only from the ``Generator``; with ``max_seconds=None`` (the
+default) the same seed gives the same path. A time budget makes the result depend on speed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from gbp_gtsam.scenarios.planners.base import NoPathFound, as_point
+
+if TYPE_CHECKING:
+    from gbp_gtsam.scenarios.maps import Map
+
+
+def path_length(path: np.ndarray) -> float:
+    """Length (m) of a polyline ``(n, 2)``."""
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+
+
+def shortcut(path: np.ndarray, world: Map, clearance: float) -> np.ndarray:
+    """Greedy shortcut smoothing: from each kept vertex jump to the farthest visible one.
+
+    Every new edge passes :meth:`Map.segment_clear` at ``clearance``; by the triangle
+    inequality the result is never longer than ``path`` ``(n, 2)``.
+    """
+    out = [0]
+    i = 0
+    n = len(path)
+    while i < n - 1:
+        rest = path[i + 1 :]
+        ok = world.segment_clear(np.repeat(path[i : i + 1], len(rest), axis=0), rest, clearance)
+        ok[0] = True  # the original edge, already known to be clear
+        i = i + 1 + int(np.flatnonzero(ok)[-1])
+        out.append(i)
+    return path[out].copy()
+
+
+@dataclass(frozen=True)
+class RRTStarResult:
+    """Everything one RRT* run produced (for tests and plots).
+
+    Attributes:
+        path: ``(n, 2)`` smoothed path, start to goal (m).
+        raw_path: ``(m, 2)`` the tree's best path before smoothing.
+        cost: length of ``path`` (m); ``raw_cost`` that of ``raw_path``.
+        nodes: ``(k, 2)`` tree nodes; ``parents`` ``(k,)`` (root's is -1).
+        iterations: iterations run; ``first_solution`` the iteration of the first goal
+            connection.
+    """
+
+    path: np.ndarray = field(repr=False)
+    raw_path: np.ndarray = field(repr=False)
+    cost: float
+    raw_cost: float
+    nodes: np.ndarray = field(repr=False)
+    parents: np.ndarray = field(repr=False)
+    iterations: int
+    first_solution: int
+
+
+@dataclass(frozen=True)
+class RRTStar:
+    """RRT* configuration; :meth:`plan` follows the :class:`GlobalPlanner` interface.
+
+    Attributes:
+        max_iterations: iteration budget (None: time budget only).
+        max_seconds: wall-clock budget in seconds (None: iterations only, deterministic).
+        step: steering step and cap on the neighbour radius (m); None: 4 % of the bounds'
+            diagonal.
+        goal_bias: probability of sampling the goal.
+        gamma: neighbour-radius constant (m); None: the theoretical lower bound
+            ``2 (1 + 1/d)^(1/d) (area / π)^(1/d)`` with d = 2 and the bounds' area, times 1.1.
+        smooth: apply :func:`shortcut` to the final path.
+    """
+
+    max_iterations: int | None = 3000
+    max_seconds: float | None = None
+    step: float | None = None
+    goal_bias: float = 0.05
+    gamma: float | None = None
+    smooth: bool = True
+
+    def plan(
+        self,
+        start: np.ndarray,
+        goal: np.ndarray,
+        world: Map,
+        rng: np.random.Generator,
+        clearance: float,
+    ) -> np.ndarray:
+        """``(n, 2)`` collision-free polyline from ``start`` to ``goal`` (m)."""
+        return self.solve(start, goal, world, rng, clearance).path
+
+    def _budget(self) -> str:
+        parts = []
+        if self.max_iterations is not None:
+            parts.append(f"{self.max_iterations} iterations")
+        if self.max_seconds is not None:
+            parts.append(f"{self.max_seconds} s")
+        return "RRT* budget of " + " / ".join(parts)
+
+    def solve(
+        self,
+        start: np.ndarray,
+        goal: np.ndarray,
+        world: Map,
+        rng: np.random.Generator,
+        clearance: float,
+    ) -> RRTStarResult:
+        """Run RRT* and return the path with the tree and statistics."""
+        if self.max_iterations is None and self.max_seconds is None:
+            raise ValueError("RRTStar needs max_iterations and/or max_seconds")
+        start = as_point(start, "start")
+        goal = as_point(goal, "goal")
+        budget = self._budget()
+        for name, p in (("start", start), ("goal", goal)):
+            c = float(world.clearance(p)[0])
+            if c < clearance:
+                raise NoPathFound(start, goal, budget, f"{name} clearance {c:.3f} < {clearance}")
+        if bool(world.segment_clear(start[None], goal[None], clearance)[0]):
+            path = np.stack([start, goal])
+            cost = path_length(path)
+            return RRTStarResult(path, path, cost, cost, start[None], np.array([-1]), 0, 0)
+
+        xmin, xmax, ymin, ymax = world.bounds
+        lo = np.array([xmin, ymin])
+        hi = np.array([xmax, ymax])
+        step = self.step if self.step is not None else 0.04 * math.hypot(xmax - xmin, ymax - ymin)
+        area = (xmax - xmin) * (ymax - ymin)
+        gamma = self.gamma if self.gamma is not None else 1.1 * 2 * math.sqrt(1.5 * area / math.pi)
+
+        cap = 1024
+        nodes = np.empty((cap, 2))
+        cost = np.empty(cap)
+        parent = np.empty(cap, int)
+        nodes[0], cost[0], parent[0] = start, 0.0, -1
+        children: list[list[int]] = [[]]
+        n = 1
+        tree = cKDTree(nodes[:1])
+        n_tree = 1
+        goal_links: list[int] = []  # nodes with a clear edge to the goal within `step`
+        first_solution = -1
+
+        def near(x: np.ndarray, r: float) -> np.ndarray:
+            idx = np.asarray(tree.query_ball_point(x, r), int)
+            if n > n_tree:
+                extra = np.arange(n_tree, n)
+                extra = extra[np.linalg.norm(nodes[n_tree:n] - x, axis=1) <= r]
+                idx = np.concatenate([idx, extra])
+            return idx
+
+        def nearest(x: np.ndarray) -> int:
+            d, i = tree.query(x)
+            if n > n_tree:
+                dd = np.linalg.norm(nodes[n_tree:n] - x, axis=1)
+                j = int(np.argmin(dd))
+                if dd[j] < d:
+                    return n_tree + j
+            return int(i)
+
+        t_start = time.perf_counter()
+        it = 0
+        while True:
+            if self.max_iterations is not None and it >= self.max_iterations:
+                break
+            if self.max_seconds is not None and time.perf_counter() - t_start > self.max_seconds:
+                break
+            it += 1
+            target = goal if rng.random() < self.goal_bias else lo + rng.random(2) * (hi - lo)
+            i_near = nearest(target)
+            delta = target - nodes[i_near]
+            dist = float(np.hypot(*delta))
+            if dist < 1e-9:
+                continue
+            x_new = nodes[i_near] + delta * min(1.0, step / dist)
+            if world.obstacle_distance(x_new)[0] < max(clearance, 1e-12):
+                continue
+            radius = min(gamma * math.sqrt(math.log(n + 1) / (n + 1)), step)
+            cand = near(x_new, radius)
+            if i_near not in cand:
+                cand = np.append(cand, i_near)
+            d_cand = np.linalg.norm(nodes[cand] - x_new, axis=1)
+            keep = d_cand > 1e-9
+            cand, d_cand = cand[keep], d_cand[keep]
+            if len(cand) == 0:
+                continue
+            clear = world.segment_clear(nodes[cand], np.repeat(x_new[None], len(cand), 0), clearance)
+            if not clear.any():
+                continue
+            via = np.where(clear, cost[cand] + d_cand, np.inf)
+            best = int(np.argmin(via))
+            # add the node
+            if n == cap:
+                cap *= 2
+                nodes = np.resize(nodes, (cap, 2))
+                cost = np.resize(cost, cap)
+                parent = np.resize(parent, cap)
+            k = n
+            nodes[k], cost[k], parent[k] = x_new, via[best], cand[best]
+            children.append([])
+            children[cand[best]].append(k)
+            n += 1
+            # rewire
+            better = clear & (cost[k] + d_cand < cost[cand] - 1e-12)
+            for j, dj in zip(cand[better], d_cand[better], strict=True):
+                old = parent[j]
+                children[old].remove(j)
+                parent[j] = k
+                children[k].append(j)
+                delta_c = cost[k] + dj - cost[j]
+                stack = [j]
+                while stack:  # propagate the saving to the whole subtree
+                    q = stack.pop()
+                    cost[q] += delta_c
+                    stack.extend(children[q])
+            # goal connection
+            if np.hypot(*(goal - x_new)) <= step and world.segment_clear(
+                x_new[None], goal[None], clearance
+            )[0]:
+                goal_links.append(k)
+                if first_solution < 0:
+                    first_solution = it
+            if n - n_tree > max(32, n_tree // 4):
+                tree = cKDTree(nodes[:n])
+                n_tree = n
+
+        if not goal_links:
+            raise NoPathFound(start, goal, budget, f"{n} tree nodes, none reaching the goal")
+        links = np.array(goal_links)
+        total = cost[links] + np.linalg.norm(nodes[links] - goal, axis=1)
+        i = int(links[np.argmin(total)])
+        chain = [goal]
+        while i >= 0:
+            chain.append(nodes[i].copy())
+            i = parent[i]
+        raw = np.array(chain[::-1])
+        path = shortcut(raw, world, clearance) if self.smooth else raw
+        return RRTStarResult(
+            path=path,
+            raw_path=raw,
+            cost=path_length(path),
+            raw_cost=path_length(raw),
+            nodes=nodes[:n].copy(),
+            parents=parent[:n].copy(),
+            iterations=it,
+            first_solution=first_solution,
+        )
