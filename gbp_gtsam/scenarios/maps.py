@@ -84,14 +84,16 @@ def point_segment_distance(points: Array, a: Array, b: Array) -> Array:
     Returns:
         ``(n, m)`` Euclidean distances (metres).
     """
-    p = np.asarray(points, float)[:, None, :]
-    a = np.asarray(a, float)[None, :, :]
-    d = np.asarray(b, float)[None, :, :] - a
-    dd = np.einsum("...i,...i->...", d, d)
-    t = np.einsum("...i,...i->...", p - a, d) / np.where(dd > 0, dd, 1.0)
+    p = np.asarray(points, float)
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    px, py = p[:, 0:1], p[:, 1:2]
+    ax, ay = a[None, :, 0], a[None, :, 1]
+    dx, dy = b[None, :, 0] - ax, b[None, :, 1] - ay
+    dd = dx * dx + dy * dy
+    t = ((px - ax) * dx + (py - ay) * dy) / np.where(dd > 0, dd, 1.0)
     t = np.clip(t, 0.0, 1.0)
-    q = a + t[..., None] * d
-    return np.hypot(p[..., 0] - q[..., 0], p[..., 1] - q[..., 1])
+    return np.hypot(px - ax - t * dx, py - ay - t * dy)
 
 
 def segment_segment_distance(a: Array, b: Array, c: Array, d: Array) -> Array:
@@ -164,10 +166,9 @@ def segment_box_distance(a: Array, b: Array, boxes: Array) -> Array:
     t1 = np.minimum(np.minimum(tx1, ty1), 1.0)
     hit = t0 <= t1
     dist = np.minimum(box_distance(a, bx), box_distance(b, bx))
-    for cx, cy in ((0, 2), (0, 3), (1, 2), (1, 3)):
-        corners = bx[:, [cx, cy]]
-        dist = np.minimum(dist, point_segment_distance(corners, a, b).T)
-    return np.where(hit, 0.0, dist)
+    corners = np.concatenate([bx[:, [0, 2]], bx[:, [0, 3]], bx[:, [1, 2]], bx[:, [1, 3]]])
+    to_corners = point_segment_distance(corners, a, b).reshape(4, len(bx), len(a)).min(axis=0)
+    return np.where(hit, 0.0, np.minimum(dist, to_corners.T))
 
 
 def points_in_polygon(points: Array, vertices: Array) -> Array:
@@ -184,7 +185,7 @@ def points_in_polygon(points: Array, vertices: Array) -> Array:
 
 
 def polygon_distance(points: Array, vertices: Array) -> Array:
-    """Unsigned distance from points ``(n, 2)`` to a solid polygon ``(v, 2)``: ``(n,)``, 0 inside."""
+    """Unsigned distance from points ``(n, 2)`` to a solid polygon ``(v, 2)``: ``(n,)``, 0 in it."""
     v = np.asarray(vertices, float)
     edge = point_segment_distance(points, v, np.roll(v, -1, axis=0)).min(axis=1)
     return np.where(points_in_polygon(points, v), 0.0, edge)
@@ -474,6 +475,46 @@ class Map:
         """The obstacle polygons as ``(v, 2)`` arrays."""
         return tuple(np.array(p, float) for p in self.polygons)
 
+    @cached_property
+    def _poly_edges(self) -> tuple[Array, Array, Array]:
+        """All polygons' edges stacked: starts ``(E, 2)``, ends ``(E, 2)``, first edge of each."""
+        polys = self.polygon_arrays
+        if not polys:
+            return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, int)
+        a = np.concatenate(polys)
+        b = np.concatenate([np.roll(v, -1, axis=0) for v in polys])
+        first = np.cumsum([0] + [len(v) for v in polys[:-1]])
+        return a, b, first
+
+    def _in_polygons(self, p: Array) -> Array:
+        """``(n, P)`` even-odd inside test for every polygon."""
+        a, b, first = self._poly_edges
+        x, y = p[:, 0:1], p[:, 1:2]
+        y0, y1 = a[None, :, 1], b[None, :, 1]
+        straddles = (y0 > y) != (y1 > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_cross = a[None, :, 0] + (y - y0) * (b[None, :, 0] - a[None, :, 0]) / (y1 - y0)
+        crossings = (straddles & (x < x_cross)).astype(np.int64)
+        return np.add.reduceat(crossings, first, axis=1) % 2 == 1
+
+    def _polygon_distance(self, p: Array) -> Array:
+        """Unsigned distance to the union of the polygons, ``(n,)``."""
+        a, b, _ = self._poly_edges
+        d = point_segment_distance(p, a, b).min(axis=1)
+        return np.where(self._in_polygons(p).any(axis=1), 0.0, d)
+
+    def _polygon_depth(self, p: Array) -> Array:
+        """Largest depth into a polygon containing the point, ``(n,)`` (0 if in none)."""
+        a, b, first = self._poly_edges
+        per_poly = np.minimum.reduceat(point_segment_distance(p, a, b), first, axis=1)
+        return np.where(self._in_polygons(p), per_poly, 0.0).max(axis=1)
+
+    def _segment_polygon_distance(self, a: Array, b: Array) -> Array:
+        """Distance from segments to the union of the polygons, ``(n,)``."""
+        ea, eb, _ = self._poly_edges
+        d = segment_segment_distance(a, b, ea, eb).min(axis=1)
+        return np.where(self._in_polygons(a).any(axis=1), 0.0, d)
+
     # ---- exact queries ------------------------------------------------------------------
 
     def _wall_distance(self, p: Array) -> Array:
@@ -485,8 +526,8 @@ class Map:
         d = np.full(len(p), np.inf)
         if len(self.obstacle_boxes):
             d = np.minimum(d, box_distance(p, self.obstacle_boxes).min(axis=1))
-        for poly in self.polygon_arrays:
-            d = np.minimum(d, polygon_distance(p, poly))
+        if self.polygons:
+            d = np.minimum(d, self._polygon_distance(p))
         if self.walled:
             d = np.minimum(d, np.maximum(self._wall_distance(p), 0.0))
         return d
@@ -501,8 +542,8 @@ class Map:
             extra = self.obstacle_boxes
         if len(extra):
             depth = np.maximum(depth, box_depth(p, extra).max(axis=1))
-        for poly in self.polygon_arrays:
-            depth = np.maximum(depth, polygon_depth(p, poly))
+        if self.polygons:
+            depth = np.maximum(depth, self._polygon_depth(p))
         if self.walled:
             depth = np.maximum(depth, -self._wall_distance(p))
         return depth
@@ -543,12 +584,25 @@ class Map:
             return self.obstacle_distance(points) < r
         return self.clearance(points) < r
 
-    def _segment_distance(self, a: Array, b: Array) -> Array:
+    def _segment_distance(self, a: Array, b: Array, cap: float = np.inf) -> Array:
+        """Segment-to-obstacle distances; boxes farther than ``cap`` from all the segments'
+        bounding box are skipped (the result is then exact only where it is below ``cap``)."""
         d = np.full(len(a), np.inf)
-        if len(self.obstacle_boxes):
-            d = np.minimum(d, segment_box_distance(a, b, self.obstacle_boxes).min(axis=1))
-        for poly in self.polygon_arrays:
-            d = np.minimum(d, segment_polygon_distance(a, b, poly))
+        boxes = self.obstacle_boxes
+        if np.isfinite(cap) and len(boxes):
+            lo = np.minimum(a.min(axis=0), b.min(axis=0)) - cap
+            hi = np.maximum(a.max(axis=0), b.max(axis=0)) + cap
+            near = (
+                (boxes[:, 0] <= hi[0])
+                & (boxes[:, 1] >= lo[0])
+                & (boxes[:, 2] <= hi[1])
+                & (boxes[:, 3] >= lo[1])
+            )
+            boxes = boxes[near]
+        if len(boxes):
+            d = np.minimum(d, segment_box_distance(a, b, boxes).min(axis=1))
+        if self.polygons:
+            d = np.minimum(d, self._segment_polygon_distance(a, b))
         if self.walled:
             # distance to the outside of a convex region is concave along a segment:
             # its minimum is at an end point
@@ -570,7 +624,9 @@ class Map:
 
         Returns ``(n,)`` bool. With ``clearance == 0`` a segment touching a wall is not clear.
         """
-        d = self.segment_distance(a, b)
+        a, b = np.broadcast_arrays(_as_points(a), _as_points(b))
+        cap = max(float(clearance), 0.0) + 1e-9
+        d = _chunked(lambda x, y: self._segment_distance(x, y, cap), a, b)
         return d > 0 if clearance <= 0 else d >= clearance
 
     # ---- images ------------------------------------------------------------------------
@@ -580,10 +636,11 @@ class Map:
         if not resolution > 0:
             raise ValueError(f"resolution must be positive (m/pixel), got {resolution!r}")
         xmin, xmax, ymin, ymax = self.bounds
-        return (max(1, round((ymax - ymin) / resolution)), max(1, round((xmax - xmin) / resolution)))
+        h = max(1, round((ymax - ymin) / resolution))
+        return (h, max(1, round((xmax - xmin) / resolution)))
 
     def pixel_centers(self, resolution: float) -> tuple[Array, Array]:
-        """Pixel centre coordinates: ``x`` ``(W,)`` ascending, ``y`` ``(H,)`` descending (row 0 top)."""
+        """Pixel centres: ``x`` ``(W,)`` ascending, ``y`` ``(H,)`` descending (row 0 at the top)."""
         h, w = self.image_shape(resolution)
         xmin, xmax, ymin, ymax = self.bounds
         x = xmin + (np.arange(w) + 0.5) * (xmax - xmin) / w

@@ -22,13 +22,12 @@ from __future__ import annotations
 
 import heapq
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import sparse
 
-from gbp_gtsam.scenarios.maps import point_segment_distance
 from gbp_gtsam.scenarios.planners.base import NoPathFound, as_point
 
 if TYPE_CHECKING:
@@ -159,7 +158,7 @@ class LaneGraph:
         m = sparse.coo_matrix((self.lengths, (self.edges[:, 0], self.edges[:, 1])), shape=(n, n))
         return m.tocsr()
 
-    @property
+    @cached_property
     def _out(self) -> list[list[int]]:
         out: list[list[int]] = [[] for _ in range(len(self.nodes))]
         for k, (a, _) in enumerate(self.edges):
@@ -233,43 +232,67 @@ class LaneGraph:
         parts = [self.geometry[edge_route[0]]] + [self.geometry[k][1:] for k in edge_route[1:]]
         return np.concatenate(parts)
 
-    def _attach(self, p: np.ndarray) -> list[tuple[int, float, np.ndarray, float, float]]:
-        """Candidate attachments of point ``p``: ``(edge, distance, foot, arc, edge length)``."""
-        segs_a, segs_b, seg_edge, seg_arc0 = [], [], [], []
+    @cached_property
+    def _segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """All edge polylines' segments: starts, ends ``(s, 2)``, edge ``(s,)``, arc at start."""
+        a, b, edge, arc0 = [], [], [], []
         for k, geo in enumerate(self.geometry):
             cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(geo, axis=0), axis=1))])
-            segs_a.append(geo[:-1])
-            segs_b.append(geo[1:])
-            seg_edge.extend([k] * (len(geo) - 1))
-            seg_arc0.extend(cum[:-1])
-        a, b = np.concatenate(segs_a), np.concatenate(segs_b)
-        d = point_segment_distance(p[None], a, b)[0]
+            a.append(geo[:-1])
+            b.append(geo[1:])
+            edge.append(np.full(len(geo) - 1, k))
+            arc0.append(cum[:-1])
+        return np.concatenate(a), np.concatenate(b), np.concatenate(edge), np.concatenate(arc0)
+
+    def _attach(
+        self, p: np.ndarray, world: Map | None, clearance: float
+    ) -> list[tuple[int, float, np.ndarray, float, float]]:
+        """Candidate attachments of point ``p``: ``(edge, distance, foot, arc, edge length)``.
+
+        Candidates are the lane edges within two lane offsets of the nearest one; with a
+        ``world``, only those whose joining segment ``p → foot`` keeps ``clearance``.
+        """
+        a, b, seg_edge, seg_arc0 = self._segments
+        ab = b - a
+        L = np.einsum("ij,ij->i", ab, ab)
+        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(L > 0, L, 1.0), 0.0, 1.0)
+        feet = a + t[:, None] * ab
+        d = np.linalg.norm(feet - p, axis=1)
+        if world is not None:
+            ok = world.segment_clear(np.repeat(p[None], len(feet), axis=0), feet, clearance)
+            d = np.where(ok, d, np.inf)
+        if not np.isfinite(d).any():
+            return []
         slack = d.min() + 2 * self.lane_offset + 1e-9
         best: dict[int, tuple[int, float, np.ndarray, float, float]] = {}
         for s in np.flatnonzero(d <= slack):
-            k = seg_edge[s]
-            ab = b[s] - a[s]
-            L = float(np.dot(ab, ab))
-            t = 0.0 if L == 0 else float(np.clip(np.dot(p - a[s], ab) / L, 0, 1))
-            foot = a[s] + t * ab
-            arc = seg_arc0[s] + t * np.sqrt(L)
+            k = int(seg_edge[s])
             if k not in best or d[s] < best[k][1]:
-                best[k] = (k, float(d[s]), foot, float(arc), float(self.lengths[k]))
+                arc = float(seg_arc0[s] + t[s] * np.sqrt(L[s]))
+                best[k] = (k, float(d[s]), feet[s], arc, float(self.lengths[k]))
         return list(best.values())
 
-    def route(self, start: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, float]:
+    def route(
+        self,
+        start: np.ndarray,
+        goal: np.ndarray,
+        world: Map | None = None,
+        clearance: float = 0.0,
+    ) -> tuple[np.ndarray, float]:
         """Shortest lane route between two arbitrary points: ``(polyline (k, 2), length m)``.
 
         The polyline starts at ``start``, joins a lane at the foot of the perpendicular, follows
         lanes, leaves at the foot nearest ``goal`` and ends at ``goal``. Terminal nodes can be
-        used as ``start``/``goal`` directly (their foot is the node itself).
+        used as ``start``/``goal`` directly (their foot is the node itself). With a ``world``,
+        the joining segments must keep ``clearance`` from its obstacles.
 
         Raises:
             NoPathFound: if no lane route connects them.
         """
         start = as_point(start, "start")
         goal = as_point(goal, "goal")
-        s_att, g_att = self._attach(start), self._attach(goal)
+        s_att = self._attach(start, world, clearance)
+        g_att = self._attach(goal, world, clearance)
         best: tuple[float, np.ndarray] = (np.inf, np.zeros((0, 2)))
         # along a single edge, without the graph
         for ks, ds, fs, arc_s, _ in s_att:
@@ -374,5 +397,5 @@ class LanePlanner:
         clearance: float,
     ) -> np.ndarray:
         """``(n, 2)`` lane waypoints from ``start`` to ``goal`` (m); ``rng`` unused."""
-        path, _ = self.graph(world, clearance).route(start, goal)
+        path, _ = self.graph(world, clearance).route(start, goal, world, clearance)
         return path

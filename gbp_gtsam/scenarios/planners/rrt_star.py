@@ -1,8 +1,9 @@
 """RRT* (Karaman & Frazzoli 2011) on a :class:`~gbp_gtsam.scenarios.maps.Map`.
 
 Per iteration: sample (the goal with probability ``goal_bias``, else uniform in the map
-bounds), steer from the nearest node by at most ``step``, reject the new node if its clearance
-is below the robot's, gather the nodes within ``r_n = min(γ (log n / n)^(1/2), step)``,
+bounds, rejecting samples closer than the clearance to obstacles), steer from the nearest
+node by at most ``step``, reject the new node if its clearance is below the robot's, gather
+the nodes within ``r_n = min(γ (log n / n)^(1/2), step)``,
 choose the cheapest collision-free parent, then rewire the neighbours through the new node
 when cheaper, propagating the cost change to their descendants. Every edge is checked with
 :meth:`Map.segment_clear` at the robot's clearance. Nodes that can see the goal within
@@ -64,7 +65,8 @@ class RRTStarResult:
         path: ``(n, 2)`` smoothed path, start to goal (m).
         raw_path: ``(m, 2)`` the tree's best path before smoothing.
         cost: length of ``path`` (m); ``raw_cost`` that of ``raw_path``.
-        nodes: ``(k, 2)`` tree nodes; ``parents`` ``(k,)`` (root's is -1).
+        nodes: ``(k, 2)`` tree nodes; ``parents`` ``(k,)`` (root's is -1); ``costs`` ``(k,)``
+            path length from the root through the tree (m).
         iterations: iterations run; ``first_solution`` the iteration of the first goal
             connection.
     """
@@ -75,6 +77,7 @@ class RRTStarResult:
     raw_cost: float
     nodes: np.ndarray = field(repr=False)
     parents: np.ndarray = field(repr=False)
+    costs: np.ndarray = field(repr=False)
     iterations: int
     first_solution: int
 
@@ -141,7 +144,9 @@ class RRTStar:
         if bool(world.segment_clear(start[None], goal[None], clearance)[0]):
             path = np.stack([start, goal])
             cost = path_length(path)
-            return RRTStarResult(path, path, cost, cost, start[None], np.array([-1]), 0, 0)
+            return RRTStarResult(
+                path, path, cost, cost, start[None], np.array([-1]), np.zeros(1), 0, 0
+            )
 
         xmin, xmax, ymin, ymax = world.bounds
         lo = np.array([xmin, ymin])
@@ -179,6 +184,7 @@ class RRTStar:
                     return n_tree + j
             return int(i)
 
+        pool: list[np.ndarray] = []
         t_start = time.perf_counter()
         it = 0
         while True:
@@ -187,7 +193,14 @@ class RRTStar:
             if self.max_seconds is not None and time.perf_counter() - t_start > self.max_seconds:
                 break
             it += 1
-            target = goal if rng.random() < self.goal_bias else lo + rng.random(2) * (hi - lo)
+            if rng.random() < self.goal_bias:
+                target = goal
+            else:
+                while not pool:  # uniform in the bounds, rejected in obstacles, drawn in batches
+                    cand_pts = lo + rng.random((256, 2)) * (hi - lo)
+                    ok = world.obstacle_distance(cand_pts) >= max(clearance, 1e-12)
+                    pool.extend(cand_pts[ok][::-1])
+                target = pool.pop()
             i_near = nearest(target)
             delta = target - nodes[i_near]
             dist = float(np.hypot(*delta))
@@ -205,7 +218,8 @@ class RRTStar:
             cand, d_cand = cand[keep], d_cand[keep]
             if len(cand) == 0:
                 continue
-            clear = world.segment_clear(nodes[cand], np.repeat(x_new[None], len(cand), 0), clearance)
+            ends = np.repeat(x_new[None], len(cand), axis=0)
+            clear = world.segment_clear(nodes[cand], ends, clearance)
             if not clear.any():
                 continue
             via = np.where(clear, cost[cand] + d_cand, np.inf)
@@ -263,6 +277,7 @@ class RRTStar:
             raw_cost=path_length(raw),
             nodes=nodes[:n].copy(),
             parents=parent[:n].copy(),
+            costs=cost[:n].copy(),
             iterations=it,
             first_solution=first_solution,
         )
