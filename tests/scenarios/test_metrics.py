@@ -1,0 +1,172 @@
+"""Run metrics: rising-edge collisions, path deviation, times and lengths."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+
+import numpy as np
+import pytest
+
+from gbp_gtsam.scenarios.maps import Map
+from gbp_gtsam.scenarios.metrics import (
+    RunMetrics,
+    compute_run_metrics,
+    distance_to_path,
+    environment_collisions,
+    inter_robot_collisions,
+    path_deviations,
+    ppd_magics,
+    ppd_rmse,
+    resample,
+)
+
+
+def _head_on(T: int = 201, back_and_forth: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Two robots swapping along the x axis, passing through each other."""
+    times = np.linspace(0.0, 20.0, T)
+    x = np.linspace(-10.0, 10.0, T)
+    if back_and_forth:
+        x = 10.0 * np.sin(2 * np.pi * times / 20.0)
+    pos = np.zeros((T, 2, 2))
+    pos[:, 0, 0], pos[:, 1, 0] = x, -x
+    return pos, times
+
+
+def test_passing_through_counts_one_collision_per_contact():
+    pos, times = _head_on()
+    n, events = inter_robot_collisions(pos, np.array([1.0, 1.0]), times)
+    assert n == 1
+    t, a, b = events[0]
+    assert (a, b) == (0, 1)
+    gap = np.abs(pos[:, 0, 0] - pos[:, 1, 0])
+    assert t == times[np.flatnonzero(gap < 2.0)[0]]  # the first sample in contact
+
+
+def test_every_new_contact_counts_again():
+    pos, times = _head_on(401, back_and_forth=True)  # they meet at t = 0, 10 and 20
+    n, events = inter_robot_collisions(pos, np.array([1.0, 1.0]), times)
+    assert n == 3
+    assert [e[0] for e in events][1] == pytest.approx(10.0, abs=1.0)
+
+
+def test_absent_robots_do_not_collide_and_spawning_into_contact_counts():
+    pos, times = _head_on()
+    pos[:120, 1] = np.nan  # robot 1 appears after they have met
+    assert inter_robot_collisions(pos, np.array([1.0, 1.0]), times)[0] == 0
+    pos2 = np.zeros((5, 2, 2))
+    pos2[:2, 1] = np.nan  # robot 1 spawns on top of robot 0 at sample 2
+    n, events = inter_robot_collisions(pos2, np.array([1.0, 1.0]))
+    assert n == 1 and events[0] == (2.0, 0, 1)
+
+
+def test_kdtree_count_matches_all_pairs_brute_force():
+    rng = np.random.default_rng(4)
+    T, N = 60, 40
+    pos = np.cumsum(rng.normal(scale=0.6, size=(T, N, 2)), axis=0) + rng.uniform(-8, 8, (1, N, 2))
+    pos[rng.random((T, N)) < 0.05] = np.nan
+    radii = rng.uniform(0.3, 1.2, N)
+    n, events = inter_robot_collisions(pos, radii)
+    brute = 0
+    prev: set[tuple[int, int]] = set()
+    for t in range(T):
+        cur = set()
+        for a, b in itertools.combinations(range(N), 2):
+            if np.isnan(pos[t, [a, b]]).any():
+                continue
+            if np.linalg.norm(pos[t, a] - pos[t, b]) < radii[a] + radii[b]:
+                cur.add((a, b))
+        brute += len(cur - prev)
+        prev = cur
+    assert n == brute > 0
+    assert len(events) == n
+
+
+def test_environment_collisions_rising_edge_per_robot():
+    world = Map.open((-20, 20, -20, 20), boxes=[(4, 6, -10, 10)])
+    T = 101
+    pos = np.zeros((T, 2, 2))
+    pos[:, 0, 0] = np.linspace(0, 10, T)  # crosses the wall once
+    pos[:, 1] = [-10.0, 0.0]  # never near it
+    pos[60:, 1] = [5.0, 0.0]  # ... until it is teleported into it
+    n, events = environment_collisions(pos, np.array([0.5, 0.5]), world)
+    assert n == 2
+    first_touch = np.flatnonzero(pos[:, 0, 0] > 4 - 0.5)[0]
+    assert events == sorted([(float(first_touch), 0), (60.0, 1)])
+
+
+def test_ppd_zero_on_the_path_and_offset_c():
+    path = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    s = np.linspace(0, 20, 201)
+    on = np.where(s[:, None] <= 10, np.c_[s, 0 * s], np.c_[10 + 0 * s, s - 10])
+    np.testing.assert_allclose(distance_to_path(on, path), 0.0, atol=1e-12)
+    c = 0.7
+    left = np.c_[np.linspace(1, 9, 50), np.full(50, c)]  # parallel to the first segment
+    d = distance_to_path(left, path)
+    np.testing.assert_allclose(d, c)
+    assert ppd_rmse(d) == pytest.approx(c)
+    assert ppd_magics(d) == pytest.approx(math.sqrt(c))
+
+
+def test_ppd_through_the_run_metrics_resamples_every_100_ms():
+    times = np.arange(0.0, 10.0001, 0.05)  # 20 Hz recording
+    T = len(times)
+    pos = np.full((T, 2, 2), np.nan)
+    pos[:, 0] = np.c_[times, np.zeros(T)]  # exactly on its path
+    pos[40:, 1] = np.c_[times[40:], np.full(T - 40, 2.0)]  # offset by 2, spawns at t = 2 s
+    paths = [np.array([[0.0, 0.0], [10.0, 0.0]])] * 2
+    m = compute_run_metrics(pos, np.array([0.5, 0.5]), times, paths=paths)
+    assert m.ppd_rmse_per_robot == pytest.approx((0.0, 2.0), abs=1e-12)
+    # sqrt(mean|d|) turns rounding noise of 1e-16 m into 1e-8
+    assert m.ppd_magics_per_robot == pytest.approx((0.0, math.sqrt(2.0)), abs=1e-6)
+    devs = path_deviations(pos, times, paths, period=0.1)
+    assert [len(d) for d in devs] == [101, 81]
+    pooled = np.concatenate(devs)
+    assert m.ppd_rmse == pytest.approx(math.sqrt(np.mean(pooled**2)))
+    assert m.ppd_rmse_mean == pytest.approx(1.0) and m.ppd_rmse_std == pytest.approx(1.0)
+
+
+def test_resample_interpolates_and_skips_gaps():
+    times = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    track = np.array([[0, 0], [1, 0], [np.nan, np.nan], [3, 0], [4, 0]], float)
+    out = resample(track, times, 0.125)
+    # samples between 0.25 and 0.75 straddle the gap and are dropped
+    np.testing.assert_allclose(out[:, 0], [0, 0.5, 1, 3, 3.5, 4])
+
+
+def test_times_lengths_makespan():
+    times = np.arange(11, dtype=float)
+    pos = np.full((11, 2, 2), np.nan)
+    pos[0:6, 0] = np.c_[np.arange(6) * 3.0, np.zeros(6)]  # 15 m in 5 s
+    pos[3:11, 1] = np.c_[np.zeros(8), np.arange(8) * 4.0]  # 28 m in 7 s
+    m = compute_run_metrics(pos, np.array([1.0, 1.0]), times)
+    assert m.travel_times == (5.0, 7.0)
+    assert m.path_lengths == pytest.approx((15.0, 28.0))
+    assert m.makespan == 10.0
+    assert math.isnan(m.ppd_rmse)
+
+
+def test_run_metrics_is_json_friendly():
+    pos, times = _head_on()
+    world = Map.open((-20, 20, -20, 20), boxes=[(-1, 1, 5, 6)])
+    paths = [np.array([[-10.0, 0.0], [10.0, 0.0]]), None]
+    m = compute_run_metrics(pos, np.array([1.0, 1.0]), times, world=world, paths=paths)
+    assert isinstance(m, RunMetrics)
+    d = m.to_dict()
+    text = json.dumps(d, allow_nan=False)
+    back = json.loads(text)
+    assert back["inter_robot_collisions"] == 1
+    assert back["environment_collisions"] == 0
+    assert back["ppd_rmse_per_robot"][0] == pytest.approx(0.0, abs=1e-12)
+    assert back["ppd_rmse_per_robot"][1] is None
+    assert back["inter_robot_events"][0][1:] == [0, 1]
+
+
+def test_shape_errors():
+    with pytest.raises(ValueError, match=r"\(T, N, 2\)"):
+        inter_robot_collisions(np.zeros((3, 2)), np.ones(2))
+    with pytest.raises(ValueError, match="radii"):
+        inter_robot_collisions(np.zeros((3, 2, 2)), np.ones(3))
+    with pytest.raises(ValueError, match="times"):
+        compute_run_metrics(np.zeros((3, 2, 2)), np.ones(2), np.zeros(4))
