@@ -240,3 +240,5 @@ def test_distance_field_uses_the_occupancy():
     d = field.distance(p)
     np.testing.assert_allclose(d[:2], world.clearance(p[:2]), atol=1.0)
     assert d[2] < 0
+    g = field.gradient(p[1:2])
+    assert g.shape == (1, 2) and g[0, 1] < 0  # away from the wall at y = 8

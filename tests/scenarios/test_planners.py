@@ -124,6 +124,21 @@ def test_rrt_star_rejects_start_in_collision():
                        np.random.default_rng(0), 1.0)
 
 
+def test_rrt_star_without_free_space_raises():
+    # two 2 m square pockets: at clearance 1 only their centres are free (measure zero)
+    walls = [(-10, 10, 1, 10), (-10, 10, -10, -1), (-10, -6, -1, 1), (-4, 4, -1, 1), (6, 10, -1, 1)]
+    world = Map.open((-10, 10, -10, 10), boxes=walls)
+    with pytest.raises(NoPathFound, match="no free space"):
+        RRTStar(max_iterations=50).plan(
+            np.array([-5.0, 0.0]), np.array([5.0, 0.0]), world, np.random.default_rng(0), 1.0
+        )
+    narrow = Map.junction(tile_size=20.0, corridor_width=0.2)  # 4 m corridors
+    with pytest.raises(NoPathFound, match="start clearance"):
+        RRTStar(max_iterations=50).plan(
+            np.array([-8.0, 0.0]), np.array([0.0, 8.0]), narrow, np.random.default_rng(0), 2.5
+        )
+
+
 def test_rrt_star_straight_when_visible():
     path = RRTStar().plan(np.array([-50.0, 40.0]), np.array([50.0, 40.0]), CIRCLE,
                           np.random.default_rng(0), 1.0)

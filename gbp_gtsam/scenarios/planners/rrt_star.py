@@ -196,10 +196,16 @@ class RRTStar:
             if rng.random() < self.goal_bias:
                 target = goal
             else:
-                while not pool:  # uniform in the bounds, rejected in obstacles, drawn in batches
+                for _ in range(64):  # uniform in the bounds, rejected in obstacles, in batches
+                    if pool:
+                        break
                     cand_pts = lo + rng.random((256, 2)) * (hi - lo)
                     ok = world.obstacle_distance(cand_pts) >= max(clearance, 1e-12)
                     pool.extend(cand_pts[ok][::-1])
+                else:
+                    raise NoPathFound(
+                        start, goal, budget, f"no free space found at clearance {clearance}"
+                    )
                 target = pool.pop()
             i_near = nearest(target)
             delta = target - nodes[i_near]
