@@ -631,18 +631,31 @@ class Map:
 
     # ---- images ------------------------------------------------------------------------
 
+    def image_extent(self, resolution: float) -> tuple[float, float, float, float]:
+        """Extent ``(xmin, xmax, ymin, ymax)`` (m) of the image at ``resolution`` m/pixel.
+
+        Pixels are square, exactly ``resolution`` wide; the image is the smallest one covering
+        :attr:`bounds`, centred on them (equal to the bounds when their sides are multiples
+        of ``resolution``).
+        """
+        h, w = self.image_shape(resolution)
+        xmin, xmax, ymin, ymax = self.bounds
+        cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
+        hw, hh = w * resolution / 2, h * resolution / 2
+        return (cx - hw, cx + hw, cy - hh, cy + hh)
+
     def image_shape(self, resolution: float) -> tuple[int, int]:
-        """``(H, W)`` pixels covering :attr:`bounds` at about ``resolution`` metres per pixel."""
+        """``(H, W)`` square pixels of ``resolution`` metres covering :attr:`bounds`."""
         if not resolution > 0:
             raise ValueError(f"resolution must be positive (m/pixel), got {resolution!r}")
         xmin, xmax, ymin, ymax = self.bounds
-        h = max(1, round((ymax - ymin) / resolution))
-        return (h, max(1, round((xmax - xmin) / resolution)))
+        h = max(1, math.ceil((ymax - ymin) / resolution - 1e-9))
+        return (h, max(1, math.ceil((xmax - xmin) / resolution - 1e-9)))
 
     def pixel_centers(self, resolution: float) -> tuple[Array, Array]:
         """Pixel centres: ``x`` ``(W,)`` ascending, ``y`` ``(H,)`` descending (row 0 at the top)."""
         h, w = self.image_shape(resolution)
-        xmin, xmax, ymin, ymax = self.bounds
+        xmin, xmax, ymin, ymax = self.image_extent(resolution)
         x = xmin + (np.arange(w) + 0.5) * (xmax - xmin) / w
         y = ymax - (np.arange(h) + 0.5) * (ymax - ymin) / h
         return x, y
@@ -651,13 +664,13 @@ class Map:
         """Rasterise the obstacles at pixel centres.
 
         Args:
-            resolution: metres per pixel (the image covers :attr:`bounds` exactly, so the real
-                pixel size is ``width / round(width / resolution)``).
+            resolution: metres per (square) pixel.
 
         Returns:
             ``occupied`` ``(H, W)`` bool, row 0 at the top, True where the pixel centre lies in
-            an obstacle (agrees with ``clearance(centre) <= 0``), and
-            ``extent = (xmin, xmax, ymin, ymax)`` (m).
+            an obstacle (agrees with ``clearance(centre) <= 0``; outside the bounds of a walled
+            map everything is obstacle), and ``extent = (xmin, xmax, ymin, ymax)`` (m), see
+            :meth:`image_extent`.
         """
         xc, yc = self.pixel_centers(resolution)
         occ = np.zeros((len(yc), len(xc)), bool)
@@ -674,7 +687,11 @@ class Map:
                 pts = np.column_stack([gx.ravel(), gy.ravel()])
                 inside = _chunked(lambda q, poly=poly: polygon_distance(q, poly), pts) <= 0
                 occ[np.ix_(rows, cols)] |= inside.reshape(len(rows), len(cols))
-        return occ, tuple(float(v) for v in self.bounds)  # type: ignore[return-value]
+        if self.walled:
+            bx0, bx1, by0, by1 = self.bounds
+            occ[:, (xc <= bx0) | (xc >= bx1)] = True
+            occ[(yc <= by0) | (yc >= by1), :] = True
+        return occ, tuple(float(v) for v in self.image_extent(resolution))  # type: ignore[return-value]
 
     def distance_field(self, resolution: float) -> Any:
         """A :class:`gbp_gtsam.factors.DistanceField` built from :meth:`occupancy`."""

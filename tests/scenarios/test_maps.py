@@ -150,6 +150,20 @@ def test_occupancy_agrees_with_clearance_sign_at_pixel_centres(world):
     np.testing.assert_array_equal(occ, c <= 0)
 
 
+@pytest.mark.parametrize("world", [Map.complex(), Map.open((-10, 10, -5, 5), walled=True)])
+def test_occupancy_has_square_pixels_at_any_resolution(world):
+    occ, (x0, x1, y0, y1) = world.occupancy(0.3)
+    h, w = occ.shape
+    assert (x1 - x0) / w == pytest.approx(0.3) and (y1 - y0) / h == pytest.approx(0.3)
+    bx0, bx1, by0, by1 = world.bounds
+    assert x0 <= bx0 and x1 >= bx1 and y0 <= by0 and y1 >= by1
+    assert (x1 - x0) - (bx1 - bx0) < 0.3 and (y1 - y0) - (by1 - by0) < 0.3
+    xs, ys = world.pixel_centers(0.3)
+    gx, gy = np.meshgrid(xs, ys)
+    c = world.clearance(np.column_stack([gx.ravel(), gy.ravel()])).reshape(occ.shape)
+    np.testing.assert_array_equal(occ, c <= 0)
+
+
 def test_occupancy_row_zero_is_north():
     world = Map.open((0, 10, 0, 10), boxes=[(0, 10, 8, 10)])  # a wall along the top
     occ, _ = world.occupancy(1.0)
