@@ -191,20 +191,6 @@ def polygon_distance(points: Array, vertices: Array) -> Array:
     return np.where(points_in_polygon(points, v), 0.0, edge)
 
 
-def polygon_depth(points: Array, vertices: Array) -> Array:
-    """Distance from points inside a polygon to its boundary, ``(n,)`` (negative outside)."""
-    v = np.asarray(vertices, float)
-    edge = point_segment_distance(points, v, np.roll(v, -1, axis=0)).min(axis=1)
-    return np.where(points_in_polygon(points, v), edge, -edge)
-
-
-def segment_polygon_distance(a: Array, b: Array, vertices: Array) -> Array:
-    """Distance between segments ``a_i b_i`` (``(n, 2)``) and a solid polygon: ``(n,)``."""
-    v = np.asarray(vertices, float)
-    edge = segment_segment_distance(a, b, v, np.roll(v, -1, axis=0)).min(axis=1)
-    return np.where(points_in_polygon(a, v), 0.0, edge)
-
-
 def _chunked(fn: Callable[..., Array], *arrays: Array) -> Array:
     n = len(arrays[0])
     if n <= _CHUNK:
