@@ -1,17 +1,55 @@
 """gbp_gtsam: Gaussian belief propagation on GTSAM factor graphs.
 
-The public surface is re-exported here; submodules are implementation detail.
+The public surface, re-exported in this one place:
+
+* factors: :class:`FactorKind` and the planning factors;
+* solvers: :func:`solve_gbp`, :func:`solve_lm`, :func:`compare` and their configs;
+* scenarios: maps, global planners and metrics (``gbp_gtsam.scenarios``);
+* checks for your own factors: ``gbp_gtsam.testing``.
 """
 
-from gbp_gtsam.factors import FactorKind, FactorShapeError, kind_of
-from gbp_gtsam.solvers import IterationRecord, SolveResult
+from gbp_gtsam.factors import (
+    DistanceField,
+    DynamicsFactor,
+    FactorKind,
+    FactorShapeError,
+    InterRobotFactor,
+    ObstacleFactor,
+    PoseFactor,
+    TrackingFactor,
+    kind_of,
+)
+from gbp_gtsam.solvers import (
+    Comparison,
+    GBPConfig,
+    GBPDivergenceError,
+    IterationRecord,
+    LMConfig,
+    SolveResult,
+    compare,
+    solve_gbp,
+    solve_lm,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "Comparison",
+    "DistanceField",
+    "DynamicsFactor",
     "FactorKind",
     "FactorShapeError",
+    "GBPConfig",
+    "GBPDivergenceError",
+    "InterRobotFactor",
     "IterationRecord",
+    "LMConfig",
+    "ObstacleFactor",
+    "PoseFactor",
     "SolveResult",
+    "TrackingFactor",
+    "compare",
     "kind_of",
+    "solve_gbp",
+    "solve_lm",
 ]

@@ -1,1 +1,45 @@
-"""Multi-robot planning scenarios: maps, global planners, robots, simulator, metrics."""
+"""Multi-robot planning scenarios: maps, global planners, metrics (robots and simulator to come)."""
+
+from gbp_gtsam.scenarios.maps import Centerlines, Map, Tiles
+from gbp_gtsam.scenarios.metrics import (
+    RunMetrics,
+    compute_run_metrics,
+    distance_to_path,
+    environment_collisions,
+    inter_robot_collisions,
+    ppd_magics,
+    ppd_rmse,
+)
+from gbp_gtsam.scenarios.planners import (
+    GlobalPlanner,
+    LaneGraph,
+    LanePlanner,
+    NoPathFound,
+    RRTStar,
+    RRTStarResult,
+    StraightLine,
+    get_planner,
+    lane_graph,
+)
+
+__all__ = [
+    "Centerlines",
+    "GlobalPlanner",
+    "LaneGraph",
+    "LanePlanner",
+    "Map",
+    "NoPathFound",
+    "RRTStar",
+    "RRTStarResult",
+    "RunMetrics",
+    "StraightLine",
+    "Tiles",
+    "compute_run_metrics",
+    "distance_to_path",
+    "environment_collisions",
+    "get_planner",
+    "inter_robot_collisions",
+    "lane_graph",
+    "ppd_magics",
+    "ppd_rmse",
+]
