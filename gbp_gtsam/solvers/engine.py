@@ -281,10 +281,16 @@ class GBPEngine:
                 gs.pot_lam[:, :, r] = lam
                 gs.pot_eta[:, r] = A.T @ b + lam @ x[:, j]
                 gs.active[r] = True
-        if not (
-            np.all(np.isfinite(gs.pot_lam[:, :, rows])) and np.all(np.isfinite(gs.pot_eta[:, rows]))
-        ):
-            raise ValueError(f"group {g.label}: non-finite potential after linearisation")
+        finite = np.isfinite(gs.pot_lam[:, :, rows]).all(axis=(0, 1)) & np.isfinite(
+            gs.pot_eta[:, rows]
+        ).all(axis=0)
+        if not finite.all():
+            r = rows[np.flatnonzero(~finite)[0]]
+            names = ", ".join(key_name(self.vars.keys[v]) for v in g.var[r])
+            raise GBPDivergenceError(
+                f"{g.label} factor on {names} linearised to a non-finite potential at "
+                f"iteration {self.iteration} (the estimate of {names} diverged)"
+            )
         gs.linearised[rows] = True
         gs.lin_mean[:, rows] = x
 

@@ -60,6 +60,14 @@ class GBPConfig:
             raise ValueError(f"max_iterations={self.max_iterations}; expected >= 1")
         if not self.tolerance >= 0:
             raise ValueError(f"tolerance={self.tolerance}; expected >= 0")
+        if not 0.0 <= self.damping < 1.0:
+            raise ValueError(f"damping={self.damping}; expected 0 <= damping < 1")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"dropout={self.dropout}; expected 0 <= dropout < 1")
+        if self.relinearize not in ("always", "threshold", "never"):
+            raise ValueError(
+                f"relinearize={self.relinearize!r}; expected 'always', 'threshold' or 'never'"
+            )
 
 
 def _schedule_masks(engine: GBPEngine, schedule: Schedule, t: int) -> dict[int, np.ndarray]:
@@ -86,9 +94,9 @@ def solve_gbp(
         the tangent space at the means), per-iteration history, wall time.
 
     Raises:
-        KeyError: a graph key without an initial value.
-        ValueError: bad input (non-finite values, a variable without information,
-            a constrained noise model), naming the key or factor.
+        ValueError: bad input (a graph key without an initial value or a value no
+            factor touches, non-finite values, a variable without information, a
+            constrained noise model), naming the key or factor.
         GBPDivergenceError: the means went non-finite (names key and iteration;
             ``.partial`` holds the result up to the last finite iteration).
     """

@@ -54,7 +54,7 @@ class Variables:
         origins = gtsam.Values()
         for k in keys:
             if not initial.exists(k):
-                raise KeyError(f"graph key {key_name(k)} has no initial value in `initial`")
+                raise ValueError(f"graph key {key_name(k)} has no initial value in `initial`")
             d = int(zero.at(k).shape[0])
             try:
                 v = np.asarray(initial.atVector(k), dtype=float)
@@ -134,7 +134,8 @@ class FactorGroup:
 
     @property
     def linear(self) -> bool:
-        return bool(self.kind is not None and self.kind.linear)
+        """Linearised once: a linear kind without a robust loss (whose weights move)."""
+        return bool(self.kind is not None and self.kind.linear and self.kind.robust is None)
 
 
 def _group_key(kind: FactorKind):
@@ -152,13 +153,18 @@ def analyse(
     """Group the factors of ``graph`` by kind and shape.
 
     Raises:
-        KeyError: a graph key missing from ``initial``.
-        ValueError: a non-finite initial value, a variable touched by no factor
-            with information, a kind factor on a non-vector variable, or a
-            constrained (σ = 0) noise model, naming the key or factor.
+        ValueError: naming the key or factor: a graph key missing from
+            ``initial``, a key of ``initial`` that no factor touches, a non-finite
+            initial value, a kind factor on a non-vector variable, or a
+            constrained (σ = 0) noise model.
     """
     keyvec = graph.keyVector()
     keys = sorted(int(k) for k in keyvec)
+    graph_keys = set(keys)
+    extra = [k for k in initial.keys() if int(k) not in graph_keys]
+    if extra:
+        names = ", ".join(key_name(k) for k in extra[:10])
+        raise ValueError(f"`initial` has values no factor touches: {names}")
     variables = Variables.from_values(initial, keys)
     index = variables.index
     buckets: dict = defaultdict(list)

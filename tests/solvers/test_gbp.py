@@ -205,8 +205,29 @@ def test_variable_without_information_is_named():
 def test_missing_initial_value_is_named():
     g, v = vector_chain(3)
     v.erase(X(2))
-    with pytest.raises(KeyError, match="x2"):
+    with pytest.raises(ValueError, match="x2"):
         solve_gbp(g, v)
+
+
+def test_extra_initial_value_is_named():
+    g, v = vector_chain(3)
+    v.insert(X(9), np.zeros(2))
+    with pytest.raises(ValueError, match="x9"):
+        solve_gbp(g, v)
+
+
+@pytest.mark.parametrize(
+    "kwargs, word",
+    [
+        ({"damping": 1.0}, "damping"),
+        ({"dropout": -0.1}, "dropout"),
+        ({"relinearize": "sometimes"}, "relinearize"),
+        ({"max_iterations": 0}, "max_iterations"),
+    ],
+)
+def test_config_values_out_of_range_are_named(kwargs, word):
+    with pytest.raises(ValueError, match=word):
+        GBPConfig(**kwargs)
 
 
 def test_non_finite_initial_value_is_named():
@@ -275,5 +296,56 @@ def test_divergence_names_key_and_iteration_and_keeps_partial_result():
     g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
     g.add(Exploding().custom_factor([X(0)]))
     v.insert(X(0), np.array([0.5]))
-    with pytest.raises((GBPDivergenceError, ValueError), match="x0|exploding"):
+    with pytest.raises(GBPDivergenceError, match=r"x0.*non-finite.*iteration \d+") as err:
         solve_gbp(g, v, GBPConfig(max_iterations=50))
+    assert err.value.partial is not None
+    assert err.value.partial.iterations >= 0
+
+
+def test_mixed_manifold_graph_pose3_rot3_rot2_point3():
+    """Every value type lives in its tangent space; GBP's fixed point is LM's optimum."""
+    rng = np.random.default_rng(5)
+    g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    n6 = gtsam.noiseModel.Isotropic.Sigma(6, 0.1)
+    n3 = gtsam.noiseModel.Isotropic.Sigma(3, 0.1)
+    n1 = gtsam.noiseModel.Isotropic.Sigma(1, 0.05)
+    g.add(gtsam.PriorFactorPose3(1, gtsam.Pose3(), n6))
+    step = gtsam.Pose3(gtsam.Rot3.Rz(0.3), gtsam.Point3(1.0, 0.2, 0.0))
+    for k in (1, 2, 3):
+        g.add(gtsam.BetweenFactorPose3(k, k + 1, step, n6))
+    g.add(gtsam.PriorFactorRot3(10, gtsam.Rot3.Rx(0.2), n3))
+    g.add(gtsam.BetweenFactorRot3(10, 11, gtsam.Rot3.Ry(0.4), n3))
+    g.add(gtsam.PriorFactorRot2(20, gtsam.Rot2(0.1), n1))
+    g.add(gtsam.BetweenFactorRot2(20, 21, gtsam.Rot2(0.7), n1))
+    g.add(gtsam.PriorFactorPoint3(30, gtsam.Point3(1, 2, 3), n3))
+    g.add(gtsam.BetweenFactorPoint3(30, 31, gtsam.Point3(0.5, 0, 0), n3))
+    pose = gtsam.Pose3()
+    for k in (1, 2, 3, 4):
+        v.insert(k, pose.retract(0.1 * rng.normal(size=6)))
+        pose = pose.compose(step)
+    v.insert(10, gtsam.Rot3.Rx(0.25))
+    v.insert(11, gtsam.Rot3.Rx(0.2).compose(gtsam.Rot3.Ry(0.3)))
+    v.insert(20, gtsam.Rot2(0.0))
+    v.insert(21, gtsam.Rot2(1.0))
+    v.insert(30, gtsam.Point3(1.1, 2, 3))
+    v.insert(31, gtsam.Point3(1.4, 2.1, 3))
+    res = solve_gbp(g, v, GBPConfig(max_iterations=300))
+    ref = gtsam_optimum(g, v)
+    marg = gtsam.Marginals(g, ref)
+    assert res.converged
+    assert max_gap(ref, res.values) < 1e-8
+    for k in (1, 4, 11, 21, 31):  # the graph is a forest: marginals are exact too
+        np.testing.assert_allclose(
+            res.marginal_covariance(k), marg.marginalCovariance(k), atol=1e-8
+        )
+
+
+def test_gtsam_robust_noise_model_reweighted_at_relinearisation():
+    g, v = range_graph()
+    huber = gtsam.noiseModel.Robust.Create(
+        gtsam.noiseModel.mEstimator.Huber.Create(1.0), gtsam.noiseModel.Isotropic.Sigma(2, 0.1)
+    )
+    g.add(gtsam.PriorFactorVector(X(1), np.array([40.0, 40.0]), huber))  # an outlier prior
+    res = solve_gbp(g, v, GBPConfig(max_iterations=1000, damping=0.3))
+    ref = gtsam_optimum(g, v)
+    assert max_gap(ref, res.values) < 1e-6
