@@ -1,0 +1,59 @@
+"""Run every fenced ```python block of README.md and docs/*.md, so the docs cannot rot.
+
+Each file's blocks run in order in one namespace (a later block may use names an
+earlier one defined), in a fresh temporary working directory, with matplotlib's
+Agg backend. Blocks that must not run are fenced as ```text (or ```bash).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import matplotlib
+import pytest
+
+matplotlib.use("Agg")
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC_FILES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+#: A block opens with a line that is exactly ```python and ends at the next ``` line.
+_FENCE = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
+
+
+def python_blocks(path: Path) -> list[tuple[int, str]]:
+    """``(first line number, source)`` of every ```python block of ``path``."""
+    text = path.read_text(encoding="utf-8")
+    return [(text.count("\n", 0, m.start(1)) + 1, m.group(1)) for m in _FENCE.finditer(text)]
+
+
+def test_fence_parser_finds_blocks_and_skips_text_fences():
+    sample = "a\n```python\nx = 1\n```\n```text\nnot run\n```\n```python\ny = x\n```\n"
+    path = Path(__file__).with_name("_fence_sample.md")
+    try:
+        path.write_text(sample, encoding="utf-8")
+        blocks = python_blocks(path)
+    finally:
+        path.unlink(missing_ok=True)
+    assert blocks == [(3, "x = 1\n"), (9, "y = x\n")]
+
+
+@pytest.mark.parametrize("path", DOC_FILES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_python_blocks_run(path: Path, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    namespace: dict[str, object] = {"__name__": f"docs.{path.stem}"}
+    for line, source in python_blocks(path):
+        # pad with blank lines so tracebacks give the line number in the .md file
+        code = compile("\n" * (line - 1) + source, str(path), "exec")
+        try:
+            exec(code, namespace)  # noqa: S102 - running our own documentation
+        finally:
+            import matplotlib.pyplot as plt
+
+            plt.close("all")
+
+
+def test_every_new_doc_has_runnable_code():
+    for name in ("guide.md", "gbp.md", "adding-a-factor.md"):
+        assert python_blocks(ROOT / "docs" / name), f"docs/{name} has no ```python block"
