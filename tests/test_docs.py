@@ -8,6 +8,8 @@ Agg backend. Blocks that must not run are fenced as ```text (or ```bash).
 from __future__ import annotations
 
 import re
+import sys
+import types
 from pathlib import Path
 
 import matplotlib
@@ -42,10 +44,14 @@ def test_fence_parser_finds_blocks_and_skips_text_fences():
 @pytest.mark.parametrize("path", DOC_FILES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_python_blocks_run(path: Path, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    namespace: dict[str, object] = {"__name__": f"docs.{path.stem}"}
+    # a real module, so that dataclasses, pickling and typing can look the blocks' classes up
+    module = types.ModuleType(f"_docs_{path.stem.replace('-', '_')}")
+    monkeypatch.setitem(sys.modules, module.__name__, module)
+    namespace = module.__dict__
     for line, source in python_blocks(path):
         # pad with blank lines so tracebacks give the line number in the .md file
-        code = compile("\n" * (line - 1) + source, str(path), "exec")
+        # dont_inherit: this file's `from __future__ import annotations` must not leak in
+        code = compile("\n" * (line - 1) + source, str(path), "exec", dont_inherit=True)
         try:
             exec(code, namespace)  # noqa: S102 - running our own documentation
         finally:
