@@ -30,15 +30,11 @@ def python_blocks(path: Path) -> list[tuple[int, str]]:
     return [(text.count("\n", 0, m.start(1)) + 1, m.group(1)) for m in _FENCE.finditer(text)]
 
 
-def test_fence_parser_finds_blocks_and_skips_text_fences():
+def test_fence_parser_finds_blocks_and_skips_text_fences(tmp_path):
     sample = "a\n```python\nx = 1\n```\n```text\nnot run\n```\n```python\ny = x\n```\n"
-    path = Path(__file__).with_name("_fence_sample.md")
-    try:
-        path.write_text(sample, encoding="utf-8")
-        blocks = python_blocks(path)
-    finally:
-        path.unlink(missing_ok=True)
-    assert blocks == [(3, "x = 1\n"), (9, "y = x\n")]
+    path = tmp_path / "sample.md"
+    path.write_text(sample, encoding="utf-8")
+    assert python_blocks(path) == [(3, "x = 1\n"), (9, "y = x\n")]
 
 
 @pytest.mark.parametrize("path", DOC_FILES, ids=lambda p: str(p.relative_to(ROOT)))
