@@ -1,0 +1,109 @@
+"""A robot's planning horizon: timesteps, variables and its own (internal) factors.
+
+Each robot plans over ``K`` states ``[x, y, vx, vy]`` (m, m/s) at times
+``t0 * steps`` seconds from now, ``t0 = r / (2 v_target)``; variable 0 is the
+current state, variable ``K-1`` the horizon state, both anchored by a pose factor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+Array = np.ndarray
+
+#: Each gap of the horizon steps is repeated this many times (1,1,1,2,2,2,...).
+LOOKAHEAD_MULTIPLE = 3
+
+
+def horizon_steps(H: int, multiple: int = LOOKAHEAD_MULTIPLE) -> Array:
+    """Integer steps ``[0, 1, 2, 3, 5, 7, 9, 12, ...]`` up to ``H`` (last clipped to H).
+
+    Args:
+        H: horizon in units of ``t0`` (>= 1).
+        multiple: how often each gap repeats.
+
+    Returns:
+        ``(K,)`` int64 array, strictly increasing, starting at 0, ending at ``H``.
+    """
+    if H < 1:
+        raise ValueError(f"horizon H must be >= 1 step of t0, got {H}")
+    steps = [0]
+    gap, count = 1, 0
+    while steps[-1] < H:
+        steps.append(min(steps[-1] + gap, H))
+        count += 1
+        if count == multiple:
+            gap, count = gap + 1, 0
+    return np.asarray(steps, dtype=np.int64)
+
+
+def time_unit(radius: float, v_target: float) -> float:
+    """``t0 = r / (2 v_target)`` seconds."""
+    if radius <= 0 or v_target <= 0:
+        raise ValueError(f"radius and v_target must be positive, got {radius}, {v_target}")
+    return radius / (2.0 * v_target)
+
+
+def horizon_timesteps(radius: float, v_target: float, T_horizon: float) -> tuple[float, Array]:
+    """``(t0, steps)`` for a robot of ``radius`` m at ``v_target`` m/s over ``T_horizon`` s."""
+    t0 = time_unit(radius, v_target)
+    H = int(math.floor(T_horizon / t0 + 1e-9))
+    return t0, horizon_steps(H)
+
+
+@dataclass
+class Robot:
+    """State of one robot (mutable; the simulator owns it).
+
+    Attributes:
+        rid: unique id (never reused).
+        radius: bounding-circle radius, m.
+        goal: ``(2,)`` goal position, m.
+        state: ``(4,)`` current state (anchor of variable 0).
+        horizon: ``(4,)`` horizon state (anchor of variable K-1).
+        mean: ``(K, 4)`` current estimate of the horizon variables.
+        arrived: True once within the arrival threshold of the goal.
+    """
+
+    rid: int
+    radius: float
+    goal: Array
+    state: Array
+    horizon: Array
+    mean: Array
+    arrived: bool = False
+    history: list = field(default_factory=list)
+
+
+def initial_horizon(
+    start: Array, goal: Array, v_target: float, T_horizon: float, start_velocity: bool = True
+) -> tuple[Array, Array]:
+    """Current and horizon states ``(4,), (4,)`` of a robot starting at ``start``.
+
+    The horizon state lies toward the goal at ``min(v_target T_horizon, distance)`` with
+    velocity ``v_target`` toward the goal (zero at the goal); the current state has the
+    same velocity if ``start_velocity`` else zero.
+    """
+    start = np.asarray(start, dtype=float).reshape(2)
+    goal = np.asarray(goal, dtype=float).reshape(2)
+    d = goal - start
+    dist = float(np.linalg.norm(d))
+    u = d / dist if dist > 1e-12 else np.zeros(2)
+    vel = u * v_target if dist > 1e-12 else np.zeros(2)
+    current = np.concatenate([start, vel if start_velocity else np.zeros(2)])
+    horizon = np.concatenate([start + u * min(v_target * T_horizon, dist), vel])
+    return current, horizon
+
+
+def interpolate(current: Array, horizon: Array, steps: Array) -> Array:
+    """Means ``(K, 4)`` linearly interpolated from ``current`` to ``horizon`` by step."""
+    w = (steps / steps[-1])[:, None]
+    return (1.0 - w) * np.asarray(current)[None] + w * np.asarray(horizon)[None]
+
+
+def step_dts(t0: float, steps: Array) -> Array:
+    """``(K-1,)`` seconds between consecutive variables, ``t0 · gap``."""
+    return t0 * np.diff(steps).astype(float)
