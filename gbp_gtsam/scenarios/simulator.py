@@ -1,0 +1,538 @@
+"""The distributed GBP planner's timestep loop: neighbours, radios, schedule, advance.
+
+Every robot owns ``K`` horizon variables and its internal factors (two pose anchors,
+``K-1`` dynamics factors, optionally ``K-2`` obstacle factors). For every pair of
+robots within ``r_comms`` and every ``k = 1..K-1``, each robot owns a *directed copy*
+of the inter-robot factor ``(own_k, other_k)`` that only sends to its own variable;
+the message it receives from ``other_k`` is the other robot's belief minus the
+message of the twin copy, so the batch is exactly BP on the joint graph (one factor
+per pair per k). A link whose radios are not both on keeps its stale incoming
+message and its stale view of the other robot's mean (the linearisation point).
+
+All robots' factors run in one :class:`~gbp_gtsam.solvers.GBPEngine`, rebuilt each
+timestep; messages of surviving factors are carried over by factor identity.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import gtsam
+import numpy as np
+from scipy.spatial import cKDTree
+
+from gbp_gtsam.factors import (
+    DistanceField,
+    DynamicsFactor,
+    FactorKind,
+    InterRobotFactor,
+    ObstacleFactor,
+    PoseFactor,
+)
+from gbp_gtsam.factors.kind import Linearization, Params
+from gbp_gtsam.gaussian import chol_solve, matvec
+from gbp_gtsam.scenarios.robots import (
+    Robot,
+    horizon_timesteps,
+    initial_horizon,
+    interpolate,
+    step_dts,
+)
+from gbp_gtsam.solvers.engine import EngineOptions, GBPEngine
+from gbp_gtsam.solvers.graph import FactorGroup, Variables
+from gbp_gtsam.solvers.schedule import SCHEDULES, schedule
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Parameters of the distributed planner (SI units: m, s, m/s)."""
+
+    radius: float = 1.0
+    v_target: float = 2.0
+    T_horizon: float = 10.0
+    dt_sim: float = 0.1
+    r_comms: float = 20.0
+    #: probability that a robot's radio is off for a whole timestep
+    gamma: float = 0.0
+    T_I: int = 10
+    T_E: int = 10
+    schedule: str = "interleave-evenly"
+    sigma_pose: float = 1e-15
+    sigma_dynamics: float = 0.1
+    sigma_interrobot: float = 0.01
+    sigma_obstacle: float = 0.005
+    #: obstacle activation distance d_o (m), ObstacleFactor mode "sdf"
+    d_obstacle: float = 2.0
+    d_safe_multiplier: float = 2.2
+    seed: int = 0
+    solver: str = "gbp"
+    record_gap: bool = False
+    #: a robot within this distance (m) of its goal has arrived (default: its radius)
+    arrive_tol: float | None = None
+    #: "stop" (stays, others still avoid it) or "despawn"
+    on_arrival: str = "stop"
+
+    def __post_init__(self) -> None:
+        for name in ("radius", "v_target", "T_horizon", "dt_sim", "r_comms"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"PlannerConfig.{name} must be positive, got {v}")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ValueError(f"PlannerConfig.gamma must be in [0, 1], got {self.gamma}")
+        if self.T_I < 0 or self.T_E < 0:
+            raise ValueError(f"T_I and T_E must be >= 0, got {self.T_I}, {self.T_E}")
+        if self.schedule not in SCHEDULES:
+            raise ValueError(
+                f"unknown schedule {self.schedule!r}; valid schedules: {', '.join(SCHEDULES)}"
+            )
+        if self.solver not in ("gbp", "lm"):
+            raise ValueError(f"solver must be 'gbp' or 'lm', got {self.solver!r}")
+        if self.on_arrival not in ("stop", "despawn"):
+            raise ValueError(f"on_arrival must be 'stop' or 'despawn', got {self.on_arrival!r}")
+        if self.d_safe_multiplier <= 0:
+            raise ValueError("d_safe_multiplier must be positive")
+
+    @property
+    def tolerance(self) -> float:
+        return self.radius if self.arrive_tol is None else self.arrive_tol
+
+
+@dataclass(frozen=True)
+class SeenInterRobot(FactorKind):
+    """The inter-robot kind linearised at the *other* robot's mean as last received.
+
+    Per-instance params: ``d_safe`` ``()`` and ``seen`` ``(4,)``, the other robot's
+    state as last communicated; it replaces ``xs[1]`` everywhere.
+    """
+
+    base: InterRobotFactor = field(default_factory=InterRobotFactor)
+    name: ClassVar[str] = "inter_robot_seen"
+    param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {"d_safe": (), "seen": (4,)}
+
+    @property
+    def dims(self) -> tuple[int, ...]:
+        return (4, 4)
+
+    @property
+    def residual_dim(self) -> int:
+        return 1
+
+    def error(self, xs: Sequence[Array], params: Params):
+        return self.base.error((xs[0], params["seen"]), {"d_safe": params["d_safe"]})
+
+    def information(self, params: Params, batch: int) -> Array:
+        return self.base.information(params, batch)
+
+    def skip(self, xs: Sequence[Array], params: Params) -> Array:
+        return self.base.skip((xs[0], params["seen"]), {"d_safe": params["d_safe"]})
+
+    def linearize(self, xs: Sequence[Array], params: Params) -> Linearization:
+        return self.base.linearize((xs[0], params["seen"]), {"d_safe": params["d_safe"]})
+
+
+@dataclass
+class Links:
+    """Ordered robot pairs with an inter-robot factor, sorted by ``(rid_a, rid_b)``.
+
+    ``a``, ``b``: ``(P,)`` robot slots; ``code``: ``(P,)`` ``rid_a * M + rid_b``;
+    ``twin``: ``(P,)`` index of the pair ``(b, a)``; ``up``: ``(P,)`` both radios on.
+    """
+
+    a: Array
+    b: Array
+    code: Array
+    twin: Array
+    up: Array
+
+
+_CODE = 1 << 31
+
+
+class Simulator:
+    """Distributed GBP planning for a team of robots (see module docstring).
+
+    Args:
+        config: the planner's parameters.
+        field: optional :class:`DistanceField` of the obstacles.
+    """
+
+    def __init__(self, config: PlannerConfig, field: DistanceField | None = None) -> None:
+        self.cfg = config
+        self.field = field
+        self.t0, self.steps = horizon_timesteps(config.radius, config.v_target, config.T_horizon)
+        self.K = int(self.steps.size)
+        self.dts = step_dts(self.t0, self.steps)
+        self.rng = np.random.default_rng(config.seed)
+        self.robots: list[Robot] = []
+        self.finished: list[Robot] = []
+        self._next_rid = 0
+        self.time = 0.0
+        self.step_index = 0
+        self.pairs: set[int] = set()  # codes of ordered pairs with a factor
+        self.radio = np.ones(0, dtype=bool)
+        self.gaps: list[float] = []
+        self.trajectory: list[tuple[float, int, float, float, float, float]] = []
+        self.horizons: list[tuple[float, Array]] = []  # (t, (N, K, 2)) for animations
+        self.pose = PoseFactor(sigma=config.sigma_pose)
+        self.dynamics = DynamicsFactor(sigma=config.sigma_dynamics)
+        self.inter = InterRobotFactor(sigma=config.sigma_interrobot)
+        self.seen_kind = SeenInterRobot(self.inter)
+        self.obstacle = (
+            ObstacleFactor(field, d_o=config.d_obstacle, sigma=config.sigma_obstacle)
+            if field is not None
+            else None
+        )
+        self._carry: dict | None = None
+        self.engine: GBPEngine | None = None
+
+    # -- robots ------------------------------------------------------------------------
+    def spawn(
+        self, start: Sequence[float], goal: Sequence[float], radius: float | None = None
+    ) -> int:
+        """Add a robot at ``start`` (2,) heading for ``goal`` (2,); returns its id.
+
+        Raises:
+            ValueError: non-finite input, or bounding circles overlapping another robot.
+        """
+        r = self.cfg.radius if radius is None else float(radius)
+        start = np.asarray(start, dtype=float).reshape(-1)
+        goal = np.asarray(goal, dtype=float).reshape(-1)
+        if start.shape != (2,) or goal.shape != (2,):
+            raise ValueError(f"start and goal must be (2,) positions, got {start}, {goal}")
+        if not (np.all(np.isfinite(start)) and np.all(np.isfinite(goal))):
+            raise ValueError(f"start and goal must be finite, got {start}, {goal}")
+        if r <= 0:
+            raise ValueError(f"radius must be positive, got {r}")
+        for other in self.robots:
+            d = float(np.linalg.norm(other.state[:2] - start))
+            if d < r + other.radius:
+                raise ValueError(
+                    f"robot spawned at {start.tolist()} overlaps robot {other.rid} at "
+                    f"{other.state[:2].tolist()} (distance {d:.3g} m < {r + other.radius:.3g} m)"
+                )
+        current, horizon = initial_horizon(start, goal, self.cfg.v_target, self.cfg.T_horizon)
+        rob = Robot(
+            self._next_rid, r, goal, current, horizon, interpolate(current, horizon, self.steps)
+        )
+        self._next_rid += 1
+        self.robots.append(rob)
+        return rob.rid
+
+    # -- topology ----------------------------------------------------------------------
+    def _links(self) -> Links:
+        """Update the pair set from a KD-tree within ``r_comms`` and this timestep's radios."""
+        N = len(self.robots)
+        rid = np.array([r.rid for r in self.robots], dtype=np.int64)
+        if N < 2:
+            self.pairs = set()
+            e = np.zeros(0, dtype=np.int64)
+            return Links(e, e, e, e, np.zeros(0, bool))
+        pos = np.stack([r.state[:2] for r in self.robots])
+        near = cKDTree(pos).query_pairs(self.cfg.r_comms, output_type="ndarray")
+        i, j = near[:, 0], near[:, 1]
+        a = np.concatenate([i, j])
+        b = np.concatenate([j, i])
+        code = rid[a] * _CODE + rid[b]
+        existing = np.isin(code, np.fromiter(self.pairs, np.int64, len(self.pairs)))
+        # a new factor needs a handshake: both radios on; existing ones persist
+        keep = existing | (self.radio[a] & self.radio[b])
+        # keep twins together (the twin condition is symmetric, so this is a no-op check)
+        a, b, code = a[keep], b[keep], code[keep]
+        order = np.argsort(code)
+        a, b, code = a[order], b[order], code[order]
+        twin = np.searchsorted(code, rid[b] * _CODE + rid[a])
+        self.pairs = set(code.tolist())
+        return Links(a, b, code, twin, self.radio[a] & self.radio[b])
+
+    # -- engine ------------------------------------------------------------------------
+    def _build(self, links: Links) -> GBPEngine:
+        """A fresh engine for the current robots and links, messages carried over."""
+        K, N = self.K, len(self.robots)
+        rid = np.array([r.rid for r in self.robots], dtype=np.int64)
+        means = np.stack([r.mean for r in self.robots]).reshape(N * K, 4)
+        V = N * K
+        variables = Variables(
+            np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), list(means)
+        )
+        base = np.arange(N)[:, None] * K
+        targets = np.stack(
+            [np.stack([r.state for r in self.robots]), np.stack([r.horizon for r in self.robots])],
+            axis=1,
+        ).reshape(2 * N, 4)
+        groups = [
+            FactorGroup(
+                "pose",
+                (4,),
+                (base + np.array([0, K - 1])).reshape(-1, 1),
+                kind=self.pose,
+                params={"target": targets},
+            ),
+            FactorGroup(
+                "dynamics",
+                (4, 4),
+                np.stack([base + np.arange(K - 1), base + np.arange(1, K)], axis=-1).reshape(-1, 2),
+                kind=self.dynamics,
+                params={"dt": np.tile(self.dts, N)},
+            ),
+        ]
+        if self.obstacle is not None:
+            groups.append(
+                FactorGroup(
+                    "obstacle",
+                    (4,),
+                    (base + np.arange(1, K - 1)).reshape(-1, 1),
+                    kind=self.obstacle,
+                    params={},
+                )
+            )
+        P, m = links.a.size, K - 1
+        ks = np.arange(1, K)
+        var = np.stack([links.a[:, None] * K + ks, links.b[:, None] * K + ks], axis=-1)
+        rows = np.arange(P * m).reshape(P, m)
+        echo = np.stack([rows * 2, (links.twin[:, None] * m + ks - 1) * 2], axis=-1)
+        radii = np.array([r.radius for r in self.robots])
+        d_safe = self.inter.safety_distance(
+            radii[links.a], radii[links.b], self.cfg.d_safe_multiplier
+        )
+        send = np.zeros((P * m, 2), dtype=bool)
+        send[:, 0] = True
+        groups.append(
+            FactorGroup(
+                "inter_robot",
+                (4, 4),
+                var.reshape(-1, 2),
+                kind=self.seen_kind,
+                params={
+                    "d_safe": np.repeat(d_safe, m),
+                    "seen": means[var.reshape(-1, 2)[:, 1]].copy(),
+                },
+                send=send,
+                echo=echo.reshape(-1, 2),
+            )
+        )
+        eng = GBPEngine(variables, groups, EngineOptions(relinearize="always"))
+        self._carry_over(eng, rid, links)
+        self._carry = {"engine": eng, "rid": rid, "code": links.code.copy()}
+        return eng
+
+    def _carry_over(self, eng: GBPEngine, rid: Array, links: Links) -> None:
+        """Copy surviving factors' messages from the previous engine; reset the anchors."""
+        cl = eng.classes[0]
+        old = self._carry
+        K = self.K
+        ir = len(eng.groups) - 1
+        if old is not None:
+            o = old["engine"]
+            ocl = o.classes[0]
+            # robots present in both: old slot -> new slot
+            common, new_slot, old_slot = np.intersect1d(rid, old["rid"], return_indices=True)
+            for g in range(ir):
+                per = eng.groups[g].g.size // max(len(rid), 1)
+                j = np.arange(per)
+                nr = (new_slot[:, None] * per + j).ravel()
+                orow = (old_slot[:, None] * per + j).ravel()
+                self._copy_rows(eng, o, g, g, nr, orow)
+            _, nr_pair, or_pair = np.intersect1d(links.code, old["code"], return_indices=True)
+            m = K - 1
+            j = np.arange(m)
+            nr = (nr_pair[:, None] * m + j).ravel()
+            orow = (or_pair[:, None] * m + j).ravel()
+            self._copy_rows(eng, o, ir, len(o.groups) - 1, nr, orow)
+            eng.groups[ir].g.params["seen"][nr] = o.groups[-1].g.params["seen"][orow]
+            del ocl
+        # pose messages = the new anchors' potentials (a unary message needs no input)
+        pg = eng.groups[0]
+        lam_p = 1.0 / self.cfg.sigma_pose**2
+        idx = pg.off[0] + np.arange(pg.g.size)
+        cl.msg_lam[:, :, idx] = np.eye(4)[:, :, None] * lam_p
+        cl.msg_eta[:, idx] = lam_p * pg.g.params["target"].T
+        refresh_beliefs(eng)
+
+    @staticmethod
+    def _copy_rows(eng: GBPEngine, old: GBPEngine, g: int, og: int, nr: Array, orow: Array):
+        cl, ocl = eng.classes[0], old.classes[0]
+        for s in range(len(eng.groups[g].g.dims)):
+            ni = eng.groups[g].off[s] + nr
+            oi = old.groups[og].off[s] + orow
+            cl.msg_lam[:, :, ni] = ocl.msg_lam[:, :, oi]
+            cl.msg_eta[:, ni] = ocl.msg_eta[:, oi]
+            cl.inc_lam[:, :, ni] = ocl.inc_lam[:, :, oi]
+            cl.inc_eta[:, ni] = ocl.inc_eta[:, oi]
+
+    # -- one timestep ------------------------------------------------------------------
+    def _solve_gbp(self, links: Links) -> Array:
+        """Run the schedule on the batched engine; returns means ``(N, K, 4)``."""
+        eng = self._build(links)
+        self.engine = eng
+        ir = len(eng.groups) - 1
+        gi = eng.groups[ir]
+        P = gi.g.size
+        refresh = np.ones(eng.classes[0].target.size, dtype=bool)
+        down = ~np.repeat(links.up, self.K - 1)
+        refresh[gi.off[1] + np.flatnonzero(down)] = False
+        refresh_map = {0: refresh}
+        seen = gi.g.params["seen"]
+        other = gi.g.var[:, 1]
+        up_rows = ~down
+        internal, external = schedule(self.cfg.schedule, self.cfg.T_I, self.cfg.T_E)
+        none_int = {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
+        none_ext = {ir: np.zeros(P, bool)}
+        for run_i, run_e in zip(internal, external, strict=True):
+            for run, mask in ((run_i, none_ext), (run_e, none_int)):
+                if not run:
+                    continue
+                seen[up_rows] = eng.classes[0].mean[:, other[up_rows]].T
+                eng.iterate(update=mask, refresh=refresh_map)
+        return eng.classes[0].mean.T.reshape(len(self.robots), self.K, 4).copy()
+
+    def step(self) -> None:
+        """Advance the simulation by ``dt_sim``."""
+        cfg = self.cfg
+        N = len(self.robots)
+        self.radio = self.rng.random(N) >= cfg.gamma if cfg.gamma > 0 else np.ones(N, bool)
+        links = self._links()
+        if N:
+            if cfg.solver == "gbp":
+                means = self._solve_timestep(links)
+            else:
+                graph, values = self.joint_graph()
+                means = self._means_from_values(solve_lm_placeholder(graph, values))
+            if cfg.record_gap:
+                graph, values = self.joint_graph(means)
+                ref = self._means_from_values(solve_lm_placeholder(graph, values))
+                self.gaps.append(float(np.abs(ref - means).max()))
+            for r, mu in zip(self.robots, means, strict=True):
+                r.mean = mu
+        self._advance()
+        self.time += cfg.dt_sim
+        self.step_index += 1
+        self._record()
+
+    def _solve_timestep(self, links: Links) -> Array:
+        """Hook: the distributed solve of one timestep, means ``(N, K, 4)``."""
+        return self._solve_gbp(links)
+
+    def _advance(self) -> None:
+        cfg = self.cfg
+        f = cfg.dt_sim / self.t0
+        keep = []
+        for r in self.robots:
+            r.state = r.state + f * (r.mean[1] - r.mean[0])
+            d = r.goal - r.horizon[:2]
+            dist = float(np.linalg.norm(d))
+            speed = min(cfg.v_target, dist / cfg.dt_sim)
+            u = d / dist if dist > 1e-12 else np.zeros(2)
+            r.horizon = np.concatenate([r.horizon[:2] + u * speed * cfg.dt_sim, u * speed])
+            if not r.arrived and np.linalg.norm(r.goal - r.state[:2]) < cfg.tolerance:
+                r.arrived = True
+            if r.arrived and cfg.on_arrival == "despawn":
+                self.finished.append(r)
+            else:
+                keep.append(r)
+        self.robots = keep
+
+    def _record(self) -> None:
+        t = round(self.time, 9)
+        for r in self.robots:
+            self.trajectory.append((t, r.rid, *map(float, r.state)))
+        if self.robots:
+            self.horizons.append(
+                (
+                    t,
+                    np.array([r.rid for r in self.robots]),
+                    np.stack([r.mean[:, :2] for r in self.robots]),
+                )
+            )
+
+    def run(self, steps: int, progress: object | None = None) -> None:
+        """Run ``steps`` timesteps, or until every robot has arrived."""
+        if not self.trajectory:
+            self._record()
+        for n in range(steps):
+            self.step()
+            if progress is not None:
+                progress(n + 1, steps)
+            if all(r.arrived for r in self.robots):
+                break
+
+    # -- centralised reference ---------------------------------------------------------
+    def key(self, slot: int, k: int) -> int:
+        """GTSAM key of variable ``k`` of the robot in ``slot`` (``rid * K + k``)."""
+        return int(self.robots[slot].rid * self.K + k)
+
+    def joint_graph(
+        self, means: Array | None = None
+    ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+        """The joint graph of all robots (one inter-robot factor per pair per k).
+
+        Pairs are those within ``r_comms`` now; ``means`` ``(N, K, 4)`` (default: the
+        robots' current estimates) are the initial values.
+        """
+        K = self.K
+        graph = gtsam.NonlinearFactorGraph()
+        values = gtsam.Values()
+        for i, r in enumerate(self.robots):
+            mu = r.mean if means is None else means[i]
+            for k in range(K):
+                values.insert(self.key(i, k), np.asarray(mu[k], dtype=float))
+            graph.add(self.pose.custom_factor([self.key(i, 0)], target=r.state))
+            graph.add(self.pose.custom_factor([self.key(i, K - 1)], target=r.horizon))
+            for k in range(K - 1):
+                graph.add(
+                    self.dynamics.custom_factor(
+                        [self.key(i, k), self.key(i, k + 1)], dt=np.float64(self.dts[k])
+                    )
+                )
+            if self.obstacle is not None:
+                for k in range(1, K - 1):
+                    graph.add(self.obstacle.custom_factor([self.key(i, k)]))
+        if len(self.robots) > 1:
+            pos = np.stack([r.state[:2] for r in self.robots])
+            for i, j in cKDTree(pos).query_pairs(self.cfg.r_comms):
+                ds = self.inter.safety_distance(
+                    self.robots[i].radius, self.robots[j].radius, self.cfg.d_safe_multiplier
+                )
+                for k in range(1, K):
+                    graph.add(
+                        self.inter.custom_factor(
+                            [self.key(i, k), self.key(j, k)], d_safe=np.float64(ds)
+                        )
+                    )
+        return graph, values
+
+    def _means_from_values(self, values: gtsam.Values) -> Array:
+        return np.stack(
+            [
+                np.stack([values.atVector(self.key(i, k)) for k in range(self.K)])
+                for i in range(len(self.robots))
+            ]
+        )
+
+
+def refresh_beliefs(eng: GBPEngine) -> None:
+    """Recompute beliefs from the messages and means from beliefs (engine's formula)."""
+    for cl in eng.classes:
+        d, V = cl.d, cl.var.size
+        lam = np.zeros((d, d, V))
+        eta = np.zeros((d, V))
+        for i in range(d):
+            eta[i] = np.bincount(cl.target, weights=cl.msg_eta[i], minlength=V)
+            for j in range(d):
+                lam[i, j] = np.bincount(cl.target, weights=cl.msg_lam[i, j], minlength=V)
+        cl.bel_lam, cl.bel_eta = lam, eta
+        step, _ = chol_solve(lam, (eta - matvec(lam, cl.mean))[:, None, :], singular="hold")
+        cl.mean = cl.mean + step[:, 0, :]
+
+
+def solve_lm_placeholder(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values) -> gtsam.Values:
+    """Centralised optimum by GTSAM's LM. TODO: replace by ``solvers.lm.solve_lm``."""
+    params = gtsam.LevenbergMarquardtParams()
+    params.setRelativeErrorTol(1e-12)
+    params.setAbsoluteErrorTol(1e-12)
+    params.setMaxIterations(200)
+    return gtsam.LevenbergMarquardtOptimizer(graph, initial, params).optimize()
