@@ -390,26 +390,31 @@ class Simulator:
                 eng.iterate(update=mask, refresh=refresh_map)
         return eng.classes[0].mean.T.reshape(len(self.robots), self.K, 4).copy()
 
-    def step(self) -> None:
-        """Advance the simulation by ``dt_sim``."""
+    def plan(self) -> None:
+        """This timestep's solve (radios, links, GBP or LM); sets every robot's ``mean``."""
         cfg = self.cfg
         N = len(self.robots)
         self.radio = self.rng.random(N) >= cfg.gamma if cfg.gamma > 0 else np.ones(N, bool)
         links = self._links()
-        if N:
-            if cfg.solver == "gbp":
-                means = self._solve_timestep(links)
-            else:
-                graph, values = self.joint_graph()
-                means = self._means_from_values(solve_lm_placeholder(graph, values))
-            if cfg.record_gap:
-                graph, values = self.joint_graph(means)
-                ref = self._means_from_values(solve_lm_placeholder(graph, values))
-                self.gaps.append(float(np.abs(ref - means).max()))
-            for r, mu in zip(self.robots, means, strict=True):
-                r.mean = mu
+        if not N:
+            return
+        if cfg.solver == "gbp":
+            means = self._solve_timestep(links)
+        else:
+            graph, values = self.joint_graph()
+            means = self._means_from_values(solve_lm_placeholder(graph, values))
+        if cfg.record_gap:
+            graph, values = self.joint_graph(means)
+            ref = self._means_from_values(solve_lm_placeholder(graph, values))
+            self.gaps.append(float(np.abs(ref - means).max()))
+        for r, mu in zip(self.robots, means, strict=True):
+            r.mean = mu
+
+    def step(self) -> None:
+        """Advance the simulation by ``dt_sim``: :meth:`plan`, then move the robots."""
+        self.plan()
         self._advance()
-        self.time += cfg.dt_sim
+        self.time += self.cfg.dt_sim
         self.step_index += 1
         self._record()
 

@@ -1,0 +1,86 @@
+import numpy as np
+import pytest
+
+from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator, solve_lm_placeholder
+
+
+def head_on(**kw):
+    sim = Simulator(PlannerConfig(**kw))
+    sim.spawn([-10, 0.0], [10, 0.0])
+    sim.spawn([10, 0.05], [-10, 0.05])
+    return sim
+
+
+@pytest.mark.slow
+def test_head_on_pass_without_collision():
+    sim = head_on()
+    closest = np.inf
+    for _ in range(150):
+        sim.step()
+        a, b = (r.state[:2] for r in sim.robots)
+        closest = min(closest, float(np.linalg.norm(a - b)))
+    assert closest > 2 * sim.cfg.radius
+    assert all(r.arrived for r in sim.robots)
+
+
+def test_gamma_one_stale_and_ignoring():
+    sim = head_on(gamma=1.0, T_horizon=4.0)
+    for _ in range(5):
+        sim.step()
+    assert sim.engine.groups[-1].g.size == 0  # no handshake, no inter-robot factor
+    free = Simulator(PlannerConfig(T_horizon=4.0))
+    free.spawn([-10, 0.0], [10, 0.0])
+    for _ in range(5):
+        free.step()
+    assert np.allclose(sim.robots[0].state, free.robots[0].state, atol=1e-12)
+
+
+def test_radio_off_keeps_stale_external_messages():
+    sim = head_on(T_horizon=4.0)
+    for _ in range(3):
+        sim.step()
+    ir = sim.engine.groups[-1]
+    assert ir.g.size > 0
+    cfg = sim.cfg
+    sim.cfg = PlannerConfig(**{**cfg.__dict__, "gamma": 1.0})
+    before_inc = sim.engine.classes[0].inc_eta[:, ir.off[1] + np.arange(ir.g.size)].copy()
+    seen = ir.g.params["seen"].copy()
+    sim.step()
+    ir2 = sim.engine.groups[-1]
+    after = sim.engine.classes[0].inc_eta[:, ir2.off[1] + np.arange(ir2.g.size)]
+    assert np.array_equal(before_inc, after)
+    assert np.array_equal(seen, ir2.g.params["seen"])
+
+
+def test_determinism():
+    runs = []
+    for _ in range(2):
+        sim = head_on(gamma=0.3, T_horizon=4.0, seed=7)
+        for _ in range(8):
+            sim.step()
+        runs.append(np.array(sim.trajectory))
+    assert np.array_equal(runs[0], runs[1])
+
+
+def test_gbp_fixed_point_matches_joint_lm():
+    sim = Simulator(PlannerConfig(T_horizon=3.0, T_I=200, T_E=200, sigma_interrobot=0.05))
+    sim.spawn([-1.5, 0.0], [4, 0.0])
+    sim.spawn([1.5, 0.3], [-4, 0.3])
+    sim.spawn([0.0, -2.5], [0.0, 4])
+    sim.plan()  # one timestep of many iterations, anchors fixed: a static problem
+    graph, values = sim.joint_graph(np.stack([r.mean for r in sim.robots]))
+    gbp = sim._means_from_values(values)
+    lm = sim._means_from_values(solve_lm_placeholder(graph, values))
+    assert sim.engine.groups[-1].active.any()
+    assert np.abs(gbp - lm).max() < 1e-4
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="gamma"):
+        PlannerConfig(gamma=1.5)
+    with pytest.raises(ValueError, match="valid schedules: interleave-evenly"):
+        PlannerConfig(schedule="nope")
+    sim = Simulator(PlannerConfig())
+    sim.spawn([0, 0], [5, 5])
+    with pytest.raises(ValueError, match="overlaps robot 0"):
+        sim.spawn([0.5, 0], [5, 5])

@@ -1,0 +1,32 @@
+import numpy as np
+import pytest
+
+from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
+from tests.scenarios.reference_robots import ReferenceSimulator
+
+
+def crowd(cls, **kw):
+    cfg = PlannerConfig(T_horizon=4.0, T_I=4, T_E=4, r_comms=12.0, **kw)
+    sim = cls(cfg)
+    sim.spawn([-6, 0.0], [6, 0.2])
+    sim.spawn([6, 0.3], [-6, 0.0])
+    sim.spawn([0.2, -6], [0.0, 6])
+    return sim
+
+
+@pytest.mark.parametrize("gamma,schedule", [(0.0, "interleave-evenly"), (0.4, "centred")])
+def test_batched_equals_per_robot_reference(gamma, schedule):
+    kw = dict(gamma=gamma, schedule=schedule, seed=3)
+    if schedule == "centred":
+        kw.update()
+    a, b = crowd(Simulator, **kw), crowd(ReferenceSimulator, **kw)
+    for n in range(12):
+        a.step()
+        b.step()
+        if n == 6:
+            a.spawn([-6, 6], [6, -6])
+            b.spawn([-6, 6], [6, -6])
+        for ra, rb in zip(a.robots, b.robots, strict=True):
+            assert np.abs(ra.mean - rb.mean).max() < 1e-9
+            assert np.abs(ra.state - rb.state).max() < 1e-9
+    assert a.engine.groups[-1].g.size > 0  # the robots did interact
