@@ -1,0 +1,7 @@
+"""``python -m gbp_gtsam``."""
+
+import sys
+
+from gbp_gtsam.cli import main
+
+sys.exit(main())
