@@ -84,3 +84,16 @@ def test_bad_input():
     sim.spawn([0, 0], [5, 5])
     with pytest.raises(ValueError, match="overlaps robot 0"):
         sim.spawn([0.5, 0], [5, 5])
+
+
+def test_record_gap_and_centralised_mode():
+    sim = head_on(T_horizon=3.0, record_gap=True)
+    for _ in range(3):
+        sim.step()
+    assert len(sim.gaps) == 3 and all(np.isfinite(sim.gaps))
+    lm = head_on(T_horizon=3.0, solver="lm")
+    for _ in range(3):
+        lm.step()
+    # LM replaces GBP inside the same loop; both move the robots toward their goals
+    assert lm.robots[0].state[0] > -10 + 0.3
+    assert abs(lm.robots[0].state[0] - sim.robots[0].state[0]) < 0.5

@@ -1,0 +1,56 @@
+"""Timing of the distributed planner on gbpplanner's circle configuration.
+
+World 100 m, dt 0.1 s, r 1 m, r_comms 20 m, v 2 m/s, T_horizon 10 s (15 variables),
+σ_d 0.1, σ_i 0.01, 10 iterations per timestep (one internal then one external each).
+Usage: ``PYTHONPATH=. python benchmarks/bench_planner.py [--robots 20 50 100] [--steps 100]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from gbp_gtsam.scenarios.circle import circle_simulator
+from gbp_gtsam.scenarios.simulator import PlannerConfig
+
+CPP_MS = {20: 49.0, 50: 452.0, 100: 900.0}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--robots", type=int, nargs="+", default=[20, 50, 100])
+    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--profile", action="store_true")
+    args = ap.parse_args()
+    cfg = PlannerConfig(
+        radius=1.0, v_target=2.0, T_horizon=10.0, dt_sim=0.1, r_comms=20.0,
+        sigma_dynamics=0.1, sigma_interrobot=0.01, T_I=10, T_E=10, seed=2,
+    )
+    for n in args.robots:
+        sim = circle_simulator(n, cfg)
+        factors = 0
+        t = time.perf_counter()
+        if args.profile:
+            import cProfile
+            import pstats
+
+            pr = cProfile.Profile()
+            pr.enable()
+        for _ in range(args.steps):
+            sim.step()
+            factors += sum(g.g.size for g in sim.engine.groups)
+        dt = time.perf_counter() - t
+        if args.profile:
+            pr.disable()
+            pstats.Stats(pr).sort_stats("tottime").print_stats(12)
+        ms = 1e3 * dt / args.steps
+        upd = factors * 10 / dt  # every factor updates once per iteration, 10 iterations
+        ref = CPP_MS.get(n)
+        ratio = f"{ref / ms:6.1f}x faster than C++" if ref else ""
+        ir = sim.engine.groups[-1].g.size
+        print(f"{n:5d} robots: {ms:8.1f} ms/timestep, {upd / 1e6:6.2f} M factor-updates/s, "
+              f"{ir} inter-robot copies at the end  {ratio}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
