@@ -66,6 +66,10 @@ class Robot:
         horizon: ``(4,)`` horizon state (anchor of variable K-1).
         mean: ``(K, 4)`` current estimate of the horizon variables.
         arrived: True once within the arrival threshold of the goal.
+        path: ``(n, 2)`` global path (waypoints, m) or None (local mode: straight to goal).
+        waypoint: index into ``path`` of the waypoint the horizon state heads for.
+        segments: ``(K,)`` the tracking factors' current segment per horizon variable.
+        spawned_at: simulation time (s) of the spawn.
     """
 
     rid: int
@@ -76,6 +80,10 @@ class Robot:
     mean: Array
     arrived: bool = False
     history: list = field(default_factory=list)
+    path: Array | None = None
+    waypoint: int = 1
+    segments: Array | None = None
+    spawned_at: float = 0.0
 
 
 def initial_horizon(
@@ -107,3 +115,41 @@ def interpolate(current: Array, horizon: Array, steps: Array) -> Array:
 def step_dts(t0: float, steps: Array) -> Array:
     """``(K-1,)`` seconds between consecutive variables, ``t0 · gap``."""
     return t0 * np.diff(steps).astype(float)
+
+
+def arc_points(path: Array, s: Array) -> tuple[Array, Array]:
+    """Points at arc lengths ``s`` ``(m,)`` along polyline ``path`` ``(n, 2)``.
+
+    Returns the points ``(m, 2)`` and the index ``(m,)`` of the segment each lies on
+    (clipped to the path's ends).
+    """
+    path = np.asarray(path, dtype=float)
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.clip(np.asarray(s, dtype=float), 0.0, cum[-1])
+    idx = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
+    frac = (s - cum[idx]) / np.where(seg[idx] > 0, seg[idx], 1.0)
+    pts = path[idx] + frac[:, None] * (path[idx + 1] - path[idx])
+    return pts, idx
+
+
+def initial_on_path(
+    path: Array, v_target: float, T_horizon: float, steps: Array
+) -> tuple[Array, Array, Array, int, Array]:
+    """Current state, horizon state, means ``(K, 4)``, waypoint, segments along a path.
+
+    Variable ``k`` starts at arc length ``min(v T, L) · steps_k / steps_{K-1}`` along the
+    path, moving at ``v_target`` along its segment; the horizon state heads for the first
+    waypoint beyond it. Also returns the segment of every variable ``(K,)``.
+    """
+    path = np.asarray(path, dtype=float)
+    L = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+    s = min(v_target * T_horizon, L) * steps / steps[-1]
+    pts, seg = arc_points(path, s)
+    d = path[seg + 1] - path[seg]
+    u = d / np.linalg.norm(d, axis=1, keepdims=True)
+    means = np.concatenate([pts, u * v_target], axis=1)
+    if s[-1] >= L - 1e-9:
+        means[-1, 2:] = 0.0
+    waypoint = int(min(seg[-1] + 1, len(path) - 1))
+    return means[0].copy(), means[-1].copy(), means, waypoint, seg

@@ -31,6 +31,7 @@ from gbp_gtsam.factors import (
     InterRobotFactor,
     ObstacleFactor,
     PoseFactor,
+    TrackingFactor,
 )
 from gbp_gtsam.factors.kind import Linearization, Params
 from gbp_gtsam.gaussian import chol_solve, matvec
@@ -38,6 +39,7 @@ from gbp_gtsam.scenarios.robots import (
     Robot,
     horizon_timesteps,
     initial_horizon,
+    initial_on_path,
     interpolate,
     step_dts,
 )
@@ -76,6 +78,18 @@ class PlannerConfig:
     arrive_tol: float | None = None
     #: "stop" (stays, others still avoid it) or "despawn"
     on_arrival: str = "stop"
+    #: how the global path is followed: "local" (straight to the goal, the original
+    #: planner), "wt" (waypoints are successive horizon targets), "pt" (wt + tracking factors)
+    mode: str = "local"
+    #: the horizon state has reached a waypoint within this distance (m)
+    waypoint_threshold: float = 1.0
+    sigma_tracking: float = 0.15
+    #: tracking factor: waypoint switch radius, pull saturation, forward-pull divisor
+    r_switch: float = 1.0
+    d_a: float = 2.0
+    s_v: float = 5.0
+    #: tracking factor Jacobian: "paper" (eq. 5, sign toward the path) or "exact"
+    tracking_jacobian: str = "paper"
 
     def __post_init__(self) -> None:
         for name in ("radius", "v_target", "T_horizon", "dt_sim", "r_comms"):
@@ -96,6 +110,12 @@ class PlannerConfig:
             raise ValueError(f"on_arrival must be 'stop' or 'despawn', got {self.on_arrival!r}")
         if self.d_safe_multiplier <= 0:
             raise ValueError("d_safe_multiplier must be positive")
+        if self.mode not in ("local", "wt", "pt"):
+            raise ValueError(f"mode must be 'local', 'wt' or 'pt', got {self.mode!r}")
+        for name in ("waypoint_threshold", "sigma_tracking", "r_switch", "d_a", "s_v"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"PlannerConfig.{name} must be positive, got {v}")
 
     @property
     def tolerance(self) -> float:
@@ -189,15 +209,25 @@ class Simulator:
         )
         self._carry: dict | None = None
         self.engine: GBPEngine | None = None
+        self.tracking: TrackingFactor | None = None
 
     # -- robots ------------------------------------------------------------------------
     def spawn(
-        self, start: Sequence[float], goal: Sequence[float], radius: float | None = None
+        self,
+        start: Sequence[float],
+        goal: Sequence[float],
+        radius: float | None = None,
+        path: Array | None = None,
     ) -> int:
         """Add a robot at ``start`` (2,) heading for ``goal`` (2,); returns its id.
 
+        ``path`` ``(n, 2)`` is its global path (first point ``start``, last ``goal``); in
+        ``wt``/``pt`` mode without one the path is the straight line. In ``local`` mode a
+        path is ignored.
+
         Raises:
-            ValueError: non-finite input, or bounding circles overlapping another robot.
+            ValueError: non-finite input, a malformed path, or bounding circles
+                overlapping another robot.
         """
         r = self.cfg.radius if radius is None else float(radius)
         start = np.asarray(start, dtype=float).reshape(-1)
@@ -215,10 +245,34 @@ class Simulator:
                     f"robot spawned at {start.tolist()} overlaps robot {other.rid} at "
                     f"{other.state[:2].tolist()} (distance {d:.3g} m < {r + other.radius:.3g} m)"
                 )
-        current, horizon = initial_horizon(start, goal, self.cfg.v_target, self.cfg.T_horizon)
-        rob = Robot(
-            self._next_rid, r, goal, current, horizon, interpolate(current, horizon, self.steps)
-        )
+        if self.cfg.mode == "local":
+            current, horizon = initial_horizon(start, goal, self.cfg.v_target, self.cfg.T_horizon)
+            rob = Robot(
+                self._next_rid,
+                r,
+                goal,
+                current,
+                horizon,
+                interpolate(current, horizon, self.steps),
+                spawned_at=self.time,
+            )
+        else:
+            path = _check_path(np.stack([start, goal]) if path is None else path, start, goal)
+            current, horizon, means, waypoint, seg = initial_on_path(
+                path, self.cfg.v_target, self.cfg.T_horizon, self.steps
+            )
+            rob = Robot(
+                self._next_rid,
+                r,
+                goal,
+                current,
+                horizon,
+                means,
+                path=path,
+                waypoint=waypoint,
+                segments=seg.astype(np.int64),
+                spawned_at=self.time,
+            )
         self._next_rid += 1
         self.robots.append(rob)
         return rob.rid
@@ -288,6 +342,28 @@ class Simulator:
                     (base + np.arange(1, K - 1)).reshape(-1, 1),
                     kind=self.obstacle,
                     params={},
+                )
+            )
+        if self.cfg.mode == "pt" and K > 2:
+            tracking = TrackingFactor(
+                [r.path for r in self.robots],
+                r_switch=self.cfg.r_switch,
+                d_a=self.cfg.d_a,
+                s_v=self.cfg.s_v,
+                sigma=self.cfg.sigma_tracking,
+                jacobian=self.cfg.tracking_jacobian,
+            )
+            self.tracking = tracking
+            groups.append(
+                FactorGroup(
+                    "tracking",
+                    (4,),
+                    (base + np.arange(1, K - 1)).reshape(-1, 1),
+                    kind=tracking,
+                    params={
+                        "path": np.repeat(np.arange(N), K - 2),
+                        "segment": np.concatenate([r.segments[1 : K - 1] for r in self.robots]),
+                    },
                 )
             )
         P, m = links.a.size, K - 1
@@ -409,6 +485,17 @@ class Simulator:
             self.gaps.append(float(np.abs(ref - means).max()))
         for r, mu in zip(self.robots, means, strict=True):
             r.mean = mu
+        if cfg.mode == "pt" and cfg.solver == "gbp" and self.engine is not None and self.K > 2:
+            seg = self.engine.groups[self._group_index("tracking")].g.params["segment"]
+            seg = np.asarray(seg).reshape(N, self.K - 2)
+            for r, row in zip(self.robots, seg, strict=True):
+                r.segments[1 : self.K - 1] = row
+
+    def _group_index(self, label: str) -> int:
+        for i, gs in enumerate(self.engine.groups):
+            if gs.g.label == label:
+                return i
+        raise KeyError(label)
 
     def step(self) -> None:
         """Advance the simulation by ``dt_sim``: :meth:`plan`, then move the robots."""
@@ -428,11 +515,15 @@ class Simulator:
         keep = []
         for r in self.robots:
             r.state = r.state + f * (r.mean[1] - r.mean[0])
-            d = r.goal - r.horizon[:2]
+            target = r.goal if r.path is None else r.path[r.waypoint]
+            d = target - r.horizon[:2]
             dist = float(np.linalg.norm(d))
             speed = min(cfg.v_target, dist / cfg.dt_sim)
             u = d / dist if dist > 1e-12 else np.zeros(2)
             r.horizon = np.concatenate([r.horizon[:2] + u * speed * cfg.dt_sim, u * speed])
+            if r.path is not None and r.waypoint < len(r.path) - 1:
+                if np.linalg.norm(r.path[r.waypoint] - r.horizon[:2]) < cfg.waypoint_threshold:
+                    r.waypoint += 1
             if not r.arrived and np.linalg.norm(r.goal - r.state[:2]) < cfg.tolerance:
                 r.arrived = True
             if r.arrived and cfg.on_arrival == "despawn":
@@ -481,6 +572,17 @@ class Simulator:
         K = self.K
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
+        tracking = None
+        if self.cfg.mode == "pt" and K > 2 and self.robots:
+            # the exact Jacobian: LM needs the derivative of h
+            tracking = TrackingFactor(
+                [r.path for r in self.robots],
+                r_switch=self.cfg.r_switch,
+                d_a=self.cfg.d_a,
+                s_v=self.cfg.s_v,
+                sigma=self.cfg.sigma_tracking,
+                jacobian="exact",
+            )
         for i, r in enumerate(self.robots):
             mu = r.mean if means is None else means[i]
             for k in range(K):
@@ -496,6 +598,13 @@ class Simulator:
             if self.obstacle is not None:
                 for k in range(1, K - 1):
                     graph.add(self.obstacle.custom_factor([self.key(i, k)]))
+            if tracking is not None:
+                for k in range(1, K - 1):
+                    graph.add(
+                        tracking.custom_factor(
+                            [self.key(i, k)], path=np.int64(i), segment=np.int64(r.segments[k])
+                        )
+                    )
         if len(self.robots) > 1:
             pos = np.stack([r.state[:2] for r in self.robots])
             for i, j in cKDTree(pos).query_pairs(self.cfg.r_comms):
@@ -517,6 +626,22 @@ class Simulator:
                 for i in range(len(self.robots))
             ]
         )
+
+
+def _check_path(path: Array, start: Array, goal: Array) -> Array:
+    """A validated ``(n, 2)`` global path from ``start`` to ``goal``."""
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] < 2:
+        raise ValueError(f"a global path must be (n >= 2, 2), got shape {path.shape}")
+    if not np.all(np.isfinite(path)):
+        raise ValueError("a global path must be finite")
+    if np.linalg.norm(path[0] - start) > 1e-6 or np.linalg.norm(path[-1] - goal) > 1e-6:
+        raise ValueError(
+            f"a global path must run from the start {start.tolist()} to the goal "
+            f"{goal.tolist()}, got {path[0].tolist()} ... {path[-1].tolist()}"
+        )
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-9])
+    return path[keep] if keep.sum() >= 2 else np.stack([start, goal])
 
 
 def refresh_beliefs(eng: GBPEngine) -> None:
