@@ -67,6 +67,7 @@ from gbp_gtsam.factors.kind import Array, FactorKind, Params
 
 _JACOBIANS = ("paper", "exact")
 _CORNERS = ("printed", "toward_corner")
+_SWITCHES = ("radius", "radius_or_passed")
 
 
 def _as_index(value: Array, what: str) -> Array:
@@ -105,6 +106,7 @@ class TrackingFactor(FactorKind):
     sigma: float = 0.15
     jacobian: str = "paper"
     corner: str = "printed"
+    switch: str = "radius"
     table: Array = field(init=False, repr=False)
     lengths: Array = field(init=False, repr=False)
 
@@ -144,6 +146,10 @@ class TrackingFactor(FactorKind):
         if self.jacobian not in _JACOBIANS:
             raise ValueError(
                 f"tracking factor: jacobian must be one of {_JACOBIANS}, got {self.jacobian!r}"
+            )
+        if self.switch not in _SWITCHES:
+            raise ValueError(
+                f"tracking factor: switch must be one of {_SWITCHES}, got {self.switch!r}"
             )
         if self.corner not in _CORNERS:
             raise ValueError(
@@ -192,12 +198,22 @@ class TrackingFactor(FactorKind):
     def advance(self, xs: Sequence[Array], params: Params) -> dict[str, Array]:
         """Move each instance to the next segment when within ``r_switch`` of its end.
 
+        With ``switch="radius_or_passed"`` an instance also moves on once its projection
+        on segment ``i`` lies beyond the segment's end (``(x - p_i)·l_i ≥ |l_i|²``): a
+        variable that cut the corner by more than ``r_switch`` is not held on the old
+        segment's line for ever (the paper's rule, ``"radius"``, would hold it).
+
         Returns ``{"path", "segment"}`` ``(B,)`` ints (path unchanged).
         """
         x = np.asarray(xs[0], dtype=float)
         path, seg = self._indices(params["path"], params["segment"])
+        start = self.table[path, seg]
         end = self.table[path, seg + 1]
         near = np.linalg.norm(x[:, :2] - end, axis=1) < self.r_switch
+        if self.switch == "radius_or_passed":
+            seg_vec = end - start
+            along = np.einsum("bi,bi->b", x[:, :2] - start, seg_vec)
+            near |= along >= np.einsum("bi,bi->b", seg_vec, seg_vec)
         can = seg + 1 <= self.lengths[path] - 2
         return {"path": path, "segment": np.where(near & can, seg + 1, seg)}
 

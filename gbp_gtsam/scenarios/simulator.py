@@ -90,6 +90,10 @@ class PlannerConfig:
     s_v: float = 5.0
     #: tracking factor Jacobian: "paper" (eq. 5, sign toward the path) or "exact"
     tracking_jacobian: str = "paper"
+    #: tracking factor segment switch: "radius" (the paper's rule) or "radius_or_passed"
+    #: (also once past the segment's end; without it a variable that cut a corner by more
+    #: than r_switch stays on the old segment's line and the robot stalls)
+    tracking_switch: str = "radius_or_passed"
 
     def __post_init__(self) -> None:
         for name in ("radius", "v_target", "T_horizon", "dt_sim", "r_comms"):
@@ -352,6 +356,7 @@ class Simulator:
                 s_v=self.cfg.s_v,
                 sigma=self.cfg.sigma_tracking,
                 jacobian=self.cfg.tracking_jacobian,
+                switch=self.cfg.tracking_switch,
             )
             self.tracking = tracking
             groups.append(
