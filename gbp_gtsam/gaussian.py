@@ -129,3 +129,103 @@ def schur_message(
         out_lam -= l_kr[:, j, None, :] * X[j, None, :nk, :]
         out_eta -= l_kr[:, j, :] * X[j, nk, :]
     return out_lam, out_eta
+
+
+def tri_index(n: int) -> tuple[Array, Array, Array]:
+    """Packed upper-triangle layout of symmetric ``(n, n)`` matrices.
+
+    Returns ``(iu, ju, full)``: row and column of each packed entry (row-major
+    upper triangle, ``n (n + 1) / 2`` of them) and the ``(n, n)`` packed index of
+    every full entry, so that ``packed = A[iu, ju]`` and ``A = packed[full]``.
+    """
+    iu, ju = np.triu_indices(n)
+    full = np.zeros((n, n), dtype=np.int64)
+    full[iu, ju] = np.arange(iu.size)
+    full[ju, iu] = np.arange(iu.size)
+    return iu, ju, full
+
+
+def schur_rows(
+    P: Array,
+    q: Array,
+    s0: int,
+    ds: int,
+    r0: int,
+    dr: int,
+    C: Array,
+    c: Array,
+    tol: float = PIVOT_TOL,
+    out_lam: Array | None = None,
+) -> tuple[Array, Array]:
+    """Binary-factor message onto slot ``s`` with the other slot ``r`` marginalised.
+
+    ``Λ = P_ss − P_sr M⁻¹ P_rs``, ``η = q_s − P_sr M⁻¹ (q_r + c)`` with
+    ``M = P_rr + C``, computed row by row (each entry one ``(B,)`` row): with the
+    Cholesky factor ``M = L Lᵀ`` (pivots floored as ``chol_solve``'s
+    ``"marginalise"``), ``W = L⁻¹ P_rs`` and ``y = L⁻¹ (q_r + c)``, so
+    ``Λ = P_ss − Wᵀ W`` (only its upper triangle is formed) and ``η = q_s − Wᵀ y``.
+    No back substitution, no ``(n, n, B)`` temporaries.
+
+    Args:
+        P: ``(D, D, B)`` potentials; q: ``(D, B)``.
+        s0, ds / r0, dr: first index and dimension of the two slots in ``D``.
+        C: ``(T_r, B)`` packed (upper-triangle, :func:`tri_index`) symmetric
+            incoming precision on ``r``; c: ``(dr, B)`` its information vector.
+        out_lam: optional ``(T_s, B)`` buffer for the packed result.
+
+    Returns:
+        packed ``Λ`` ``(T_s, B)`` and ``η`` ``(ds, B)``.
+    """
+    B = P.shape[2]
+    fr = tri_index(dr)[2]
+    L = [[None] * dr for _ in range(dr)]
+    inv = [None] * dr
+    for j in range(dr):
+        d0 = P[r0 + j, r0 + j] + C[fr[j, j]]
+        if j:
+            t = L[j][0] * L[j][0]
+            for k in range(1, j):
+                t += L[j][k] * L[j][k]
+            s = d0 - t
+        else:
+            s = d0.copy()
+        floor = np.abs(d0)
+        floor *= tol
+        good = s > floor
+        if not good.all():
+            s = np.where(good, s, np.where(d0 > 0, np.maximum(floor, 1e-300), 1.0))
+        np.sqrt(s, out=s)
+        r = np.divide(1.0, s, out=s)
+        inv[j] = r
+        for i in range(j + 1, dr):
+            t = P[r0 + i, r0 + j] + C[fr[i, j]]
+            for k in range(j):
+                t -= L[i][k] * L[j][k]
+            t *= r
+            L[i][j] = t
+    # forward substitution: W = L^-1 P_rs (dr x ds), y = L^-1 (q_r + c)
+    W = [[None] * (ds + 1) for _ in range(dr)]
+    for i in range(dr):
+        for col in range(ds + 1):
+            t = P[r0 + i, s0 + col].copy() if col < ds else q[r0 + i] + c[i]
+            for k in range(i):
+                t -= L[i][k] * W[k][col]
+            t *= inv[i]
+            W[i][col] = t
+    T = ds * (ds + 1) // 2
+    lam = np.empty((T, B)) if out_lam is None else out_lam
+    eta = np.empty((ds, B))
+    tmp = np.empty(B)
+    k = 0
+    for a in range(ds):
+        for b in range(a, ds + 1):
+            dst = eta[a] if b == ds else lam[k]
+            src = q[s0 + a] if b == ds else P[s0 + a, s0 + b]
+            np.multiply(W[0][a], W[0][b], out=dst)
+            for i in range(1, dr):
+                np.multiply(W[i][a], W[i][b], out=tmp)
+                dst += tmp
+            np.subtract(src, dst, out=dst)
+            if b < ds:
+                k += 1
+    return lam, eta

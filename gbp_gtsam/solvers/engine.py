@@ -28,7 +28,15 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from gbp_gtsam.gaussian import PIVOT_TOL, chol_inverse, chol_solve, matvec, schur_message
+from gbp_gtsam.gaussian import (
+    PIVOT_TOL,
+    chol_inverse,
+    chol_solve,
+    matvec,
+    schur_message,
+    schur_rows,
+    tri_index,
+)
 from gbp_gtsam.solvers.graph import FactorGroup, Variables, key_name
 
 Array = np.ndarray
@@ -44,21 +52,33 @@ class GBPDivergenceError(FloatingPointError):
 
 @dataclass
 class _Class:
-    """Variables of one tangent dimension ``d`` and the messages into them."""
+    """Variables of one tangent dimension ``d`` and the messages into them.
+
+    Precisions are symmetric and stored *packed*: the ``T = d (d + 1) / 2``
+    upper-triangle entries (:func:`gbp_gtsam.gaussian.tri_index` order), ``(T, n)``;
+    ``lam[full]`` is the ``(d, d, n)`` matrix.
+    """
 
     d: int
     var: Array  # (V_c,) global variable ids
     mean: Array  # (d, V_c)
-    bel_lam: Array  # (d, d, V_c)
+    bel_lam: Array  # (T, V_c) packed
     bel_eta: Array  # (d, V_c)
     target: Array  # (N_c,) local variable index of each message
     echo: Array  # (N_c,) message subtracted to form the variable -> factor message
-    msg_lam: Array  # (d, d, N_c)
+    msg_lam: Array  # (T, N_c) packed
     msg_eta: Array  # (d, N_c)
-    inc_lam: Array  # (d, d, N_c)
+    inc_lam: Array  # (T, N_c) packed
     inc_eta: Array  # (d, N_c)
     deficient: Array  # (V_c,) bool: belief singular at the last update
     echo_is_self: bool = True  # every echo is the message's own index
+    iu: Array | None = None  # (T,) row of each packed entry
+    ju: Array | None = None  # (T,) column of each packed entry
+    full: Array | None = None  # (d, d) packed index of each full entry
+
+    def unpack(self, lam: Array) -> Array:
+        """``(T, n)`` packed → ``(d, d, n)`` full symmetric matrices."""
+        return lam[self.full]
 
 
 class _GroupState:
@@ -75,6 +95,8 @@ class _GroupState:
         self.pot_lam = np.zeros((self.D, self.D, B))
         self.pot_eta = np.zeros((self.D, B))
         self.active = np.ones(B, dtype=bool)
+        # per slot, the cancellation-noise level of its messages (see _clean)
+        self.noise = [np.zeros(B) for _ in group.dims]
         self.linearised = np.zeros(B, dtype=bool)
         self.lin_mean = np.zeros((self.D, B))
         self.error = np.zeros(B)
@@ -124,12 +146,11 @@ class GBPEngine:
             self.cls_of_var[ids] = len(self.classes)
             mean = np.stack([variables.start[i] for i in ids], axis=1) if ids.size else None
             V = ids.size
-            self.classes.append(
-                _Class(
+            cl_new = _Class(
                     d,
                     ids,
                     mean,
-                    np.zeros((d, d, V)),
+                    np.zeros((d * (d + 1) // 2, V)),
                     np.zeros((d, V)),
                     None,
                     None,
@@ -139,7 +160,8 @@ class GBPEngine:
                     None,
                     np.zeros(V, dtype=bool),
                 )
-            )
+            cl_new.iu, cl_new.ju, cl_new.full = tri_index(d)
+            self.classes.append(cl_new)
         counts = [0] * len(self.classes)
         self.groups: list[_GroupState] = []
         targets: list[list[Array]] = [[] for _ in self.classes]
@@ -167,8 +189,9 @@ class GBPEngine:
             cl.target = np.concatenate(targets[c]) if targets[c] else np.zeros(0, np.int64)
             cl.echo = np.concatenate(echoes[c]) if echoes[c] else np.zeros(0, np.int64)
             cl.echo_is_self = bool(np.array_equal(cl.echo, np.arange(N)))
-            cl.msg_lam, cl.msg_eta = np.zeros((d, d, N)), np.zeros((d, N))
-            cl.inc_lam, cl.inc_eta = np.zeros((d, d, N)), np.zeros((d, N))
+            T = d * (d + 1) // 2
+            cl.msg_lam, cl.msg_eta = np.zeros((T, N)), np.zeros((d, N))
+            cl.inc_lam, cl.inc_eta = np.zeros((T, N)), np.zeros((d, N))
         self.manifold = np.flatnonzero(~variables.vector)
         self.origins = gtsam.Values(variables.origins)
         self.iteration = 0
@@ -228,9 +251,9 @@ class GBPEngine:
             for j in np.flatnonzero(moved):
                 dv[:, j] = shift[int(glob[j])]
             dm = dv[:, cl.target]
-            cl.msg_eta -= matvec(cl.msg_lam, dm)
-            cl.inc_eta -= matvec(cl.inc_lam, dm)
-            cl.bel_eta -= matvec(cl.bel_lam, dv)
+            cl.msg_eta -= matvec(cl.unpack(cl.msg_lam), dm)
+            cl.inc_eta -= matvec(cl.unpack(cl.inc_lam), dm)
+            cl.bel_eta -= matvec(cl.unpack(cl.bel_lam), dv)
             cl.mean[:, moved] = 0.0
         for gs in self.groups:
             parts = []
@@ -291,6 +314,9 @@ class GBPEngine:
                 f"{g.label} factor on {names} linearised to a non-finite potential at "
                 f"iteration {self.iteration} (the estimate of {names} diverged)"
             )
+        for s, ix in enumerate(gs.slot_idx):
+            sl = slice(int(ix[0]), int(ix[-1]) + 1)
+            gs.noise[s][rows] = _NOISE * np.abs(gs.pot_lam[sl, sl][:, :, rows]).max(axis=(0, 1))
         gs.linearised[rows] = True
         gs.lin_mean[:, rows] = x
 
@@ -321,15 +347,16 @@ class GBPEngine:
         for c, cl in enumerate(self.classes):
             if cl.target.size == 0:
                 continue
-            if cl.echo_is_self:
-                cav_lam = np.take(cl.bel_lam, cl.target, axis=2)
-                cav_lam -= cl.msg_lam
-                cav_eta = np.take(cl.bel_eta, cl.target, axis=1)
-                cav_eta -= cl.msg_eta
-            else:
-                cav_lam = cl.bel_lam[:, :, cl.target] - cl.msg_lam[:, :, cl.echo]
-                cav_eta = cl.bel_eta[:, cl.target] - cl.msg_eta[:, cl.echo]
             mask = None if refresh is None else refresh.get(c)
+            if mask is None and cl.echo_is_self:
+                # in place: no fresh (mmap-backed, page-faulting) arrays per iteration
+                np.take(cl.bel_lam, cl.target, axis=1, out=cl.inc_lam, mode="clip")
+                np.subtract(cl.inc_lam, cl.msg_lam, out=cl.inc_lam)
+                np.take(cl.bel_eta, cl.target, axis=1, out=cl.inc_eta, mode="clip")
+                np.subtract(cl.inc_eta, cl.msg_eta, out=cl.inc_eta)
+                continue
+            cav_lam = cl.bel_lam[:, cl.target] - cl.msg_lam[:, cl.echo]
+            cav_eta = cl.bel_eta[:, cl.target] - cl.msg_eta[:, cl.echo]
             if mask is None:
                 cl.inc_lam, cl.inc_eta = cav_lam, cav_eta
             else:
@@ -386,79 +413,71 @@ class GBPEngine:
         else:
             msel = [off + sel for off in gs.off]
         cls = [self.classes[c] for c in gs.cls]
-        inc = [(cl.inc_lam[:, :, m], cl.inc_eta[:, m]) for cl, m in zip(cls, msel, strict=True)]
+        inc = [(cl.inc_lam[:, m], cl.inc_eta[:, m]) for cl, m in zip(cls, msel, strict=True)]
         active = gs.active[sel]
         send = g.send[sel]
+        starts = [int(ix[0]) for ix in gs.slot_idx]
         slots = [slice(int(ix[0]), int(ix[-1]) + 1) for ix in gs.slot_idx]
         full = None
         for s in range(a):
             send_s = send[:, s]
             if not send_s.any():
                 continue
+            cl, m = cls[s], msel[s]
             Ls = slots[s]
             if a == 1:
-                new_lam, new_eta = P, q
+                new_lam, new_eta = P[cl.iu, cl.ju], q
             elif a == 2:
                 r = 1 - s
-                Lr = slots[r]
-                ds, dr = g.dims[s], g.dims[r]
-                M = P[Lr, Lr] + inc[r][0]
-                rhs = np.empty((dr, ds + 1, M.shape[2]))
-                rhs[:, :ds] = P[Lr, Ls]
-                rhs[:, ds] = q[Lr] + inc[r][1]
-                X, _ = chol_solve(M, rhs, tol)
-                K = P[Ls, Lr]
-                new_lam = P[Ls, Ls].copy()
-                new_eta = q[Ls].copy()
-                for j in range(dr):
-                    new_lam -= K[:, j, None, :] * X[j, None, :ds]
-                    new_eta -= K[:, j] * X[j, ds]
-                new_lam, new_eta = _clean(new_lam, new_eta, P[Ls, Ls])
+                new_lam, new_eta = schur_rows(
+                    P, q, starts[s], g.dims[s], starts[r], g.dims[r], inc[r][0], inc[r][1], tol
+                )
+                new_eta = _clean(new_lam, new_eta, gs.noise[s][sel], cl.full)
             else:
                 if full is None:
                     full_lam, full_eta = P.copy(), q.copy()
                     for t in range(a):
-                        full_lam[slots[t], slots[t]] += inc[t][0]
+                        full_lam[slots[t], slots[t]] += cls[t].unpack(inc[t][0])
                         full_eta[slots[t]] += inc[t][1]
                     full = True
                 # the slot's own incoming message is excluded from its outgoing one
-                full_lam[Ls, Ls] -= inc[s][0]
+                own = cl.unpack(inc[s][0])
+                full_lam[Ls, Ls] -= own
                 full_eta[Ls] -= inc[s][1]
                 new_lam, new_eta = schur_message(full_lam, full_eta, gs.slot_idx[s], tol)
-                new_lam, new_eta = _clean(new_lam, new_eta, P[Ls, Ls])
-                full_lam[Ls, Ls] += inc[s][0]
+                new_lam = new_lam[cl.iu, cl.ju]
+                new_eta = _clean(new_lam, new_eta, gs.noise[s][sel], cl.full)
+                full_lam[Ls, Ls] += own
                 full_eta[Ls] += inc[s][1]
             ok = active & send_s
             if not ok.all():
                 new_lam = np.where(ok, new_lam, 0.0)
                 new_eta = np.where(ok, new_eta, 0.0)
-            cl, m = cls[s], msel[s]
             if self.opt.damping > 0.0:
                 damp = self.opt.damping
-                new_lam = (1.0 - damp) * new_lam + damp * cl.msg_lam[:, :, m]
+                new_lam = (1.0 - damp) * new_lam + damp * cl.msg_lam[:, m]
                 new_eta = (1.0 - damp) * new_eta + damp * cl.msg_eta[:, m]
-            cl.msg_lam[:, :, m] = new_lam
+            cl.msg_lam[:, m] = new_lam
             cl.msg_eta[:, m] = new_eta
 
     def _update_beliefs(self, cl: _Class) -> float:
         d, V = cl.d, cl.var.size
         if V == 0:
             return 0.0
-        lam = np.empty((d, d, V))
+        lam = np.empty((cl.iu.size, V))  # packed
         eta = np.empty((d, V))
         for i in range(d):
             eta[i] = np.bincount(cl.target, weights=cl.msg_eta[i], minlength=V)
-            for j in range(i, d):
-                lam[i, j] = np.bincount(cl.target, weights=cl.msg_lam[i, j], minlength=V)
-                if j != i:
-                    lam[j, i] = lam[i, j]
-        scale = np.abs(lam).max(axis=(0, 1))
-        rel = np.abs(lam - cl.bel_lam).max(axis=(0, 1)) / np.where(scale > 0, scale, 1.0)
+        for k in range(cl.iu.size):
+            lam[k] = np.bincount(cl.target, weights=cl.msg_lam[k], minlength=V)
+        scale = np.abs(lam).max(axis=0)
+        rel = np.abs(lam - cl.bel_lam).max(axis=0) / np.where(scale > 0, scale, 1.0)
         self.lam_change = max(self.lam_change, float(rel.max()))
         cl.bel_lam, cl.bel_eta = lam, eta
-        resid = eta - matvec(lam, cl.mean)
+        lam_full = cl.unpack(lam)
+        resid = eta - matvec(lam_full, cl.mean)
         step, deficient = chol_solve(
-            lam, resid[:, None, :], self.opt.pivot_tolerance, singular="hold"
+            lam_full, resid[:, None, :], self.opt.pivot_tolerance, singular="hold"
         )
         cl.deficient = deficient
         new = cl.mean + step[:, 0, :]
@@ -479,7 +498,7 @@ class GBPEngine:
         for cl in self.classes:
             if cl.var.size == 0:
                 continue
-            inv, _ = chol_inverse(cl.bel_lam, self.opt.pivot_tolerance)
+            inv, _ = chol_inverse(cl.unpack(cl.bel_lam), self.opt.pivot_tolerance)
             for j, v in enumerate(cl.var):
                 out[int(self.vars.keys[v])] = inv[:, :, j].copy()
         return out
@@ -529,22 +548,24 @@ _BLOCK = 2048
 _NOISE = 1e-12
 
 
-def _clean(lam: Array, eta: Array, ref: Array) -> tuple[Array, Array]:
-    """Zero the cancellation noise of Schur-complement messages.
+def _clean(lam: Array, eta: Array, thr: Array, full: Array) -> Array:
+    """Zero the cancellation noise of Schur-complement messages, in place.
 
     A message that should carry no information in some direction comes out of
     the subtraction ``Λ_ss - Λ_sr M⁻¹ Λ_rs`` as rounding noise (~1e-16 of the
-    factor's own block ``ref``), possibly indefinite. Entries below ``_NOISE`` of
-    ``ref``'s largest entry are set to zero, and ``η`` is zeroed on rows whose
-    precision vanished, so such a direction carries exactly no information.
+    factor's own block ``Λ_ss``), possibly indefinite. Entries of the packed
+    ``lam`` ``(T, B)`` with ``|Λ_ij| <= thr`` (``_NOISE`` times the largest entry
+    of ``Λ_ss``, kept per factor from its linearisation) are set to zero, and
+    ``η`` is zeroed on rows whose precision vanished (``full``: ``(d, d)`` packed
+    index), so such a direction carries exactly no information. Returns ``η``.
     """
-    scale = np.abs(ref).max(axis=(0, 1))  # (B,)
-    small = np.abs(lam) <= _NOISE * scale
-    if small.any():
-        lam[small] = 0.0
-        dead = ~np.any(lam != 0.0, axis=1)  # (d, B)
+    np.copyto(lam, 0.0, where=np.abs(lam) <= thr)
+    d = full.shape[0]
+    diag = lam[full[np.arange(d), np.arange(d)]]
+    if not diag.all():  # a row can only be all zero where its diagonal is
+        dead = ~np.any(lam[full] != 0.0, axis=1)  # (d, B)
         eta = np.where(dead, 0.0, eta)
-    return lam, eta
+    return eta
 
 
 def _complete(delta: gtsam.VectorValues, origins: gtsam.Values, variables: Variables):
