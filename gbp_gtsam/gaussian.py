@@ -7,6 +7,8 @@ loops below run over the (small) matrix dimension, never over the batch.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 Array = np.ndarray
@@ -131,6 +133,7 @@ def schur_message(
     return out_lam, out_eta
 
 
+@functools.cache
 def tri_index(n: int) -> tuple[Array, Array, Array]:
     """Packed upper-triangle layout of symmetric ``(n, n)`` matrices.
 
@@ -142,6 +145,8 @@ def tri_index(n: int) -> tuple[Array, Array, Array]:
     full = np.zeros((n, n), dtype=np.int64)
     full[iu, ju] = np.arange(iu.size)
     full[ju, iu] = np.arange(iu.size)
+    for x in (iu, ju, full):
+        x.setflags(write=False)
     return iu, ju, full
 
 
@@ -207,10 +212,15 @@ def schur_rows(
     W = [[None] * (ds + 1) for _ in range(dr)]
     for i in range(dr):
         for col in range(ds + 1):
-            t = P[r0 + i, s0 + col].copy() if col < ds else q[r0 + i] + c[i]
-            for k in range(i):
-                t -= L[i][k] * W[k][col]
-            t *= inv[i]
+            src = P[r0 + i, s0 + col] if col < ds else q[r0 + i] + c[i]
+            if i:
+                t = L[i][0] * W[0][col]
+                for k in range(1, i):
+                    t += L[i][k] * W[k][col]
+                np.subtract(src, t, out=t)
+                t *= inv[i]
+            else:
+                t = src * inv[0]
             W[i][col] = t
     T = ds * (ds + 1) // 2
     lam = np.empty((T, B)) if out_lam is None else out_lam

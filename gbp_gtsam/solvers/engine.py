@@ -398,8 +398,9 @@ class GBPEngine:
     def _update_messages(self, gs: _GroupState, rows: Array | None) -> None:
         """Recompute the outgoing messages of ``rows`` (None: all), in cache-sized blocks."""
         n = gs.g.size if rows is None else rows.size
-        for start in range(0, n, _BLOCK):
-            stop = min(n, start + _BLOCK)
+        size = -(-n // -(-n // _BLOCK))  # equal blocks of at most _BLOCK
+        for start in range(0, n, size):
+            stop = min(n, start + size)
             self._messages_block(gs, slice(start, stop) if rows is None else rows[start:stop])
 
     def _messages_block(self, gs: _GroupState, sel: slice | Array) -> None:
@@ -540,9 +541,10 @@ class GBPEngine:
         return total
 
 
-#: Factors per block of the message update: temporaries stay in cache (and below
-#: the allocator's mmap threshold), which is ~1.5x faster than whole-batch arrays.
-_BLOCK = 2048
+#: Most factors per block of the message update (a group is split into equal
+#: blocks). The binary kernel works on ``(B,)`` rows only (64 KB at 8,192), so the
+#: block mainly amortises numpy's per-call overhead; 2,048 was ~1.25x slower.
+_BLOCK = 8192
 
 #: Message entries below this fraction of the factor's own block are cancellation noise.
 _NOISE = 1e-12
