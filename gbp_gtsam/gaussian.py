@@ -182,32 +182,7 @@ def schur_rows(
         packed ``Λ`` ``(T_s, B)`` and ``η`` ``(ds, B)``.
     """
     B = P.shape[2]
-    fr = tri_index(dr)[2]
-    L = [[None] * dr for _ in range(dr)]
-    inv = [None] * dr
-    for j in range(dr):
-        d0 = P[r0 + j, r0 + j] + C[fr[j, j]]
-        if j:
-            t = L[j][0] * L[j][0]
-            for k in range(1, j):
-                t += L[j][k] * L[j][k]
-            s = d0 - t
-        else:
-            s = d0.copy()
-        floor = np.abs(d0)
-        floor *= tol
-        good = s > floor
-        if not good.all():
-            s = np.where(good, s, np.where(d0 > 0, np.maximum(floor, 1e-300), 1.0))
-        np.sqrt(s, out=s)
-        r = np.divide(1.0, s, out=s)
-        inv[j] = r
-        for i in range(j + 1, dr):
-            t = P[r0 + i, r0 + j] + C[fr[i, j]]
-            for k in range(j):
-                t -= L[i][k] * L[j][k]
-            t *= r
-            L[i][j] = t
+    L, inv = _chol_rows(P, r0, dr, C, tol)
     # forward substitution: W = L^-1 P_rs (dr x ds), y = L^-1 (q_r + c)
     W = [[None] * (ds + 1) for _ in range(dr)]
     for i in range(dr):
@@ -238,4 +213,90 @@ def schur_rows(
             np.subtract(src, dst, out=dst)
             if b < ds:
                 k += 1
+    return lam, eta
+
+
+def _chol_rows(P: Array, r0: int, dr: int, C: Array, tol: float) -> tuple[list, list]:
+    """Rows of the Cholesky factor of ``M = P[r, r] + C`` (``C`` packed), as
+    ``chol_solve``'s ``"marginalise"``: ``L[i][j]`` (``i > j``) and ``1 / L_jj``."""
+    fr = tri_index(dr)[2]
+    L = [[None] * dr for _ in range(dr)]
+    inv = [None] * dr
+    for j in range(dr):
+        d0 = P[r0 + j, r0 + j] + C[fr[j, j]]
+        if j:
+            t = L[j][0] * L[j][0]
+            for k in range(1, j):
+                t += L[j][k] * L[j][k]
+            s = d0 - t
+        else:
+            s = d0.copy()
+        floor = np.abs(d0)
+        floor *= tol
+        good = s > floor
+        if not good.all():
+            s = np.where(good, s, np.where(d0 > 0, np.maximum(floor, 1e-300), 1.0))
+        np.sqrt(s, out=s)
+        r = np.divide(1.0, s, out=s)
+        inv[j] = r
+        for i in range(j + 1, dr):
+            t = P[r0 + i, r0 + j] + C[fr[i, j]]
+            for k in range(j):
+                t -= L[i][k] * L[j][k]
+            t *= r
+            L[i][j] = t
+    return L, inv
+
+
+def schur_rows_rank1(
+    P: Array,
+    q: Array,
+    v: Array,
+    s0: int,
+    ds: int,
+    r0: int,
+    dr: int,
+    C: Array,
+    c: Array,
+    tol: float = PIVOT_TOL,
+) -> tuple[Array, Array]:
+    """:func:`schur_rows` for a rank-1 potential ``P = v vᵀ`` (a scalar residual).
+
+    With ``w = L⁻¹ v_r`` (``M = P_rr + C = L Lᵀ``) and ``y = L⁻¹ (q_r + c)``,
+    ``W = w v_sᵀ``, so ``Λ = P_ss − (wᵀw) v_s v_sᵀ`` and ``η = q_s − (wᵀy) v_s``:
+    the Sherman–Morrison form ``λ/(1 + λ s) j_s j_sᵀ`` (``s = j_rᵀ C⁻¹ j_r``), with
+    singular directions of ``C`` floored exactly like the generic path.
+    """
+    B = P.shape[2]
+    L, inv = _chol_rows(P, r0, dr, C, tol)
+    w: list = [None] * dr
+    y: list = [None] * dr
+    for i in range(dr):
+        for vec, src in ((w, v[r0 + i]), (y, q[r0 + i] + c[i])):
+            if i:
+                t = L[i][0] * vec[0]
+                for k in range(1, i):
+                    t += L[i][k] * vec[k]
+                np.subtract(src, t, out=t)
+                t *= inv[i]
+            else:
+                t = src * inv[0]
+            vec[i] = t
+    u = w[0] * w[0]
+    z = w[0] * y[0]
+    for i in range(1, dr):
+        u += w[i] * w[i]
+        z += w[i] * y[i]
+    T = ds * (ds + 1) // 2
+    lam = np.empty((T, B))
+    eta = np.empty((ds, B))
+    k = 0
+    for a in range(ds):
+        ua = u * v[s0 + a]
+        for b in range(a, ds):
+            np.multiply(ua, v[s0 + b], out=lam[k])
+            np.subtract(P[s0 + a, s0 + b], lam[k], out=lam[k])
+            k += 1
+        np.multiply(z, v[s0 + a], out=eta[a])
+        np.subtract(q[s0 + a], eta[a], out=eta[a])
     return lam, eta

@@ -35,6 +35,7 @@ from gbp_gtsam.gaussian import (
     matvec,
     schur_message,
     schur_rows,
+    schur_rows_rank1,
     tri_index,
 )
 from gbp_gtsam.solvers.graph import FactorGroup, Variables, key_name
@@ -97,6 +98,10 @@ class _GroupState:
         self.active = np.ones(B, dtype=bool)
         # per slot, the cancellation-noise level of its messages (see _clean)
         self.noise = [np.zeros(B) for _ in group.dims]
+        # binary kinds with a scalar residual: potentials are rank 1, P = v v^T
+        kind = group.kind
+        self.rank1 = len(group.dims) == 2 and kind is not None and kind.residual_dim == 1
+        self.vec = np.zeros((self.D, B)) if self.rank1 else None
         self.linearised = np.zeros(B, dtype=bool)
         self.lin_mean = np.zeros((self.D, B))
         self.error = np.zeros(B)
@@ -317,6 +322,8 @@ class GBPEngine:
         for s, ix in enumerate(gs.slot_idx):
             sl = slice(int(ix[0]), int(ix[-1]) + 1)
             gs.noise[s][rows] = _NOISE * np.abs(gs.pot_lam[sl, sl][:, :, rows]).max(axis=(0, 1))
+        if gs.rank1:
+            gs.rank1 = _rank1_factor(gs.pot_lam[:, :, rows], gs.vec, rows)
         gs.linearised[rows] = True
         gs.lin_mean[:, rows] = x
 
@@ -430,9 +437,11 @@ class GBPEngine:
                 new_lam, new_eta = P[cl.iu, cl.ju], q
             elif a == 2:
                 r = 1 - s
-                new_lam, new_eta = schur_rows(
-                    P, q, starts[s], g.dims[s], starts[r], g.dims[r], inc[r][0], inc[r][1], tol
-                )
+                geom = (starts[s], g.dims[s], starts[r], g.dims[r], inc[r][0], inc[r][1], tol)
+                if gs.rank1:
+                    new_lam, new_eta = schur_rows_rank1(P, q, gs.vec[:, sel], *geom)
+                else:
+                    new_lam, new_eta = schur_rows(P, q, *geom)
                 new_eta = _clean(new_lam, new_eta, gs.noise[s][sel], cl.full)
             else:
                 if full is None:
@@ -568,6 +577,26 @@ def _clean(lam: Array, eta: Array, thr: Array, full: Array) -> Array:
         dead = ~np.any(lam[full] != 0.0, axis=1)  # (d, B)
         eta = np.where(dead, 0.0, eta)
     return eta
+
+
+def _rank1_factor(P: Array, vec: Array, rows: Array) -> bool:
+    """Write ``v`` with ``P = v vᵀ`` into ``vec[:, rows]`` for ``P`` ``(D, D, b)``.
+
+    Returns False (use the generic path) if some ``P`` is not rank 1 to rounding.
+    """
+    D, _, b = P.shape
+    diag = P[np.arange(D), np.arange(D)]  # (D, b)
+    k = np.argmax(diag, axis=0)
+    cols = np.arange(b)
+    pk = diag[k, cols]
+    col = P[:, k, cols]  # (D, b)
+    v = col / np.sqrt(np.where(pk > 0, pk, 1.0))
+    v[:, ~(pk > 0)] = 0.0
+    resid = np.abs(P - v[:, None, :] * v[None, :, :]).max(axis=(0, 1))
+    if np.any(resid > 1e-10 * np.abs(P).max(axis=(0, 1))):
+        return False
+    vec[:, rows] = v
+    return True
 
 
 def _complete(delta: gtsam.VectorValues, origins: gtsam.Values, variables: Variables):

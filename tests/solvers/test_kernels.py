@@ -1,0 +1,122 @@
+"""The engine's row-wise message kernels against dense references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gbp_gtsam.gaussian import chol_solve, schur_message, schur_rows, schur_rows_rank1, tri_index
+
+
+def _random_case(rng, ds, dr, B, rank1, c_rank):
+    D = ds + dr
+    if rank1:
+        v = rng.normal(size=(D, B))
+        P = v[:, None, :] * v[None, :, :]
+    else:
+        A = rng.normal(size=(D + 2, D, B))
+        P = np.einsum("kib,kjb->ijb", A, A)
+        v = None
+    # physical information vectors: in the range of their precisions
+    q = np.einsum("ijb,jb->ib", P, rng.normal(size=(D, B)))
+    G = rng.normal(size=(c_rank, dr, B))
+    Cfull = np.einsum("kib,kjb->ijb", G, G)
+    iu, ju, _ = tri_index(dr)
+    c = np.einsum("ijb,jb->ib", Cfull, rng.normal(size=(dr, B)))
+    return P, q, v, Cfull, Cfull[iu, ju], c
+
+
+def _reference(P, q, Cfull, c, ds):
+    """Schur complement of the full (D, D) product with the generic chol_solve path."""
+    lam = P.copy()
+    eta = q.copy()
+    lam[ds:, ds:] += Cfull
+    eta[ds:] += c
+    return schur_message(lam, eta, np.arange(ds))
+
+
+@pytest.mark.parametrize("ds,dr", [(4, 4), (2, 3), (3, 1), (1, 2)])
+@pytest.mark.parametrize("c_rank", [0, 1, 6])
+def test_schur_rows_matches_schur_message(ds, dr, c_rank):
+    rng = np.random.default_rng(ds * 10 + dr + c_rank)
+    P, q, _, Cfull, C, c = _random_case(rng, ds, dr, 64, False, c_rank)
+    lam, eta = schur_rows(P, q, 0, ds, ds, dr, C, c)
+    ref_lam, ref_eta = _reference(P, q, Cfull, c, ds)
+    iu, ju, full = tri_index(ds)
+    scale = np.abs(P).max()
+    np.testing.assert_allclose(lam[full], ref_lam, atol=1e-9 * scale, rtol=1e-9)
+    np.testing.assert_allclose(eta, ref_eta, atol=1e-9 * scale, rtol=1e-9)
+
+
+@pytest.mark.parametrize("ds,dr", [(4, 4), (2, 3), (3, 1)])
+@pytest.mark.parametrize("c_rank", [0, 1, 2, 6])
+def test_rank1_kernel_matches_generic(ds, dr, c_rank):
+    """Sherman–Morrison path equals the generic one, singular incoming messages included."""
+    rng = np.random.default_rng(100 + ds * 10 + dr + c_rank)
+    P, q, v, _, C, c = _random_case(rng, ds, dr, 64, True, c_rank)
+    # the slot order of the potential does not matter: send to the second slot too
+    for s0, r0, d_s, d_r in ((0, ds, ds, dr), (dr, 0, ds, dr)):
+        if s0:  # permute so that the receiving slot is second
+            perm = np.r_[ds : ds + dr, 0:ds]
+            Pp, qp, vp = P[np.ix_(perm, perm)], q[perm], v[perm]
+        else:
+            Pp, qp, vp = P, q, v
+        lam, eta = schur_rows_rank1(Pp, qp, vp, s0, d_s, r0, d_r, C, c)
+        ref_lam, ref_eta = schur_rows(Pp, qp, s0, d_s, r0, d_r, C, c)
+        scale = np.abs(P).max()
+        np.testing.assert_allclose(lam, ref_lam, atol=1e-9 * scale, rtol=1e-9)
+        np.testing.assert_allclose(eta, ref_eta, atol=1e-9 * scale, rtol=1e-9)
+
+
+def test_rank1_sherman_morrison_formula():
+    """``λ/(1 + λ s) j_s j_sᵀ`` with ``s = j_rᵀ C⁻¹ j_r`` for an invertible ``C``."""
+    rng = np.random.default_rng(7)
+    B, ds, dr = 16, 4, 4
+    j = rng.normal(size=(ds + dr, B))
+    lam_scalar = rng.uniform(0.5, 5.0, size=B)
+    v = j * np.sqrt(lam_scalar)
+    P = v[:, None, :] * v[None, :, :]
+    G = rng.normal(size=(dr + 2, dr, B))
+    Cfull = np.einsum("kib,kjb->ijb", G, G)
+    iu, ju, full = tri_index(dr)
+    c = rng.normal(size=(dr, B))
+    lam, _ = schur_rows_rank1(P, rng.normal(size=(ds + dr, B)), v, 0, ds, ds, dr, Cfull[iu, ju], c)
+    X, _ = chol_solve(Cfull, j[ds:, None, :])
+    s = (j[ds:] * X[:, 0]).sum(0)
+    expect = (lam_scalar / (1 + lam_scalar * s)) * j[:ds, None, :] * j[None, :ds, :]
+    np.testing.assert_allclose(lam[tri_index(ds)[2]], expect, rtol=1e-9, atol=1e-12)
+
+
+def test_engine_rank1_path_matches_generic_path():
+    """GBP with inter-robot (scalar-residual) factors: the rank-1 path changes nothing."""
+    import gtsam
+
+    from gbp_gtsam.factors import InterRobotFactor
+    from gbp_gtsam.solvers import GBPEngine, analyse
+
+    graph, initial = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    noise = gtsam.noiseModel.Isotropic.Sigma(4, 0.5)
+    rng = np.random.default_rng(3)
+    keys = [gtsam.symbol("r", i) for i in range(6)]
+    for i, key in enumerate(keys):
+        state = np.r_[0.4 * i + 0.1 * rng.normal(size=2), rng.normal(size=2)]
+        graph.add(gtsam.PriorFactorVector(key, state, noise))
+        initial.insert(key, state)
+    ir = InterRobotFactor(sigma=0.2)
+    for i in range(5):
+        graph.add(ir.custom_factor([keys[i], keys[i + 1]], d_safe=1.0))
+    graph.add(ir.custom_factor([keys[0], keys[5]], d_safe=5.0))  # a loop
+    variables, groups = analyse(graph, initial)
+    fast = GBPEngine(variables, groups)
+    slow = GBPEngine(variables, groups)
+    assert any(gs.rank1 for gs in fast.groups)
+    for gs in slow.groups:
+        gs.rank1 = False
+    for _ in range(40):
+        fast.iterate()
+        slow.iterate()
+    for key in keys:
+        np.testing.assert_allclose(
+            fast.values().atVector(key), slow.values().atVector(key), atol=1e-10
+        )
+    assert any(gs.rank1 for gs in fast.groups)  # stayed on: the potentials are rank 1
