@@ -97,6 +97,24 @@ def loop_baseline(pairs, lam_f, beliefs, n_factors: int) -> float:
     return (time.perf_counter() - t0) / n_factors
 
 
+def _phase_timers(engine: GBPEngine) -> dict[str, float]:
+    """Wrap the engine's per-phase methods (on the instance) to sum their CPU time."""
+    acc = {"factor->variable": 0.0, "beliefs+means": 0.0}
+
+    def timed(name, f):
+        def run(*a, **k):
+            t0 = time.process_time()
+            out = f(*a, **k)
+            acc[name] += time.process_time() - t0
+            return out
+
+        return run
+
+    engine._update_messages = timed("factor->variable", engine._update_messages)
+    engine._update_beliefs = timed("beliefs+means", engine._update_beliefs)
+    return acc
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", type=int, default=72)
@@ -110,10 +128,16 @@ def main() -> None:
     variables, groups, pairs = build(args.rows, args.cols, rng)
     engine = GBPEngine(variables, groups, EngineOptions(relinearize="never"))
     engine.iterate()  # linearise once, warm up
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(args.iterations):
         engine.iterate()
     dt = (time.perf_counter() - t0) / args.iterations
+    cpu = (time.process_time() - c0) / args.iterations
+    acc = _phase_timers(engine)
+    c0 = time.process_time()
+    for _ in range(args.iterations):
+        engine.iterate()
+    cpu_phases = time.process_time() - c0
     n_bin, n_un = len(pairs), variables.keys.size
     lam_f = np.block([[np.eye(4), -np.eye(4)], [-np.eye(4), np.eye(4)]]) / 0.09
     beliefs = [np.eye(4) * 3.0 for _ in range(variables.keys.size)]
@@ -131,6 +155,15 @@ def main() -> None:
     print(f"per-factor loop    : {per_loop * 1e6:8.2f} us per binary factor-iteration (baseline)")
     print(f"speed-up           : {per_loop / per_batched:8.1f}x")
     print("target             : <= 1 us per factor-iteration")
+    print(
+        f"CPU time           : {cpu * 1e3:8.2f} ms/iteration "
+        f"({cpu / (n_bin + n_un) * 1e6:.3f} us per factor-iteration; wall/CPU "
+        f"{dt / cpu:.2f}, > 1 when the machine is shared)"
+    )
+    rest = cpu_phases - sum(acc.values())
+    parts = {k: v / args.iterations for k, v in acc.items()}
+    parts["variable->factor+rest"] = rest / args.iterations
+    print("CPU per phase      : " + ", ".join(f"{k} {v * 1e3:.2f} ms" for k, v in parts.items()))
 
 
 if __name__ == "__main__":

@@ -152,19 +152,19 @@ class GBPEngine:
             mean = np.stack([variables.start[i] for i in ids], axis=1) if ids.size else None
             V = ids.size
             cl_new = _Class(
-                    d,
-                    ids,
-                    mean,
-                    np.zeros((d * (d + 1) // 2, V)),
-                    np.zeros((d, V)),
-                    None,
-                    None,
-                    None,
-                    None,
-                    None,
-                    None,
-                    np.zeros(V, dtype=bool),
-                )
+                d,
+                ids,
+                mean,
+                np.zeros((d * (d + 1) // 2, V)),
+                np.zeros((d, V)),
+                None,
+                None,
+                None,
+                None,
+                None,
+                None,
+                np.zeros(V, dtype=bool),
+            )
             cl_new.iu, cl_new.ju, cl_new.full = tri_index(d)
             self.classes.append(cl_new)
         counts = [0] * len(self.classes)
