@@ -34,7 +34,6 @@ from gbp_gtsam.factors import (
     TrackingFactor,
 )
 from gbp_gtsam.factors.kind import Linearization, Params
-from gbp_gtsam.gaussian import chol_solve, matvec
 from gbp_gtsam.scenarios.robots import (
     Robot,
     horizon_timesteps,
@@ -430,9 +429,9 @@ class Simulator:
         pg = eng.groups[0]
         lam_p = 1.0 / self.cfg.sigma_pose**2
         idx = pg.off[0] + np.arange(pg.g.size)
-        cl.msg_lam[:, :, idx] = np.eye(4)[:, :, None] * lam_p
+        cl.msg_lam[:, idx] = np.where(cl.iu == cl.ju, lam_p, 0.0)[:, None]  # packed lam_p I
         cl.msg_eta[:, idx] = lam_p * pg.g.params["target"].T
-        refresh_beliefs(eng)
+        eng.refresh_beliefs()
 
     @staticmethod
     def _copy_rows(eng: GBPEngine, old: GBPEngine, g: int, og: int, nr: Array, orow: Array):
@@ -440,9 +439,9 @@ class Simulator:
         for s in range(len(eng.groups[g].g.dims)):
             ni = eng.groups[g].off[s] + nr
             oi = old.groups[og].off[s] + orow
-            cl.msg_lam[:, :, ni] = ocl.msg_lam[:, :, oi]
+            cl.msg_lam[:, ni] = ocl.msg_lam[:, oi]
             cl.msg_eta[:, ni] = ocl.msg_eta[:, oi]
-            cl.inc_lam[:, :, ni] = ocl.inc_lam[:, :, oi]
+            cl.inc_lam[:, ni] = ocl.inc_lam[:, oi]
             cl.inc_eta[:, ni] = ocl.inc_eta[:, oi]
 
     # -- one timestep ------------------------------------------------------------------
@@ -647,21 +646,6 @@ def _check_path(path: Array, start: Array, goal: Array) -> Array:
         )
     keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-9])
     return path[keep] if keep.sum() >= 2 else np.stack([start, goal])
-
-
-def refresh_beliefs(eng: GBPEngine) -> None:
-    """Recompute beliefs from the messages and means from beliefs (engine's formula)."""
-    for cl in eng.classes:
-        d, V = cl.d, cl.var.size
-        lam = np.zeros((d, d, V))
-        eta = np.zeros((d, V))
-        for i in range(d):
-            eta[i] = np.bincount(cl.target, weights=cl.msg_eta[i], minlength=V)
-            for j in range(d):
-                lam[i, j] = np.bincount(cl.target, weights=cl.msg_lam[i, j], minlength=V)
-        cl.bel_lam, cl.bel_eta = lam, eta
-        step, _ = chol_solve(lam, (eta - matvec(lam, cl.mean))[:, None, :], singular="hold")
-        cl.mean = cl.mean + step[:, 0, :]
 
 
 def solve_lm_placeholder(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values) -> gtsam.Values:

@@ -501,6 +501,15 @@ class GBPEngine:
         cl.mean = new
         return change
 
+    def refresh_beliefs(self) -> float:
+        """Recompute every belief from the stored messages and update the means.
+
+        For callers that edit messages directly (e.g. carrying messages over to a
+        rebuilt engine). Returns the largest change of any mean.
+        """
+        self.lam_change = 0.0
+        return max((self._update_beliefs(cl) for cl in self.classes), default=0.0)
+
     # -- results -----------------------------------------------------------------------
     def covariances(self) -> dict[int, Array]:
         """Marginal covariance ``(d, d)`` per key, from the current beliefs."""
