@@ -45,7 +45,10 @@ def build(K: int = 12, dt: float = 0.4):
     graph.add(pose.custom_factor([key(0)], target=start))
     graph.add(pose.custom_factor([key(K - 1)], target=goal))
     for k in range(K):
-        initial.insert(key(k), start + (goal - start) * k / (K - 1))
+        # start both solvers from a path bent over the top of the obstacle: the problem
+        # is non-convex, and a straight start through the disc is a poor local optimum
+        bump = np.array([0.0, 3.0 * np.sin(np.pi * k / (K - 1)), 0.0, 0.0])
+        initial.insert(key(k), start + (goal - start) * k / (K - 1) + bump)
         if k + 1 < K:
             graph.add(dyn.custom_factor([key(k), key(k + 1)], dt=dt))
         if 0 < k < K - 1:

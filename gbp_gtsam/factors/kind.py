@@ -50,12 +50,16 @@ class Linearization:
             potential is then zero and the factor sends no message).
         error: ``(B,)`` the factor-graph error ``0.5 e^T Λ e`` at ``x0`` (robust
             kinds: ``rho``).
+        row: scalar-residual kinds only (``m = 1``): ``(B, D)`` the whitened Jacobian
+            row ``v`` with ``lam = v vᵀ`` (zero where skipped), else None. The GBP
+            engine's rank-1 message path uses it.
     """
 
     eta: Array
     lam: Array
     active: Array
     error: Array
+    row: Array | None = None
 
 
 class _Probe(threading.local):
@@ -378,4 +382,9 @@ class FactorKind:
                 )
             lam = np.where(active[:, None, None], lam, 0.0)
             eta = np.where(active[:, None], eta, 0.0)
-        return Linearization(eta=eta, lam=lam, active=active, error=err)
+        row = None
+        if self.residual_dim == 1:
+            scale = info[:, 0, 0] * (w if self.robust is not None else 1.0)
+            row = J[:, 0, :] * np.sqrt(np.maximum(scale, 0.0))[:, None]
+            row = np.where(active[:, None], row, 0.0)
+        return Linearization(eta=eta, lam=lam, active=active, error=err, row=row)

@@ -103,6 +103,8 @@ class _GroupState:
         self.rank1 = len(group.dims) == 2 and kind is not None and kind.residual_dim == 1
         self.vec = np.zeros((self.D, B)) if self.rank1 else None
         self.linearised = np.zeros(B, dtype=bool)
+        # whether the stored outgoing messages may be non-zero (a skipped factor sends 0)
+        self.sent = np.ones(B, dtype=bool)
         self.lin_mean = np.zeros((self.D, B))
         self.error = np.zeros(B)
 
@@ -289,10 +291,31 @@ class GBPEngine:
                 for k, v in new.items():
                     g.params[k][rows] = v
                 params = {k: v[rows] for k, v in g.params.items()}
+            skip = g.kind.skip(xs, params)
+            if skip is not None:
+                act = ~np.asarray(skip, dtype=bool).reshape(rows.size)
+                gs.active[rows] = act
+                if not act.all():  # linearise only the factors that send a message
+                    gs.pot_lam[:, :, rows[~act]] = 0.0
+                    gs.pot_eta[:, rows[~act]] = 0.0
+                    rows, x = rows[act], x[:, act]
+                    xs = [xi[act] for xi in xs]
+                    params = {k: v[act] for k, v in params.items()}
+                    if rows.size == 0:
+                        gs.linearised[rows] = True
+                        return
+            else:
+                gs.active[rows] = True
             lin = g.kind.linearize(xs, params)
-            gs.pot_lam[:, :, rows] = np.moveaxis(lin.lam, 0, -1)
             gs.pot_eta[:, rows] = lin.eta.T
-            gs.active[rows] = lin.active
+            if gs.rank1 and lin.row is not None:
+                # scalar residual: the potential is v vᵀ, v the whitened Jacobian row
+                v = np.ascontiguousarray(lin.row.T)  # (D, b)
+                gs.vec[:, rows] = v
+                gs.pot_lam[:, :, rows] = v[:, None, :] * v[None, :, :]
+            else:
+                gs.rank1 = False
+                gs.pot_lam[:, :, rows] = np.moveaxis(lin.lam, 0, -1)
         else:
             vals = self._gtsam_values()
             for j, r in enumerate(rows):
@@ -322,8 +345,6 @@ class GBPEngine:
         for s, ix in enumerate(gs.slot_idx):
             sl = slice(int(ix[0]), int(ix[-1]) + 1)
             gs.noise[s][rows] = _NOISE * np.abs(gs.pot_lam[sl, sl][:, :, rows]).max(axis=(0, 1))
-        if gs.rank1:
-            gs.rank1 = _rank1_factor(gs.pot_lam[:, :, rows], gs.vec, rows)
         gs.linearised[rows] = True
         gs.lin_mean[:, rows] = x
 
@@ -350,25 +371,6 @@ class GBPEngine:
         """
         self.iteration += 1
         self.recentre()
-        # 1. variable -> factor messages
-        for c, cl in enumerate(self.classes):
-            if cl.target.size == 0:
-                continue
-            mask = None if refresh is None else refresh.get(c)
-            if mask is None and cl.echo_is_self:
-                # in place: no fresh (mmap-backed, page-faulting) arrays per iteration
-                np.take(cl.bel_lam, cl.target, axis=1, out=cl.inc_lam, mode="clip")
-                np.subtract(cl.inc_lam, cl.msg_lam, out=cl.inc_lam)
-                np.take(cl.bel_eta, cl.target, axis=1, out=cl.inc_eta, mode="clip")
-                np.subtract(cl.inc_eta, cl.msg_eta, out=cl.inc_eta)
-                continue
-            cav_lam = cl.bel_lam[:, cl.target] - cl.msg_lam[:, cl.echo]
-            cav_eta = cl.bel_eta[:, cl.target] - cl.msg_eta[:, cl.echo]
-            if mask is None:
-                cl.inc_lam, cl.inc_eta = cav_lam, cav_eta
-            else:
-                cl.inc_lam = np.where(mask, cav_lam, cl.inc_lam)
-                cl.inc_eta = np.where(mask, cav_eta, cl.inc_eta)
         # 2. factor -> variable messages
         for gi, gs in enumerate(self.groups):
             B = gs.g.size
@@ -392,8 +394,15 @@ class GBPEngine:
                     need |= upd & (moved > self.opt.relinearize_threshold)
             if need.any():
                 self._linearise(gs, np.flatnonzero(need))
-            rows = None if upd.all() else np.flatnonzero(upd)
-            self._update_messages(gs, rows)
+            # every updating factor receives (a robot hears its neighbours even while
+            # their factor is skipped), but a skipped factor whose message is already
+            # zero has nothing to send
+            self._refresh_incoming(gs, None if upd.all() else np.flatnonzero(upd), refresh)
+            upd &= gs.active | gs.sent
+            if not upd.any():
+                continue
+            self._update_messages(gs, None if upd.all() else np.flatnonzero(upd))
+            gs.sent[upd] = gs.active[upd]
         # 3. beliefs and means
         change = 0.0
         self.lam_change = 0.0
@@ -401,6 +410,36 @@ class GBPEngine:
             change = max(change, self._update_beliefs(cl))
         self._values_cache = None
         return change
+
+    def _refresh_incoming(
+        self, gs: _GroupState, rows: Array | None, refresh: Mapping[int, Array] | None
+    ) -> None:
+        """Variable → factor messages of the ``rows`` about to update (None: all).
+
+        Belief minus the echo message (by default the factor's own message to that
+        variable), from the beliefs of the previous iteration; a message whose
+        ``refresh`` entry is False keeps its stale value.
+        """
+        for s, c in enumerate(gs.cls):
+            cl = self.classes[c]
+            mask = None if refresh is None else refresh.get(c)
+            if rows is None:
+                m = slice(gs.off[s], gs.off[s] + gs.g.size)
+                tgt, echo = cl.target[m], cl.echo[m]
+            else:
+                m = gs.off[s] + rows
+                tgt, echo = cl.target[m], cl.echo[m]
+            lam = cl.bel_lam[:, tgt]
+            lam -= cl.msg_lam[:, echo] if not cl.echo_is_self else cl.msg_lam[:, m]
+            eta = cl.bel_eta[:, tgt]
+            eta -= cl.msg_eta[:, echo] if not cl.echo_is_self else cl.msg_eta[:, m]
+            if mask is not None:
+                keep = ~np.asarray(mask[m], dtype=bool)
+                if keep.any():
+                    lam[:, keep] = cl.inc_lam[:, m][:, keep]
+                    eta[:, keep] = cl.inc_eta[:, m][:, keep]
+            cl.inc_lam[:, m] = lam
+            cl.inc_eta[:, m] = eta
 
     def _update_messages(self, gs: _GroupState, rows: Array | None) -> None:
         """Recompute the outgoing messages of ``rows`` (None: all), in cache-sized blocks."""
@@ -460,13 +499,13 @@ class GBPEngine:
                 full_lam[Ls, Ls] += own
                 full_eta[Ls] += inc[s][1]
             ok = active & send_s
-            if not ok.all():
-                new_lam = np.where(ok, new_lam, 0.0)
-                new_eta = np.where(ok, new_eta, 0.0)
             if self.opt.damping > 0.0:
                 damp = self.opt.damping
                 new_lam = (1.0 - damp) * new_lam + damp * cl.msg_lam[:, m]
                 new_eta = (1.0 - damp) * new_eta + damp * cl.msg_eta[:, m]
+            if not ok.all():  # a skipped factor sends nothing at once (no damped decay)
+                new_lam = np.where(ok, new_lam, 0.0)
+                new_eta = np.where(ok, new_eta, 0.0)
             cl.msg_lam[:, m] = new_lam
             cl.msg_eta[:, m] = new_eta
 
@@ -586,26 +625,6 @@ def _clean(lam: Array, eta: Array, thr: Array, full: Array) -> Array:
         dead = ~np.any(lam[full] != 0.0, axis=1)  # (d, B)
         eta = np.where(dead, 0.0, eta)
     return eta
-
-
-def _rank1_factor(P: Array, vec: Array, rows: Array) -> bool:
-    """Write ``v`` with ``P = v vᵀ`` into ``vec[:, rows]`` for ``P`` ``(D, D, b)``.
-
-    Returns False (use the generic path) if some ``P`` is not rank 1 to rounding.
-    """
-    D, _, b = P.shape
-    diag = P[np.arange(D), np.arange(D)]  # (D, b)
-    k = np.argmax(diag, axis=0)
-    cols = np.arange(b)
-    pk = diag[k, cols]
-    col = P[:, k, cols]  # (D, b)
-    v = col / np.sqrt(np.where(pk > 0, pk, 1.0))
-    v[:, ~(pk > 0)] = 0.0
-    resid = np.abs(P - v[:, None, :] * v[None, :, :]).max(axis=(0, 1))
-    if np.any(resid > 1e-10 * np.abs(P).max(axis=(0, 1))):
-        return False
-    vec[:, rows] = v
-    return True
 
 
 def _complete(delta: gtsam.VectorValues, origins: gtsam.Values, variables: Variables):

@@ -50,6 +50,10 @@ class LMConfig:
     absolute_tolerance: float = 1e-12
     """Stop when an accepted step lowers the error by at most this amount."""
 
+    step_tolerance: float = 1e-9
+    """... and (``"python"`` method) its largest tangent-space entry is at most this: a
+    reference solve should not stop on a flat stretch of the cost while still moving."""
+
     lambda_initial: float = 1e-5
     """Initial damping λ (the damping adds ``λ·|δ|²`` to the linearised cost)."""
 
@@ -479,7 +483,7 @@ def _solve_python(
             break
         max_change = float(np.max(np.abs(step), initial=0.0))
         history.append(IterationRecord(iteration, float(new_error), max_change))
-        done = _converged(error, new_error, config)
+        done = _converged(error, new_error, config) and max_change <= config.step_tolerance
         values, error, lin = new_values, new_error, None
         lam = max(lam / config.lambda_factor, config.lambda_min)
         if done:

@@ -139,7 +139,9 @@ class ReferenceSimulator(Simulator):
                     if rid == me.rid:
                         m = f["msg"][s]
                         f["inc"][s] = (me.bel_lam[k] - m[0], me.bel_eta[k] - m[1])
-                if fid[0] == "ir" and wanted[(me.rid, fid[1])]:
+                # radios carry messages in external iterations only (internal ones are
+                # each robot's own business): a link that is down keeps the stale ones
+                if external and fid[0] == "ir" and wanted[(me.rid, fid[1])]:
                     lam, eta, mean = mailbox[(fid[1], me.rid, fid[2])]
                     f["inc"][1] = (lam, eta)
                     f["seen"] = mean
