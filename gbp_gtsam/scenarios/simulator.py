@@ -462,12 +462,20 @@ class Simulator:
         internal, external = schedule(self.cfg.schedule, self.cfg.T_I, self.cfg.T_E)
         none_int = {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
         none_ext = {ir: np.zeros(P, bool)}
-        for run_i, run_e in zip(internal, external, strict=True):
+        last_ext = int(np.flatnonzero(external)[-1]) if np.any(external) else -1
+        for it, (run_i, run_e) in enumerate(zip(internal, external, strict=True)):
             for run, mask in ((run_i, none_ext), (run_e, none_int)):
                 if not run:
                     continue
                 seen[up_rows] = eng.classes[0].mean[:, other[up_rows]].T
-                eng.iterate(update=mask, refresh=refresh_map)
+                # radios: every up link hears its neighbour in every external iteration;
+                # only active factors need it at once, the rest are brought up to date
+                # in the timestep's last external iteration (what a down link keeps)
+                eng.iterate(
+                    update=mask,
+                    refresh=refresh_map,
+                    receive_all=(mask is none_ext) or it == last_ext,
+                )
         return eng.classes[0].mean.T.reshape(len(self.robots), self.K, 4).copy()
 
     def plan(self) -> None:

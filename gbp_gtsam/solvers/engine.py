@@ -105,6 +105,9 @@ class _GroupState:
         self.linearised = np.zeros(B, dtype=bool)
         # whether the stored outgoing messages may be non-zero (a skipped factor sends 0)
         self.sent = np.ones(B, dtype=bool)
+        # per slot: is its incoming message used (does any *other* slot ever send)?
+        a = len(group.dims)
+        self.needs_inc = [bool(a == 1 or np.delete(group.send, s, axis=1).any()) for s in range(a)]
         self.lin_mean = np.zeros((self.D, B))
         self.error = np.zeros(B)
 
@@ -296,8 +299,8 @@ class GBPEngine:
                 act = ~np.asarray(skip, dtype=bool).reshape(rows.size)
                 gs.active[rows] = act
                 if not act.all():  # linearise only the factors that send a message
-                    gs.pot_lam[:, :, rows[~act]] = 0.0
-                    gs.pot_eta[:, rows[~act]] = 0.0
+                    # (a skipped factor's stored potential goes stale unused: its
+                    # message is zero)
                     rows, x = rows[act], x[:, act]
                     xs = [xi[act] for xi in xs]
                     params = {k: v[act] for k, v in params.items()}
@@ -359,6 +362,7 @@ class GBPEngine:
         update: Mapping[int, Array] | None = None,
         refresh: Mapping[int, Array] | None = None,
         relinearise_all: bool = False,
+        receive_all: bool = True,
     ) -> float:
         """Run one GBP iteration; returns the largest change of any mean.
 
@@ -368,6 +372,14 @@ class GBPEngine:
             refresh: per class index, an ``(N_c,)`` bool mask of the variable →
                 factor messages that are refreshed (default: all; False keeps
                 the stale message, e.g. across a failed radio link).
+            relinearise_all: relinearise every updated nonlinear factor this
+                iteration, whatever the policy.
+            receive_all: refresh the variable → factor messages of every updating
+                factor, skipped or not (default). False refreshes only those of
+                factors that compute a message (active, or with a non-zero message
+                to clear): a caller that refreshes everything at the end of a round
+                (e.g. the last external iteration of a planner timestep) gets the
+                same result for much less work when most factors are skipped.
         """
         self.iteration += 1
         self.recentre()
@@ -397,10 +409,13 @@ class GBPEngine:
             # every updating factor receives (a robot hears its neighbours even while
             # their factor is skipped), but a skipped factor whose message is already
             # zero has nothing to send
-            self._refresh_incoming(gs, None if upd.all() else np.flatnonzero(upd), refresh)
+            if receive_all:
+                self._refresh_incoming(gs, None if upd.all() else np.flatnonzero(upd), refresh)
             upd &= gs.active | gs.sent
             if not upd.any():
                 continue
+            if not receive_all:
+                self._refresh_incoming(gs, None if upd.all() else np.flatnonzero(upd), refresh)
             self._update_messages(gs, None if upd.all() else np.flatnonzero(upd))
             gs.sent[upd] = gs.active[upd]
         # 3. beliefs and means
@@ -420,7 +435,10 @@ class GBPEngine:
         variable), from the beliefs of the previous iteration; a message whose
         ``refresh`` entry is False keeps its stale value.
         """
+        a = len(gs.cls)
         for s, c in enumerate(gs.cls):
+            if a > 1 and not gs.needs_inc[s]:
+                continue  # no other slot ever sends: this incoming message is never used
             cl = self.classes[c]
             mask = None if refresh is None else refresh.get(c)
             if rows is None:
