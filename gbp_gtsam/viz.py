@@ -112,7 +112,7 @@ def animate_run(
     if not frames:
         return
     idx = np.unique(np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).astype(int))
-    fig, ax = plt.subplots(figsize=(5, 5 * _aspect(world)), dpi=70)
+    fig, ax = plt.subplots(figsize=(5.5, 5.5 * _aspect(world)), dpi=90)
     n = rec.positions.shape[1]
     colours = plt.cm.tab20(np.arange(max(n, 1)) % 20)
 
