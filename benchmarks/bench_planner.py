@@ -2,12 +2,16 @@
 
 World 100 m, dt 0.1 s, r 1 m, r_comms 20 m, v 2 m/s, T_horizon 10 s (15 variables),
 σ_d 0.1, σ_i 0.01, 10 iterations per timestep (one internal then one external each).
+Robots start on a circle of radius ``max(25, n r / 2)`` m (so a 1,000-robot circle does
+not overlap). Wall and CPU time (``time.process_time``: the machine may be shared) per
+timestep, and the peak resident memory of the process.
 Usage: ``PYTHONPATH=. python benchmarks/bench_planner.py [--robots 20 50 100] [--steps 100]``
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
 import time
 
 from gbp_gtsam.scenarios.circle import circle_simulator
@@ -29,7 +33,9 @@ def main() -> None:
     for n in args.robots:
         sim = circle_simulator(n, cfg)
         factors = 0
+        active = 0
         t = time.perf_counter()
+        c = time.process_time()
         if args.profile:
             import cProfile
             import pstats
@@ -39,17 +45,23 @@ def main() -> None:
         for _ in range(args.steps):
             sim.step()
             factors += sum(g.g.size for g in sim.engine.groups)
+            active += int(sim.engine.groups[-1].active.sum())
         dt = time.perf_counter() - t
+        cpu = time.process_time() - c
         if args.profile:
             pr.disable()
-            pstats.Stats(pr).sort_stats("tottime").print_stats(12)
+            pstats.Stats(pr).sort_stats("tottime").print_stats(20)
         ms = 1e3 * dt / args.steps
+        cpu_ms = 1e3 * cpu / args.steps
         upd = factors * 10 / dt  # every factor updates once per iteration, 10 iterations
         ref = CPP_MS.get(n)
         ratio = f"{ref / ms:6.1f}x faster than C++" if ref else ""
         ir = sim.engine.groups[-1].g.size
-        print(f"{n:5d} robots: {ms:8.1f} ms/timestep, {upd / 1e6:6.2f} M factor-updates/s, "
-              f"{ir} inter-robot copies at the end  {ratio}", flush=True)
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(f"{n:5d} robots: {ms:8.1f} ms/timestep (CPU {cpu_ms:7.1f} ms), "
+              f"{upd / 1e6:6.2f} M factor-updates/s, {ir} inter-robot copies at the end "
+              f"({active / args.steps:.0f} active on average), peak RSS {rss:.0f} MB  {ratio}",
+              flush=True)
 
 
 if __name__ == "__main__":
