@@ -76,6 +76,9 @@ class _Class:
     iu: Array | None = None  # (T,) row of each packed entry
     ju: Array | None = None  # (T,) column of each packed entry
     full: Array | None = None  # (d, d) packed index of each full entry
+    #: per group with a slot in this class, its messages summed per variable
+    #: ``((T, V_c), (d, V_c))``, or None when stale (see ``GBPEngine._update_beliefs``)
+    part: dict | None = None
 
     def unpack(self, lam: Array) -> Array:
         """``(T, n)`` packed → ``(d, d, n)`` full symmetric matrices."""
@@ -196,6 +199,7 @@ class GBPEngine:
         for c, cl in enumerate(self.classes):
             N = counts[c]
             d = cl.d
+            cl.part = {gi: None for gi, gs in enumerate(self.groups) if c in gs.cls}
             cl.target = np.concatenate(targets[c]) if targets[c] else np.zeros(0, np.int64)
             cl.echo = np.concatenate(echoes[c]) if echoes[c] else np.zeros(0, np.int64)
             cl.echo_is_self = bool(np.array_equal(cl.echo, np.arange(N)))
@@ -265,6 +269,7 @@ class GBPEngine:
             cl.inc_eta -= matvec(cl.unpack(cl.inc_lam), dm)
             cl.bel_eta -= matvec(cl.unpack(cl.bel_lam), dv)
             cl.mean[:, moved] = 0.0
+            cl.part = dict.fromkeys(cl.part)
         for gs in self.groups:
             parts = []
             for s in range(len(gs.g.dims)):
@@ -418,11 +423,13 @@ class GBPEngine:
                 self._refresh_incoming(gs, None if upd.all() else np.flatnonzero(upd), refresh)
             self._update_messages(gs, None if upd.all() else np.flatnonzero(upd))
             gs.sent[upd] = gs.active[upd]
+            for c in set(gs.cls):
+                self.classes[c].part[gi] = None
         # 3. beliefs and means
         change = 0.0
         self.lam_change = 0.0
-        for cl in self.classes:
-            change = max(change, self._update_beliefs(cl))
+        for c in range(len(self.classes)):
+            change = max(change, self._update_beliefs(c))
         self._values_cache = None
         return change
 
@@ -527,16 +534,33 @@ class GBPEngine:
             cl.msg_lam[:, m] = new_lam
             cl.msg_eta[:, m] = new_eta
 
-    def _update_beliefs(self, cl: _Class) -> float:
+    def _update_beliefs(self, c: int) -> float:
+        """Beliefs of a class from its messages, then a Newton step of the means.
+
+        Each group's messages are summed per variable once (``cl.part``) and kept
+        until the group updates again, so an iteration in which only some groups
+        update re-sums only theirs; a group's rows that sent nothing (skipped
+        factors, whose messages are zero) are left out of its sum.
+        """
+        cl = self.classes[c]
         d, V = cl.d, cl.var.size
         if V == 0:
             return 0.0
-        lam = np.empty((cl.iu.size, V))  # packed
-        eta = np.empty((d, V))
-        for i in range(d):
-            eta[i] = np.bincount(cl.target, weights=cl.msg_eta[i], minlength=V)
-        for k in range(cl.iu.size):
-            lam[k] = np.bincount(cl.target, weights=cl.msg_lam[k], minlength=V)
+        stale = [gi for gi, p in cl.part.items() if p is None]
+        if not stale and cl.part:
+            return 0.0  # no message changed: beliefs and means are where they were
+        for gi in stale:
+            cl.part[gi] = self._group_sum(c, gi)
+        parts = [p for p in cl.part.values() if p]
+        if parts:
+            lam = parts[0][0].copy()  # packed
+            eta = parts[0][1].copy()
+            for p_lam, p_eta in parts[1:]:
+                lam += p_lam
+                eta += p_eta
+        else:
+            lam = np.zeros((cl.iu.size, V))
+            eta = np.zeros((d, V))
         scale = np.abs(lam).max(axis=0)
         rel = np.abs(lam - cl.bel_lam).max(axis=0) / np.where(scale > 0, scale, 1.0)
         self.lam_change = max(self.lam_change, float(rel.max()))
@@ -558,6 +582,35 @@ class GBPEngine:
         cl.mean = new
         return change
 
+    def _group_sum(self, c: int, gi: int) -> tuple:
+        """The messages of group ``gi`` into class ``cl`` summed per variable (``()``: all zero)."""
+        gs, cl = self.groups[gi], self.classes[c]
+        V, B = cl.var.size, gs.g.size
+        idx = []
+        for s, cs in enumerate(gs.cls):
+            if cs != c:
+                continue
+            send = gs.g.send[:, s]
+            if gs.sent.all() and send.all():
+                idx.append(np.arange(gs.off[s], gs.off[s] + B))
+            else:
+                idx.append(gs.off[s] + np.flatnonzero(gs.sent & send))
+        idx = np.concatenate(idx) if len(idx) > 1 else idx[0]
+        if idx.size == 0:
+            return ()
+        tgt = cl.target[idx]
+        if idx.size == cl.target.size:  # the whole class: no gather
+            ml, me = cl.msg_lam, cl.msg_eta
+        else:
+            ml, me = cl.msg_lam[:, idx], cl.msg_eta[:, idx]
+        lam = np.empty((cl.iu.size, V))
+        eta = np.empty((cl.d, V))
+        for i in range(cl.d):
+            eta[i] = np.bincount(tgt, weights=me[i], minlength=V)
+        for k in range(cl.iu.size):
+            lam[k] = np.bincount(tgt, weights=ml[k], minlength=V)
+        return lam, eta
+
     def refresh_beliefs(self) -> float:
         """Recompute every belief from the stored messages and update the means.
 
@@ -565,7 +618,9 @@ class GBPEngine:
         rebuilt engine). Returns the largest change of any mean.
         """
         self.lam_change = 0.0
-        return max((self._update_beliefs(cl) for cl in self.classes), default=0.0)
+        for cl in self.classes:
+            cl.part = dict.fromkeys(cl.part)
+        return max((self._update_beliefs(c) for c in range(len(self.classes))), default=0.0)
 
     # -- results -----------------------------------------------------------------------
     def covariances(self) -> dict[int, Array]:
