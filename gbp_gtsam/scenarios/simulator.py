@@ -406,6 +406,8 @@ class Simulator:
         old = self._carry
         K = self.K
         ir = len(eng.groups) - 1
+        eng.groups[ir].sent[:] = False  # new copies hold no message yet
+        eng.groups[ir].active[:] = False
         if old is not None:
             o = old["engine"]
             ocl = o.classes[0]
@@ -424,6 +426,10 @@ class Simulator:
             orow = (or_pair[:, None] * m + j).ravel()
             self._copy_rows(eng, o, ir, len(o.groups) - 1, nr, orow)
             eng.groups[ir].g.params["seen"][nr] = o.groups[-1].g.params["seen"][orow]
+            # which copies hold a (non-zero) message: the rest start skipped and silent
+            gi, ogi = eng.groups[ir], o.groups[-1]
+            gi.sent[nr] = ogi.sent[orow]
+            gi.active[nr] = ogi.active[orow]
             del ocl
         # pose messages = the new anchors' potentials (a unary message needs no input)
         pg = eng.groups[0]
@@ -446,37 +452,62 @@ class Simulator:
 
     # -- one timestep ------------------------------------------------------------------
     def _solve_gbp(self, links: Links) -> Array:
-        """Run the schedule on the batched engine; returns means ``(N, K, 4)``."""
+        """Run the schedule on the batched engine; returns means ``(N, K, 4)``.
+
+        In an external pass only the *candidate* inter-robot copies update: those
+        whose robots are within ``d_safe`` (checked here straight from the positions,
+        with a hair of margin; the kind's own skip test then decides exactly) and
+        those that still hold a non-zero message (which a skipped factor clears).
+        Every other copy is skipped and already sends zero, so it has nothing to do
+        until the timestep's last external iteration, where every up link receives
+        (its incoming message and its view of the other robot are brought up to date:
+        what a link keeps while its radios are down).
+        """
         eng = self._build(links)
         self.engine = eng
         ir = len(eng.groups) - 1
         gi = eng.groups[ir]
         P = gi.g.size
-        refresh = np.ones(eng.classes[0].target.size, dtype=bool)
+        cl = eng.classes[0]
         down = ~np.repeat(links.up, self.K - 1)
-        refresh[gi.off[1] + np.flatnonzero(down)] = False
-        refresh_map = {0: refresh}
+        any_down = bool(down.any())
+        refresh_map = None
+        if any_down:
+            refresh = np.ones(cl.target.size, dtype=bool)
+            refresh[gi.off[1] + np.flatnonzero(down)] = False
+            refresh_map = {0: refresh}
         seen = gi.g.params["seen"]
-        other = gi.g.var[:, 1]
-        up_rows = ~down
+        own, other = gi.g.var[:, 0], gi.g.var[:, 1]
+        up_idx = np.flatnonzero(~down)
+        reach2 = (gi.g.params["d_safe"] * (1.0 + 1e-9)) ** 2
         internal, external = schedule(self.cfg.schedule, self.cfg.T_I, self.cfg.T_E)
         none_int = {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
         none_ext = {ir: np.zeros(P, bool)}
         last_ext = int(np.flatnonzero(external)[-1]) if np.any(external) else -1
         for it, (run_i, run_e) in enumerate(zip(internal, external, strict=True)):
-            for run, mask in ((run_i, none_ext), (run_e, none_int)):
-                if not run:
-                    continue
-                seen[up_rows] = eng.classes[0].mean[:, other[up_rows]].T
-                # radios: every up link hears its neighbour in every external iteration;
-                # only active factors need it at once, the rest are brought up to date
-                # in the timestep's last external iteration (what a down link keeps)
-                eng.iterate(
-                    update=mask,
-                    refresh=refresh_map,
-                    receive_all=(mask is none_ext) or it == last_ext,
-                )
-        return eng.classes[0].mean.T.reshape(len(self.robots), self.K, 4).copy()
+            if run_i:
+                eng.iterate(update=none_ext)
+            if not run_e:
+                continue
+            mean = cl.mean
+            ox, oy = mean[0, other], mean[1, other]
+            if any_down:  # a down link sees the other robot where it last heard of it
+                ox[down] = seen[down, 0]
+                oy[down] = seen[down, 1]
+            dx = mean[0, own] - ox
+            dy = mean[1, own] - oy
+            cand = (dx * dx + dy * dy < reach2) | gi.sent
+            last = it == last_ext
+            if last:
+                seen[up_idx] = mean[:, other[up_idx]].T
+                eng._refresh_incoming(gi, np.flatnonzero(~cand), refresh_map)
+            else:
+                hear = cand & ~down if any_down else cand
+                seen[hear] = mean[:, other[hear]].T
+            eng.iterate(
+                update={**none_int, ir: cand}, refresh=refresh_map, receive_all=last
+            )
+        return cl.mean.T.reshape(len(self.robots), self.K, 4).copy()
 
     def plan(self) -> None:
         """This timestep's solve (radios, links, GBP or LM); sets every robot's ``mean``."""
