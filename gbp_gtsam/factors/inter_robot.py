@@ -19,7 +19,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from gbp_gtsam.factors.kind import Array, FactorKind, Params
+from gbp_gtsam.factors.kind import Array, FactorKind, Linearization, Params
 
 #: Below this separation (m) two positions count as coincident.
 COINCIDENT_EPS = 1e-9
@@ -69,17 +69,21 @@ class InterRobotFactor(FactorKind):
         d_safe = np.asarray(params["d_safe"], dtype=float).reshape(-1)
         if np.any(d_safe <= 0):
             raise ValueError(f"inter-robot factor: d_safe must be positive, got {d_safe!r}")
-        r = xa[:, :2] - xb[:, :2]
-        rho = np.linalg.norm(r, axis=1)
-        rv = xa[:, 2:] - xb[:, 2:]
-        nv = np.linalg.norm(rv, axis=1)
-        fallback = np.where(
-            (nv > COINCIDENT_EPS)[:, None],
-            rv / np.maximum(nv, COINCIDENT_EPS)[:, None],
-            np.array([1.0, 0.0]),
-        )
+        rx = xa[:, 0] - xb[:, 0]
+        ry = xa[:, 1] - xb[:, 1]
+        rho = np.sqrt(rx * rx + ry * ry)
         coincident = rho < COINCIDENT_EPS
-        u = np.where(coincident[:, None], fallback, r / np.maximum(rho, COINCIDENT_EPS)[:, None])
+        u = np.empty((rho.shape[0], 2))
+        np.divide(rx, np.maximum(rho, COINCIDENT_EPS), out=u[:, 0])
+        np.divide(ry, np.maximum(rho, COINCIDENT_EPS), out=u[:, 1])
+        if coincident.any():
+            rv = xa[coincident, 2:] - xb[coincident, 2:]
+            nv = np.linalg.norm(rv, axis=1)
+            u[coincident] = np.where(
+                (nv > COINCIDENT_EPS)[:, None],
+                rv / np.maximum(nv, COINCIDENT_EPS)[:, None],
+                np.array([1.0, 0.0]),
+            )
         return rho, u, d_safe
 
     def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
@@ -103,3 +107,32 @@ class InterRobotFactor(FactorKind):
         """True where the robots are at least ``d_safe`` apart."""
         rho, _, d_safe = self._geometry(xs, params)
         return rho >= d_safe
+
+    def linearize(self, xs: Sequence[Array], params: Params) -> Linearization:
+        """:meth:`FactorKind.linearize` written out for this rank-1 kind (same math).
+
+        ``J = [-g, 0, g, 0]`` with ``g = u / d_safe`` inside ``d_safe`` (0 outside, where
+        the factor is skipped and everything is zero), ``Λ_f = λ J Jᵀ``,
+        ``η_f = λ J (J x0 - h)``, ``row = √λ J``.
+        """
+        if self.robust is not None:
+            return super().linearize(xs, params)
+        xa = np.asarray(xs[0], dtype=float)
+        xb = np.asarray(xs[1], dtype=float)
+        rho, u, d_safe = self._geometry((xa, xb), params)
+        B = rho.shape[0]
+        inside = rho < d_safe
+        h = np.where(inside, 1.0 - rho / d_safe, 0.0)
+        g = np.where(inside[:, None], u / d_safe[:, None], 0.0)
+        J = np.zeros((B, 8))
+        J[:, :2] = -g
+        J[:, 4:6] = g
+        lam_i = 1.0 / self.sigma**2
+        # J x0 - h, with J x0 = -g . (p_a - p_b)
+        rhs = -(g[:, 0] * (xa[:, 0] - xb[:, 0]) + g[:, 1] * (xa[:, 1] - xb[:, 1])) - h
+        Jl = J * lam_i
+        lam = Jl[:, :, None] * J[:, None, :]
+        eta = Jl * rhs[:, None]
+        err = 0.5 * (lam_i * h * h)
+        row = J * np.sqrt(lam_i)
+        return Linearization(eta=eta, lam=lam, active=inside, error=err, row=row)
