@@ -216,10 +216,15 @@ def schur_rows(
     return lam, eta
 
 
-def _chol_rows(P: Array, r0: int, dr: int, C: Array, tol: float) -> tuple[list, list]:
+def _chol_rows(
+    P: Array | None, r0: int, dr: int, C: Array, tol: float, v: Array | None = None
+) -> tuple[list, list]:
     """Rows of the Cholesky factor of ``M = P[r, r] + C`` (``C`` packed), as
-    ``chol_solve``'s ``"marginalise"``: ``L[i][j]`` (``i > j``) and ``1 / L_jj``."""
+    ``chol_solve``'s ``"marginalise"``: ``L[i][j]`` (``i > j``) and ``1 / L_jj``.
+    ``P=None``: the rank-1 ``P = v vᵀ``, its entries formed on the fly."""
     fr = tri_index(dr)[2]
+    if P is None:
+        P = _Outer(v)
     L = [[None] * dr for _ in range(dr)]
     inv = [None] * dr
     for j in range(dr):
@@ -248,8 +253,18 @@ def _chol_rows(P: Array, r0: int, dr: int, C: Array, tol: float) -> tuple[list, 
     return L, inv
 
 
+class _Outer:
+    """``P[i, j] = v[i] * v[j]`` (one ``(B,)`` row per entry), for rank-1 potentials."""
+
+    def __init__(self, v: Array) -> None:
+        self.v = v
+
+    def __getitem__(self, ij: tuple[int, int]) -> Array:
+        return self.v[ij[0]] * self.v[ij[1]]
+
+
 def schur_rows_rank1(
-    P: Array,
+    P: Array | None,
     q: Array,
     v: Array,
     s0: int,
@@ -266,9 +281,12 @@ def schur_rows_rank1(
     ``W = w v_sᵀ``, so ``Λ = P_ss − (wᵀw) v_s v_sᵀ`` and ``η = q_s − (wᵀy) v_s``:
     the Sherman–Morrison form ``λ/(1 + λ s) j_s j_sᵀ`` (``s = j_rᵀ C⁻¹ j_r``), with
     singular directions of ``C`` floored exactly like the generic path.
+    ``P=None``: its entries are formed from ``v`` (``v_i v_j``, the same numbers).
     """
-    B = P.shape[2]
-    L, inv = _chol_rows(P, r0, dr, C, tol)
+    B = v.shape[1]
+    L, inv = _chol_rows(P, r0, dr, C, tol, v)
+    if P is None:
+        P = _Outer(v)
     w: list = [None] * dr
     y: list = [None] * dr
     for i in range(dr):

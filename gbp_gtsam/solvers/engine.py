@@ -96,7 +96,6 @@ class _GroupState:
         starts = np.cumsum((0, *group.dims))
         self.slot_idx = [np.arange(starts[s], starts[s + 1]) for s in range(len(group.dims))]
         B = group.size
-        self.pot_lam = np.zeros((self.D, self.D, B))
         self.pot_eta = np.zeros((self.D, B))
         self.active = np.ones(B, dtype=bool)
         # per slot, the cancellation-noise level of its messages (see _clean)
@@ -105,6 +104,8 @@ class _GroupState:
         kind = group.kind
         self.rank1 = len(group.dims) == 2 and kind is not None and kind.residual_dim == 1
         self.vec = np.zeros((self.D, B)) if self.rank1 else None
+        # rank-1 potentials are kept as v only (v vᵀ is formed where needed)
+        self._lam = None if self.rank1 else np.zeros((self.D, self.D, B))
         self.linearised = np.zeros(B, dtype=bool)
         # whether the stored outgoing messages may be non-zero (a skipped factor sends 0)
         self.sent = np.ones(B, dtype=bool)
@@ -113,6 +114,20 @@ class _GroupState:
         self.needs_inc = [bool(a == 1 or np.delete(group.send, s, axis=1).any()) for s in range(a)]
         self.lin_mean = np.zeros((self.D, B))
         self.error = np.zeros(B)
+
+    @property
+    def pot_lam(self) -> Array:
+        """Potentials' precisions ``(D, D, B)`` (for a rank-1 group, formed from ``vec``)."""
+        if self._lam is None:
+            return self.vec[:, None, :] * self.vec[None, :, :]
+        return self._lam
+
+    def full_potentials(self) -> Array:
+        """Stop keeping the potentials as rank 1: the stored ``(D, D, B)`` precisions."""
+        if self._lam is None:
+            self._lam = self.pot_lam
+            self.rank1 = False
+        return self._lam
 
 
 @dataclass(frozen=True)
@@ -320,10 +335,8 @@ class GBPEngine:
                 # scalar residual: the potential is v vᵀ, v the whitened Jacobian row
                 v = np.ascontiguousarray(lin.row.T)  # (D, b)
                 gs.vec[:, rows] = v
-                gs.pot_lam[:, :, rows] = v[:, None, :] * v[None, :, :]
             else:
-                gs.rank1 = False
-                gs.pot_lam[:, :, rows] = np.moveaxis(lin.lam, 0, -1)
+                gs.full_potentials()[:, :, rows] = np.moveaxis(lin.lam, 0, -1)
         else:
             vals = self._gtsam_values()
             for j, r in enumerate(rows):
@@ -337,12 +350,15 @@ class GBPEngine:
                         "non-finite Jacobian or error"
                     )
                 lam = A.T @ A
-                gs.pot_lam[:, :, r] = lam
+                gs.full_potentials()[:, :, r] = lam
                 gs.pot_eta[:, r] = A.T @ b + lam @ x[:, j]
                 gs.active[r] = True
-        finite = np.isfinite(gs.pot_lam[:, :, rows]).all(axis=(0, 1)) & np.isfinite(
-            gs.pot_eta[:, rows]
-        ).all(axis=0)
+        if gs.rank1:
+            v = gs.vec[:, rows]
+            finite = np.isfinite(v).all(axis=0)
+        else:
+            finite = np.isfinite(gs.pot_lam[:, :, rows]).all(axis=(0, 1))
+        finite &= np.isfinite(gs.pot_eta[:, rows]).all(axis=0)
         if not finite.all():
             r = rows[np.flatnonzero(~finite)[0]]
             names = ", ".join(key_name(self.vars.keys[v]) for v in g.var[r])
@@ -352,7 +368,11 @@ class GBPEngine:
             )
         for s, ix in enumerate(gs.slot_idx):
             sl = slice(int(ix[0]), int(ix[-1]) + 1)
-            gs.noise[s][rows] = _NOISE * np.abs(gs.pot_lam[sl, sl][:, :, rows]).max(axis=(0, 1))
+            if gs.rank1:  # max |v_i v_j| over the slot's block is its largest v_i²
+                vs = np.abs(v[sl]).max(axis=0)
+                gs.noise[s][rows] = _NOISE * (vs * vs)
+            else:
+                gs.noise[s][rows] = _NOISE * np.abs(gs._lam[sl, sl][:, :, rows]).max(axis=(0, 1))
         gs.linearised[rows] = True
         gs.lin_mean[:, rows] = x
 
@@ -478,7 +498,7 @@ class GBPEngine:
         g = gs.g
         a = len(g.dims)
         tol = self.opt.pivot_tolerance
-        P = gs.pot_lam[:, :, sel]
+        P = None if gs.rank1 else gs._lam[:, :, sel]
         q = gs.pot_eta[:, sel]
         if isinstance(sel, slice):
             msel = [slice(off + sel.start, off + sel.stop) for off in gs.off]
