@@ -238,7 +238,7 @@ class GBPEngine:
         parts = []
         for s in range(len(gs.g.dims)):
             cl = self.classes[gs.cls[s]]
-            parts.append(cl.mean[:, self.loc[gs.g.var[rows, s]]])
+            parts.append(np.take(cl.mean, self.loc[gs.g.var[rows, s]], axis=1))
         return np.concatenate(parts, axis=0) if len(parts) > 1 else parts[0]
 
     def values(self) -> gtsam.Values:
@@ -474,15 +474,18 @@ class GBPEngine:
             else:
                 m = gs.off[s] + rows
                 tgt, echo = cl.target[m], cl.echo[m]
-            lam = cl.bel_lam[:, tgt]
-            lam -= cl.msg_lam[:, echo] if not cl.echo_is_self else cl.msg_lam[:, m]
-            eta = cl.bel_eta[:, tgt]
-            eta -= cl.msg_eta[:, echo] if not cl.echo_is_self else cl.msg_eta[:, m]
+            # (np.take: a gather along the batch axis ~2x faster than fancy indexing)
+            src = m if cl.echo_is_self else echo
+            lam = np.take(cl.bel_lam, tgt, axis=1)
+            lam -= cl.msg_lam[:, src] if isinstance(src, slice) else np.take(cl.msg_lam, src, axis=1)
+            eta = np.take(cl.bel_eta, tgt, axis=1)
+            eta -= cl.msg_eta[:, src] if isinstance(src, slice) else np.take(cl.msg_eta, src, axis=1)
             if mask is not None:
-                keep = ~np.asarray(mask[m], dtype=bool)
-                if keep.any():
-                    lam[:, keep] = cl.inc_lam[:, m][:, keep]
-                    eta[:, keep] = cl.inc_eta[:, m][:, keep]
+                keep = np.flatnonzero(~np.asarray(mask[m], dtype=bool))
+                if keep.size:
+                    mk = keep + m.start if isinstance(m, slice) else m[keep]
+                    lam[:, keep] = np.take(cl.inc_lam, mk, axis=1)
+                    eta[:, keep] = np.take(cl.inc_eta, mk, axis=1)
             cl.inc_lam[:, m] = lam
             cl.inc_eta[:, m] = eta
 
@@ -505,7 +508,12 @@ class GBPEngine:
         else:
             msel = [off + sel for off in gs.off]
         cls = [self.classes[c] for c in gs.cls]
-        inc = [(cl.inc_lam[:, m], cl.inc_eta[:, m]) for cl, m in zip(cls, msel, strict=True)]
+        inc = [
+            (cl.inc_lam[:, m], cl.inc_eta[:, m])
+            if isinstance(m, slice)
+            else (np.take(cl.inc_lam, m, axis=1), np.take(cl.inc_eta, m, axis=1))
+            for cl, m in zip(cls, msel, strict=True)
+        ]
         active = gs.active[sel]
         send = g.send[sel]
         starts = [int(ix[0]) for ix in gs.slot_idx]
@@ -622,7 +630,7 @@ class GBPEngine:
         if idx.size == cl.target.size:  # the whole class: no gather
             ml, me = cl.msg_lam, cl.msg_eta
         else:
-            ml, me = cl.msg_lam[:, idx], cl.msg_eta[:, idx]
+            ml, me = np.take(cl.msg_lam, idx, axis=1), np.take(cl.msg_eta, idx, axis=1)
         lam = np.empty((cl.iu.size, V))
         eta = np.empty((cl.d, V))
         for i in range(cl.d):
