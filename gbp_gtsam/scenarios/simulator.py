@@ -413,21 +413,34 @@ class Simulator:
             ocl = o.classes[0]
             # robots present in both: old slot -> new slot
             common, new_slot, old_slot = np.intersect1d(rid, old["rid"], return_indices=True)
-            for g in range(ir):
+            # one gather per array: messages of every surviving factor (the anchors'
+            # are reset below), incoming messages only where they can be used stale
+            # (the inter-robot copies' remote slot; all others are refreshed before use)
+            msg_new, msg_old = [], []
+            for g in range(1, ir):
                 per = eng.groups[g].g.size // max(len(rid), 1)
                 j = np.arange(per)
                 nr = (new_slot[:, None] * per + j).ravel()
                 orow = (old_slot[:, None] * per + j).ravel()
-                self._copy_rows(eng, o, g, g, nr, orow)
+                for s in range(len(eng.groups[g].g.dims)):
+                    msg_new.append(eng.groups[g].off[s] + nr)
+                    msg_old.append(o.groups[g].off[s] + orow)
             _, nr_pair, or_pair = np.intersect1d(links.code, old["code"], return_indices=True)
             m = K - 1
             j = np.arange(m)
             nr = (nr_pair[:, None] * m + j).ravel()
             orow = (or_pair[:, None] * m + j).ravel()
-            self._copy_rows(eng, o, ir, len(o.groups) - 1, nr, orow)
+            gi, ogi = eng.groups[ir], o.groups[-1]
+            msg_new.append(gi.off[0] + nr)  # slot 1 never sends: its messages are zero
+            msg_old.append(ogi.off[0] + orow)
+            ni, oi = np.concatenate(msg_new), np.concatenate(msg_old)
+            cl.msg_lam[:, ni] = np.take(ocl.msg_lam, oi, axis=1)
+            cl.msg_eta[:, ni] = np.take(ocl.msg_eta, oi, axis=1)
+            ni, oi = gi.off[1] + nr, ogi.off[1] + orow
+            cl.inc_lam[:, ni] = np.take(ocl.inc_lam, oi, axis=1)
+            cl.inc_eta[:, ni] = np.take(ocl.inc_eta, oi, axis=1)
             eng.groups[ir].g.params["seen"][nr] = o.groups[-1].g.params["seen"][orow]
             # which copies hold a (non-zero) message: the rest start skipped and silent
-            gi, ogi = eng.groups[ir], o.groups[-1]
             gi.sent[nr] = ogi.sent[orow]
             gi.active[nr] = ogi.active[orow]
             del ocl
@@ -438,17 +451,6 @@ class Simulator:
         cl.msg_lam[:, idx] = np.where(cl.iu == cl.ju, lam_p, 0.0)[:, None]  # packed lam_p I
         cl.msg_eta[:, idx] = lam_p * pg.g.params["target"].T
         eng.refresh_beliefs()
-
-    @staticmethod
-    def _copy_rows(eng: GBPEngine, old: GBPEngine, g: int, og: int, nr: Array, orow: Array):
-        cl, ocl = eng.classes[0], old.classes[0]
-        for s in range(len(eng.groups[g].g.dims)):
-            ni = eng.groups[g].off[s] + nr
-            oi = old.groups[og].off[s] + orow
-            cl.msg_lam[:, ni] = ocl.msg_lam[:, oi]
-            cl.msg_eta[:, ni] = ocl.msg_eta[:, oi]
-            cl.inc_lam[:, ni] = ocl.inc_lam[:, oi]
-            cl.inc_eta[:, ni] = ocl.inc_eta[:, oi]
 
     # -- one timestep ------------------------------------------------------------------
     def _solve_gbp(self, links: Links) -> Array:

@@ -477,9 +477,13 @@ class GBPEngine:
             # (np.take: a gather along the batch axis ~2x faster than fancy indexing)
             src = m if cl.echo_is_self else echo
             lam = np.take(cl.bel_lam, tgt, axis=1)
-            lam -= cl.msg_lam[:, src] if isinstance(src, slice) else np.take(cl.msg_lam, src, axis=1)
             eta = np.take(cl.bel_eta, tgt, axis=1)
-            eta -= cl.msg_eta[:, src] if isinstance(src, slice) else np.take(cl.msg_eta, src, axis=1)
+            if isinstance(src, slice):
+                lam -= cl.msg_lam[:, src]
+                eta -= cl.msg_eta[:, src]
+            else:
+                lam -= np.take(cl.msg_lam, src, axis=1)
+                eta -= np.take(cl.msg_eta, src, axis=1)
             if mask is not None:
                 keep = np.flatnonzero(~np.asarray(mask[m], dtype=bool))
                 if keep.size:
