@@ -76,6 +76,9 @@ class _Class:
     iu: Array | None = None  # (T,) row of each packed entry
     ju: Array | None = None  # (T,) column of each packed entry
     full: Array | None = None  # (d, d) packed index of each full entry
+    #: per group with a slot in this class, its messages summed per variable
+    #: ``((T, V_c), (d, V_c))``, or None when stale (see ``GBPEngine._update_beliefs``)
+    part: dict | None = None
 
     def unpack(self, lam: Array) -> Array:
         """``(T, n)`` packed → ``(d, d, n)`` full symmetric matrices."""
@@ -93,7 +96,6 @@ class _GroupState:
         starts = np.cumsum((0, *group.dims))
         self.slot_idx = [np.arange(starts[s], starts[s + 1]) for s in range(len(group.dims))]
         B = group.size
-        self.pot_lam = np.zeros((self.D, self.D, B))
         self.pot_eta = np.zeros((self.D, B))
         self.active = np.ones(B, dtype=bool)
         # per slot, the cancellation-noise level of its messages (see _clean)
@@ -102,6 +104,8 @@ class _GroupState:
         kind = group.kind
         self.rank1 = len(group.dims) == 2 and kind is not None and kind.residual_dim == 1
         self.vec = np.zeros((self.D, B)) if self.rank1 else None
+        # rank-1 potentials are kept as v only (v vᵀ is formed where needed)
+        self._lam = None if self.rank1 else np.zeros((self.D, self.D, B))
         self.linearised = np.zeros(B, dtype=bool)
         # whether the stored outgoing messages may be non-zero (a skipped factor sends 0)
         self.sent = np.ones(B, dtype=bool)
@@ -110,6 +114,20 @@ class _GroupState:
         self.needs_inc = [bool(a == 1 or np.delete(group.send, s, axis=1).any()) for s in range(a)]
         self.lin_mean = np.zeros((self.D, B))
         self.error = np.zeros(B)
+
+    @property
+    def pot_lam(self) -> Array:
+        """Potentials' precisions ``(D, D, B)`` (for a rank-1 group, formed from ``vec``)."""
+        if self._lam is None:
+            return self.vec[:, None, :] * self.vec[None, :, :]
+        return self._lam
+
+    def full_potentials(self) -> Array:
+        """Stop keeping the potentials as rank 1: the stored ``(D, D, B)`` precisions."""
+        if self._lam is None:
+            self._lam = self.pot_lam
+            self.rank1 = False
+        return self._lam
 
 
 @dataclass(frozen=True)
@@ -196,6 +214,7 @@ class GBPEngine:
         for c, cl in enumerate(self.classes):
             N = counts[c]
             d = cl.d
+            cl.part = {gi: None for gi, gs in enumerate(self.groups) if c in gs.cls}
             cl.target = np.concatenate(targets[c]) if targets[c] else np.zeros(0, np.int64)
             cl.echo = np.concatenate(echoes[c]) if echoes[c] else np.zeros(0, np.int64)
             cl.echo_is_self = bool(np.array_equal(cl.echo, np.arange(N)))
@@ -219,7 +238,7 @@ class GBPEngine:
         parts = []
         for s in range(len(gs.g.dims)):
             cl = self.classes[gs.cls[s]]
-            parts.append(cl.mean[:, self.loc[gs.g.var[rows, s]]])
+            parts.append(np.take(cl.mean, self.loc[gs.g.var[rows, s]], axis=1))
         return np.concatenate(parts, axis=0) if len(parts) > 1 else parts[0]
 
     def values(self) -> gtsam.Values:
@@ -265,6 +284,7 @@ class GBPEngine:
             cl.inc_eta -= matvec(cl.unpack(cl.inc_lam), dm)
             cl.bel_eta -= matvec(cl.unpack(cl.bel_lam), dv)
             cl.mean[:, moved] = 0.0
+            cl.part = dict.fromkeys(cl.part)
         for gs in self.groups:
             parts = []
             for s in range(len(gs.g.dims)):
@@ -315,10 +335,8 @@ class GBPEngine:
                 # scalar residual: the potential is v vᵀ, v the whitened Jacobian row
                 v = np.ascontiguousarray(lin.row.T)  # (D, b)
                 gs.vec[:, rows] = v
-                gs.pot_lam[:, :, rows] = v[:, None, :] * v[None, :, :]
             else:
-                gs.rank1 = False
-                gs.pot_lam[:, :, rows] = np.moveaxis(lin.lam, 0, -1)
+                gs.full_potentials()[:, :, rows] = np.moveaxis(lin.lam, 0, -1)
         else:
             vals = self._gtsam_values()
             for j, r in enumerate(rows):
@@ -332,12 +350,15 @@ class GBPEngine:
                         "non-finite Jacobian or error"
                     )
                 lam = A.T @ A
-                gs.pot_lam[:, :, r] = lam
+                gs.full_potentials()[:, :, r] = lam
                 gs.pot_eta[:, r] = A.T @ b + lam @ x[:, j]
                 gs.active[r] = True
-        finite = np.isfinite(gs.pot_lam[:, :, rows]).all(axis=(0, 1)) & np.isfinite(
-            gs.pot_eta[:, rows]
-        ).all(axis=0)
+        if gs.rank1:
+            v = gs.vec[:, rows]
+            finite = np.isfinite(v).all(axis=0)
+        else:
+            finite = np.isfinite(gs.pot_lam[:, :, rows]).all(axis=(0, 1))
+        finite &= np.isfinite(gs.pot_eta[:, rows]).all(axis=0)
         if not finite.all():
             r = rows[np.flatnonzero(~finite)[0]]
             names = ", ".join(key_name(self.vars.keys[v]) for v in g.var[r])
@@ -347,7 +368,11 @@ class GBPEngine:
             )
         for s, ix in enumerate(gs.slot_idx):
             sl = slice(int(ix[0]), int(ix[-1]) + 1)
-            gs.noise[s][rows] = _NOISE * np.abs(gs.pot_lam[sl, sl][:, :, rows]).max(axis=(0, 1))
+            if gs.rank1:  # max |v_i v_j| over the slot's block is its largest v_i²
+                vs = np.abs(v[sl]).max(axis=0)
+                gs.noise[s][rows] = _NOISE * (vs * vs)
+            else:
+                gs.noise[s][rows] = _NOISE * np.abs(gs._lam[sl, sl][:, :, rows]).max(axis=(0, 1))
         gs.linearised[rows] = True
         gs.lin_mean[:, rows] = x
 
@@ -418,11 +443,13 @@ class GBPEngine:
                 self._refresh_incoming(gs, None if upd.all() else np.flatnonzero(upd), refresh)
             self._update_messages(gs, None if upd.all() else np.flatnonzero(upd))
             gs.sent[upd] = gs.active[upd]
+            for c in set(gs.cls):
+                self.classes[c].part[gi] = None
         # 3. beliefs and means
         change = 0.0
         self.lam_change = 0.0
-        for cl in self.classes:
-            change = max(change, self._update_beliefs(cl))
+        for c in range(len(self.classes)):
+            change = max(change, self._update_beliefs(c))
         self._values_cache = None
         return change
 
@@ -447,15 +474,22 @@ class GBPEngine:
             else:
                 m = gs.off[s] + rows
                 tgt, echo = cl.target[m], cl.echo[m]
-            lam = cl.bel_lam[:, tgt]
-            lam -= cl.msg_lam[:, echo] if not cl.echo_is_self else cl.msg_lam[:, m]
-            eta = cl.bel_eta[:, tgt]
-            eta -= cl.msg_eta[:, echo] if not cl.echo_is_self else cl.msg_eta[:, m]
+            # (np.take: a gather along the batch axis ~2x faster than fancy indexing)
+            src = m if cl.echo_is_self else echo
+            lam = np.take(cl.bel_lam, tgt, axis=1)
+            eta = np.take(cl.bel_eta, tgt, axis=1)
+            if isinstance(src, slice):
+                lam -= cl.msg_lam[:, src]
+                eta -= cl.msg_eta[:, src]
+            else:
+                lam -= np.take(cl.msg_lam, src, axis=1)
+                eta -= np.take(cl.msg_eta, src, axis=1)
             if mask is not None:
-                keep = ~np.asarray(mask[m], dtype=bool)
-                if keep.any():
-                    lam[:, keep] = cl.inc_lam[:, m][:, keep]
-                    eta[:, keep] = cl.inc_eta[:, m][:, keep]
+                keep = np.flatnonzero(~np.asarray(mask[m], dtype=bool))
+                if keep.size:
+                    mk = keep + m.start if isinstance(m, slice) else m[keep]
+                    lam[:, keep] = np.take(cl.inc_lam, mk, axis=1)
+                    eta[:, keep] = np.take(cl.inc_eta, mk, axis=1)
             cl.inc_lam[:, m] = lam
             cl.inc_eta[:, m] = eta
 
@@ -471,14 +505,19 @@ class GBPEngine:
         g = gs.g
         a = len(g.dims)
         tol = self.opt.pivot_tolerance
-        P = gs.pot_lam[:, :, sel]
+        P = None if gs.rank1 else gs._lam[:, :, sel]
         q = gs.pot_eta[:, sel]
         if isinstance(sel, slice):
             msel = [slice(off + sel.start, off + sel.stop) for off in gs.off]
         else:
             msel = [off + sel for off in gs.off]
         cls = [self.classes[c] for c in gs.cls]
-        inc = [(cl.inc_lam[:, m], cl.inc_eta[:, m]) for cl, m in zip(cls, msel, strict=True)]
+        inc = [
+            (cl.inc_lam[:, m], cl.inc_eta[:, m])
+            if isinstance(m, slice)
+            else (np.take(cl.inc_lam, m, axis=1), np.take(cl.inc_eta, m, axis=1))
+            for cl, m in zip(cls, msel, strict=True)
+        ]
         active = gs.active[sel]
         send = g.send[sel]
         starts = [int(ix[0]) for ix in gs.slot_idx]
@@ -527,16 +566,33 @@ class GBPEngine:
             cl.msg_lam[:, m] = new_lam
             cl.msg_eta[:, m] = new_eta
 
-    def _update_beliefs(self, cl: _Class) -> float:
+    def _update_beliefs(self, c: int) -> float:
+        """Beliefs of a class from its messages, then a Newton step of the means.
+
+        Each group's messages are summed per variable once (``cl.part``) and kept
+        until the group updates again, so an iteration in which only some groups
+        update re-sums only theirs; a group's rows that sent nothing (skipped
+        factors, whose messages are zero) are left out of its sum.
+        """
+        cl = self.classes[c]
         d, V = cl.d, cl.var.size
         if V == 0:
             return 0.0
-        lam = np.empty((cl.iu.size, V))  # packed
-        eta = np.empty((d, V))
-        for i in range(d):
-            eta[i] = np.bincount(cl.target, weights=cl.msg_eta[i], minlength=V)
-        for k in range(cl.iu.size):
-            lam[k] = np.bincount(cl.target, weights=cl.msg_lam[k], minlength=V)
+        stale = [gi for gi, p in cl.part.items() if p is None]
+        if not stale and cl.part:
+            return 0.0  # no message changed: beliefs and means are where they were
+        for gi in stale:
+            cl.part[gi] = self._group_sum(c, gi)
+        parts = [p for p in cl.part.values() if p]
+        if parts:
+            lam = parts[0][0].copy()  # packed
+            eta = parts[0][1].copy()
+            for p_lam, p_eta in parts[1:]:
+                lam += p_lam
+                eta += p_eta
+        else:
+            lam = np.zeros((cl.iu.size, V))
+            eta = np.zeros((d, V))
         scale = np.abs(lam).max(axis=0)
         rel = np.abs(lam - cl.bel_lam).max(axis=0) / np.where(scale > 0, scale, 1.0)
         self.lam_change = max(self.lam_change, float(rel.max()))
@@ -558,6 +614,35 @@ class GBPEngine:
         cl.mean = new
         return change
 
+    def _group_sum(self, c: int, gi: int) -> tuple:
+        """The messages of group ``gi`` into class ``cl`` summed per variable (``()``: all zero)."""
+        gs, cl = self.groups[gi], self.classes[c]
+        V, B = cl.var.size, gs.g.size
+        idx = []
+        for s, cs in enumerate(gs.cls):
+            if cs != c:
+                continue
+            send = gs.g.send[:, s]
+            if gs.sent.all() and send.all():
+                idx.append(np.arange(gs.off[s], gs.off[s] + B))
+            else:
+                idx.append(gs.off[s] + np.flatnonzero(gs.sent & send))
+        idx = np.concatenate(idx) if len(idx) > 1 else idx[0]
+        if idx.size == 0:
+            return ()
+        tgt = cl.target[idx]
+        if idx.size == cl.target.size:  # the whole class: no gather
+            ml, me = cl.msg_lam, cl.msg_eta
+        else:
+            ml, me = np.take(cl.msg_lam, idx, axis=1), np.take(cl.msg_eta, idx, axis=1)
+        lam = np.empty((cl.iu.size, V))
+        eta = np.empty((cl.d, V))
+        for i in range(cl.d):
+            eta[i] = np.bincount(tgt, weights=me[i], minlength=V)
+        for k in range(cl.iu.size):
+            lam[k] = np.bincount(tgt, weights=ml[k], minlength=V)
+        return lam, eta
+
     def refresh_beliefs(self) -> float:
         """Recompute every belief from the stored messages and update the means.
 
@@ -565,7 +650,9 @@ class GBPEngine:
         rebuilt engine). Returns the largest change of any mean.
         """
         self.lam_change = 0.0
-        return max((self._update_beliefs(cl) for cl in self.classes), default=0.0)
+        for cl in self.classes:
+            cl.part = dict.fromkeys(cl.part)
+        return max((self._update_beliefs(c) for c in range(len(self.classes))), default=0.0)
 
     # -- results -----------------------------------------------------------------------
     def covariances(self) -> dict[int, Array]:
