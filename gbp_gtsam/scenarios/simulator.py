@@ -523,10 +523,10 @@ class Simulator:
             means = self._solve_timestep(links)
         else:
             graph, values = self.joint_graph()
-            means = self._means_from_values(solve_lm_placeholder(graph, values))
+            means = self._means_from_values(solve_joint(graph, values))
         if cfg.record_gap:
             graph, values = self.joint_graph(means)
-            ref = self._means_from_values(solve_lm_placeholder(graph, values))
+            ref = self._means_from_values(solve_joint(graph, values))
             self.gaps.append(float(np.abs(ref - means).max()))
         for r, mu in zip(self.robots, means, strict=True):
             r.mean = mu
@@ -689,10 +689,13 @@ def _check_path(path: Array, start: Array, goal: Array) -> Array:
     return path[keep] if keep.sum() >= 2 else np.stack([start, goal])
 
 
-def solve_lm_placeholder(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values) -> gtsam.Values:
-    """Centralised optimum by GTSAM's LM. TODO: replace by ``solvers.lm.solve_lm``."""
-    params = gtsam.LevenbergMarquardtParams()
-    params.setRelativeErrorTol(1e-12)
-    params.setAbsoluteErrorTol(1e-12)
-    params.setMaxIterations(200)
-    return gtsam.LevenbergMarquardtOptimizer(graph, initial, params).optimize()
+def solve_joint(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values) -> gtsam.Values:
+    """The centralised optimum of a joint graph by :func:`~gbp_gtsam.solvers.solve_lm`.
+
+    Factor kinds are linearised in batches; no marginals; the information check is off
+    (velocities of a stopped robot may be unconstrained by anything but its anchors).
+    """
+    from gbp_gtsam.solvers.lm import LMConfig, solve_lm
+
+    config = LMConfig(max_iterations=200, marginals=False, check_information=False)
+    return solve_lm(graph, initial, config).values

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator, solve_lm_placeholder
+from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator, solve_joint
 
 
 def head_on(**kw):
@@ -70,7 +70,7 @@ def test_gbp_fixed_point_matches_joint_lm():
     sim.plan()  # one timestep of many iterations, anchors fixed: a static problem
     graph, values = sim.joint_graph(np.stack([r.mean for r in sim.robots]))
     gbp = sim._means_from_values(values)
-    lm = sim._means_from_values(solve_lm_placeholder(graph, values))
+    lm = sim._means_from_values(solve_joint(graph, values))
     assert sim.engine.groups[-1].active.any()
     assert np.abs(gbp - lm).max() < 1e-4
 
