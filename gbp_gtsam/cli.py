@@ -1,6 +1,8 @@
 """Command line: ``gbp-gtsam run SCENARIO [options]`` (also ``python -m gbp_gtsam``).
 
 SCENARIO is a shipped scenario (``gbp-gtsam list``) or the path to a scenario TOML file.
+``gbp-gtsam experiment NAME`` runs (or resumes) one of the paper's experiments
+(``table1``, ``comms-failure``, ``distributed-vs-centralised``; docs/reproducing.md).
 """
 
 from __future__ import annotations
@@ -39,7 +41,61 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default=None, help="results folder (default: runs/SCENARIO)")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--no-gif", action="store_true")
+    from gbp_gtsam.experiments import EXPERIMENTS
+
+    exp = sub.add_parser(
+        "experiment",
+        help="run or resume one of the paper's experiments (a resumable sweep)",
+        description="Run or resume an experiment: a sweep of cases whose results are kept in "
+        "--out (running again skips finished cases), then its CSV/Markdown/PNG report.",
+    )
+    exp.add_argument("name", choices=sorted(EXPERIMENTS), help="which experiment")
+    exp.add_argument("--out", default=None, help="results folder (default: runs/experiments/NAME)")
+    exp.add_argument("--seeds", type=int, help="runs (seeds) per setting")
+    exp.add_argument("--robots", type=int, help="robots per (collaborative) run")
+    exp.add_argument(
+        "--executor",
+        choices=["process", "serial", "dask"],
+        default="process",
+        help="worker processes on this machine, this process, or a Dask cluster",
+    )
+    exp.add_argument("--scheduler", help="dask scheduler address (default: a LocalCluster)")
+    exp.add_argument("--workers", type=int, help="worker processes (default: the CPU count)")
+    exp.add_argument("--full", action="store_true", help="the paper's sizes (seeds, robots); hours")
+    exp.add_argument("--no-progress", action="store_true")
     return parser
+
+
+def _experiment(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from pathlib import Path
+
+    from gbp_gtsam.experiments import run_experiment
+
+    for key in ("seeds", "robots", "workers"):
+        value = getattr(args, key)
+        if value is not None and value < 1:
+            parser.error(f"--{key} must be >= 1, got {value}")
+    out = Path(args.out) if args.out else Path("runs") / "experiments" / args.name
+    rep = run_experiment(
+        args.name,
+        out,
+        seeds=args.seeds,
+        robots=args.robots,
+        full=args.full,
+        executor=args.executor,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+    )
+    print(rep["text"])
+    total = len(rep["records"])
+    failed = sum(r["status"] != "ok" for r in rep["records"])
+    print(
+        f"{rep['ran']} of {total} cases ran ({total - rep['ran']} resumed), {failed} failed; "
+        f"results in {out}/: " + ", ".join(sorted(p.name for p in rep["paths"].values())),
+        file=sys.stderr,
+    )
+    return 1 if failed else 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -53,6 +109,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             s = load_scenario(name, check=False)
             print(f"{name:18s} {s.description}")
         return 0
+    if args.command == "experiment":
+        return _experiment(args, parser)
     changes: dict = {}
     for key, target in (
         ("mode", "mode"),

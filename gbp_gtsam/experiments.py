@@ -1,0 +1,750 @@
+"""The paper's experiments as data: sweeps of plain-data cases run by ``run_sweep``.
+
+Each experiment is a small frozen dataclass listing its axes and defaults (change a field
+with :func:`dataclasses.replace` to run a variant); its :meth:`cases` builds the
+:class:`~gbp_gtsam.sweep.Case` list, :func:`run_case` runs one case in any worker, and
+its :meth:`report` writes the CSV / Markdown / PNG files from the records::
+
+    from gbp_gtsam import experiments
+    exp = experiments.EXPERIMENTS["comms-failure"]
+    paths = experiments.run_experiment(exp, "out/comms", seeds=2, executor="serial")
+
+Case params (all plain data):
+
+* ``scenario``: a shipped scenario name or a path to a TOML file;
+* run options ``solver`` (``"gbp"`` | ``"lm"``), ``steps`` (int or None), ``record_gap``;
+* ``tags``: labels for the reports only (modality, axis, ...), never passed on;
+* every other key is an override for :meth:`Scenario.replace
+  <gbp_gtsam.scenarios.config.Scenario.replace>` (``mode``, ``planner``, ``duration``,
+  ``robots__count``, ``planning__comms_failure``, ...). The scenario's seed is ``case.seed``.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gbp_gtsam.sweep import Case, run_sweep
+
+__all__ = [
+    "EXPERIMENTS",
+    "PAPER_TABLE1",
+    "CommsFailure",
+    "DistributedVsCentralised",
+    "Table1",
+    "run_case",
+    "run_experiment",
+    "table1_rows",
+    "table1_markdown",
+]
+
+#: Case params that are run options, not scenario overrides.
+RUN_KEYS = ("scenario", "solver", "steps", "record_gap", "tags")
+
+#: Scalar metrics a case returns (plus the per-robot PPD lists and the gaps, for reports).
+SCALAR_METRICS = (
+    "robots",
+    "robots_arrived",
+    "robots_not_spawned",
+    "steps",
+    "simulated_s",
+    "wall_time_s",
+    "inter_robot_collisions",
+    "environment_collisions",
+    "ppd_rmse",
+    "ppd_magics",
+    "ppd_rmse_mean",
+    "ppd_rmse_std",
+    "ppd_magics_mean",
+    "ppd_magics_std",
+    "makespan",
+    "gap_max",
+)
+
+
+def run_case(case: Case) -> dict[str, Any]:
+    """Run one experiment case (top level, so any worker can import it).
+
+    Loads ``case.params["scenario"]``, applies the overrides (see the module docstring),
+    seeds the scenario from ``case.seed``, runs :func:`~gbp_gtsam.scenarios.run.run_scenario`
+    without plots or progress and returns the scalar metrics, the per-robot PPD values
+    (``ppd_rmse_per_robot``, ``ppd_magics_per_robot``) and, if recorded, ``gaps`` (per
+    timestep) with their ``gap_mean``.
+    """
+    from gbp_gtsam.scenarios.config import load_scenario
+    from gbp_gtsam.scenarios.run import run_scenario
+
+    p = dict(case.params)
+    overrides = {k: v for k, v in p.items() if k not in RUN_KEYS}
+    scenario = load_scenario(p["scenario"]).replace(seed=case.seed, **overrides)
+    m = run_scenario(
+        scenario,
+        None,
+        solver=p.get("solver", "gbp"),
+        steps=p.get("steps"),
+        record_gap=bool(p.get("record_gap", False)),
+        progress=False,
+        plots=False,
+    )
+    out = {k: m.get(k) for k in SCALAR_METRICS}
+    steps = max(int(m.get("steps") or 0), 1)
+    out["wall_time_per_step_s"] = m["wall_time_s"] / steps
+    out["ppd_rmse_per_robot"] = list(m.get("ppd_rmse_per_robot") or [])
+    out["ppd_magics_per_robot"] = list(m.get("ppd_magics_per_robot") or [])
+    gaps = m.get("gaps")
+    if gaps:
+        out["gaps"] = [float(g) for g in gaps]
+        out["gap_mean"] = float(np.mean(gaps))
+        out["gap_final"] = float(gaps[-1])
+    return out
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _num(x: Any) -> float:
+    """A float, NaN for None."""
+    return math.nan if x is None else float(x)
+
+
+def _write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> Path:
+    cols: dict[str, None] = {}
+    for r in rows:
+        cols.update(dict.fromkeys(r))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(cols), restval="", lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if _isnan(v) else v) for k, v in r.items()})
+    path.write_text(buf.getvalue(), encoding="utf-8")
+    return path
+
+
+def _isnan(v: Any) -> bool:
+    return isinstance(v, float) and math.isnan(v)
+
+
+def _ok(records: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    return [r for r in records if r.get("status") == "ok" and r.get("result") is not None]
+
+
+def _mean_std(values: Sequence[float]) -> tuple[float, float]:
+    v = np.array([x for x in values if x is not None and not math.isnan(x)], float)
+    return (float(v.mean()), float(v.std())) if len(v) else (math.nan, math.nan)
+
+
+def _seeds(n: int, paper: Sequence[int] | None = None) -> list[int]:
+    """``n`` seeds: the paper's list first (if given), then 0, 1, 2, ... not yet used."""
+    out = list(paper or [])[:n]
+    k = 0
+    while len(out) < n:
+        if k not in out:
+            out.append(k)
+        k += 1
+    return out
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+# ----------------------------------------------------------------------------- Table I
+
+#: The paper's Table I: (modality, method, planner) -> (PPD mean, PPD std, inter-robot, env).
+PAPER_TABLE1: dict[tuple[str, str, str], tuple[float, float, float, float]] = {
+    ("solo", "WT", "RRT*"): (1.03, 0.11, 0.0, 0.0),
+    ("solo", "PT", "RRT*"): (0.74, 0.08, 0.0, 0.0),
+    ("collaborative", "WT", "RRT*"): (1.00, 0.23, 2.8, 0.0),
+    ("collaborative", "PT", "RRT*"): (0.86, 0.25, 11.9, 0.0),
+    ("collaborative", "WT", "SP"): (0.64, 0.11, 0.0, 0.0),
+    ("collaborative", "PT", "SP"): (0.54, 0.10, 0.0, 0.0),
+}
+
+PLANNER_LABEL = {"rrtstar": "RRT*", "sp": "SP", "straight": "straight"}
+
+
+@dataclass(frozen=True)
+class Table1:
+    """Table I: the complex environment, solo and collaborative, WT and PT, RRT* and SP.
+
+    ``rows`` are ``(modality, mode, planner)``; a solo row runs ``solo_scenario`` (one
+    robot), a collaborative row ``collab_scenario`` with ``robots`` robots (``--full``:
+    ``full_robots[planner]`` with radius ``full_radius[planner]``, the paper's runs).
+    PPD mean/std are over all robots of all seeds (per-robot values), collisions are per run.
+    """
+
+    name: str = "table1"
+    solo_scenario: str = "complex_solo"
+    collab_scenario: str = "complex"
+    rows: tuple[tuple[str, str, str], ...] = (
+        ("solo", "wt", "rrtstar"),
+        ("solo", "pt", "rrtstar"),
+        ("collaborative", "wt", "rrtstar"),
+        ("collaborative", "pt", "rrtstar"),
+        ("collaborative", "wt", "sp"),
+        ("collaborative", "pt", "sp"),
+    )
+    seeds: int = 2
+    robots: int = 4
+    duration: float = 60.0
+    full_seeds: int = 5
+    #: the paper's collaborative RRT* seeds (reference notes), used first under ``--full``
+    paper_seeds: tuple[int, ...] = (0, 31, 227, 252, 805)
+    full_robots: tuple[tuple[str, int], ...] = (("rrtstar", 100), ("sp", 190))
+    full_radius: tuple[tuple[str, float], ...] = (("rrtstar", 2.0), ("sp", 1.0))
+    full_duration: float = 300.0
+    #: collaborative robots per second (None: the scenario's)
+    spawn_rate: float | None = None
+
+    def cases(
+        self, seeds: int | None = None, robots: int | None = None, full: bool = False
+    ) -> list[Case]:
+        n_seeds = seeds or (self.full_seeds if full else self.seeds)
+        out = []
+        for modality, mode, planner in self.rows:
+            solo = modality == "solo"
+            params: dict[str, Any] = {
+                "scenario": self.solo_scenario if solo else self.collab_scenario,
+                "mode": mode,
+                "planner": planner,
+                "duration": self.full_duration if full else self.duration,
+                "tags": {"modality": modality},
+            }
+            if not solo:
+                n = robots or (dict(self.full_robots)[planner] if full else self.robots)
+                params["robots__count"] = n
+                if full:
+                    params["robots__radius"] = dict(self.full_radius)[planner]
+                if self.spawn_rate is not None:
+                    params["robots__spawn_rate"] = self.spawn_rate
+            for s in _seeds(n_seeds, self.paper_seeds if full else None):
+                out.append(Case(f"table1-{modality}-{mode}-{planner}-s{s}", params, s))
+        return out
+
+    def report(self, records: Sequence[Mapping[str, Any]], out_dir: Path) -> dict[str, Any]:
+        rows = table1_rows(records)
+        md = table1_markdown(rows)
+        paths = {
+            "csv": _write_csv(out_dir / "table1.csv", rows),
+            "md": out_dir / "table1.md",
+        }
+        paths["md"].write_text(md, encoding="utf-8")
+        return {"paths": paths, "text": md}
+
+
+def table1_rows(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Aggregate case records into Table I rows (paper order; rows without runs are left out).
+
+    Each row: modality, method (WT/PT), planner (RRT*/SP), runs, robots; ours for both PPD
+    formulas (mean and std over every robot of every run), collisions per run (mean); the
+    paper's numbers; and the PT-vs-WT change of the PPD mean in % for the same modality and
+    planner (``(PT - WT) / WT · 100``; on the PT row, None on the WT row).
+    """
+    groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = {}
+    for r in _ok(records):
+        p = r["case"]["params"]
+        key = (
+            p.get("tags", {}).get("modality", "collaborative"),
+            str(p.get("mode", "")).upper(),
+            PLANNER_LABEL.get(p.get("planner", ""), p.get("planner", "")),
+        )
+        groups.setdefault(key, []).append(r["result"])
+    order = list(PAPER_TABLE1) + sorted(k for k in groups if k not in PAPER_TABLE1)
+    rows: list[dict[str, Any]] = []
+    for key in order:
+        if key not in groups:
+            continue
+        res = groups[key]
+        rmse = [x for r in res for x in (r.get("ppd_rmse_per_robot") or [r.get("ppd_rmse")])]
+        mag = [x for r in res for x in (r.get("ppd_magics_per_robot") or [r.get("ppd_magics")])]
+        rm, rs = _mean_std([_num(x) for x in rmse])
+        mm, ms = _mean_std([_num(x) for x in mag])
+        paper = PAPER_TABLE1.get(key, (math.nan,) * 4)
+        rows.append(
+            {
+                "modality": key[0],
+                "method": key[1],
+                "planner": key[2],
+                "runs": len(res),
+                "robots": float(np.mean([_num(r.get("robots")) for r in res])),
+                "ppd_magics_mean": mm,
+                "ppd_magics_std": ms,
+                "ppd_rmse_mean": rm,
+                "ppd_rmse_std": rs,
+                "inter_robot": float(np.mean([_num(r["inter_robot_collisions"]) for r in res])),
+                "environment": float(np.mean([_num(r["environment_collisions"]) for r in res])),
+                "paper_ppd_mean": paper[0],
+                "paper_ppd_std": paper[1],
+                "paper_inter_robot": paper[2],
+                "paper_environment": paper[3],
+            }
+        )
+    by_key = {(r["modality"], r["method"], r["planner"]): r for r in rows}
+    for r in rows:
+        wt = by_key.get((r["modality"], "WT", r["planner"])) if r["method"] == "PT" else None
+        for col, base in (
+            ("change_magics_pct", "ppd_magics_mean"),
+            ("change_rmse_pct", "ppd_rmse_mean"),
+            ("paper_change_pct", "paper_ppd_mean"),
+        ):
+            r[col] = (
+                100.0 * (r[base] - wt[base]) / wt[base]
+                if wt is not None and wt[base] and not math.isnan(wt[base])
+                else None
+            )
+    return rows
+
+
+def _f(v: Any, fmt: str = "{:.2f}") -> str:
+    if v is None or _isnan(v):
+        return "–"
+    return fmt.format(v)
+
+
+def _pct(v: Any) -> str:
+    return "–" if v is None or _isnan(v) else f"{v:+.0f} %"
+
+
+def table1_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Table I in the paper's layout, ours beside the paper's numbers."""
+    head = (
+        "| modality | method | planner | runs | PPD mean | PPD std | paper PPD mean | "
+        "paper PPD std | PT vs WT | paper PT vs WT | PPD RMSE mean | PPD RMSE std | "
+        "PT vs WT (RMSE) | inter-robot | paper | environment | paper |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = [
+        f"| {r['modality']} | {r['method']} | {r['planner']} | {r['runs']} | "
+        f"{_f(r['ppd_magics_mean'])} | {_f(r['ppd_magics_std'])} | "
+        f"{_f(r['paper_ppd_mean'])} | {_f(r['paper_ppd_std'])} | "
+        f"{_pct(r['change_magics_pct'])} | {_pct(r['paper_change_pct'])} | "
+        f"{_f(r['ppd_rmse_mean'])} | {_f(r['ppd_rmse_std'])} | {_pct(r['change_rmse_pct'])} | "
+        f"{_f(r['inter_robot'], '{:.1f}')} | {_f(r['paper_inter_robot'], '{:.1f}')} | "
+        f"{_f(r['environment'], '{:.1f}')} | {_f(r['paper_environment'], '{:.1f}')} |"
+        for r in rows
+    ]
+    note = (
+        '\nPPD in metres; collisions per run (mean over runs). "PPD mean/std" use magics\' '
+        "formula `sqrt(mean|d|)` per robot, the one behind the paper's numbers: compare those "
+        'columns with the paper. "PPD RMSE" is eq. 6 read as `sqrt(mean d²)` (ours). '
+        "Mean and std over every robot of every run; PT vs WT = (PT − WT) / WT of the PPD "
+        "mean for the same modality and planner.\n"
+    )
+    return head + "\n".join(lines) + "\n" + note
+
+
+# ----------------------------------------------------------------------------- comms failure
+
+
+@dataclass(frozen=True)
+class CommsFailure:
+    """Figures 4 and 5: the junction under communication failure γ, WT and PT.
+
+    ``runs`` seeds per (γ, mode); ``--full``: ``full_runs`` runs of ``full_robots`` robots.
+    """
+
+    name: str = "comms-failure"
+    scenario: str = "junction"
+    gammas: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
+    modes: tuple[str, ...] = ("wt", "pt")
+    planner: str = "sp"
+    runs: int = 1
+    robots: int = 4
+    duration: float = 30.0
+    full_runs: int = 5
+    full_robots: int = 1200
+    #: enough for 1,200 robots at the junction's 2 robots/s, plus the last one's crossing
+    full_duration: float = 700.0
+
+    def cases(
+        self, seeds: int | None = None, robots: int | None = None, full: bool = False
+    ) -> list[Case]:
+        n_seeds = seeds or (self.full_runs if full else self.runs)
+        n = robots or (self.full_robots if full else self.robots)
+        out = []
+        for g in self.gammas:
+            for mode in self.modes:
+                params = {
+                    "scenario": self.scenario,
+                    "mode": mode,
+                    "planner": self.planner,
+                    "robots__count": n,
+                    "planning__comms_failure": float(g),
+                    "duration": self.full_duration if full else self.duration,
+                }
+                for s in range(n_seeds):
+                    out.append(Case(f"comms-{mode}-g{g:.2f}-s{s}", params, s))
+        return out
+
+    def report(self, records: Sequence[Mapping[str, Any]], out_dir: Path) -> dict[str, Any]:
+        runs = []
+        for r in _ok(records):
+            p, res = r["case"]["params"], r["result"]
+            runs.append(
+                {
+                    "mode": p["mode"].upper(),
+                    "gamma": p["planning__comms_failure"],
+                    "seed": r["case"]["seed"],
+                    "robots": res["robots"],
+                    "robots_arrived": res["robots_arrived"],
+                    "inter_robot_collisions": res["inter_robot_collisions"],
+                    "environment_collisions": res["environment_collisions"],
+                    "ppd_rmse": _num(res["ppd_rmse"]),
+                    "ppd_magics": _num(res["ppd_magics"]),
+                    "makespan": _num(res["makespan"]),
+                    "wall_time_s": res["wall_time_s"],
+                }
+            )
+        runs.sort(key=lambda x: (x["mode"] != "WT", x["gamma"], x["seed"]))
+        metrics = ("inter_robot_collisions", "environment_collisions", "ppd_rmse", "ppd_magics")
+        means = []
+        for mode in sorted({x["mode"] for x in runs}, key=lambda m: m != "WT"):
+            for g in sorted({x["gamma"] for x in runs if x["mode"] == mode}):
+                sel = [x for x in runs if x["mode"] == mode and x["gamma"] == g]
+                row: dict[str, Any] = {"mode": mode, "gamma": g, "runs": len(sel)}
+                for k in metrics:
+                    row[f"{k}_mean"], row[f"{k}_std"] = _mean_std([_num(x[k]) for x in sel])
+                means.append(row)
+        paths = {
+            "runs_csv": _write_csv(out_dir / "comms_failure_runs.csv", runs),
+            "means_csv": _write_csv(out_dir / "comms_failure_means.csv", means),
+            "collisions_png": out_dir / "comms_failure_collisions.png",
+            "ppd_png": out_dir / "comms_failure_ppd.png",
+        }
+        plt = _plt()
+
+        def lines(ax, key: str, ylabel: str) -> None:
+            for mode in ("WT", "PT"):
+                sel = [m for m in means if m["mode"] == mode]
+                if sel:
+                    ax.errorbar(
+                        [100 * m["gamma"] for m in sel],
+                        [m[f"{key}_mean"] for m in sel],
+                        yerr=[m[f"{key}_std"] for m in sel],
+                        marker="o",
+                        capsize=3,
+                        label=mode,
+                    )
+            ax.set_xlabel("communication failure γ [%]")
+            ax.set_ylabel(ylabel)
+            ax.grid(alpha=0.3)
+            ax.legend()
+
+        n_robots = sorted({x["robots"] for x in runs})
+        sub = f"junction, {'/'.join(map(str, n_robots))} robots, mean ± std over runs"
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        lines(axes[0], "inter_robot_collisions", "inter-robot collisions per run")
+        lines(axes[1], "environment_collisions", "environment collisions per run")
+        fig.suptitle(f"Collisions vs communication failure ({sub})")
+        fig.tight_layout()
+        fig.savefig(paths["collisions_png"], dpi=110)
+        plt.close(fig)
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        lines(axes[0], "ppd_magics", "PPD sqrt(mean|d|) [m] (paper's formula)")
+        lines(axes[1], "ppd_rmse", "PPD RMSE [m] (eq. 6)")
+        fig.suptitle(f"Path deviation vs communication failure ({sub})")
+        fig.tight_layout()
+        fig.savefig(paths["ppd_png"], dpi=110)
+        plt.close(fig)
+        text = "\n".join(
+            f"{m['mode']} γ={m['gamma']:.1f}: inter-robot {m['inter_robot_collisions_mean']:.1f}, "
+            f"env {m['environment_collisions_mean']:.1f}, PPD magics {m['ppd_magics_mean']:.3f} m, "
+            f"RMSE {m['ppd_rmse_mean']:.3f} m ({m['runs']} runs)"
+            for m in means
+        )
+        return {"paths": paths, "text": text}
+
+
+# ----------------------------------------------------------------------------- GBP vs LM
+
+
+@dataclass(frozen=True)
+class DistributedVsCentralised:
+    """Gap between distributed GBP and the joint LM optimum, and the compute time of each.
+
+    One axis at a time from the baseline (``baseline_iterations``, γ = 0, ``baseline_r_comms``):
+    T_I/T_E over ``iterations``, γ over ``gammas``, r_comms over ``r_comms``. Every GBP
+    setting runs twice: with ``record_gap`` (the per-timestep max |GBP − LM| of the means;
+    its wall time includes the reference LM solves) and without (the GBP compute time);
+    a centralised ``solver="lm"`` run per r_comms gives the LM compute time.
+    """
+
+    name: str = "distributed-vs-centralised"
+    scenario: str = "circle"
+    robots: int = 4
+    steps: int = 40
+    iterations: tuple[tuple[int, int], ...] = ((2, 2), (5, 5), (10, 10), (20, 20))
+    gammas: tuple[float, ...] = (0.0, 0.3, 0.6)
+    r_comms: tuple[float, ...] = (10.0, 20.0, 40.0)
+    baseline_iterations: tuple[int, int] = (10, 10)
+    baseline_r_comms: float = 20.0
+    seeds: int = 1
+    full_robots: int = 20
+    full_steps: int = 200
+    full_seeds: int = 3
+
+    def _settings(self) -> list[tuple[str, float | str, dict[str, Any]]]:
+        ti, te = self.baseline_iterations
+        base = {
+            "planning__internal_iterations": ti,
+            "planning__external_iterations": te,
+            "planning__comms_failure": 0.0,
+            "planning__r_comms": self.baseline_r_comms,
+        }
+        out: list[tuple[str, float | str, dict[str, Any]]] = []
+        for a, b in self.iterations:
+            out.append(
+                (
+                    "iterations",
+                    f"{a}/{b}",
+                    {
+                        **base,
+                        "planning__internal_iterations": a,
+                        "planning__external_iterations": b,
+                    },
+                )
+            )
+        for g in self.gammas:
+            out.append(("gamma", float(g), {**base, "planning__comms_failure": float(g)}))
+        for r in self.r_comms:
+            out.append(("r_comms", float(r), {**base, "planning__r_comms": float(r)}))
+        return out
+
+    def cases(
+        self, seeds: int | None = None, robots: int | None = None, full: bool = False
+    ) -> list[Case]:
+        n_seeds = seeds or (self.full_seeds if full else self.seeds)
+        n = robots or (self.full_robots if full else self.robots)
+        steps = self.full_steps if full else self.steps
+        common = {"scenario": self.scenario, "robots__count": n, "steps": steps}
+        out: list[Case] = []
+        seen: set[str] = set()
+        for s in range(n_seeds):
+            for axis, value, over in self._settings():
+                for kind, extra in (
+                    ("gap", {"solver": "gbp", "record_gap": True}),
+                    ("time", {"solver": "gbp", "record_gap": False}),
+                ):
+                    params = {**common, **over, **extra, "tags": {"kind": kind}}
+                    c = Case(f"dvc-{kind}-{axis}-{value}-s{s}", params, s)
+                    if c.id not in seen:  # the baseline appears on every axis
+                        seen.add(c.id)
+                        out.append(c)
+            for r in sorted({self.baseline_r_comms, *self.r_comms}):
+                params = {
+                    **common,
+                    "planning__r_comms": float(r),
+                    "solver": "lm",
+                    "record_gap": False,
+                    "tags": {"kind": "lm"},
+                }
+                out.append(Case(f"dvc-lm-r{r}-s{s}", params, s))
+        return out
+
+    def report(self, records: Sequence[Mapping[str, Any]], out_dir: Path) -> dict[str, Any]:
+        ok = _ok(records)
+
+        def key_of(p: Mapping[str, Any]) -> tuple:
+            return (
+                p.get("planning__internal_iterations"),
+                p.get("planning__external_iterations"),
+                p.get("planning__comms_failure"),
+                p.get("planning__r_comms"),
+            )
+
+        gap = {}
+        timing: dict[tuple, list[float]] = {}
+        lm_time: dict[float, list[float]] = {}
+        for r in ok:
+            p, res = r["case"]["params"], r["result"]
+            kind = p.get("tags", {}).get("kind")
+            if kind == "gap":
+                gap.setdefault(key_of(p), []).append(r)
+            elif kind == "time":
+                timing.setdefault(key_of(p), []).append(res["wall_time_per_step_s"])
+            elif kind == "lm":
+                lm_time.setdefault(p["planning__r_comms"], []).append(res["wall_time_per_step_s"])
+        rows, series = [], []
+        for axis, value, over in self._settings():
+            k = key_of(over)
+            recs = gap.get(k, [])
+            if not recs and k not in timing:
+                continue
+            gaps_all = [g for r in recs for g in r["result"].get("gaps", [])]
+            gm, _ = _mean_std(gaps_all)
+            lm = lm_time.get(over["planning__r_comms"], [])
+            rows.append(
+                {
+                    "axis": axis,
+                    "value": value,
+                    "T_I": over["planning__internal_iterations"],
+                    "T_E": over["planning__external_iterations"],
+                    "gamma": over["planning__comms_failure"],
+                    "r_comms": over["planning__r_comms"],
+                    "runs": len(recs),
+                    "gap_mean": gm,
+                    "gap_median": float(np.median(gaps_all)) if gaps_all else math.nan,
+                    "gap_max": max(gaps_all) if gaps_all else math.nan,
+                    "gap_final_mean": _mean_std([_num(r["result"].get("gap_final")) for r in recs])[
+                        0
+                    ],
+                    "gbp_time_per_step_s": _mean_std(timing.get(k, []))[0],
+                    "lm_time_per_step_s": _mean_std(lm)[0],
+                    "gap_run_time_per_step_s": _mean_std(
+                        [r["result"]["wall_time_per_step_s"] for r in recs]
+                    )[0],
+                }
+            )
+            for r in recs:
+                for i, g in enumerate(r["result"].get("gaps", [])):
+                    series.append(
+                        {
+                            "axis": axis,
+                            "value": value,
+                            "seed": r["case"]["seed"],
+                            "step": i,
+                            "gap": g,
+                        }
+                    )
+        paths = {
+            "csv": _write_csv(out_dir / "dvc_summary.csv", rows),
+            "gaps_csv": _write_csv(out_dir / "dvc_gaps.csv", series),
+            "gap_png": out_dir / "dvc_gap.png",
+            "series_png": out_dir / "dvc_gap_per_step.png",
+            "time_png": out_dir / "dvc_time.png",
+        }
+        plt = _plt()
+        axes_names = [("iterations", "T_I / T_E"), ("gamma", "γ"), ("r_comms", "r_comms [m]")]
+        fig, axs = plt.subplots(1, 3, figsize=(13, 4))
+        for ax, (axis, label) in zip(axs, axes_names, strict=True):
+            sel = [r for r in rows if r["axis"] == axis]
+            xs = [str(r["value"]) for r in sel]
+            ax.plot(xs, [r["gap_mean"] for r in sel], "o-", label="mean over timesteps")
+            ax.plot(xs, [r["gap_max"] for r in sel], "s--", label="max")
+            ax.set_yscale("log")
+            ax.set_xlabel(label)
+            ax.set_ylabel("|GBP − LM| of the means")
+            ax.grid(alpha=0.3)
+            ax.legend()
+        fig.suptitle(f"Distributed GBP vs the joint LM optimum ({self.scenario})")
+        fig.tight_layout()
+        fig.savefig(paths["gap_png"], dpi=110)
+        plt.close(fig)
+
+        fig, axs = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
+        for ax, (axis, label) in zip(axs, axes_names, strict=True):
+            for value in [r["value"] for r in rows if r["axis"] == axis]:
+                pts = [s for s in series if s["axis"] == axis and s["value"] == value]
+                seeds = sorted({s["seed"] for s in pts})
+                if not pts:
+                    continue
+                steps = max(s["step"] for s in pts) + 1
+                mat = np.full((len(seeds), steps), np.nan)
+                for s in pts:
+                    mat[seeds.index(s["seed"]), s["step"]] = s["gap"]
+                ax.plot(np.nanmean(mat, axis=0), label=f"{label} = {value}")
+            ax.set_yscale("log")
+            ax.set_xlabel("timestep")
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+        axs[0].set_ylabel("|GBP − LM| of the means")
+        fig.suptitle("Gap per timestep")
+        fig.tight_layout()
+        fig.savefig(paths["series_png"], dpi=110)
+        plt.close(fig)
+
+        fig, axs = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
+        for ax, (axis, label) in zip(axs, axes_names, strict=True):
+            sel = [r for r in rows if r["axis"] == axis]
+            xs = [str(r["value"]) for r in sel]
+            ax.plot(xs, [1e3 * r["gbp_time_per_step_s"] for r in sel], "o-", label="GBP")
+            ax.plot(xs, [1e3 * r["lm_time_per_step_s"] for r in sel], "s--", label="LM")
+            ax.set_xlabel(label)
+            ax.grid(alpha=0.3)
+            ax.legend()
+        axs[0].set_ylabel("wall time per timestep [ms]")
+        fig.suptitle("Compute time: distributed GBP (all robots, one process) vs centralised LM")
+        fig.tight_layout()
+        fig.savefig(paths["time_png"], dpi=110)
+        plt.close(fig)
+        text = "\n".join(
+            f"{r['axis']}={r['value']}: gap mean {r['gap_mean']:.3g}, max {r['gap_max']:.3g}; "
+            f"GBP {1e3 * r['gbp_time_per_step_s']:.1f} ms/step, "
+            f"LM {1e3 * r['lm_time_per_step_s']:.1f} ms/step"
+            for r in rows
+        )
+        return {"paths": paths, "text": text}
+
+
+# ----------------------------------------------------------------------------- running
+
+#: The experiments by CLI name (frozen dataclasses: ``dataclasses.replace`` to change one).
+EXPERIMENTS: dict[str, Table1 | CommsFailure | DistributedVsCentralised] = {
+    "table1": Table1(),
+    "comms-failure": CommsFailure(),
+    "distributed-vs-centralised": DistributedVsCentralised(),
+}
+
+
+def run_experiment(
+    experiment: Table1 | CommsFailure | DistributedVsCentralised | str,
+    out_dir: str | os.PathLike,
+    *,
+    seeds: int | None = None,
+    robots: int | None = None,
+    full: bool = False,
+    executor: str = "process",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    **changes: Any,
+) -> dict[str, Any]:
+    """Run (or resume) an experiment's sweep into ``out_dir`` and write its report files.
+
+    ``changes`` replace fields of the experiment first (e.g. ``gammas=(0.0, 0.5)``).
+
+    Returns:
+        ``{"records", "paths" (name -> file), "text" (a printable summary), "ran" (how many
+        cases ran this time; 0 when everything was resumed)}``.
+    """
+    exp = EXPERIMENTS[experiment] if isinstance(experiment, str) else experiment
+    if changes:
+        exp = dataclasses.replace(exp, **changes)
+    out = Path(out_dir)
+    cases = exp.cases(seeds=seeds, robots=robots, full=full)
+    out.mkdir(parents=True, exist_ok=True)
+    started = datetime.now(UTC).isoformat(timespec="milliseconds")
+    records = run_sweep(
+        cases,
+        run_case,
+        out,
+        executor=executor,  # type: ignore[arg-type]
+        workers=workers,
+        scheduler=scheduler,
+        progress=progress,
+    )
+    # records resumed from disk started before this call
+    ran = sum(1 for r in records if r.get("timing", {}).get("started", "") >= started)
+    rep = exp.report(records, out)
+    failed = [r for r in records if r["status"] != "ok"]
+    text = rep["text"]
+    if failed:
+        text += f"\n{len(failed)} case(s) failed, e.g. {failed[0]['case']['name']}: " + str(
+            (failed[0].get("error") or {}).get("message")
+        )
+    return {"records": records, "paths": rep["paths"], "text": text, "ran": ran}
