@@ -488,6 +488,8 @@ class DistributedVsCentralised:
     scenario: str = "circle"
     robots: int = 4
     steps: int = 40
+    #: scenario overrides; a 6 m circle so that the robots meet within ``steps``
+    overrides: tuple[tuple[str, Any], ...] = (("robots__circle_radius", 6.0),)
     iterations: tuple[tuple[int, int], ...] = ((2, 2), (5, 5), (10, 10), (20, 20))
     gammas: tuple[float, ...] = (0.0, 0.3, 0.6)
     r_comms: tuple[float, ...] = (10.0, 20.0, 40.0)
@@ -531,7 +533,12 @@ class DistributedVsCentralised:
         n_seeds = seeds or (self.full_seeds if full else self.seeds)
         n = robots or (self.full_robots if full else self.robots)
         steps = self.full_steps if full else self.steps
-        common = {"scenario": self.scenario, "robots__count": n, "steps": steps}
+        common = {
+            "scenario": self.scenario,
+            **dict(self.overrides),
+            "robots__count": n,
+            "steps": steps,
+        }
         out: list[Case] = []
         seen: set[str] = set()
         for s in range(n_seeds):
