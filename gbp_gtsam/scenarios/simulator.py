@@ -42,7 +42,7 @@ from gbp_gtsam.scenarios.robots import (
     interpolate,
     step_dts,
 )
-from gbp_gtsam.solvers.engine import EngineOptions, GBPEngine
+from gbp_gtsam.solvers.engine import _NOISE, EngineOptions, GBPEngine
 from gbp_gtsam.solvers.graph import FactorGroup, Variables
 from gbp_gtsam.solvers.schedule import SCHEDULES, schedule
 
@@ -211,6 +211,7 @@ class Simulator:
             else None
         )
         self._carry: dict | None = None
+        self._dyn_block = self._dynamics_block()
         self.engine: GBPEngine | None = None
         self.tracking: TrackingFactor | None = None
 
@@ -307,6 +308,31 @@ class Simulator:
         return Links(a, b, code, twin, self.radio[a] & self.radio[b])
 
     # -- engine ------------------------------------------------------------------------
+    def _dynamics_block(self) -> tuple[Array, Array, list[Array]]:
+        """One robot's dynamics potentials ``(8, 8, K-1)`` (and their noise levels): the
+        factors are linear and ``dt`` is fixed, so they are the same every timestep."""
+        K = self.K
+        if K < 2:
+            return np.zeros((8, 8, 0)), np.zeros((8, 0)), [np.zeros(0), np.zeros(0)]
+        zero = np.zeros((K - 1, 4))
+        lin = self.dynamics.linearize((zero, zero), {"dt": self.dts})
+        lam = np.ascontiguousarray(np.moveaxis(lin.lam, 0, -1))
+        eta = np.zeros((8, K - 1))  # J x0 - e(x0) = 0 for e = J x
+        noise = [_NOISE * np.abs(lam[s, s]).max(axis=(0, 1)) for s in (slice(0, 4), slice(4, 8))]
+        return lam, eta, noise
+
+    def _load_linear(self, eng: GBPEngine, N: int) -> None:
+        """Pose and dynamics potentials without linearising (both kinds are linear)."""
+        pg = eng.groups[0]
+        lam_p = 1.0 / self.cfg.sigma_pose**2
+        lam = np.zeros((4, 4, pg.g.size))
+        lam[np.arange(4), np.arange(4)] = lam_p
+        eng.load_potentials(0, lam, lam_p * pg.g.params["target"].T)
+        lam, eta, noise = self._dyn_block
+        eng.load_potentials(
+            1, np.tile(lam, (1, 1, N)), np.tile(eta, (1, N)), [np.tile(x, N) for x in noise]
+        )
+
     def _build(self, links: Links) -> GBPEngine:
         """A fresh engine for the current robots and links, messages carried over."""
         K, N = self.K, len(self.robots)
@@ -396,6 +422,7 @@ class Simulator:
             )
         )
         eng = GBPEngine(variables, groups, EngineOptions(relinearize="always"))
+        self._load_linear(eng, N)
         self._carry_over(eng, rid, links)
         self._carry = {"engine": eng, "rid": rid, "code": links.code.copy()}
         return eng
@@ -484,7 +511,9 @@ class Simulator:
         reach2 = (gi.g.params["d_safe"] * (1.0 + 1e-9)) ** 2
         internal, external = schedule(self.cfg.schedule, self.cfg.T_I, self.cfg.T_E)
         none_int = {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
-        none_ext = {ir: np.zeros(P, bool)}
+        # internal passes: the pose anchors' messages are their (fixed) potentials, set
+        # by the carry-over, so they have nothing to recompute
+        none_ext = {0: np.zeros(eng.groups[0].g.size, bool), ir: np.zeros(P, bool)}
         last_ext = int(np.flatnonzero(external)[-1]) if np.any(external) else -1
         for it, (run_i, run_e) in enumerate(zip(internal, external, strict=True)):
             if run_i:

@@ -376,6 +376,38 @@ class GBPEngine:
         gs.linearised[rows] = True
         gs.lin_mean[:, rows] = x
 
+    def load_potentials(
+        self, gi: int, lam: Array, eta: Array, noise: list[Array] | None = None
+    ) -> None:
+        """Set the potentials of linear group ``gi`` as if it had been linearised.
+
+        For callers that already know them (e.g. a planner rebuilding an engine whose
+        linear factors are the same every timestep). ``lam`` ``(D, D, B)``, ``eta``
+        ``(D, B)``; ``noise``: per slot the ``(B,)`` cancellation-noise levels
+        (default: computed from ``lam`` as linearisation does). The group must be
+        linear (its potential does not depend on the means).
+        """
+        gs = self.groups[gi]
+        if not gs.g.linear:
+            raise ValueError(f"group {gs.g.label} is not linear: its potentials are not fixed")
+        B = gs.g.size
+        if lam.shape != (gs.D, gs.D, B) or eta.shape != (gs.D, B):
+            raise ValueError(f"group {gs.g.label}: potentials of the wrong shape")
+        if not (np.isfinite(lam).all() and np.isfinite(eta).all()):
+            raise ValueError(f"group {gs.g.label}: non-finite potentials")
+        gs._lam = lam
+        gs.rank1 = False
+        gs.pot_eta = eta
+        for s, ix in enumerate(gs.slot_idx):
+            if noise is not None:
+                gs.noise[s] = noise[s]
+            else:
+                sl = slice(int(ix[0]), int(ix[-1]) + 1)
+                gs.noise[s] = _NOISE * np.abs(lam[sl, sl]).max(axis=(0, 1))
+        gs.active[:] = True
+        gs.linearised[:] = True
+        gs.lin_mean = self._slot_means(gs, slice(None))
+
     def _gtsam_values(self) -> gtsam.Values:
         if self._values_cache is None:
             self._values_cache = self.values()
