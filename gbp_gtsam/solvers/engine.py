@@ -628,22 +628,39 @@ class GBPEngine:
         scale = np.abs(lam).max(axis=0)
         rel = np.abs(lam - cl.bel_lam).max(axis=0) / np.where(scale > 0, scale, 1.0)
         self.lam_change = max(self.lam_change, float(rel.max()))
+        # a mean moves only where its belief did (the Newton step of an unchanged
+        # belief is rounding): the step is solved for those variables only
+        moved = np.flatnonzero((lam != cl.bel_lam).any(axis=0) | (eta != cl.bel_eta).any(axis=0))
         cl.bel_lam, cl.bel_eta = lam, eta
+        if moved.size == 0:
+            return 0.0
+        every = moved.size == V
+        if not every:
+            lam = np.take(lam, moved, axis=1)
+            eta = np.take(eta, moved, axis=1)
+        mean = cl.mean if every else np.take(cl.mean, moved, axis=1)
         lam_full = cl.unpack(lam)
-        resid = eta - matvec(lam_full, cl.mean)
+        resid = eta - matvec(lam_full, mean)
         step, deficient = chol_solve(
             lam_full, resid[:, None, :], self.opt.pivot_tolerance, singular="hold"
         )
-        cl.deficient = deficient
-        new = cl.mean + step[:, 0, :]
+        new = mean + step[:, 0, :]
         if not np.all(np.isfinite(new)):
             bad = np.flatnonzero(~np.all(np.isfinite(new), axis=0))
+            bad = bad if every else moved[bad]
             key = key_name(self.vars.keys[cl.var[bad[0]]])
             raise GBPDivergenceError(
                 f"GBP mean of {key} became non-finite at iteration {self.iteration}"
             )
         change = float(np.abs(step).max()) if step.size else 0.0
-        cl.mean = new
+        if every:
+            cl.deficient = deficient
+            cl.mean = new
+        else:
+            cl.deficient = cl.deficient.copy()
+            cl.deficient[moved] = deficient
+            cl.mean = cl.mean.copy()
+            cl.mean[:, moved] = new
         return change
 
     def _group_sum(self, c: int, gi: int) -> tuple:
