@@ -340,7 +340,7 @@ class Simulator:
         means = np.stack([r.mean for r in self.robots]).reshape(N * K, 4)
         V = N * K
         variables = Variables(
-            np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), list(means)
+            np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), means
         )
         base = np.arange(N)[:, None] * K
         targets = np.stack(
@@ -586,19 +586,31 @@ class Simulator:
     def _advance(self) -> None:
         cfg = self.cfg
         f = cfg.dt_sim / self.t0
+        robots = self.robots
+        if not robots:
+            return
+        # all robots at once (rows of (N, .) arrays), then the per-robot bookkeeping
+        means = np.stack([r.mean for r in robots])
+        state = np.stack([r.state for r in robots]) + f * (means[:, 1] - means[:, 0])
+        hor = np.stack([r.horizon[:2] for r in robots])
+        target = np.stack([r.goal if r.path is None else r.path[r.waypoint] for r in robots])
+        d = target - hor
+        dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+        speed = np.minimum(cfg.v_target, dist / cfg.dt_sim)
+        far = dist > 1e-12
+        u = np.where(far[:, None], d / np.where(far, dist, 1.0)[:, None], 0.0)
+        new_hor = np.concatenate([hor + u * speed[:, None] * cfg.dt_sim, u * speed[:, None]], 1)
+        goal = np.stack([r.goal for r in robots])
+        g = goal - state[:, :2]
+        at_goal = np.sqrt(g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1]) < cfg.tolerance
         keep = []
-        for r in self.robots:
-            r.state = r.state + f * (r.mean[1] - r.mean[0])
-            target = r.goal if r.path is None else r.path[r.waypoint]
-            d = target - r.horizon[:2]
-            dist = float(np.linalg.norm(d))
-            speed = min(cfg.v_target, dist / cfg.dt_sim)
-            u = d / dist if dist > 1e-12 else np.zeros(2)
-            r.horizon = np.concatenate([r.horizon[:2] + u * speed * cfg.dt_sim, u * speed])
+        for i, r in enumerate(robots):
+            r.state = state[i]
+            r.horizon = new_hor[i]
             if r.path is not None and r.waypoint < len(r.path) - 1:
                 if np.linalg.norm(r.path[r.waypoint] - r.horizon[:2]) < cfg.waypoint_threshold:
                     r.waypoint += 1
-            if not r.arrived and np.linalg.norm(r.goal - r.state[:2]) < cfg.tolerance:
+            if not r.arrived and at_goal[i]:
                 r.arrived = True
             if r.arrived and cfg.on_arrival == "despawn":
                 self.finished.append(r)

@@ -167,12 +167,18 @@ class GBPEngine:
         cls_of_dim: dict[int, int] = {}
         self.loc = np.zeros(len(dims), dtype=np.int64)
         self.cls_of_var = np.zeros(len(dims), dtype=np.int64)
-        for d in sorted(set(int(x) for x in dims)):
+        start = variables.start
+        for d in np.unique(np.asarray(dims, dtype=np.int64)).tolist():
             ids = np.flatnonzero(dims == d)
             cls_of_dim[d] = len(self.classes)
             self.loc[ids] = np.arange(ids.size)
             self.cls_of_var[ids] = len(self.classes)
-            mean = np.stack([variables.start[i] for i in ids], axis=1) if ids.size else None
+            if not ids.size:
+                mean = None
+            elif isinstance(start, np.ndarray) and start.ndim == 2:  # (V, d) rows
+                mean = np.ascontiguousarray(np.take(start, ids, axis=0).T, dtype=float)
+            else:
+                mean = np.stack([start[i] for i in ids], axis=1)
             V = ids.size
             cl_new = _Class(
                 d,
