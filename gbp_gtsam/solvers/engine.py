@@ -167,12 +167,18 @@ class GBPEngine:
         cls_of_dim: dict[int, int] = {}
         self.loc = np.zeros(len(dims), dtype=np.int64)
         self.cls_of_var = np.zeros(len(dims), dtype=np.int64)
-        for d in sorted(set(int(x) for x in dims)):
+        start = variables.start
+        for d in np.unique(np.asarray(dims, dtype=np.int64)).tolist():
             ids = np.flatnonzero(dims == d)
             cls_of_dim[d] = len(self.classes)
             self.loc[ids] = np.arange(ids.size)
             self.cls_of_var[ids] = len(self.classes)
-            mean = np.stack([variables.start[i] for i in ids], axis=1) if ids.size else None
+            if not ids.size:
+                mean = None
+            elif isinstance(start, np.ndarray) and start.ndim == 2:  # (V, d) rows
+                mean = np.ascontiguousarray(np.take(start, ids, axis=0).T, dtype=float)
+            else:
+                mean = np.stack([start[i] for i in ids], axis=1)
             V = ids.size
             cl_new = _Class(
                 d,
@@ -375,6 +381,38 @@ class GBPEngine:
                 gs.noise[s][rows] = _NOISE * np.abs(gs._lam[sl, sl][:, :, rows]).max(axis=(0, 1))
         gs.linearised[rows] = True
         gs.lin_mean[:, rows] = x
+
+    def load_potentials(
+        self, gi: int, lam: Array, eta: Array, noise: list[Array] | None = None
+    ) -> None:
+        """Set the potentials of linear group ``gi`` as if it had been linearised.
+
+        For callers that already know them (e.g. a planner rebuilding an engine whose
+        linear factors are the same every timestep). ``lam`` ``(D, D, B)``, ``eta``
+        ``(D, B)``; ``noise``: per slot the ``(B,)`` cancellation-noise levels
+        (default: computed from ``lam`` as linearisation does). The group must be
+        linear (its potential does not depend on the means).
+        """
+        gs = self.groups[gi]
+        if not gs.g.linear:
+            raise ValueError(f"group {gs.g.label} is not linear: its potentials are not fixed")
+        B = gs.g.size
+        if lam.shape != (gs.D, gs.D, B) or eta.shape != (gs.D, B):
+            raise ValueError(f"group {gs.g.label}: potentials of the wrong shape")
+        if not (np.isfinite(lam).all() and np.isfinite(eta).all()):
+            raise ValueError(f"group {gs.g.label}: non-finite potentials")
+        gs._lam = lam
+        gs.rank1 = False
+        gs.pot_eta = eta
+        for s, ix in enumerate(gs.slot_idx):
+            if noise is not None:
+                gs.noise[s] = noise[s]
+            else:
+                sl = slice(int(ix[0]), int(ix[-1]) + 1)
+                gs.noise[s] = _NOISE * np.abs(lam[sl, sl]).max(axis=(0, 1))
+        gs.active[:] = True
+        gs.linearised[:] = True
+        gs.lin_mean = self._slot_means(gs, slice(None))
 
     def _gtsam_values(self) -> gtsam.Values:
         if self._values_cache is None:
@@ -596,22 +634,39 @@ class GBPEngine:
         scale = np.abs(lam).max(axis=0)
         rel = np.abs(lam - cl.bel_lam).max(axis=0) / np.where(scale > 0, scale, 1.0)
         self.lam_change = max(self.lam_change, float(rel.max()))
+        # a mean moves only where its belief did (the Newton step of an unchanged
+        # belief is rounding): the step is solved for those variables only
+        moved = np.flatnonzero((lam != cl.bel_lam).any(axis=0) | (eta != cl.bel_eta).any(axis=0))
         cl.bel_lam, cl.bel_eta = lam, eta
+        if moved.size == 0:
+            return 0.0
+        every = moved.size == V
+        if not every:
+            lam = np.take(lam, moved, axis=1)
+            eta = np.take(eta, moved, axis=1)
+        mean = cl.mean if every else np.take(cl.mean, moved, axis=1)
         lam_full = cl.unpack(lam)
-        resid = eta - matvec(lam_full, cl.mean)
+        resid = eta - matvec(lam_full, mean)
         step, deficient = chol_solve(
             lam_full, resid[:, None, :], self.opt.pivot_tolerance, singular="hold"
         )
-        cl.deficient = deficient
-        new = cl.mean + step[:, 0, :]
+        new = mean + step[:, 0, :]
         if not np.all(np.isfinite(new)):
             bad = np.flatnonzero(~np.all(np.isfinite(new), axis=0))
+            bad = bad if every else moved[bad]
             key = key_name(self.vars.keys[cl.var[bad[0]]])
             raise GBPDivergenceError(
                 f"GBP mean of {key} became non-finite at iteration {self.iteration}"
             )
         change = float(np.abs(step).max()) if step.size else 0.0
-        cl.mean = new
+        if every:
+            cl.deficient = deficient
+            cl.mean = new
+        else:
+            cl.deficient = cl.deficient.copy()
+            cl.deficient[moved] = deficient
+            cl.mean = cl.mean.copy()
+            cl.mean[:, moved] = new
         return change
 
     def _group_sum(self, c: int, gi: int) -> tuple:
