@@ -7,9 +7,12 @@ The problem: a chain ``x0 - x1 - ... - x_{n-1}`` of 4-d vector variables with
 * a weak absolute measurement on every 20th variable (so the optimum has a
   non-zero residual instead of a chain that can be satisfied exactly),
 
-all of them ``gtsam.CustomFactor`` s: plain hand-written error functions by default,
-or made from :class:`gbp_gtsam.FactorKind` s with ``--factor kind`` (whose per-call
-shape checks make every callback several times slower, for both methods).
+all of them ``gtsam.CustomFactor`` s: made from :class:`gbp_gtsam.FactorKind` s by
+default (``solve_lm`` evaluates them in batches; GTSAM's optimiser calls each one's Python
+error function), or plain hand-written error functions with ``--factor plain`` (both
+methods then call GTSAM's per-factor Python callbacks, and the difference is the loop).
+The Python method stops on a tighter criterion (``step_tolerance``), so it may run an
+iteration or two more than GTSAM's and land closer to the optimum.
 
 Prints the wall times of both methods on one size (default 1,000 variables), the
 speed-up and the largest tangent-space difference between the two optima, then the
@@ -161,8 +164,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--factor",
         choices=["plain", "kind"],
-        default="plain",
-        help="hand-written CustomFactors, or ones made by FactorKind.custom_factor",
+        default="kind",
+        help="CustomFactors made by FactorKind.custom_factor (default), or hand-written ones",
     )
     parser.add_argument("--repeats", type=int, default=3, help="best of N for the python method")
     args = parser.parse_args(argv)
