@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
-from tests.scenarios.reference_robots import ReferenceSimulator
+
+from .reference_robots import ReferenceSimulator
 
 
 def crowd(cls, **kw):
