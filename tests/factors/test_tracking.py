@@ -254,3 +254,25 @@ def test_exact_jacobian_at_the_clamp_boundary_uses_the_unclamped_side():
     xr = x + [[1e-6, 0, 0, 0]]
     assert (e[0, 0] - kind.error((xl,), params)[0][0, 0]) / 1e-6 == pytest.approx(0.5, rel=1e-4)
     assert kind.error((xr,), params)[0][0, 0] == 1.0
+
+
+def test_switch_radius_or_passed_moves_on_past_the_segment_end():
+    """A variable that cut the corner by more than r_switch: the paper's rule holds it."""
+    path = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    # past the end of segment 0 (x > 10) but 3 m from the waypoint (10, 0)
+    x = np.array([[11.0, 3.0, 0.0, 2.0], [9.5, 0.3, 2.0, 0.0], [5.0, 4.0, 1.0, 0.0]])
+    params = {"path": np.zeros(3, int), "segment": np.zeros(3, int)}
+    paper = TrackingFactor([path], switch="radius").advance((x,), params)["segment"]
+    passed = TrackingFactor([path], switch="radius_or_passed").advance((x,), params)["segment"]
+    assert paper.tolist() == [0, 1, 0]  # only the one within r_switch = 1 m of (10, 0)
+    assert passed.tolist() == [1, 1, 0]  # ... plus the one past the end; not the one before it
+    # the last segment is never left
+    last = {"path": np.zeros(1, int), "segment": np.ones(1, int)}
+    beyond = np.array([[10.0, 20.0, 0.0, 0.0]])
+    rule = TrackingFactor([path], switch="radius_or_passed")
+    assert rule.advance((beyond,), last)["segment"].tolist() == [1]
+
+
+def test_switch_rule_is_validated():
+    with pytest.raises(ValueError, match="switch must be one of"):
+        TrackingFactor([PATHS[0]], switch="sometimes")
