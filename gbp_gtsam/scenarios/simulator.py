@@ -509,6 +509,13 @@ class Simulator:
         own, other = gi.g.var[:, 0], gi.g.var[:, 1]
         up_idx = np.flatnonzero(~down)
         reach2 = (gi.g.params["d_safe"] * (1.0 + 1e-9)) ** 2
+        N, K, m = len(self.robots), self.K, self.K - 1
+        la, lb = links.a, links.b
+        # per pair: its d_safe (with the same margin) and whether a copy is down (its
+        # other robot is where it was last heard of: such pairs are always checked)
+        pair_reach = gi.g.params["d_safe"][::m] * (1.0 + 1e-9) + 1e-9 if m else np.zeros(la.size)
+        pair_down = ~links.up
+        j = np.arange(m)
         internal, external = schedule(self.cfg.schedule, self.cfg.T_I, self.cfg.T_E)
         none_int = {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
         # internal passes: the pose anchors' messages are their (fixed) potentials, set
@@ -521,20 +528,38 @@ class Simulator:
             if not run_e:
                 continue
             mean = cl.mean
-            ox, oy = mean[0, other], mean[1, other]
+            # pairs whose horizons' bounding circles come within d_safe: only their
+            # copies can be within d_safe (the exact test below runs on those only)
+            X = mean[0].reshape(N, K)[:, 1:]
+            Y = mean[1].reshape(N, K)[:, 1:]
+            x0, x1 = X.min(1), X.max(1)
+            y0, y1 = Y.min(1), Y.max(1)
+            cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+            R = 0.5 * np.hypot(x1 - x0, y1 - y0) * (1.0 + 1e-12)
+            pdx, pdy = cx[la] - cx[lb], cy[la] - cy[lb]
+            near = np.hypot(pdx, pdy) - R[la] - R[lb] < pair_reach
+            if any_down:
+                near |= pair_down
+            rows = (np.flatnonzero(near)[:, None] * m + j).ravel()
+            ro, rt = own[rows], other[rows]
+            ox, oy = mean[0, rt], mean[1, rt]
             if any_down:  # a down link sees the other robot where it last heard of it
-                ox[down] = seen[down, 0]
-                oy[down] = seen[down, 1]
-            dx = mean[0, own] - ox
-            dy = mean[1, own] - oy
-            cand = (dx * dx + dy * dy < reach2) | gi.sent
+                dn = down[rows]
+                ox[dn] = seen[rows[dn], 0]
+                oy[dn] = seen[rows[dn], 1]
+            dx = mean[0, ro] - ox
+            dy = mean[1, ro] - oy
+            cand = gi.sent.copy()
+            cand[rows[dx * dx + dy * dy < reach2[rows]]] = True
             last = it == last_ext
             if last:
-                seen[up_idx] = mean[:, other[up_idx]].T
+                seen[up_idx] = np.take(mean.T, other[up_idx], axis=0)
                 eng._refresh_incoming(gi, np.flatnonzero(~cand), refresh_map)
             else:
-                hear = cand & ~down if any_down else cand
-                seen[hear] = mean[:, other[hear]].T
+                hear = np.flatnonzero(cand)
+                if any_down:
+                    hear = hear[~down[hear]]
+                seen[hear] = np.take(mean.T, other[hear], axis=0)
             eng.iterate(
                 update={**none_int, ir: cand}, refresh=refresh_map, receive_all=last
             )
