@@ -106,6 +106,9 @@ class _GroupState:
         self.vec = np.zeros((self.D, B)) if self.rank1 else None
         # rank-1 potentials are kept as v only (v vᵀ is formed where needed)
         self._lam = None if self.rank1 else np.zeros((self.D, self.D, B))
+        #: a linear binary group's potentials with the slots swapped, stacked after
+        #: the potentials themselves (see ``GBPEngine._pair_messages``)
+        self.pair_P: Array | None = None
         self.linearised = np.zeros(B, dtype=bool)
         # whether the stored outgoing messages may be non-zero (a skipped factor sends 0)
         self.sent = np.ones(B, dtype=bool)
@@ -309,6 +312,7 @@ class GBPEngine:
     # -- linearisation -----------------------------------------------------------------
     def _linearise(self, gs: _GroupState, rows: Array) -> None:
         g = gs.g
+        gs.pair_P = None
         x = self._slot_means(gs, rows)  # (D, b)
         if g.kind is not None:
             xs = []
@@ -403,6 +407,7 @@ class GBPEngine:
             raise ValueError(f"group {gs.g.label}: non-finite potentials")
         gs._lam = lam
         gs.rank1 = False
+        gs.pair_P = None
         gs.pot_eta = eta
         for s, ix in enumerate(gs.slot_idx):
             if noise is not None:
@@ -561,13 +566,24 @@ class GBPEngine:
         starts = [int(ix[0]) for ix in gs.slot_idx]
         slots = [slice(int(ix[0]), int(ix[-1]) + 1) for ix in gs.slot_idx]
         full = None
+        pre = None
+        if (
+            a == 2
+            and P is not None
+            and gs.cls[0] == gs.cls[1]
+            and g.dims[0] == g.dims[1]
+            and send.any(axis=0).all()
+        ):
+            pre = self._pair_messages(gs, sel, P, q, inc)
         for s in range(a):
             send_s = send[:, s]
             if not send_s.any():
                 continue
             cl, m = cls[s], msel[s]
             Ls = slots[s]
-            if a == 1:
+            if pre is not None:
+                new_lam, new_eta = pre[s]
+            elif a == 1:
                 new_lam, new_eta = P[cl.iu, cl.ju], q
             elif a == 2:
                 r = 1 - s
@@ -603,6 +619,33 @@ class GBPEngine:
                 new_eta = np.where(ok, new_eta, 0.0)
             cl.msg_lam[:, m] = new_lam
             cl.msg_eta[:, m] = new_eta
+
+    def _pair_messages(
+        self, gs: _GroupState, sel: slice | Array, P: Array, q: Array, inc: list
+    ) -> list[tuple[Array, Array]]:
+        """Both slots' messages of a binary group (slots of one class) in one kernel call.
+
+        The second slot's problem is the first's with the slots swapped, so the two are
+        stacked along the batch axis (``2b`` columns) and :func:`schur_rows` runs once
+        (the same arithmetic per column: the messages are those of two calls). For a
+        linear group the swapped-and-stacked potentials of the whole group are kept.
+        """
+        d = gs.g.dims[0]
+        n = q.shape[1]
+        perm = np.r_[d : 2 * d, 0:d]
+        whole = isinstance(sel, slice) and sel.start == 0 and sel.stop == gs.g.size
+        P2 = gs.pair_P if whole else None
+        if P2 is None:
+            P2 = np.concatenate([P, P[perm][:, perm]], axis=2)
+            if whole and gs.g.linear:
+                gs.pair_P = P2
+        q2 = np.concatenate([q, q[perm]], axis=1)
+        C2 = np.concatenate([inc[1][0], inc[0][0]], axis=1)
+        c2 = np.concatenate([inc[1][1], inc[0][1]], axis=1)
+        lam2, eta2 = schur_rows(P2, q2, 0, d, d, d, C2, c2, self.opt.pivot_tolerance)
+        noise2 = np.concatenate([gs.noise[0][sel], gs.noise[1][sel]])
+        eta2 = _clean(lam2, eta2, noise2, self.classes[gs.cls[0]].full)
+        return [(lam2[:, :n], eta2[:, :n]), (lam2[:, n:], eta2[:, n:])]
 
     def _update_beliefs(self, c: int) -> float:
         """Beliefs of a class from its messages, then a Newton step of the means.
