@@ -458,12 +458,18 @@ class Simulator:
             nr = (nr_pair[:, None] * m + j).ravel()
             orow = (or_pair[:, None] * m + j).ravel()
             gi, ogi = eng.groups[ir], o.groups[-1]
-            msg_new.append(gi.off[0] + nr)  # slot 1 never sends: its messages are zero
-            msg_old.append(ogi.off[0] + orow)
+            # slot 1 never sends, and a copy that has not sent holds a zero message
+            # (the new engine's messages start at zero): only the rest are copied
+            held = ogi.sent[orow]
+            msg_new.append(gi.off[0] + nr[held])
+            msg_old.append(ogi.off[0] + orow[held])
             ni, oi = np.concatenate(msg_new), np.concatenate(msg_old)
             cl.msg_lam[:, ni] = np.take(ocl.msg_lam, oi, axis=1)
             cl.msg_eta[:, ni] = np.take(ocl.msg_eta, oi, axis=1)
-            ni, oi = gi.off[1] + nr, ogi.off[1] + orow
+            # a copy's incoming message is used stale only while its link is down (an
+            # up copy receives before it computes a message): only those are copied
+            stale = ~np.repeat(links.up, m)[nr]
+            ni, oi = gi.off[1] + nr[stale], ogi.off[1] + orow[stale]
             cl.inc_lam[:, ni] = np.take(ocl.inc_lam, oi, axis=1)
             cl.inc_eta[:, ni] = np.take(ocl.inc_eta, oi, axis=1)
             eng.groups[ir].g.params["seen"][nr] = o.groups[-1].g.params["seen"][orow]
