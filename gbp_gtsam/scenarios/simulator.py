@@ -175,6 +175,9 @@ class Links:
 
 _CODE = 1 << 31
 
+#: Horizon steps per chunk of the external passes' candidate pre-test (see _solve_gbp).
+_CHUNK = 4
+
 
 class Simulator:
     """Distributed GBP planning for a team of robots (see module docstring).
@@ -521,7 +524,11 @@ class Simulator:
         # other robot is where it was last heard of: such pairs are always checked)
         pair_reach = gi.g.params["d_safe"][::m] * (1.0 + 1e-9) + 1e-9 if m else np.zeros(la.size)
         pair_down = ~links.up
-        j = np.arange(m)
+        # the horizon is cut into chunks of _CHUNK steps; a copy pairs both robots' k-th
+        # variables, so a chunk of a pair is tested on the two robots' chunk k-ranges
+        st = np.arange(0, m, _CHUNK)
+        j = np.arange(_CHUNK)
+        chunk_ok = (st[:, None] + j) < m  # (C, _CHUNK): chunk c's steps within the horizon
         internal, external = schedule(self.cfg.schedule, self.cfg.T_I, self.cfg.T_E)
         none_int = {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
         # internal passes: the pose anchors' messages are their (fixed) potentials, set
@@ -534,19 +541,24 @@ class Simulator:
             if not run_e:
                 continue
             mean = cl.mean
+            if P == 0:
+                eng.iterate(update={**none_int, ir: gi.sent.copy()}, receive_all=True)
+                continue
             # pairs whose horizons' bounding circles come within d_safe: only their
             # copies can be within d_safe (the exact test below runs on those only)
             X = mean[0].reshape(N, K)[:, 1:]
             Y = mean[1].reshape(N, K)[:, 1:]
-            x0, x1 = X.min(1), X.max(1)
-            y0, y1 = Y.min(1), Y.max(1)
-            cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+            x0, x1 = np.minimum.reduceat(X, st, axis=1), np.maximum.reduceat(X, st, axis=1)
+            y0, y1 = np.minimum.reduceat(Y, st, axis=1), np.maximum.reduceat(Y, st, axis=1)
+            cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)  # (N, C) chunks' bounding circles
             R = 0.5 * np.hypot(x1 - x0, y1 - y0) * (1.0 + 1e-12)
             pdx, pdy = cx[la] - cx[lb], cy[la] - cy[lb]
-            near = np.hypot(pdx, pdy) - R[la] - R[lb] < pair_reach
+            near = np.hypot(pdx, pdy) - R[la] - R[lb] < pair_reach[:, None]  # (P, C)
             if any_down:
-                near |= pair_down
-            rows = (np.flatnonzero(near)[:, None] * m + j).ravel()
+                near |= pair_down[:, None]
+            p_idx, c_idx = np.nonzero(near)
+            rows = (p_idx * m + st[c_idx])[:, None] + j
+            rows = rows[chunk_ok[c_idx]]
             ro, rt = own[rows], other[rows]
             ox, oy = mean[0, rt], mean[1, rt]
             if any_down:  # a down link sees the other robot where it last heard of it
