@@ -157,6 +157,33 @@ class SeenInterRobot(FactorKind):
     def linearize(self, xs: Sequence[Array], params: Params) -> Linearization:
         return self.base.linearize((xs[0], params["seen"]), {"d_safe": params["d_safe"]})
 
+    def rank1_potentials(self, xs: Sequence[Array], params: Params):
+        """:meth:`skip` and the rank-1 potentials of :meth:`linearize` from one geometry
+        pass, batch last (the engine's fast path): ``skip`` ``(B,)``, ``η`` ``(8, B)``
+        and the whitened row ``v`` ``(8, B)`` (``Λ = v vᵀ``), the same numbers as
+        :meth:`linearize`'s ``eta`` and ``row``."""
+        base = self.base
+        if base.robust is not None:  # no fused path: the generic one, transposed
+            lin = self.linearize(xs, params)
+            return self.skip(xs, params), lin.eta.T, lin.row.T
+        xa = np.asarray(xs[0], dtype=float)
+        xb = np.asarray(params["seen"], dtype=float)
+        rho, u, d_safe = base._geometry((xa, xb), {"d_safe": params["d_safe"]})
+        B = rho.shape[0]
+        inside = rho < d_safe
+        h = np.where(inside, 1.0 - rho / d_safe, 0.0)
+        g0 = np.where(inside, u[:, 0] / d_safe, 0.0)
+        g1 = np.where(inside, u[:, 1] / d_safe, 0.0)
+        lam_i = 1.0 / base.sigma**2
+        rhs = -(g0 * (xa[:, 0] - xb[:, 0]) + g1 * (xa[:, 1] - xb[:, 1])) - h
+        eta = np.zeros((8, B))
+        row = np.zeros((8, B))
+        sq = np.sqrt(lam_i)
+        for i, gi in ((0, -g0), (1, -g1), (4, g0), (5, g1)):
+            eta[i] = gi * lam_i * rhs
+            row[i] = gi * sq
+        return rho >= d_safe, eta, row
+
 
 @dataclass
 class Links:

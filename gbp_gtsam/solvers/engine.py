@@ -324,29 +324,43 @@ class GBPEngine:
                 for k, v in new.items():
                     g.params[k][rows] = v
                 params = {k: v[rows] for k, v in g.params.items()}
-            skip = g.kind.skip(xs, params)
-            if skip is not None:
+            fused = getattr(g.kind, "rank1_potentials", None) if gs.rank1 else None
+            if fused is not None:
+                # the skip test and the rank-1 potentials from one pass, batch last
+                skip, eta, vec = fused(xs, params)
                 act = ~np.asarray(skip, dtype=bool).reshape(rows.size)
                 gs.active[rows] = act
-                if not act.all():  # linearise only the factors that send a message
-                    # (a skipped factor's stored potential goes stale unused: its
-                    # message is zero)
+                if not act.all():  # as below: only the factors that send a message
                     rows, x = rows[act], x[:, act]
-                    xs = [xi[act] for xi in xs]
-                    params = {k: v[act] for k, v in params.items()}
+                    eta, vec = eta[:, act], vec[:, act]
                     if rows.size == 0:
-                        gs.linearised[rows] = True
                         return
+                gs.pot_eta[:, rows] = eta
+                gs.vec[:, rows] = vec
             else:
-                gs.active[rows] = True
-            lin = g.kind.linearize(xs, params)
-            gs.pot_eta[:, rows] = lin.eta.T
-            if gs.rank1 and lin.row is not None:
-                # scalar residual: the potential is v vᵀ, v the whitened Jacobian row
-                v = np.ascontiguousarray(lin.row.T)  # (D, b)
-                gs.vec[:, rows] = v
-            else:
-                gs.full_potentials()[:, :, rows] = np.moveaxis(lin.lam, 0, -1)
+                skip = g.kind.skip(xs, params)
+                if skip is not None:
+                    act = ~np.asarray(skip, dtype=bool).reshape(rows.size)
+                    gs.active[rows] = act
+                    if not act.all():  # linearise only the factors that send a message
+                        # (a skipped factor's stored potential goes stale unused: its
+                        # message is zero)
+                        rows, x = rows[act], x[:, act]
+                        xs = [xi[act] for xi in xs]
+                        params = {k: v[act] for k, v in params.items()}
+                        if rows.size == 0:
+                            gs.linearised[rows] = True
+                            return
+                else:
+                    gs.active[rows] = True
+                lin = g.kind.linearize(xs, params)
+                gs.pot_eta[:, rows] = lin.eta.T
+                if gs.rank1 and lin.row is not None:
+                    # scalar residual: the potential is v vᵀ, v the whitened Jacobian row
+                    v = np.ascontiguousarray(lin.row.T)  # (D, b)
+                    gs.vec[:, rows] = v
+                else:
+                    gs.full_potentials()[:, :, rows] = np.moveaxis(lin.lam, 0, -1)
         else:
             vals = self._gtsam_values()
             for j, r in enumerate(rows):

@@ -1,0 +1,50 @@
+"""The planner's fast paths give the numbers of the generic ones."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gbp_gtsam.factors import InterRobotFactor
+from gbp_gtsam.gaussian import schur_rows
+from gbp_gtsam.scenarios.simulator import SeenInterRobot
+
+
+def test_seen_rank1_potentials_match_linearize():
+    rng = np.random.default_rng(3)
+    B = 200
+    xa = rng.normal(scale=2.0, size=(B, 4))
+    seen = rng.normal(scale=2.0, size=(B, 4))
+    seen[:5] = xa[:5]  # coincident positions: the velocity fallback
+    params = {"d_safe": np.full(B, 2.2), "seen": seen}
+    kind = SeenInterRobot(InterRobotFactor(sigma=0.01))
+    skip, eta, row = kind.rank1_potentials([xa, None], params)
+    lin = kind.linearize([xa, None], params)
+    assert np.array_equal(skip, kind.skip([xa, None], params))
+    assert skip.any() and not skip.all()
+    assert np.array_equal(eta, lin.eta.T)
+    assert np.array_equal(row, lin.row.T)
+
+
+def test_pair_kernel_matches_two_calls():
+    """Both slots stacked on the batch axis = one schur_rows call per slot."""
+    rng = np.random.default_rng(4)
+    B, d = 50, 4
+    J = rng.normal(size=(B, 6, 2 * d))
+    P = np.ascontiguousarray(np.moveaxis(J.transpose(0, 2, 1) @ J, 0, -1))
+    q = rng.normal(size=(2 * d, B))
+    iu, ju = np.triu_indices(d)
+    C = []
+    for _ in range(2):
+        A = rng.normal(size=(B, d, d))
+        C.append(np.ascontiguousarray(np.moveaxis(A @ A.transpose(0, 2, 1), 0, -1)[iu, ju]))
+    c = [rng.normal(size=(d, B)) for _ in range(2)]
+    l0, e0 = schur_rows(P, q, 0, d, d, d, C[1], c[1])
+    l1, e1 = schur_rows(P, q, d, d, 0, d, C[0], c[0])
+    perm = np.r_[d : 2 * d, 0:d]
+    P2 = np.concatenate([P, P[perm][:, perm]], axis=2)
+    q2 = np.concatenate([q, q[perm]], axis=1)
+    l2, e2 = schur_rows(
+        P2, q2, 0, d, d, d, np.concatenate([C[1], C[0]], 1), np.concatenate([c[1], c[0]], 1)
+    )
+    assert np.array_equal(l2, np.concatenate([l0, l1], 1))
+    assert np.array_equal(e2, np.concatenate([e0, e1], 1))
