@@ -157,6 +157,33 @@ class SeenInterRobot(FactorKind):
     def linearize(self, xs: Sequence[Array], params: Params) -> Linearization:
         return self.base.linearize((xs[0], params["seen"]), {"d_safe": params["d_safe"]})
 
+    def rank1_potentials(self, xs: Sequence[Array], params: Params):
+        """:meth:`skip` and the rank-1 potentials of :meth:`linearize` from one geometry
+        pass, batch last (the engine's fast path): ``skip`` ``(B,)``, ``η`` ``(8, B)``
+        and the whitened row ``v`` ``(8, B)`` (``Λ = v vᵀ``), the same numbers as
+        :meth:`linearize`'s ``eta`` and ``row``."""
+        base = self.base
+        if base.robust is not None:  # no fused path: the generic one, transposed
+            lin = self.linearize(xs, params)
+            return self.skip(xs, params), lin.eta.T, lin.row.T
+        xa = np.asarray(xs[0], dtype=float)
+        xb = np.asarray(params["seen"], dtype=float)
+        rho, u, d_safe = base._geometry((xa, xb), {"d_safe": params["d_safe"]})
+        B = rho.shape[0]
+        inside = rho < d_safe
+        h = np.where(inside, 1.0 - rho / d_safe, 0.0)
+        g0 = np.where(inside, u[:, 0] / d_safe, 0.0)
+        g1 = np.where(inside, u[:, 1] / d_safe, 0.0)
+        lam_i = 1.0 / base.sigma**2
+        rhs = -(g0 * (xa[:, 0] - xb[:, 0]) + g1 * (xa[:, 1] - xb[:, 1])) - h
+        eta = np.zeros((8, B))
+        row = np.zeros((8, B))
+        sq = np.sqrt(lam_i)
+        for i, gi in ((0, -g0), (1, -g1), (4, g0), (5, g1)):
+            eta[i] = gi * lam_i * rhs
+            row[i] = gi * sq
+        return rho >= d_safe, eta, row
+
 
 @dataclass
 class Links:
@@ -174,6 +201,9 @@ class Links:
 
 
 _CODE = 1 << 31
+
+#: Horizon steps per chunk of the external passes' candidate pre-test (see _solve_gbp).
+_CHUNK = 4
 
 
 class Simulator:
@@ -458,12 +488,18 @@ class Simulator:
             nr = (nr_pair[:, None] * m + j).ravel()
             orow = (or_pair[:, None] * m + j).ravel()
             gi, ogi = eng.groups[ir], o.groups[-1]
-            msg_new.append(gi.off[0] + nr)  # slot 1 never sends: its messages are zero
-            msg_old.append(ogi.off[0] + orow)
+            # slot 1 never sends, and a copy that has not sent holds a zero message
+            # (the new engine's messages start at zero): only the rest are copied
+            held = ogi.sent[orow]
+            msg_new.append(gi.off[0] + nr[held])
+            msg_old.append(ogi.off[0] + orow[held])
             ni, oi = np.concatenate(msg_new), np.concatenate(msg_old)
             cl.msg_lam[:, ni] = np.take(ocl.msg_lam, oi, axis=1)
             cl.msg_eta[:, ni] = np.take(ocl.msg_eta, oi, axis=1)
-            ni, oi = gi.off[1] + nr, ogi.off[1] + orow
+            # a copy's incoming message is used stale only while its link is down (an
+            # up copy receives before it computes a message): only those are copied
+            stale = ~np.repeat(links.up, m)[nr]
+            ni, oi = gi.off[1] + nr[stale], ogi.off[1] + orow[stale]
             cl.inc_lam[:, ni] = np.take(ocl.inc_lam, oi, axis=1)
             cl.inc_eta[:, ni] = np.take(ocl.inc_eta, oi, axis=1)
             eng.groups[ir].g.params["seen"][nr] = o.groups[-1].g.params["seen"][orow]
@@ -509,6 +545,17 @@ class Simulator:
         own, other = gi.g.var[:, 0], gi.g.var[:, 1]
         up_idx = np.flatnonzero(~down)
         reach2 = (gi.g.params["d_safe"] * (1.0 + 1e-9)) ** 2
+        N, K, m = len(self.robots), self.K, self.K - 1
+        la, lb = links.a, links.b
+        # per pair: its d_safe (with the same margin) and whether a copy is down (its
+        # other robot is where it was last heard of: such pairs are always checked)
+        pair_reach = gi.g.params["d_safe"][::m] * (1.0 + 1e-9) + 1e-9 if m else np.zeros(la.size)
+        pair_down = ~links.up
+        # the horizon is cut into chunks of _CHUNK steps; a copy pairs both robots' k-th
+        # variables, so a chunk of a pair is tested on the two robots' chunk k-ranges
+        st = np.arange(0, m, _CHUNK)
+        j = np.arange(_CHUNK)
+        chunk_ok = (st[:, None] + j) < m  # (C, _CHUNK): chunk c's steps within the horizon
         internal, external = schedule(self.cfg.schedule, self.cfg.T_I, self.cfg.T_E)
         none_int = {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
         # internal passes: the pose anchors' messages are their (fixed) potentials, set
@@ -521,20 +568,43 @@ class Simulator:
             if not run_e:
                 continue
             mean = cl.mean
-            ox, oy = mean[0, other], mean[1, other]
+            if P == 0:
+                eng.iterate(update={**none_int, ir: gi.sent.copy()}, receive_all=True)
+                continue
+            # pairs whose horizons' bounding circles come within d_safe: only their
+            # copies can be within d_safe (the exact test below runs on those only)
+            X = mean[0].reshape(N, K)[:, 1:]
+            Y = mean[1].reshape(N, K)[:, 1:]
+            x0, x1 = np.minimum.reduceat(X, st, axis=1), np.maximum.reduceat(X, st, axis=1)
+            y0, y1 = np.minimum.reduceat(Y, st, axis=1), np.maximum.reduceat(Y, st, axis=1)
+            cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)  # (N, C) chunks' bounding circles
+            R = 0.5 * np.hypot(x1 - x0, y1 - y0) * (1.0 + 1e-12)
+            pdx, pdy = cx[la] - cx[lb], cy[la] - cy[lb]
+            near = np.hypot(pdx, pdy) - R[la] - R[lb] < pair_reach[:, None]  # (P, C)
+            if any_down:
+                near |= pair_down[:, None]
+            p_idx, c_idx = np.nonzero(near)
+            rows = (p_idx * m + st[c_idx])[:, None] + j
+            rows = rows[chunk_ok[c_idx]]
+            ro, rt = own[rows], other[rows]
+            ox, oy = mean[0, rt], mean[1, rt]
             if any_down:  # a down link sees the other robot where it last heard of it
-                ox[down] = seen[down, 0]
-                oy[down] = seen[down, 1]
-            dx = mean[0, own] - ox
-            dy = mean[1, own] - oy
-            cand = (dx * dx + dy * dy < reach2) | gi.sent
+                dn = down[rows]
+                ox[dn] = seen[rows[dn], 0]
+                oy[dn] = seen[rows[dn], 1]
+            dx = mean[0, ro] - ox
+            dy = mean[1, ro] - oy
+            cand = gi.sent.copy()
+            cand[rows[dx * dx + dy * dy < reach2[rows]]] = True
             last = it == last_ext
             if last:
-                seen[up_idx] = mean[:, other[up_idx]].T
+                seen[up_idx] = np.take(mean.T, other[up_idx], axis=0)
                 eng._refresh_incoming(gi, np.flatnonzero(~cand), refresh_map)
             else:
-                hear = cand & ~down if any_down else cand
-                seen[hear] = mean[:, other[hear]].T
+                hear = np.flatnonzero(cand)
+                if any_down:
+                    hear = hear[~down[hear]]
+                seen[hear] = np.take(mean.T, other[hear], axis=0)
             eng.iterate(
                 update={**none_int, ir: cand}, refresh=refresh_map, receive_all=last
             )
