@@ -86,16 +86,6 @@ def chol_inverse(A: Array, tol: float = PIVOT_TOL) -> tuple[Array, Array]:
     return chol_solve(A, eye, tol)
 
 
-def to_batch_last(M: Array) -> Array:
-    """``(B, ...)`` → contiguous ``(..., B)``."""
-    return np.ascontiguousarray(np.moveaxis(M, 0, -1))
-
-
-def to_batch_first(M: Array) -> Array:
-    """``(..., B)`` → contiguous ``(B, ...)``."""
-    return np.ascontiguousarray(np.moveaxis(M, -1, 0))
-
-
 def matvec(lam: Array, x: Array) -> Array:
     """Batched ``lam @ x``: ``(n, m, B) x (m, B) -> (n, B)``."""
     return (lam * x[None, :, :]).sum(1)

@@ -41,7 +41,6 @@ import math
 import multiprocessing
 import os
 import pickle
-import platform
 import socket
 import sys
 import tempfile
@@ -50,12 +49,12 @@ import traceback
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures.process import BrokenProcessPool
 from datetime import UTC, datetime
-from functools import lru_cache
-from importlib import metadata
 from pathlib import Path
 from typing import Any, Literal, TextIO
 
 import numpy as np
+
+from gbp_gtsam.provenance import versions
 
 __all__ = [
     "Case",
@@ -149,25 +148,6 @@ def case_id(case: Case) -> str:
 # ----------------------------------------------------------------------------- worker side
 
 
-@lru_cache(maxsize=1)
-def _versions() -> dict[str, str | None]:
-    def version(dist: str) -> str | None:
-        try:
-            return metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            return None
-
-    from gbp_gtsam import __version__
-
-    return {
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "numpy": np.__version__,
-        "gtsam": version("gtsam"),
-        "gbp_gtsam": version("gbp_gtsam") or __version__,
-    }
-
-
 def _fn_name(fn: Callable) -> str:
     return f"{getattr(fn, '__module__', '?')}:{getattr(fn, '__qualname__', repr(fn))}"
 
@@ -223,7 +203,7 @@ def _execute(fn: CaseFn, case: Case, attempt: int = 1, marker_dir: str | None = 
             "duration_s": time.perf_counter() - t0,
         },
         "worker": {"host": socket.gethostname(), "pid": os.getpid()},
-        "versions": _versions(),
+        "versions": versions(),
     }
 
 

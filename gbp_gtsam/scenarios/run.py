@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from gbp_gtsam.provenance import versions
 from gbp_gtsam.scenarios.config import Scenario
 from gbp_gtsam.scenarios.metrics import compute_run_metrics
 from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
@@ -242,18 +243,6 @@ def progress_bar(enabled: bool = True, label: str = "") -> Callable[[int, int], 
     return show
 
 
-def _versions() -> dict[str, str]:
-    import gtsam
-
-    import gbp_gtsam
-
-    return {
-        "gbp_gtsam": gbp_gtsam.__version__,
-        "gtsam": getattr(gtsam, "__version__", "4.3"),
-        "numpy": np.__version__,
-    }
-
-
 def run_scenario(
     scenario: Scenario,
     out: str | Path | None = None,
@@ -287,7 +276,7 @@ def run_scenario(
         "steps": runner.sim.step_index,
         "simulated_s": round(runner.sim.time, 9),
         "wall_time_s": wall,
-        "versions": _versions(),
+        "versions": versions(),
         "scenario_config": scenario.to_dict(),
         "planner_config": dataclasses.asdict(runner.config),
         **m.to_dict(),

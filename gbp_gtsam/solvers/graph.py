@@ -138,7 +138,7 @@ class FactorGroup:
         return bool(self.kind is not None and self.kind.linear and self.kind.robust is None)
 
 
-def _group_key(kind: FactorKind):
+def group_key(kind: FactorKind):
     """Kinds that compare equal (same type, same hyperparameters) share a group."""
     try:
         hash(kind)
@@ -182,7 +182,7 @@ def analyse(
                         f"factor {i} ({kind.name}) is on {key_name(k)}, which is not a vector "
                         "value: factor kinds work on vector variables; use a GTSAM factor"
                     )
-            buckets[_group_key(kind)].append((i, fkeys, kind, params))
+            buckets[group_key(kind)].append((i, fkeys, kind, params))
         else:
             if isinstance(f, gtsam.NoiseModelFactor) and f.noiseModel().isConstrained():
                 raise ValueError(

@@ -31,6 +31,7 @@ import gtsam
 import numpy as np
 
 from gbp_gtsam.factors.kind import kind_of
+from gbp_gtsam.solvers.graph import group_key
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
 
 _NEAR_VARIABLE = re.compile(r"near variable\s+(\d+)")
@@ -342,11 +343,7 @@ class _BatchedGraph:
                 self.rest.add(f)
                 continue
             kind, params = found
-            try:
-                bkey = (type(kind), kind, kind.robust)
-                hash(bkey)
-            except TypeError:
-                bkey = id(kind)
+            bkey = group_key(kind)
             buckets.setdefault(bkey, (kind, [], []))
             buckets[bkey][1].append([int(k) for k in f.keys()])
             buckets[bkey][2].append(params)
