@@ -71,3 +71,21 @@ def test_gbp_matches_lm_covariance_check_fails_on_a_loop():
     assert_gbp_matches_lm(g, v)  # means are exact on the loop
     with pytest.raises(AssertionError, match="marginal covariance"):
         assert_gbp_matches_lm(g, v, covariance_rtol=1e-6)  # variances are not
+
+
+def test_errors_equal_the_linearisation_and_the_custom_factor():
+    @dataclass(frozen=True)
+    class _Huber(RangeKind):
+        robust: tuple = ("huber", 1.0)
+
+    rng = np.random.default_rng(3)
+    xs = _points(rng, B=6)
+    params = {"r": rng.uniform(0.5, 6.0, 6)}
+    for kind in (RangeKind(), _Huber()):
+        errs = kind.errors(xs, params)
+        np.testing.assert_allclose(errs, kind.linearize(xs, params).error, rtol=1e-12)
+        values = gtsam.Values()
+        values.insert(1, xs[0][0])
+        values.insert(2, xs[1][0])
+        factor = kind.custom_factor([1, 2], r=params["r"][0])
+        assert errs[0] == pytest.approx(factor.error(values), rel=1e-12)

@@ -328,6 +328,17 @@ class FactorKind:
         fn = _KindErrorFunction(self, checked)
         return gtsam.CustomFactor(self.noise_model(checked), keys, fn)
 
+    def errors(self, xs: Sequence[Array], params: Params) -> Array:
+        """Factor-graph error ``(B,)`` of each instance: ``0.5 eᵀΛe`` (robust: ``rho``).
+
+        The cost a solver's history and step acceptance need, without building potentials.
+        """
+        xs = tuple(np.asarray(x, dtype=float) for x in xs)
+        e, _ = self.checked_error(xs, params)
+        info = self.checked_information(params, xs[0].shape[0])
+        sq = np.einsum("bm,bmn,bn->b", e, info, e)
+        return _robust_rho(self.robust, np.sqrt(np.maximum(sq, 0.0)))
+
     def whitened(
         self, xs: Sequence[Array], params: Params
     ) -> tuple[tuple[Array, ...], Array, Array]:

@@ -806,8 +806,7 @@ class GBPEngine:
             if g.kind is not None:
                 x = self._slot_means(gs, slice(None))
                 xs = [np.ascontiguousarray(x[gs.slot_idx[s]].T) for s in range(len(g.dims))]
-                lin = g.kind.linearize(xs, g.params)
-                total += float(lin.error.sum())
+                total += float(g.kind.errors(xs, g.params).sum())
             else:
                 if vals is None:
                     vals = self._gtsam_values()

@@ -389,8 +389,7 @@ class _BatchedGraph:
     def error(self, values: gtsam.Values) -> float:
         total = self.rest.error(values)
         for kind, keys, params in self.groups:
-            _, _, err = kind.whitened(self._xs(values, keys), params)
-            total += float(err.sum())
+            total += float(kind.errors(self._xs(values, keys), params).sum())
         return float(total)
 
 
