@@ -202,8 +202,8 @@ class Links:
 
 _CODE = 1 << 31
 
-#: Horizon steps per chunk of the external passes' candidate pre-test (see _solve_gbp).
-_CHUNK = 4
+#: Slack (m) of the external passes' candidate pre-test (see :class:`_NearCopies`).
+_NEAR_MARGIN = 1.0
 
 
 class Simulator:
@@ -545,17 +545,7 @@ class Simulator:
         own, other = gi.g.var[:, 0], gi.g.var[:, 1]
         up_idx = np.flatnonzero(~down)
         reach2 = (gi.g.params["d_safe"] * (1.0 + 1e-9)) ** 2
-        N, K, m = len(self.robots), self.K, self.K - 1
-        la, lb = links.a, links.b
-        # per pair: its d_safe (with the same margin) and whether a copy is down (its
-        # other robot is where it was last heard of: such pairs are always checked)
-        pair_reach = gi.g.params["d_safe"][::m] * (1.0 + 1e-9) + 1e-9 if m else np.zeros(la.size)
-        pair_down = ~links.up
-        # the horizon is cut into chunks of _CHUNK steps; a copy pairs both robots' k-th
-        # variables, so a chunk of a pair is tested on the two robots' chunk k-ranges
-        st = np.arange(0, m, _CHUNK)
-        j = np.arange(_CHUNK)
-        chunk_ok = (st[:, None] + j) < m  # (C, _CHUNK): chunk c's steps within the horizon
+        near = _NearCopies(own, other, reach2, down if any_down else None, seen)
         internal, external = schedule(self.cfg.schedule, self.cfg.T_I, self.cfg.T_E)
         none_int = {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
         # internal passes: the pose anchors' messages are their (fixed) potentials, set
@@ -571,31 +561,8 @@ class Simulator:
             if P == 0:
                 eng.iterate(update={**none_int, ir: gi.sent.copy()}, receive_all=True)
                 continue
-            # pairs whose horizons' bounding circles come within d_safe: only their
-            # copies can be within d_safe (the exact test below runs on those only)
-            X = mean[0].reshape(N, K)[:, 1:]
-            Y = mean[1].reshape(N, K)[:, 1:]
-            x0, x1 = np.minimum.reduceat(X, st, axis=1), np.maximum.reduceat(X, st, axis=1)
-            y0, y1 = np.minimum.reduceat(Y, st, axis=1), np.maximum.reduceat(Y, st, axis=1)
-            cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)  # (N, C) chunks' bounding circles
-            R = 0.5 * np.hypot(x1 - x0, y1 - y0) * (1.0 + 1e-12)
-            pdx, pdy = cx[la] - cx[lb], cy[la] - cy[lb]
-            near = np.hypot(pdx, pdy) - R[la] - R[lb] < pair_reach[:, None]  # (P, C)
-            if any_down:
-                near |= pair_down[:, None]
-            p_idx, c_idx = np.nonzero(near)
-            rows = (p_idx * m + st[c_idx])[:, None] + j
-            rows = rows[chunk_ok[c_idx]]
-            ro, rt = own[rows], other[rows]
-            ox, oy = mean[0, rt], mean[1, rt]
-            if any_down:  # a down link sees the other robot where it last heard of it
-                dn = down[rows]
-                ox[dn] = seen[rows[dn], 0]
-                oy[dn] = seen[rows[dn], 1]
-            dx = mean[0, ro] - ox
-            dy = mean[1, ro] - oy
             cand = gi.sent.copy()
-            cand[rows[dx * dx + dy * dy < reach2[rows]]] = True
+            cand[near.within(mean)] = True
             last = it == last_ext
             if last:
                 seen[up_idx] = np.take(mean.T, other[up_idx], axis=0)
@@ -782,6 +749,64 @@ class Simulator:
                 for i in range(len(self.robots))
             ]
         )
+
+
+class _NearCopies:
+    """Which inter-robot copies may be within ``d_safe`` now, without testing them all.
+
+    Every copy's distance is measured at a reference state of the means; copies
+    farther than their reach plus ``_NEAR_MARGIN`` cannot come within reach until
+    the means have moved by half the margin (a copy's distance changes by at most
+    the displacement of its two ends), so each pass tests only the others, exactly,
+    and re-measures all copies once some mean has moved farther than that. A down
+    link's other end is where it was last heard of (``seen``), fixed for the
+    timestep. ``within`` is a superset of the copies within reach: the kind's skip
+    test decides.
+    """
+
+    def __init__(
+        self, own: Array, other: Array, reach2: Array, down: Array | None, seen: Array
+    ) -> None:
+        self.own, self.other, self.reach2 = own, other, reach2
+        self.reach_far2 = (np.sqrt(reach2) + _NEAR_MARGIN) ** 2
+        self.down = None if down is None else np.flatnonzero(down)
+        self.seen = seen
+        self.ref: Array | None = None  # (2, V) positions at the reference state
+        self.rows = np.zeros(0, dtype=np.int64)
+
+    def _ends(self, mean: Array, rows: Array | None) -> tuple[Array, Array]:
+        own = self.own if rows is None else self.own[rows]
+        other = self.other if rows is None else self.other[rows]
+        dx = mean[0, own] - mean[0, other]
+        dy = mean[1, own] - mean[1, other]
+        if self.down is not None:  # down links: the other end is where it was heard of
+            if rows is None:
+                dn, at = self.down, self.down
+            else:
+                mask = np.zeros(self.own.size, dtype=bool)
+                mask[self.down] = True
+                at = np.flatnonzero(mask[rows])
+                dn = rows[at]
+            dx[at] = mean[0, self.own[dn]] - self.seen[dn, 0]
+            dy[at] = mean[1, self.own[dn]] - self.seen[dn, 1]
+        return dx, dy
+
+    def within(self, mean: Array) -> Array:
+        """Indices of the copies that may be within reach at ``mean`` ``(4, V)``."""
+        if self.ref is not None:
+            d = mean[:2] - self.ref
+            moved = float(np.sqrt((d[0] * d[0] + d[1] * d[1]).max())) if d.size else 0.0
+        if self.ref is None or 2.0 * moved > _NEAR_MARGIN:
+            self.ref = mean[:2].copy()
+            dx, dy = self._ends(mean, None)
+            d2 = dx * dx + dy * dy
+            self.rows = np.flatnonzero(d2 < self.reach_far2)
+            return self.rows[d2[self.rows] < self.reach2[self.rows]]
+        rows = self.rows
+        if rows.size == 0:
+            return rows
+        dx, dy = self._ends(mean, rows)
+        return rows[dx * dx + dy * dy < self.reach2[rows]]
 
 
 def _check_path(path: Array, start: Array, goal: Array) -> Array:
