@@ -554,7 +554,7 @@ class Simulator:
         last_ext = int(np.flatnonzero(external)[-1]) if np.any(external) else -1
         for it, (run_i, run_e) in enumerate(zip(internal, external, strict=True)):
             if run_i:
-                eng.iterate(update=none_ext)
+                eng.iterate(update=none_ext, means=False)
             if not run_e:
                 continue
             mean = cl.mean
@@ -573,7 +573,7 @@ class Simulator:
                     hear = hear[~down[hear]]
                 seen[hear] = np.take(mean.T, other[hear], axis=0)
             eng.iterate(
-                update={**none_int, ir: cand}, refresh=refresh_map, receive_all=last
+                update={**none_int, ir: cand}, refresh=refresh_map, receive_all=last, means=False
             )
         return cl.mean.T.reshape(len(self.robots), self.K, 4).copy()
 

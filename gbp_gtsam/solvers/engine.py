@@ -22,6 +22,7 @@ every iteration (messages are shifted accordingly).
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -62,7 +63,7 @@ class _Class:
 
     d: int
     var: Array  # (V_c,) global variable ids
-    mean: Array  # (d, V_c)
+    _mean: Array  # (d, V_c), see ``mean``
     bel_lam: Array  # (T, V_c) packed
     bel_eta: Array  # (d, V_c)
     target: Array  # (N_c,) local variable index of each message
@@ -79,6 +80,23 @@ class _Class:
     #: per group with a slot in this class, its messages summed per variable
     #: ``((T, V_c), (d, V_c))``, or None when stale (see ``GBPEngine._update_beliefs``)
     part: dict | None = None
+    #: (V_c,) bool: beliefs changed since the means were last solved (see ``mean``)
+    pending: Array | None = None
+    #: ``(weakref to the engine, class index)``: who solves the pending means
+    resolve: tuple | None = None
+
+    @property
+    def mean(self) -> Array:
+        """Means ``(d, V_c)``, solved first where beliefs changed since the last solve."""
+        if self.pending is not None and self.resolve is not None and self.pending.any():
+            engine = self.resolve[0]()
+            if engine is not None:
+                engine._solve_means(self.resolve[1])
+        return self._mean
+
+    @mean.setter
+    def mean(self, value: Array) -> None:
+        self._mean = value
 
     def unpack(self, lam: Array) -> Array:
         """``(T, n)`` packed → ``(d, d, n)`` full symmetric matrices."""
@@ -198,6 +216,8 @@ class GBPEngine:
                 np.zeros(V, dtype=bool),
             )
             cl_new.iu, cl_new.ju, cl_new.full = tri_index(d)
+            cl_new.pending = np.zeros(V, dtype=bool)
+            cl_new.resolve = (weakref.ref(self), len(self.classes))
             self.classes.append(cl_new)
         counts = [0] * len(self.classes)
         self.groups: list[_GroupState] = []
@@ -445,7 +465,8 @@ class GBPEngine:
         refresh: Mapping[int, Array] | None = None,
         relinearise_all: bool = False,
         receive_all: bool = True,
-    ) -> float:
+        means: bool = True,
+    ) -> float | None:
         """Run one GBP iteration; returns the largest change of any mean.
 
         Args:
@@ -462,6 +483,10 @@ class GBPEngine:
                 to clear): a caller that refreshes everything at the end of a round
                 (e.g. the last external iteration of a planner timestep) gets the
                 same result for much less work when most factors are skipped.
+            means: solve the means now (default). False leaves them to be solved when
+                next read (the same numbers, to rounding), and returns None: for a
+                caller whose next iteration needs no means (e.g. only linear factors
+                update), which saves a solve per variable.
         """
         self.iteration += 1
         self.recentre()
@@ -506,9 +531,9 @@ class GBPEngine:
         change = 0.0
         self.lam_change = 0.0
         for c in range(len(self.classes)):
-            change = max(change, self._update_beliefs(c))
+            change = max(change, self._update_beliefs(c, means))
         self._values_cache = None
-        return change
+        return change if means else None
 
     def _refresh_incoming(
         self, gs: _GroupState, rows: Array | None, refresh: Mapping[int, Array] | None
@@ -661,8 +686,8 @@ class GBPEngine:
         eta2 = _clean(lam2, eta2, noise2, self.classes[gs.cls[0]].full)
         return [(lam2[:, :n], eta2[:, :n]), (lam2[:, n:], eta2[:, n:])]
 
-    def _update_beliefs(self, c: int) -> float:
-        """Beliefs of a class from its messages, then a Newton step of the means.
+    def _update_beliefs(self, c: int, means: bool = True) -> float:
+        """Beliefs of a class from its messages, then (``means``) a Newton step of the means.
 
         Each group's messages are summed per variable once (``cl.part``) and kept
         until the group updates again, so an iteration in which only some groups
@@ -675,7 +700,8 @@ class GBPEngine:
             return 0.0
         stale = [gi for gi, p in cl.part.items() if p is None]
         if not stale and cl.part:
-            return 0.0  # no message changed: beliefs and means are where they were
+            # no message changed: beliefs are where they were (means may be pending)
+            return self._solve_means(c) if means else 0.0
         for gi in stale:
             cl.part[gi] = self._group_sum(c, gi)
         parts = [p for p in cl.part.values() if p]
@@ -693,15 +719,24 @@ class GBPEngine:
         self.lam_change = max(self.lam_change, float(rel.max()))
         # a mean moves only where its belief did (the Newton step of an unchanged
         # belief is rounding): the step is solved for those variables only
-        moved = np.flatnonzero((lam != cl.bel_lam).any(axis=0) | (eta != cl.bel_eta).any(axis=0))
+        cl.pending |= (lam != cl.bel_lam).any(axis=0) | (eta != cl.bel_eta).any(axis=0)
         cl.bel_lam, cl.bel_eta = lam, eta
+        return self._solve_means(c) if means else 0.0
+
+    def _solve_means(self, c: int) -> float:
+        """Newton step of the means of class ``c`` whose beliefs changed since the last
+        solve (the step of an unchanged belief is rounding); returns the largest step."""
+        cl = self.classes[c]
+        V = cl.var.size
+        moved = np.flatnonzero(cl.pending)
         if moved.size == 0:
             return 0.0
+        lam, eta = cl.bel_lam, cl.bel_eta
         every = moved.size == V
         if not every:
             lam = np.take(lam, moved, axis=1)
             eta = np.take(eta, moved, axis=1)
-        mean = cl.mean if every else np.take(cl.mean, moved, axis=1)
+        mean = cl._mean if every else np.take(cl._mean, moved, axis=1)
         lam_full = cl.unpack(lam)
         resid = eta - matvec(lam_full, mean)
         step, deficient = chol_solve(
@@ -722,8 +757,9 @@ class GBPEngine:
         else:
             cl.deficient = cl.deficient.copy()
             cl.deficient[moved] = deficient
-            cl.mean = cl.mean.copy()
-            cl.mean[:, moved] = new
+            cl.mean = cl._mean.copy()
+            cl._mean[:, moved] = new
+        cl.pending = np.zeros(V, dtype=bool)
         return change
 
     def _group_sum(self, c: int, gi: int) -> tuple:
@@ -792,6 +828,7 @@ class GBPEngine:
         """Keys whose belief precision is singular (no information in some direction)."""
         out = []
         for cl in self.classes:
+            cl.mean  # noqa: B018 (solves pending means, which updates ``deficient``)
             out.extend(int(self.vars.keys[v]) for v in cl.var[cl.deficient])
         return out
 
