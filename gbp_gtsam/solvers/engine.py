@@ -504,6 +504,11 @@ class GBPEngine:
                 upd &= self.rng.random(B) >= self.opt.dropout
             if not upd.any():
                 continue
+            if self._fused_rank1(gs, relinearise_all):
+                if self._rank1_step(gs, upd, refresh, receive_all):
+                    for c in set(gs.cls):
+                        self.classes[c].part[gi] = None
+                continue
             need = upd & ~gs.linearised
             if not gs.g.linear and self.opt.relinearize != "never":
                 if self.opt.relinearize == "always" or relinearise_all:
@@ -535,15 +540,113 @@ class GBPEngine:
         self._values_cache = None
         return change if means else None
 
+    def _fused_rank1(self, gs: _GroupState, relinearise_all: bool) -> bool:
+        """Whether a group updates by :meth:`_rank1_step`: a binary kind with a scalar
+        residual and a fused ``rank1_potentials``, relinearised at every update, undamped."""
+        return (
+            gs.rank1
+            and getattr(gs.g.kind, "rank1_potentials", None) is not None
+            and not gs.g.linear
+            and (self.opt.relinearize == "always" or relinearise_all)
+            and self.opt.damping == 0.0
+        )
+
+    def _rank1_step(
+        self,
+        gs: _GroupState,
+        upd: Array,
+        refresh: Mapping[int, Array] | None,
+        receive_all: bool,
+    ) -> bool:
+        """The update of a :meth:`_fused_rank1` group in one pass, the numbers of the
+        generic one (relinearise, receive, send by Sherman–Morrison, skipped factors
+        send zero): the potentials feed the messages directly. Returns whether any
+        message changed."""
+        g = gs.g
+        rows = np.flatnonzero(upd)
+        x = self._slot_means(gs, rows)  # (D, b)
+        xs = [np.ascontiguousarray(x[ix[0] : ix[-1] + 1].T) for ix in gs.slot_idx]
+        params = {k: v[rows] for k, v in g.params.items()}
+        new = g.kind.advance(xs, params)
+        if new:
+            for k, v in new.items():
+                g.params[k][rows] = v
+            params = {k: v[rows] for k, v in g.params.items()}
+        skip, eta, vec = g.kind.rank1_potentials(xs, params)
+        act = ~np.asarray(skip, dtype=bool).reshape(rows.size)
+        gs.active[rows] = act
+        if receive_all:
+            inc = self._refresh_incoming(gs, rows, refresh)
+        work = act | gs.sent[rows]  # rows that compute a message (or clear theirs)
+        if not work.any():
+            return False
+        if not receive_all:
+            sub = np.flatnonzero(work)
+            inc = self._refresh_incoming(gs, rows[sub], refresh)
+            pos = np.cumsum(work) - 1  # position of each work row in `sub`
+        else:
+            pos = np.arange(rows.size)
+        a_loc = np.flatnonzero(act)
+        a_rows = rows[a_loc]
+        clear = rows[work & ~act]  # skipped factors that still hold a message
+        if a_rows.size:
+            eta, vec = eta[:, a_loc], vec[:, a_loc]
+            if not (np.isfinite(vec).all() and np.isfinite(eta).all()):
+                bad = np.flatnonzero(~(np.isfinite(vec).all(0) & np.isfinite(eta).all(0)))
+                r = a_rows[bad[0]]
+                names = ", ".join(key_name(self.vars.keys[v]) for v in g.var[r])
+                raise GBPDivergenceError(
+                    f"{g.label} factor on {names} linearised to a non-finite potential at "
+                    f"iteration {self.iteration} (the estimate of {names} diverged)"
+                )
+            gs.pot_eta[:, a_rows] = eta
+            gs.vec[:, a_rows] = vec
+            gs.lin_mean[:, a_rows] = x[:, a_loc]
+            gs.linearised[a_rows] = True
+            starts = [int(ix[0]) for ix in gs.slot_idx]
+            for s, ix in enumerate(gs.slot_idx):
+                vs = np.abs(vec[ix[0] : ix[-1] + 1]).max(axis=0)
+                gs.noise[s][a_rows] = _NOISE * (vs * vs)
+            p_loc = pos[a_loc]
+            tol = self.opt.pivot_tolerance
+            for s, c in enumerate(gs.cls):
+                send_s = g.send[a_rows, s]
+                if not send_s.any():
+                    continue
+                r = 1 - s
+                cl = self.classes[c]
+                C, cv = inc[r]
+                C, cv = np.take(C, p_loc, axis=1), np.take(cv, p_loc, axis=1)
+                lam, eta_s = schur_rows_rank1(
+                    None, eta, vec, starts[s], g.dims[s], starts[r], g.dims[r], C, cv, tol
+                )
+                eta_s = _clean(lam, eta_s, gs.noise[s][a_rows], cl.full)
+                if not send_s.all():
+                    lam = np.where(send_s, lam, 0.0)
+                    eta_s = np.where(send_s, eta_s, 0.0)
+                m = gs.off[s] + a_rows
+                cl.msg_lam[:, m] = lam
+                cl.msg_eta[:, m] = eta_s
+        if clear.size:
+            for s, c in enumerate(gs.cls):
+                cl = self.classes[c]
+                cl.msg_lam[:, gs.off[s] + clear] = 0.0
+                cl.msg_eta[:, gs.off[s] + clear] = 0.0
+        w_rows = rows[work]
+        gs.sent[w_rows] = act[work]
+        return True
+
     def _refresh_incoming(
         self, gs: _GroupState, rows: Array | None, refresh: Mapping[int, Array] | None
-    ) -> None:
+    ) -> dict[int, tuple[Array, Array]]:
         """Variable → factor messages of the ``rows`` about to update (None: all).
 
         Belief minus the echo message (by default the factor's own message to that
         variable), from the beliefs of the previous iteration; a message whose
-        ``refresh`` entry is False keeps its stale value.
+        ``refresh`` entry is False keeps its stale value. Returns, per slot whose
+        incoming messages are used, the messages of ``rows`` (packed ``Λ``, ``η``).
         """
+        out = {}
         a = len(gs.cls)
         for s, c in enumerate(gs.cls):
             if a > 1 and not gs.needs_inc[s]:
@@ -574,6 +677,8 @@ class GBPEngine:
                     eta[:, keep] = np.take(cl.inc_eta, mk, axis=1)
             cl.inc_lam[:, m] = lam
             cl.inc_eta[:, m] = eta
+            out[s] = (lam, eta)
+        return out
 
     def _update_messages(self, gs: _GroupState, rows: Array | None) -> None:
         """Recompute the outgoing messages of ``rows`` (None: all), in cache-sized blocks."""

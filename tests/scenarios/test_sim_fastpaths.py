@@ -48,3 +48,37 @@ def test_pair_kernel_matches_two_calls():
     )
     assert np.array_equal(l2, np.concatenate([l0, l1], 1))
     assert np.array_equal(e2, np.concatenate([e0, e1], 1))
+
+
+def test_fused_rank1_step_equals_generic_update(monkeypatch):
+    """The engine's fused rank-1 update gives the generic path's numbers (with radios
+    failing, so stale incoming messages and views are exercised too)."""
+    from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
+    from gbp_gtsam.solvers.engine import GBPEngine
+
+    def crowd():
+        sim = Simulator(PlannerConfig(T_horizon=4.0, T_I=4, T_E=4, r_comms=12.0, gamma=0.3))
+        for start, goal in (([-6, 0.0], [6, 0.2]), ([6, 0.3], [-6, 0.0]), ([0.2, -6], [0, 6])):
+            sim.spawn(start, goal)
+        return sim
+
+    fused = crowd()
+    calls = []
+    orig = GBPEngine._rank1_step
+
+    def counted(self, *a, **k):
+        calls.append(1)
+        return orig(self, *a, **k)
+
+    monkeypatch.setattr(GBPEngine, "_rank1_step", counted)
+    for _ in range(10):
+        fused.step()
+    assert calls  # the fused path ran
+    monkeypatch.setattr(GBPEngine, "_fused_rank1", lambda self, gs, r: False)
+    generic = crowd()
+    for _ in range(10):
+        generic.step()
+    assert fused.engine.groups[-1].active.any()
+    for a, b in zip(fused.robots, generic.robots, strict=True):
+        assert np.abs(a.mean - b.mean).max() < 1e-12
+        assert np.abs(a.state - b.state).max() < 1e-12
