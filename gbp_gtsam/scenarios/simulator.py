@@ -202,6 +202,8 @@ class Links:
 
 _CODE = 1 << 31
 
+_ENGINE_OPTIONS = EngineOptions(relinearize="always")
+
 #: Slack (m) of the external passes' candidate pre-test (see :class:`_NearCopies`).
 _NEAR_MARGIN = 1.0
 
@@ -241,6 +243,7 @@ class Simulator:
             else None
         )
         self._carry: dict | None = None
+        self._engine_rng = np.random.default_rng(0)  # unused: the planner's engine has no dropout
         self._dyn_block = self._dynamics_block()
         self.engine: GBPEngine | None = None
         self.tracking: TrackingFactor | None = None
@@ -451,7 +454,7 @@ class Simulator:
                 echo=echo.reshape(-1, 2),
             )
         )
-        eng = GBPEngine(variables, groups, EngineOptions(relinearize="always"))
+        eng = GBPEngine(variables, groups, _ENGINE_OPTIONS, rng=self._engine_rng)
         self._load_linear(eng, N)
         self._carry_over(eng, rid, links)
         self._carry = {"engine": eng, "rid": rid, "code": links.code.copy()}
@@ -502,7 +505,7 @@ class Simulator:
             ni, oi = gi.off[1] + nr[stale], ogi.off[1] + orow[stale]
             cl.inc_lam[:, ni] = np.take(ocl.inc_lam, oi, axis=1)
             cl.inc_eta[:, ni] = np.take(ocl.inc_eta, oi, axis=1)
-            eng.groups[ir].g.params["seen"][nr] = o.groups[-1].g.params["seen"][orow]
+            eng.groups[ir].g.params["seen"][nr] = np.take(o.groups[-1].g.params["seen"], orow, 0)
             # which copies hold a (non-zero) message: the rest start skipped and silent
             gi.sent[nr] = ogi.sent[orow]
             gi.active[nr] = ogi.active[orow]
@@ -513,7 +516,7 @@ class Simulator:
         idx = pg.off[0] + np.arange(pg.g.size)
         cl.msg_lam[:, idx] = np.where(cl.iu == cl.ju, lam_p, 0.0)[:, None]  # packed lam_p I
         cl.msg_eta[:, idx] = lam_p * pg.g.params["target"].T
-        eng.refresh_beliefs()
+        eng.refresh_beliefs(means=False)
 
     # -- one timestep ------------------------------------------------------------------
     def _solve_gbp(self, links: Links) -> Array:

@@ -896,16 +896,20 @@ class GBPEngine:
             lam[k] = np.bincount(tgt, weights=ml[k], minlength=V)
         return lam, eta
 
-    def refresh_beliefs(self) -> float:
+    def refresh_beliefs(self, means: bool = True) -> float | None:
         """Recompute every belief from the stored messages and update the means.
 
         For callers that edit messages directly (e.g. carrying messages over to a
-        rebuilt engine). Returns the largest change of any mean.
+        rebuilt engine). Returns the largest change of any mean (``means=False``:
+        None, the means are solved when next read, as :meth:`iterate`).
         """
         self.lam_change = 0.0
         for cl in self.classes:
             cl.part = dict.fromkeys(cl.part)
-        return max((self._update_beliefs(c) for c in range(len(self.classes))), default=0.0)
+        change = max(
+            (self._update_beliefs(c, means) for c in range(len(self.classes))), default=0.0
+        )
+        return change if means else None
 
     # -- results -----------------------------------------------------------------------
     def covariances(self) -> dict[int, Array]:
