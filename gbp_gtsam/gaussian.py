@@ -8,6 +8,7 @@ loops below run over the (small) matrix dimension, never over the batch.
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -306,5 +307,120 @@ def schur_rows_rank1(
             np.subtract(P[s0 + a, s0 + b], lam[k], out=lam[k])
             k += 1
         np.multiply(z, v[s0 + a], out=eta[a])
+        np.subtract(q[s0 + a], eta[a], out=eta[a])
+    return lam, eta
+
+
+def schur_rows_rank1_support(
+    q: Array,
+    v: Array,
+    s0: int,
+    ds: int,
+    r0: int,
+    dr: int,
+    C: Array,
+    c: Array,
+    support_s: Sequence[int],
+    support_r: Sequence[int],
+    tol: float = PIVOT_TOL,
+) -> tuple[Array, Array]:
+    """:func:`schur_rows_rank1` for a potential whose ``v`` is zero outside a support.
+
+    ``support_s`` / ``support_r``: the coordinates (within each slot) where ``v`` may be
+    non-zero (an inter-robot factor's Jacobian touches positions only). The Cholesky
+    factor of ``M = C + v_r v_rᵀ`` is taken with the other coordinates of ``r`` first:
+    there ``M`` is ``C`` and ``L⁻¹ v_r`` is zero, so only the support's rows of ``w``
+    are formed, and the message's precision is zero outside ``support_s`` (``η`` there
+    is ``q_s``). The message of :func:`schur_rows_rank1` (to rounding; pivots are
+    floored the same way, in this order) with fewer operations.
+    """
+    B = v.shape[1]
+    sup_r = [int(i) for i in support_r]
+    order = [i for i in range(dr) if i not in sup_r] + sup_r
+    n_free = dr - len(sup_r)
+    fr = tri_index(dr)[2]
+    on = set(sup_r)
+    L = [[None] * dr for _ in range(dr)]
+    inv: list = [None] * dr
+    for j in range(dr):
+        oj = order[j]
+        d0 = C[fr[oj, oj]]
+        if oj in on:
+            d0 = d0 + v[r0 + oj] * v[r0 + oj]
+        if j:
+            t = L[j][0] * L[j][0]
+            for k in range(1, j):
+                t += L[j][k] * L[j][k]
+            s = d0 - t
+        else:
+            s = d0.copy()
+        floor = np.abs(d0)
+        floor *= tol
+        good = s > floor
+        if not good.all():
+            s = np.where(good, s, np.where(d0 > 0, np.maximum(floor, 1e-300), 1.0))
+        np.sqrt(s, out=s)
+        r = np.divide(1.0, s, out=s)
+        inv[j] = r
+        for i in range(j + 1, dr):
+            oi = order[i]
+            t = C[fr[oi, oj]]
+            t = t + v[r0 + oi] * v[r0 + oj] if (oi in on and oj in on) else t.copy()
+            for k in range(j):
+                t -= L[i][k] * L[j][k]
+            t *= r
+            L[i][j] = t
+    # forward substitution in the permuted order: w = L⁻¹ v_r (zero on the free
+    # coordinates, which come first), y = L⁻¹ (q_r + c)
+    w: list = [None] * dr
+    y: list = [None] * dr
+    for i in range(dr):
+        oi = order[i]
+        src = q[r0 + oi] + c[oi]
+        if i:
+            t = L[i][0] * y[0]
+            for k in range(1, i):
+                t += L[i][k] * y[k]
+            np.subtract(src, t, out=t)
+            t *= inv[i]
+        else:
+            t = src * inv[0]
+        y[i] = t
+        if i < n_free:
+            continue
+        src = v[r0 + oi]
+        if i > n_free:
+            t = L[i][n_free] * w[n_free]
+            for k in range(n_free + 1, i):
+                t += L[i][k] * w[k]
+            np.subtract(src, t, out=t)
+            t *= inv[i]
+        else:
+            t = src * inv[i]
+        w[i] = t
+    if n_free < dr:
+        u = w[n_free] * w[n_free]
+        z = w[n_free] * y[n_free]
+        for i in range(n_free + 1, dr):
+            u += w[i] * w[i]
+            z += w[i] * y[i]
+    else:
+        u = z = np.zeros(B)
+    T = ds * (ds + 1) // 2
+    lam = np.zeros((T, B))
+    eta = np.empty((ds, B))
+    sup_s = {int(i) for i in support_s}
+    fs = tri_index(ds)[2]
+    for a in range(ds):
+        if a not in sup_s:
+            eta[a] = q[s0 + a]
+            continue
+        va = v[s0 + a]
+        for b in range(a, ds):
+            if b in sup_s:
+                # v_a v_b - u v_a v_b, as the dense kernel forms it
+                np.multiply(va, v[s0 + b], out=lam[fs[a, b]])
+                lam[fs[a, b]] -= (u * va) * v[s0 + b]
+        np.multiply(z, va, out=eta[a])
         np.subtract(q[s0 + a], eta[a], out=eta[a])
     return lam, eta

@@ -37,6 +37,7 @@ from gbp_gtsam.gaussian import (
     schur_message,
     schur_rows,
     schur_rows_rank1,
+    schur_rows_rank1_support,
     tri_index,
 )
 from gbp_gtsam.solvers.graph import FactorGroup, Variables, key_name
@@ -599,28 +600,43 @@ class GBPEngine:
                     f"{g.label} factor on {names} linearised to a non-finite potential at "
                     f"iteration {self.iteration} (the estimate of {names} diverged)"
                 )
-            gs.pot_eta[:, a_rows] = eta
-            gs.vec[:, a_rows] = vec
             gs.lin_mean[:, a_rows] = x[:, a_loc]
             gs.linearised[a_rows] = True
+            # under "always" the stored potentials are never read again (every update
+            # relinearises): only a threshold policy's later generic updates need them
+            store = self.opt.relinearize != "always"
+            if store:
+                gs.pot_eta[:, a_rows] = eta
+                gs.vec[:, a_rows] = vec
+            # coordinates the potentials touch (an inter-robot factor: positions only)
+            touched = (vec != 0.0).any(axis=1)
+            support = [np.flatnonzero(touched[ix[0] : ix[-1] + 1]) for ix in gs.slot_idx]
             starts = [int(ix[0]) for ix in gs.slot_idx]
-            for s, ix in enumerate(gs.slot_idx):
-                vs = np.abs(vec[ix[0] : ix[-1] + 1]).max(axis=0)
-                gs.noise[s][a_rows] = _NOISE * (vs * vs)
             p_loc = pos[a_loc]
             tol = self.opt.pivot_tolerance
             for s, c in enumerate(gs.cls):
                 send_s = g.send[a_rows, s]
+                if not (store or send_s.any()):
+                    continue
+                ix = gs.slot_idx[s]
+                vs = np.abs(vec[ix[0] : ix[-1] + 1]).max(axis=0)
+                noise = _NOISE * (vs * vs)
+                if store:
+                    gs.noise[s][a_rows] = noise
                 if not send_s.any():
                     continue
                 r = 1 - s
                 cl = self.classes[c]
                 C, cv = inc[r]
                 C, cv = np.take(C, p_loc, axis=1), np.take(cv, p_loc, axis=1)
-                lam, eta_s = schur_rows_rank1(
-                    None, eta, vec, starts[s], g.dims[s], starts[r], g.dims[r], C, cv, tol
-                )
-                eta_s = _clean(lam, eta_s, gs.noise[s][a_rows], cl.full)
+                geom = (starts[s], g.dims[s], starts[r], g.dims[r], C, cv)
+                if support[r].size < g.dims[r]:
+                    lam, eta_s = schur_rows_rank1_support(
+                        eta, vec, *geom, support[s], support[r], tol
+                    )
+                else:
+                    lam, eta_s = schur_rows_rank1(None, eta, vec, *geom, tol)
+                eta_s = _clean(lam, eta_s, noise, cl.full)
                 if not send_s.all():
                     lam = np.where(send_s, lam, 0.0)
                     eta_s = np.where(send_s, eta_s, 0.0)

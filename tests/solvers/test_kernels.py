@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gbp_gtsam.gaussian import chol_solve, schur_message, schur_rows, schur_rows_rank1, tri_index
+from gbp_gtsam.gaussian import (
+    chol_solve,
+    schur_message,
+    schur_rows,
+    schur_rows_rank1,
+    schur_rows_rank1_support,
+    tri_index,
+)
 
 
 def _random_case(rng, ds, dr, B, rank1, c_rank):
@@ -66,6 +73,31 @@ def test_rank1_kernel_matches_generic(ds, dr, c_rank):
         scale = np.abs(P).max()
         np.testing.assert_allclose(lam, ref_lam, atol=1e-9 * scale, rtol=1e-9)
         np.testing.assert_allclose(eta, ref_eta, atol=1e-9 * scale, rtol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "ds,dr,sup_s,sup_r",
+    [(4, 4, (0, 1), (0, 1)), (4, 4, (1, 3), (2,)), (3, 2, (0, 1, 2), (0, 1)), (2, 3, (), (1,))],
+)
+@pytest.mark.parametrize("c_rank", [0, 1, 2, 6])
+def test_rank1_support_kernel_matches_dense(ds, dr, sup_s, sup_r, c_rank):
+    """A potential zero outside a support: the support kernel gives the dense message,
+    singular incoming messages (no information at all, or none on the free
+    coordinates) included."""
+    rng = np.random.default_rng(200 + ds * 10 + dr + c_rank + len(sup_r))
+    _, _, v, _, C, c = _random_case(rng, ds, dr, 64, True, c_rank)
+    mask = np.zeros(ds + dr, dtype=bool)
+    mask[list(sup_s)] = True
+    mask[[ds + i for i in sup_r]] = True
+    v = np.where(mask[:, None], v, 0.0)
+    q = v * rng.normal(size=v.shape[1])  # a rank-1 potential's η is along v
+    lam, eta = schur_rows_rank1_support(q, v, 0, ds, ds, dr, C, c, sup_s, sup_r)
+    ref_lam, ref_eta = schur_rows_rank1(None, q, v, 0, ds, ds, dr, C, c)
+    scale = max(np.abs(v).max() ** 2, 1.0)
+    np.testing.assert_allclose(lam, ref_lam, atol=1e-9 * scale, rtol=1e-9)
+    np.testing.assert_allclose(eta, ref_eta, atol=1e-9 * scale, rtol=1e-9)
+    off = [k for k, (a, b) in enumerate(zip(*tri_index(ds)[:2])) if a not in sup_s or b not in sup_s]
+    assert np.all(lam[off] == 0.0)  # exactly zero off the support
 
 
 def test_rank1_sherman_morrison_formula():
