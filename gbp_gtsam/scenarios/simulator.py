@@ -204,8 +204,6 @@ _CODE = 1 << 31
 
 _ENGINE_OPTIONS = EngineOptions(relinearize="always")
 
-#: Slack (m) of the external passes' candidate pre-test (see :class:`_NearCopies`).
-_NEAR_MARGIN = 1.0
 
 
 class Simulator:
@@ -545,10 +543,12 @@ class Simulator:
             refresh[gi.off[1] + np.flatnonzero(down)] = False
             refresh_map = {0: refresh}
         seen = gi.g.params["seen"]
-        own, other = gi.g.var[:, 0], gi.g.var[:, 1]
+        other = gi.g.var[:, 1]
         up_idx = np.flatnonzero(~down)
         reach2 = (gi.g.params["d_safe"] * (1.0 + 1e-9)) ** 2
-        near = _NearCopies(own, other, reach2, down if any_down else None, seen)
+        near = _NearCopies(
+            len(self.robots), self.K, links.a, links.b, reach2, ~links.up, seen
+        )
         internal, external = schedule(self.cfg.schedule, self.cfg.T_I, self.cfg.T_E)
         none_int = {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
         # internal passes: the pose anchors' messages are their (fixed) potentials, set
@@ -755,61 +755,41 @@ class Simulator:
 
 
 class _NearCopies:
-    """Which inter-robot copies may be within ``d_safe`` now, without testing them all.
+    """The inter-robot copies within reach (``d_safe`` with a hair of margin) at given means.
 
-    Every copy's distance is measured at a reference state of the means; copies
-    farther than their reach plus ``_NEAR_MARGIN`` cannot come within reach until
-    the means have moved by half the margin (a copy's distance changes by at most
-    the displacement of its two ends), so each pass tests only the others, exactly,
-    and re-measures all copies once some mean has moved farther than that. A down
-    link's other end is where it was last heard of (``seen``), fixed for the
-    timestep. ``within`` is a superset of the copies within reach: the kind's skip
-    test decides.
+    Copies are stored pair-major (copy ``p * m + k - 1`` pairs variable ``k`` of robots
+    ``la[p]`` and ``lb[p]``), so the test gathers whole robot rows (``np.take`` along
+    the robot axis is ~5x faster than a gather per copy). A down link's other end is
+    where it was last heard of (``seen``), fixed for the timestep.
     """
 
     def __init__(
-        self, own: Array, other: Array, reach2: Array, down: Array | None, seen: Array
+        self, N: int, K: int, la: Array, lb: Array, reach2: Array, down: Array, seen: Array
     ) -> None:
-        self.own, self.other, self.reach2 = own, other, reach2
-        self.reach_far2 = (np.sqrt(reach2) + _NEAR_MARGIN) ** 2
-        self.down = None if down is None else np.flatnonzero(down)
-        self.seen = seen
-        self.ref: Array | None = None  # (2, V) positions at the reference state
-        self.rows = np.zeros(0, dtype=np.int64)
-
-    def _ends(self, mean: Array, rows: Array | None) -> tuple[Array, Array]:
-        own = self.own if rows is None else self.own[rows]
-        other = self.other if rows is None else self.other[rows]
-        dx = mean[0, own] - mean[0, other]
-        dy = mean[1, own] - mean[1, other]
-        if self.down is not None:  # down links: the other end is where it was heard of
-            if rows is None:
-                dn, at = self.down, self.down
-            else:
-                mask = np.zeros(self.own.size, dtype=bool)
-                mask[self.down] = True
-                at = np.flatnonzero(mask[rows])
-                dn = rows[at]
-            dx[at] = mean[0, self.own[dn]] - self.seen[dn, 0]
-            dy[at] = mean[1, self.own[dn]] - self.seen[dn, 1]
-        return dx, dy
+        self.N, self.K, self.la, self.lb = N, K, la, lb
+        m = K - 1
+        self.reach2 = reach2.reshape(la.size, m)
+        self.down = np.flatnonzero(down)  # pairs whose link is down
+        self.seen_xy = seen.reshape(la.size, m, 4)[self.down, :, :2].transpose(2, 0, 1).copy()
 
     def within(self, mean: Array) -> Array:
-        """Indices of the copies that may be within reach at ``mean`` ``(4, V)``."""
-        if self.ref is not None:
-            d = mean[:2] - self.ref
-            moved = float(np.sqrt((d[0] * d[0] + d[1] * d[1]).max())) if d.size else 0.0
-        if self.ref is None or 2.0 * moved > _NEAR_MARGIN:
-            self.ref = mean[:2].copy()
-            dx, dy = self._ends(mean, None)
-            d2 = dx * dx + dy * dy
-            self.rows = np.flatnonzero(d2 < self.reach_far2)
-            return self.rows[d2[self.rows] < self.reach2[self.rows]]
-        rows = self.rows
-        if rows.size == 0:
-            return rows
-        dx, dy = self._ends(mean, rows)
-        return rows[dx * dx + dy * dy < self.reach2[rows]]
+        """Indices of the copies within reach at ``mean`` ``(4, V)``."""
+        X = mean[0].reshape(self.N, self.K)[:, 1:]
+        Y = mean[1].reshape(self.N, self.K)[:, 1:]
+        dx = np.take(X, self.la, 0)
+        dy = np.take(Y, self.la, 0)
+        if self.down.size:  # the other end where it was heard of (rows of a down pair)
+            bx, by = np.take(X, self.lb, 0), np.take(Y, self.lb, 0)
+            bx[self.down], by[self.down] = self.seen_xy[0], self.seen_xy[1]
+            dx -= bx
+            dy -= by
+        else:
+            dx -= np.take(X, self.lb, 0)
+            dy -= np.take(Y, self.lb, 0)
+        dx *= dx
+        dy *= dy
+        dx += dy
+        return np.flatnonzero(dx < self.reach2)
 
 
 def _check_path(path: Array, start: Array, goal: Array) -> Array:
