@@ -495,14 +495,12 @@ class Simulator:
             msg_new.append(gi.off[0] + nr[held])
             msg_old.append(ogi.off[0] + orow[held])
             ni, oi = np.concatenate(msg_new), np.concatenate(msg_old)
-            cl.msg_lam[:, ni] = np.take(ocl.msg_lam, oi, axis=1)
-            cl.msg_eta[:, ni] = np.take(ocl.msg_eta, oi, axis=1)
+            cl.msg[:, ni] = np.take(ocl.msg, oi, axis=1)
             # a copy's incoming message is used stale only while its link is down (an
             # up copy receives before it computes a message): only those are copied
             stale = ~np.repeat(links.up, m)[nr]
             ni, oi = gi.off[1] + nr[stale], ogi.off[1] + orow[stale]
-            cl.inc_lam[:, ni] = np.take(ocl.inc_lam, oi, axis=1)
-            cl.inc_eta[:, ni] = np.take(ocl.inc_eta, oi, axis=1)
+            cl.inc[:, ni] = np.take(ocl.inc, oi, axis=1)
             eng.groups[ir].g.params["seen"][nr] = np.take(o.groups[-1].g.params["seen"], orow, 0)
             # which copies hold a (non-zero) message: the rest start skipped and silent
             gi.sent[nr] = ogi.sent[orow]

@@ -59,7 +59,10 @@ class _Class:
 
     Precisions are symmetric and stored *packed*: the ``T = d (d + 1) / 2``
     upper-triangle entries (:func:`gbp_gtsam.gaussian.tri_index` order), ``(T, n)``;
-    ``lam[full]`` is the ``(d, d, n)`` matrix.
+    ``lam[full]`` is the ``(d, d, n)`` matrix. Beliefs, messages and incoming messages
+    are each one ``(T + d, n)`` array (``bel``, ``msg``, ``inc``: precision rows, then
+    information rows) so that a gather or a sum moves both at once; ``*_lam`` and
+    ``*_eta`` are views of its two parts (set with :meth:`set_bel`).
     """
 
     d: int
@@ -78,8 +81,12 @@ class _Class:
     iu: Array | None = None  # (T,) row of each packed entry
     ju: Array | None = None  # (T,) column of each packed entry
     full: Array | None = None  # (d, d) packed index of each full entry
+    bel: Array | None = None  # (T + d, V_c): bel_lam over bel_eta
+    msg: Array | None = None  # (T + d, N_c): msg_lam over msg_eta
+    inc: Array | None = None  # (T + d, N_c): inc_lam over inc_eta
     #: per group with a slot in this class, its messages summed per variable
-    #: ``((T, V_c), (d, V_c))``, or None when stale (see ``GBPEngine._update_beliefs``)
+    #: ``(T + d, V_c)`` (``(0, V_c)``: none), or None when stale (see
+    #: ``GBPEngine._update_beliefs``)
     part: dict | None = None
     #: (V_c,) bool: beliefs changed since the means were last solved (see ``mean``)
     pending: Array | None = None
@@ -98,6 +105,11 @@ class _Class:
     @mean.setter
     def mean(self, value: Array) -> None:
         self._mean = value
+
+    def set_bel(self, bel: Array) -> None:
+        """Replace the beliefs by ``bel`` ``(T + d, V_c)``."""
+        T = self.iu.size
+        self.bel, self.bel_lam, self.bel_eta = bel, bel[:T], bel[T:]
 
     def unpack(self, lam: Array) -> Array:
         """``(T, n)`` packed → ``(d, d, n)`` full symmetric matrices."""
@@ -129,6 +141,12 @@ class _GroupState:
         #: the potentials themselves (see ``GBPEngine._pair_messages``)
         self.pair_P: Array | None = None
         self.linearised = np.zeros(B, dtype=bool)
+        #: per slot: is every echo the message's own index (set by the engine)
+        self.echo_self: list[bool] = []
+        #: per slot: are its variables distinct (its messages sum by assignment)
+        self.unique_slot = [
+            bool(B == 0 or np.bincount(group.var[:, s]).max() <= 1) for s in range(len(group.dims))
+        ]
         # whether the stored outgoing messages may be non-zero (a skipped factor sends 0)
         self.sent = np.ones(B, dtype=bool)
         # per slot: is its incoming message used (does any *other* slot ever send)?
@@ -217,6 +235,7 @@ class GBPEngine:
                 np.zeros(V, dtype=bool),
             )
             cl_new.iu, cl_new.ju, cl_new.full = tri_index(d)
+            cl_new.set_bel(np.zeros((d * (d + 1) // 2 + d, V)))
             cl_new.pending = np.zeros(V, dtype=bool)
             cl_new.resolve = (weakref.ref(self), len(self.classes))
             self.classes.append(cl_new)
@@ -240,6 +259,8 @@ class GBPEngine:
                 if np.any(np.asarray(g.dims)[eslot] != d):
                     raise ValueError(f"group {g.label}: echo points to a slot of another dimension")
                 echoes[c].append(np.asarray(offs)[eslot] + erow)
+                own = offs[s] + np.arange(g.size)
+                gs.echo_self.append(bool(np.array_equal(echoes[c][-1], own)))
             self.groups.append(gs)
         for c, cl in enumerate(self.classes):
             N = counts[c]
@@ -249,8 +270,9 @@ class GBPEngine:
             cl.echo = np.concatenate(echoes[c]) if echoes[c] else np.zeros(0, np.int64)
             cl.echo_is_self = bool(np.array_equal(cl.echo, np.arange(N)))
             T = d * (d + 1) // 2
-            cl.msg_lam, cl.msg_eta = np.zeros((T, N)), np.zeros((d, N))
-            cl.inc_lam, cl.inc_eta = np.zeros((T, N)), np.zeros((d, N))
+            cl.msg, cl.inc = np.zeros((T + d, N)), np.zeros((T + d, N))
+            cl.msg_lam, cl.msg_eta = cl.msg[:T], cl.msg[T:]
+            cl.inc_lam, cl.inc_eta = cl.inc[:T], cl.inc[T:]
         self.manifold = np.flatnonzero(~variables.vector)
         self.origins = gtsam.Values(variables.origins)
         self.iteration = 0
@@ -676,24 +698,20 @@ class GBPEngine:
                 m = gs.off[s] + rows
                 tgt, echo = cl.target[m], cl.echo[m]
             # (np.take: a gather along the batch axis ~2x faster than fancy indexing)
-            src = m if cl.echo_is_self else echo
-            lam = np.take(cl.bel_lam, tgt, axis=1)
-            eta = np.take(cl.bel_eta, tgt, axis=1)
+            src = m if cl.echo_is_self or gs.echo_self[s] else echo
+            x = np.take(cl.bel, tgt, axis=1)
             if isinstance(src, slice):
-                lam -= cl.msg_lam[:, src]
-                eta -= cl.msg_eta[:, src]
+                x -= cl.msg[:, src]
             else:
-                lam -= np.take(cl.msg_lam, src, axis=1)
-                eta -= np.take(cl.msg_eta, src, axis=1)
+                x -= np.take(cl.msg, src, axis=1)
             if mask is not None:
                 keep = np.flatnonzero(~np.asarray(mask[m], dtype=bool))
                 if keep.size:
                     mk = keep + m.start if isinstance(m, slice) else m[keep]
-                    lam[:, keep] = np.take(cl.inc_lam, mk, axis=1)
-                    eta[:, keep] = np.take(cl.inc_eta, mk, axis=1)
-            cl.inc_lam[:, m] = lam
-            cl.inc_eta[:, m] = eta
-            out[s] = (lam, eta)
+                    x[:, keep] = np.take(cl.inc, mk, axis=1)
+            cl.inc[:, m] = x
+            T = cl.iu.size
+            out[s] = (x[:T], x[T:])
         return out
 
     def _update_messages(self, gs: _GroupState, rows: Array | None) -> None:
@@ -715,12 +733,10 @@ class GBPEngine:
         else:
             msel = [off + sel for off in gs.off]
         cls = [self.classes[c] for c in gs.cls]
-        inc = [
-            (cl.inc_lam[:, m], cl.inc_eta[:, m])
-            if isinstance(m, slice)
-            else (np.take(cl.inc_lam, m, axis=1), np.take(cl.inc_eta, m, axis=1))
-            for cl, m in zip(cls, msel, strict=True)
-        ]
+        inc = []
+        for cl, m in zip(cls, msel, strict=True):
+            x = cl.inc[:, m] if isinstance(m, slice) else np.take(cl.inc, m, axis=1)
+            inc.append((x[: cl.iu.size], x[cl.iu.size :]))
         active = gs.active[sel]
         send = g.send[sel]
         starts = [int(ix[0]) for ix in gs.slot_idx]
@@ -825,23 +841,22 @@ class GBPEngine:
             return self._solve_means(c) if means else 0.0
         for gi in stale:
             cl.part[gi] = self._group_sum(c, gi)
-        parts = [p for p in cl.part.values() if p]
+        parts = [p for p in cl.part.values() if p is not None and p.size]
         if parts:
-            lam = parts[0][0].copy()  # packed
-            eta = parts[0][1].copy()
-            for p_lam, p_eta in parts[1:]:
-                lam += p_lam
-                eta += p_eta
+            bel = parts[0].copy()  # (T + d, V): packed precisions over information
+            for p in parts[1:]:
+                bel += p
         else:
-            lam = np.zeros((cl.iu.size, V))
-            eta = np.zeros((d, V))
+            bel = np.zeros((cl.iu.size + d, V))
+        T = cl.iu.size
+        lam = bel[:T]
         scale = np.abs(lam).max(axis=0)
         rel = np.abs(lam - cl.bel_lam).max(axis=0) / np.where(scale > 0, scale, 1.0)
         self.lam_change = max(self.lam_change, float(rel.max()))
         # a mean moves only where its belief did (the Newton step of an unchanged
         # belief is rounding): the step is solved for those variables only
-        cl.pending |= (lam != cl.bel_lam).any(axis=0) | (eta != cl.bel_eta).any(axis=0)
-        cl.bel_lam, cl.bel_eta = lam, eta
+        cl.pending |= (bel != cl.bel).any(axis=0)
+        cl.set_bel(bel)
         return self._solve_means(c) if means else 0.0
 
     def _solve_means(self, c: int) -> float:
@@ -883,34 +898,44 @@ class GBPEngine:
         cl.pending = np.zeros(V, dtype=bool)
         return change
 
-    def _group_sum(self, c: int, gi: int) -> tuple:
-        """The messages of group ``gi`` into class ``cl`` summed per variable (``()``: all zero)."""
+    def _group_sum(self, c: int, gi: int) -> Array:
+        """The messages of group ``gi`` into class ``c`` summed per variable, ``(T + d, V_c)``
+        (``(0, V_c)``: all zero)."""
         gs, cl = self.groups[gi], self.classes[c]
         V, B = cl.var.size, gs.g.size
-        idx = []
+        out = None
         for s, cs in enumerate(gs.cls):
             if cs != c:
                 continue
             send = gs.g.send[:, s]
             if gs.sent.all() and send.all():
-                idx.append(np.arange(gs.off[s], gs.off[s] + B))
+                if B == cl.target.size:  # the whole class: no gather
+                    idx, msg = slice(None), cl.msg
+                else:
+                    idx = slice(gs.off[s], gs.off[s] + B)
+                    msg = cl.msg[:, idx]
             else:
-                idx.append(gs.off[s] + np.flatnonzero(gs.sent & send))
-        idx = np.concatenate(idx) if len(idx) > 1 else idx[0]
-        if idx.size == 0:
-            return ()
-        tgt = cl.target[idx]
-        if idx.size == cl.target.size:  # the whole class: no gather
-            ml, me = cl.msg_lam, cl.msg_eta
-        else:
-            ml, me = np.take(cl.msg_lam, idx, axis=1), np.take(cl.msg_eta, idx, axis=1)
-        lam = np.empty((cl.iu.size, V))
-        eta = np.empty((cl.d, V))
-        for i in range(cl.d):
-            eta[i] = np.bincount(tgt, weights=me[i], minlength=V)
-        for k in range(cl.iu.size):
-            lam[k] = np.bincount(tgt, weights=ml[k], minlength=V)
-        return lam, eta
+                idx = gs.off[s] + np.flatnonzero(gs.sent & send)
+                if idx.size == 0:
+                    continue
+                msg = np.take(cl.msg, idx, axis=1)
+            tgt = cl.target[idx]
+            R = msg.shape[0]
+            if gs.unique_slot[s]:  # each variable receives at most one of the slot's messages
+                if out is None:
+                    out = np.zeros((R, V))
+                    out[:, tgt] = msg
+                else:
+                    out[:, tgt] += msg
+                continue
+            # one bincount over (row, variable) pairs sums every row at once
+            flat = tgt + (V * np.arange(R))[:, None]
+            summed = np.bincount(flat.ravel(), weights=msg.ravel(), minlength=R * V)
+            if out is None:
+                out = summed.reshape(R, V)
+            else:
+                out += summed.reshape(R, V)
+        return np.zeros((0, V)) if out is None else out
 
     def refresh_beliefs(self, means: bool = True) -> float | None:
         """Recompute every belief from the stored messages and update the means.
