@@ -353,31 +353,87 @@ class Simulator:
         return lam, eta, noise
 
     def _load_linear(self, eng: GBPEngine, N: int) -> None:
-        """Pose and dynamics potentials without linearising (both kinds are linear)."""
-        pg = eng.groups[0]
-        lam_p = 1.0 / self.cfg.sigma_pose**2
-        lam = np.zeros((4, 4, pg.g.size))
-        lam[np.arange(4), np.arange(4)] = lam_p
-        eng.load_potentials(0, lam, lam_p * pg.g.params["target"].T)
+        """Dynamics potentials without linearising (linear, fixed ``dt``)."""
         lam, eta, noise = self._dyn_block
         eng.load_potentials(
             1, np.tile(lam, (1, 1, N)), np.tile(eta, (1, N)), [np.tile(x, N) for x in noise]
         )
 
     def _build(self, links: Links) -> GBPEngine:
-        """A fresh engine for the current robots and links, messages carried over."""
+        """The engine for the current robots and links, messages carried over.
+
+        While the robots are the same (no spawn, no despawn) the previous engine is
+        kept: only its anchors and its inter-robot group change. Otherwise a new
+        engine is built and every surviving factor's messages are copied over.
+        """
         K, N = self.K, len(self.robots)
         rid = np.array([r.rid for r in self.robots], dtype=np.int64)
         means = np.stack([r.mean for r in self.robots]).reshape(N * K, 4)
+        targets = np.stack(
+            [np.stack([r.state for r in self.robots]), np.stack([r.horizon for r in self.robots])],
+            axis=1,
+        ).reshape(2 * N, 4)
+        old = self._carry
+        inter = self._inter_group(links, means)
+        if old is not None and np.array_equal(old["rid"], rid):
+            eng = old["engine"]
+            cl = eng.classes[0]
+            cl.mean = np.ascontiguousarray(means.T)
+            cl.pending = np.zeros(N * K, dtype=bool)
+            eng.groups[0].g.params["target"] = targets
+            ir = len(eng.groups) - 1
+            old_gs, arrays = eng.replace_group(ir, inter)
+            self._carry_links(eng, links, old_gs, arrays[0], old["code"])
+        else:
+            eng = self._new_engine(means, targets, inter)
+            self._carry_robots(eng, rid)
+            if old is not None:
+                o = old["engine"]
+                self._carry_links(
+                    eng, links, o.groups[-1], (o.classes[0].msg, o.classes[0].inc), old["code"]
+                )
+        gi = eng.groups[-1]
+        if old is None:
+            gi.sent[:] = False  # new copies hold no message yet and start silent
+            gi.active[:] = False
+        self._reset_anchors(eng)
+        eng.refresh_beliefs(means=False)
+        self._carry = {"engine": eng, "rid": rid, "code": links.code.copy()}
+        return eng
+
+    def _inter_group(self, links: Links, means: Array) -> FactorGroup:
+        """The inter-robot copies of ``links`` (pair-major: copy ``p * (K-1) + k - 1``)."""
+        K = self.K
+        P, m = links.a.size, K - 1
+        ks = np.arange(1, K)
+        var = np.stack([links.a[:, None] * K + ks, links.b[:, None] * K + ks], axis=-1)
+        rows = np.arange(P * m).reshape(P, m)
+        echo = np.stack([rows * 2, (links.twin[:, None] * m + ks - 1) * 2], axis=-1)
+        radii = np.array([r.radius for r in self.robots])
+        d_safe = self.inter.safety_distance(
+            radii[links.a], radii[links.b], self.cfg.d_safe_multiplier
+        )
+        send = np.zeros((P * m, 2), dtype=bool)
+        send[:, 0] = True
+        var = var.reshape(-1, 2)
+        return FactorGroup(
+            "inter_robot",
+            (4, 4),
+            var,
+            kind=self.seen_kind,
+            params={"d_safe": np.repeat(d_safe, m), "seen": np.take(means, var[:, 1], axis=0)},
+            send=send,
+            echo=echo.reshape(-1, 2),
+        )
+
+    def _new_engine(self, means: Array, targets: Array, inter: FactorGroup) -> GBPEngine:
+        """A fresh engine: variables, the robots' own groups, then ``inter`` (last)."""
+        K, N = self.K, len(self.robots)
         V = N * K
         variables = Variables(
             np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), means
         )
         base = np.arange(N)[:, None] * K
-        targets = np.stack(
-            [np.stack([r.state for r in self.robots]), np.stack([r.horizon for r in self.robots])],
-            axis=1,
-        ).reshape(2 * N, 4)
         groups = [
             FactorGroup(
                 "pose",
@@ -427,92 +483,77 @@ class Simulator:
                     },
                 )
             )
-        P, m = links.a.size, K - 1
-        ks = np.arange(1, K)
-        var = np.stack([links.a[:, None] * K + ks, links.b[:, None] * K + ks], axis=-1)
-        rows = np.arange(P * m).reshape(P, m)
-        echo = np.stack([rows * 2, (links.twin[:, None] * m + ks - 1) * 2], axis=-1)
-        radii = np.array([r.radius for r in self.robots])
-        d_safe = self.inter.safety_distance(
-            radii[links.a], radii[links.b], self.cfg.d_safe_multiplier
-        )
-        send = np.zeros((P * m, 2), dtype=bool)
-        send[:, 0] = True
-        groups.append(
-            FactorGroup(
-                "inter_robot",
-                (4, 4),
-                var.reshape(-1, 2),
-                kind=self.seen_kind,
-                params={
-                    "d_safe": np.repeat(d_safe, m),
-                    "seen": means[var.reshape(-1, 2)[:, 1]].copy(),
-                },
-                send=send,
-                echo=echo.reshape(-1, 2),
-            )
-        )
+        groups.append(inter)
         eng = GBPEngine(variables, groups, _ENGINE_OPTIONS, rng=self._engine_rng)
         self._load_linear(eng, N)
-        self._carry_over(eng, rid, links)
-        self._carry = {"engine": eng, "rid": rid, "code": links.code.copy()}
         return eng
 
-    def _carry_over(self, eng: GBPEngine, rid: Array, links: Links) -> None:
-        """Copy surviving factors' messages from the previous engine; reset the anchors."""
-        cl = eng.classes[0]
-        old = self._carry
-        K = self.K
+    def _carry_robots(self, eng: GBPEngine, rid: Array) -> None:
+        """Copy the robots' own factors' messages (all but the anchors, reset later)
+        from the previous engine, for robots present in both."""
+        if self._carry is None:
+            return
+        o = self._carry["engine"]
+        cl, ocl = eng.classes[0], o.classes[0]
         ir = len(eng.groups) - 1
-        eng.groups[ir].sent[:] = False  # new copies hold no message yet
-        eng.groups[ir].active[:] = False
-        if old is not None:
-            o = old["engine"]
-            ocl = o.classes[0]
-            # robots present in both: old slot -> new slot
-            common, new_slot, old_slot = np.intersect1d(rid, old["rid"], return_indices=True)
-            # one gather per array: messages of every surviving factor (the anchors'
-            # are reset below), incoming messages only where they can be used stale
-            # (the inter-robot copies' remote slot; all others are refreshed before use)
-            msg_new, msg_old = [], []
-            for g in range(1, ir):
-                per = eng.groups[g].g.size // max(len(rid), 1)
-                j = np.arange(per)
-                nr = (new_slot[:, None] * per + j).ravel()
-                orow = (old_slot[:, None] * per + j).ravel()
-                for s in range(len(eng.groups[g].g.dims)):
-                    msg_new.append(eng.groups[g].off[s] + nr)
-                    msg_old.append(o.groups[g].off[s] + orow)
-            _, nr_pair, or_pair = np.intersect1d(links.code, old["code"], return_indices=True)
-            m = K - 1
-            j = np.arange(m)
-            nr = (nr_pair[:, None] * m + j).ravel()
-            orow = (or_pair[:, None] * m + j).ravel()
-            gi, ogi = eng.groups[ir], o.groups[-1]
-            # slot 1 never sends, and a copy that has not sent holds a zero message
-            # (the new engine's messages start at zero): only the rest are copied
-            held = ogi.sent[orow]
-            msg_new.append(gi.off[0] + nr[held])
-            msg_old.append(ogi.off[0] + orow[held])
+        _, new_slot, old_slot = np.intersect1d(rid, self._carry["rid"], return_indices=True)
+        msg_new, msg_old = [], []
+        for g in range(1, ir):
+            per = eng.groups[g].g.size // max(len(rid), 1)
+            j = np.arange(per)
+            nr = (new_slot[:, None] * per + j).ravel()
+            orow = (old_slot[:, None] * per + j).ravel()
+            for s in range(len(eng.groups[g].g.dims)):
+                msg_new.append(eng.groups[g].off[s] + nr)
+                msg_old.append(o.groups[g].off[s] + orow)
+        if msg_new:
             ni, oi = np.concatenate(msg_new), np.concatenate(msg_old)
             cl.msg[:, ni] = np.take(ocl.msg, oi, axis=1)
-            # a copy's incoming message is used stale only while its link is down (an
-            # up copy receives before it computes a message): only those are copied
-            stale = ~np.repeat(links.up, m)[nr]
-            ni, oi = gi.off[1] + nr[stale], ogi.off[1] + orow[stale]
-            cl.inc[:, ni] = np.take(ocl.inc, oi, axis=1)
-            eng.groups[ir].g.params["seen"][nr] = np.take(o.groups[-1].g.params["seen"], orow, 0)
-            # which copies hold a (non-zero) message: the rest start skipped and silent
-            gi.sent[nr] = ogi.sent[orow]
-            gi.active[nr] = ogi.active[orow]
-            del ocl
-        # pose messages = the new anchors' potentials (a unary message needs no input)
+
+    def _carry_links(
+        self,
+        eng: GBPEngine,
+        links: Links,
+        ogi: object,
+        arrays: tuple[Array, Array],
+        old_code: Array,
+    ) -> None:
+        """Copy the surviving inter-robot copies' state from the previous group ``ogi``
+        (its class arrays ``(msg, inc)``): messages of copies that hold one, incoming
+        messages of copies whose link is now down (an up copy receives before it sends),
+        the stale views, and which copies are silent (all new copies are)."""
+        cl = eng.classes[0]
+        gi = eng.groups[-1]
+        gi.sent[:] = False
+        gi.active[:] = False
+        msg, inc = arrays
+        _, nr_pair, or_pair = np.intersect1d(links.code, old_code, return_indices=True)
+        m = self.K - 1
+        j = np.arange(m)
+        nr = (nr_pair[:, None] * m + j).ravel()
+        orow = (or_pair[:, None] * m + j).ravel()
+        # slot 1 never sends, and a copy that has not sent holds a zero message
+        held = ogi.sent[orow]
+        cl.msg[:, gi.off[0] + nr[held]] = np.take(msg, ogi.off[0] + orow[held], axis=1)
+        stale = ~np.repeat(links.up, m)[nr]
+        if stale.any():
+            cl.inc[:, gi.off[1] + nr[stale]] = np.take(inc, ogi.off[1] + orow[stale], axis=1)
+        gi.g.params["seen"][nr] = np.take(ogi.g.params["seen"], orow, 0)
+        gi.sent[nr] = ogi.sent[orow]
+        gi.active[nr] = ogi.active[orow]
+
+    def _reset_anchors(self, eng: GBPEngine) -> None:
+        """Pose anchors' potentials and messages at their new targets (a unary message
+        needs no input: it is the potential)."""
+        cl = eng.classes[0]
         pg = eng.groups[0]
         lam_p = 1.0 / self.cfg.sigma_pose**2
+        lam = np.zeros((4, 4, pg.g.size))
+        lam[np.arange(4), np.arange(4)] = lam_p
+        eng.load_potentials(0, lam, lam_p * pg.g.params["target"].T)
         idx = pg.off[0] + np.arange(pg.g.size)
         cl.msg_lam[:, idx] = np.where(cl.iu == cl.ju, lam_p, 0.0)[:, None]  # packed lam_p I
         cl.msg_eta[:, idx] = lam_p * pg.g.params["target"].T
-        eng.refresh_beliefs(means=False)
 
     # -- one timestep ------------------------------------------------------------------
     def _solve_gbp(self, links: Links) -> Array:

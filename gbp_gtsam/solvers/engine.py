@@ -239,21 +239,34 @@ class GBPEngine:
             cl_new.pending = np.zeros(V, dtype=bool)
             cl_new.resolve = (weakref.ref(self), len(self.classes))
             self.classes.append(cl_new)
+        self._cls_of_dim = cls_of_dim
+        self.groups: list[_GroupState] = [_GroupState(g, cls_of_dim, []) for g in groups]
+        self._layout()
+        self.manifold = np.flatnonzero(~variables.vector)
+        self.origins = gtsam.Values(variables.origins)
+        self.iteration = 0
+        self.lam_change = 0.0
+        self._values_cache: gtsam.Values | None = None
+
+    def _layout(self) -> None:
+        """Place every group's messages in its classes' arrays (offsets, targets, echo
+        indices) and allocate the message arrays (zero)."""
         counts = [0] * len(self.classes)
-        self.groups: list[_GroupState] = []
         targets: list[list[Array]] = [[] for _ in self.classes]
         echoes: list[list[Array]] = [[] for _ in self.classes]
-        for g in groups:
+        for gs in self.groups:
+            g = gs.g
             offs = []
             for s, d in enumerate(g.dims):
-                c = cls_of_dim[d]
+                c = self._cls_of_dim[d]
                 offs.append(counts[c])
                 counts[c] += g.size
                 targets[c].append(self.loc[g.var[:, s]])
-            gs = _GroupState(g, cls_of_dim, offs)
+            gs.off = offs
+            gs.echo_self = []
             a = len(g.dims)
             for s, d in enumerate(g.dims):
-                c = cls_of_dim[d]
+                c = self._cls_of_dim[d]
                 flat = g.echo[:, s]
                 eslot, erow = flat % a, flat // a
                 if np.any(np.asarray(g.dims)[eslot] != d):
@@ -261,7 +274,6 @@ class GBPEngine:
                 echoes[c].append(np.asarray(offs)[eslot] + erow)
                 own = offs[s] + np.arange(g.size)
                 gs.echo_self.append(bool(np.array_equal(echoes[c][-1], own)))
-            self.groups.append(gs)
         for c, cl in enumerate(self.classes):
             N = counts[c]
             d = cl.d
@@ -273,11 +285,36 @@ class GBPEngine:
             cl.msg, cl.inc = np.zeros((T + d, N)), np.zeros((T + d, N))
             cl.msg_lam, cl.msg_eta = cl.msg[:T], cl.msg[T:]
             cl.inc_lam, cl.inc_eta = cl.inc[:T], cl.inc[T:]
-        self.manifold = np.flatnonzero(~variables.vector)
-        self.origins = gtsam.Values(variables.origins)
-        self.iteration = 0
-        self.lam_change = 0.0
-        self._values_cache: gtsam.Values | None = None
+
+    def replace_group(self, gi: int, group: FactorGroup) -> tuple[_GroupState, list[tuple]]:
+        """Swap group ``gi`` for ``group`` (e.g. a planner's inter-robot factors, which
+        change every timestep); every other group keeps its potentials and messages.
+
+        The new group starts unlinearised, with zero messages, as in a new engine
+        (``sent`` and ``active`` True until it first updates). Beliefs are stale until
+        :meth:`refresh_beliefs`. Returns the old group's state and, per class, its old
+        ``(msg, inc)`` arrays, for a caller that carries messages over (the old
+        group's slot ``s`` messages are columns ``off[s] : off[s] + size``).
+        """
+        old_gs = self.groups[gi]
+        old = [(cl.msg, cl.inc) for cl in self.classes]
+        kept = [(j, gs, list(gs.off)) for j, gs in enumerate(self.groups) if j != gi]
+        parts = [dict(cl.part) for cl in self.classes]
+        self.groups[gi] = _GroupState(group, self._cls_of_dim, [])
+        self._layout()
+        for _j, gs, offs in kept:
+            B = gs.g.size
+            for s, c in enumerate(gs.cls):
+                cl, (msg, inc) = self.classes[c], old[c]
+                new = slice(gs.off[s], gs.off[s] + B)
+                cl.msg[:, new] = msg[:, offs[s] : offs[s] + B]
+                cl.inc[:, new] = inc[:, offs[s] : offs[s] + B]
+        for cl, part in zip(self.classes, parts, strict=True):
+            for j in cl.part:
+                if j != gi:
+                    cl.part[j] = part.get(j)
+        self._values_cache = None
+        return old_gs, old
 
     # -- state access ------------------------------------------------------------------
     def mean_of(self, i: int) -> Array:
