@@ -241,6 +241,7 @@ class Simulator:
             else None
         )
         self._carry: dict | None = None
+        self._heard: dict | None = None  # receptions left for later (see _solve_gbp)
         self._engine_rng = np.random.default_rng(0)  # unused: the planner's engine has no dropout
         self._dyn_block = self._dynamics_block()
         self.engine: GBPEngine | None = None
@@ -537,10 +538,41 @@ class Simulator:
         cl.msg[:, gi.off[0] + nr[held]] = np.take(msg, ogi.off[0] + orow[held], axis=1)
         stale = ~np.repeat(links.up, m)[nr]
         if stale.any():
-            cl.inc[:, gi.off[1] + nr[stale]] = np.take(inc, ogi.off[1] + orow[stale], axis=1)
-        gi.g.params["seen"][nr] = np.take(ogi.g.params["seen"], orow, 0)
+            nr_s, or_s = nr[stale], orow[stale]
+            inc_s, seen_s = self._received(ogi, msg, inc, or_s)
+            cl.inc[:, gi.off[1] + nr_s] = inc_s
+            gi.g.params["seen"][nr_s] = seen_s
         gi.sent[nr] = ogi.sent[orow]
         gi.active[nr] = ogi.active[orow]
+
+    def _received(self, ogi: object, msg: Array, inc: Array, rows: Array) -> tuple[Array, Array]:
+        """What copies ``rows`` of the previous inter-robot group ``ogi`` last received:
+        incoming messages ``(T + d, n)`` and views of the other robot ``(n, 4)``, those
+        left for later at the last external pass (see ``_solve_gbp``) formed now from
+        its snapshot (the twin's message has not changed since: only internal passes
+        followed)."""
+        x = np.take(inc, ogi.off[1] + rows, axis=1)
+        seen = np.take(ogi.g.params["seen"], rows, axis=0)
+        heard = self._heard
+        if heard is not None and heard["group"] is ogi:
+            late = np.flatnonzero(heard["lazy"][rows])
+            if late.size:
+                r = rows[late]
+                other = ogi.g.var[r, 1]  # variable ids are their class columns
+                x[:, late] = np.take(heard["bel"], other, axis=1) - np.take(
+                    msg, ogi.off[0] + ogi.g.echo[r, 1] // 2, axis=1
+                )
+                seen[late] = np.take(heard["mean"], other, axis=1).T
+        return x, seen
+
+    def received(self) -> tuple[Array, Array]:
+        """Per inter-robot copy of the current engine, what it last received: incoming
+        messages ``(T + d, n)`` (packed precision rows, then information rows) and its
+        view of the other robot ``(n, 4)``. A copy's link uses these while it is down."""
+        eng = self.engine
+        gi = eng.groups[-1]
+        cl = eng.classes[0]
+        return self._received(gi, cl.msg, cl.inc, np.arange(gi.g.size))
 
     def _reset_anchors(self, eng: GBPEngine) -> None:
         """Pose anchors' potentials and messages at their new targets (a unary message
@@ -582,8 +614,9 @@ class Simulator:
             refresh[gi.off[1] + np.flatnonzero(down)] = False
             refresh_map = {0: refresh}
         seen = gi.g.params["seen"]
+        twin = gi.g.echo[:, 1] // 2  # the copy whose message forms a copy's incoming one
+        self._heard = None
         other = gi.g.var[:, 1]
-        up_idx = np.flatnonzero(~down)
         reach2 = (gi.g.params["d_safe"] * (1.0 + 1e-9)) ** 2
         near = _NearCopies(
             len(self.robots), self.K, links.a, links.b, reach2, ~links.up, seen
@@ -606,14 +639,23 @@ class Simulator:
             cand = gi.sent.copy()
             cand[near.within(mean)] = True
             last = it == last_ext
+            hear = np.flatnonzero(cand)
+            if any_down:
+                hear = hear[~down[hear]]
+            seen[hear] = np.take(mean.T, other[hear], axis=0)
             if last:
-                seen[up_idx] = np.take(mean.T, other[up_idx], axis=0)
-                eng._refresh_incoming(gi, np.flatnonzero(~cand), refresh_map)
-            else:
-                hear = np.flatnonzero(cand)
-                if any_down:
-                    hear = hear[~down[hear]]
-                seen[hear] = np.take(mean.T, other[hear], axis=0)
+                # every up link receives now; a non-candidate's reception is only used
+                # if its link goes down, so it is left for then (_carry_links) from a
+                # snapshot of the beliefs and means, except where the twin is about to
+                # send (its message changes in this iteration)
+                lazy = ~cand & ~down
+                eager = lazy & cand[twin]
+                if eager.any():
+                    eng._refresh_incoming(gi, np.flatnonzero(eager), refresh_map)
+                    lazy &= ~eager
+                self._heard = {
+                    "group": gi, "bel": cl.bel.copy(), "mean": mean.copy(), "lazy": lazy
+                }
             eng.iterate(
                 update={**none_int, ir: cand}, refresh=refresh_map, receive_all=last, means=False
             )

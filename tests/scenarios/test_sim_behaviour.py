@@ -43,13 +43,16 @@ def test_radio_off_keeps_stale_external_messages():
     assert ir.g.size > 0
     cfg = sim.cfg
     sim.cfg = PlannerConfig(**{**cfg.__dict__, "gamma": 1.0})
-    before_inc = sim.engine.classes[0].inc_eta[:, ir.off[1] + np.arange(ir.g.size)].copy()
-    seen = ir.g.params["seen"].copy()
+    before_inc, seen = sim.received()  # what each copy heard last
+    assert ir.g.size == before_inc.shape[1] == seen.shape[0]
     sim.step()
     ir2 = sim.engine.groups[-1]
-    after = sim.engine.classes[0].inc_eta[:, ir2.off[1] + np.arange(ir2.g.size)]
+    assert ir2.g.size == ir.g.size and not ir2.active.any()  # nobody heard anything new
+    after = sim.engine.classes[0].inc[:, ir2.off[1] + np.arange(ir2.g.size)]
     assert np.array_equal(before_inc, after)
     assert np.array_equal(seen, ir2.g.params["seen"])
+    inc_now, seen_now = sim.received()
+    assert np.array_equal(before_inc, inc_now) and np.array_equal(seen, seen_now)
 
 
 def test_determinism():

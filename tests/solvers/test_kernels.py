@@ -96,7 +96,8 @@ def test_rank1_support_kernel_matches_dense(ds, dr, sup_s, sup_r, c_rank):
     scale = max(np.abs(v).max() ** 2, 1.0)
     np.testing.assert_allclose(lam, ref_lam, atol=1e-9 * scale, rtol=1e-9)
     np.testing.assert_allclose(eta, ref_eta, atol=1e-9 * scale, rtol=1e-9)
-    off = [k for k, (a, b) in enumerate(zip(*tri_index(ds)[:2])) if a not in sup_s or b not in sup_s]
+    iu, ju, _ = tri_index(ds)
+    off = [k for k in range(iu.size) if iu[k] not in sup_s or ju[k] not in sup_s]
     assert np.all(lam[off] == 0.0)  # exactly zero off the support
 
 
