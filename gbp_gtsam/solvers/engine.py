@@ -143,6 +143,8 @@ class _GroupState:
         self.linearised = np.zeros(B, dtype=bool)
         #: per slot: is every echo the message's own index (set by the engine)
         self.echo_self: list[bool] = []
+        #: per slot: does any factor ever send to it
+        self.sends = [bool(group.send[:, s].any()) for s in range(len(group.dims))]
         #: per slot: are its variables distinct (its messages sum by assignment)
         self.unique_slot = [
             bool(B == 0 or np.bincount(group.var[:, s]).max() <= 1) for s in range(len(group.dims))
@@ -659,12 +661,13 @@ class GBPEngine:
                     f"{g.label} factor on {names} linearised to a non-finite potential at "
                     f"iteration {self.iteration} (the estimate of {names} diverged)"
                 )
-            gs.lin_mean[:, a_rows] = x[:, a_loc]
             gs.linearised[a_rows] = True
-            # under "always" the stored potentials are never read again (every update
-            # relinearises): only a threshold policy's later generic updates need them
+            # under "always" the stored potentials and linearisation points are never
+            # read again (every update relinearises): only a threshold policy's later
+            # generic updates and its staleness test need them
             store = self.opt.relinearize != "always"
             if store:
+                gs.lin_mean[:, a_rows] = x[:, a_loc]
                 gs.pot_eta[:, a_rows] = eta
                 gs.vec[:, a_rows] = vec
             # coordinates the potentials touch (an inter-robot factor: positions only)
@@ -677,8 +680,11 @@ class GBPEngine:
                 send_s = g.send[a_rows, s]
                 if not (store or send_s.any()):
                     continue
-                ix = gs.slot_idx[s]
-                vs = np.abs(vec[ix[0] : ix[-1] + 1]).max(axis=0)
+                # the slot's largest |v_i v_j| is its largest v_i² (over its support)
+                rows_s = int(gs.slot_idx[s][0]) + support[s]
+                vs = np.abs(vec[rows_s[0]]) if rows_s.size else np.zeros(vec.shape[1])
+                for i in rows_s[1:]:
+                    vs = np.maximum(vs, np.abs(vec[i]))
                 noise = _NOISE * (vs * vs)
                 if store:
                     gs.noise[s][a_rows] = noise
@@ -704,6 +710,8 @@ class GBPEngine:
                 cl.msg_eta[:, m] = eta_s
         if clear.size:
             for s, c in enumerate(gs.cls):
+                if not gs.sends[s]:
+                    continue  # this slot never holds a message
                 cl = self.classes[c]
                 cl.msg_lam[:, gs.off[s] + clear] = 0.0
                 cl.msg_eta[:, gs.off[s] + clear] = 0.0
@@ -1002,7 +1010,11 @@ class GBPEngine:
         return out
 
     def staleness(self) -> float:
-        """Largest distance between a nonlinear factor's linearisation point and the means."""
+        """Largest distance between a nonlinear factor's linearisation point and the means.
+
+        Tracked for the threshold policy, the one that reads it (under "always", fused
+        rank-1 groups relinearise at every update and do not record the points).
+        """
         worst = 0.0
         for gs in self.groups:
             if gs.g.linear or gs.g.size == 0:
