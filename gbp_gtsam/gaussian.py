@@ -424,3 +424,60 @@ def schur_rows_rank1_support(
         np.multiply(z, va, out=eta[a])
         np.subtract(q[s0 + a], eta[a], out=eta[a])
     return lam, eta
+
+
+def newton_step_packed(
+    lam: Array, eta: Array, mean: Array, tol: float = PIVOT_TOL
+) -> tuple[Array, Array]:
+    """The Newton step ``Λ⁻¹ (η − Λ μ)`` of a batch of beliefs in packed form.
+
+    ``lam`` ``(T, B)`` packed precisions (:func:`tri_index` order), ``eta`` and
+    ``mean`` ``(d, B)``. The numbers of ``chol_solve(Λ, η − Λ μ, tol, "hold")`` (a
+    direction without information is held where it is), read straight from the
+    packed rows: no ``(d, d, B)`` matrices are formed. Returns the step ``(d, B)`` and
+    ``deficient`` ``(B,)``.
+    """
+    d, B = mean.shape
+    full = tri_index(d)[2]
+    A = [[lam[full[i, j]] for j in range(d)] for i in range(d)]
+    resid = []
+    for i in range(d):
+        r = eta[i] - A[i][0] * mean[0]
+        for j in range(1, d):
+            r -= A[i][j] * mean[j]
+        resid.append(r)
+    deficient = np.zeros(B, dtype=bool)
+    L = [[None] * d for _ in range(d)]
+    inv = [None] * d
+    for j in range(d):
+        d0 = A[j][j]
+        s = d0.copy()
+        for q in range(j):
+            s -= L[j][q] * L[j][q]
+        bad = ~(s > tol * np.abs(d0))
+        if bad.any():
+            deficient |= bad
+            s = np.where(bad, 1.0, s)
+        r = 1.0 / np.sqrt(s)
+        if bad.any():
+            r = np.where(bad, 0.0, r)
+        inv[j] = r
+        for i in range(j + 1, d):
+            t = A[i][j].copy()
+            for q in range(j):
+                t -= L[i][q] * L[j][q]
+            t *= r
+            L[i][j] = t
+    X = [None] * d
+    for i in range(d):
+        t = resid[i]
+        for q in range(i):
+            t -= L[i][q] * X[q]
+        t *= inv[i]
+        X[i] = t
+    for i in range(d - 1, -1, -1):
+        t = X[i]
+        for q in range(i + 1, d):
+            t -= L[q][i] * X[q]
+        t *= inv[i]
+    return np.stack(X), deficient

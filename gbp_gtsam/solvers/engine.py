@@ -32,8 +32,8 @@ import numpy as np
 from gbp_gtsam.gaussian import (
     PIVOT_TOL,
     chol_inverse,
-    chol_solve,
     matvec,
+    newton_step_packed,
     schur_message,
     schur_rows,
     schur_rows_rank1,
@@ -137,9 +137,10 @@ class _GroupState:
         self.vec = np.zeros((self.D, B)) if self.rank1 else None
         # rank-1 potentials are kept as v only (v vᵀ is formed where needed)
         self._lam = None if self.rank1 else np.zeros((self.D, self.D, B))
-        #: a linear binary group's potentials with the slots swapped, stacked after
-        #: the potentials themselves (see ``GBPEngine._pair_messages``)
-        self.pair_P: Array | None = None
+        #: a linear binary group's potentials ``(P, q)`` with the slots swapped, stacked
+        #: before the potentials themselves, and the noise levels in the same order
+        #: (see ``GBPEngine._pair_messages``)
+        self.pair_P: tuple[Array, Array, Array] | None = None
         self.linearised = np.zeros(B, dtype=bool)
         #: per slot: is every echo the message's own index (set by the engine)
         self.echo_self: list[bool] = []
@@ -846,27 +847,38 @@ class GBPEngine:
     ) -> list[tuple[Array, Array]]:
         """Both slots' messages of a binary group (slots of one class) in one kernel call.
 
-        The second slot's problem is the first's with the slots swapped, so the two are
-        stacked along the batch axis (``2b`` columns) and :func:`schur_rows` runs once
-        (the same arithmetic per column: the messages are those of two calls). For a
-        linear group the swapped-and-stacked potentials of the whole group are kept.
+        The first slot's problem is the second's with the slots swapped, so the two are
+        stacked along the batch axis (``2b`` columns: slot 1's messages, then slot 0's)
+        and :func:`schur_rows` runs once (the same arithmetic per column: the messages
+        are those of two calls). The incoming messages are then slot 0's, then slot 1's:
+        for the whole group that is one slice of the class array. For a linear group the
+        swapped-and-stacked potentials and noise levels are kept.
         """
         d = gs.g.dims[0]
         n = q.shape[1]
-        perm = np.r_[d : 2 * d, 0:d]
+        cl = self.classes[gs.cls[0]]
         whole = isinstance(sel, slice) and sel.start == 0 and sel.stop == gs.g.size
-        P2 = gs.pair_P if whole else None
-        if P2 is None:
-            P2 = np.concatenate([P, P[perm][:, perm]], axis=2)
+        cached = gs.pair_P if whole else None
+        if cached is None:
+            perm = np.r_[d : 2 * d, 0:d]
+            P2 = np.concatenate([P[perm][:, perm], P], axis=2)
+            q2 = np.concatenate([q[perm], q], axis=1)
+            noise2 = np.concatenate([gs.noise[1][sel], gs.noise[0][sel]])
             if whole and gs.g.linear:
-                gs.pair_P = P2
-        q2 = np.concatenate([q, q[perm]], axis=1)
-        C2 = np.concatenate([inc[1][0], inc[0][0]], axis=1)
-        c2 = np.concatenate([inc[1][1], inc[0][1]], axis=1)
+                gs.pair_P = (P2, q2, noise2)
+        else:
+            P2, q2, noise2 = cached
+        B = gs.g.size
+        if whole and gs.off[1] == gs.off[0] + B:
+            both = cl.inc[:, gs.off[0] : gs.off[0] + 2 * B]  # slot 0's, then slot 1's
+            T = cl.iu.size
+            C2, c2 = both[:T], both[T:]
+        else:
+            C2 = np.concatenate([inc[0][0], inc[1][0]], axis=1)
+            c2 = np.concatenate([inc[0][1], inc[1][1]], axis=1)
         lam2, eta2 = schur_rows(P2, q2, 0, d, d, d, C2, c2, self.opt.pivot_tolerance)
-        noise2 = np.concatenate([gs.noise[0][sel], gs.noise[1][sel]])
-        eta2 = _clean(lam2, eta2, noise2, self.classes[gs.cls[0]].full)
-        return [(lam2[:, :n], eta2[:, :n]), (lam2[:, n:], eta2[:, n:])]
+        eta2 = _clean(lam2, eta2, noise2, cl.full)
+        return [(lam2[:, n:], eta2[:, n:]), (lam2[:, :n], eta2[:, :n])]
 
     def _update_beliefs(self, c: int, means: bool = True) -> float:
         """Beliefs of a class from its messages, then (``means``) a Newton step of the means.
@@ -918,12 +930,8 @@ class GBPEngine:
             lam = np.take(lam, moved, axis=1)
             eta = np.take(eta, moved, axis=1)
         mean = cl._mean if every else np.take(cl._mean, moved, axis=1)
-        lam_full = cl.unpack(lam)
-        resid = eta - matvec(lam_full, mean)
-        step, deficient = chol_solve(
-            lam_full, resid[:, None, :], self.opt.pivot_tolerance, singular="hold"
-        )
-        new = mean + step[:, 0, :]
+        step, deficient = newton_step_packed(lam, eta, mean, self.opt.pivot_tolerance)
+        new = mean + step
         if not np.all(np.isfinite(new)):
             bad = np.flatnonzero(~np.all(np.isfinite(new), axis=0))
             bad = bad if every else moved[bad]

@@ -7,6 +7,7 @@ import pytest
 
 from gbp_gtsam.gaussian import (
     chol_solve,
+    newton_step_packed,
     schur_message,
     schur_rows,
     schur_rows_rank1,
@@ -153,3 +154,23 @@ def test_engine_rank1_path_matches_generic_path():
             fast.values().atVector(key), slow.values().atVector(key), atol=1e-10
         )
     assert any(gs.rank1 for gs in fast.groups)  # stayed on: the potentials are rank 1
+
+
+@pytest.mark.parametrize("d,rank", [(4, 6), (4, 2), (3, 0), (1, 1)])
+def test_packed_newton_step_matches_chol_solve(d, rank):
+    """The packed Newton step = chol_solve on the unpacked matrices ("hold": directions
+    without information stay put), singular beliefs included."""
+    rng = np.random.default_rng(300 + 10 * d + rank)
+    B = 40
+    G = rng.normal(size=(rank, d, B))
+    A = np.einsum("kib,kjb->ijb", G, G)
+    A[:, :, :3] *= 1e30  # anchored beliefs (a pose factor's precision)
+    iu, ju, _ = tri_index(d)
+    eta = np.einsum("ijb,jb->ib", A, rng.normal(size=(d, B)))
+    mean = rng.normal(size=(d, B))
+    step, bad = newton_step_packed(np.ascontiguousarray(A[iu, ju]), eta, mean)
+    resid = eta - np.einsum("ijb,jb->ib", A, mean)
+    ref, ref_bad = chol_solve(A, resid[:, None, :], singular="hold")
+    assert np.array_equal(bad, ref_bad)
+    assert bad.any() == (rank < d)
+    np.testing.assert_allclose(step, ref[:, 0], rtol=1e-12, atol=1e-12 * np.abs(ref).max())
