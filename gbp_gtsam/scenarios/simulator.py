@@ -385,7 +385,9 @@ class Simulator:
             ir = len(eng.groups) - 1
             old_gs, arrays = eng.replace_group(ir, inter)
             self._carry_links(eng, links, old_gs, arrays[0], old["code"])
+            edited = [0, ir]  # the anchors' and the inter-robot messages
         else:
+            edited = None
             eng = self._new_engine(means, targets, inter)
             self._carry_robots(eng, rid)
             if old is not None:
@@ -398,7 +400,7 @@ class Simulator:
             gi.sent[:] = False  # new copies hold no message yet and start silent
             gi.active[:] = False
         self._reset_anchors(eng)
-        eng.refresh_beliefs(means=False)
+        eng.refresh_beliefs(means=False, groups=edited)
         self._carry = {"engine": eng, "rid": rid, "code": links.code.copy()}
         return eng
 

@@ -144,6 +144,8 @@ class _GroupState:
         self.linearised = np.zeros(B, dtype=bool)
         #: per slot: is every echo the message's own index (set by the engine)
         self.echo_self: list[bool] = []
+        #: per slot ``(targets, echo slot, echo row, echo is own)``, set by the engine
+        self.layout: list | None = None
         #: per slot: does any factor ever send to it
         self.sends = [bool(group.send[:, s].any()) for s in range(len(group.dims))]
         #: per slot: are its variables distinct (its messages sum by assignment)
@@ -260,23 +262,32 @@ class GBPEngine:
         for gs in self.groups:
             g = gs.g
             offs = []
-            for s, d in enumerate(g.dims):
+            for d in g.dims:
                 c = self._cls_of_dim[d]
                 offs.append(counts[c])
                 counts[c] += g.size
-                targets[c].append(self.loc[g.var[:, s]])
             gs.off = offs
-            gs.echo_self = []
-            a = len(g.dims)
+            if gs.layout is None:  # per slot: local targets, echo slot and row
+                a = len(g.dims)
+                lay = []
+                for s, d in enumerate(g.dims):
+                    flat = g.echo[:, s]
+                    eslot, erow = flat % a, flat // a
+                    if np.any(np.asarray(g.dims)[eslot] != d):
+                        raise ValueError(
+                            f"group {g.label}: echo points to a slot of another dimension"
+                        )
+                    own = bool(np.array_equal(eslot, np.full(g.size, s))) and bool(
+                        np.array_equal(erow, np.arange(g.size))
+                    )
+                    lay.append((self.loc[g.var[:, s]], eslot, erow, own))
+                gs.layout = lay
+                gs.echo_self = [x[3] for x in lay]
             for s, d in enumerate(g.dims):
                 c = self._cls_of_dim[d]
-                flat = g.echo[:, s]
-                eslot, erow = flat % a, flat // a
-                if np.any(np.asarray(g.dims)[eslot] != d):
-                    raise ValueError(f"group {g.label}: echo points to a slot of another dimension")
-                echoes[c].append(np.asarray(offs)[eslot] + erow)
-                own = offs[s] + np.arange(g.size)
-                gs.echo_self.append(bool(np.array_equal(echoes[c][-1], own)))
+                tgt, eslot, erow, own = gs.layout[s]
+                targets[c].append(tgt)
+                echoes[c].append(erow + offs[s] if own else np.asarray(offs)[eslot] + erow)
         for c, cl in enumerate(self.classes):
             N = counts[c]
             d = cl.d
@@ -905,11 +916,11 @@ class GBPEngine:
                 bel += p
         else:
             bel = np.zeros((cl.iu.size + d, V))
-        T = cl.iu.size
-        lam = bel[:T]
-        scale = np.abs(lam).max(axis=0)
-        rel = np.abs(lam - cl.bel_lam).max(axis=0) / np.where(scale > 0, scale, 1.0)
-        self.lam_change = max(self.lam_change, float(rel.max()))
+        if means:  # the convergence measure of a caller that watches the iterations
+            lam = bel[: cl.iu.size]
+            scale = np.abs(lam).max(axis=0)
+            rel = np.abs(lam - cl.bel_lam).max(axis=0) / np.where(scale > 0, scale, 1.0)
+            self.lam_change = max(self.lam_change, float(rel.max()))
         # a mean moves only where its belief did (the Newton step of an unchanged
         # belief is rounding): the step is solved for those variables only
         cl.pending |= (bel != cl.bel).any(axis=0)
@@ -990,16 +1001,21 @@ class GBPEngine:
                 out += summed.reshape(R, V)
         return np.zeros((0, V)) if out is None else out
 
-    def refresh_beliefs(self, means: bool = True) -> float | None:
-        """Recompute every belief from the stored messages and update the means.
+    def refresh_beliefs(
+        self, means: bool = True, groups: list[int] | None = None
+    ) -> float | None:
+        """Recompute the beliefs from the stored messages and update the means.
 
         For callers that edit messages directly (e.g. carrying messages over to a
-        rebuilt engine). Returns the largest change of any mean (``means=False``:
+        rebuilt engine): ``groups`` names the groups whose messages were edited
+        (default: all). Returns the largest change of any mean (``means=False``:
         None, the means are solved when next read, as :meth:`iterate`).
         """
         self.lam_change = 0.0
         for cl in self.classes:
-            cl.part = dict.fromkeys(cl.part)
+            for gi in cl.part if groups is None else groups:
+                if gi in cl.part:
+                    cl.part[gi] = None
         change = max(
             (self._update_beliefs(c, means) for c in range(len(self.classes))), default=0.0
         )
