@@ -226,7 +226,7 @@ class Simulator:
         self._next_rid = 0
         self.time = 0.0
         self.step_index = 0
-        self.pairs: set[int] = set()  # codes of ordered pairs with a factor
+        self._pair_codes = np.zeros(0, dtype=np.int64)  # ordered pairs with a factor
         self.radio = np.ones(0, dtype=bool)
         self.gaps: list[float] = []
         self.trajectory: list[tuple[float, int, float, float, float, float]] = []
@@ -319,7 +319,7 @@ class Simulator:
         N = len(self.robots)
         rid = np.array([r.rid for r in self.robots], dtype=np.int64)
         if N < 2:
-            self.pairs = set()
+            self._pair_codes = np.zeros(0, dtype=np.int64)
             e = np.zeros(0, dtype=np.int64)
             return Links(e, e, e, e, np.zeros(0, bool))
         pos = np.stack([r.state[:2] for r in self.robots])
@@ -328,7 +328,7 @@ class Simulator:
         a = np.concatenate([i, j])
         b = np.concatenate([j, i])
         code = rid[a] * _CODE + rid[b]
-        existing = np.isin(code, np.fromiter(self.pairs, np.int64, len(self.pairs)))
+        existing = np.isin(code, self._pair_codes)
         # a new factor needs a handshake: both radios on; existing ones persist
         keep = existing | (self.radio[a] & self.radio[b])
         # keep twins together (the twin condition is symmetric, so this is a no-op check)
@@ -336,7 +336,7 @@ class Simulator:
         order = np.argsort(code)
         a, b, code = a[order], b[order], code[order]
         twin = np.searchsorted(code, rid[b] * _CODE + rid[a])
-        self.pairs = set(code.tolist())
+        self._pair_codes = code
         return Links(a, b, code, twin, self.radio[a] & self.radio[b])
 
     # -- engine ------------------------------------------------------------------------
@@ -659,7 +659,11 @@ class Simulator:
                     "group": gi, "bel": cl.bel.copy(), "mean": mean.copy(), "lazy": lazy
                 }
             eng.iterate(
-                update={**none_int, ir: cand}, refresh=refresh_map, receive_all=last, means=False
+                update={**none_int, ir: cand},
+                refresh=refresh_map,
+                receive_all=last,
+                means=False,
+                keep_incoming=last,  # a copy reads what it received only once down
             )
         return cl.mean.T.reshape(len(self.robots), self.K, 4).copy()
 

@@ -127,14 +127,14 @@ class _GroupState:
         starts = np.cumsum((0, *group.dims))
         self.slot_idx = [np.arange(starts[s], starts[s + 1]) for s in range(len(group.dims))]
         B = group.size
-        self.pot_eta = np.zeros((self.D, B))
         self.active = np.ones(B, dtype=bool)
         # per slot, the cancellation-noise level of its messages (see _clean)
         self.noise = [np.zeros(B) for _ in group.dims]
         # binary kinds with a scalar residual: potentials are rank 1, P = v v^T
         kind = group.kind
         self.rank1 = len(group.dims) == 2 and kind is not None and kind.residual_dim == 1
-        self.vec = np.zeros((self.D, B)) if self.rank1 else None
+        if not self.rank1:
+            self.vec = None
         # rank-1 potentials are kept as v only (v vᵀ is formed where needed)
         self._lam = None if self.rank1 else np.zeros((self.D, self.D, B))
         #: a linear binary group's potentials ``(P, q)`` with the slots swapped, stacked
@@ -156,9 +156,17 @@ class _GroupState:
         self.sent = np.ones(B, dtype=bool)
         # per slot: is its incoming message used (does any *other* slot ever send)?
         a = len(group.dims)
-        self.needs_inc = [bool(a == 1 or np.delete(group.send, s, axis=1).any()) for s in range(a)]
-        self.lin_mean = np.zeros((self.D, B))
-        self.error = np.zeros(B)
+        self.needs_inc = [a == 1 or any(self.sends[:s] + self.sends[s + 1 :]) for s in range(a)]
+
+    def __getattr__(self, name: str) -> Array:
+        # allocated on first use (a fused rank-1 group under "always" never uses them):
+        # information vectors ``pot_eta``, rank-1 rows ``vec`` and linearisation
+        # points ``lin_mean``, all ``(D, B)``
+        if name in ("pot_eta", "vec", "lin_mean"):
+            value = np.zeros((self.D, self.g.size))
+            setattr(self, name, value)
+            return value
+        raise AttributeError(name)
 
     @property
     def pot_lam(self) -> Array:
@@ -540,6 +548,7 @@ class GBPEngine:
         relinearise_all: bool = False,
         receive_all: bool = True,
         means: bool = True,
+        keep_incoming: bool = True,
     ) -> float | None:
         """Run one GBP iteration; returns the largest change of any mean.
 
@@ -561,6 +570,11 @@ class GBPEngine:
                 next read (the same numbers, to rounding), and returns None: for a
                 caller whose next iteration needs no means (e.g. only linear factors
                 update), which saves a solve per variable.
+            keep_incoming: store the variable → factor messages received (default).
+                False lets a fused rank-1 group (see :meth:`_fused_rank1`) skip the
+                stores: for a caller that never reads a received message in a later
+                iteration (every update receives first, and its last iteration keeps
+                them), e.g. a planner's inter-robot copies within a timestep.
         """
         self.iteration += 1
         self.recentre()
@@ -579,7 +593,7 @@ class GBPEngine:
             if not upd.any():
                 continue
             if self._fused_rank1(gs, relinearise_all):
-                if self._rank1_step(gs, upd, refresh, receive_all):
+                if self._rank1_step(gs, upd, refresh, receive_all, keep_incoming):
                     for c in set(gs.cls):
                         self.classes[c].part[gi] = None
                 continue
@@ -631,6 +645,7 @@ class GBPEngine:
         upd: Array,
         refresh: Mapping[int, Array] | None,
         receive_all: bool,
+        keep_incoming: bool = True,
     ) -> bool:
         """The update of a :meth:`_fused_rank1` group in one pass, the numbers of the
         generic one (relinearise, receive, send by Sherman–Morrison, skipped factors
@@ -650,13 +665,13 @@ class GBPEngine:
         act = ~np.asarray(skip, dtype=bool).reshape(rows.size)
         gs.active[rows] = act
         if receive_all:
-            inc = self._refresh_incoming(gs, rows, refresh)
+            inc = self._refresh_incoming(gs, rows, refresh, keep_incoming)
         work = act | gs.sent[rows]  # rows that compute a message (or clear theirs)
         if not work.any():
             return False
         if not receive_all:
             sub = np.flatnonzero(work)
-            inc = self._refresh_incoming(gs, rows[sub], refresh)
+            inc = self._refresh_incoming(gs, rows[sub], refresh, keep_incoming)
             pos = np.cumsum(work) - 1  # position of each work row in `sub`
         else:
             pos = np.arange(rows.size)
@@ -732,7 +747,11 @@ class GBPEngine:
         return True
 
     def _refresh_incoming(
-        self, gs: _GroupState, rows: Array | None, refresh: Mapping[int, Array] | None
+        self,
+        gs: _GroupState,
+        rows: Array | None,
+        refresh: Mapping[int, Array] | None,
+        store: bool = True,
     ) -> dict[int, tuple[Array, Array]]:
         """Variable → factor messages of the ``rows`` about to update (None: all).
 
@@ -766,7 +785,8 @@ class GBPEngine:
                 if keep.size:
                     mk = keep + m.start if isinstance(m, slice) else m[keep]
                     x[:, keep] = np.take(cl.inc, mk, axis=1)
-            cl.inc[:, m] = x
+            if store:
+                cl.inc[:, m] = x
             T = cl.iu.size
             out[s] = (x[:T], x[T:])
         return out
