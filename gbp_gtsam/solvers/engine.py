@@ -597,6 +597,10 @@ class GBPEngine:
                     for c in set(gs.cls):
                         self.classes[c].part[gi] = None
                 continue
+            if self._linear_pair(gs, upd, refresh):
+                self._linear_pair_step(gs)
+                self.classes[gs.cls[0]].part[gi] = None
+                continue
             need = upd & ~gs.linearised
             if not gs.g.linear and self.opt.relinearize != "never":
                 if self.opt.relinearize == "always" or relinearise_all:
@@ -627,6 +631,48 @@ class GBPEngine:
             change = max(change, self._update_beliefs(c, means))
         self._values_cache = None
         return change if means else None
+
+    def _linear_pair(
+        self, gs: _GroupState, upd: Array, refresh: Mapping[int, Array] | None
+    ) -> bool:
+        """Whether a group updates by :meth:`_linear_pair_step`: a linearised linear
+        binary group (slots of one class, laid out side by side) updating as a whole,
+        every factor sending both ways, nothing held stale, undamped."""
+        g = gs.g
+        return (
+            len(g.dims) == 2
+            and g.linear
+            and gs.cls[0] == gs.cls[1]
+            and gs.off[1] == gs.off[0] + g.size
+            and all(gs.echo_self)
+            and self.opt.damping == 0.0
+            and (refresh is None or gs.cls[0] not in refresh)
+            and bool(upd.all())
+            and bool(gs.linearised.all())
+            and bool(gs.active.all())
+            and bool(g.send.all())
+        )
+
+    def _linear_pair_step(self, gs: _GroupState) -> None:
+        """The update of a :meth:`_linear_pair` group (e.g. a planner's dynamics chain):
+        both slots receive in one gather (their messages are adjacent), both send in one
+        :meth:`_pair_messages` call, the numbers of the generic update."""
+        cl = self.classes[gs.cls[0]]
+        B = gs.g.size
+        both = slice(gs.off[0], gs.off[0] + 2 * B)  # slot 0's messages, then slot 1's
+        x = np.take(cl.bel, cl.target[both], axis=1)
+        x -= cl.msg[:, both]
+        cl.inc[:, both] = x
+        T = cl.iu.size
+        inc = [(x[:T, :B], x[T:, :B]), (x[:T, B:], x[T:, B:])]
+        (l0, e0), (l1, e1) = self._pair_messages(
+            gs, slice(0, B), gs._lam, gs.pot_eta, inc
+        )
+        cl.msg_lam[:, both.start : both.start + B] = l0
+        cl.msg_eta[:, both.start : both.start + B] = e0
+        cl.msg_lam[:, both.start + B : both.stop] = l1
+        cl.msg_eta[:, both.start + B : both.stop] = e1
+        gs.sent[:] = True
 
     def _fused_rank1(self, gs: _GroupState, relinearise_all: bool) -> bool:
         """Whether a group updates by :meth:`_rank1_step`: a binary kind with a scalar

@@ -82,3 +82,38 @@ def test_fused_rank1_step_equals_generic_update(monkeypatch):
     for a, b in zip(fused.robots, generic.robots, strict=True):
         assert np.abs(a.mean - b.mean).max() < 1e-12
         assert np.abs(a.state - b.state).max() < 1e-12
+
+
+def test_linear_pair_step_equals_generic_update(monkeypatch):
+    """A whole linear binary group updating in one pass (dynamics chains with anchors,
+    solved by solve_gbp) gives the generic update's numbers, and both paths run."""
+    import gtsam
+
+    from gbp_gtsam.factors import DynamicsFactor, PoseFactor
+    from gbp_gtsam.solvers import GBPConfig, solve_gbp
+    from gbp_gtsam.solvers.engine import GBPEngine
+
+    rng = np.random.default_rng(5)
+    dyn, pose = DynamicsFactor(sigma=0.3), PoseFactor(sigma=0.05)
+    graph, initial = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    for chain in range(3):
+        keys = [gtsam.symbol("x", 10 * chain + k) for k in range(6)]
+        for k, key in enumerate(keys):
+            initial.insert(key, rng.normal(size=4))
+        graph.add(pose.custom_factor([keys[0]], target=rng.normal(size=4)))
+        graph.add(pose.custom_factor([keys[-1]], target=rng.normal(size=4)))
+        for k in range(5):
+            graph.add(dyn.custom_factor([keys[k], keys[k + 1]], dt=np.float64(0.5)))
+    config = GBPConfig(max_iterations=8, tolerance=0.0)
+    calls = []
+    orig = GBPEngine._linear_pair_step
+    monkeypatch.setattr(
+        GBPEngine, "_linear_pair_step", lambda self, gs: (calls.append(1), orig(self, gs))
+    )
+    fast = solve_gbp(graph, initial, config)
+    assert calls
+    monkeypatch.setattr(GBPEngine, "_linear_pair", lambda self, gs, upd, refresh: False)
+    slow = solve_gbp(graph, initial, config)
+    for key in initial.keys():
+        a, b = fast.values.atVector(key), slow.values.atVector(key)
+        assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(b).max())
