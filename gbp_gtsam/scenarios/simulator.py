@@ -644,7 +644,7 @@ class Simulator:
             hear = np.flatnonzero(cand)
             if any_down:
                 hear = hear[~down[hear]]
-            seen[hear] = np.take(mean.T, other[hear], axis=0)
+            seen[hear] = np.take(mean, other[hear], axis=1).T
             if last:
                 # every up link receives now; a non-candidate's reception is only used
                 # if its link goes down, so it is left for then (_carry_links) from a

@@ -22,6 +22,7 @@ every iteration (messages are shifted accordingly).
 
 from __future__ import annotations
 
+import functools
 import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -701,12 +702,12 @@ class GBPEngine:
         rows = np.flatnonzero(upd)
         x = self._slot_means(gs, rows)  # (D, b)
         xs = [np.ascontiguousarray(x[ix[0] : ix[-1] + 1].T) for ix in gs.slot_idx]
-        params = {k: v[rows] for k, v in g.params.items()}
+        params = {k: np.take(v, rows, axis=0) for k, v in g.params.items()}
         new = g.kind.advance(xs, params)
         if new:
             for k, v in new.items():
                 g.params[k][rows] = v
-            params = {k: v[rows] for k, v in g.params.items()}
+            params = {k: np.take(v, rows, axis=0) for k, v in g.params.items()}
         skip, eta, vec = g.kind.rank1_potentials(xs, params)
         act = ~np.asarray(skip, dtype=bool).reshape(rows.size)
         gs.active[rows] = act
@@ -774,7 +775,10 @@ class GBPEngine:
                     )
                 else:
                     lam, eta_s = schur_rows_rank1(None, eta, vec, *geom, tol)
-                eta_s = _clean(lam, eta_s, noise, cl.full)
+                if support[s].size < g.dims[s]:
+                    eta_s = _clean_support(lam, eta_s, noise, cl.full, support[s])
+                else:
+                    eta_s = _clean(lam, eta_s, noise, cl.full)
                 if not send_s.all():
                     lam = np.where(send_s, lam, 0.0)
                     eta_s = np.where(send_s, eta_s, 0.0)
@@ -1166,6 +1170,33 @@ def _clean(lam: Array, eta: Array, thr: Array, full: Array) -> Array:
     if not diag.all():  # a row can only be all zero where its diagonal is
         dead = ~np.any(lam[full] != 0.0, axis=1)  # (d, B)
         eta = np.where(dead, 0.0, eta)
+    return eta
+
+
+@functools.cache
+def _support_index(d: int, support: tuple[int, ...]) -> tuple[Array, Array, Array, Array]:
+    """For packed ``(d, d)`` matrices and a coordinate ``support``: the support block's
+    packed index ``(k, k)``, its packed rows, the coordinates off it, its diagonal rows."""
+    full = tri_index(d)[2]
+    sup = np.asarray(support, dtype=np.int64)
+    sub = full[np.ix_(sup, sup)]
+    return sub, np.unique(sub), np.setdiff1d(np.arange(d), sup), full[sup, sup]
+
+
+def _clean_support(lam: Array, eta: Array, thr: Array, full: Array, support: Array) -> Array:
+    """:func:`_clean` for a message that is exactly zero off ``support`` (the coordinates
+    a rank-1 potential touches): only the support's entries are tested, and ``η`` is
+    zero off it (as :func:`_clean` makes it there: those rows carry no precision)."""
+    sub, rows, off, dia = _support_index(full.shape[0], tuple(int(i) for i in support))
+    block = lam[rows]
+    np.copyto(block, 0.0, where=np.abs(block) <= thr)
+    lam[rows] = block
+    if off.size:
+        eta[off] = 0.0
+    diag = lam[dia]
+    if not diag.all():
+        dead = ~np.any(lam[sub] != 0.0, axis=1)  # (k, B)
+        eta[support] = np.where(dead, 0.0, eta[support])
     return eta
 
 

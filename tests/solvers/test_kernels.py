@@ -174,3 +174,25 @@ def test_packed_newton_step_matches_chol_solve(d, rank):
     assert np.array_equal(bad, ref_bad)
     assert bad.any() == (rank < d)
     np.testing.assert_allclose(step, ref[:, 0], rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+
+
+def test_support_clean_matches_clean():
+    """Cancellation-noise cleaning restricted to a support gives _clean's result."""
+    from gbp_gtsam.solvers.engine import _clean, _clean_support
+
+    rng = np.random.default_rng(9)
+    d, B = 4, 30
+    iu, ju, full = tri_index(d)
+    support = np.array([0, 1])
+    lam = np.zeros((iu.size, B))
+    on = [k for k in range(iu.size) if iu[k] in support and ju[k] in support]
+    lam[on] = rng.normal(size=(len(on), B))
+    lam[on, :10] *= 1e-14  # noise: cleaned to zero, and the η there goes with it
+    eta = np.zeros((d, B))
+    eta[support] = rng.normal(size=(2, B))
+    thr = np.full(B, 1e-12)
+    l1, l2 = lam.copy(), lam.copy()
+    e1 = _clean(l1, eta.copy(), thr, full)
+    e2 = _clean_support(l2, eta.copy(), thr, full, support)
+    assert np.array_equal(l1, l2) and np.array_equal(e1, e2)
+    assert not l1[:, :10].any() and not e1[:, :10].any()
