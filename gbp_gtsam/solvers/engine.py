@@ -713,20 +713,28 @@ class GBPEngine:
         gs.active[rows] = act
         if receive_all:
             inc = self._refresh_incoming(gs, rows, refresh, keep_incoming)
-        work = act | gs.sent[rows]  # rows that compute a message (or clear theirs)
-        if not work.any():
+        every = bool(act.all())
+        work = act if every else act | gs.sent[rows]  # rows that compute (or clear)
+        all_work = every or bool(work.all())
+        if not (all_work or work.any()):
             return False
+        pos = None  # position of each row in the refreshed rows (None: the same)
         if not receive_all:
-            sub = np.flatnonzero(work)
-            inc = self._refresh_incoming(gs, rows[sub], refresh, keep_incoming)
-            pos = np.cumsum(work) - 1  # position of each work row in `sub`
+            if all_work:
+                inc = self._refresh_incoming(gs, rows, refresh, keep_incoming)
+            else:
+                sub = np.flatnonzero(work)
+                inc = self._refresh_incoming(gs, rows[sub], refresh, keep_incoming)
+                pos = np.cumsum(work) - 1
+        if every:
+            a_loc, a_rows = None, rows
+            clear = rows[:0]
         else:
-            pos = np.arange(rows.size)
-        a_loc = np.flatnonzero(act)
-        a_rows = rows[a_loc]
-        clear = rows[work & ~act]  # skipped factors that still hold a message
-        if a_rows.size:
+            a_loc = np.flatnonzero(act)
+            a_rows = rows[a_loc]
+            clear = rows[work & ~act]  # skipped factors that still hold a message
             eta, vec = eta[:, a_loc], vec[:, a_loc]
+        if a_rows.size:
             if not (np.isfinite(vec).all() and np.isfinite(eta).all()):
                 bad = np.flatnonzero(~(np.isfinite(vec).all(0) & np.isfinite(eta).all(0)))
                 r = a_rows[bad[0]]
@@ -741,19 +749,22 @@ class GBPEngine:
             # generic updates and its staleness test need them
             store = self.opt.relinearize != "always"
             if store:
-                gs.lin_mean[:, a_rows] = x[:, a_loc]
+                gs.lin_mean[:, a_rows] = x if a_loc is None else x[:, a_loc]
                 gs.pot_eta[:, a_rows] = eta
                 gs.vec[:, a_rows] = vec
             # coordinates the potentials touch (an inter-robot factor: positions only)
             touched = (vec != 0.0).any(axis=1)
             support = [np.flatnonzero(touched[ix[0] : ix[-1] + 1]) for ix in gs.slot_idx]
             starts = [int(ix[0]) for ix in gs.slot_idx]
-            p_loc = pos[a_loc]
+            if a_loc is None:
+                p_loc = pos
+            else:
+                p_loc = a_loc if pos is None else pos[a_loc]
             tol = self.opt.pivot_tolerance
             for s, c in enumerate(gs.cls):
-                send_s = g.send[a_rows, s]
-                if not (store or send_s.any()):
+                if not (store or gs.sends[s]):
                     continue
+                send_s = g.send[a_rows, s]
                 # the slot's largest |v_i v_j| is its largest v_i² (over its support)
                 rows_s = int(gs.slot_idx[s][0]) + support[s]
                 vs = np.abs(vec[rows_s[0]]) if rows_s.size else np.zeros(vec.shape[1])
@@ -767,7 +778,8 @@ class GBPEngine:
                 r = 1 - s
                 cl = self.classes[c]
                 C, cv = inc[r]
-                C, cv = np.take(C, p_loc, axis=1), np.take(cv, p_loc, axis=1)
+                if p_loc is not None:
+                    C, cv = np.take(C, p_loc, axis=1), np.take(cv, p_loc, axis=1)
                 geom = (starts[s], g.dims[s], starts[r], g.dims[r], C, cv)
                 if support[r].size < g.dims[r]:
                     lam, eta_s = schur_rows_rank1_support(
@@ -792,8 +804,10 @@ class GBPEngine:
                 cl = self.classes[c]
                 cl.msg_lam[:, gs.off[s] + clear] = 0.0
                 cl.msg_eta[:, gs.off[s] + clear] = 0.0
-        w_rows = rows[work]
-        gs.sent[w_rows] = act[work]
+        if all_work:
+            gs.sent[rows] = act
+        else:
+            gs.sent[rows[work]] = act[work]
         return True
 
     def _refresh_incoming(
