@@ -56,7 +56,7 @@ def main() -> None:
         upd = factors * 10 / dt  # every factor updates once per iteration, 10 iterations
         ref = CPP_MS.get(n)
         ratio = f"{ref / ms:6.1f}x faster than C++" if ref else ""
-        ir = sim.engine.groups[-1].g.size
+        ir = sim.inter_robot_copies
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         print(f"{n:5d} robots: {ms:8.1f} ms/timestep (CPU {cpu_ms:7.1f} ms), "
               f"{upd / 1e6:6.2f} M factor-updates/s, {ir} inter-robot copies at the end "

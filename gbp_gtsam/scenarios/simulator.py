@@ -360,12 +360,15 @@ class Simulator:
             1, np.tile(lam, (1, 1, N)), np.tile(eta, (1, N)), [np.tile(x, N) for x in noise]
         )
 
-    def _build(self, links: Links) -> GBPEngine:
-        """The engine for the current robots and links, messages carried over.
+    def _build(self, links: Links) -> tuple[GBPEngine, Links]:
+        """The engine for the current robots and links, messages carried over, and the
+        links as laid out in its inter-robot group (see :meth:`_slots`).
 
         While the robots are the same (no spawn, no despawn) the previous engine is
-        kept: only its anchors and its inter-robot group change. Otherwise a new
-        engine is built and every surviving factor's messages are copied over.
+        kept: its anchors move, and the inter-robot copies of pairs that came or went
+        are redefined in place (every other copy keeps its messages where they are).
+        Otherwise a new engine is built and every surviving factor's messages are
+        copied over.
         """
         K, N = self.K, len(self.robots)
         rid = np.array([r.rid for r in self.robots], dtype=np.int64)
@@ -375,58 +378,139 @@ class Simulator:
             axis=1,
         ).reshape(2 * N, 4)
         old = self._carry
-        inter = self._inter_group(links, means)
-        if old is not None and np.array_equal(old["rid"], rid):
+        same = old is not None and np.array_equal(old["rid"], rid)
+        table = self._refit(old["engine"], links, means) if same else None
+        if table is not None:
             eng = old["engine"]
+        else:
+            table = self._slots(links)
+            inter = self._inter_group(table, means)
+            if same:  # the same robots: only the inter-robot group is rebuilt
+                eng = old["engine"]
+                old_gs, arrays = eng.replace_group(len(eng.groups) - 1, inter)
+                self._carry_links(eng, table, old_gs, arrays[0], old["code"])
+            else:
+                eng = self._new_engine(means, targets, inter)
+                self._carry_robots(eng, rid)
+                gi = eng.groups[-1]
+                gi.sent[:] = False  # new copies hold no message yet and start silent
+                gi.active[:] = False
+                if old is not None:
+                    o = old["engine"]
+                    arrays = (o.classes[0].msg, o.classes[0].inc)
+                    self._carry_links(eng, table, o.groups[-1], arrays, old["code"])
+        edited = None
+        if same:
             cl = eng.classes[0]
             cl.mean = np.ascontiguousarray(means.T)
             cl.pending = np.zeros(N * K, dtype=bool)
             eng.groups[0].g.params["target"] = targets
-            ir = len(eng.groups) - 1
-            old_gs, arrays = eng.replace_group(ir, inter)
-            self._carry_links(eng, links, old_gs, arrays[0], old["code"])
-            edited = [0, ir]  # the anchors' and the inter-robot messages
-        else:
-            edited = None
-            eng = self._new_engine(means, targets, inter)
-            self._carry_robots(eng, rid)
-            if old is not None:
-                o = old["engine"]
-                self._carry_links(
-                    eng, links, o.groups[-1], (o.classes[0].msg, o.classes[0].inc), old["code"]
-                )
-        gi = eng.groups[-1]
-        if old is None:
-            gi.sent[:] = False  # new copies hold no message yet and start silent
-            gi.active[:] = False
+            edited = [0, len(eng.groups) - 1]  # the anchors' and the inter-robot messages
         self._reset_anchors(eng)
         eng.refresh_beliefs(means=False, groups=edited)
-        self._carry = {"engine": eng, "rid": rid, "code": links.code.copy()}
-        return eng
+        self._carry = {"engine": eng, "rid": rid, "code": table.code.copy(), "table": table}
+        return eng, table
 
-    def _inter_group(self, links: Links, means: Array) -> FactorGroup:
-        """The inter-robot copies of ``links`` (pair-major: copy ``p * (K-1) + k - 1``)."""
+    def _slots(self, links: Links) -> Links:
+        """A fresh slot table for ``links``: one slot per ordered pair, then spare free
+        slots (code -1, link up, its own twin) for pairs that come later."""
+        P = links.a.size
+        spare = P // 8 + 8
+        free = np.arange(P, P + spare)
+        z = np.zeros(spare, dtype=np.int64)
+        return Links(
+            np.concatenate([links.a, z]),
+            np.concatenate([links.b, z]),
+            np.concatenate([links.code, z - 1]),
+            np.concatenate([links.twin, free]),
+            np.concatenate([links.up, np.ones(spare, bool)]),
+        )
+
+    def _slot_rows(self, table: Links, slots: Array, means: Array) -> dict:
+        """The inter-robot copies of ``slots`` of ``table``: their rows and definitions
+        (a free slot's copies send nothing and echo themselves)."""
         K = self.K
-        P, m = links.a.size, K - 1
+        m = K - 1
         ks = np.arange(1, K)
-        var = np.stack([links.a[:, None] * K + ks, links.b[:, None] * K + ks], axis=-1)
-        rows = np.arange(P * m).reshape(P, m)
-        echo = np.stack([rows * 2, (links.twin[:, None] * m + ks - 1) * 2], axis=-1)
+        alive = np.repeat(table.code[slots] >= 0, m)
+        rows = (slots[:, None] * m + ks - 1).ravel()
+        var = np.stack(
+            [table.a[slots, None] * K + ks, table.b[slots, None] * K + ks], axis=-1
+        ).reshape(-1, 2)
+        twin_rows = (table.twin[slots, None] * m + ks - 1).ravel()
+        echo = np.stack([rows * 2, np.where(alive, twin_rows * 2, rows * 2 + 1)], axis=-1)
+        send = np.zeros((rows.size, 2), dtype=bool)
+        send[:, 0] = alive
         radii = np.array([r.radius for r in self.robots])
         d_safe = self.inter.safety_distance(
-            radii[links.a], radii[links.b], self.cfg.d_safe_multiplier
+            radii[table.a[slots]], radii[table.b[slots]], self.cfg.d_safe_multiplier
         )
-        send = np.zeros((P * m, 2), dtype=bool)
-        send[:, 0] = True
-        var = var.reshape(-1, 2)
+        return {
+            "rows": rows,
+            "var": var,
+            "send": send,
+            "echo": echo,
+            "params": {"d_safe": np.repeat(d_safe, m), "seen": np.take(means, var[:, 1], 0)},
+        }
+
+    def _refit(self, eng: GBPEngine, links: Links, means: Array) -> Links | None:
+        """Fit ``links`` into the kept engine's slots: pairs that stay keep theirs, pairs
+        that went free theirs, new pairs take free ones. Returns the new table, or None
+        when the free slots do not suffice (or far outnumber the pairs: time to compact)."""
+        old = self._carry["table"]
+        n_slots = old.code.size
+        alive = old.code >= 0
+        order = np.argsort(old.code)
+        sc = old.code[order]
+        pos = np.minimum(np.searchsorted(sc, links.code), n_slots - 1)
+        found = sc[pos] == links.code if n_slots else np.zeros(links.code.size, bool)
+        slot = np.where(found, order[pos], -1) if n_slots else np.full(links.code.size, -1)
+        gone = alive.copy()
+        gone[slot[found]] = False  # alive slots of pairs that are no longer linked
+        free = np.flatnonzero(~alive | gone)
+        new = np.flatnonzero(~found)
+        if new.size > free.size or free.size - new.size > max(64, links.a.size):
+            return None
+        slot[new] = free[: new.size]
+        code = np.full(n_slots, -1, dtype=np.int64)
+        code[slot] = links.code
+        a, b = old.a.copy(), old.b.copy()
+        a[slot], b[slot] = links.a, links.b
+        twin = np.arange(n_slots)
+        twin[slot] = slot[links.twin]
+        up = np.ones(n_slots, dtype=bool)
+        up[slot] = links.up
+        table = Links(a, b, code, twin, up)
+        gi = eng.groups[-1]
+        # a kept copy whose link is now down uses what it heard last (formed now where
+        # that was left for later at the last external pass)
+        m = self.K - 1
+        stale = slot[np.flatnonzero(found & ~links.up)]
+        if stale.size:
+            rows = (stale[:, None] * m + np.arange(m)).ravel()
+            cl = eng.classes[0]
+            inc, seen = self._received(gi, cl.msg, cl.inc, rows)
+            cl.inc[:, gi.off[1] + rows] = inc
+            gi.g.params["seen"][rows] = seen
+        redo = np.concatenate([np.flatnonzero(gone), slot[new]])
+        if redo.size:
+            d = self._slot_rows(table, redo, means)
+            ir = len(eng.groups) - 1
+            eng.set_group_rows(ir, d["rows"], d["var"], d["send"], d["echo"], d["params"])
+        return table
+
+    def _inter_group(self, table: Links, means: Array) -> FactorGroup:
+        """The inter-robot copies of a slot table (pair-major: copy ``p * (K-1) + k - 1``
+        of slot ``p``)."""
+        d = self._slot_rows(table, np.arange(table.code.size), means)
         return FactorGroup(
             "inter_robot",
             (4, 4),
-            var,
+            d["var"],
             kind=self.seen_kind,
-            params={"d_safe": np.repeat(d_safe, m), "seen": np.take(means, var[:, 1], axis=0)},
-            send=send,
-            echo=echo.reshape(-1, 2),
+            params=d["params"],
+            send=d["send"],
+            echo=d["echo"],
         )
 
     def _new_engine(self, means: Array, targets: Array, inter: FactorGroup) -> GBPEngine:
@@ -530,7 +614,9 @@ class Simulator:
         gi.sent[:] = False
         gi.active[:] = False
         msg, inc = arrays
-        _, nr_pair, or_pair = np.intersect1d(links.code, old_code, return_indices=True)
+        live = np.flatnonzero(links.code >= 0)
+        _, nr_pair, or_pair = np.intersect1d(links.code[live], old_code, return_indices=True)
+        nr_pair = live[nr_pair]
         m = self.K - 1
         j = np.arange(m)
         nr = (nr_pair[:, None] * m + j).ravel()
@@ -567,6 +653,14 @@ class Simulator:
                 seen[late] = np.take(heard["mean"], other, axis=1).T
         return x, seen
 
+    @property
+    def inter_robot_copies(self) -> int:
+        """How many inter-robot factor copies the current engine holds (one per ordered
+        pair of linked robots per horizon step; free slots not counted)."""
+        if self.engine is None:
+            return 0
+        return int(self.engine.groups[-1].g.send[:, 0].sum())
+
     def received(self) -> tuple[Array, Array]:
         """Per inter-robot copy of the current engine, what it last received: incoming
         messages ``(T + d, n)`` (packed precision rows, then information rows) and its
@@ -602,7 +696,7 @@ class Simulator:
         (its incoming message and its view of the other robot are brought up to date:
         what a link keeps while its radios are down).
         """
-        eng = self._build(links)
+        eng, links = self._build(links)  # links: as laid out in the engine's slots
         self.engine = eng
         ir = len(eng.groups) - 1
         gi = eng.groups[ir]
@@ -620,6 +714,7 @@ class Simulator:
         self._heard = None
         other = gi.g.var[:, 1]
         reach2 = (gi.g.params["d_safe"] * (1.0 + 1e-9)) ** 2
+        reach2[~np.repeat(links.code >= 0, self.K - 1)] = -1.0  # free slots: never near
         near = _NearCopies(
             len(self.robots), self.K, links.a, links.b, reach2, ~links.up, seen
         )
@@ -650,7 +745,7 @@ class Simulator:
                 # if its link goes down, so it is left for then (_carry_links) from a
                 # snapshot of the beliefs and means, except where the twin is about to
                 # send (its message changes in this iteration)
-                lazy = ~cand & ~down
+                lazy = ~cand & ~down & gi.g.send[:, 0]  # (free slots hear nothing)
                 eager = lazy & cand[twin]
                 if eager.any():
                     eng._refresh_incoming(gi, np.flatnonzero(eager), refresh_map)

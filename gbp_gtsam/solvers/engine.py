@@ -309,6 +309,59 @@ class GBPEngine:
             cl.msg_lam, cl.msg_eta = cl.msg[:T], cl.msg[T:]
             cl.inc_lam, cl.inc_eta = cl.inc[:T], cl.inc[T:]
 
+    def set_group_rows(
+        self,
+        gi: int,
+        rows: Array,
+        var: Array,
+        send: Array,
+        echo: Array,
+        params: Mapping[str, Array],
+    ) -> None:
+        """Redefine factors ``rows`` of group ``gi`` in place (e.g. a planner's inter-robot
+        copies as pairs of robots come and go): ``var`` ``(n, a)`` variable indices,
+        ``send`` ``(n, a)``, ``echo`` ``(n, a)`` group-local flat indices and per-instance
+        ``params``. Their messages, incoming messages and state restart from zero, as
+        new factors; every other factor keeps its own. Beliefs are stale until
+        :meth:`refresh_beliefs`.
+        """
+        gs = self.groups[gi]
+        g = gs.g
+        a = len(g.dims)
+        rows = np.asarray(rows, dtype=np.int64)
+        var = np.asarray(var, dtype=np.int64).reshape(rows.size, a)
+        echo = np.asarray(echo, dtype=np.int64).reshape(rows.size, a)
+        eslot = echo % a
+        if np.any(np.asarray(g.dims)[eslot] != np.asarray(g.dims)[None, :]):
+            raise ValueError(f"group {g.label}: echo points to a slot of another dimension")
+        g.var[rows] = var
+        g.send[rows] = send
+        g.echo[rows] = echo
+        for k, v in params.items():
+            g.params[k][rows] = v
+        offs = np.asarray(gs.off)
+        for s, c in enumerate(gs.cls):
+            cl = self.classes[c]
+            idx = gs.off[s] + rows
+            cl.target[idx] = self.loc[var[:, s]]
+            cl.echo[idx] = offs[eslot[:, s]] + echo[:, s] // a
+            cl.msg[:, idx] = 0.0
+            cl.inc[:, idx] = 0.0
+            cl.echo_is_self = bool(np.array_equal(cl.echo, np.arange(cl.echo.size)))
+            if gi in cl.part:
+                cl.part[gi] = None
+        own = np.arange(g.size)[:, None] * a + np.arange(a)
+        gs.echo_self = [bool(np.array_equal(g.echo[:, s], own[:, s])) for s in range(a)]
+        gs.sends = [bool(g.send[:, s].any()) for s in range(a)]
+        gs.needs_inc = [a == 1 or any(gs.sends[:s] + gs.sends[s + 1 :]) for s in range(a)]
+        gs.unique_slot = [bool(np.bincount(g.var[:, s]).max() <= 1) for s in range(a)]
+        gs.layout = None
+        gs.pair_P = None
+        gs.sent[rows] = False
+        gs.active[rows] = False
+        gs.linearised[rows] = False
+        self._values_cache = None
+
     def replace_group(self, gi: int, group: FactorGroup) -> tuple[_GroupState, list[tuple]]:
         """Swap group ``gi`` for ``group`` (e.g. a planner's inter-robot factors, which
         change every timestep); every other group keeps its potentials and messages.

@@ -27,7 +27,7 @@ def test_gamma_one_stale_and_ignoring():
     sim = head_on(gamma=1.0, T_horizon=4.0)
     for _ in range(5):
         sim.step()
-    assert sim.engine.groups[-1].g.size == 0  # no handshake, no inter-robot factor
+    assert sim.inter_robot_copies == 0  # no handshake, no inter-robot factor
     free = Simulator(PlannerConfig(T_horizon=4.0))
     free.spawn([-10, 0.0], [10, 0.0])
     for _ in range(5):
