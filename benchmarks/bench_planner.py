@@ -44,7 +44,7 @@ def main() -> None:
             pr.enable()
         for _ in range(args.steps):
             sim.step()
-            factors += sum(g.g.size for g in sim.engine.groups)
+            factors += sum(g.g.size for g in sim.engine.groups[:-1]) + sim.inter_robot_copies
             active += int(sim.engine.groups[-1].active.sum())
         dt = time.perf_counter() - t
         cpu = time.process_time() - c

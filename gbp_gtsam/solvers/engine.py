@@ -340,6 +340,7 @@ class GBPEngine:
         for k, v in params.items():
             g.params[k][rows] = v
         offs = np.asarray(gs.off)
+        own = rows[:, None] * a + np.arange(a)  # each message's own flat index
         for s, c in enumerate(gs.cls):
             cl = self.classes[c]
             idx = gs.off[s] + rows
@@ -347,14 +348,18 @@ class GBPEngine:
             cl.echo[idx] = offs[eslot[:, s]] + echo[:, s] // a
             cl.msg[:, idx] = 0.0
             cl.inc[:, idx] = 0.0
-            cl.echo_is_self = bool(np.array_equal(cl.echo, np.arange(cl.echo.size)))
+            # flags stay True only while they hold (False is always safe: the general path)
+            if cl.echo_is_self:
+                cl.echo_is_self = bool(np.array_equal(cl.echo[idx], idx))
             if gi in cl.part:
                 cl.part[gi] = None
-        own = np.arange(g.size)[:, None] * a + np.arange(a)
-        gs.echo_self = [bool(np.array_equal(g.echo[:, s], own[:, s])) for s in range(a)]
-        gs.sends = [bool(g.send[:, s].any()) for s in range(a)]
-        gs.needs_inc = [a == 1 or any(gs.sends[:s] + gs.sends[s + 1 :]) for s in range(a)]
-        gs.unique_slot = [bool(np.bincount(g.var[:, s]).max() <= 1) for s in range(a)]
+        for s in range(a):
+            if gs.echo_self[s]:
+                gs.echo_self[s] = bool(np.array_equal(echo[:, s], own[:, s]))
+            if gs.unique_slot[s]:
+                gs.unique_slot[s] = bool(np.bincount(g.var[:, s]).max() <= 1)
+            gs.sends[s] = gs.sends[s] or bool(send[:, s].any())  # True is always safe
+        gs.needs_inc = [a == 1 or any(gs.sends[:t] + gs.sends[t + 1 :]) for t in range(a)]
         gs.layout = None
         gs.pair_P = None
         gs.sent[rows] = False
