@@ -99,7 +99,7 @@ def loop_baseline(pairs, lam_f, beliefs, n_factors: int) -> float:
 
 def _phase_timers(engine: GBPEngine) -> dict[str, float]:
     """Wrap the engine's per-phase methods (on the instance) to sum their CPU time."""
-    acc = {"factor->variable": 0.0, "beliefs+means": 0.0}
+    acc = {"messages (incl. receiving)": 0.0, "beliefs+means": 0.0}
 
     def timed(name, f):
         def run(*a, **k):
@@ -110,7 +110,9 @@ def _phase_timers(engine: GBPEngine) -> dict[str, float]:
 
         return run
 
-    engine._update_messages = timed("factor->variable", engine._update_messages)
+    engine._update_messages = timed("messages (incl. receiving)", engine._update_messages)
+    # a whole linear binary group receives and sends in one step
+    engine._linear_pair_step = timed("messages (incl. receiving)", engine._linear_pair_step)
     engine._update_beliefs = timed("beliefs+means", engine._update_beliefs)
     return acc
 
@@ -162,7 +164,7 @@ def main() -> None:
     )
     rest = cpu_phases - sum(acc.values())
     parts = {k: v / args.iterations for k, v in acc.items()}
-    parts["variable->factor+rest"] = rest / args.iterations
+    parts["rest"] = rest / args.iterations
     print("CPU per phase      : " + ", ".join(f"{k} {v * 1e3:.2f} ms" for k, v in parts.items()))
 
 

@@ -5,7 +5,12 @@ World 100 m, dt 0.1 s, r 1 m, r_comms 20 m, v 2 m/s, T_horizon 10 s (15 variable
 Robots start on a circle of radius ``max(25, n r / 2)`` m (so a 1,000-robot circle does
 not overlap). Wall and CPU time (``time.process_time``: the machine may be shared) per
 timestep, and the peak resident memory of the process.
-Usage: ``PYTHONPATH=. python benchmarks/bench_planner.py [--robots 20 50 100] [--steps 100]``
+With ``--baseline-steps N`` the same circle also runs N timesteps through the test
+suite's per-robot reference (``tests/scenarios/reference_robots.py``: one object per
+robot exchanging explicit messages, the same arithmetic), and the CPU time of those
+first N timesteps is compared with the batched run's.
+Usage: ``PYTHONPATH=. python benchmarks/bench_planner.py [--robots 20 50 100] [--steps 100]
+[--baseline-steps 2]``
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ def main() -> None:
     ap.add_argument("--robots", type=int, nargs="+", default=[20, 50, 100])
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--baseline-steps", type=int, default=0)
     args = ap.parse_args()
     cfg = PlannerConfig(
         radius=1.0, v_target=2.0, T_horizon=10.0, dt_sim=0.1, r_comms=20.0,
@@ -42,8 +48,11 @@ def main() -> None:
 
             pr = cProfile.Profile()
             pr.enable()
+        step_cpu = []
         for _ in range(args.steps):
+            c1 = time.process_time()
             sim.step()
+            step_cpu.append(time.process_time() - c1)
             factors += sum(g.g.size for g in sim.engine.groups[:-1]) + sim.inter_robot_copies
             active += int(sim.engine.groups[-1].active.sum())
         dt = time.perf_counter() - t
@@ -62,6 +71,26 @@ def main() -> None:
               f"{upd / 1e6:6.2f} M factor-updates/s, {ir} inter-robot copies at the end "
               f"({active / args.steps:.0f} active on average), peak RSS {rss:.0f} MB  {ratio}",
               flush=True)
+        if args.baseline_steps:
+            _baseline(n, cfg, args.baseline_steps, step_cpu)
+
+
+def _baseline(n: int, cfg: PlannerConfig, steps: int, step_cpu: list[float]) -> None:
+    """CPU per timestep of the per-robot reference against the batched run's."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from scenarios.reference_robots import ReferenceSimulator
+
+    ref = circle_simulator(n, cfg, simulator=ReferenceSimulator)
+    c = time.process_time()
+    for _ in range(steps):
+        ref.step()
+    ref_ms = 1e3 * (time.process_time() - c) / steps
+    ours = 1e3 * sum(step_cpu[:steps]) / max(1, min(steps, len(step_cpu)))
+    print(f"       per-robot reference: {ref_ms:9.1f} ms/timestep CPU over the first {steps} "
+          f"timesteps (batched {ours:.1f} ms): {ref_ms / ours:.0f}x", flush=True)
 
 
 if __name__ == "__main__":

@@ -20,13 +20,18 @@ def circle_radius(n: int, robot_radius: float) -> float:
 
 
 def circle_simulator(
-    n: int, config: PlannerConfig, radius: float | None = None, field=None
+    n: int,
+    config: PlannerConfig,
+    radius: float | None = None,
+    field=None,
+    simulator: type[Simulator] = Simulator,
 ) -> Simulator:
-    """A :class:`Simulator` with ``n`` robots evenly on a circle, goals antipodal."""
+    """A ``simulator`` (default :class:`Simulator`) with ``n`` robots evenly on a circle,
+    goals antipodal."""
     if n < 1:
         raise ValueError(f"need at least one robot, got {n}")
     R = circle_radius(n, config.radius) if radius is None else radius
-    sim = Simulator(config, field)
+    sim = simulator(config, field)
     th = 2 * np.pi * np.arange(n) / n
     for t in th:
         p = R * np.array([np.cos(t), np.sin(t)])
