@@ -98,7 +98,7 @@ def test_linear_pair_step_equals_generic_update(monkeypatch):
     graph, initial = gtsam.NonlinearFactorGraph(), gtsam.Values()
     for chain in range(3):
         keys = [gtsam.symbol("x", 10 * chain + k) for k in range(6)]
-        for k, key in enumerate(keys):
+        for key in keys:
             initial.insert(key, rng.normal(size=4))
         graph.add(pose.custom_factor([keys[0]], target=rng.normal(size=4)))
         graph.add(pose.custom_factor([keys[-1]], target=rng.normal(size=4)))
