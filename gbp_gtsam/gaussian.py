@@ -39,11 +39,20 @@ def chol_solve(
         ``X`` ``(n, k, B)`` and ``deficient`` ``(B,)``: True where a pivot was singular.
     """
     n, _, B = A.shape
+    return _chol_rows_solve(A, n, B, [Y[i] for i in range(n)], tol, singular)
+
+
+def _chol_rows_solve(
+    A, n: int, B: int, Y: list, tol: float, singular: str
+) -> tuple[Array, Array]:
+    """:func:`chol_solve` on matrix entries ``A[i][j]`` (``(B,)`` rows: an ``(n, n, B)``
+    array, or nested lists of a packed one's rows) and right-hand-side rows ``Y[i]``
+    (``(k, B)`` or ``(B,)``, consumed)."""
     deficient = np.zeros(B, dtype=bool)
     L = [[None] * n for _ in range(n)]  # lower factor, rows of (B,)
     inv = [None] * n  # 1 / L_jj (0 for held directions)
     for j in range(n):
-        d0 = A[j, j]
+        d0 = A[j][j]
         s = d0.copy()
         for q in range(j):
             s -= L[j][q] * L[j][q]
@@ -60,7 +69,7 @@ def chol_solve(
             r = np.where(bad, 0.0, r)
         inv[j] = r
         for i in range(j + 1, n):
-            t = A[i, j].copy()
+            t = A[i][j].copy()
             for q in range(j):
                 t -= L[i][q] * L[j][q]
             t *= r
@@ -208,18 +217,36 @@ def schur_rows(
 
 
 def _chol_rows(
-    P: Array | None, r0: int, dr: int, C: Array, tol: float, v: Array | None = None
+    P: Array | None,
+    r0: int,
+    dr: int,
+    C: Array,
+    tol: float,
+    v: Array | None = None,
+    order: Sequence[int] | None = None,
+    support: Sequence[int] | None = None,
 ) -> tuple[list, list]:
     """Rows of the Cholesky factor of ``M = P[r, r] + C`` (``C`` packed), as
     ``chol_solve``'s ``"marginalise"``: ``L[i][j]`` (``i > j``) and ``1 / L_jj``.
-    ``P=None``: the rank-1 ``P = v vᵀ``, its entries formed on the fly."""
+    ``P=None``: the rank-1 ``P = v vᵀ``, its entries formed on the fly. ``order``: the
+    slot's coordinates in pivot order (default ``0 .. dr-1``; ``L`` is indexed by pivot);
+    ``support``: coordinates outside it have zero ``P`` entries (none are formed)."""
     fr = tri_index(dr)[2]
     if P is None:
         P = _Outer(v)
+    order = list(range(dr)) if order is None else list(order)
+    on = None if support is None else {int(i) for i in support}
+
+    def entry(i: int, j: int) -> Array:  # M[i, j] for slot coordinates i, j (a new array)
+        if on is not None and not (i in on and j in on):
+            return C[fr[i, j]].copy()
+        return P[r0 + i, r0 + j] + C[fr[i, j]]
+
     L = [[None] * dr for _ in range(dr)]
     inv = [None] * dr
     for j in range(dr):
-        d0 = P[r0 + j, r0 + j] + C[fr[j, j]]
+        oj = order[j]
+        d0 = entry(oj, oj)
         if j:
             t = L[j][0] * L[j][0]
             for k in range(1, j):
@@ -236,12 +263,29 @@ def _chol_rows(
         r = np.divide(1.0, s, out=s)
         inv[j] = r
         for i in range(j + 1, dr):
-            t = P[r0 + i, r0 + j] + C[fr[i, j]]
+            t = entry(order[i], oj)
             for k in range(j):
                 t -= L[i][k] * L[j][k]
             t *= r
             L[i][j] = t
     return L, inv
+
+
+def _forward(L: list, inv: list, src: list, first: int = 0) -> list:
+    """Rows of ``L⁻¹ src`` (``src``: ``(B,)`` rows) by forward substitution, for a
+    right-hand side that is zero before row ``first`` (those rows are not formed: None)."""
+    out: list = [None] * len(src)
+    for i in range(first, len(src)):
+        if i > first:
+            t = L[i][first] * out[first]
+            for k in range(first + 1, i):
+                t += L[i][k] * out[k]
+            np.subtract(src[i], t, out=t)
+            t *= inv[i]
+        else:
+            t = src[i] * inv[i]
+        out[i] = t
+    return out
 
 
 class _Outer:
@@ -278,19 +322,8 @@ def schur_rows_rank1(
     L, inv = _chol_rows(P, r0, dr, C, tol, v)
     if P is None:
         P = _Outer(v)
-    w: list = [None] * dr
-    y: list = [None] * dr
-    for i in range(dr):
-        for vec, src in ((w, v[r0 + i]), (y, q[r0 + i] + c[i])):
-            if i:
-                t = L[i][0] * vec[0]
-                for k in range(1, i):
-                    t += L[i][k] * vec[k]
-                np.subtract(src, t, out=t)
-                t *= inv[i]
-            else:
-                t = src * inv[0]
-            vec[i] = t
+    w = _forward(L, inv, [v[r0 + i] for i in range(dr)])
+    y = _forward(L, inv, [q[r0 + i] + c[i] for i in range(dr)])
     u = w[0] * w[0]
     z = w[0] * y[0]
     for i in range(1, dr):
@@ -338,66 +371,11 @@ def schur_rows_rank1_support(
     sup_r = [int(i) for i in support_r]
     order = [i for i in range(dr) if i not in sup_r] + sup_r
     n_free = dr - len(sup_r)
-    fr = tri_index(dr)[2]
-    on = set(sup_r)
-    L = [[None] * dr for _ in range(dr)]
-    inv: list = [None] * dr
-    for j in range(dr):
-        oj = order[j]
-        d0 = C[fr[oj, oj]]
-        if oj in on:
-            d0 = d0 + v[r0 + oj] * v[r0 + oj]
-        if j:
-            t = L[j][0] * L[j][0]
-            for k in range(1, j):
-                t += L[j][k] * L[j][k]
-            s = d0 - t
-        else:
-            s = d0.copy()
-        floor = np.abs(d0)
-        floor *= tol
-        good = s > floor
-        if not good.all():
-            s = np.where(good, s, np.where(d0 > 0, np.maximum(floor, 1e-300), 1.0))
-        np.sqrt(s, out=s)
-        r = np.divide(1.0, s, out=s)
-        inv[j] = r
-        for i in range(j + 1, dr):
-            oi = order[i]
-            t = C[fr[oi, oj]]
-            t = t + v[r0 + oi] * v[r0 + oj] if (oi in on and oj in on) else t.copy()
-            for k in range(j):
-                t -= L[i][k] * L[j][k]
-            t *= r
-            L[i][j] = t
+    L, inv = _chol_rows(None, r0, dr, C, tol, v, order=order, support=sup_r)
     # forward substitution in the permuted order: w = L⁻¹ v_r (zero on the free
-    # coordinates, which come first), y = L⁻¹ (q_r + c)
-    w: list = [None] * dr
-    y: list = [None] * dr
-    for i in range(dr):
-        oi = order[i]
-        src = q[r0 + oi] + c[oi]
-        if i:
-            t = L[i][0] * y[0]
-            for k in range(1, i):
-                t += L[i][k] * y[k]
-            np.subtract(src, t, out=t)
-            t *= inv[i]
-        else:
-            t = src * inv[0]
-        y[i] = t
-        if i < n_free:
-            continue
-        src = v[r0 + oi]
-        if i > n_free:
-            t = L[i][n_free] * w[n_free]
-            for k in range(n_free + 1, i):
-                t += L[i][k] * w[k]
-            np.subtract(src, t, out=t)
-            t *= inv[i]
-        else:
-            t = src * inv[i]
-        w[i] = t
+    # coordinates, which come first: not formed), y = L⁻¹ (q_r + c)
+    y = _forward(L, inv, [q[r0 + oi] + c[oi] for oi in order])
+    w = _forward(L, inv, [v[r0 + oi] for oi in order], n_free)
     if n_free < dr:
         u = w[n_free] * w[n_free]
         z = w[n_free] * y[n_free]
@@ -446,38 +424,4 @@ def newton_step_packed(
         for j in range(1, d):
             r -= A[i][j] * mean[j]
         resid.append(r)
-    deficient = np.zeros(B, dtype=bool)
-    L = [[None] * d for _ in range(d)]
-    inv = [None] * d
-    for j in range(d):
-        d0 = A[j][j]
-        s = d0.copy()
-        for q in range(j):
-            s -= L[j][q] * L[j][q]
-        bad = ~(s > tol * np.abs(d0))
-        if bad.any():
-            deficient |= bad
-            s = np.where(bad, 1.0, s)
-        r = 1.0 / np.sqrt(s)
-        if bad.any():
-            r = np.where(bad, 0.0, r)
-        inv[j] = r
-        for i in range(j + 1, d):
-            t = A[i][j].copy()
-            for q in range(j):
-                t -= L[i][q] * L[j][q]
-            t *= r
-            L[i][j] = t
-    X = [None] * d
-    for i in range(d):
-        t = resid[i]
-        for q in range(i):
-            t -= L[i][q] * X[q]
-        t *= inv[i]
-        X[i] = t
-    for i in range(d - 1, -1, -1):
-        t = X[i]
-        for q in range(i + 1, d):
-            t -= L[q][i] * X[q]
-        t *= inv[i]
-    return np.stack(X), deficient
+    return _chol_rows_solve(A, d, B, resid, tol, "hold")
