@@ -89,6 +89,8 @@ class _Class:
     #: ``(T + d, V_c)`` (``(0, V_c)``: none), or None when stale (see
     #: ``GBPEngine._update_beliefs``)
     part: dict | None = None
+    #: a group's sum was replaced by a fresh one: the beliefs are to be re-summed
+    dirty: bool = False
     #: (V_c,) bool: beliefs changed since the means were last solved (see ``mean``)
     pending: Array | None = None
     #: ``(weakref to the engine, class index)``: who solves the pending means
@@ -147,6 +149,9 @@ class _GroupState:
         self.echo_self: list[bool] = []
         #: per slot ``(targets, echo slot, echo row, echo is own)``, set by the engine
         self.layout: list | None = None
+        #: per slot, its targets as regular blocks ``(start, n1, n2, stride)`` (variable
+        #: ``start + stride i + k`` for row ``i n2 + k``: e.g. chains) or None
+        self.blocks: list = [None] * len(group.dims)
         #: per slot: does any factor ever send to it
         self.sends = [bool(group.send[:, s].any()) for s in range(len(group.dims))]
         #: per slot: are its variables distinct (its messages sum by assignment)
@@ -292,6 +297,10 @@ class GBPEngine:
                     lay.append((self.loc[g.var[:, s]], eslot, erow, own))
                 gs.layout = lay
                 gs.echo_self = [x[3] for x in lay]
+                gs.blocks = [
+                    _affine_blocks(x[0], self.classes[self._cls_of_dim[d]].var.size)
+                    for x, d in zip(lay, g.dims, strict=True)
+                ]
             for s, d in enumerate(g.dims):
                 c = self._cls_of_dim[d]
                 tgt, eslot, erow, own = gs.layout[s]
@@ -361,6 +370,7 @@ class GBPEngine:
             gs.sends[s] = gs.sends[s] or bool(send[:, s].any())  # True is always safe
         gs.needs_inc = [a == 1 or any(gs.sends[:t] + gs.sends[t + 1 :]) for t in range(a)]
         gs.layout = None
+        gs.blocks = [None] * a  # (recomputed with the next layout)
         gs.pair_P = None
         gs.sent[rows] = False
         gs.active[rows] = False
@@ -652,9 +662,11 @@ class GBPEngine:
             if not upd.any():
                 continue
             if self._fused_rank1(gs, relinearise_all):
-                if self._rank1_step(gs, upd, refresh, receive_all, keep_incoming):
+                changed, parts = self._rank1_step(gs, upd, refresh, receive_all, keep_incoming)
+                if changed:
                     for c in set(gs.cls):
-                        self.classes[c].part[gi] = None
+                        self.classes[c].part[gi] = None if parts is None else parts.get(c)
+                        self.classes[c].dirty = True
                 continue
             if self._linear_pair(gs, upd, refresh):
                 self._linear_pair_step(gs)
@@ -719,7 +731,15 @@ class GBPEngine:
         cl = self.classes[gs.cls[0]]
         B = gs.g.size
         both = slice(gs.off[0], gs.off[0] + 2 * B)  # slot 0's messages, then slot 1's
-        x = np.take(cl.bel, cl.target[both], axis=1)
+        if gs.blocks[0] is not None and gs.blocks[1] is not None:
+            R = cl.bel.shape[0]
+            x = np.empty((R, 2 * B))
+            for s in (0, 1):  # regular blocks of variables (chains): strided copies
+                start, n1, n2, stride = gs.blocks[s]
+                src = cl.bel.reshape(R, n1, stride)[:, :, start : start + n2]
+                x[:, s * B : (s + 1) * B].reshape(R, n1, n2)[...] = src
+        else:
+            x = np.take(cl.bel, cl.target[both], axis=1)
         x -= cl.msg[:, both]
         cl.inc[:, both] = x
         T = cl.iu.size
@@ -751,12 +771,17 @@ class GBPEngine:
         refresh: Mapping[int, Array] | None,
         receive_all: bool,
         keep_incoming: bool = True,
-    ) -> bool:
+    ) -> tuple[bool, dict | None]:
         """The update of a :meth:`_fused_rank1` group in one pass, the numbers of the
         generic one (relinearise, receive, send by Sherman–Morrison, skipped factors
         send zero): the potentials feed the messages directly. Returns whether any
-        message changed."""
+        message changed and, when every factor holding a message updated, the group's
+        messages summed per variable per class (else None: summed when needed)."""
         g = gs.g
+        # every factor that holds a message updates: the group's sums are those of the
+        # new messages alone
+        covers = not gs.sent[~upd].any()
+        fresh: dict | None = {} if covers else None
         rows = np.flatnonzero(upd)
         x = self._slot_means(gs, rows)  # (D, b)
         xs = [np.ascontiguousarray(x[ix[0] : ix[-1] + 1].T) for ix in gs.slot_idx]
@@ -775,7 +800,7 @@ class GBPEngine:
         work = act if every else act | gs.sent[rows]  # rows that compute (or clear)
         all_work = every or bool(work.all())
         if not (all_work or work.any()):
-            return False
+            return False, None
         pos = None  # position of each row in the refreshed rows (None: the same)
         if not receive_all:
             if all_work:
@@ -855,6 +880,9 @@ class GBPEngine:
                 m = gs.off[s] + a_rows
                 cl.msg_lam[:, m] = lam
                 cl.msg_eta[:, m] = eta_s
+                if fresh is not None:
+                    part = _scatter_sum(np.concatenate([lam, eta_s]), cl.target[m], cl.var.size)
+                    fresh[c] = part if c not in fresh else fresh[c] + part
         if clear.size:
             for s, c in enumerate(gs.cls):
                 if not gs.sends[s]:
@@ -866,7 +894,10 @@ class GBPEngine:
             gs.sent[rows] = act
         else:
             gs.sent[rows[work]] = act[work]
-        return True
+        if fresh is not None:
+            V = {c: self.classes[c].var.size for c in gs.cls}
+            fresh = {c: fresh.get(c, np.zeros((0, V[c]))) for c in gs.cls}
+        return True, fresh
 
     def _refresh_incoming(
         self,
@@ -1046,7 +1077,7 @@ class GBPEngine:
         if V == 0:
             return 0.0
         stale = [gi for gi, p in cl.part.items() if p is None]
-        if not stale and cl.part:
+        if not stale and not cl.dirty and cl.part:
             # no message changed: beliefs are where they were (means may be pending)
             return self._solve_means(c) if means else 0.0
         for gi in stale:
@@ -1067,6 +1098,7 @@ class GBPEngine:
         # belief is rounding): the step is solved for those variables only
         cl.pending |= (bel != cl.bel).any(axis=0)
         cl.set_bel(bel)
+        cl.dirty = False
         return self._solve_means(c) if means else 0.0
 
     def _solve_means(self, c: int) -> float:
@@ -1125,8 +1157,16 @@ class GBPEngine:
                 if idx.size == 0:
                     continue
                 msg = np.take(cl.msg, idx, axis=1)
-            tgt = cl.target[idx]
             R = msg.shape[0]
+            blocks = gs.blocks[s] if isinstance(idx, slice) and gs.unique_slot[s] else None
+            if blocks is not None:  # regular blocks of variables: strided views, no gather
+                start, n1, n2, stride = blocks
+                if out is None:
+                    out = np.zeros((R, V))
+                dst = out.reshape(R, n1, stride)[:, :, start : start + n2]
+                dst += msg.reshape(R, n1, n2)
+                continue
+            tgt = cl.target[idx]
             if gs.unique_slot[s]:  # each variable receives at most one of the slot's messages
                 if out is None:
                     out = np.zeros((R, V))
@@ -1134,13 +1174,11 @@ class GBPEngine:
                 else:
                     out[:, tgt] += msg
                 continue
-            # one bincount over (row, variable) pairs sums every row at once
-            flat = tgt + (V * np.arange(R))[:, None]
-            summed = np.bincount(flat.ravel(), weights=msg.ravel(), minlength=R * V)
+            summed = _scatter_sum(msg, tgt, V)
             if out is None:
-                out = summed.reshape(R, V)
+                out = summed
             else:
-                out += summed.reshape(R, V)
+                out += summed
         return np.zeros((0, V)) if out is None else out
 
     def refresh_beliefs(
@@ -1223,6 +1261,35 @@ _BLOCK = 8192
 
 #: Message entries below this fraction of the factor's own block are cancellation noise.
 _NOISE = 1e-12
+
+
+def _affine_blocks(tgt: Array, V: int) -> tuple[int, int, int, int] | None:
+    """``(start, n1, n2, stride)`` if ``tgt`` ``(n,)`` is ``start + stride i + k`` for
+    ``i < n1, k < n2`` (row-major) with ``n1 stride = V`` and ``start + n2 <= stride``
+    (so ``(R, V)`` arrays view it as ``[:, :, start : start + n2]`` of ``(R, n1, stride)``);
+    else None."""
+    n = tgt.size
+    if n == 0:
+        return None
+    breaks = np.flatnonzero(np.diff(tgt) != 1)
+    n2 = int(breaks[0]) + 1 if breaks.size else n
+    if n % n2:
+        return None
+    n1 = n // n2
+    stride = int(tgt[n2] - tgt[0]) if n1 > 1 else V
+    start = int(tgt[0])
+    if stride <= 0 or n1 * stride != V or start + n2 > stride:
+        return None
+    expect = start + stride * np.arange(n1)[:, None] + np.arange(n2)
+    return (start, n1, n2, stride) if np.array_equal(tgt.reshape(n1, n2), expect) else None
+
+
+def _scatter_sum(msg: Array, tgt: Array, V: int) -> Array:
+    """Messages ``(R, n)`` summed per target variable ``(n,)`` into ``(R, V)``: one
+    bincount over (row, variable) pairs sums every row at once."""
+    R = msg.shape[0]
+    flat = tgt + (V * np.arange(R))[:, None]
+    return np.bincount(flat.ravel(), weights=msg.ravel(), minlength=R * V).reshape(R, V)
 
 
 def _clean(lam: Array, eta: Array, thr: Array, full: Array) -> Array:

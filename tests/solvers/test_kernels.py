@@ -196,3 +196,25 @@ def test_support_clean_matches_clean():
     e2 = _clean_support(l2, eta.copy(), thr, full, support)
     assert np.array_equal(l1, l2) and np.array_equal(e1, e2)
     assert not l1[:, :10].any() and not e1[:, :10].any()
+
+
+def test_affine_blocks_and_their_sums():
+    """Regular blocks of targets (a chain's slots) are found exactly, and summing through
+    their strided views equals the scatter-add."""
+    from gbp_gtsam.solvers.engine import _affine_blocks, _scatter_sum
+
+    N, K = 5, 7
+    V = N * K
+    slot0 = (np.arange(N)[:, None] * K + np.arange(K - 1)).ravel()
+    slot1 = slot0 + 1
+    assert _affine_blocks(slot0, V) == (0, N, K - 1, K)
+    assert _affine_blocks(slot1, V) == (1, N, K - 1, K)
+    assert _affine_blocks(slot0[::-1].copy(), V) is None
+    assert _affine_blocks(np.array([0, 1, 3, 4, 7]), V) is None
+    assert _affine_blocks(slot0, V + 1) is None  # the blocks must tile the variables
+    rng = np.random.default_rng(2)
+    msg = rng.normal(size=(3, slot1.size))
+    start, n1, n2, stride = _affine_blocks(slot1, V)
+    out = np.zeros((3, V))
+    out.reshape(3, n1, stride)[:, :, start : start + n2] += msg.reshape(3, n1, n2)
+    np.testing.assert_array_equal(out, _scatter_sum(msg, slot1, V))
