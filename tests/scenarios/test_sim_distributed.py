@@ -30,4 +30,20 @@ def test_batched_equals_per_robot_reference(gamma, schedule):
         for ra, rb in zip(a.robots, b.robots, strict=True):
             assert np.abs(ra.mean - rb.mean).max() < 1e-9
             assert np.abs(ra.state - rb.state).max() < 1e-9
-    assert a.engine.groups[-1].g.size > 0  # the robots did interact
+    assert a.inter_robot_copies > 0  # the robots did interact
+
+
+@pytest.mark.parametrize("gamma", [0.0, 0.4])
+def test_rebuilt_inter_robot_group_equals_reference(monkeypatch, gamma):
+    """The other way of keeping the engine across timesteps (the inter-robot group
+    rebuilt and its copies' messages carried over, taken when the slot table runs out
+    or is compacted) gives the reference's numbers too."""
+    kw = dict(gamma=gamma, schedule="interleave-evenly", seed=5)
+    a, b = crowd(Simulator, **kw), crowd(ReferenceSimulator, **kw)
+    monkeypatch.setattr(Simulator, "_refit", lambda self, eng, links, means: None)
+    for _ in range(10):
+        a.step()
+        b.step()
+        for ra, rb in zip(a.robots, b.robots, strict=True):
+            assert np.abs(ra.mean - rb.mean).max() < 1e-9
+    assert a.inter_robot_copies > 0
