@@ -783,8 +783,10 @@ class GBPEngine:
         covers = not gs.sent[~upd].any()
         fresh: dict | None = {} if covers else None
         rows = np.flatnonzero(upd)
-        x = self._slot_means(gs, rows)  # (D, b)
-        xs = [np.ascontiguousarray(x[ix[0] : ix[-1] + 1].T) for ix in gs.slot_idx]
+        xs = []  # per slot, the means (b, d) of its variables
+        for s, c in enumerate(gs.cls):
+            cl = self.classes[c]
+            xs.append(np.take(cl.mean, self.loc[g.var[rows, s]], axis=1).T)
         params = {k: np.take(v, rows, axis=0) for k, v in g.params.items()}
         new = g.kind.advance(xs, params)
         if new:
@@ -832,6 +834,7 @@ class GBPEngine:
             # generic updates and its staleness test need them
             store = self.opt.relinearize != "always"
             if store:
+                x = np.concatenate([xi.T for xi in xs], axis=0)  # (D, b)
                 gs.lin_mean[:, a_rows] = x if a_loc is None else x[:, a_loc]
                 gs.pot_eta[:, a_rows] = eta
                 gs.vec[:, a_rows] = vec
