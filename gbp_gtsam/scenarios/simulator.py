@@ -129,13 +129,19 @@ class PlannerConfig:
 class SeenInterRobot(FactorKind):
     """The inter-robot kind linearised at the *other* robot's mean as last received.
 
-    Per-instance params: ``d_safe`` ``()`` and ``seen`` ``(4,)``, the other robot's
-    state as last communicated; it replaces ``xs[1]`` everywhere.
+    Per-instance params: ``d_safe`` ``()``, ``stale`` ``()`` (bool: the link is down)
+    and ``seen`` ``(4,)``, the other robot's state as last communicated. A stale copy
+    sees the other robot at ``seen`` instead of ``xs[1]`` (its current mean, which an up
+    link hears at every exchange).
     """
 
     base: InterRobotFactor = field(default_factory=InterRobotFactor)
     name: ClassVar[str] = "inter_robot_seen"
-    param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {"d_safe": (), "seen": (4,)}
+    param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {
+        "d_safe": (),
+        "stale": (),
+        "seen": (4,),
+    }
 
     @property
     def dims(self) -> tuple[int, ...]:
@@ -145,17 +151,27 @@ class SeenInterRobot(FactorKind):
     def residual_dim(self) -> int:
         return 1
 
+    @staticmethod
+    def other(xs: Sequence[Array], params: Params) -> Array:
+        """The other robot's state ``(B, 4)`` as this copy sees it."""
+        stale = np.asarray(params["stale"], dtype=bool).reshape(-1)
+        if stale.all():
+            return np.asarray(params["seen"], dtype=float)
+        if not stale.any():
+            return np.asarray(xs[1], dtype=float)
+        return np.where(stale[:, None], params["seen"], xs[1])
+
     def error(self, xs: Sequence[Array], params: Params):
-        return self.base.error((xs[0], params["seen"]), {"d_safe": params["d_safe"]})
+        return self.base.error((xs[0], self.other(xs, params)), {"d_safe": params["d_safe"]})
 
     def information(self, params: Params, batch: int) -> Array:
         return self.base.information(params, batch)
 
     def skip(self, xs: Sequence[Array], params: Params) -> Array:
-        return self.base.skip((xs[0], params["seen"]), {"d_safe": params["d_safe"]})
+        return self.base.skip((xs[0], self.other(xs, params)), {"d_safe": params["d_safe"]})
 
     def linearize(self, xs: Sequence[Array], params: Params) -> Linearization:
-        return self.base.linearize((xs[0], params["seen"]), {"d_safe": params["d_safe"]})
+        return self.base.linearize((xs[0], self.other(xs, params)), {"d_safe": params["d_safe"]})
 
     def rank1_potentials(self, xs: Sequence[Array], params: Params):
         """:meth:`skip` and the rank-1 potentials of :meth:`linearize` from one geometry
@@ -167,7 +183,7 @@ class SeenInterRobot(FactorKind):
             lin = self.linearize(xs, params)
             return self.skip(xs, params), lin.eta.T, lin.row.T
         xa = np.asarray(xs[0], dtype=float)
-        xb = np.asarray(params["seen"], dtype=float)
+        xb = self.other(xs, params)
         rho, u, d_safe = base._geometry((xa, xb), {"d_safe": params["d_safe"]})
         B = rho.shape[0]
         inside = rho < d_safe
@@ -406,6 +422,8 @@ class Simulator:
             cl.pending = np.zeros(N * K, dtype=bool)
             eng.groups[0].g.params["target"] = targets
             edited = [0, len(eng.groups) - 1]  # the anchors' and the inter-robot messages
+        # a copy whose link is down sees the other robot where it last heard of it
+        eng.groups[-1].g.params["stale"][:] = np.repeat(~table.up, K - 1)
         self._reset_anchors(eng)
         eng.refresh_beliefs(means=False, groups=edited)
         self._carry = {"engine": eng, "rid": rid, "code": table.code.copy(), "table": table}
@@ -450,7 +468,11 @@ class Simulator:
             "var": var,
             "send": send,
             "echo": echo,
-            "params": {"d_safe": np.repeat(d_safe, m), "seen": np.take(means, var[:, 1], 0)},
+            "params": {
+                "d_safe": np.repeat(d_safe, m),
+                "stale": np.zeros(rows.size, dtype=bool),
+                "seen": np.take(means, var[:, 1], 0),
+            },
         }
 
     def _refit(self, eng: GBPEngine, links: Links, means: Array) -> Links | None:
@@ -650,7 +672,10 @@ class Simulator:
                 x[:, late] = np.take(heard["bel"], other, axis=1) - np.take(
                     msg, ogi.off[0] + ogi.g.echo[r, 1] // 2, axis=1
                 )
-                seen[late] = np.take(heard["mean"], other, axis=1).T
+            # every up link heard the other robot's mean at the last external pass
+            up = np.flatnonzero(heard["up"][rows])
+            if up.size:
+                seen[up] = np.take(heard["mean"], ogi.g.var[rows[up], 1], axis=1).T
         return x, seen
 
     @property
@@ -712,7 +737,6 @@ class Simulator:
         seen = gi.g.params["seen"]
         twin = gi.g.echo[:, 1] // 2  # the copy whose message forms a copy's incoming one
         self._heard = None
-        other = gi.g.var[:, 1]
         reach2 = (gi.g.params["d_safe"] * (1.0 + 1e-9)) ** 2
         reach2[~np.repeat(links.code >= 0, self.K - 1)] = -1.0  # free slots: never near
         near = _NearCopies(
@@ -736,10 +760,6 @@ class Simulator:
             cand = gi.sent.copy()
             cand[near.within(mean)] = True
             last = it == last_ext
-            hear = np.flatnonzero(cand)
-            if any_down:
-                hear = hear[~down[hear]]
-            seen[hear] = np.take(mean, other[hear], axis=1).T
             if last:
                 # every up link receives now; a non-candidate's reception is only used
                 # if its link goes down, so it is left for then (_carry_links) from a
@@ -751,7 +771,11 @@ class Simulator:
                     eng._refresh_incoming(gi, np.flatnonzero(eager), refresh_map)
                     lazy &= ~eager
                 self._heard = {
-                    "group": gi, "bel": cl.bel.copy(), "mean": mean.copy(), "lazy": lazy
+                    "group": gi,
+                    "bel": cl.bel.copy(),
+                    "mean": mean.copy(),
+                    "lazy": lazy,
+                    "up": ~down & gi.g.send[:, 0],  # the live copies that heard
                 }
             eng.iterate(
                 update={**none_int, ir: cand},

@@ -15,14 +15,22 @@ def test_seen_rank1_potentials_match_linearize():
     xa = rng.normal(scale=2.0, size=(B, 4))
     seen = rng.normal(scale=2.0, size=(B, 4))
     seen[:5] = xa[:5]  # coincident positions: the velocity fallback
-    params = {"d_safe": np.full(B, 2.2), "seen": seen}
+    xb = rng.normal(scale=2.0, size=(B, 4))  # the other robot's current mean
+    stale = rng.random(B) < 0.5  # down links see `seen`, up links the current mean
+    params = {"d_safe": np.full(B, 2.2), "stale": stale, "seen": seen}
     kind = SeenInterRobot(InterRobotFactor(sigma=0.01))
-    skip, eta, row = kind.rank1_potentials([xa, None], params)
-    lin = kind.linearize([xa, None], params)
-    assert np.array_equal(skip, kind.skip([xa, None], params))
+    xs = [xa, xb]
+    skip, eta, row = kind.rank1_potentials(xs, params)
+    lin = kind.linearize(xs, params)
+    assert np.array_equal(skip, kind.skip(xs, params))
     assert skip.any() and not skip.all()
     assert np.array_equal(eta, lin.eta.T)
     assert np.array_equal(row, lin.row.T)
+    seen_by = kind.other(xs, params)
+    assert np.array_equal(seen_by[stale], seen[stale])
+    assert np.array_equal(seen_by[~stale], xb[~stale])
+    plain = InterRobotFactor(sigma=0.01).linearize((xa, seen_by), {"d_safe": params["d_safe"]})
+    assert np.array_equal(plain.eta, lin.eta)
 
 
 def test_pair_kernel_matches_two_calls():
