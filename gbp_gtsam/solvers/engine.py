@@ -780,7 +780,7 @@ class GBPEngine:
         g = gs.g
         # every factor that holds a message updates: the group's sums are those of the
         # new messages alone
-        covers = not gs.sent[~upd].any()
+        covers = not np.any(gs.sent > upd)  # (sent and not updating)
         fresh: dict | None = {} if covers else None
         rows = np.flatnonzero(upd)
         xs = []  # per slot, the means (b, d) of its variables
@@ -1166,8 +1166,10 @@ class GBPEngine:
                 start, n1, n2, stride = blocks
                 if out is None:
                     out = np.zeros((R, V))
-                dst = out.reshape(R, n1, stride)[:, :, start : start + n2]
-                dst += msg.reshape(R, n1, n2)
+                    out.reshape(R, n1, stride)[:, :, start : start + n2] = msg.reshape(R, n1, n2)
+                else:
+                    dst = out.reshape(R, n1, stride)[:, :, start : start + n2]
+                    dst += msg.reshape(R, n1, n2)
                 continue
             tgt = cl.target[idx]
             if gs.unique_slot[s]:  # each variable receives at most one of the slot's messages
