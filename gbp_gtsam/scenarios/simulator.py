@@ -9,8 +9,11 @@ message of the twin copy, so the batch is exactly BP on the joint graph (one fac
 per pair per k). A link whose radios are not both on keeps its stale incoming
 message and its stale view of the other robot's mean (the linearisation point).
 
-All robots' factors run in one :class:`~gbp_gtsam.solvers.GBPEngine`, rebuilt each
-timestep; messages of surviving factors are carried over by factor identity.
+All robots' factors run in one :class:`~gbp_gtsam.solvers.GBPEngine`, kept while the
+robots are the same: each timestep the anchors move and the inter-robot copies of pairs
+that came or went are redefined in their slots (a slot table with spare free slots); a
+spawn or despawn builds a new engine and carries surviving factors' messages over by
+factor identity.
 """
 
 from __future__ import annotations
@@ -719,7 +722,9 @@ class Simulator:
         Every other copy is skipped and already sends zero, so it has nothing to do
         until the timestep's last external iteration, where every up link receives
         (its incoming message and its view of the other robot are brought up to date:
-        what a link keeps while its radios are down).
+        what a link keeps while its radios are down). A non-candidate's reception is
+        formed only if its link goes down (from a snapshot of that pass, see
+        :meth:`_received`); an up copy sees the other robot's current mean.
         """
         eng, links = self._build(links)  # links: as laid out in the engine's slots
         self.engine = eng
