@@ -1318,29 +1318,27 @@ def _clean(lam: Array, eta: Array, thr: Array, full: Array) -> Array:
 
 
 @functools.cache
-def _support_index(d: int, support: tuple[int, ...]) -> tuple[Array, Array, Array, Array]:
-    """For packed ``(d, d)`` matrices and a coordinate ``support``: the support block's
-    packed index ``(k, k)``, its packed rows, the coordinates off it, its diagonal rows."""
+def _support_index(d: int, support: tuple[int, ...]) -> tuple[Array, Array, Array]:
+    """For packed ``(d, d)`` matrices and a coordinate ``support``: the packed rows of the
+    support block, its ``(k, k)`` packed index into those rows, the coordinates off it."""
     full = tri_index(d)[2]
     sup = np.asarray(support, dtype=np.int64)
     sub = full[np.ix_(sup, sup)]
-    return sub, np.unique(sub), np.setdiff1d(np.arange(d), sup), full[sup, sup]
+    rows = np.unique(sub)
+    return rows, np.searchsorted(rows, sub), np.setdiff1d(np.arange(d), sup)
 
 
 def _clean_support(lam: Array, eta: Array, thr: Array, full: Array, support: Array) -> Array:
     """:func:`_clean` for a message that is exactly zero off ``support`` (the coordinates
-    a rank-1 potential touches): only the support's entries are tested, and ``η`` is
-    zero off it (as :func:`_clean` makes it there: those rows carry no precision)."""
-    sub, rows, off, dia = _support_index(full.shape[0], tuple(int(i) for i in support))
+    a rank-1 potential touches): the support block is cleaned as a message of its own,
+    and ``η`` is zero off it (as :func:`_clean` makes it there: no precision)."""
+    rows, sub, off = _support_index(full.shape[0], tuple(int(i) for i in support))
     block = lam[rows]
-    np.copyto(block, 0.0, where=np.abs(block) <= thr)
+    eta_s = _clean(block, eta[support], thr, sub)
     lam[rows] = block
+    eta[support] = eta_s
     if off.size:
         eta[off] = 0.0
-    diag = lam[dia]
-    if not diag.all():
-        dead = ~np.any(lam[sub] != 0.0, axis=1)  # (k, B)
-        eta[support] = np.where(dead, 0.0, eta[support])
     return eta
 
 
