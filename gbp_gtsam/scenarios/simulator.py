@@ -148,11 +148,11 @@ class SeenInterRobot(FactorKind):
 
     @property
     def dims(self) -> tuple[int, ...]:
-        return (4, 4)
+        return self.base.dims
 
     @property
     def residual_dim(self) -> int:
-        return 1
+        return self.base.residual_dim
 
     @staticmethod
     def other(xs: Sequence[Array], params: Params) -> Array:
