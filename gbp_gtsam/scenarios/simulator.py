@@ -407,7 +407,7 @@ class Simulator:
             if same:  # the same robots: only the inter-robot group is rebuilt
                 eng = old["engine"]
                 old_gs, arrays = eng.replace_group(len(eng.groups) - 1, inter)
-                self._carry_links(eng, table, old_gs, arrays[0], old["code"])
+                self._carry_links(eng, table, old_gs, arrays[0], old["table"].code)
             else:
                 eng = self._new_engine(means, targets, inter)
                 self._carry_robots(eng, rid)
@@ -417,7 +417,7 @@ class Simulator:
                 if old is not None:
                     o = old["engine"]
                     arrays = (o.classes[0].msg, o.classes[0].inc)
-                    self._carry_links(eng, table, o.groups[-1], arrays, old["code"])
+                    self._carry_links(eng, table, o.groups[-1], arrays, old["table"].code)
         edited = None
         if same:
             cl = eng.classes[0]
@@ -429,7 +429,7 @@ class Simulator:
         eng.groups[-1].g.params["stale"][:] = np.repeat(~table.up, K - 1)
         self._reset_anchors(eng)
         eng.refresh_beliefs(means=False, groups=edited)
-        self._carry = {"engine": eng, "rid": rid, "code": table.code.copy(), "table": table}
+        self._carry = {"engine": eng, "rid": rid, "table": table}
         return eng, table
 
     def _slots(self, links: Links) -> Links:
@@ -514,9 +514,7 @@ class Simulator:
         if stale.size:
             rows = (stale[:, None] * m + np.arange(m)).ravel()
             cl = eng.classes[0]
-            inc, seen = self._received(gi, cl.msg, cl.inc, rows)
-            cl.inc[:, gi.off[1] + rows] = inc
-            gi.g.params["seen"][rows] = seen
+            self._keep_received(eng, gi, cl.msg, cl.inc, rows, rows)
         redo = np.concatenate([np.flatnonzero(gone), slot[new]])
         if redo.size:
             d = self._slot_rows(table, redo, means)
@@ -651,12 +649,19 @@ class Simulator:
         cl.msg[:, gi.off[0] + nr[held]] = np.take(msg, ogi.off[0] + orow[held], axis=1)
         stale = ~np.repeat(links.up, m)[nr]
         if stale.any():
-            nr_s, or_s = nr[stale], orow[stale]
-            inc_s, seen_s = self._received(ogi, msg, inc, or_s)
-            cl.inc[:, gi.off[1] + nr_s] = inc_s
-            gi.g.params["seen"][nr_s] = seen_s
+            self._keep_received(eng, ogi, msg, inc, orow[stale], nr[stale])
         gi.sent[nr] = ogi.sent[orow]
         gi.active[nr] = ogi.active[orow]
+
+    def _keep_received(
+        self, eng: GBPEngine, ogi: object, msg: Array, inc: Array, old: Array, new: Array
+    ) -> None:
+        """Copies ``new`` of the engine's inter-robot group keep what copies ``old`` of
+        ``ogi`` last received (see :meth:`_received`): a down link uses it stale."""
+        gi = eng.groups[-1]
+        x, seen = self._received(ogi, msg, inc, old)
+        eng.classes[0].inc[:, gi.off[1] + new] = x
+        gi.g.params["seen"][new] = seen
 
     def _received(self, ogi: object, msg: Array, inc: Array, rows: Array) -> tuple[Array, Array]:
         """What copies ``rows`` of the previous inter-robot group ``ogi`` last received:
