@@ -413,12 +413,16 @@ class GBPEngine:
         cl = self.classes[self.cls_of_var[i]]
         return cl.mean[:, self.loc[i]].copy()
 
+    def _means_per_slot(self, gs: _GroupState, rows: Array | slice) -> list[Array]:
+        """Per slot, the means ``(d_s, b)`` of the variables of ``rows`` of a group."""
+        return [
+            np.take(self.classes[c].mean, self.loc[gs.g.var[rows, s]], axis=1)
+            for s, c in enumerate(gs.cls)
+        ]
+
     def _slot_means(self, gs: _GroupState, rows: Array | slice) -> Array:
         """Stacked means ``(D, b)`` of the variables of ``rows`` of a group."""
-        parts = []
-        for s in range(len(gs.g.dims)):
-            cl = self.classes[gs.cls[s]]
-            parts.append(np.take(cl.mean, self.loc[gs.g.var[rows, s]], axis=1))
+        parts = self._means_per_slot(gs, rows)
         return np.concatenate(parts, axis=0) if len(parts) > 1 else parts[0]
 
     def values(self) -> gtsam.Values:
@@ -555,12 +559,7 @@ class GBPEngine:
             finite = np.isfinite(gs.pot_lam[:, :, rows]).all(axis=(0, 1))
         finite &= np.isfinite(gs.pot_eta[:, rows]).all(axis=0)
         if not finite.all():
-            r = rows[np.flatnonzero(~finite)[0]]
-            names = ", ".join(key_name(self.vars.keys[v]) for v in g.var[r])
-            raise GBPDivergenceError(
-                f"{g.label} factor on {names} linearised to a non-finite potential at "
-                f"iteration {self.iteration} (the estimate of {names} diverged)"
-            )
+            raise self._nonfinite_potential(g, rows[np.flatnonzero(~finite)[0]])
         for s, ix in enumerate(gs.slot_idx):
             sl = slice(int(ix[0]), int(ix[-1]) + 1)
             if gs.rank1:  # max |v_i v_j| over the slot's block is its largest v_i²
@@ -570,6 +569,14 @@ class GBPEngine:
                 gs.noise[s][rows] = _NOISE * np.abs(gs._lam[sl, sl][:, :, rows]).max(axis=(0, 1))
         gs.linearised[rows] = True
         gs.lin_mean[:, rows] = x
+
+    def _nonfinite_potential(self, g: FactorGroup, r: int) -> GBPDivergenceError:
+        """The error for factor ``r`` of ``g`` whose potential came out non-finite."""
+        names = ", ".join(key_name(self.vars.keys[v]) for v in g.var[r])
+        return GBPDivergenceError(
+            f"{g.label} factor on {names} linearised to a non-finite potential at "
+            f"iteration {self.iteration} (the estimate of {names} diverged)"
+        )
 
     def load_potentials(
         self, gi: int, lam: Array, eta: Array, noise: list[Array] | None = None
@@ -735,9 +742,10 @@ class GBPEngine:
             R = cl.bel.shape[0]
             x = np.empty((R, 2 * B))
             for s in (0, 1):  # regular blocks of variables (chains): strided copies
-                start, n1, n2, stride = gs.blocks[s]
-                src = cl.bel.reshape(R, n1, stride)[:, :, start : start + n2]
-                x[:, s * B : (s + 1) * B].reshape(R, n1, n2)[...] = src
+                n1, n2 = gs.blocks[s][1:3]
+                x[:, s * B : (s + 1) * B].reshape(R, n1, n2)[...] = _block_view(
+                    cl.bel, gs.blocks[s]
+                )
         else:
             x = np.take(cl.bel, cl.target[both], axis=1)
         x -= cl.msg[:, both]
@@ -783,10 +791,7 @@ class GBPEngine:
         covers = not np.any(gs.sent > upd)  # (sent and not updating)
         fresh: dict | None = {} if covers else None
         rows = np.flatnonzero(upd)
-        xs = []  # per slot, the means (b, d) of its variables
-        for s, c in enumerate(gs.cls):
-            cl = self.classes[c]
-            xs.append(np.take(cl.mean, self.loc[g.var[rows, s]], axis=1).T)
+        xs = [x.T for x in self._means_per_slot(gs, rows)]  # per slot (b, d_s)
         params = {k: np.take(v, rows, axis=0) for k, v in g.params.items()}
         new = g.kind.advance(xs, params)
         if new:
@@ -822,12 +827,7 @@ class GBPEngine:
         if a_rows.size:
             if not (np.isfinite(vec).all() and np.isfinite(eta).all()):
                 bad = np.flatnonzero(~(np.isfinite(vec).all(0) & np.isfinite(eta).all(0)))
-                r = a_rows[bad[0]]
-                names = ", ".join(key_name(self.vars.keys[v]) for v in g.var[r])
-                raise GBPDivergenceError(
-                    f"{g.label} factor on {names} linearised to a non-finite potential at "
-                    f"iteration {self.iteration} (the estimate of {names} diverged)"
-                )
+                raise self._nonfinite_potential(g, a_rows[bad[0]])
             gs.linearised[a_rows] = True
             # under "always" the stored potentials and linearisation points are never
             # read again (every update relinearises): only a threshold policy's later
@@ -1163,13 +1163,13 @@ class GBPEngine:
             R = msg.shape[0]
             blocks = gs.blocks[s] if isinstance(idx, slice) and gs.unique_slot[s] else None
             if blocks is not None:  # regular blocks of variables: strided views, no gather
-                start, n1, n2, stride = blocks
+                src = msg.reshape(R, blocks[1], blocks[2])
                 if out is None:
                     out = np.zeros((R, V))
-                    out.reshape(R, n1, stride)[:, :, start : start + n2] = msg.reshape(R, n1, n2)
+                    _block_view(out, blocks)[...] = src
                 else:
-                    dst = out.reshape(R, n1, stride)[:, :, start : start + n2]
-                    dst += msg.reshape(R, n1, n2)
+                    dst = _block_view(out, blocks)
+                    dst += src
                 continue
             tgt = cl.target[idx]
             if gs.unique_slot[s]:  # each variable receives at most one of the slot's messages
@@ -1287,6 +1287,13 @@ def _affine_blocks(tgt: Array, V: int) -> tuple[int, int, int, int] | None:
         return None
     expect = start + stride * np.arange(n1)[:, None] + np.arange(n2)
     return (start, n1, n2, stride) if np.array_equal(tgt.reshape(n1, n2), expect) else None
+
+
+def _block_view(a: Array, blocks: tuple[int, int, int, int]) -> Array:
+    """The ``(R, n1, n2)`` strided view of ``a`` ``(R, V)`` (contiguous rows) on the
+    variables of :func:`_affine_blocks` ``blocks``."""
+    start, n1, n2, stride = blocks
+    return a.reshape(a.shape[0], n1, stride)[:, :, start : start + n2]
 
 
 def _scatter_sum(msg: Array, tgt: Array, V: int) -> Array:
