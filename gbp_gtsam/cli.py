@@ -12,6 +12,9 @@ import json
 import sys
 from collections.abc import Sequence
 
+#: Exit code of a run in which the guard flagged robots or GBP diverged.
+EXIT_FLAGGED = 4
+
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gbp-gtsam", description=__doc__)
@@ -41,6 +44,12 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default=None, help="results folder (default: runs/SCENARIO)")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--no-gif", action="store_true")
+    run.add_argument(
+        "--accept-flagged",
+        action="store_true",
+        help="exit 0 even if the guard flagged robots (non-physical speed, off the map, "
+        "non-finite state); default: exit code 4",
+    )
     from gbp_gtsam.experiments import EXPERIMENTS
 
     exp = sub.add_parser(
@@ -89,13 +98,14 @@ def _experiment(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
     )
     print(rep["text"])
     total = len(rep["records"])
-    failed = sum(r["status"] != "ok" for r in rep["records"])
+    failed, flagged = rep["failed"], rep["flagged"]
     print(
-        f"{rep['ran']} of {total} cases ran ({total - rep['ran']} resumed), {failed} failed; "
-        f"results in {out}/: " + ", ".join(sorted(p.name for p in rep["paths"].values())),
+        f"{rep['ran']} of {total} cases ran ({total - rep['ran']} resumed), {failed} failed, "
+        f"{flagged} flagged; results in {out}/: "
+        + ", ".join(sorted(p.name for p in rep["paths"].values())),
         file=sys.stderr,
     )
-    return 1 if failed else 0
+    return 1 if failed else (EXIT_FLAGGED if flagged else 0)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -162,4 +172,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     print(json.dumps({k: m.get(k) for k in keys}, default=float))
     print(f"results in {out}/", file=sys.stderr)
+    if m["outcome"] == "diverged" or m["robots_flagged"]:
+        print(
+            f"gbp-gtsam: {m['robots_flagged']} robot(s) flagged by the guard "
+            f"({', '.join(f'{n} {k}' for k, n in m['flags'].items() if n)})"
+            + (f"; the run stopped: {m['error']}" if m["outcome"] == "diverged" else ""),
+            file=sys.stderr,
+        )
+        if not args.accept_flagged:
+            return EXIT_FLAGGED
     return 0

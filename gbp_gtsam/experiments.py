@@ -97,6 +97,14 @@ def run_case(case: Case) -> dict[str, Any]:
         plots=False,
     )
     out = {k: m.get(k) for k in SCALAR_METRICS}
+    if m["outcome"] != "completed" or m["robots_flagged"]:
+        # ran, but a robot's state was not physical: recorded, never averaged in
+        out["flagged"] = {
+            "outcome": m["outcome"],
+            "robots": [s["rid"] for s in m["robot_status"] if set(s["flags"]) - {"not_arrived"}],
+            "flags": m["flags"],
+            "error": m["error"],
+        }
     steps = max(int(m.get("steps") or 0), 1)
     out["wall_time_per_step_s"] = m["wall_time_s"] / steps
     out["ppd_rmse_per_robot"] = list(m.get("ppd_rmse_per_robot") or [])
@@ -748,10 +756,28 @@ def run_experiment(
     # records resumed from disk started before this call
     ran = sum(1 for r in records if r.get("timing", {}).get("started", "") >= started)
     rep = exp.report(records, out)
-    failed = [r for r in records if r["status"] != "ok"]
+    failed = [r for r in records if r["status"] == "failed"]
+    flagged = [r for r in records if r["status"] == "flagged"]
     text = rep["text"]
     if failed:
         text += f"\n{len(failed)} case(s) failed, e.g. {failed[0]['case']['name']}: " + str(
             (failed[0].get("error") or {}).get("message")
         )
-    return {"records": records, "paths": rep["paths"], "text": text, "ran": ran}
+    if flagged:
+        text += (
+            f"\n{len(flagged)} case(s) flagged (non-physical robot states; left out of the "
+            "means above): "
+            + "; ".join(
+                f"{r['case']['name']}: robots {r['result']['flagged']['robots']} "
+                f"{ {k: v for k, v in r['result']['flagged']['flags'].items() if v} }"
+                for r in flagged
+            )
+        )
+    return {
+        "records": records,
+        "paths": rep["paths"],
+        "text": text,
+        "ran": ran,
+        "failed": len(failed),
+        "flagged": len(flagged),
+    }

@@ -17,9 +17,16 @@ Array = np.ndarray
 #: Relative pivot floor: a pivot below ``PIVOT_TOL * M_jj`` carries no new information.
 PIVOT_TOL = 1e-12
 
+#: A belief's pivot below ``RANK_TOL`` times its largest diagonal entry is rounding noise.
+RANK_TOL = 1e-9
+
 
 def chol_solve(
-    A: Array, Y: Array, tol: float = PIVOT_TOL, singular: str = "marginalise"
+    A: Array,
+    Y: Array,
+    tol: float = PIVOT_TOL,
+    singular: str = "marginalise",
+    rank_tol: float = 0.0,
 ) -> tuple[Array, Array]:
     """Solve ``A X = Y`` for a batch of symmetric positive semi-definite ``A``.
 
@@ -34,21 +41,30 @@ def chol_solve(
             (1 where ``A_jj = 0``), the limit of integrating the direction out, as
             a Schur complement needs. ``"hold"``: it is held where it is: that
             component of the solution is zero (the right step for a mean update).
+        rank_tol: also treat a pivot below ``rank_tol`` times the matrix's largest
+            diagonal entry as singular (rounding noise of a sum of low-rank terms;
+            :data:`RANK_TOL` for beliefs), 0 = off.
 
     Returns:
         ``X`` ``(n, k, B)`` and ``deficient`` ``(B,)``: True where a pivot was singular.
     """
     n, _, B = A.shape
-    return _chol_rows_solve(A, n, B, [Y[i] for i in range(n)], tol, singular)
+    return _chol_rows_solve(A, n, B, [Y[i] for i in range(n)], tol, singular, rank_tol)
 
 
 def _chol_rows_solve(
-    A, n: int, B: int, Y: list, tol: float, singular: str
+    A, n: int, B: int, Y: list, tol: float, singular: str, rank_tol: float = 0.0
 ) -> tuple[Array, Array]:
     """:func:`chol_solve` on matrix entries ``A[i][j]`` (``(B,)`` rows: an ``(n, n, B)``
     array, or nested lists of a packed one's rows) and right-hand-side rows ``Y[i]``
     (``(k, B)`` or ``(B,)``, consumed)."""
     deficient = np.zeros(B, dtype=bool)
+    scale = None
+    if rank_tol > 0.0:
+        scale = np.abs(A[0][0])
+        for j in range(1, n):
+            scale = np.maximum(scale, np.abs(A[j][j]))
+        scale = rank_tol * scale
     L = [[None] * n for _ in range(n)]  # lower factor, rows of (B,)
     inv = [None] * n  # 1 / L_jj (0 for held directions)
     for j in range(n):
@@ -57,6 +73,8 @@ def _chol_rows_solve(
         for q in range(j):
             s -= L[j][q] * L[j][q]
         floor = tol * np.abs(d0)
+        if scale is not None:
+            floor = np.maximum(floor, scale)
         bad = ~(s > floor)
         if bad.any():
             deficient |= bad
@@ -405,7 +423,7 @@ def schur_rows_rank1_support(
 
 
 def newton_step_packed(
-    lam: Array, eta: Array, mean: Array, tol: float = PIVOT_TOL
+    lam: Array, eta: Array, mean: Array, tol: float = PIVOT_TOL, rank_tol: float = RANK_TOL
 ) -> tuple[Array, Array]:
     """The Newton step ``Λ⁻¹ (η − Λ μ)`` of a batch of beliefs in packed form.
 
@@ -424,4 +442,4 @@ def newton_step_packed(
         for j in range(1, d):
             r -= A[i][j] * mean[j]
         resid.append(r)
-    return _chol_rows_solve(A, d, B, resid, tol, "hold")
+    return _chol_rows_solve(A, d, B, resid, tol, "hold", rank_tol)

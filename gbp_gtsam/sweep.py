@@ -18,8 +18,9 @@ Rules for ``fn``:
 * returns a JSON-serialisable ``dict`` (numpy scalars and arrays are converted).
 
 Starting a sweep again with the same ``out_dir`` skips cases whose record is valid and
-``"ok"``; failed, missing and corrupt ones run again. An interrupted sweep
-(``KeyboardInterrupt``, a worker process that dies) keeps everything finished so far.
+finished, ``"ok"`` or ``"flagged"`` (see :data:`DONE`); failed, missing and corrupt ones
+run again. An interrupted sweep (``KeyboardInterrupt``, a worker process that dies) keeps
+everything finished so far.
 
 Example::
 
@@ -70,6 +71,15 @@ CaseFn = Callable[["Case"], dict]
 
 #: Columns every flattened row starts with (see :func:`results_table`).
 BASE_COLUMNS = ("case_id", "name", "seed", "status", "error", "duration_s")
+
+#: Statuses of a finished case (kept on resume): ``"ok"``, or ``"flagged"`` when the case
+#: function's result has a truthy ``"flagged"`` entry (it ran to the end, but its result
+#: must not be averaged with the others: e.g. robots the guard flagged as non-physical).
+DONE = ("ok", "flagged")
+
+
+def _flagged(result: Mapping | None) -> bool:
+    return bool(result and result.get("flagged"))
 
 
 def _to_json(obj: Any) -> Any:
@@ -192,7 +202,7 @@ def _execute(fn: CaseFn, case: Case, attempt: int = 1, marker_dir: str | None = 
     return {
         "case_id": cid,
         "case": case.to_dict(),
-        "status": "ok" if error is None else "failed",
+        "status": "failed" if error is not None else ("flagged" if _flagged(result) else "ok"),
         "result": result,
         "error": error,
         "attempts": attempt,
@@ -245,11 +255,11 @@ def _read_record(path: Path) -> dict | None:
 
 
 def _finished(path: Path, case: Case) -> dict | None:
-    """The stored record of ``case`` if it is valid and ``"ok"``, else None."""
+    """The stored record of ``case`` if it is valid and finished (:data:`DONE`), else None."""
     rec = _read_record(path)
     if (
         rec is None
-        or rec.get("status") != "ok"
+        or rec.get("status") not in DONE
         or rec.get("case_id") != case.id
         or rec.get("case") != case.to_dict()
         or not isinstance(rec.get("result"), dict)
@@ -274,7 +284,7 @@ class _Progress:
     def __init__(self, total: int, skipped: int, enabled: bool, stream: TextIO | None = None):
         self.stream = stream if stream is not None else sys.stderr
         self.total, self.skipped = total, skipped
-        self.done, self.failed = skipped, 0
+        self.done, self.failed, self.flagged = skipped, 0, 0
         self.enabled = enabled and total > 0
         self.tty = self.enabled and bool(getattr(self.stream, "isatty", lambda: False)())
         self.interval = 0.1 if self.tty else 5.0
@@ -284,7 +294,8 @@ class _Progress:
     def update(self, status: str | None = None, name: str = "") -> None:
         if status is not None:
             self.done += 1
-            self.failed += status != "ok"
+            self.failed += status == "failed"
+            self.flagged += status == "flagged"
         self._show(name, status, final=False)
 
     def close(self) -> None:
@@ -298,7 +309,10 @@ class _Progress:
         parts = [f"{self.done}/{self.total} done"]
         if self.skipped:
             parts.append(f"{self.skipped} resumed")
-        parts += [f"{self.failed} failed", f"{_hms(elapsed)} elapsed", f"ETA {eta}"]
+        parts.append(f"{self.failed} failed")
+        if self.flagged:
+            parts.append(f"{self.flagged} flagged")
+        parts += [f"{_hms(elapsed)} elapsed", f"ETA {eta}"]
         return ", ".join(parts)
 
     def _show(self, name: str, status: str | None, final: bool) -> None:
@@ -337,12 +351,12 @@ class _State:
             rec = _finished(self.path(c), c)
             if rec is not None:
                 self.records[c.id] = rec
-                self.status[c.id] = "ok"
+                self.status[c.id] = rec["status"]
             else:
                 self.status[c.id] = "pending"
         for stale in self.case_dir.glob("*.running"):
             stale.unlink(missing_ok=True)
-        self.todo = [c for c in self.cases if self.status[c.id] != "ok"]
+        self.todo = [c for c in self.cases if self.status[c.id] not in DONE]
         self.progress = _Progress(len(self.cases), len(self.cases) - len(self.todo), progress)
 
     def path(self, case: Case) -> Path:
@@ -407,7 +421,7 @@ def run_sweep(
         fn: importable top-level ``fn(case) -> dict``; must seed its randomness from
             ``case.seed``.
         out_dir: where ``cases/*.json``, ``manifest.json`` and ``results.csv`` go; reusing it
-            resumes the sweep (valid ``"ok"`` records are kept, the rest re-run).
+            resumes the sweep (valid finished records are kept, the rest re-run).
         executor: ``"process"`` (a spawn-context ``ProcessPoolExecutor``), ``"serial"`` (in
             this process) or ``"dask"`` (``distributed``; needs the ``dask`` extra).
         workers: processes (default ``min(cases to run, os.cpu_count())``); for dask, the
@@ -419,7 +433,7 @@ def run_sweep(
 
     Returns:
         One record per case, in the order of ``cases``: ``{"case_id", "case", "status"
-        ("ok" | "failed"), "result" (fn's dict or None), "error" (None or {"type",
+        ("ok" | "flagged" | "failed"), "result" (fn's dict or None), "error" (None or {"type",
         "message", "traceback"}), "attempts", "fn", "timing", "worker", "versions"}``.
 
     Raises:
@@ -477,7 +491,7 @@ def _run_serial(state: _State, retries: int) -> None:
     for case in state.todo:
         for attempt in range(1, retries + 2):
             rec = _execute(state.fn, case, attempt)
-            last = rec["status"] == "ok" or attempt == retries + 1
+            last = rec["status"] != "failed" or attempt == retries + 1
             state.record(case, rec, final=last)
             if last:
                 break
@@ -507,7 +521,7 @@ def _run_process(state: _State, retries: int, n_workers: int) -> None:
                 except BrokenProcessPool as exc:
                     broken = exc
                     continue
-                retry = rec["status"] != "ok" and attempt <= retries
+                retry = rec["status"] == "failed" and attempt <= retries
                 state.record(case, rec, final=not retry)
                 if retry:
                     submit(case, attempt + 1)
@@ -532,11 +546,11 @@ def _run_process(state: _State, retries: int, n_workers: int) -> None:
 def _report_broken(state: _State, exc: BrokenProcessPool) -> None:
     """Mark unfinished cases, and raise ``BrokenProcessPool`` naming the running ones."""
     running = state.running_markers()
-    lost = [c for c in state.todo if state.status[c.id] not in ("ok", "failed")]
+    lost = [c for c in state.todo if state.status[c.id] not in (*DONE, "failed")]
     for c in lost:
         state.status[c.id] = "interrupted" if c.id in running else "pending"
     names = [c.name for c in lost if c.id in running]
-    kept = sum(s in ("ok", "failed") for s in state.status.values())
+    kept = sum(s in (*DONE, "failed") for s in state.status.values())
     raise BrokenProcessPool(
         "a worker process died abruptly (segfault, os._exit, out of memory?) while running "
         f"{'one of ' if len(names) != 1 else ''}{', '.join(map(repr, names)) or 'unknown cases'}; "
@@ -593,7 +607,7 @@ def _run_dask(
             except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: the case crashed it
                 rec = _execute(_raiser(exc), case, attempt)
                 rec["fn"] = _fn_name(state.fn)
-            retry = rec["status"] != "ok" and attempt <= retries
+            retry = rec["status"] == "failed" and attempt <= retries
             state.record(case, rec, final=not retry)
             if retry:
                 new = client.submit(

@@ -70,6 +70,8 @@ class Robot:
         waypoint: index into ``path`` of the waypoint the horizon state heads for.
         segments: ``(K,)`` the tracking factors' current segment per horizon variable.
         spawned_at: simulation time (s) of the spawn.
+        arrived_at: simulation time (s) it first came within the arrival tolerance of
+            its goal, or None.
     """
 
     rid: int
@@ -84,6 +86,7 @@ class Robot:
     waypoint: int = 1
     segments: Array | None = None
     spawned_at: float = 0.0
+    arrived_at: float | None = None
 
 
 def initial_horizon(

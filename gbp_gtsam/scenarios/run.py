@@ -30,6 +30,7 @@ import numpy as np
 
 from gbp_gtsam.provenance import versions
 from gbp_gtsam.scenarios.config import Scenario
+from gbp_gtsam.scenarios.guard import FLAGS, RunDivergedError
 from gbp_gtsam.scenarios.metrics import compute_run_metrics
 from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
 
@@ -112,7 +113,11 @@ class ScenarioRunner:
         self.field = (
             world.distance_field(scenario.planning.map_resolution) if has_obstacles else None
         )
-        self.sim = Simulator(self.config, self.field)
+        self.sim = Simulator(self.config, self.field, bounds=tuple(world.bounds))
+        #: how the run ended: "completed" (duration or every robot arrived) or
+        #: "diverged" (GBP's means went non-finite: the run stopped there)
+        self.outcome = "completed"
+        self.error: str | None = None
         self.planner = None
         if scenario.mode != "local" and scenario.planner != "straight":
             from gbp_gtsam.scenarios.planners import get_planner
@@ -183,7 +188,11 @@ class ScenarioRunner:
         if not self.sim.trajectory:
             self.sim._record()
         for i in range(n):
-            self.sim.step()
+            try:
+                self.sim.step()
+            except RunDivergedError as exc:
+                self.outcome, self.error = "diverged", str(exc)
+                break
             self._spawn_due()
             if progress is not None:
                 progress(i + 1, n)
@@ -263,6 +272,8 @@ def run_scenario(
     arrived = [rob.rid for rob in runner.sim.finished] + [
         rob.rid for rob in runner.sim.robots if rob.arrived
     ]
+    status = robot_status(runner)
+    guard = runner.sim.guard
     metrics = {
         "scenario": scenario.name,
         "source": scenario.source,
@@ -273,6 +284,18 @@ def run_scenario(
         "robots": len(rec.paths),
         "robots_arrived": len(arrived),
         "robots_not_spawned": len(runner.pending),
+        "outcome": runner.outcome,
+        "error": runner.error,
+        "robots_flagged": len(guard.flagged),
+        "flags": {f: sum(f in v for v in guard.flags.values()) for f in FLAGS},
+        "guard": {
+            "speed_factor": guard.speed_factor,
+            "margin_m": guard.margin,
+            "events": [dataclasses.asdict(e) for e in guard.events],
+        },
+        "max_speed": max((x["max_speed"] for x in status if x["max_speed"] is not None),
+                         default=None),
+        "robot_status": status,
         "steps": runner.sim.step_index,
         "simulated_s": round(runner.sim.time, 9),
         "wall_time_s": wall,
@@ -286,6 +309,31 @@ def run_scenario(
     if out is not None:
         write_results(Path(out), scenario, rec, metrics, plots=plots, gif=gif)
     return metrics
+
+
+def robot_status(runner: ScenarioRunner) -> list[dict[str, Any]]:
+    """Per robot (in id order, the order of ``RunRecord``'s columns): whether and when it
+    arrived, its largest speed (m/s) and the guard's flags (plus ``"not_arrived"``)."""
+    sim = runner.sim
+    robots = {r.rid: r for r in (*sim.finished, *sim.robots)}
+    out = []
+    for j, rid in enumerate(sorted(runner.paths)):
+        r = robots.get(rid)
+        flags = list(sim.guard.flags.get(rid, []))
+        arrived = bool(r is not None and r.arrived)
+        if not arrived:
+            flags.append("not_arrived")
+        out.append(
+            {
+                "robot": j,
+                "rid": rid,
+                "arrived": arrived,
+                "arrival_time": None if r is None else r.arrived_at,
+                "max_speed": sim.guard.max_speed.get(rid),
+                "flags": flags,
+            }
+        )
+    return out
 
 
 def write_results(

@@ -37,6 +37,7 @@ from gbp_gtsam.factors import (
     TrackingFactor,
 )
 from gbp_gtsam.factors.kind import Linearization, Params
+from gbp_gtsam.scenarios.guard import Guard, RunDivergedError
 from gbp_gtsam.scenarios.robots import (
     Robot,
     horizon_timesteps,
@@ -45,7 +46,7 @@ from gbp_gtsam.scenarios.robots import (
     interpolate,
     step_dts,
 )
-from gbp_gtsam.solvers.engine import _NOISE, EngineOptions, GBPEngine
+from gbp_gtsam.solvers.engine import _NOISE, EngineOptions, GBPDivergenceError, GBPEngine
 from gbp_gtsam.solvers.graph import FactorGroup, Variables
 from gbp_gtsam.solvers.schedule import SCHEDULES, schedule
 
@@ -96,6 +97,21 @@ class PlannerConfig:
     #: (also once past the segment's end; without it a variable that cut a corner by more
     #: than r_switch stays on the old segment's line and the robot stalls)
     tracking_switch: str = "radius_or_passed"
+    #: the horizon state stops advancing while it is more than this multiple of
+    #: ``v_target · T_horizon`` ahead of the robot (0: never, as gbpplanner and magics)
+    horizon_leash: float = 1.2
+    #: a new robot's chain (anchors + dynamics) is solved before its first iteration
+    #: (see ``Simulator._warm_start``); False: its messages start at zero
+    warm_start: bool = True
+    #: how the current state moves in a timestep: "interpolate" (the plan at ``dt_sim``
+    #: seconds ahead) or "first_step" (gbpplanner and magics: ``(dt_sim / t0)·(μ_1 − μ_0)``,
+    #: which extrapolates the first increment when ``dt_sim > t0``); equal for
+    #: ``dt_sim <= t0``
+    motion: str = "interpolate"
+    #: the guard flags a robot faster than this multiple of ``v_target`` ("diverged")
+    guard_speed_factor: float = 3.0
+    #: ... or more than this far (m) outside the map's bounds ("off_map")
+    guard_margin: float = 10.0
 
     def __post_init__(self) -> None:
         for name in ("radius", "v_target", "T_horizon", "dt_sim", "r_comms"):
@@ -116,9 +132,22 @@ class PlannerConfig:
             raise ValueError(f"on_arrival must be 'stop' or 'despawn', got {self.on_arrival!r}")
         if self.d_safe_multiplier <= 0:
             raise ValueError("d_safe_multiplier must be positive")
+        if self.motion not in ("interpolate", "first_step"):
+            raise ValueError(
+                f"motion must be 'interpolate' or 'first_step', got {self.motion!r}"
+            )
+        if not (math.isfinite(self.horizon_leash) and self.horizon_leash >= 0):
+            raise ValueError(f"PlannerConfig.horizon_leash must be >= 0, got {self.horizon_leash}")
         if self.mode not in ("local", "wt", "pt"):
             raise ValueError(f"mode must be 'local', 'wt' or 'pt', got {self.mode!r}")
-        for name in ("waypoint_threshold", "sigma_tracking", "r_switch", "d_a", "s_v"):
+        for name in (
+            "waypoint_threshold",
+            "sigma_tracking",
+            "r_switch",
+            "d_a",
+            "s_v",
+            "guard_speed_factor",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"PlannerConfig.{name} must be positive, got {v}")
@@ -233,9 +262,18 @@ class Simulator:
         field: optional :class:`DistanceField` of the obstacles.
     """
 
-    def __init__(self, config: PlannerConfig, field: DistanceField | None = None) -> None:
+    def __init__(
+        self,
+        config: PlannerConfig,
+        field: DistanceField | None = None,
+        bounds: tuple[float, float, float, float] | None = None,
+    ) -> None:
         self.cfg = config
         self.field = field
+        if bounds is None and field is not None:
+            bounds = tuple(float(v) for v in field.extent)
+        #: flags robots whose state is not physical (see :mod:`gbp_gtsam.scenarios.guard`)
+        self.guard = Guard(config.guard_speed_factor, bounds, config.guard_margin)
         self.t0, self.steps = horizon_timesteps(config.radius, config.v_target, config.T_horizon)
         self.K = int(self.steps.size)
         self.dts = step_dts(self.t0, self.steps)
@@ -411,6 +449,8 @@ class Simulator:
             else:
                 eng = self._new_engine(means, targets, inter)
                 self._carry_robots(eng, rid)
+                if self.cfg.warm_start:
+                    self._warm_start(eng, rid)
                 gi = eng.groups[-1]
                 gi.sent[:] = False  # new copies hold no message yet and start silent
                 gi.active[:] = False
@@ -620,6 +660,71 @@ class Simulator:
             ni, oi = np.concatenate(msg_new), np.concatenate(msg_old)
             cl.msg[:, ni] = np.take(ocl.msg, oi, axis=1)
 
+    def _warm_start(self, eng: GBPEngine, rid: Array) -> None:
+        """Give robots new to the engine the exact beliefs of their own anchored chain.
+
+        A new robot's messages start at zero: for its first iterations its middle
+        variables know nothing of its two anchors (information travels one variable per
+        iteration along the chain), and its nonlinear factors (tracking, obstacle,
+        inter-robot), relinearised at every update, then act on beliefs made of their
+        own rank-1 potentials alone and can drive the means anywhere (tens of metres in
+        one iteration, robots at 100+ m/s one timestep after spawning). So, as a robot
+        would on its own hardware before it starts planning, its linear chain (the two
+        pose anchors and the dynamics factors) is solved first: ``K - 1`` iterations of
+        GBP on that tree give its exact marginals. Those dynamics messages and means
+        are loaded for the new robots; every other factor starts as before.
+        """
+        if self.K < 2:
+            return
+        known = self._carry["rid"] if self._carry is not None else np.zeros(0, np.int64)
+        new = np.flatnonzero(~np.isin(rid, known))
+        if new.size == 0:
+            return
+        K, n = self.K, new.size
+        V = n * K
+        cl = eng.classes[0]
+        var = (new[:, None] * K + np.arange(K)).ravel()
+        start = np.ascontiguousarray(cl.mean[:, var].T)
+        base = np.arange(n)[:, None] * K
+        targets = eng.groups[0].g.params["target"].reshape(-1, 2, 4)[new].reshape(2 * n, 4)
+        chain = GBPEngine(
+            Variables(np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), start),
+            [
+                FactorGroup(
+                    "pose",
+                    (4,),
+                    (base + np.array([0, K - 1])).reshape(-1, 1),
+                    kind=self.pose,
+                    params={"target": targets},
+                ),
+                FactorGroup(
+                    "dynamics",
+                    (4, 4),
+                    np.stack([base + np.arange(K - 1), base + np.arange(1, K)], axis=-1).reshape(
+                        -1, 2
+                    ),
+                    kind=self.dynamics,
+                    params={"dt": np.tile(self.dts, n)},
+                ),
+            ],
+            _ENGINE_OPTIONS,
+            rng=self._engine_rng,
+        )
+        self._load_linear(chain, n)
+        self._reset_anchors(chain)
+        chain.refresh_beliefs(means=False)
+        for _ in range(K - 1):  # the chain's diameter: exact on a tree
+            chain.iterate(means=False)
+        ccl = chain.classes[0]
+        dg, cdg = eng.groups[1], chain.groups[1]
+        rows = (new[:, None] * (K - 1) + np.arange(K - 1)).ravel()
+        for s in (0, 1):
+            cl.msg[:, dg.off[s] + rows] = ccl.msg[:, cdg.off[s] : cdg.off[s] + rows.size]
+        mean = ccl.mean
+        cl.mean[:, var] = mean
+        for j, slot in enumerate(new):
+            self.robots[slot].mean = np.ascontiguousarray(mean[:, j * K : (j + 1) * K].T)
+
     def _carry_links(
         self,
         eng: GBPEngine,
@@ -805,7 +910,18 @@ class Simulator:
         if not N:
             return
         if cfg.solver == "gbp":
-            means = self._solve_timestep(links)
+            try:
+                means = self._solve_timestep(links)
+            except GBPDivergenceError as exc:
+                slots = sorted({int(k) // self.K for k in exc.keys if 0 <= k < N * self.K})
+                rids = np.array([self.robots[i].rid for i in slots], dtype=np.int64)
+                states = np.full((rids.size, 4), np.nan)
+                self.guard.check(self.time, rids, states, np.full((rids.size, 1, 4), np.nan), 1.0)
+                raise RunDivergedError(
+                    f"GBP diverged at t = {self.time:g} s (robots {rids.tolist()}): {exc}",
+                    rids=tuple(rids.tolist()),
+                    time=self.time,
+                ) from exc
         else:
             graph, values = self.joint_graph()
             means = self._means_from_values(solve_joint(graph, values))
@@ -841,13 +957,12 @@ class Simulator:
 
     def _advance(self) -> None:
         cfg = self.cfg
-        f = cfg.dt_sim / self.t0
         robots = self.robots
         if not robots:
             return
         # all robots at once (rows of (N, .) arrays), then the per-robot bookkeeping
         means = np.stack([r.mean for r in robots])
-        state = np.stack([r.state for r in robots]) + f * (means[:, 1] - means[:, 0])
+        state = np.stack([r.state for r in robots]) + self._plan_increment(means)
         hor = np.stack([r.horizon[:2] for r in robots])
         target = np.stack([r.goal if r.path is None else r.path[r.waypoint] for r in robots])
         d = target - hor
@@ -855,7 +970,18 @@ class Simulator:
         speed = np.minimum(cfg.v_target, dist / cfg.dt_sim)
         far = dist > 1e-12
         u = np.where(far[:, None], d / np.where(far, dist, 1.0)[:, None], 0.0)
-        new_hor = np.concatenate([hor + u * speed[:, None] * cfg.dt_sim, u * speed[:, None]], 1)
+        step = u * speed[:, None] * cfg.dt_sim
+        if cfg.horizon_leash > 0:
+            # the horizon waits while it is more than the leash ahead of the robot
+            lead = hor - state[:, :2]
+            held = lead[:, 0] ** 2 + lead[:, 1] ** 2 > (
+                cfg.horizon_leash * cfg.v_target * cfg.T_horizon
+            ) ** 2
+            step[held] = 0.0
+        new_hor = np.concatenate([hor + step, u * speed[:, None]], 1)
+        self.guard.check(
+            self.time + cfg.dt_sim, [r.rid for r in robots], state, means, cfg.v_target
+        )
         goal = np.stack([r.goal for r in robots])
         g = goal - state[:, :2]
         at_goal = np.sqrt(g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1]) < cfg.tolerance
@@ -868,11 +994,29 @@ class Simulator:
                     r.waypoint += 1
             if not r.arrived and at_goal[i]:
                 r.arrived = True
+                r.arrived_at = round(self.time + cfg.dt_sim, 9)
             if r.arrived and cfg.on_arrival == "despawn":
                 self.finished.append(r)
             else:
                 keep.append(r)
         self.robots = keep
+
+    def _plan_increment(self, means: Array) -> Array:
+        """How far each robot moves in one timestep: its plan ``means`` ``(N, K, 4)``
+        interpolated at ``dt_sim`` seconds ahead, minus the plan's start, ``(N, 4)``.
+
+        Within the first gap (``dt_sim <= t_1``) this is the references' update
+        ``(dt_sim / t_1)·(μ_1 − μ_0)``; a longer timestep follows the plan through the
+        later variables instead of extrapolating the first step (which is unstable:
+        ``dt_sim / t0`` times the first increment).
+        """
+        times = self.t0 * self.steps
+        dt = self.cfg.dt_sim
+        if self.cfg.motion == "first_step":
+            return (dt / times[1]) * (means[:, 1] - means[:, 0])
+        k = int(np.clip(np.searchsorted(times, dt, side="right") - 1, 0, self.K - 2))
+        w = (dt - times[k]) / (times[k + 1] - times[k])
+        return (1.0 - w) * means[:, k] + w * means[:, k + 1] - means[:, 0]
 
     def _record(self) -> None:
         t = round(self.time, 9)

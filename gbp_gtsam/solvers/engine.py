@@ -32,6 +32,7 @@ import numpy as np
 
 from gbp_gtsam.gaussian import (
     PIVOT_TOL,
+    RANK_TOL,
     chol_inverse,
     matvec,
     newton_step_packed,
@@ -47,11 +48,16 @@ Array = np.ndarray
 
 
 class GBPDivergenceError(FloatingPointError):
-    """The GBP means went non-finite; ``partial`` holds the last finite state."""
+    """The GBP means went non-finite; ``partial`` holds the last finite state (set by
+    :func:`~gbp_gtsam.solvers.solve_gbp`) and ``keys`` the GTSAM keys of the variables
+    concerned."""
 
-    def __init__(self, message: str, partial: object = None) -> None:
+    def __init__(
+        self, message: str, partial: object = None, keys: tuple[int, ...] = ()
+    ) -> None:
         super().__init__(message)
         self.partial = partial
+        self.keys = tuple(int(k) for k in keys)
 
 
 @dataclass
@@ -198,6 +204,7 @@ class EngineOptions:
     relinearize: str = "always"
     relinearize_threshold: float = 0.1
     pivot_tolerance: float = PIVOT_TOL
+    rank_tolerance: float = RANK_TOL
 
 
 class GBPEngine:
@@ -572,10 +579,12 @@ class GBPEngine:
 
     def _nonfinite_potential(self, g: FactorGroup, r: int) -> GBPDivergenceError:
         """The error for factor ``r`` of ``g`` whose potential came out non-finite."""
-        names = ", ".join(key_name(self.vars.keys[v]) for v in g.var[r])
+        keys = tuple(int(self.vars.keys[v]) for v in g.var[r])
+        names = ", ".join(key_name(k) for k in keys)
         return GBPDivergenceError(
             f"{g.label} factor on {names} linearised to a non-finite potential at "
-            f"iteration {self.iteration} (the estimate of {names} diverged)"
+            f"iteration {self.iteration} (the estimate of {names} diverged)",
+            keys=keys,
         )
 
     def load_potentials(
@@ -1118,14 +1127,20 @@ class GBPEngine:
             lam = np.take(lam, moved, axis=1)
             eta = np.take(eta, moved, axis=1)
         mean = cl._mean if every else np.take(cl._mean, moved, axis=1)
-        step, deficient = newton_step_packed(lam, eta, mean, self.opt.pivot_tolerance)
+        step, deficient = newton_step_packed(
+            lam, eta, mean, self.opt.pivot_tolerance, self.opt.rank_tolerance
+        )
+        if deficient.any():  # a belief without full rank keeps its whole previous mean
+            step[:, deficient] = 0.0
         new = mean + step
         if not np.all(np.isfinite(new)):
             bad = np.flatnonzero(~np.all(np.isfinite(new), axis=0))
             bad = bad if every else moved[bad]
-            key = key_name(self.vars.keys[cl.var[bad[0]]])
+            keys = tuple(int(self.vars.keys[cl.var[b]]) for b in bad)
             raise GBPDivergenceError(
-                f"GBP mean of {key} became non-finite at iteration {self.iteration}"
+                f"GBP mean of {key_name(keys[0])} became non-finite at iteration "
+                f"{self.iteration}",
+                keys=keys,
             )
         change = float(np.abs(step).max()) if step.size else 0.0
         if every:

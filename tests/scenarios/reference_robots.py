@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gbp_gtsam.gaussian import chol_solve
+from gbp_gtsam.gaussian import RANK_TOL, chol_solve
 from gbp_gtsam.scenarios.simulator import Links, Simulator
 from gbp_gtsam.solvers.schedule import schedule
 
@@ -22,6 +22,12 @@ NOISE = 1e-12
 def solve1(A, b, mode):
     X, _ = chol_solve(A[:, :, None], b[:, :, None], singular=mode)
     return X[:, :, 0]
+
+
+def mean_step(A, r):
+    """The belief's Newton step; a belief without full rank keeps its whole mean."""
+    X, deficient = chol_solve(A[:, :, None], r[:, None, None], singular="hold", rank_tol=RANK_TOL)
+    return np.zeros_like(r) if deficient[0] else X[:, 0, 0]
 
 
 def clean(lam, eta, ref):
@@ -70,9 +76,11 @@ class ReferenceSimulator(Simulator):
         for rid in list(self.ref):
             if rid not in rob:
                 del self.ref[rid]
+        fresh = []
         for r in self.robots:
             if r.rid not in self.ref:
                 self.ref[r.rid] = RefRobot(self, r.rid)
+                fresh.append(r.rid)
             self.ref[r.rid].mean = r.mean.copy()
         # topology: inter-robot copies owned by a, towards b
         wanted = {}
@@ -99,6 +107,14 @@ class ReferenceSimulator(Simulator):
             for f in me.factors.values():
                 f["pot"] = None
             self._beliefs(me)
+        for rid in fresh:  # a new robot first solves its own anchored chain (a tree)
+            me = self.ref[rid]
+            for _ in range(K - 1):
+                self._cavities(me)
+                for k in range(K - 1):
+                    self._update_factor(me, ("dyn", k), me.factors[("dyn", k)])
+                self._beliefs(me)
+            self.robots[[r.rid for r in self.robots].index(rid)].mean = me.mean.copy()
         internal, external = schedule(self.cfg.schedule, self.cfg.T_I, self.cfg.T_E)
         for run_i, run_e in zip(internal, external, strict=True):
             if run_i:
@@ -118,8 +134,7 @@ class ReferenceSimulator(Simulator):
                     eta[k] += f["msg"][s][1]
         me.bel_lam, me.bel_eta = lam, eta
         for k in range(K):
-            step = solve1(lam[k], (eta[k] - lam[k] @ me.mean[k])[:, None], "hold")[:, 0]
-            me.mean[k] = me.mean[k] + step
+            me.mean[k] = me.mean[k] + mean_step(lam[k], eta[k] - lam[k] @ me.mean[k])
 
     def _iterate(self, wanted: dict, external: bool) -> None:
         # 1. each robot posts, per neighbour and k, its twin copy's var->factor message
@@ -134,11 +149,8 @@ class ReferenceSimulator(Simulator):
                     )
         # own-variable cavities, and reception across links that are up
         for me in self.ref.values():
+            self._cavities(me)
             for fid, f in me.factors.items():
-                for s, (rid, k) in enumerate(f["vars"]):
-                    if rid == me.rid:
-                        m = f["msg"][s]
-                        f["inc"][s] = (me.bel_lam[k] - m[0], me.bel_eta[k] - m[1])
                 # radios carry messages in external iterations only (internal ones are
                 # each robot's own business): a link that is down keeps the stale ones
                 if external and fid[0] == "ir" and wanted[(me.rid, fid[1])]:
@@ -154,6 +166,15 @@ class ReferenceSimulator(Simulator):
         # 3. beliefs
         for me in self.ref.values():
             self._beliefs(me)
+
+    @staticmethod
+    def _cavities(me: RefRobot) -> None:
+        """Every factor's incoming message from each of the robot's own variables."""
+        for f in me.factors.values():
+            for s, (rid, k) in enumerate(f["vars"]):
+                if rid == me.rid:
+                    m = f["msg"][s]
+                    f["inc"][s] = (me.bel_lam[k] - m[0], me.bel_eta[k] - m[1])
 
     def _update_factor(self, me: RefRobot, fid: tuple, f: dict) -> None:
         kind = {"pose": self.pose, "dyn": self.dynamics, "obs": self.obstacle,
