@@ -37,6 +37,7 @@ from gbp_gtsam.factors import (
     TrackingFactor,
 )
 from gbp_gtsam.factors.kind import Linearization, Params
+from gbp_gtsam.gaussian import RANK_TOL
 from gbp_gtsam.scenarios.guard import Guard, RunDivergedError
 from gbp_gtsam.scenarios.robots import (
     Robot,
@@ -108,6 +109,14 @@ class PlannerConfig:
     #: which extrapolates the first increment when ``dt_sim > t0``); equal for
     #: ``dt_sim <= t0``
     motion: str = "interpolate"
+    #: message damping α in [0, 1) of every factor (the paper and both references: 0)
+    damping: float = 0.0
+    #: damping of the inter-robot messages only (None: ``damping``); damping them alone
+    #: keeps every robot's internal iterations as they are
+    inter_robot_damping: float | None = None
+    #: a belief's pivot below this fraction of its largest diagonal entry is rounding
+    #: noise: the belief is rank-deficient and keeps its mean (``gaussian.RANK_TOL``)
+    rank_tolerance: float = RANK_TOL
     #: the guard flags a robot faster than this multiple of ``v_target`` ("diverged")
     guard_speed_factor: float = 3.0
     #: ... or more than this far (m) outside the map's bounds ("off_map")
@@ -132,6 +141,14 @@ class PlannerConfig:
             raise ValueError(f"on_arrival must be 'stop' or 'despawn', got {self.on_arrival!r}")
         if self.d_safe_multiplier <= 0:
             raise ValueError("d_safe_multiplier must be positive")
+        for name in ("damping", "inter_robot_damping"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and 0.0 <= v < 1.0):
+                raise ValueError(f"PlannerConfig.{name} must be in [0, 1), got {v}")
+        if not (math.isfinite(self.rank_tolerance) and 0.0 <= self.rank_tolerance < 1.0):
+            raise ValueError(
+                f"PlannerConfig.rank_tolerance must be in [0, 1), got {self.rank_tolerance}"
+            )
         if self.motion not in ("interpolate", "first_step"):
             raise ValueError(
                 f"motion must be 'interpolate' or 'first_step', got {self.motion!r}"
@@ -250,7 +267,6 @@ class Links:
 
 _CODE = 1 << 31
 
-_ENGINE_OPTIONS = EngineOptions(relinearize="always")
 
 
 
@@ -301,6 +317,11 @@ class Simulator:
         self._heard: dict | None = None  # receptions left for later (see _solve_gbp)
         self._engine_rng = np.random.default_rng(0)  # unused: the planner's engine has no dropout
         self._dyn_block = self._dynamics_block()
+        self._options = EngineOptions(
+            damping=config.damping,
+            relinearize="always",
+            rank_tolerance=config.rank_tolerance,
+        )
         self.engine: GBPEngine | None = None
         self.tracking: TrackingFactor | None = None
 
@@ -574,6 +595,7 @@ class Simulator:
             params=d["params"],
             send=d["send"],
             echo=d["echo"],
+            damping=self.cfg.inter_robot_damping,
         )
 
     def _new_engine(self, means: Array, targets: Array, inter: FactorGroup) -> GBPEngine:
@@ -634,7 +656,7 @@ class Simulator:
                 )
             )
         groups.append(inter)
-        eng = GBPEngine(variables, groups, _ENGINE_OPTIONS, rng=self._engine_rng)
+        eng = GBPEngine(variables, groups, self._options, rng=self._engine_rng)
         self._load_linear(eng, N)
         return eng
 
@@ -707,7 +729,7 @@ class Simulator:
                     params={"dt": np.tile(self.dts, n)},
                 ),
             ],
-            _ENGINE_OPTIONS,
+            self._options,
             rng=self._engine_rng,
         )
         self._load_linear(chain, n)

@@ -160,6 +160,8 @@ class _GroupState:
         self.blocks: list = [None] * len(group.dims)
         #: per slot: does any factor ever send to it
         self.sends = [bool(group.send[:, s].any()) for s in range(len(group.dims))]
+        #: message damping of this group (set by the engine from its options)
+        self.damping = 0.0
         #: per slot: are its variables distinct (its messages sum by assignment)
         self.unique_slot = [
             bool(B == 0 or np.bincount(group.var[:, s]).max() <= 1) for s in range(len(group.dims))
@@ -258,7 +260,7 @@ class GBPEngine:
                 None,
                 None,
                 None,
-                np.zeros(V, dtype=bool),
+                np.ones(V, dtype=bool),  # no information yet
             )
             cl_new.iu, cl_new.ju, cl_new.full = tri_index(d)
             cl_new.set_bel(np.zeros((d * (d + 1) // 2 + d, V)))
@@ -267,12 +269,22 @@ class GBPEngine:
             self.classes.append(cl_new)
         self._cls_of_dim = cls_of_dim
         self.groups: list[_GroupState] = [_GroupState(g, cls_of_dim, []) for g in groups]
+        for gs in self.groups:
+            gs.damping = self._damping_of(gs.g)
         self._layout()
         self.manifold = np.flatnonzero(~variables.vector)
         self.origins = gtsam.Values(variables.origins)
         self.iteration = 0
+        #: record, per group, which factors had their update in each iteration (after
+        #: dropout; a factor that decided to skip still had its update) in ``last_update``
+        self.track_updates = False
+        self.last_update: dict[int, Array] = {}
         self.lam_change = 0.0
         self._values_cache: gtsam.Values | None = None
+
+    def _damping_of(self, group: FactorGroup) -> float:
+        """The message damping of ``group``: its own, else the engine's."""
+        return float(self.opt.damping if group.damping is None else group.damping)
 
     def _layout(self) -> None:
         """Place every group's messages in its classes' arrays (offsets, targets, echo
@@ -399,6 +411,7 @@ class GBPEngine:
         kept = [(j, gs, list(gs.off)) for j, gs in enumerate(self.groups) if j != gi]
         parts = [dict(cl.part) for cl in self.classes]
         self.groups[gi] = _GroupState(group, self._cls_of_dim, [])
+        self.groups[gi].damping = self._damping_of(group)
         self._layout()
         for _j, gs, offs in kept:
             B = gs.g.size
@@ -663,6 +676,7 @@ class GBPEngine:
         """
         self.iteration += 1
         self.recentre()
+        self.last_update = {}
         # 2. factor -> variable messages
         for gi, gs in enumerate(self.groups):
             B = gs.g.size
@@ -675,6 +689,8 @@ class GBPEngine:
                 upd = np.asarray(mask, dtype=bool).copy()
             if self.opt.dropout > 0.0:
                 upd &= self.rng.random(B) >= self.opt.dropout
+            if self.track_updates:
+                self.last_update[gi] = upd.copy()
             if not upd.any():
                 continue
             if self._fused_rank1(gs, relinearise_all):
@@ -732,7 +748,7 @@ class GBPEngine:
             and gs.cls[0] == gs.cls[1]
             and gs.off[1] == gs.off[0] + g.size
             and all(gs.echo_self)
-            and self.opt.damping == 0.0
+            and gs.damping == 0.0
             and (refresh is None or gs.cls[0] not in refresh)
             and bool(upd.all())
             and bool(gs.linearised.all())
@@ -772,13 +788,12 @@ class GBPEngine:
 
     def _fused_rank1(self, gs: _GroupState, relinearise_all: bool) -> bool:
         """Whether a group updates by :meth:`_rank1_step`: a binary kind with a scalar
-        residual and a fused ``rank1_potentials``, relinearised at every update, undamped."""
+        residual and a fused ``rank1_potentials``, relinearised at every update."""
         return (
             gs.rank1
             and getattr(gs.g.kind, "rank1_potentials", None) is not None
             and not gs.g.linear
             and (self.opt.relinearize == "always" or relinearise_all)
-            and self.opt.damping == 0.0
         )
 
     def _rank1_step(
@@ -890,6 +905,10 @@ class GBPEngine:
                     lam = np.where(send_s, lam, 0.0)
                     eta_s = np.where(send_s, eta_s, 0.0)
                 m = gs.off[s] + a_rows
+                if gs.damping > 0.0:  # (1 - α)·new + α·old, as the generic update
+                    alpha = gs.damping
+                    lam = (1.0 - alpha) * lam + alpha * cl.msg_lam[:, m]
+                    eta_s = (1.0 - alpha) * eta_s + alpha * cl.msg_eta[:, m]
                 cl.msg_lam[:, m] = lam
                 cl.msg_eta[:, m] = eta_s
                 if fresh is not None:
@@ -1028,8 +1047,8 @@ class GBPEngine:
                 full_lam[Ls, Ls] += own
                 full_eta[Ls] += inc[s][1]
             ok = active & send_s
-            if self.opt.damping > 0.0:
-                damp = self.opt.damping
+            if gs.damping > 0.0:
+                damp = gs.damping
                 new_lam = (1.0 - damp) * new_lam + damp * cl.msg_lam[:, m]
                 new_eta = (1.0 - damp) * new_eta + damp * cl.msg_eta[:, m]
             if not ok.all():  # a skipped factor sends nothing at once (no damped decay)

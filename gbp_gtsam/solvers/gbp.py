@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -9,9 +10,10 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from gbp_gtsam.gaussian import PIVOT_TOL
+from gbp_gtsam.gaussian import PIVOT_TOL, RANK_TOL
 from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngine
 from gbp_gtsam.solvers.graph import analyse, key_name
+from gbp_gtsam.solvers.identifiability import check_identifiable
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
 
 #: A user schedule: for iteration ``t`` (1-based), the graph indices of the factors
@@ -25,10 +27,12 @@ class GBPConfig:
 
     Attributes:
         max_iterations: iterations to run at most.
-        tolerance: converged when the largest change of any mean component in
-            an iteration is below this (tangent-space units of the variables),
+        tolerance: an iteration is *still* when the largest change of any mean
+            component in it is below this (tangent-space units of the variables) ...
         precision_tolerance: ... and the largest relative change of any belief
-            precision is below this, and every belief has full rank.
+            precision is below this. Converged = a run of still iterations in which
+            every factor has had its update (a whole cycle of a schedule; with dropout,
+            until each factor has been let through), with every belief of full rank.
         damping: message damping α in [0, 1): new = (1-α)·computed + α·old.
         dropout: probability in [0, 1) that a factor skips its update in an iteration.
         relinearize: ``"always"`` (every update, at the current means),
@@ -41,6 +45,10 @@ class GBPConfig:
         seed: seed of the generator used for dropout.
         track_error: evaluate the total factor-graph error after every iteration.
         pivot_tolerance: relative pivot floor of the batched Cholesky solves.
+        rank_tolerance: a belief whose pivot is below this fraction of its largest
+            diagonal entry is rank-deficient (rounding noise is not information).
+        check_information: before iterating, refuse variables that no factor can ever
+            inform (:mod:`~gbp_gtsam.solvers.identifiability`).
     """
 
     max_iterations: int = 200
@@ -54,12 +62,25 @@ class GBPConfig:
     seed: int = 0
     track_error: bool = True
     pivot_tolerance: float = PIVOT_TOL
+    rank_tolerance: float = RANK_TOL
+    check_information: bool = True
 
     def __post_init__(self) -> None:
+        if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int):
+            raise ValueError(f"max_iterations={self.max_iterations!r}; expected an integer >= 1")
         if self.max_iterations < 1:
             raise ValueError(f"max_iterations={self.max_iterations}; expected >= 1")
-        if not self.tolerance >= 0:
-            raise ValueError(f"tolerance={self.tolerance}; expected >= 0")
+        for name in ("tolerance", "precision_tolerance", "relinearize_threshold"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name}={v!r}; expected a finite number >= 0")
+        for name in ("pivot_tolerance", "rank_tolerance"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and 0 <= v < 1):
+                raise ValueError(f"{name}={v!r}; expected 0 <= {name} < 1")
+        if self.schedule is not None and not callable(self.schedule):
+            if len(self.schedule) == 0:
+                raise ValueError("schedule is empty; expected at least one list of factor indices")
         if not 0.0 <= self.damping < 1.0:
             raise ValueError(f"damping={self.damping}; expected 0 <= damping < 1")
         if not 0.0 <= self.dropout < 1.0:
@@ -79,6 +100,29 @@ def _schedule_masks(engine: GBPEngine, schedule: Schedule, t: int) -> dict[int, 
     return masks
 
 
+def _check_schedule(schedule: Schedule | None, n: int) -> None:
+    """A sequence schedule must name valid factor indices and update every factor."""
+    if schedule is None or callable(schedule):
+        return
+    seen = np.zeros(n, dtype=bool)
+    for t, ids in enumerate(schedule, start=1):
+        ids = np.asarray(list(ids), dtype=np.int64)
+        bad = ids[(ids < 0) | (ids >= n)]
+        if bad.size:
+            raise ValueError(
+                f"schedule entry {t} names factor {int(bad[0])}; the graph's factors are "
+                f"0 .. {n - 1}"
+            )
+        seen[ids] = True
+    if not seen.all():
+        never = np.flatnonzero(~seen)
+        raise ValueError(
+            f"the schedule never updates factor(s) {never[:10].tolist()}"
+            + (f" and {never.size - 10} more" if never.size > 10 else "")
+            + ": GBP would ignore them"
+        )
+
+
 def solve_gbp(
     graph: gtsam.NonlinearFactorGraph,
     initial: gtsam.Values,
@@ -89,20 +133,35 @@ def solve_gbp(
     Factors made from a :class:`~gbp_gtsam.factors.FactorKind` are linearised by
     the kind's batched kernel; every other factor through its own ``linearize()``.
 
+    ``converged`` is True only at a fixed point: a run of iterations in which no mean
+    moved by ``tolerance`` and no belief precision changed by ``precision_tolerance``,
+    long enough that every factor had its update in it (a whole cycle of a schedule;
+    with dropout, until each factor was let through), every belief of full rank.
+    Otherwise ``converged`` is False and ``reason`` says why (``max_iterations``
+    reached, or beliefs still singular at a fixed point, naming the keys).
+
     Returns:
         A :class:`SolveResult`: means, marginal covariances (the GBP beliefs, in
-        the tangent space at the means), per-iteration history, wall time.
+        the tangent space at the means), per-iteration history, wall time, reason.
 
     Raises:
-        ValueError: bad input (a graph key without an initial value or a value no
-            factor touches, non-finite values, a variable without information, a
-            constrained noise model), naming the key or factor.
+        ValueError: bad input (an empty graph, a graph key without an initial value or
+            a value no factor touches, non-finite values, a constrained noise model, a
+            schedule naming unknown factors or leaving some out), naming the key or
+            factor; :class:`~gbp_gtsam.solvers.identifiability.UnidentifiableError` (a
+            ``ValueError``) before iterating for variables no factor can ever inform
+            (no prior on a component of relative factors, ...).
         GBPDivergenceError: the means went non-finite (names key and iteration;
             ``.partial`` holds the result up to the last finite iteration).
     """
     config = config or GBPConfig()
     t0 = time.perf_counter()
+    if graph.size() == 0 or graph.nrFactors() == 0:
+        raise ValueError("the graph has no factors: nothing to solve")
     variables, groups = analyse(graph, initial)
+    _check_schedule(config.schedule, graph.size())
+    if config.check_information:
+        check_identifiable(graph, initial, variables, groups)
     engine = GBPEngine(
         variables,
         groups,
@@ -112,11 +171,15 @@ def solve_gbp(
             relinearize=config.relinearize,
             relinearize_threshold=config.relinearize_threshold,
             pivot_tolerance=config.pivot_tolerance,
+            rank_tolerance=config.rank_tolerance,
         ),
         rng=np.random.default_rng(config.seed),
     )
+    engine.track_updates = True
     history: list[IterationRecord] = []
+    window = [np.zeros(gs.g.size, dtype=bool) for gs in engine.groups]
     converged = False
+    reason = ""
     refresh_all = False
     for t in range(1, config.max_iterations + 1):
         masks = None if config.schedule is None else _schedule_masks(engine, config.schedule, t)
@@ -130,31 +193,49 @@ def solve_gbp(
                 wall_time=time.perf_counter() - t0,
                 converged=False,
                 solver="gbp",
+                reason=f"diverged at iteration {t}: {exc}",
             )
             raise
         err = engine.total_error() if config.track_error else float("nan")
         history.append(IterationRecord(t, err, change))
-        if (
-            change < config.tolerance
-            and engine.lam_change < config.precision_tolerance
-            and not engine.deficient_keys()
-        ):
-            # a lazily relinearised graph must also be at its own linearisation point
-            if config.relinearize == "threshold" and engine.staleness() > config.tolerance:
-                refresh_all = True
-                continue
-            converged = True
-            break
         refresh_all = False
-    engine.recentre()
-    bad = engine.deficient_keys()
-    if bad:
-        names = ", ".join(key_name(k) for k in bad[:10])
-        raise ValueError(
-            f"variables with no information in some direction after {len(history)} GBP "
-            f"iterations: {names} (their belief precision is singular)"
+        if not (change < config.tolerance and engine.lam_change < config.precision_tolerance):
+            for w in window:
+                w[:] = False  # something moved: a new window starts
+            continue
+        for gi, upd in engine.last_update.items():
+            window[gi] |= upd
+        if not all(w.all() for w in window):
+            continue  # still, but not every factor has had its update since
+        # a lazily relinearised graph must also be at its own linearisation point
+        if config.relinearize == "threshold" and engine.staleness() > config.tolerance:
+            refresh_all = True
+            for w in window:
+                w[:] = False
+            continue
+        bad = engine.deficient_keys()
+        if bad:
+            reason = (
+                f"fixed point after {t} iterations with singular beliefs (no information in "
+                f"some direction): {_key_list(bad)}"
+            )
+        else:
+            converged, reason = True, f"converged after {t} iterations"
+        break
+    else:
+        bad = engine.deficient_keys()
+        reason = (
+            f"max_iterations ({config.max_iterations}) reached without a fixed point "
+            f"(last largest mean change {history[-1].max_change:.3g}, largest relative "
+            f"precision change {engine.lam_change:.3g})"
         )
+        if bad:
+            reason += f"; beliefs still singular: {_key_list(bad)}"
+    engine.recentre()
+    singular = tuple(int(k) for k in engine.deficient_keys())
     covs = engine.covariances()
+    for k in singular:
+        covs.pop(k, None)
     return SolveResult(
         values=engine.values(),
         history=history,
@@ -163,4 +244,11 @@ def solve_gbp(
         converged=converged,
         solver="gbp",
         covariances=covs,
+        reason=reason,
+        singular_keys=singular,
     )
+
+
+def _key_list(keys: list[int], limit: int = 10) -> str:
+    names = ", ".join(key_name(k) for k in keys[:limit])
+    return names + (f" and {len(keys) - limit} more" if len(keys) > limit else "")

@@ -106,6 +106,9 @@ class FactorGroup:
         echo: ``(B, a)`` group-local flat index ``row * a + slot`` of the message
             subtracted from the slot's belief to form the variable-to-factor
             message (default: the factor's own message to that slot).
+        damping: message damping α in [0, 1) of this group's factors, or None for the
+            engine's (``EngineOptions.damping``): e.g. a planner damping only its
+            inter-robot messages.
     """
 
     label: str
@@ -117,8 +120,13 @@ class FactorGroup:
     source: Array | None = None
     send: Array | None = None
     echo: Array | None = None
+    damping: float | None = None
 
     def __post_init__(self) -> None:
+        if self.damping is not None and not 0.0 <= self.damping < 1.0:
+            raise ValueError(
+                f"group {self.label}: damping={self.damping}; expected 0 <= damping < 1"
+            )
         self.var = np.asarray(self.var, dtype=np.int64).reshape(-1, len(self.dims))
         B, a = self.var.shape
         if self.source is None:

@@ -34,8 +34,12 @@ class SolveResult:
         history: one :class:`IterationRecord` per iteration.
         iterations: number of iterations run.
         wall_time: seconds spent solving.
-        converged: whether the convergence tolerance was met.
+        converged: whether the solver reached its convergence criterion (GBP: a fixed
+            point, every factor updated, every belief of full rank; see ``reason``).
         solver: ``"gbp"``, ``"lm"`` or ``"gtsam-lm"``.
+        reason: how the solve ended, in words (why it did not converge, naming keys).
+        singular_keys: keys whose belief is singular at the end (no marginal covariance:
+            :meth:`marginal_covariance` raises for them).
     """
 
     values: gtsam.Values
@@ -46,10 +50,22 @@ class SolveResult:
     solver: str
     covariances: dict[int, np.ndarray] = field(default_factory=dict)
     covariance_fn: object | None = None
+    reason: str = ""
+    singular_keys: tuple[int, ...] = ()
 
     def marginal_covariance(self, key: int) -> np.ndarray:
-        """Marginal covariance ``(d, d)`` of ``key`` (tangent space at the mean)."""
+        """Marginal covariance ``(d, d)`` of ``key`` (tangent space at the mean).
+
+        Raises:
+            ValueError: the key's belief is singular (some direction has no information).
+            KeyError: no covariance for the key.
+        """
         key = int(key)
+        if key in self.singular_keys:
+            raise ValueError(
+                f"{gtsam.DefaultKeyFormatter(key)} has a singular belief (no information in "
+                "some direction): it has no marginal covariance"
+            )
         if key not in self.covariances:
             if self.covariance_fn is None:
                 raise KeyError(f"no marginal covariance for key {gtsam.DefaultKeyFormatter(key)}")

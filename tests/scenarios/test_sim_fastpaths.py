@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from gbp_gtsam.factors import InterRobotFactor
 from gbp_gtsam.gaussian import schur_rows
@@ -58,14 +59,20 @@ def test_pair_kernel_matches_two_calls():
     assert np.array_equal(e2, np.concatenate([e0, e1], 1))
 
 
-def test_fused_rank1_step_equals_generic_update(monkeypatch):
+@pytest.mark.parametrize("damping", [None, 0.4])
+def test_fused_rank1_step_equals_generic_update(monkeypatch, damping):
     """The engine's fused rank-1 update gives the generic path's numbers (with radios
-    failing, so stale incoming messages and views are exercised too)."""
+    failing, so stale incoming messages and views are exercised too; undamped and with
+    the inter-robot messages damped)."""
     from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
     from gbp_gtsam.solvers.engine import GBPEngine
 
     def crowd():
-        sim = Simulator(PlannerConfig(T_horizon=4.0, T_I=4, T_E=4, r_comms=12.0, gamma=0.3))
+        sim = Simulator(
+            PlannerConfig(
+                T_horizon=4.0, T_I=4, T_E=4, r_comms=12.0, gamma=0.3, inter_robot_damping=damping
+            )
+        )
         for start, goal in (([-6, 0.0], [6, 0.2]), ([6, 0.3], [-6, 0.0]), ([0.2, -6], [0, 6])):
             sim.spawn(start, goal)
         return sim
