@@ -34,6 +34,15 @@ def _parser() -> argparse.ArgumentParser:
         default="gbp",
         help="distributed GBP, or the centralised LM reference in the loop",
     )
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override any scenario value, validated like the file: e.g. "
+        "--set planning.damping=0.5 --set robots.radius=2 --set duration=30 "
+        "(VALUE is read as TOML: numbers, true/false, quoted or bare strings)",
+    )
     run.add_argument("--duration", type=float, help="simulated seconds")
     run.add_argument("--steps", type=int, help="at most this many timesteps")
     run.add_argument(
@@ -108,6 +117,32 @@ def _experiment(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
     return 1 if failed else (EXIT_FLAGGED if flagged else 0)
 
 
+def _overrides(items: Sequence[str]) -> dict:
+    """``--set section.key=value`` items as :meth:`Scenario.replace` keywords."""
+    import tomllib
+
+    from gbp_gtsam.scenarios.config import ScenarioError
+
+    out: dict = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ScenarioError(f"--set {item!r}: expected SECTION.KEY=VALUE")
+        try:
+            value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw.strip()  # a bare word: a string
+        section, dot, name = key.partition(".")
+        if dot and section not in ("robots", "planning"):
+            raise ScenarioError(
+                f"--set {key}: unknown section {section!r}; expected robots.KEY, planning.KEY "
+                "or a top-level key (mode, planner, seed, duration, ...)"
+            )
+        out[f"{section}__{name}" if dot else key] = value
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     parser = _parser()
@@ -134,6 +169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if value is not None:
             changes[target] = value
     try:
+        changes.update(_overrides(args.set))
         scenario = load_scenario(args.scenario)
         if changes:
             scenario = scenario.replace(**changes)

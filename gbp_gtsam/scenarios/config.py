@@ -168,6 +168,31 @@ class PlanningSpec:
         1.0, "a waypoint counts as reached within this (m)", lo=0.0, open_lo=True
     )
     map_resolution: float = _spec(0.25, "distance-field pixel size (m)", lo=0.0, open_lo=True)
+    damping: float = _spec(
+        0.0, "message damping α of every factor (0: the paper's, undamped)", lo=0.0, hi=0.99
+    )
+    inter_robot_damping: float = _spec(
+        -1.0,
+        "damping α of the inter-robot messages only (-1: the same as damping)",
+        lo=-1.0,
+        hi=0.99,
+    )
+    horizon_leash: float = _spec(
+        1.2,
+        "the horizon state waits while more than this many v·T ahead of the robot "
+        "(0: never waits, as gbpplanner and magics)",
+        lo=0.0,
+    )
+    warm_start: bool = _spec(True, "a new robot's anchored chain is solved before it plans")
+    motion: str = _spec(
+        "interpolate",
+        "how the state moves in a timestep: the plan at dt ('interpolate') or the "
+        "references' first-step extrapolation ('first_step')",
+        choices=("interpolate", "first_step"),
+    )
+    guard_speed_factor: float = _spec(
+        3.0, "the guard flags a robot faster than this many times v_target", lo=0.0, open_lo=True
+    )
 
 
 @dataclass(frozen=True)

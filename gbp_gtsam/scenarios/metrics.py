@@ -102,6 +102,30 @@ def environment_collisions(
     return len(events), events
 
 
+def wall_crossings(
+    positions: np.ndarray, world: Map, times: np.ndarray | None = None
+) -> tuple[int, list[tuple[float, int]]]:
+    """Timesteps in which a robot's centre moved through an obstacle (tunnelling).
+
+    The straight segment from a robot's position at ``t − 1`` to ``t`` touching or crossing
+    an obstacle (:meth:`Map.segment_distance` = 0) is one crossing at ``t``. A robot that
+    plans around walls never has its centre in one: every crossing is a state jump no
+    physical robot makes (e.g. a diverged plan).
+
+    Returns:
+        The number of crossings and the events ``(time, robot)``.
+    """
+    p = _check_run(positions)
+    t_axis = np.arange(len(p), dtype=float) if times is None else np.asarray(times, float)
+    both = ~np.isnan(p[1:]).any(axis=2) & ~np.isnan(p[:-1]).any(axis=2)
+    tt, ii = np.nonzero(both)
+    if not len(tt):
+        return 0, []
+    hit = world.segment_distance(p[tt, ii], p[tt + 1, ii]) <= 0.0
+    events = sorted((float(t_axis[t + 1]), int(i)) for t, i in zip(tt[hit], ii[hit], strict=True))
+    return len(events), events
+
+
 def distance_to_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
     """Distance (m) from points ``(n, 2)`` to the nearest segment of polyline ``path`` ``(m, 2)``.
 
@@ -187,6 +211,8 @@ class RunMetrics:
         inter_robot_events: ``(time s, a, b)`` per contact.
         environment_collisions: rising-edge robot–obstacle contacts, counted per robot.
         environment_events: ``(time s, robot)`` per contact.
+        wall_crossings: timesteps in which a robot's centre moved through an obstacle.
+        wall_crossing_events: ``(time s, robot)`` per crossing.
         ppd_rmse: ``sqrt(mean(d²))`` over all robots' resampled positions pooled (m).
         ppd_magics: ``sqrt(mean(|d|))`` over the same samples (√m).
         ppd_rmse_per_robot, ppd_magics_per_robot: the same per robot (NaN: no path/samples).
@@ -202,6 +228,8 @@ class RunMetrics:
     inter_robot_events: tuple[tuple[float, int, int], ...]
     environment_collisions: int
     environment_events: tuple[tuple[float, int], ...]
+    wall_crossings: int
+    wall_crossing_events: tuple[tuple[float, int], ...]
     ppd_rmse: float
     ppd_magics: float
     ppd_rmse_per_robot: tuple[float, ...]
@@ -257,6 +285,7 @@ def compute_run_metrics(
         raise ValueError(f"times must have shape ({len(p)},), got {times.shape}")
     n_ir, ev_ir = inter_robot_collisions(p, radii, times)
     n_env, ev_env = (0, []) if world is None else environment_collisions(p, radii, world, times)
+    n_wall, ev_wall = (0, []) if world is None else wall_crossings(p, world, times)
     N = p.shape[1]
     devs = path_deviations(p, times, paths, sample_period) if paths is not None else [
         np.zeros(0)
@@ -281,6 +310,8 @@ def compute_run_metrics(
         inter_robot_events=tuple(ev_ir),
         environment_collisions=n_env,
         environment_events=tuple(ev_env),
+        wall_crossings=n_wall,
+        wall_crossing_events=tuple(ev_wall),
         ppd_rmse=ppd_rmse(pooled),
         ppd_magics=ppd_magics(pooled),
         ppd_rmse_per_robot=rmse_i,

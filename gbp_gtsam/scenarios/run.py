@@ -63,6 +63,12 @@ def planner_config(scenario: Scenario, solver: str = "gbp", record_gap: bool = F
         mode=scenario.mode,
         waypoint_threshold=p.waypoint_threshold,
         sigma_tracking=p.sigma_tracking,
+        damping=p.damping,
+        inter_robot_damping=None if p.inter_robot_damping < 0 else p.inter_robot_damping,
+        horizon_leash=p.horizon_leash,
+        warm_start=p.warm_start,
+        motion=p.motion,
+        guard_speed_factor=p.guard_speed_factor,
     )
 
 
@@ -104,10 +110,17 @@ class RunRecord:
 class ScenarioRunner:
     """One run of a scenario; :meth:`run` it, then read :attr:`record`."""
 
-    def __init__(self, scenario: Scenario, solver: str = "gbp", record_gap: bool = False) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        solver: str = "gbp",
+        record_gap: bool = False,
+        **planner: Any,
+    ) -> None:
+        """``planner``: :class:`PlannerConfig` fields to override (e.g. ``warm_start=False``)."""
         self.scenario = scenario
         self.rng = np.random.default_rng(scenario.seed)
-        self.config = planner_config(scenario, solver, record_gap)
+        self.config = dataclasses.replace(planner_config(scenario, solver, record_gap), **planner)
         world = scenario.map
         has_obstacles = world.tiles is not None or world.polygons or world.boxes or world.walled
         self.field = (
@@ -262,10 +275,14 @@ def run_scenario(
     progress: bool = True,
     plots: bool = True,
     gif: bool = True,
+    planner: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Run ``scenario``; write results into ``out`` (if given); return the metrics dict."""
+    """Run ``scenario``; write results into ``out`` (if given); return the metrics dict.
+
+    ``planner``: :class:`PlannerConfig` fields to override beyond the scenario's.
+    """
     t0 = time.perf_counter()
-    runner = ScenarioRunner(scenario, solver, record_gap)
+    runner = ScenarioRunner(scenario, solver, record_gap, **(planner or {}))
     rec = runner.run(steps, progress_bar(progress, f"{scenario.name} "))
     wall = time.perf_counter() - t0
     m = compute_run_metrics(rec.positions, rec.radii, rec.times, scenario.map, rec.paths)
