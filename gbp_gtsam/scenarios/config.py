@@ -190,6 +190,12 @@ class PlanningSpec:
         "references' first-step extrapolation ('first_step')",
         choices=("interpolate", "first_step"),
     )
+    tracking_jacobian: str = _spec(
+        "paper",
+        "the tracking factor's Jacobian: the paper's eq. 5 ('paper', not a derivative) or "
+        "the derivative of h ('exact')",
+        choices=("paper", "exact"),
+    )
     guard_speed_factor: float = _spec(
         3.0, "the guard flags a robot faster than this many times v_target", lo=0.0, open_lo=True
     )

@@ -69,6 +69,7 @@ def planner_config(scenario: Scenario, solver: str = "gbp", record_gap: bool = F
         warm_start=p.warm_start,
         motion=p.motion,
         guard_speed_factor=p.guard_speed_factor,
+        tracking_jacobian=p.tracking_jacobian,
     )
 
 
@@ -92,7 +93,8 @@ class RunRecord:
         starts, goals: ``(N, 2)`` m.
         spawn_times: ``(N,)`` s.
         horizons: per recorded timestep ``(t, robot ids, (n, K, 2) horizon means)``.
-        gaps: per timestep the largest |GBP - LM| of the means (if recorded).
+        gaps: per timestep the largest |GBP - LM| of the horizon positions (m), if recorded.
+        gaps_velocity: the same of the horizon velocities (m/s).
     """
 
     times: Array
@@ -105,6 +107,7 @@ class RunRecord:
     spawn_times: Array
     horizons: list = field(default_factory=list)
     gaps: list[float] = field(default_factory=list)
+    gaps_velocity: list[float] = field(default_factory=list)
 
 
 class ScenarioRunner:
@@ -241,6 +244,7 @@ class ScenarioRunner:
             spawn_times=np.array([self.meta[r]["spawned_at"] for r in ids]),
             horizons=self.sim.horizons,
             gaps=list(self.sim.gaps),
+            gaps_velocity=list(self.sim.gaps_velocity),
         )
 
 
@@ -322,6 +326,8 @@ def run_scenario(
         **m.to_dict(),
         "gap_max": max(rec.gaps) if rec.gaps else None,
         "gaps": rec.gaps or None,
+        "gap_velocity_max": max(rec.gaps_velocity) if rec.gaps_velocity else None,
+        "gaps_velocity": rec.gaps_velocity or None,
     }
     if out is not None:
         write_results(Path(out), scenario, rec, metrics, plots=plots, gif=gif)

@@ -301,7 +301,10 @@ class Simulator:
         self.step_index = 0
         self._pair_codes = np.zeros(0, dtype=np.int64)  # ordered pairs with a factor
         self.radio = np.ones(0, dtype=bool)
+        #: with ``record_gap``: per timestep the largest |GBP − joint LM optimum| of any
+        #: horizon position (m) and velocity (m/s) component
         self.gaps: list[float] = []
+        self.gaps_velocity: list[float] = []
         self.trajectory: list[tuple[float, int, float, float, float, float]] = []
         self.horizons: list[tuple[float, Array]] = []  # (t, (N, K, 2)) for animations
         self.pose = PoseFactor(sigma=config.sigma_pose)
@@ -947,17 +950,20 @@ class Simulator:
         else:
             graph, values = self.joint_graph()
             means = self._means_from_values(solve_joint(graph, values))
-        if cfg.record_gap:
-            graph, values = self.joint_graph(means)
-            ref = self._means_from_values(solve_joint(graph, values))
-            self.gaps.append(float(np.abs(ref - means).max()))
-        for r, mu in zip(self.robots, means, strict=True):
-            r.mean = mu
         if cfg.mode == "pt" and cfg.solver == "gbp" and self.engine is not None and self.K > 2:
+            # the segments GBP ended the timestep with (the joint graph below uses them)
             seg = self.engine.groups[self._group_index("tracking")].g.params["segment"]
             seg = np.asarray(seg).reshape(N, self.K - 2)
             for r, row in zip(self.robots, seg, strict=True):
                 r.segments[1 : self.K - 1] = row
+        if cfg.record_gap:
+            graph, values = self.joint_graph(means)
+            ref = self._means_from_values(solve_joint(graph, values))
+            diff = np.abs(ref - means)
+            self.gaps.append(float(diff[:, :, :2].max()))
+            self.gaps_velocity.append(float(diff[:, :, 2:].max()))
+        for r, mu in zip(self.robots, means, strict=True):
+            r.mean = mu
 
     def _group_index(self, label: str) -> int:
         for i, gs in enumerate(self.engine.groups):
@@ -1082,7 +1088,8 @@ class Simulator:
         values = gtsam.Values()
         tracking = None
         if self.cfg.mode == "pt" and K > 2 and self.robots:
-            # the exact Jacobian: LM needs the derivative of h
+            # the exact Jacobian: LM needs the derivative of h (GBP with the paper's
+            # Jacobian, eq. 5, has a fixed point that is not an optimum of this cost)
             tracking = TrackingFactor(
                 [r.path for r in self.robots],
                 r_switch=self.cfg.r_switch,
