@@ -109,7 +109,10 @@ def run_frozen(sim: Simulator, iterations: int, **config: object) -> FrozenRun:
     links = s._links()
     history = []
     for _ in range(iterations):
-        history.append(s._solve_gbp(links))
+        means = s._solve_gbp(links)
+        for r, mu in zip(s.robots, means, strict=True):
+            r.mean = mu  # as plan() does: the next pass starts from these means
+        history.append(means)
     means = history[-1]
     if s.cfg.mode == "pt" and s.engine is not None and s.K > 2:
         seg = s.engine.groups[s._group_index("tracking")].g.params["segment"]

@@ -114,6 +114,8 @@ class PlannerConfig:
     #: damping of the inter-robot messages only (None: ``damping``); damping them alone
     #: keeps every robot's internal iterations as they are
     inter_robot_damping: float | None = None
+    #: damping of the obstacle messages only (None: ``damping``)
+    obstacle_damping: float | None = None
     #: a belief's pivot below this fraction of its largest diagonal entry is rounding
     #: noise: the belief is rank-deficient and keeps its mean (``gaussian.RANK_TOL``)
     rank_tolerance: float = RANK_TOL
@@ -141,7 +143,7 @@ class PlannerConfig:
             raise ValueError(f"on_arrival must be 'stop' or 'despawn', got {self.on_arrival!r}")
         if self.d_safe_multiplier <= 0:
             raise ValueError("d_safe_multiplier must be positive")
-        for name in ("damping", "inter_robot_damping"):
+        for name in ("damping", "inter_robot_damping", "obstacle_damping"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and 0.0 <= v < 1.0):
                 raise ValueError(f"PlannerConfig.{name} must be in [0, 1), got {v}")
@@ -633,6 +635,7 @@ class Simulator:
                     (base + np.arange(1, K - 1)).reshape(-1, 1),
                     kind=self.obstacle,
                     params={},
+                    damping=self.cfg.obstacle_damping,
                 )
             )
         if self.cfg.mode == "pt" and K > 2:
@@ -782,6 +785,7 @@ class Simulator:
             self._keep_received(eng, ogi, msg, inc, orow[stale], nr[stale])
         gi.sent[nr] = ogi.sent[orow]
         gi.active[nr] = ogi.active[orow]
+        gi.silent[nr] = ogi.silent[orow]
 
     def _keep_received(
         self, eng: GBPEngine, ogi: object, msg: Array, inc: Array, old: Array, new: Array

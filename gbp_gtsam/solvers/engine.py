@@ -162,6 +162,9 @@ class _GroupState:
         self.sends = [bool(group.send[:, s].any()) for s in range(len(group.dims))]
         #: message damping of this group (set by the engine from its options)
         self.damping = 0.0
+        #: per factor, how many updates in a row it has been silent (skipped) while its
+        #: damped message decays (see ``GBPEngine._decays``)
+        self.silent = np.zeros(B, dtype=np.int64)
         #: per slot: are its variables distinct (its messages sum by assignment)
         self.unique_slot = [
             bool(B == 0 or np.bincount(group.var[:, s]).max() <= 1) for s in range(len(group.dims))
@@ -282,6 +285,20 @@ class GBPEngine:
         self.lam_change = 0.0
         self._values_cache: gtsam.Values | None = None
 
+    @staticmethod
+    def _decays(damping: float) -> int:
+        """Updates a silenced factor's damped message decays for before it is dropped.
+
+        With damping α a new message is ``(1 − α)·computed + α·old``, and a factor that
+        goes silent (skipped) computes zero: its message decays as ``α^n``. Dropping it at
+        once instead (as an undamped update does) makes a factor on its activation
+        boundary, e.g. an obstacle hinge, switch fully on and off every update, a limit
+        cycle that damping cannot settle. Once ``α^n < 1e-12`` the message is set to zero.
+        """
+        if damping <= 0.0:
+            return 0
+        return int(np.ceil(np.log(1e-12) / np.log(damping)))
+
     def _damping_of(self, group: FactorGroup) -> float:
         """The message damping of ``group``: its own, else the engine's."""
         return float(self.opt.damping if group.damping is None else group.damping)
@@ -392,6 +409,7 @@ class GBPEngine:
         gs.blocks = [None] * a  # (recomputed with the next layout)
         gs.pair_P = None
         gs.sent[rows] = False
+        gs.silent[rows] = 0
         gs.active[rows] = False
         gs.linearised[rows] = False
         self._values_cache = None
@@ -724,7 +742,7 @@ class GBPEngine:
             if not receive_all:
                 self._refresh_incoming(gs, None if upd.all() else np.flatnonzero(upd), refresh)
             self._update_messages(gs, None if upd.all() else np.flatnonzero(upd))
-            gs.sent[upd] = gs.active[upd]
+            self._mark_sent(gs, np.flatnonzero(upd), gs.active[upd])
             for c in set(gs.cls):
                 self.classes[c].part[gi] = None
         # 3. beliefs and means
@@ -734,6 +752,16 @@ class GBPEngine:
             change = max(change, self._update_beliefs(c, means))
         self._values_cache = None
         return change if means else None
+
+    def _mark_sent(self, gs: _GroupState, rows: Array, active: Array) -> None:
+        """After ``rows`` updated: which still hold a message (active ones, and silenced
+        ones whose damped message is still decaying), and their silence counters."""
+        gs.silent[rows] = np.where(active, 0, gs.silent[rows] + 1)
+        if gs.damping > 0.0:
+            decaying = gs.sent[rows] & (gs.silent[rows] < self._decays(gs.damping))
+            gs.sent[rows] = active | decaying
+        else:
+            gs.sent[rows] = active
 
     def _linear_pair(
         self, gs: _GroupState, upd: Array, refresh: Mapping[int, Array] | None
@@ -915,16 +943,26 @@ class GBPEngine:
                     part = _scatter_sum(np.concatenate([lam, eta_s]), cl.target[m], cl.var.size)
                     fresh[c] = part if c not in fresh else fresh[c] + part
         if clear.size:
+            decay = gs.damping > 0.0
+            if decay:  # a silenced factor's damped message decays (see _decays)
+                keep = gs.silent[clear] + 1 < self._decays(gs.damping)
+                if keep.any():
+                    fresh = None  # the decaying messages are not in the fresh sums
             for s, c in enumerate(gs.cls):
                 if not gs.sends[s]:
                     continue  # this slot never holds a message
                 cl = self.classes[c]
-                cl.msg_lam[:, gs.off[s] + clear] = 0.0
-                cl.msg_eta[:, gs.off[s] + clear] = 0.0
+                idx = gs.off[s] + clear
+                if decay:
+                    cl.msg_lam[:, idx] = np.where(keep, gs.damping * cl.msg_lam[:, idx], 0.0)
+                    cl.msg_eta[:, idx] = np.where(keep, gs.damping * cl.msg_eta[:, idx], 0.0)
+                else:
+                    cl.msg_lam[:, idx] = 0.0
+                    cl.msg_eta[:, idx] = 0.0
         if all_work:
-            gs.sent[rows] = act
+            self._mark_sent(gs, rows, act)
         else:
-            gs.sent[rows[work]] = act[work]
+            self._mark_sent(gs, rows[work], act[work])
         if fresh is not None:
             V = {c: self.classes[c].var.size for c in gs.cls}
             fresh = {c: fresh.get(c, np.zeros((0, V[c]))) for c in gs.cls}
@@ -1049,9 +1087,14 @@ class GBPEngine:
             ok = active & send_s
             if gs.damping > 0.0:
                 damp = gs.damping
-                new_lam = (1.0 - damp) * new_lam + damp * cl.msg_lam[:, m]
-                new_eta = (1.0 - damp) * new_eta + damp * cl.msg_eta[:, m]
-            if not ok.all():  # a skipped factor sends nothing at once (no damped decay)
+                old_lam, old_eta = cl.msg_lam[:, m], cl.msg_eta[:, m]
+                new_lam = (1.0 - damp) * new_lam + damp * old_lam
+                new_eta = (1.0 - damp) * new_eta + damp * old_eta
+                if not ok.all():  # a silenced factor's message decays (see _decays)
+                    dec = ~active & send_s & (gs.silent[sel] + 1 < self._decays(damp))
+                    new_lam = np.where(ok, new_lam, np.where(dec, damp * old_lam, 0.0))
+                    new_eta = np.where(ok, new_eta, np.where(dec, damp * old_eta, 0.0))
+            elif not ok.all():  # undamped, a skipped factor sends nothing at once
                 new_lam = np.where(ok, new_lam, 0.0)
                 new_eta = np.where(ok, new_eta, 0.0)
             cl.msg_lam[:, m] = new_lam
