@@ -41,6 +41,14 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default=None, help="results folder (default: runs/SCENARIO)")
     run.add_argument("--no-progress", action="store_true")
     run.add_argument("--no-gif", action="store_true")
+    view = sub.add_parser(
+        "view",
+        help="write a results folder's view.html (browser replay) and open it",
+        description="Write DIR/view.html (a self-contained replay of the run) from "
+        "DIR/view_data.json, or from DIR's trajectories when a run predates it; open it.",
+    )
+    view.add_argument("folder", help="a results folder (what `gbp-gtsam run --out` wrote)")
+    view.add_argument("--no-open", action="store_true", help="write the page, do not open it")
     from gbp_gtsam.experiments import EXPERIMENTS
 
     exp = sub.add_parser(
@@ -111,6 +119,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command == "experiment":
         return _experiment(args, parser)
+    if args.command == "view":
+        from gbp_gtsam.viewer.command import view_folder
+
+        try:
+            view_folder(args.folder, open_browser=not args.no_open)
+        except (FileNotFoundError, ValueError) as exc:
+            print(f"gbp-gtsam: error: {exc}", file=sys.stderr)
+            return 2
+        return 0
     changes: dict = {}
     for key, target in (
         ("mode", "mode"),

@@ -11,7 +11,8 @@ robot has arrived, and writes into ``out``:
   per-robot travel times and path lengths, and the distributed-vs-LM gap if recorded;
 * ``trajectories.csv``: ``t, robot, x, y, vx, vy`` per timestep and robot;
 * ``paths.json``: every robot's start, goal, global path and spawn time;
-* ``trajectories.png`` and ``run.gif``: the map, global paths and trajectories.
+* ``trajectories.png`` and ``run.gif``: the map, global paths and trajectories;
+* ``view.html`` and ``view_data.json``: the browser replay and its data (docs/viewer.md).
 """
 
 from __future__ import annotations
@@ -86,6 +87,7 @@ class RunRecord:
         spawn_times: ``(N,)`` s.
         horizons: per recorded timestep ``(t, robot ids, (n, K, 2) horizon means)``.
         gaps: per timestep the largest |GBP - LM| of the means (if recorded).
+        links: per ``horizons`` entry ``(t, LinkSnapshot)``: links and radios by robot id.
     """
 
     times: Array
@@ -98,6 +100,7 @@ class RunRecord:
     spawn_times: Array
     horizons: list = field(default_factory=list)
     gaps: list[float] = field(default_factory=list)
+    links: list = field(default_factory=list)
 
 
 class ScenarioRunner:
@@ -219,6 +222,7 @@ class ScenarioRunner:
             spawn_times=np.array([self.meta[r]["spawned_at"] for r in ids]),
             horizons=self.sim.horizons,
             gaps=list(self.sim.gaps),
+            links=self.sim.links,
         )
 
 
@@ -327,6 +331,9 @@ def write_results(
         viz.plot_run(scenario.map, rec, out / "trajectories.png", title=_title(scenario, metrics))
         if gif and rec.horizons:
             viz.animate_run(scenario.map, rec, out / "run.gif", radius=scenario.robots.radius)
+        from gbp_gtsam.viewer import write_run_view
+
+        write_run_view(out, scenario, rec, _jsonable(metrics))
 
 
 def _title(scenario: Scenario, metrics: dict) -> str:

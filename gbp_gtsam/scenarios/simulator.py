@@ -37,6 +37,7 @@ from gbp_gtsam.factors import (
     TrackingFactor,
 )
 from gbp_gtsam.factors.kind import Linearization, Params
+from gbp_gtsam.scenarios.recording import EMPTY, LinkSnapshot, link_snapshot
 from gbp_gtsam.scenarios.robots import (
     Robot,
     horizon_timesteps,
@@ -250,6 +251,8 @@ class Simulator:
         self.gaps: list[float] = []
         self.trajectory: list[tuple[float, int, float, float, float, float]] = []
         self.horizons: list[tuple[float, Array]] = []  # (t, (N, K, 2)) for animations
+        self.links: list[tuple[float, LinkSnapshot]] = []  # per horizons entry, for viewers
+        self._snapshot = EMPTY  # the last plan's links and radios (recording.py)
         self.pose = PoseFactor(sigma=config.sigma_pose)
         self.dynamics = DynamicsFactor(sigma=config.sigma_dynamics)
         self.inter = InterRobotFactor(sigma=config.sigma_interrobot)
@@ -802,6 +805,8 @@ class Simulator:
         N = len(self.robots)
         self.radio = self.rng.random(N) >= cfg.gamma if cfg.gamma > 0 else np.ones(N, bool)
         links = self._links()
+        rid = np.array([r.rid for r in self.robots])
+        self._snapshot = link_snapshot(rid, links.a, links.b, links.up, self.radio)
         if not N:
             return
         if cfg.solver == "gbp":
@@ -886,6 +891,7 @@ class Simulator:
                     np.stack([r.mean[:, :2] for r in self.robots]),
                 )
             )
+            self.links.append((t, self._snapshot))
 
     def run(self, steps: int, progress: object | None = None) -> None:
         """Run ``steps`` timesteps, or until every robot has arrived."""
