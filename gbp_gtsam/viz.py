@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib
@@ -73,23 +74,61 @@ def _draw_map(ax, world, resolution: float | None = None) -> None:
     ax.set_aspect("equal")
 
 
+def robot_colours(n: int) -> np.ndarray:
+    """``(n, 4)`` RGBA colours, all different: tab10/tab20 for few robots, else hues spaced
+    by the golden ratio with three saturation/value levels (neighbouring ids contrast)."""
+    if n <= 10:
+        return plt.cm.tab10(np.arange(n))
+    if n <= 20:
+        return plt.cm.tab20(np.arange(n))
+    j = np.arange(n)
+    h = (j * 0.6180339887498949) % 1.0
+    s = np.array([0.85, 0.55, 0.95])[j % 3]
+    v = np.array([0.85, 0.95, 0.6])[(j // 3) % 3]
+    rgb = matplotlib.colors.hsv_to_rgb(np.stack([h, s, v], axis=1))
+    return np.concatenate([rgb, np.ones((n, 1))], axis=1)
+
+
 def plot_run(world, rec, path: str | Path, title: str = "") -> None:
-    """PNG of a run: map, every robot's global path (dashed) and trajectory (solid).
+    """PNG of a run: map, every robot's global path (dashed), trajectory (solid), start (dot)
+    and goal (cross), with a legend; one distinct colour per robot.
 
     ``rec`` is a :class:`~gbp_gtsam.scenarios.run.RunRecord`.
     """
+    from matplotlib.lines import Line2D
+
     fig, ax = plt.subplots(figsize=(8, 8 * _aspect(world)))
     _draw_map(ax, world)
     n = rec.positions.shape[1]
-    colours = plt.cm.tab20(np.arange(n) % 20)
+    colours = robot_colours(n)
     for j in range(n):
         gp = np.asarray(rec.paths[j])
-        ax.plot(gp[:, 0], gp[:, 1], "--", color=colours[j], lw=0.6, alpha=0.6)
+        if len(gp):
+            ax.plot(gp[:, 0], gp[:, 1], "--", color=colours[j], lw=0.6, alpha=0.6)
         p = rec.positions[:, j]
         p = p[~np.isnan(p[:, 0])]
         if len(p):
             ax.plot(p[:, 0], p[:, 1], "-", color=colours[j], lw=1.0)
             ax.plot(p[0, 0], p[0, 1], "o", color=colours[j], ms=3)
+    goals = np.asarray(rec.goals, float).reshape(-1, 2)
+    if len(goals):
+        ax.scatter(
+            goals[:, 0], goals[:, 1], marker="x", s=18, c=colours[: len(goals)], lw=1.0, zorder=4
+        )
+    handles = [
+        Line2D([], [], color="0.3", ls="--", lw=0.8, label="global path"),
+        Line2D([], [], color="0.3", ls="-", lw=1.0, label="trajectory"),
+        Line2D([], [], color="0.3", ls="", marker="o", ms=4, label="start"),
+        Line2D([], [], color="0.3", ls="", marker="x", ms=5, label="goal"),
+    ]
+    ax.legend(
+        handles=handles,
+        loc="upper right",
+        fontsize=7,
+        framealpha=0.85,
+        title=f"{n} robots (one colour each)",
+        title_fontsize=7,
+    )
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     if title:
@@ -105,32 +144,133 @@ def _aspect(world) -> float:
 
 
 def animate_run(
-    world, rec, path: str | Path, radius: float, max_frames: int = 80, fps: int = 10
+    world,
+    rec,
+    path: str | Path,
+    radius: float,
+    max_frames: int = 80,
+    fps: int = 10,
+    *,
+    title: str = "",
+    progress: Callable[[int, int], None] | None = None,
 ) -> None:
-    """GIF of a run: map, global paths, robots (circles) and their horizon variables."""
+    """GIF of a run: map, global paths, robots (circles of ``radius`` m) and their horizon
+    variables, with axes in metres and the time and robot count in each frame.
+
+    The map, paths and axes are drawn once; each frame restores that background and draws
+    only the robots, horizons and time stamp (blitting), then frames share one palette.
+    ``progress(i, n)`` is called after each of the ``n`` frames.
+    """
+    from matplotlib.collections import EllipseCollection
+    from PIL import Image
+
     frames = rec.horizons
-    if not frames:
+    if not len(frames):
         return
     idx = np.unique(np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).astype(int))
+    n_all = rec.positions.shape[1]
+    times = np.asarray(rec.times, float)
+    colours = robot_colours(max(n_all, 1))
     fig, ax = plt.subplots(figsize=(5.5, 5.5 * _aspect(world)), dpi=90)
-    n = rec.positions.shape[1]
-    colours = plt.cm.tab20(np.arange(max(n, 1)) % 20)
+    _draw_map(ax, world)
+    segs = [np.asarray(gp) for gp in rec.paths if len(gp)]
+    if segs:
+        from matplotlib.collections import LineCollection
 
-    def draw(i: int) -> None:
-        ax.clear()
-        _draw_map(ax, world)
-        t, rids, hz = frames[idx[i]]
-        for gp in rec.paths:
-            gp = np.asarray(gp)
-            ax.plot(gp[:, 0], gp[:, 1], "-", color="0.75", lw=0.5, zorder=1)
-        for rid, h in zip(rids, hz, strict=True):
-            c = colours[int(rid) % len(colours)]
-            ax.add_patch(plt.Circle(h[0], radius, fill=False, lw=0.8, color=c, zorder=3))
-            ax.plot(h[1:, 0], h[1:, 1], ".", ms=1.5, color=c, zorder=2)
-        ax.set_title(f"t = {t:.1f} s, {len(rids)} robots", fontsize=8)
-        ax.set_xticks([])
-        ax.set_yticks([])
-
-    anim = FuncAnimation(fig, draw, frames=len(idx))
-    anim.save(str(path), writer=PillowWriter(fps=fps))
+        ax.add_collection(LineCollection(segs, colors="0.72", linewidths=0.5, zorder=1))
+    ax.set_xlabel("x (m)", fontsize=7)
+    ax.set_ylabel("y (m)", fontsize=7)
+    ax.tick_params(labelsize=6)
+    head = title or "run"
+    ax.set_title(f"{head}: {n_all} robot{'s' if n_all != 1 else ''}", fontsize=8)
+    fig.tight_layout()
+    robots = EllipseCollection(
+        [],
+        [],
+        [],
+        units="xy",
+        offsets=np.zeros((0, 2)),
+        offset_transform=ax.transData,
+        facecolors="none",
+        linewidths=0.9,
+        zorder=3,
+    )
+    ax.add_collection(robots)
+    dots = ax.scatter([], [], s=1.5, lw=0, zorder=2)
+    stamp = ax.text(
+        0.02,
+        0.98,
+        "",
+        transform=ax.transAxes,
+        ha="left",
+        va="top",
+        fontsize=7,
+        zorder=5,
+        bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": "0.6", "alpha": 0.85},
+    )
+    canvas = fig.canvas
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+    images = []
+    palette = _gif_palette(_rgb(canvas), colours)
+    for k, e in enumerate(idx):
+        t, rids, hz = frames[int(e)]
+        rids = np.asarray(rids, int)
+        hz = np.asarray(hz, float).reshape(len(rids), -1, 2)
+        c = colours[rids % len(colours)]
+        centres = hz[:, 0] if len(rids) else np.zeros((0, 2))
+        ti = int(np.searchsorted(times, float(t) - 1e-9))
+        if ti < len(times) and abs(times[ti] - float(t)) < 1e-6 and rids.size:
+            if rids.max() < n_all:  # the true positions (the horizon's first mean is a belief)
+                true = rec.positions[ti, rids]
+                ok = ~np.isnan(true[:, 0])
+                centres = np.where(ok[:, None], true, centres)
+        robots.set_offsets(centres)
+        robots.set_widths(np.full(len(rids), 2 * radius))
+        robots.set_heights(np.full(len(rids), 2 * radius))
+        robots.set_angles(np.zeros(len(rids)))
+        robots.set_edgecolors(c)
+        dots.set_offsets(hz[:, 1:].reshape(-1, 2))
+        dots.set_facecolors(np.repeat(c, max(hz.shape[1] - 1, 0), axis=0))
+        count = len(rids)
+        stamp.set_text(f"t = {float(t):.1f} s   {count} robot{'s' if count != 1 else ''} present")
+        canvas.restore_region(background)
+        for artist in (dots, robots, stamp):
+            ax.draw_artist(artist)
+        rgb = _rgb(canvas)
+        images.append(rgb.quantize(palette=palette, dither=Image.Dither.NONE))
+        if progress is not None:
+            progress(k + 1, len(idx))
     plt.close(fig)
+    images[0].save(
+        str(path),
+        save_all=True,
+        append_images=images[1:],
+        duration=int(1000 / fps),
+        loop=0,
+        optimize=False,
+    )
+
+
+def _rgb(canvas):
+    """The Agg canvas as a PIL RGB image."""
+    from PIL import Image
+
+    return Image.frombuffer("RGBA", canvas.get_width_height(), canvas.buffer_rgba()).convert("RGB")
+
+
+def _gif_palette(background, colours: np.ndarray):
+    """A 256-colour palette image: 128 colours of the static background, then the robots'
+    colours (up to 128, evenly sampled), so every frame maps onto the same palette."""
+    from PIL import Image
+
+    bg = background.quantize(colors=128, method=Image.Quantize.MEDIANCUT).getpalette()[: 128 * 3]
+    bg += [255] * (128 * 3 - len(bg))
+    rgb = np.unique(np.round(np.asarray(colours)[:, :3] * 255).astype(int), axis=0)
+    if len(rgb) > 128:
+        rgb = rgb[np.linspace(0, len(rgb) - 1, 128).astype(int)]
+    extra = rgb.ravel().tolist()
+    extra += extra[-3:] * ((128 * 3 - len(extra)) // 3) if extra else [0] * (128 * 3)
+    pal = Image.new("P", (1, 1))
+    pal.putpalette(bg + extra[: 128 * 3])
+    return pal

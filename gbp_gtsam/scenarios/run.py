@@ -288,12 +288,18 @@ def run_scenario(
         "gaps": rec.gaps or None,
     }
     if out is not None:
-        write_results(Path(out), scenario, rec, metrics, plots=plots, gif=gif)
+        write_results(Path(out), scenario, rec, metrics, plots=plots, gif=gif, progress=progress)
     return metrics
 
 
 def write_results(
-    out: Path, scenario: Scenario, rec: RunRecord, metrics: dict, plots: bool, gif: bool
+    out: Path,
+    scenario: Scenario,
+    rec: RunRecord,
+    metrics: dict,
+    plots: bool,
+    gif: bool,
+    progress: bool = False,
 ) -> None:
     """``metrics.json``, ``trajectories.csv``, ``paths.json``, PNG and GIF into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
@@ -330,7 +336,14 @@ def write_results(
 
         viz.plot_run(scenario.map, rec, out / "trajectories.png", title=_title(scenario, metrics))
         if gif and rec.horizons:
-            viz.animate_run(scenario.map, rec, out / "run.gif", radius=scenario.robots.radius)
+            viz.animate_run(
+                scenario.map,
+                rec,
+                out / "run.gif",
+                radius=scenario.robots.radius,
+                title=f"{scenario.name}: {scenario.mode.upper()}, {scenario.planner}",
+                progress=progress_bar(progress, "run.gif "),
+            )
         from gbp_gtsam.viewer import write_run_view
 
         write_run_view(out, scenario, rec, _jsonable(metrics))

@@ -119,6 +119,7 @@ class Chromium:
         self._id = 0
         self.events: list[dict] = []
         self.session: str | None = None
+        self.target: str | None = None
         self.console: list[str] = []
 
     # -- protocol ------------------------------------------------------------------------
@@ -167,9 +168,16 @@ class Chromium:
             del self.events[:-200]
 
     # -- page ----------------------------------------------------------------------------
-    def open(self, url: str) -> None:
-        """Open ``url`` in a new page of the set viewport size and attach to it."""
+    def open(self, url: str, *, network_events: bool = False) -> None:
+        """Open ``url`` in a new page of the set viewport size and attach to it.
+
+        With ``network_events`` the page's requests are recorded in :attr:`events`
+        (``Network.requestWillBeSent``).
+        """
+        if self.target is not None:  # one page at a time
+            self.send("Target.closeTarget", {"targetId": self.target}, session=False)
         target = self.send("Target.createTarget", {"url": "about:blank"}, session=False)
+        self.target = target["targetId"]
         att = self.send(
             "Target.attachToTarget",
             {"targetId": target["targetId"], "flatten": True},
@@ -182,6 +190,8 @@ class Chromium:
             {"width": self.width, "height": self.height, "deviceScaleFactor": 1, "mobile": False},
         )
         self.send("Page.enable")
+        if network_events:
+            self.send("Network.enable")
         self.send("Page.navigate", {"url": url})
 
     def evaluate(self, expression: str, *, await_promise: bool = False, timeout=None) -> Any:

@@ -395,6 +395,7 @@
       const lines = Array.from({ length: NPAL }, () => new Path2D());
       const dots = Array.from({ length: NPAL }, () => new Path2D());
       const dr = Math.max(1.2, Math.min(3, 0.25 * V.scale));
+      const round = (F.hOff[c.frame + 1] - F.hOff[c.frame]) * K < 5000; // squares are cheaper
       for (let h = F.hOff[c.frame]; h < F.hOff[c.frame + 1]; h++) {
         const j = F.hRobot[h];
         if (c.where[j] < 0) continue;
@@ -405,7 +406,9 @@
         for (let k = 0; k < K; k++) {
           const q = 2 * (k * H + h);
           const x = sx(m[q]), y = sy(m[q + 1]);
-          if (k) { ln.lineTo(x, y); dt.rect(x - dr, y - dr, 2 * dr, 2 * dr); } else ln.moveTo(x, y);
+          if (!k) { ln.moveTo(x, y); continue; }
+          ln.lineTo(x, y);
+          if (round) { dt.moveTo(x + dr, y); dt.arc(x, y, dr, 0, 6.2832); } else dt.rect(x - dr, y - dr, 2 * dr, 2 * dr);
         }
         st.horizonsDrawn++;
         st.horizonPointsDrawn += K;

@@ -1,0 +1,1 @@
+"""The browser viewer: encoding, recorded links, view data, the page in Chromium."""
