@@ -1,0 +1,73 @@
+"""Plots and GIFs of runs: the PNG's legend and colours, the GIF's frames, title and stamp."""
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from gbp_gtsam import viz
+from gbp_gtsam.scenarios.config import load_scenario
+from gbp_gtsam.scenarios.run import ScenarioRunner
+
+
+@pytest.fixture(scope="module")
+def junction():
+    s = load_scenario("junction").replace(robots__count=5)
+    rec = ScenarioRunner(s).run(steps=40)
+    return s, rec
+
+
+@pytest.fixture
+def figures(monkeypatch):
+    """The figures the functions close (captured for inspection)."""
+    closed = []
+    real = viz.plt.close
+    monkeypatch.setattr(viz.plt, "close", lambda fig=None: (closed.append(fig), real(fig)))
+    return closed
+
+
+@pytest.mark.parametrize("n", [1, 7, 20, 40, 1200])
+def test_robot_colours_are_all_different(n):
+    c = viz.robot_colours(n)
+    assert c.shape == (n, 4)
+    assert len(np.unique(np.round(c, 6), axis=0)) == n
+
+
+def test_trajectories_png_has_a_legend_and_marks_goals(junction, figures, tmp_path):
+    s, rec = junction
+    viz.plot_run(s.map, rec, tmp_path / "t.png", title="a title")
+    assert Image.open(tmp_path / "t.png").size[0] > 500
+    ax = figures[-1].axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == ["global path", "trajectory", "start", "goal"]
+    assert ax.get_legend().get_title().get_text() == "5 robots (one colour each)"
+    dashed = [ln for ln in ax.lines if ln.get_linestyle() == "--"]
+    assert len(dashed) == 5  # one global path per robot
+    goals = ax.collections[-1].get_offsets()
+    np.testing.assert_allclose(goals, rec.goals)
+    colours = {tuple(np.round(ln.get_color(), 4)) for ln in dashed}
+    assert len(colours) == 5
+
+
+def test_gif_frames_title_stamp_axes_and_progress(junction, figures, tmp_path):
+    s, rec = junction
+    calls = []
+    path = tmp_path / "run.gif"
+    viz.animate_run(s.map, rec, path, radius=1.0, max_frames=12, title="junction: PT, sp",
+                    progress=lambda i, n: calls.append((i, n)))
+    gif = Image.open(path)
+    assert gif.n_frames == 12
+    assert calls == [(i, 12) for i in range(1, 13)]
+    ax = figures[-1].axes[0]
+    assert ax.get_title() == "junction: PT, sp: 5 robots"
+    assert ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "y (m)"
+    assert len(ax.get_xticks()) > 2  # axes with ticks
+    stamp = ax.texts[-1].get_text()
+    t_last, ids, _ = rec.horizons[-1]
+    assert stamp == f"t = {t_last:.1f} s   {len(ids)} robot{'s' if len(ids) != 1 else ''} present"
+    # frames differ (robots move) and are not blank
+    gif.seek(0)
+    first = np.asarray(gif.convert("RGB"))
+    gif.seek(11)
+    last = np.asarray(gif.convert("RGB"))
+    assert (first != last).any(axis=2).sum() > 100
+    assert len(np.unique(last.reshape(-1, 3), axis=0)) > 5
