@@ -104,6 +104,7 @@
       if (st && st.flags && st.flags.length) R.flagged[j] = 1;
     }
     R.dt = R.meta.dt || (R.T > 1 ? R.times[1] - R.times[0] : 0.1);
+    L.paths = R.N <= 200; // hundreds of global paths hide the map: off (toggle in Layers)
     R.extent = extent();
   }
   function extent() {
