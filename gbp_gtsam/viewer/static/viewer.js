@@ -223,7 +223,10 @@
         g.fillRect(sx(b[0]), sy(b[3]), (b[1] - b[0]) * V.scale, (b[3] - b[2]) * V.scale);
       }
       g.fillStyle = C.obstacle;
-      for (const o of m.boxes) g.fillRect(sx(o[0]), sy(o[3]), (o[1] - o[0]) * V.scale, (o[3] - o[2]) * V.scale);
+      for (const o of m.boxes) { // snapped to whole pixels: adjacent boxes leave no seam
+        const x0 = Math.floor(sx(o[0])), y0 = Math.floor(sy(o[3]));
+        g.fillRect(x0, y0, Math.ceil(sx(o[1])) - x0, Math.ceil(sy(o[2])) - y0);
+      }
       for (const poly of m.polygons) {
         g.beginPath();
         poly.forEach((v, k) => (k ? g.lineTo(sx(v[0]), sy(v[1])) : g.moveTo(sx(v[0]), sy(v[1]))));
