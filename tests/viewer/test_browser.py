@@ -214,6 +214,19 @@ def test_collisions_and_flags_are_drawn(browser, tmp_path):
     assert "robots 0 & 1" in text
 
 
+def test_a_run_without_timesteps_says_so(browser, tmp_path):
+    from gbp_gtsam.scenarios.run import RunRecord
+
+    z = np.zeros((0, 0, 2))
+    rec = RunRecord(times=np.zeros(0), positions=z, velocities=z, radii=np.zeros(0), paths=[],
+                    starts=np.zeros((0, 2)), goals=np.zeros((0, 2)), spawn_times=np.zeros(0))
+    html, _ = write_view(tmp_path, build_view_data(rec, None, {}))
+    browser.open(html.resolve().as_uri())
+    st = browser.wait_for(STATE, timeout=60)
+    assert "no timesteps" in st["error"]
+    assert "no timesteps" in browser.evaluate("document.getElementById('loading').textContent")
+
+
 def test_no_request_leaves_the_page(run_dir, browser):
     browser.events.clear()
     _open(browser, run_dir / "view.html", network=True)

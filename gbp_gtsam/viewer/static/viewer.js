@@ -57,6 +57,7 @@
     R.meta = data.meta;
     R.times = Float64Array.from(data.times);
     R.T = R.times.length;
+    if (!R.T) throw new Error("the run recorded no timesteps (no robot was ever present)");
     R.radius = Float64Array.from(data.robots.radius);
     R.N = R.radius.length;
     R.start = data.robots.start;
