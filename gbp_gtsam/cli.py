@@ -59,6 +59,14 @@ def _parser() -> argparse.ArgumentParser:
         help="exit 0 even if the guard flagged robots (non-physical speed, off the map, "
         "non-finite state); default: exit code 4",
     )
+    view = sub.add_parser(
+        "view",
+        help="write a results folder's view.html (browser replay) and open it",
+        description="Write DIR/view.html (a self-contained replay of the run) from "
+        "DIR/view_data.json, or from DIR's trajectories when a run predates it; open it.",
+    )
+    view.add_argument("folder", help="a results folder (what `gbp-gtsam run --out` wrote)")
+    view.add_argument("--no-open", action="store_true", help="write the page, do not open it")
     from gbp_gtsam.experiments import EXPERIMENTS
 
     exp = sub.add_parser(
@@ -156,6 +164,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command == "experiment":
         return _experiment(args, parser)
+    if args.command == "view":
+        from gbp_gtsam.viewer.command import view_folder
+
+        try:
+            view_folder(args.folder, open_browser=not args.no_open)
+        except (FileNotFoundError, ValueError) as exc:
+            print(f"gbp-gtsam: error: {exc}", file=sys.stderr)
+            return 2
+        return 0
     changes: dict = {}
     for key, target in (
         ("mode", "mode"),

@@ -11,7 +11,8 @@ robot has arrived, and writes into ``out``:
   per-robot travel times and path lengths, and the distributed-vs-LM gap if recorded;
 * ``trajectories.csv``: ``t, robot, x, y, vx, vy`` per timestep and robot;
 * ``paths.json``: every robot's start, goal, global path and spawn time;
-* ``trajectories.png`` and ``run.gif``: the map, global paths and trajectories.
+* ``trajectories.png`` and ``run.gif``: the map, global paths and trajectories;
+* ``view.html`` and ``view_data.json``: the browser replay and its data (docs/viewer.md).
 """
 
 from __future__ import annotations
@@ -95,6 +96,7 @@ class RunRecord:
         horizons: per recorded timestep ``(t, robot ids, (n, K, 2) horizon means)``.
         gaps: per timestep the largest |GBP - LM| of the horizon positions (m), if recorded.
         gaps_velocity: the same of the horizon velocities (m/s).
+        links: per ``horizons`` entry ``(t, LinkSnapshot)``: links and radios by robot id.
     """
 
     times: Array
@@ -108,6 +110,7 @@ class RunRecord:
     horizons: list = field(default_factory=list)
     gaps: list[float] = field(default_factory=list)
     gaps_velocity: list[float] = field(default_factory=list)
+    links: list = field(default_factory=list)
 
 
 class ScenarioRunner:
@@ -245,6 +248,7 @@ class ScenarioRunner:
             horizons=self.sim.horizons,
             gaps=list(self.sim.gaps),
             gaps_velocity=list(self.sim.gaps_velocity),
+            links=self.sim.links,
         )
 
 
@@ -330,7 +334,7 @@ def run_scenario(
         "gaps_velocity": rec.gaps_velocity or None,
     }
     if out is not None:
-        write_results(Path(out), scenario, rec, metrics, plots=plots, gif=gif)
+        write_results(Path(out), scenario, rec, metrics, plots=plots, gif=gif, progress=progress)
     return metrics
 
 
@@ -360,7 +364,13 @@ def robot_status(runner: ScenarioRunner) -> list[dict[str, Any]]:
 
 
 def write_results(
-    out: Path, scenario: Scenario, rec: RunRecord, metrics: dict, plots: bool, gif: bool
+    out: Path,
+    scenario: Scenario,
+    rec: RunRecord,
+    metrics: dict,
+    plots: bool,
+    gif: bool,
+    progress: bool = False,
 ) -> None:
     """``metrics.json``, ``trajectories.csv``, ``paths.json``, PNG and GIF into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
@@ -397,7 +407,17 @@ def write_results(
 
         viz.plot_run(scenario.map, rec, out / "trajectories.png", title=_title(scenario, metrics))
         if gif and rec.horizons:
-            viz.animate_run(scenario.map, rec, out / "run.gif", radius=scenario.robots.radius)
+            viz.animate_run(
+                scenario.map,
+                rec,
+                out / "run.gif",
+                radius=scenario.robots.radius,
+                title=f"{scenario.name}: {scenario.mode.upper()}, {scenario.planner}",
+                progress=progress_bar(progress, "run.gif "),
+            )
+        from gbp_gtsam.viewer import write_run_view
+
+        write_run_view(out, scenario, rec, _jsonable(metrics))
 
 
 def _title(scenario: Scenario, metrics: dict) -> str:

@@ -39,6 +39,7 @@ from gbp_gtsam.factors import (
 from gbp_gtsam.factors.kind import Linearization, Params
 from gbp_gtsam.gaussian import RANK_TOL
 from gbp_gtsam.scenarios.guard import Guard, RunDivergedError
+from gbp_gtsam.scenarios.recording import EMPTY, LinkSnapshot, link_snapshot
 from gbp_gtsam.scenarios.robots import (
     Robot,
     horizon_timesteps,
@@ -309,6 +310,8 @@ class Simulator:
         self.gaps_velocity: list[float] = []
         self.trajectory: list[tuple[float, int, float, float, float, float]] = []
         self.horizons: list[tuple[float, Array]] = []  # (t, (N, K, 2)) for animations
+        self.links: list[tuple[float, LinkSnapshot]] = []  # per horizons entry, for viewers
+        self._snapshot = EMPTY  # the last plan's links and radios (recording.py)
         self.pose = PoseFactor(sigma=config.sigma_pose)
         self.dynamics = DynamicsFactor(sigma=config.sigma_dynamics)
         self.inter = InterRobotFactor(sigma=config.sigma_interrobot)
@@ -936,6 +939,8 @@ class Simulator:
         N = len(self.robots)
         self.radio = self.rng.random(N) >= cfg.gamma if cfg.gamma > 0 else np.ones(N, bool)
         links = self._links()
+        rid = np.array([r.rid for r in self.robots])
+        self._snapshot = link_snapshot(rid, links.a, links.b, links.up, self.radio)
         if not N:
             return
         if cfg.solver == "gbp":
@@ -1062,6 +1067,7 @@ class Simulator:
                     np.stack([r.mean[:, :2] for r in self.robots]),
                 )
             )
+            self.links.append((t, self._snapshot))
 
     def run(self, steps: int, progress: object | None = None) -> None:
         """Run ``steps`` timesteps, or until every robot has arrived."""
