@@ -30,13 +30,17 @@ from gbp_gtsam.scenarios.config import load_scenario
 from gbp_gtsam.scenarios.guard import RobotStateWarning
 from gbp_gtsam.scenarios.run import run_scenario
 
-#: (label, damping of every message, damping of inter-robot messages only or None)
+#: (label, planner settings)
 SETTINGS = [
-    ("undamped", 0.0, None),
-    ("α = 0.3 (all)", 0.3, None),
-    ("α = 0.5 (all)", 0.5, None),
-    ("α = 0.5 (inter-robot only)", 0.0, 0.5),
+    ("undamped", {}),
+    ("α = 0.3 (all)", {"damping": 0.3}),
+    ("α = 0.5 (all)", {"damping": 0.5}),
+    ("α = 0.5 (inter-robot only)", {"inter_robot_damping": 0.5}),
+    ("α = 0.5 (inter-robot + obstacle)", {"inter_robot_damping": 0.5, "obstacle_damping": 0.5}),
 ]
+
+#: frozen-state iteration counts reported
+FROZEN_AT = (10, 25, 50, 100, 200)
 
 
 def scenarios(quick: bool):
@@ -63,8 +67,33 @@ def scenarios(quick: bool):
     return out
 
 
-def measure(scenario, steps: int, damping: float, inter: float | None) -> dict:
-    planner = {"damping": damping, "inter_robot_damping": inter}
+def frozen_states(quick: bool):
+    """(label, simulator) planner states with robots in contact (see scenarios/frozen.py)."""
+    from gbp_gtsam.scenarios.run import ScenarioRunner
+
+    def state(name, steps, **kw):
+        runner = ScenarioRunner(load_scenario(name).replace(**kw), tracking_jacobian="exact")
+        runner._spawn_due()
+        runner.sim._record()
+        for _ in range(steps):
+            runner.sim.step()
+            runner._spawn_due()
+        return runner.sim
+
+    out = [
+        ("circle: 4 robots meeting on a 6 m circle, t = 1.5 s",
+         state("circle", 15, robots__count=4, robots__circle_radius=6.0)),
+        ("junction PT: 12 robots, t = 12 s", state("junction", 120, mode="pt", robots__count=12)),
+        ("complex SP PT: 10 robots, t = 15 s",
+         state("complex", 150, mode="pt", planner="sp", robots__count=10)),
+    ]
+    if not quick:
+        out.append(("complex RRT* PT: 16 robots, t = 20 s",
+                    state("complex", 200, mode="pt", planner="rrtstar", robots__count=16)))
+    return out
+
+
+def measure(scenario, steps: int, planner: dict) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RobotStateWarning)
         t0 = time.process_time()
@@ -93,19 +122,30 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="smaller robot counts, fewer steps")
     args = ap.parse_args()
+    from gbp_gtsam.scenarios.frozen import run_frozen
+
+    print("frozen states: largest |GBP - joint LM optimum| of any horizon position (m) after")
+    print(f"n iterations (T_I = T_E = n, from zero messages), n = {FROZEN_AT}")
+    for label, sim in frozen_states(args.quick):
+        print(f"\n{label}")
+        for name, planner in SETTINGS:
+            fr = run_frozen(sim, max(FROZEN_AT), **planner)
+            gaps = "  ".join(f"{fr.position_gap[n - 1]:8.1e}" for n in FROZEN_AT)
+            print(f"  {name:34s} {gaps}")
+    print("\nin operation (T_I = T_E = 10 per timestep, the state moving):")
     head = (
-        f"{'setting':28s} {'gap pos m mean/median/max':>28s} {'gap vel m/s':>11s} "
+        f"{'setting':34s} {'gap pos m mean/median/max':>28s} {'gap vel m/s':>11s} "
         f"{'PPD':>6s} {'coll int/env':>12s} {'max v':>6s} {'ms/step':>8s}"
     )
     for label, scenario, steps in scenarios(args.quick):
         print(f"\n{label} ({steps} timesteps, seed {scenario.seed})")
         print(head)
-        for name, damping, inter in SETTINGS:
-            r = measure(scenario, steps, damping, inter)
+        for name, planner in SETTINGS:
+            r = measure(scenario, steps, planner)
             ppd = "–" if r["ppd"] is None else f"{r['ppd']:.3f}"
             flag = f"  ({r['flagged']} flagged)" if r["flagged"] else ""
             print(
-                f"{name:28s} {r['gap_mean']:9.2e} {r['gap_median']:9.2e} {r['gap_max']:8.2e} "
+                f"{name:34s} {r['gap_mean']:9.2e} {r['gap_median']:9.2e} {r['gap_max']:8.2e} "
                 f"{r['gap_vel_mean']:11.2e} {ppd:>6s} "
                 f"{r['collisions'][0]:>6d}/{r['collisions'][1]:<5d} {r['max_speed']:6.2f} "
                 f"{r['ms']:8.1f}{flag}"

@@ -6,6 +6,8 @@
   its ``gtsam.CustomFactor`` give the same linearisation.
 * :func:`assert_gbp_matches_lm`: GBP's fixed point equals the centralised LM
   optimum (and, on trees, its marginal covariances).
+* :func:`assert_planner_reaches_joint_optimum`: at a planner state, the distributed
+  planner's GBP (damped) reaches the joint LM optimum of that state's graph.
 """
 
 from __future__ import annotations
@@ -169,3 +171,36 @@ def assert_gbp_matches_lm(
                     f"largest gap {np.abs(ours - theirs).max():.3g} (scale {scale:.3g})"
                 )
     return res, ref
+
+
+def assert_planner_reaches_joint_optimum(
+    sim: object,
+    iterations: int = 200,
+    tol: float = 1e-8,
+    **settings: object,
+):
+    """Assert that GBP at ``sim``'s current state reaches the joint optimum.
+
+    ``sim`` is a :class:`~gbp_gtsam.scenarios.simulator.Simulator` (not changed); GBP runs
+    ``iterations`` internal + external passes from zero messages with ``settings``
+    (planner fields; default: the switching factors damped,
+    ``inter_robot_damping = obstacle_damping = 0.5``), and its horizon positions must be
+    within ``tol`` m of the joint LM optimum of the same graph
+    (:func:`~gbp_gtsam.scenarios.frozen.run_frozen`). Returns the
+    :class:`~gbp_gtsam.scenarios.frozen.FrozenRun`.
+
+    Raises:
+        AssertionError: naming the gap after the last iteration and its trend.
+    """
+    from gbp_gtsam.scenarios.frozen import run_frozen
+
+    settings = settings or {"inter_robot_damping": 0.5, "obstacle_damping": 0.5}
+    run = run_frozen(sim, iterations, **settings)
+    if not run.final_gap <= tol:
+        tail = ", ".join(f"{g:.2e}" for g in run.position_gap[-5:])
+        raise AssertionError(
+            f"GBP at this planner state is {run.final_gap:.3e} m from the joint optimum after "
+            f"{iterations} iterations (expected <= {tol:g}); last gaps: {tail}; settings "
+            f"{settings}"
+        )
+    return run
