@@ -150,8 +150,12 @@ def _ok(records: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
 
 
 def _mean_std(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation (ddof 1, as magics' ``statistics.stdev``; NaN for
+    fewer than two values)."""
     v = np.array([x for x in values if x is not None and not math.isnan(x)], float)
-    return (float(v.mean()), float(v.std())) if len(v) else (math.nan, math.nan)
+    if not len(v):
+        return math.nan, math.nan
+    return float(v.mean()), (float(v.std(ddof=1)) if len(v) > 1 else math.nan)
 
 
 def _seeds(n: int, paper: Sequence[int] | None = None) -> list[int]:
@@ -351,10 +355,12 @@ def table1_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     ]
     note = (
         '\nPPD in metres; collisions per run (mean over runs). "PPD mean/std" use magics\' '
-        "formula `sqrt(mean|d|)` per robot, the one behind the paper's numbers: compare those "
-        'columns with the paper. "PPD RMSE" is eq. 6 read as `sqrt(mean d²)` (ours). '
-        "Mean and std over every robot of every run; PT vs WT = (PT − WT) / WT of the PPD "
-        "mean for the same modality and planner.\n"
+        "formula per robot, `sqrt(mean d)` with d the distance to the closest projection onto "
+        "the infinite lines through the path's segments, the one behind the paper's numbers: "
+        'compare those columns with the paper. "PPD RMSE" is eq. 6 read as `sqrt(mean d²)` '
+        "with d the distance to the nearest segment (ours). Mean and sample std (ddof 1) over "
+        "every robot of every run; PT vs WT = (PT − WT) / WT of the PPD mean for the same "
+        "modality and planner.\n"
     )
     return head + "\n".join(lines) + "\n" + note
 

@@ -1,14 +1,17 @@
-"""Multi-robot planning scenarios: maps, global planners, metrics (robots and simulator to come)."""
+"""Multi-robot planning scenarios: maps, global planners, the planner, metrics, runs."""
 
 from gbp_gtsam.scenarios.maps import Centerlines, Map, Tiles
 from gbp_gtsam.scenarios.metrics import (
     RunMetrics,
     compute_run_metrics,
+    distance_to_lines,
     distance_to_path,
     environment_collisions,
     inter_robot_collisions,
     ppd_magics,
     ppd_rmse,
+    ppd_sqrt_mean_segment,
+    wall_crossings,
 )
 from gbp_gtsam.scenarios.planners import (
     GlobalPlanner,
@@ -35,6 +38,7 @@ __all__ = [
     "StraightLine",
     "Tiles",
     "compute_run_metrics",
+    "distance_to_lines",
     "distance_to_path",
     "environment_collisions",
     "get_planner",
@@ -42,4 +46,6 @@ __all__ = [
     "lane_graph",
     "ppd_magics",
     "ppd_rmse",
+    "ppd_sqrt_mean_segment",
+    "wall_crossings",
 ]

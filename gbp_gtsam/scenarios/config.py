@@ -177,6 +177,12 @@ class PlanningSpec:
         lo=-1.0,
         hi=0.99,
     )
+    obstacle_damping: float = _spec(
+        -1.0,
+        "damping α of the obstacle messages only (-1: the same as damping)",
+        lo=-1.0,
+        hi=0.99,
+    )
     horizon_leash: float = _spec(
         1.2,
         "the horizon state waits while more than this many v·T ahead of the robot "

@@ -4,12 +4,22 @@ A run is recorded as ``positions`` ``(T, N, 2)`` metres (NaN where robot ``i`` i
 sample ``t``: not spawned yet, or despawned), ``radii`` ``(N,)`` metres and sample ``times``
 ``(T,)`` seconds, increasing.
 
-Perpendicular path deviation (PPD). For a sampled position ``P_j`` and its planned polyline
-with segments ``L_i``, ``d_j = min_i |P_j − p(P_j, L_i)|``. The paper's eq. 6 as printed,
-``sqrt(mean((min_i |·|²)²))``, squares the already-squared distance; we read it as the RMSE of
-the distance, ``sqrt(mean(d²))``. magics' analysis script (whose numbers the paper's Table I
-reports) computes ``sqrt(mean(|d|))`` over positions resampled every 100 ms; both are returned,
-over the same resampled positions.
+Perpendicular path deviation (PPD), over each robot's positions resampled every 100 ms:
+
+* ``ppd_rmse``: the paper's eq. 6 read as the RMSE of the distance to the nearest *segment*
+  of the planned polyline, ``sqrt(mean(d_seg²))`` (eq. 6 as printed squares an already
+  squared distance);
+* ``ppd_magics``: the formula behind the paper's numbers, magics' analysis script
+  (``scripts/perpendicular-path-deviation.py``): per position the distance to the closest
+  projection onto the infinite *lines* through the path's segments, ``d_line``, and per robot
+  ``sqrt(mean(d_line))`` (a root of a mean distance, units √m); the script's lines are
+  ``y = a x + b``, undefined for vertical segments, where we use the same projection in
+  vector form; zero-length segments are skipped;
+* ``ppd_sqrt_mean_segment``: ``sqrt(mean(d_seg))``, magics' formula on segments instead of
+  lines (what this project reported as ``ppd_magics`` before 2026-12-15).
+
+Across robots, ``*_mean`` and ``*_std`` are the mean and the **sample** standard deviation
+(``ddof = 1``, as the script's ``statistics.stdev``).
 """
 
 from __future__ import annotations
@@ -140,6 +150,28 @@ def distance_to_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
     return out
 
 
+def distance_to_lines(points: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Distance (m) from points ``(n, 2)`` to the closest projection onto the infinite lines
+    through the segments of ``path`` ``(m, 2)`` (magics' PPD): ``(n,)``.
+
+    Zero-length segments are skipped; a path without a proper segment is a point.
+    """
+    pts = np.asarray(points, float).reshape(-1, 2)
+    path = np.asarray(path, float).reshape(-1, 2)
+    a, b = path[:-1], path[1:]
+    keep = np.linalg.norm(b - a, axis=1) > 0
+    a, b = a[keep], b[keep]
+    if not len(a):
+        return np.linalg.norm(pts - path[0], axis=1)
+    u = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
+    out = np.empty(len(pts))
+    for i in range(0, len(pts), 4096):
+        p = pts[i : i + 4096, None, :] - a[None]  # (n, m, 2)
+        # distance to the line = |component of p - a across u|
+        out[i : i + 4096] = np.abs(p[..., 0] * u[None, :, 1] - p[..., 1] * u[None, :, 0]).min(1)
+    return out
+
+
 def resample(track: np.ndarray, times: np.ndarray, period: float) -> np.ndarray:
     """One robot's positions every ``period`` s by linear interpolation.
 
@@ -177,9 +209,14 @@ def ppd_rmse(d: np.ndarray) -> float:
 
 
 def ppd_magics(d: np.ndarray) -> float:
-    """``sqrt(mean(|d|))``: magics' analysis formula (units √m). NaN for no samples."""
+    """``sqrt(mean(|d|))`` (units √m): magics' analysis formula, for ``d`` the distances to
+    the closest line projection (:func:`distance_to_lines`). NaN for no samples."""
     d = np.asarray(d, float)
     return float(np.sqrt(np.mean(np.abs(d)))) if d.size else math.nan
+
+
+#: The same root of a mean distance, for ``d`` the distances to the nearest segment.
+ppd_sqrt_mean_segment = ppd_magics
 
 
 def path_deviations(
@@ -187,18 +224,21 @@ def path_deviations(
     times: np.ndarray,
     paths: Sequence[np.ndarray | None],
     period: float = 0.1,
+    lines: bool = False,
 ) -> list[np.ndarray]:
     """Per robot, the distances ``(k_i,)`` m of its positions resampled every ``period`` s to
-    its planned polyline (empty for a robot without a path or without samples)."""
+    its planned polyline's nearest segment (``lines``: to the closest projection onto the
+    segments' infinite lines, magics' PPD); empty for a robot without a path or samples."""
     p = _check_run(positions)
     if len(paths) != p.shape[1]:
         raise ValueError(f"need one path per robot ({p.shape[1]}), got {len(paths)}")
+    dist = distance_to_lines if lines else distance_to_path
     out = []
     for i, path in enumerate(paths):
         if path is None:
             out.append(np.zeros(0))
             continue
-        out.append(distance_to_path(resample(p[:, i], times, period), path))
+        out.append(dist(resample(p[:, i], times, period), path))
     return out
 
 
@@ -213,11 +253,14 @@ class RunMetrics:
         environment_events: ``(time s, robot)`` per contact.
         wall_crossings: timesteps in which a robot's centre moved through an obstacle.
         wall_crossing_events: ``(time s, robot)`` per crossing.
-        ppd_rmse: ``sqrt(mean(d²))`` over all robots' resampled positions pooled (m).
-        ppd_magics: ``sqrt(mean(|d|))`` over the same samples (√m).
-        ppd_rmse_per_robot, ppd_magics_per_robot: the same per robot (NaN: no path/samples).
-        ppd_rmse_mean, ppd_rmse_std: mean and standard deviation over robots of the per-robot
-            RMSE (like the paper's Table I columns); likewise for magics' formula.
+        ppd_rmse: ``sqrt(mean(d_seg²))`` over all robots' resampled positions pooled (m).
+        ppd_magics: ``sqrt(mean(d_line))`` over the same samples (√m), magics' formula.
+        ppd_sqrt_mean_segment: ``sqrt(mean(d_seg))`` over the same samples (√m).
+        ppd_rmse_per_robot, ppd_magics_per_robot, ppd_sqrt_mean_segment_per_robot: the same
+            per robot (NaN: no path/samples).
+        ppd_rmse_mean, ppd_rmse_std: mean and sample standard deviation over robots of the
+            per-robot values (the paper's Table I columns use magics' formula:
+            ``ppd_magics_mean``, ``ppd_magics_std``); likewise for the other two.
         makespan: last time any robot is present minus the first time any is (s).
         travel_times: per robot, its last present time minus its first (s).
         path_lengths: per robot, length travelled over consecutive present samples (m).
@@ -232,12 +275,16 @@ class RunMetrics:
     wall_crossing_events: tuple[tuple[float, int], ...]
     ppd_rmse: float
     ppd_magics: float
+    ppd_sqrt_mean_segment: float
     ppd_rmse_per_robot: tuple[float, ...]
     ppd_magics_per_robot: tuple[float, ...]
+    ppd_sqrt_mean_segment_per_robot: tuple[float, ...]
     ppd_rmse_mean: float
     ppd_rmse_std: float
     ppd_magics_mean: float
     ppd_magics_std: float
+    ppd_sqrt_mean_segment_mean: float
+    ppd_sqrt_mean_segment_std: float
     makespan: float
     travel_times: tuple[float, ...]
     path_lengths: tuple[float, ...]
@@ -257,8 +304,11 @@ class RunMetrics:
 
 
 def _mean_std(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation (ddof 1; NaN for fewer than two values)."""
     v = np.array([x for x in values if not math.isnan(x)])
-    return (float(v.mean()), float(v.std())) if len(v) else (math.nan, math.nan)
+    if not len(v):
+        return math.nan, math.nan
+    return float(v.mean()), (float(v.std(ddof=1)) if len(v) > 1 else math.nan)
 
 
 def compute_run_metrics(
@@ -287,12 +337,16 @@ def compute_run_metrics(
     n_env, ev_env = (0, []) if world is None else environment_collisions(p, radii, world, times)
     n_wall, ev_wall = (0, []) if world is None else wall_crossings(p, world, times)
     N = p.shape[1]
-    devs = path_deviations(p, times, paths, sample_period) if paths is not None else [
-        np.zeros(0)
-    ] * N
+    none = [np.zeros(0)] * N
+    devs = path_deviations(p, times, paths, sample_period) if paths is not None else none
+    lines = (
+        path_deviations(p, times, paths, sample_period, lines=True) if paths is not None else none
+    )
     rmse_i = tuple(ppd_rmse(d) for d in devs)
-    mag_i = tuple(ppd_magics(d) for d in devs)
+    mag_i = tuple(ppd_magics(d) for d in lines)
+    seg_i = tuple(ppd_sqrt_mean_segment(d) for d in devs)
     pooled = np.concatenate(devs) if devs else np.zeros(0)
+    pooled_lines = np.concatenate(lines) if lines else np.zeros(0)
     present = ~np.isnan(p).any(axis=2)
     travel, lengths = [], []
     for i in range(N):
@@ -305,6 +359,7 @@ def compute_run_metrics(
     makespan = float(times[any_t[-1]] - times[any_t[0]]) if len(any_t) else math.nan
     rm, rs = _mean_std(rmse_i)
     mm, ms = _mean_std(mag_i)
+    sm, ss = _mean_std(seg_i)
     return RunMetrics(
         inter_robot_collisions=n_ir,
         inter_robot_events=tuple(ev_ir),
@@ -313,13 +368,17 @@ def compute_run_metrics(
         wall_crossings=n_wall,
         wall_crossing_events=tuple(ev_wall),
         ppd_rmse=ppd_rmse(pooled),
-        ppd_magics=ppd_magics(pooled),
+        ppd_magics=ppd_magics(pooled_lines),
+        ppd_sqrt_mean_segment=ppd_sqrt_mean_segment(pooled),
         ppd_rmse_per_robot=rmse_i,
         ppd_magics_per_robot=mag_i,
+        ppd_sqrt_mean_segment_per_robot=seg_i,
         ppd_rmse_mean=rm,
         ppd_rmse_std=rs,
         ppd_magics_mean=mm,
         ppd_magics_std=ms,
+        ppd_sqrt_mean_segment_mean=sm,
+        ppd_sqrt_mean_segment_std=ss,
         makespan=makespan,
         travel_times=tuple(travel),
         path_lengths=tuple(lengths),

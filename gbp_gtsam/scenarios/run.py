@@ -66,6 +66,7 @@ def planner_config(scenario: Scenario, solver: str = "gbp", record_gap: bool = F
         sigma_tracking=p.sigma_tracking,
         damping=p.damping,
         inter_robot_damping=None if p.inter_robot_damping < 0 else p.inter_robot_damping,
+        obstacle_damping=None if p.obstacle_damping < 0 else p.obstacle_damping,
         horizon_leash=p.horizon_leash,
         warm_start=p.warm_start,
         motion=p.motion,

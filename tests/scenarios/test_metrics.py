@@ -13,6 +13,7 @@ from gbp_gtsam.scenarios.maps import Map
 from gbp_gtsam.scenarios.metrics import (
     RunMetrics,
     compute_run_metrics,
+    distance_to_lines,
     distance_to_path,
     environment_collisions,
     inter_robot_collisions,
@@ -124,7 +125,65 @@ def test_ppd_through_the_run_metrics_resamples_every_100_ms():
     assert [len(d) for d in devs] == [101, 81]
     pooled = np.concatenate(devs)
     assert m.ppd_rmse == pytest.approx(math.sqrt(np.mean(pooled**2)))
-    assert m.ppd_rmse_mean == pytest.approx(1.0) and m.ppd_rmse_std == pytest.approx(1.0)
+    # mean and *sample* std (ddof 1, as magics' statistics.stdev) of the per-robot (0, 2)
+    assert m.ppd_rmse_mean == pytest.approx(1.0) and m.ppd_rmse_std == pytest.approx(math.sqrt(2))
+
+
+# -- magics' PPD: the closest projection onto the infinite lines ----------------------------
+
+
+def _magics_script_distance(point, path):
+    """The analysis script's formula, written out: lines y = a x + b through consecutive
+    waypoints, the projection (x + a (y - b)) / (a² + 1), the closest projection's distance.
+    (Undefined for vertical segments, like the script.)"""
+    best = math.inf
+    for (x1, y1), (x2, y2) in zip(path[:-1], path[1:], strict=True):
+        a = (y2 - y1) / (x2 - x1)
+        b = y1 - a * x1
+        xp = (point[0] + a * (point[1] - b)) / (a * a + 1)
+        best = min(best, math.hypot(point[0] - xp, point[1] - (a * xp + b)))
+    return best
+
+
+def test_ppd_lines_equals_the_scripts_formula_on_random_paths():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        path = np.cumsum(rng.normal(size=(5, 2)) * 5, axis=0)
+        pts = rng.uniform(path.min(0) - 5, path.max(0) + 5, size=(30, 2))
+        ours = distance_to_lines(pts, path)
+        ref = [_magics_script_distance(p, path) for p in pts]
+        np.testing.assert_allclose(ours, ref, rtol=1e-9, atol=1e-9)
+
+
+def test_ppd_lines_and_segments_on_hand_computed_cases():
+    L = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])  # east, then north
+    # a corner cut: (9, 1) is 1 m from both lines and 1 m from both segments
+    assert distance_to_lines([[9.0, 1.0]], L)[0] == pytest.approx(1.0)
+    assert distance_to_path([[9.0, 1.0]], L)[0] == pytest.approx(1.0)
+    # beyond the first segment's start: (-3, 4) is 4 m from the first line (y = 0) but
+    # 5 m from its segment (the end point (0, 0)); the second line x = 10 is 13 m away
+    assert distance_to_lines([[-3.0, 4.0]], L)[0] == pytest.approx(4.0)
+    assert distance_to_path([[-3.0, 4.0]], L)[0] == pytest.approx(5.0)
+    # the goal overshoot: 2 m past the goal (10, 10) along the last segment lies on its line
+    assert distance_to_lines([[10.0, 12.0]], L)[0] == pytest.approx(0.0)
+    assert distance_to_path([[10.0, 12.0]], L)[0] == pytest.approx(2.0)
+    # outside the corner, (12, -2): 2 m from both lines, 2√2 from the corner point
+    assert distance_to_lines([[12.0, -2.0]], L)[0] == pytest.approx(2.0)
+    assert distance_to_path([[12.0, -2.0]], L)[0] == pytest.approx(2 * math.sqrt(2))
+
+
+def test_run_metrics_report_the_three_ppd_formulas():
+    times = np.arange(0.0, 3.0001, 0.1)
+    T = len(times)
+    path = np.array([[0.0, 0.0], [2.0, 0.0]])
+    pos = np.full((T, 1, 2), np.nan)
+    pos[:, 0] = np.c_[times, np.full(T, 0.5)]  # 0.5 m off, overshooting the goal by 1 m
+    m = compute_run_metrics(pos, np.array([0.5]), times, paths=[path])
+    d_seg = np.hypot(np.maximum(times - 2.0, 0.0), 0.5)
+    assert m.ppd_magics == pytest.approx(math.sqrt(0.5))  # on the line: 0.5 everywhere
+    assert m.ppd_sqrt_mean_segment == pytest.approx(math.sqrt(d_seg.mean()))
+    assert m.ppd_rmse == pytest.approx(math.sqrt(np.mean(d_seg**2)))
+    assert math.isnan(m.ppd_magics_std)  # one robot: no sample std
 
 
 def test_resample_interpolates_and_skips_gaps():
