@@ -199,14 +199,14 @@ def test_table1_writer_on_synthetic_results():
     solo_wt, solo_pt, sp_wt, sp_pt = rows
     assert solo_wt["runs"] == 2 and solo_wt["ppd_magics_mean"] == pytest.approx(1.0)
     assert solo_wt["ppd_rmse_mean"] == pytest.approx(1.0)
-    assert solo_wt["ppd_rmse_std"] == pytest.approx(0.2)
+    assert solo_wt["ppd_rmse_std"] == pytest.approx(0.2 * math.sqrt(2))  # sample std, ddof 1
     assert solo_wt["change_magics_pct"] is None and solo_wt["paper_change_pct"] is None
     assert solo_pt["change_magics_pct"] == pytest.approx(-25.0)
     assert solo_pt["change_rmse_pct"] == pytest.approx(-10.0)
     assert solo_pt["paper_change_pct"] == pytest.approx(100 * (0.74 - 1.03) / 1.03)
     # collaborative SP PT: per-robot values pooled over runs (0.5, 0.7, 0.6)
     assert sp_pt["ppd_magics_mean"] == pytest.approx(0.6)
-    assert sp_pt["ppd_magics_std"] == pytest.approx(math.sqrt(0.02 / 3))
+    assert sp_pt["ppd_magics_std"] == pytest.approx(math.sqrt(0.02 / 2))  # sample std
     assert sp_pt["inter_robot"] == pytest.approx(2.0) and sp_wt["environment"] == 2.0
     assert sp_pt["change_magics_pct"] == pytest.approx(-25.0)
     assert sp_pt["change_rmse_pct"] == pytest.approx(-50.0)
