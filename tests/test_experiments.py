@@ -217,7 +217,7 @@ def test_table1_writer_on_synthetic_results():
     assert lines[2].startswith("| solo | WT | RRT* | 2 | 1.00 | 0.00 | 1.03 | 0.11 | – | – |")
     assert "| -25 % | -28 % |" in lines[3]
     assert "| collaborative | PT | SP |" in lines[5] and "| -16 % |" in lines[5]
-    assert "sqrt(mean|d|)" in md  # says which formula the paper's numbers use
+    assert "`sqrt(mean d)`" in md and "infinite lines" in md  # the paper's numbers' formula
 
 
 def test_run_case_returns_scalars_and_seeds_from_case():
