@@ -183,8 +183,8 @@ def assert_planner_reaches_joint_optimum(
 
     ``sim`` is a :class:`~gbp_gtsam.scenarios.simulator.Simulator` (not changed); GBP runs
     ``iterations`` internal + external passes from zero messages with ``settings``
-    (planner fields; default: the switching factors damped,
-    ``inter_robot_damping = obstacle_damping = 0.5``), and its horizon positions must be
+    (planner fields; default: every message damped, ``damping = 0.5``), and its horizon
+    positions must be
     within ``tol`` m of the joint LM optimum of the same graph
     (:func:`~gbp_gtsam.scenarios.frozen.run_frozen`). Returns the
     :class:`~gbp_gtsam.scenarios.frozen.FrozenRun`.
@@ -194,7 +194,7 @@ def assert_planner_reaches_joint_optimum(
     """
     from gbp_gtsam.scenarios.frozen import run_frozen
 
-    settings = settings or {"inter_robot_damping": 0.5, "obstacle_damping": 0.5}
+    settings = settings or {"damping": 0.5}
     run = run_frozen(sim, iterations, **settings)
     if not run.final_gap <= tol:
         tail = ", ".join(f"{g:.2e}" for g in run.position_gap[-5:])

@@ -72,6 +72,7 @@ class Robot:
         spawned_at: simulation time (s) of the spawn.
         arrived_at: simulation time (s) it first came within the arrival tolerance of
             its goal, or None.
+        iterations: internal GBP iterations run since it spawned.
     """
 
     rid: int
@@ -87,6 +88,7 @@ class Robot:
     segments: Array | None = None
     spawned_at: float = 0.0
     arrived_at: float | None = None
+    iterations: int = 0
 
 
 def initial_horizon(
@@ -137,13 +139,15 @@ def arc_points(path: Array, s: Array) -> tuple[Array, Array]:
 
 
 def initial_on_path(
-    path: Array, v_target: float, T_horizon: float, steps: Array
+    path: Array, v_target: float, T_horizon: float, steps: Array, start_velocity: bool = True
 ) -> tuple[Array, Array, Array, int, Array]:
     """Current state, horizon state, means ``(K, 4)``, waypoint, segments along a path.
 
     Variable ``k`` starts at arc length ``min(v T, L) · steps_k / steps_{K-1}`` along the
     path, moving at ``v_target`` along its segment; the horizon state heads for the first
-    waypoint beyond it. Also returns the segment of every variable ``(K,)``.
+    waypoint beyond it. Also returns the segment of every variable ``(K,)``. Without
+    ``start_velocity`` the current state is at rest and the velocities ramp linearly up to
+    the horizon's.
     """
     path = np.asarray(path, dtype=float)
     L = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
@@ -154,5 +158,8 @@ def initial_on_path(
     means = np.concatenate([pts, u * v_target], axis=1)
     if s[-1] >= L - 1e-9:
         means[-1, 2:] = 0.0
+    if not start_velocity:
+        means[:, 2:] *= (steps / steps[-1])[:, None]
+        means[-1, 2:] = 0.0 if s[-1] >= L - 1e-9 else u[-1] * v_target
     waypoint = int(min(seg[-1] + 1, len(path) - 1))
     return means[0].copy(), means[-1].copy(), means, waypoint, seg

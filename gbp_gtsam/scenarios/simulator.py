@@ -120,6 +120,27 @@ class PlannerConfig:
     #: a belief's pivot below this fraction of its largest diagonal entry is rounding
     #: noise: the belief is rank-deficient and keeps its mean (``gaussian.RANK_TOL``)
     rank_tolerance: float = RANK_TOL
+    # -- the loop's choices, named against the references (docs/reproducing.md) --------
+    #: which factors an external iteration updates: "inter_robot" (magics, ours) or "all"
+    #: (gbpplanner: its external pass updates the robot's own factors too)
+    external_updates: str = "inter_robot"
+    #: the horizon state's speed toward its waypoint: "exponential" (gbpplanner, magics:
+    #: ``min(v, distance)`` m/s, slowing within ``v`` metres) or "arrive"
+    #: (``min(v, distance / dt)``: at ``v`` until it lands on the waypoint)
+    horizon_speed: str = "exponential"
+    #: robots start at rest (gbpplanner, magics) or at their target speed (False)
+    start_at_rest: bool = True
+    #: a new robot's tracking factors stay off for this many internal iterations (magics: 10)
+    tracking_delay: int = 10
+    #: a link whose radios are not both on: its copies "recompute" their message from the
+    #: robot's fresh belief and the stale view (magics, ours) or "freeze" (gbpplanner)
+    down_link: str = "recompute"
+    #: a new inter-robot factor needs both radios on (True), or is created for every
+    #: pair in range whatever the radios (False: both references)
+    link_handshake: bool = False
+    #: radios off in a timestep: "bernoulli" (each with probability γ: magics) or "exact"
+    #: (exactly round(γ N) robots: gbpplanner)
+    comms_failure_model: str = "bernoulli"
     #: the guard flags a robot faster than this multiple of ``v_target`` ("diverged")
     guard_speed_factor: float = 3.0
     #: ... or more than this far (m) outside the map's bounds ("off_map")
@@ -152,6 +173,22 @@ class PlannerConfig:
             raise ValueError(
                 f"PlannerConfig.rank_tolerance must be in [0, 1), got {self.rank_tolerance}"
             )
+        for name, allowed in (
+            ("external_updates", ("inter_robot", "all")),
+            ("horizon_speed", ("exponential", "arrive")),
+            ("down_link", ("recompute", "freeze")),
+            ("comms_failure_model", ("bernoulli", "exact")),
+        ):
+            if getattr(self, name) not in allowed:
+                raise ValueError(
+                    f"PlannerConfig.{name} must be one of {', '.join(allowed)}, got "
+                    f"{getattr(self, name)!r}"
+                )
+        if isinstance(self.tracking_delay, bool) or not (
+            isinstance(self.tracking_delay, int) and self.tracking_delay >= 0
+        ):
+            raise ValueError(f"PlannerConfig.tracking_delay must be an integer >= 0, got "
+                             f"{self.tracking_delay!r}")
         if self.motion not in ("interpolate", "first_step"):
             raise ValueError(
                 f"motion must be 'interpolate' or 'first_step', got {self.motion!r}"
@@ -368,7 +405,13 @@ class Simulator:
                     f"{other.state[:2].tolist()} (distance {d:.3g} m < {r + other.radius:.3g} m)"
                 )
         if self.cfg.mode == "local":
-            current, horizon = initial_horizon(start, goal, self.cfg.v_target, self.cfg.T_horizon)
+            current, horizon = initial_horizon(
+                start,
+                goal,
+                self.cfg.v_target,
+                self.cfg.T_horizon,
+                start_velocity=not self.cfg.start_at_rest,
+            )
             rob = Robot(
                 self._next_rid,
                 r,
@@ -381,7 +424,11 @@ class Simulator:
         else:
             path = _check_path(np.stack([start, goal]) if path is None else path, start, goal)
             current, horizon, means, waypoint, seg = initial_on_path(
-                path, self.cfg.v_target, self.cfg.T_horizon, self.steps
+                path,
+                self.cfg.v_target,
+                self.cfg.T_horizon,
+                self.steps,
+                start_velocity=not self.cfg.start_at_rest,
             )
             rob = Robot(
                 self._next_rid,
@@ -414,11 +461,11 @@ class Simulator:
         a = np.concatenate([i, j])
         b = np.concatenate([j, i])
         code = rid[a] * _CODE + rid[b]
-        existing = np.isin(code, self._pair_codes)
-        # a new factor needs a handshake: both radios on; existing ones persist
-        keep = existing | (self.radio[a] & self.radio[b])
-        # keep twins together (the twin condition is symmetric, so this is a no-op check)
-        a, b, code = a[keep], b[keep], code[keep]
+        if self.cfg.link_handshake:
+            # a new factor needs a handshake: both radios on; existing ones persist (the
+            # condition is symmetric, so twins stay together)
+            keep = np.isin(code, self._pair_codes) | (self.radio[a] & self.radio[b])
+            a, b, code = a[keep], b[keep], code[keep]
         order = np.argsort(code)
         a, b, code = a[order], b[order], code[order]
         twin = np.searchsorted(code, rid[b] * _CODE + rid[a])
@@ -890,22 +937,32 @@ class Simulator:
             len(self.robots), self.K, links.a, links.b, reach2, ~links.up, seen
         )
         internal, external = schedule(self.cfg.schedule, self.cfg.T_I, self.cfg.T_E)
-        none_int = {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
         # internal passes: the pose anchors' messages are their (fixed) potentials, set
-        # by the carry-over, so they have nothing to recompute
-        none_ext = {0: np.zeros(eng.groups[0].g.size, bool), ir: np.zeros(P, bool)}
+        # by the carry-over, so they have nothing to recompute; gbpplanner's external
+        # passes update the robots' own factors too (external_updates = "all")
+        pose_off = {0: np.zeros(eng.groups[0].g.size, bool)}
+        every = self.cfg.external_updates == "all"
+        none_int = (
+            pose_off if every else {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
+        )
+        none_ext = {**pose_off, ir: np.zeros(P, bool)}
+        delayed = self._tracking_delayed(eng)
+        freeze = down if self.cfg.down_link == "freeze" and any_down else None
         last_ext = int(np.flatnonzero(external)[-1]) if np.any(external) else -1
         for it, (run_i, run_e) in enumerate(zip(internal, external, strict=True)):
             if run_i:
-                eng.iterate(update=none_ext, means=False)
+                eng.iterate(update={**none_ext, **delayed()}, means=False)
             if not run_e:
                 continue
             mean = cl.mean
+            own = {**none_int, **delayed()} if every else none_int
             if P == 0:
-                eng.iterate(update={**none_int, ir: gi.sent.copy()}, receive_all=True)
+                eng.iterate(update={**own, ir: gi.sent.copy()}, receive_all=True)
                 continue
             cand = gi.sent.copy()
             cand[near.within(mean)] = True
+            if freeze is not None:  # gbpplanner: a factor across a down link does not update
+                cand &= ~freeze
             last = it == last_ext
             if last:
                 # every up link receives now; a non-candidate's reception is only used
@@ -925,7 +982,7 @@ class Simulator:
                     "up": ~down & gi.g.send[:, 0],  # the live copies that heard
                 }
             eng.iterate(
-                update={**none_int, ir: cand},
+                update={**own, ir: cand},
                 refresh=refresh_map,
                 receive_all=last,
                 means=False,
@@ -933,11 +990,33 @@ class Simulator:
             )
         return cl.mean.T.reshape(len(self.robots), self.K, 4).copy()
 
+    def _tracking_delayed(self, eng: GBPEngine):
+        """A callable giving, before each internal pass, the tracking group's update mask
+        with the rows of robots younger than ``tracking_delay`` internal iterations off
+        (``{}`` when none is), and counting the pass for every robot."""
+        if self.cfg.mode != "pt" or self.K <= 2:
+            return dict
+        ti = self._group_index("tracking")
+        age = np.array([r.iterations for r in self.robots], dtype=np.int64)
+        delay = self.cfg.tracking_delay
+        per = self.K - 2
+
+        def mask() -> dict:
+            young = age < delay
+            for r in self.robots:
+                r.iterations += 1
+            age[:] += 1
+            if not young.any():
+                return {}
+            return {ti: np.repeat(~young, per)}
+
+        return mask
+
     def plan(self) -> None:
         """This timestep's solve (radios, links, GBP or LM); sets every robot's ``mean``."""
         cfg = self.cfg
         N = len(self.robots)
-        self.radio = self.rng.random(N) >= cfg.gamma if cfg.gamma > 0 else np.ones(N, bool)
+        self.radio = self._radios(N)
         links = self._links()
         rid = np.array([r.rid for r in self.robots])
         self._snapshot = link_snapshot(rid, links.a, links.b, links.up, self.radio)
@@ -974,6 +1053,18 @@ class Simulator:
         for r, mu in zip(self.robots, means, strict=True):
             r.mean = mu
 
+    def _radios(self, N: int) -> Array:
+        """This timestep's radios ``(N,)`` (True = on): each off with probability γ
+        ("bernoulli"), or exactly ``round(γ N)`` of them, chosen at random ("exact")."""
+        gamma = self.cfg.gamma
+        if gamma <= 0 or N == 0:
+            return np.ones(N, bool)
+        if self.cfg.comms_failure_model == "bernoulli":
+            return self.rng.random(N) >= gamma
+        on = np.ones(N, bool)
+        on[self.rng.permutation(N)[: int(round(gamma * N))]] = False
+        return on
+
     def _group_index(self, label: str) -> int:
         for i, gs in enumerate(self.engine.groups):
             if gs.g.label == label:
@@ -1004,7 +1095,10 @@ class Simulator:
         target = np.stack([r.goal if r.path is None else r.path[r.waypoint] for r in robots])
         d = target - hor
         dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-        speed = np.minimum(cfg.v_target, dist / cfg.dt_sim)
+        if cfg.horizon_speed == "arrive":
+            speed = np.minimum(cfg.v_target, dist / cfg.dt_sim)
+        else:  # the references: min(v, distance), a first-order approach within v metres
+            speed = np.minimum(cfg.v_target, dist)
         far = dist > 1e-12
         u = np.where(far[:, None], d / np.where(far, dist, 1.0)[:, None], 0.0)
         step = u * speed[:, None] * cfg.dt_sim

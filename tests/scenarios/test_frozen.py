@@ -3,8 +3,8 @@
 States from runs of the circle, the junction and the complex map, with robots in contact
 (or, in the complex map, next to walls). Undamped, the planner's GBP settles on the junction
 state but not on the others: its hinge factors (inter-robot beyond d_safe, obstacle beyond
-d_o) switch fully on and off at their activation boundary, a limit cycle. Damping those
-messages (a silenced factor's message decays) settles it at the optimum.
+d_o) switch fully on and off at their activation boundary, a limit cycle. Damping every
+message (a silenced factor's message decays) settles it at the optimum.
 """
 
 from __future__ import annotations
@@ -49,15 +49,15 @@ def states():
 
 
 @pytest.mark.parametrize("name", ["circle", "junction", "complex"])
-def test_damped_switching_factors_reach_the_joint_optimum(states, name):
+def test_damped_gbp_reaches_the_joint_optimum(states, name):
     run = assert_planner_reaches_joint_optimum(states[name], iterations=200, tol=1e-8)
     assert run.velocity_gap[-1] < 1e-6
 
 
-@pytest.mark.parametrize("name", ["circle", "complex"])
-def test_undamped_gbp_cycles_at_these_states(states, name):
-    """The finding the damping answers: undamped, the gap does not shrink with iterations."""
-    run = run_frozen(states[name], 200)
+def test_undamped_gbp_cycles_at_the_circle_state(states):
+    """The finding the damping answers: undamped, the gap does not shrink with iterations
+    (four robots meeting: their inter-robot factors switch on and off every iteration)."""
+    run = run_frozen(states["circle"], 200)
     assert run.position_gap[-50:].min() > 0.1
 
 

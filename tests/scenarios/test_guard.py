@@ -18,6 +18,13 @@ from gbp_gtsam.scenarios.guard import Guard, RobotStateWarning
 from gbp_gtsam.scenarios.metrics import wall_crossings
 from gbp_gtsam.scenarios.run import ScenarioRunner, run_scenario
 
+#: The loop these regressions were found in (before the references' loop choices became
+#: the defaults): robots start at their target speed, the horizon arrives exactly on its
+#: waypoints, no tracking delay, new links need both radios.
+LOOP_2026_12 = dict(
+    start_at_rest=False, horizon_speed="arrive", tracking_delay=0, link_handshake=True
+)
+
 
 def _drive(scenario, steps, **planner):
     """Run ``steps`` timesteps; the largest speed of any robot's state and of any horizon
@@ -46,8 +53,8 @@ def test_rounding_noise_in_beliefs_no_longer_drives_spawning_robots():
     horizon variables to 54 m/s (10.8 v) right after spawning."""
     sc = load_scenario("junction").replace(mode="wt", robots__count=40, seed=0)
     v = sc.robots.v_target
-    _, plan_noise, _ = _drive(sc, 80, warm_start=False, rank_tolerance=0.0)
-    _, plan_fixed, _ = _drive(sc, 80, warm_start=False)
+    _, plan_noise, _ = _drive(sc, 80, warm_start=False, rank_tolerance=0.0, **LOOP_2026_12)
+    _, plan_fixed, _ = _drive(sc, 80, warm_start=False, **LOOP_2026_12)
     assert plan_noise > 5 * v
     assert plan_fixed < 2 * v
 
@@ -61,7 +68,7 @@ def test_new_robots_solve_their_own_chain_before_planning():
         mode="pt", planner="rrtstar", robots__count=16, seed=0, duration=60.0
     )
     v = sc.robots.v_target
-    refs = dict(horizon_leash=0.0, motion="first_step")
+    refs = dict(horizon_leash=0.0, motion="first_step", **LOOP_2026_12)
     _, plan_cold, _ = _drive(sc, 165, warm_start=False, **refs)
     _, plan_warm, _ = _drive(sc, 165, **refs)
     assert plan_cold > 5 * v
@@ -73,8 +80,8 @@ def test_long_timesteps_follow_the_plan():
     following the plan through its variables stays bounded."""
     sc = load_scenario("junction").replace(robots__count=20, seed=0, planning__dt=3.0)
     v = sc.robots.v_target
-    state_first, _, _ = _drive(sc, 20, motion="first_step")
-    state_plan, _, run = _drive(sc, 20)
+    state_first, _, _ = _drive(sc, 20, motion="first_step", **LOOP_2026_12)
+    state_plan, _, run = _drive(sc, 20, **LOOP_2026_12)
     assert not np.isfinite(state_first) or state_first > 1e3 * v
     assert state_plan < 4 * v
 
@@ -86,8 +93,8 @@ def test_the_horizon_waits_for_a_slowed_robot():
         mode="pt", robots__count=40, seed=0, duration=40.0, planning__comms_failure=0.7
     )
     v = sc.robots.v_target
-    loose, _, _ = _drive(sc, 220, horizon_leash=0.0)  # first above 2 v at t = 20.8 s
-    leashed, _, _ = _drive(sc, 220)
+    loose, _, _ = _drive(sc, 220, horizon_leash=0.0, **LOOP_2026_12)  # > 2 v at t = 20.8 s
+    leashed, _, _ = _drive(sc, 220, **LOOP_2026_12)
     assert loose > 2 * v
     assert leashed <= 2 * v
 

@@ -23,11 +23,15 @@ def test_head_on_pass_without_collision():
     assert all(r.arrived for r in sim.robots)
 
 
-def test_gamma_one_stale_and_ignoring():
-    sim = head_on(gamma=1.0, T_horizon=4.0)
+@pytest.mark.parametrize("handshake", [True, False])
+def test_gamma_one_stale_and_ignoring(handshake):
+    """All radios off: with a handshake no inter-robot factor is created; without one (the
+    references) the copies exist but never hear their partner, so they send nothing.
+    Either way each robot moves as if alone."""
+    sim = head_on(gamma=1.0, T_horizon=4.0, link_handshake=handshake)
     for _ in range(5):
         sim.step()
-    assert sim.inter_robot_copies == 0  # no handshake, no inter-robot factor
+    assert sim.inter_robot_copies == (0 if handshake else 2 * (sim.K - 1))
     free = Simulator(PlannerConfig(T_horizon=4.0))
     free.spawn([-10, 0.0], [10, 0.0])
     for _ in range(5):
@@ -91,11 +95,12 @@ def test_bad_input():
 
 def test_record_gap_and_centralised_mode():
     sim = head_on(T_horizon=3.0, record_gap=True)
-    for _ in range(3):
+    for _ in range(8):  # robots start at rest: 8 timesteps to move 0.3 m
         sim.step()
-    assert len(sim.gaps) == 3 and all(np.isfinite(sim.gaps))
+    assert len(sim.gaps) == 8 and all(np.isfinite(sim.gaps))
+    assert len(sim.gaps_velocity) == 8 and all(np.isfinite(sim.gaps_velocity))
     lm = head_on(T_horizon=3.0, solver="lm")
-    for _ in range(3):
+    for _ in range(8):
         lm.step()
     # LM replaces GBP inside the same loop; both move the robots toward their goals
     assert lm.robots[0].state[0] > -10 + 0.3

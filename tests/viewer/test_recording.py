@@ -8,8 +8,11 @@ from gbp_gtsam.scenarios.recording import link_snapshot
 from gbp_gtsam.scenarios.simulator import PlannerConfig
 
 
-def _run(gamma: float, steps: int = 50):
-    cfg = PlannerConfig(radius=1.0, v_target=2.0, T_horizon=5.0, r_comms=15.0, gamma=gamma, seed=3)
+def _run(gamma: float, steps: int = 50, handshake: bool = False):
+    cfg = PlannerConfig(
+        radius=1.0, v_target=2.0, T_horizon=5.0, r_comms=15.0, gamma=gamma, seed=3,
+        link_handshake=handshake,
+    )
     sim = circle_simulator(6, cfg, radius=12.0)
     sim.run(steps)
     traj = np.asarray(sim.trajectory).reshape(-1, 6)
@@ -48,8 +51,11 @@ def test_links_without_failures_are_the_pairs_within_r_comms_at_plan_time():
     assert grew  # the test saw some but not all pairs linked
 
 
-def test_links_with_failures_keep_existing_factors_and_need_a_handshake():
-    sim, times, pos = _run(0.5)
+@pytest.mark.parametrize("handshake", [True, False])
+def test_links_with_failures_keep_existing_factors_and_need_a_handshake(handshake):
+    """With a handshake a new link needs both radios on (existing ones persist); without
+    one (the references) every pair in range is linked, up when both radios are on."""
+    sim, times, pos = _run(0.5, handshake=handshake)
     prev: set = set()
     offs = []
     for i in range(1, len(sim.links)):
@@ -59,7 +65,7 @@ def test_links_with_failures_keep_existing_factors_and_need_a_handshake():
         pairs = [tuple(p) for p in snap.pairs.tolist()]
         near = _near(pos[i - 1], sim.cfg.r_comms)
         both_on = {p for p in near if p[0] not in off and p[1] not in off}
-        assert set(pairs) == near & (prev | both_on), i
+        assert set(pairs) == (near & (prev | both_on) if handshake else near), i
         up = [a not in off and b not in off for a, b in pairs]
         np.testing.assert_array_equal(snap.up, up)
         prev = set(pairs)
