@@ -43,6 +43,12 @@ def _parser() -> argparse.ArgumentParser:
         "--set planning.damping=0.5 --set robots.radius=2 --set duration=30 "
         "(VALUE is read as TOML: numbers, true/false, quoted or bare strings)",
     )
+    run.add_argument(
+        "--preset",
+        choices=["paper", "magics", "gbpplanner"],
+        help="the planner loop of a reference implementation (applied before --set); "
+        "see docs/reproducing.md",
+    )
     run.add_argument("--duration", type=float, help="simulated seconds")
     run.add_argument("--steps", type=int, help="at most this many timesteps")
     run.add_argument(
@@ -186,6 +192,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if value is not None:
             changes[target] = value
     try:
+        if args.preset:
+            from gbp_gtsam.scenarios.presets import preset_changes
+
+            changes.update(preset_changes(args.preset))
         changes.update(_overrides(args.set))
         scenario = load_scenario(args.scenario)
         if changes:

@@ -19,7 +19,9 @@ for a right-angle turn points along the turn (toward the new segment and forward
 at the corner; the text says the corner case "pulls the system toward the corner". The
 reading ``x + ½((P_i - x) + (P_{i-1} - x))`` does that (for a right angle it is exactly
 halfway to the corner). ``corner="printed"`` (default) is the equation as printed,
-``corner="toward_corner"`` the other reading.
+``corner="toward_corner"`` the other reading, ``corner="magics"`` the paper authors'
+simulator: ``x + (P_i - x) + (P_{i-1} - x) = P_i + P_{i-1} - x``, the corner itself for a
+right angle, with ``q`` also requiring ``|P_i - p_i| > 0.01 r_switch``.
 
 Jacobians (``jacobian=``):
 
@@ -40,10 +42,12 @@ Segment index (per-instance param ``segment``):
 
 * :meth:`TrackingFactor.advance`, called by the GBP solver before every
   relinearisation, increments ``segment`` by **one** where the variable is within
-  ``r_switch`` of the segment's end waypoint ``p_{i+1}`` and ``i+1`` is not the last
-  waypoint; it never decreases. So a variable passes at most one waypoint per
-  relinearisation, and a path that doubles back is followed leg by leg (a point close to
-  a later leg is not captured by it).
+  ``r_switch`` of the segment's end waypoint ``p_{i+1}`` (``switch="radius"``, the paper's
+  rule; ``"radius_or_passed"`` also once the projection is past the segment's end;
+  ``"projection"``, magics: where the *projection* ``P_i`` is within ``r_switch`` of
+  ``p_{i+1}``) and ``i+1`` is not the last waypoint; it never decreases. So a variable
+  passes at most one waypoint per relinearisation, and a path that doubles back is
+  followed leg by leg (a point close to a later leg is not captured by it).
 * Across timesteps the instance keeps its ``segment``: horizon variables have fixed
   relative times, so the same instance keeps tracking forward.
 * A new path: build params with :meth:`TrackingFactor.reset` (segment 0) for the new
@@ -66,8 +70,8 @@ import numpy as np
 from gbp_gtsam.factors.kind import Array, FactorKind, Params
 
 _JACOBIANS = ("paper", "exact")
-_CORNERS = ("printed", "toward_corner")
-_SWITCHES = ("radius", "radius_or_passed")
+_CORNERS = ("printed", "toward_corner", "magics")
+_SWITCHES = ("radius", "radius_or_passed", "projection")
 
 
 def _as_index(value: Array, what: str) -> Array:
@@ -93,7 +97,8 @@ class TrackingFactor(FactorKind):
         s_v: forward-pull divisor (s), default 5: the pull ahead is ``|v| / s_v`` metres.
         sigma: ``σ_t`` of the scalar residual, default 0.15.
         jacobian: ``"paper"`` (eq. 5, sign toward the path) or ``"exact"``.
-        corner: ``"printed"`` (eq. 3 as printed) or ``"toward_corner"``, see above.
+        corner: ``"printed"`` (eq. 3 as printed), ``"toward_corner"`` or ``"magics"``.
+        switch: ``"radius"`` (the paper), ``"radius_or_passed"`` or ``"projection"``.
 
     Per-instance params: ``path`` ``()`` int, index into ``paths``; ``segment`` ``()``
     int, current segment ``0 <= segment <= n_path - 2``.
@@ -209,7 +214,15 @@ class TrackingFactor(FactorKind):
         path, seg = self._indices(params["path"], params["segment"])
         start = self.table[path, seg]
         end = self.table[path, seg + 1]
-        near = np.linalg.norm(x[:, :2] - end, axis=1) < self.r_switch
+        if self.switch == "projection":
+            seg_vec = end - start
+            t = np.einsum("bi,bi->b", x[:, :2] - start, seg_vec) / np.einsum(
+                "bi,bi->b", seg_vec, seg_vec
+            )
+            proj = start + t[:, None] * seg_vec
+            near = np.linalg.norm(proj - end, axis=1) < self.r_switch
+        else:
+            near = np.linalg.norm(x[:, :2] - end, axis=1) < self.r_switch
         if self.switch == "radius_or_passed":
             seg_vec = end - start
             along = np.einsum("bi,bi->b", x[:, :2] - start, seg_vec)
@@ -243,11 +256,16 @@ class TrackingFactor(FactorKind):
             & (np.linalg.norm(proj - a, axis=1) < self.r_switch)
             & (np.linalg.norm(proj_prev - a, axis=1) < self.r_switch)
         )
+        if self.corner == "magics":
+            q &= np.linalg.norm(proj - a, axis=1) > 0.01 * self.r_switch
 
         speed = np.linalg.norm(vel, axis=1)
         meas_line = proj + d * (speed / self.s_v)[:, None]
-        sign = -1.0 if self.corner == "printed" else 1.0
-        meas_corner = pos + 0.5 * ((proj - pos) + sign * (proj_prev - pos))
+        if self.corner == "magics":
+            meas_corner = proj + proj_prev - pos
+        else:
+            sign = -1.0 if self.corner == "printed" else 1.0
+            meas_corner = pos + 0.5 * ((proj - pos) + sign * (proj_prev - pos))
         x_meas = np.where(q[:, None], meas_corner, meas_line)
         r = pos - x_meas
         h = np.minimum(1.0, np.linalg.norm(r, axis=1) / self.d_a)
@@ -258,6 +276,8 @@ class TrackingFactor(FactorKind):
         vhat = np.where((speed > 0)[:, None], vel / np.where(speed > 0, speed, 1.0)[:, None], 0.0)
         if self.corner == "printed":  # r = -(P_i - P_{i-1}) / 2
             dr_corner = -0.5 * (ddT - dpdpT)
+        elif self.corner == "magics":  # r = 2 x - P_i - P_{i-1}
+            dr_corner = 2.0 * eye - ddT - dpdpT
         else:  # r = x - (P_i + P_{i-1}) / 2
             dr_corner = eye - 0.5 * (ddT + dpdpT)
         dr_dx = np.where(q[:, None, None], dr_corner, eye - ddT)

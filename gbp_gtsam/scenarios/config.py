@@ -202,6 +202,50 @@ class PlanningSpec:
         "the derivative of h ('exact')",
         choices=("paper", "exact"),
     )
+    tracking_switch: str = _spec(
+        "radius_or_passed",
+        "when a tracking factor moves to the next segment: within r_switch of the waypoint "
+        "('radius', the paper), also once past the segment's end ('radius_or_passed'), or "
+        "its projection within r_switch ('projection', magics)",
+        choices=("radius", "radius_or_passed", "projection"),
+    )
+    tracking_corner: str = _spec(
+        "printed",
+        "eq. 3's corner rule: as printed, 'toward_corner', or magics' reading (the corner)",
+        choices=("printed", "toward_corner", "magics"),
+    )
+    r_switch: float = _spec(1.0, "tracking factor switch radius r_switch (m)", lo=0.0, open_lo=True)
+    d_a: float = _spec(2.0, "tracking factor saturation distance d_a (m)", lo=0.0, open_lo=True)
+    s_v: float = _spec(5.0, "tracking factor forward-pull divisor s_v (s)", lo=0.0, open_lo=True)
+    external_updates: str = _spec(
+        "inter_robot",
+        "factors an external iteration updates: 'inter_robot' (magics) or 'all' (gbpplanner)",
+        choices=("inter_robot", "all"),
+    )
+    horizon_speed: str = _spec(
+        "exponential",
+        "horizon state speed: 'exponential' min(v, distance) (both references) or 'arrive' "
+        "min(v, distance / dt)",
+        choices=("exponential", "arrive"),
+    )
+    start_at_rest: bool = _spec(True, "robots start at rest (both references)")
+    tracking_delay: int = _spec(
+        10, "internal iterations a new robot's tracking factors stay off (magics: 10)", lo=0
+    )
+    down_link: str = _spec(
+        "recompute",
+        "a down link's copies 'recompute' from the stale view (magics) or 'freeze' (gbpplanner)",
+        choices=("recompute", "freeze"),
+    )
+    link_handshake: bool = _spec(
+        False, "a new inter-robot factor needs both radios on (the references: no)"
+    )
+    comms_failure_model: str = _spec(
+        "bernoulli",
+        "radios off: each with probability γ ('bernoulli', magics) or exactly round(γ N) "
+        "('exact', gbpplanner)",
+        choices=("bernoulli", "exact"),
+    )
     guard_speed_factor: float = _spec(
         3.0, "the guard flags a robot faster than this many times v_target", lo=0.0, open_lo=True
     )

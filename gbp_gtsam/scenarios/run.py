@@ -72,6 +72,18 @@ def planner_config(scenario: Scenario, solver: str = "gbp", record_gap: bool = F
         motion=p.motion,
         guard_speed_factor=p.guard_speed_factor,
         tracking_jacobian=p.tracking_jacobian,
+        tracking_switch=p.tracking_switch,
+        tracking_corner=p.tracking_corner,
+        r_switch=p.r_switch,
+        d_a=p.d_a,
+        s_v=p.s_v,
+        external_updates=p.external_updates,
+        horizon_speed=p.horizon_speed,
+        start_at_rest=p.start_at_rest,
+        tracking_delay=p.tracking_delay,
+        down_link=p.down_link,
+        link_handshake=p.link_handshake,
+        comms_failure_model=p.comms_failure_model,
     )
 
 

@@ -99,6 +99,8 @@ class PlannerConfig:
     #: (also once past the segment's end; without it a variable that cut a corner by more
     #: than r_switch stays on the old segment's line and the robot stalls)
     tracking_switch: str = "radius_or_passed"
+    #: tracking factor corner rule (eq. 3): "printed", "toward_corner" or "magics"
+    tracking_corner: str = "printed"
     #: the horizon state stops advancing while it is more than this multiple of
     #: ``v_target · T_horizon`` ahead of the robot (0: never, as gbpplanner and magics)
     horizon_leash: float = 1.2
@@ -697,6 +699,7 @@ class Simulator:
                 sigma=self.cfg.sigma_tracking,
                 jacobian=self.cfg.tracking_jacobian,
                 switch=self.cfg.tracking_switch,
+                corner=self.cfg.tracking_corner,
             )
             self.tracking = tracking
             groups.append(
@@ -1201,6 +1204,7 @@ class Simulator:
                 s_v=self.cfg.s_v,
                 sigma=self.cfg.sigma_tracking,
                 jacobian="exact",
+                corner=self.cfg.tracking_corner,
             )
         for i, r in enumerate(self.robots):
             mu = r.mean if means is None else means[i]

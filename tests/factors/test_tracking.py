@@ -64,7 +64,8 @@ def test_straight_segment_closed_form():
 
 
 @pytest.mark.parametrize(
-    ("corner", "expected"), [("printed", [-0.15, 0.3]), ("toward_corner", [-0.15, 0.1])]
+    ("corner", "expected"),
+    [("printed", [-0.15, 0.3]), ("toward_corner", [-0.15, 0.1]), ("magics", [0.0, 0.0])],
 )
 def test_corner_condition_closed_form(corner, expected):
     path = np.array([[-10.0, 0.0], [0.0, 0.0], [0.0, 10.0]])
@@ -73,11 +74,11 @@ def test_corner_condition_closed_form(corner, expected):
     params = {"path": np.zeros(3, int), "segment": np.array([1, 1, 0])}
     m = kind.measure((x,), params)
     np.testing.assert_array_equal(m["q"], [True, False, False])  # |P_i - p_i| = 1.2 > 1
-    np.testing.assert_allclose(m["x_meas"][0], expected)
+    np.testing.assert_allclose(m["x_meas"][0], expected, atol=1e-12)
     np.testing.assert_allclose(m["h"][0], np.linalg.norm(np.array(expected) - x[0, :2]) / 2.0)
 
 
-@pytest.mark.parametrize("corner", ["printed", "toward_corner"])
+@pytest.mark.parametrize("corner", ["printed", "toward_corner", "magics"])
 def test_exact_jacobian_against_finite_differences(corner):
     rng = np.random.default_rng(1)
     kind = TrackingFactor(PATHS, jacobian="exact", corner=corner, d_a=3.0)
@@ -271,6 +272,27 @@ def test_switch_radius_or_passed_moves_on_past_the_segment_end():
     beyond = np.array([[10.0, 20.0, 0.0, 0.0]])
     rule = TrackingFactor([path], switch="radius_or_passed")
     assert rule.advance((beyond,), last)["segment"].tolist() == [1]
+
+
+def test_switch_on_the_projection_as_magics():
+    """magics switches when the *projection* on the segment's line is within r_switch of
+    its end: (10.5, 3) projects to (10.5, 0), 0.5 m from (10, 0), though it is 3 m away."""
+    path = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    x = np.array([[10.5, 3.0, 0.0, 2.0], [8.5, 0.3, 2.0, 0.0], [9.5, -2.0, 1.0, 0.0]])
+    params = {"path": np.zeros(3, int), "segment": np.zeros(3, int)}
+    proj = TrackingFactor([path], switch="projection").advance((x,), params)["segment"]
+    paper = TrackingFactor([path], switch="radius").advance((x,), params)["segment"]
+    assert proj.tolist() == [1, 0, 1]
+    assert paper.tolist() == [0, 0, 0]
+
+
+def test_magics_corner_needs_the_projection_off_the_waypoint():
+    """magics' q also asks |P_i - p_i| > 0.01 r_switch: on the new segment's start it is off."""
+    path = np.array([[-10.0, 0.0], [0.0, 0.0], [0.0, 10.0]])
+    x = np.array([[-0.3, 0.0, 1.0, 0.0]])  # projects onto the waypoint (0, 0) itself
+    params = {"path": np.zeros(1, int), "segment": np.ones(1, int)}
+    assert not TrackingFactor([path], corner="magics").measure((x,), params)["q"][0]
+    assert TrackingFactor([path], corner="printed").measure((x,), params)["q"][0]
 
 
 def test_switch_rule_is_validated():
