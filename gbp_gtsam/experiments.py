@@ -49,7 +49,7 @@ __all__ = [
 ]
 
 #: Case params that are run options, not scenario overrides.
-RUN_KEYS = ("scenario", "solver", "steps", "record_gap", "tags")
+RUN_KEYS = ("scenario", "solver", "steps", "record_gap", "tags", "frozen")
 
 #: Scalar metrics a case returns (plus the per-robot PPD lists and the gaps, for reports).
 SCALAR_METRICS = (
@@ -90,6 +90,8 @@ def run_case(case: Case) -> dict[str, Any]:
     p = dict(case.params)
     overrides = {k: v for k, v in p.items() if k not in RUN_KEYS}
     scenario = load_scenario(p["scenario"]).replace(seed=case.seed, **overrides)
+    if p.get("frozen"):
+        return _frozen_case(scenario, p["frozen"])
     m = run_scenario(
         scenario,
         None,
@@ -115,9 +117,38 @@ def run_case(case: Case) -> dict[str, Any]:
     gaps = m.get("gaps")
     if gaps:
         out["gaps"] = [float(g) for g in gaps]
+        out["gaps_velocity"] = [float(g) for g in m.get("gaps_velocity") or []]
         out["gap_mean"] = float(np.mean(gaps))
+        out["gap_velocity_mean"] = float(np.mean(out["gaps_velocity"] or [math.nan]))
         out["gap_final"] = float(gaps[-1])
     return out
+
+
+def _frozen_case(scenario: Any, spec: Mapping[str, Any]) -> dict[str, Any]:
+    """A frozen-state case: run ``spec["state_steps"]`` timesteps, then GBP at that state
+    for ``spec["iterations"]`` with ``spec["settings"]`` against the joint optimum
+    (:func:`~gbp_gtsam.scenarios.frozen.run_frozen`)."""
+    from gbp_gtsam.scenarios.frozen import run_frozen
+    from gbp_gtsam.scenarios.run import ScenarioRunner
+
+    runner = ScenarioRunner(scenario)
+    runner._spawn_due()
+    runner.sim._record()
+    for _ in range(int(spec["state_steps"])):
+        runner.sim.step()
+        runner._spawn_due()
+    sim = runner.sim
+    pos = np.stack([r.state[:2] for r in sim.robots])
+    near = np.linalg.norm(pos[:, None] - pos[None], axis=2) < sim.cfg.r_comms
+    run = run_frozen(sim, int(spec["iterations"]), **dict(spec.get("settings") or {}))
+    return {
+        "robots": len(sim.robots),
+        "linked_pairs": int((near.sum() - len(sim.robots)) // 2),
+        "time_s": round(sim.time, 9),
+        "position_gap": [float(g) for g in run.position_gap],
+        "velocity_gap": [float(g) for g in run.velocity_gap],
+        "final_gap": run.final_gap,
+    }
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -516,6 +547,45 @@ class DistributedVsCentralised:
     full_robots: int = 20
     full_steps: int = 200
     full_seeds: int = 3
+    #: frozen planner states: (label, scenario, timesteps run first, overrides)
+    frozen_states: tuple[tuple[str, str, int, tuple[tuple[str, Any], ...]], ...] = (
+        ("circle: 4 robots meeting", "circle", 25,
+         (("robots__count", 4), ("robots__circle_radius", 6.0))),
+        ("junction PT: 12 robots", "junction", 120,
+         (("mode", "pt"), ("robots__count", 12), ("planning__tracking_jacobian", "exact"))),
+        ("complex SP PT: 10 robots", "complex", 150,
+         (("mode", "pt"), ("planner", "sp"), ("robots__count", 10),
+          ("planning__tracking_jacobian", "exact"))),
+        ("junction PT, paper's Jacobian", "junction", 120,
+         (("mode", "pt"), ("robots__count", 12), ("planning__tracking_jacobian", "paper"))),
+    )
+    #: (label, planner settings) of the frozen runs
+    frozen_settings: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = (
+        ("undamped", ()),
+        ("α = 0.3", (("damping", 0.3),)),
+        ("α = 0.5", (("damping", 0.5),)),
+        ("α = 0.5, switching factors only",
+         (("inter_robot_damping", 0.5), ("obstacle_damping", 0.5))),
+    )
+    frozen_iterations: int = 300
+
+    def _frozen_cases(self) -> list[Case]:
+        out = []
+        for i, (label, scen, steps, over) in enumerate(self.frozen_states):
+            for j, (name, settings) in enumerate(self.frozen_settings):
+                params = {
+                    "scenario": scen,
+                    **dict(over),
+                    "frozen": {
+                        "state_steps": steps,
+                        "iterations": self.frozen_iterations,
+                        "settings": dict(settings),
+                    },
+                    "tags": {"kind": "frozen", "state": label, "setting": name,
+                             "order": [i, j]},
+                }
+                out.append(Case(f"dvc-frozen-{i}-{j}", params, 0))
+        return out
 
     def _settings(self) -> list[tuple[str, float | str, dict[str, Any]]]:
         ti, te = self.baseline_iterations
@@ -578,10 +648,55 @@ class DistributedVsCentralised:
                     "tags": {"kind": "lm"},
                 }
                 out.append(Case(f"dvc-lm-r{r}-s{s}", params, s))
-        return out
+        return self._frozen_cases() + out
+
+    def _frozen_report(self, ok: Sequence[Mapping[str, Any]], out_dir: Path) -> dict[str, Any]:
+        recs = [r for r in ok if r["case"]["params"].get("tags", {}).get("kind") == "frozen"]
+        rows = []
+        for r in sorted(recs, key=lambda r: r["case"]["params"]["tags"]["order"]):
+            tags, res = r["case"]["params"]["tags"], r["result"]
+            g = res["position_gap"]
+            row = {"state": tags["state"], "setting": tags["setting"], "robots": res["robots"],
+                   "linked_pairs": res["linked_pairs"], "time_s": res["time_s"]}
+            for n in (10, 25, 50, 100, 200, len(g)):
+                if n <= len(g):
+                    row[f"gap_{n}"] = g[n - 1]
+            row["velocity_gap_final"] = res["velocity_gap"][-1]
+            rows.append(row)
+        paths = {"frozen_csv": _write_csv(out_dir / "dvc_frozen.csv", rows)}
+        if recs:
+            plt = _plt()
+            states = list(dict.fromkeys(r["case"]["params"]["tags"]["state"] for r in recs))
+            fig, axs = plt.subplots(1, len(states), figsize=(4.2 * len(states), 3.8),
+                                    sharey=True, squeeze=False)
+            for ax, st in zip(axs[0], states, strict=True):
+                for r in recs:
+                    tags = r["case"]["params"]["tags"]
+                    if tags["state"] == st:
+                        g = np.maximum(np.asarray(r["result"]["position_gap"]), 1e-16)
+                        ax.plot(np.arange(1, g.size + 1), g, label=tags["setting"])
+                ax.set_yscale("log")
+                ax.set_title(st, fontsize=9)
+                ax.set_xlabel("iterations (T_I = T_E)")
+                ax.grid(alpha=0.3)
+            axs[0][0].set_ylabel("max |GBP − joint LM| of positions [m]")
+            axs[0][-1].legend(fontsize=7)
+            fig.suptitle("GBP at frozen planner states vs the joint optimum of the same graph")
+            fig.tight_layout()
+            paths["frozen_png"] = out_dir / "dvc_frozen.png"
+            fig.savefig(paths["frozen_png"], dpi=110)
+            plt.close(fig)
+        text = "\n".join(
+            f"frozen {r['state']}, {r['setting']}: gap after 10/100/{self.frozen_iterations} "
+            f"iterations {r.get('gap_10', math.nan):.2g} / {r.get('gap_100', math.nan):.2g} / "
+            f"{r.get(f'gap_{self.frozen_iterations}', math.nan):.2g} m"
+            for r in rows
+        )
+        return {"paths": paths, "text": text}
 
     def report(self, records: Sequence[Mapping[str, Any]], out_dir: Path) -> dict[str, Any]:
         ok = _ok(records)
+        frozen = self._frozen_report(ok, out_dir)
 
         def key_of(p: Mapping[str, Any]) -> tuple:
             return (
@@ -610,6 +725,7 @@ class DistributedVsCentralised:
             if not recs and k not in timing:
                 continue
             gaps_all = [g for r in recs for g in r["result"].get("gaps", [])]
+            vel_all = [g for r in recs for g in r["result"].get("gaps_velocity", [])]
             gm, _ = _mean_std(gaps_all)
             lm = lm_time.get(over["planning__r_comms"], [])
             rows.append(
@@ -624,6 +740,8 @@ class DistributedVsCentralised:
                     "gap_mean": gm,
                     "gap_median": float(np.median(gaps_all)) if gaps_all else math.nan,
                     "gap_max": max(gaps_all) if gaps_all else math.nan,
+                    "gap_velocity_mean": _mean_std(vel_all)[0],
+                    "gap_velocity_max": max(vel_all) if vel_all else math.nan,
                     "gap_final_mean": _mean_std([_num(r["result"].get("gap_final")) for r in recs])[
                         0
                     ],
@@ -662,10 +780,10 @@ class DistributedVsCentralised:
             ax.plot(xs, [r["gap_max"] for r in sel], "s--", label="max")
             ax.set_yscale("log")
             ax.set_xlabel(label)
-            ax.set_ylabel("|GBP − LM| of the means")
+            ax.set_ylabel("max |GBP − LM| of positions [m]")
             ax.grid(alpha=0.3)
             ax.legend()
-        fig.suptitle(f"Distributed GBP vs the joint LM optimum ({self.scenario})")
+        fig.suptitle(f"Distributed GBP vs the joint LM optimum in operation ({self.scenario})")
         fig.tight_layout()
         fig.savefig(paths["gap_png"], dpi=110)
         plt.close(fig)
@@ -686,7 +804,7 @@ class DistributedVsCentralised:
             ax.set_xlabel("timestep")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
-        axs[0].set_ylabel("|GBP − LM| of the means")
+        axs[0].set_ylabel("max |GBP − LM| of positions [m]")
         fig.suptitle("Gap per timestep")
         fig.tight_layout()
         fig.savefig(paths["series_png"], dpi=110)
@@ -707,12 +825,14 @@ class DistributedVsCentralised:
         fig.savefig(paths["time_png"], dpi=110)
         plt.close(fig)
         text = "\n".join(
-            f"{r['axis']}={r['value']}: gap mean {r['gap_mean']:.3g}, max {r['gap_max']:.3g}; "
+            f"{r['axis']}={r['value']}: position gap mean {r['gap_mean']:.3g} m, max "
+            f"{r['gap_max']:.3g} m; velocity gap mean {r['gap_velocity_mean']:.3g} m/s; "
             f"GBP {1e3 * r['gbp_time_per_step_s']:.1f} ms/step, "
             f"LM {1e3 * r['lm_time_per_step_s']:.1f} ms/step"
             for r in rows
         )
-        return {"paths": paths, "text": text}
+        paths.update(frozen["paths"])
+        return {"paths": paths, "text": frozen["text"] + "\n" + text}
 
 
 # ----------------------------------------------------------------------------- running

@@ -45,6 +45,12 @@ TINY = {
         baseline_iterations=(5, 5),
         gammas=(0.0, 0.5),
         r_comms=(20.0,),
+        frozen_states=(
+            ("circle: 2 robots", "circle", 5, (("robots__count", 2),
+                                                ("robots__circle_radius", 3.0))),
+        ),
+        frozen_settings=(("undamped", ()), ("α = 0.5", (("damping", 0.5),))),
+        frozen_iterations=20,
     ),
 }
 
@@ -62,6 +68,8 @@ OUTPUTS = {
         "dvc_gap.png",
         "dvc_gap_per_step.png",
         "dvc_time.png",
+        "dvc_frozen.csv",
+        "dvc_frozen.png",
     ],
 }
 
@@ -95,7 +103,9 @@ def test_experiments_are_frozen_data():
     assert {c.params["robots__count"] for c in collab_rrt} == {100}
     dvc = EXPERIMENTS["distributed-vs-centralised"].cases()
     assert len({c.id for c in dvc}) == len(dvc)
-    assert any(c.params["solver"] == "lm" for c in dvc)
+    assert any(c.params.get("solver") == "lm" for c in dvc)
+    frozen = [c for c in dvc if c.params.get("frozen")]
+    assert len(frozen) == 16 and {c.params["frozen"]["iterations"] for c in frozen} == {300}
 
 
 @pytest.mark.parametrize("name", sorted(TINY))
