@@ -1,8 +1,9 @@
 """Declaring a factor kind once: vectorised residual + Jacobian, noise, flags.
 
-A :class:`FactorKind` holds the math of one family of factors on vector-valued
-variables, written over a *batch* of instances (every array has a leading batch
-axis ``B``). From that single definition come
+A :class:`FactorKind` holds the math of one family of factors, written over a
+*batch* of instances (every array has a leading batch axis ``B``), on vector
+variables or on Lie-group variables (``Pose2``, ``Pose3``, ``Rot2``, ``Rot3``; see
+:mod:`gbp_gtsam.lie`). From that single definition come
 
 * :meth:`FactorKind.custom_factor`: a ``gtsam.CustomFactor`` for one instance
   (keys + per-instance parameters), whose error function checks every shape
@@ -12,11 +13,15 @@ axis ``B``). From that single definition come
 
 Conventions
 -----------
-* ``xs`` is a tuple with one array per connected variable, ``xs[i]`` of shape
-  ``(B, dims[i])``.
+* ``xs`` is a tuple with one array per connected variable: ``(B, dims[i])`` for a
+  vector slot, ``(B, *group.shape)`` for a Lie-group slot (``spaces[i]``, e.g. ``(B, 3)``
+  ``[x, y, θ]`` for Pose2, ``(B, 4, 4)`` for Pose3).
 * ``params`` maps a parameter name to an array of shape ``(B, *param_shape)``.
 * :meth:`FactorKind.error` returns the *unwhitened* error ``e = h(x) - z`` of
-  shape ``(B, m)`` and the Jacobians ``de/dx_i`` of shape ``(B, m, dims[i])``.
+  shape ``(B, m)`` and the Jacobians ``de/dx_i`` of shape ``(B, m, dims[i])``; on a
+  Lie-group slot with respect to ``δ`` in ``x · Exp(δ)`` (GTSAM's local coordinates).
+  A kind may implement :meth:`FactorKind.residual` only: its Jacobians are then
+  central differences over the whole batch (:func:`numeric_jacobians`).
 * :meth:`FactorKind.information` returns the noise precision ``(B, m, m)``.
 """
 
@@ -29,6 +34,8 @@ from typing import ClassVar
 
 import gtsam
 import numpy as np
+
+from gbp_gtsam import lie
 
 Array = np.ndarray
 Params = Mapping[str, Array]
@@ -90,8 +97,8 @@ class _KindErrorFunction:
             return np.zeros(kind.residual_dim)
         keys = this.keys()
         xs = tuple(
-            np.asarray(values.atVector(k), dtype=float).reshape(1, d)
-            for k, d in zip(keys, kind.dims, strict=True)
+            read_slot(values, k, space, d)
+            for k, space, d in zip(keys, kind.spaces, kind.dims, strict=True)
         )
         batched = {name: value[None] for name, value in self.params.items()}
         e, jacobians = kind.checked_error(xs, batched)
@@ -99,6 +106,101 @@ class _KindErrorFunction:
             for i, jac in enumerate(jacobians):
                 H[i] = np.asfortranarray(jac[0])
         return e[0]
+
+
+def read_slot(values: gtsam.Values, key: int, space: str, dim: int) -> Array:
+    """One variable of ``values`` as a batch of one: ``(1, dim)`` for a vector,
+    ``(1, *group.shape)`` for a Lie group of :data:`gbp_gtsam.lie.GROUPS`."""
+    if space == lie.VECTOR:
+        return np.asarray(values.atVector(key), dtype=float).reshape(1, dim)
+    group = lie.GROUPS[space]
+    return group.from_gtsam(group.at(values, key))[None]
+
+
+def _slot_step(x: Array, space: str, rel_step: float) -> Array:
+    """Per-instance, per-coordinate step ``(B, d)``: ``rel_step · max(1, |x|)`` on a vector
+    slot (the variable's own scale), ``rel_step`` on a Lie-group tangent."""
+    if space == lie.VECTOR:
+        return rel_step * np.maximum(1.0, np.abs(x))
+    return np.full((x.shape[0], lie.GROUPS[space].dim), rel_step)
+
+
+def numeric_jacobians(
+    kind: FactorKind,
+    xs: Sequence[Array],
+    params: Params,
+    *,
+    method: str = "central",
+    rel_step: float | None = None,
+) -> tuple[Array, tuple[Array, ...]]:
+    """The residual ``(B, m)`` and its Jacobians ``((B, m, d_i), ...)`` by differences.
+
+    ``method="central"``: ``(e(x + h) - e(x - h)) / 2h`` per tangent coordinate, with
+    ``h = rel_step · max(1, |x_j|)`` on vector slots (default ``rel_step = ε^(1/3) ≈ 6e-6``,
+    error ``O(h²)``) and ``h = rel_step`` along ``x · Exp(h e_j)`` on Lie-group slots.
+    ``method="complex"`` (vector slots, a residual written with complex-safe numpy):
+    ``Im e(x + i h) / h`` with ``h = 1e-30``, exact to rounding. Every perturbed copy of
+    the batch goes through **one** call of :meth:`FactorKind.residual` (``B · (2D + 1)``
+    rows for central differences, ``B · (D + 1)`` for complex steps).
+    """
+    xs = tuple(np.asarray(x, dtype=float) for x in xs)
+    spaces = kind.spaces
+    dims = kind.dims
+    B = xs[0].shape[0]
+    D = int(sum(dims))
+    if method not in ("central", "complex"):
+        raise ValueError(f"{kind.name}: unknown Jacobian method {method!r}")
+    if method == "complex" and any(sp != lie.VECTOR for sp in spaces):
+        raise ValueError(f"{kind.name}: complex-step Jacobians need vector slots only")
+    signs = (1.0, -1.0) if method == "central" else (1.0,)
+    copies = 1 + len(signs) * D  # the unperturbed batch first, then each perturbation
+    big, steps = [], []
+    col = 0  # first stacked tangent coordinate of the slot
+    for x, space, d in zip(xs, spaces, dims, strict=True):
+        if method == "complex":
+            h = np.full((B, d), 1e-30)
+            rep = np.repeat(x[None].astype(complex), copies, axis=0)  # (copies, B, d)
+        else:
+            h = _slot_step(x, space, rel_step if rel_step is not None else 6e-6)
+            rep = np.repeat(x[None], copies, axis=0)  # (copies, B, *shape)
+        steps.append(h)
+        for jj in range(d):
+            for k, sign in enumerate(signs):
+                c = 1 + len(signs) * (col + jj) + k
+                if method == "complex":
+                    rep[c, :, jj] = x[:, jj] + 1j * h[:, jj]
+                elif space == lie.VECTOR:
+                    rep[c, :, jj] = x[:, jj] + sign * h[:, jj]
+                else:
+                    delta = np.zeros((B, d))
+                    delta[:, jj] = sign * h[:, jj]
+                    rep[c] = lie.GROUPS[space].retract(x, delta)
+        col += d
+        big.append(rep.reshape(copies * B, *rep.shape[2:]))
+    tiled = {k: np.concatenate([np.asarray(v)] * copies, axis=0) for k, v in params.items()}
+    e_all = np.asarray(kind.residual(tuple(big), tiled))
+    m = kind.residual_dim
+    if e_all.shape != (copies * B, m):
+        raise FactorShapeError(
+            f"{kind.name} factor: residual has shape {e_all.shape[1:]}, expected {(m,)} "
+            "per instance"
+        )
+    e_all = e_all.reshape(copies, B, m)
+    e = np.real(e_all[0]).astype(float)
+    jacs = []
+    col = 0
+    for h, d in zip(steps, dims, strict=True):
+        J = np.empty((B, m, d))
+        for jj in range(d):
+            j = col + jj
+            if method == "complex":
+                J[:, :, jj] = np.imag(e_all[1 + j]) / h[:, jj, None]
+            else:
+                diff = e_all[1 + 2 * j] - e_all[2 + 2 * j]
+                J[:, :, jj] = np.real(diff) / (2.0 * h[:, jj, None])
+        jacs.append(J)
+        col += d
+    return e, tuple(jacs)
 
 
 def kind_of(factor: object) -> tuple[FactorKind, dict[str, Array]] | None:
@@ -183,11 +285,13 @@ def _robust_gtsam(kind_robust: tuple[str, float], base: gtsam.noiseModel.Base):
 
 
 class FactorKind:
-    """Base class of a factor kind on vector variables.
+    """Base class of a factor kind.
 
     Subclasses set :attr:`name`, and per instance :attr:`dims` (tangent dimension of
-    each connected variable) and :attr:`residual_dim`, and implement
-    :meth:`error` and :meth:`information`. Optional hooks: :meth:`skip` (factor
+    each connected variable), :attr:`residual_dim` and, for Lie-group variables,
+    :attr:`spaces`, and implement :meth:`error` (residual and Jacobians) or only
+    :meth:`residual` (Jacobians by :func:`numeric_jacobians`, method
+    :attr:`jacobian_method`), and :meth:`information`. Optional hooks: :meth:`skip` (factor
     sends no message in this state) and :meth:`advance` (stateful kinds, e.g. the
     tracking factor's segment index, updated by the GBP solver before each
     relinearisation). Set :attr:`linear` when the Jacobian does not depend on
@@ -198,6 +302,9 @@ class FactorKind:
 
     name: ClassVar[str] = "factor"
     linear: ClassVar[bool] = False
+    #: Jacobians of a kind that implements :meth:`residual` only: ``"central"``
+    #: differences or ``"complex"`` steps (see :func:`numeric_jacobians`).
+    jacobian_method: ClassVar[str] = "central"
     #: Names and trailing shapes of the per-instance parameters, e.g. ``{"dt": ()}``.
     param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {}
     robust: tuple[str, float] | None = None
@@ -213,9 +320,28 @@ class FactorKind:
         """Length ``m`` of the residual."""
         raise NotImplementedError
 
+    @property
+    def spaces(self) -> tuple[str, ...]:
+        """Per slot, ``"vector"`` or a group of :data:`gbp_gtsam.lie.GROUPS` (``"Pose2"``, …)."""
+        return (lie.VECTOR,) * len(self.dims)
+
     def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
-        """Unwhitened error ``(B, m)`` and Jacobians ``((B, m, d_i), ...)``."""
+        """Unwhitened error ``(B, m)`` and Jacobians ``((B, m, d_i), ...)``.
+
+        The default differentiates :meth:`residual` numerically (one batched call).
+        """
+        if type(self).residual is FactorKind.residual:
+            raise NotImplementedError(f"{self.name}: implement error() or residual()")
+        return numeric_jacobians(self, xs, params, method=self.jacobian_method)
+
+    def residual(self, xs: Sequence[Array], params: Params) -> Array:
+        """Unwhitened error ``(B, m)`` alone (a kind without hand-written Jacobians)."""
         raise NotImplementedError
+
+    @property
+    def numeric(self) -> bool:
+        """True when the Jacobians come from :func:`numeric_jacobians`."""
+        return type(self).error is FactorKind.error
 
     def information(self, params: Params, batch: int) -> Array:
         """Noise precision ``(B, m, m)`` for ``batch`` instances."""
@@ -230,6 +356,33 @@ class FactorKind:
         return None
 
     # -- derived -----------------------------------------------------------------------
+    def check_spaces(self) -> None:
+        """Raise a ``ValueError`` unless :attr:`spaces` and :attr:`dims` agree."""
+        spaces, dims = self.spaces, self.dims
+        if len(spaces) != len(dims):
+            raise ValueError(f"{self.name} factor: {len(spaces)} spaces for {len(dims)} slots")
+        for i, (sp, d) in enumerate(zip(spaces, dims, strict=True)):
+            if sp == lie.VECTOR:
+                continue
+            if sp not in lie.GROUPS:
+                raise ValueError(
+                    f"{self.name} factor: slot {i} space {sp!r} is not 'vector' or one of "
+                    f"{sorted(lie.GROUPS)}"
+                )
+            if lie.GROUPS[sp].dim != d:
+                raise ValueError(
+                    f"{self.name} factor: slot {i} is a {sp} (tangent dimension "
+                    f"{lie.GROUPS[sp].dim}) but dims[{i}] = {d}"
+                )
+
+    def chart_point(self, xs: Sequence[Array]) -> Array:
+        """Stacked chart coordinates ``(B, D)`` of ``xs``: vector slots as they are, zero
+        on Lie-group slots (the tangent at the point itself)."""
+        parts = []
+        for x, sp, d in zip(xs, self.spaces, self.dims, strict=True):
+            parts.append(x if sp == lie.VECTOR else np.zeros((x.shape[0], d)))
+        return np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
+
     def check_params(self, params: Params, batch: int | None = None) -> dict[str, Array]:
         """Validate per-instance parameters against :attr:`param_shapes`; returns arrays."""
         out: dict[str, Array] = {}
@@ -320,6 +473,7 @@ class FactorKind:
         handing GTSAM a wrong-shaped Jacobian.
         """
         keys = [int(k) for k in keys]
+        self.check_spaces()
         if len(keys) != len(self.dims):
             raise ValueError(
                 f"{self.name} factor: {len(keys)} keys given, expected {len(self.dims)}"
@@ -334,7 +488,15 @@ class FactorKind:
         The cost a solver's history and step acceptance need, without building potentials.
         """
         xs = tuple(np.asarray(x, dtype=float) for x in xs)
-        e, _ = self.checked_error(xs, params)
+        if self.numeric:  # no Jacobians needed
+            e = np.asarray(self.residual(xs, params), dtype=float)
+            if e.shape != (xs[0].shape[0], self.residual_dim):
+                raise FactorShapeError(
+                    f"{self.name} factor: residual has shape {e.shape}, expected "
+                    f"{(xs[0].shape[0], self.residual_dim)}"
+                )
+        else:
+            e, _ = self.checked_error(xs, params)
         info = self.checked_information(params, xs[0].shape[0])
         sq = np.einsum("bm,bmn,bn->b", e, info, e)
         return _robust_rho(self.robust, np.sqrt(np.maximum(sq, 0.0)))
@@ -360,17 +522,23 @@ class FactorKind:
         A = tuple((W @ j) * scale[:, :, None] for j in jacs)
         return A, -we * scale, _robust_rho(self.robust, r)
 
-    def linearize(self, xs: Sequence[Array], params: Params) -> Linearization:
+    def linearize(
+        self, xs: Sequence[Array], params: Params, x0: Array | None = None
+    ) -> Linearization:
         """Batched potentials of all instances at ``xs`` (absolute coordinates).
 
-        ``xs[i]``: ``(B, dims[i])``; ``params``: per-instance arrays ``(B, ...)``.
+        ``xs[i]``: ``(B, dims[i])`` (a Lie-group slot: ``(B, *shape)``); ``params``:
+        per-instance arrays ``(B, ...)``. ``x0`` ``(B, D)``: the chart coordinates of
+        ``xs`` in which the potential is expressed (default :meth:`chart_point`: the
+        vectors themselves, 0 on Lie-group slots, i.e. the tangent at ``xs``); the GBP
+        engine passes its tangent means at the manifold origins.
         """
         xs = tuple(np.asarray(x, dtype=float) for x in xs)
         batch = xs[0].shape[0]
         e, jacs = self.checked_error(xs, params)
         info = self.checked_information(params, batch)
         J = np.concatenate(jacs, axis=2) if len(jacs) > 1 else jacs[0]  # (B, m, D)
-        x0 = np.concatenate(xs, axis=1) if len(xs) > 1 else xs[0]  # (B, D)
+        x0 = self.chart_point(xs) if x0 is None else np.asarray(x0, dtype=float)
         Jt_info = np.einsum("bmd,bmn->bdn", J, info)  # (B, D, m)
         lam = Jt_info @ J
         rhs = np.einsum("bmd,bd->bm", J, x0) - e  # J x0 - e

@@ -17,7 +17,9 @@ and beliefs are summed back by scatter-add.
 
 Vector variables use absolute coordinates; manifold variables (Pose2, Rot3, ...)
 use tangent coordinates at an origin that is moved to the current mean before
-every iteration (messages are shifted accordingly).
+every iteration (messages are shifted accordingly). The origins of Rot2, Pose2,
+Rot3 and Pose3 variables are batched numpy arrays (:mod:`gbp_gtsam.lie`), which
+factor kinds read directly; other manifold types keep a ``gtsam.Values``.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
+from gbp_gtsam import lie
 from gbp_gtsam.gaussian import (
     PIVOT_TOL,
     chol_inverse,
@@ -41,7 +44,7 @@ from gbp_gtsam.gaussian import (
     schur_rows_rank1_support,
     tri_index,
 )
-from gbp_gtsam.solvers.graph import FactorGroup, Variables, key_name
+from gbp_gtsam.solvers.graph import FactorGroup, Variables, _subset, key_name
 
 Array = np.ndarray
 
@@ -95,6 +98,8 @@ class _Class:
     pending: Array | None = None
     #: ``(weakref to the engine, class index)``: who solves the pending means
     resolve: tuple | None = None
+    #: local indices of the class's manifold variables (re-centred each iteration)
+    man: Array | None = None
 
     @property
     def mean(self) -> Array:
@@ -261,8 +266,26 @@ class GBPEngine:
         self._cls_of_dim = cls_of_dim
         self.groups: list[_GroupState] = [_GroupState(g, cls_of_dim, []) for g in groups]
         self._layout()
-        self.manifold = np.flatnonzero(~variables.vector)
-        self.origins = gtsam.Values(variables.origins)
+        self.manifold = np.flatnonzero(~np.asarray(variables.vector, dtype=bool))
+        for cl in self.classes:
+            cl.man = np.flatnonzero(~np.asarray(variables.vector, dtype=bool)[cl.var])
+        # origins of manifold variables: batched arrays per Lie group, per variable its
+        # row (``lie_pos``); any other manifold type in a gtsam.Values (``origins``)
+        space = np.asarray(variables.space, dtype=object)
+        self.space = space
+        self.lie: dict[str, list] = {}
+        self.lie_pos = np.full(len(dims), -1, dtype=np.int64)
+        for name, group in lie.GROUPS.items():
+            ids = np.flatnonzero(space == name)
+            if ids.size:
+                self.lie[name] = [ids, group.read(variables.origins, variables.keys[ids])]
+                self.lie_pos[ids] = np.arange(ids.size)
+        self.other = np.flatnonzero(space == lie.OTHER)
+        self.origins = (
+            _subset(variables.origins, [int(variables.keys[i]) for i in self.other])
+            if self.other.size
+            else gtsam.Values()
+        )
         self.iteration = 0
         self.lam_change = 0.0
         self._values_cache: gtsam.Values | None = None
@@ -425,15 +448,42 @@ class GBPEngine:
         parts = self._means_per_slot(gs, rows)
         return np.concatenate(parts, axis=0) if len(parts) > 1 else parts[0]
 
+    def _lie_values(self, name: str, ids: Array, tangent: Array | None = None) -> Array:
+        """Values ``(n, *shape)`` of variables ``ids`` of Lie group ``name``: their origins
+        retracted by ``tangent`` ``(n, d)`` (default: their means)."""
+        group = lie.GROUPS[name]
+        origin = self.lie[name][1][self.lie_pos[ids]]
+        if tangent is None and ids.size:  # (a group's variables share one class)
+            cl = self.classes[self.cls_of_var[ids[0]]]
+            tangent = np.take(cl.mean, self.loc[ids], axis=1).T
+        if tangent is None or not np.any(tangent):
+            return origin
+        return group.retract(origin, tangent)
+
+    def _kind_inputs(self, gs: _GroupState, rows: Array | slice, x: Array) -> list[Array]:
+        """A kind group's per-slot inputs for ``rows`` given their stacked means ``x``
+        ``(D, b)``: vectors ``(b, d)``, Lie-group values ``(b, *shape)``."""
+        g = gs.g
+        xs = []
+        for s, space in enumerate(g.kind.spaces):
+            xm = np.ascontiguousarray(x[gs.slot_idx[s]].T)
+            if space == lie.VECTOR:
+                xs.append(xm)
+            else:
+                xs.append(self._lie_values(space, g.var[rows, s], xm))
+        return xs
+
     def values(self) -> gtsam.Values:
         """The current means as ``gtsam.Values``."""
-        if self.manifold.size:
+        if self.other.size:
             delta = gtsam.VectorValues()
-            for i in self.manifold:
+            for i in self.other:
                 delta.insert(int(self.vars.keys[i]), self.mean_of(i))
             out = self.origins.retract(delta)
         else:
             out = gtsam.Values()
+        for name, (ids, _) in self.lie.items():
+            lie.GROUPS[name].insert(out, self.vars.keys[ids], self._lie_values(name, ids))
         for cl in self.classes:
             for j, v in enumerate(cl.var):
                 if self.vars.vector[v]:
@@ -442,46 +492,71 @@ class GBPEngine:
 
     # -- manifold re-centring ----------------------------------------------------------
     def recentre(self) -> None:
-        """Move manifold origins to the current means and shift every message on them."""
+        """Move manifold origins to the current means and shift every message on them.
+
+        In the old chart a Gaussian ``(η, Λ)`` over ``ξ`` becomes ``(η - Λμ, Λ)`` over
+        ``ξ - μ``: messages, incoming messages, beliefs (and their per-group sums), and
+        stored potentials that are read again (all but those of nonlinear groups under
+        ``"always"``, which relinearise before every use). Means become 0.
+        """
         if not self.manifold.size:
             return
-        delta = gtsam.VectorValues()
-        shift = {}
-        for i in self.manifold:
-            m = self.mean_of(i)
-            if np.any(m != 0.0):
-                delta.insert(int(self.vars.keys[i]), m)
-                shift[int(i)] = m
-        if not shift:
-            return
-        self.origins = self.origins.retract(_complete(delta, self.origins, self.vars))
-        for cl in self.classes:
-            glob = cl.var
-            moved = np.array([int(v) in shift for v in glob])
-            if not moved.any():
+        shifts: dict[int, Array] = {}
+        for c, cl in enumerate(self.classes):
+            if cl.man is None or cl.man.size == 0:
                 continue
-            dv = np.zeros((cl.d, glob.size))
-            for j in np.flatnonzero(moved):
-                dv[:, j] = shift[int(glob[j])]
+            m = np.take(cl.mean, cl.man, axis=1)  # (solves pending means first)
+            if not np.any(m):
+                continue
+            dv = np.zeros((cl.d, cl.var.size))
+            dv[:, cl.man] = m
+            shifts[c] = dv
+        if not shifts:
+            return
+        for name, entry in self.lie.items():
+            ids = entry[0]
+            dv = shifts.get(int(self.cls_of_var[ids[0]]))
+            if dv is None:
+                continue
+            delta = dv[:, self.loc[ids]].T  # (n, d)
+            nz = np.flatnonzero(np.any(delta != 0.0, axis=1))
+            if nz.size:
+                entry[1][nz] = lie.GROUPS[name].retract(entry[1][nz], delta[nz])
+        if self.other.size:
+            delta = gtsam.VectorValues()
+            for i in self.other:
+                dv = shifts.get(int(self.cls_of_var[i]))
+                m = np.zeros(int(self.vars.dims[i])) if dv is None else dv[:, self.loc[i]]
+                delta.insert(int(self.vars.keys[i]), m)
+            self.origins = self.origins.retract(delta)
+        for c, dv in shifts.items():
+            cl = self.classes[c]
+            T = cl.iu.size
             dm = dv[:, cl.target]
             cl.msg_eta -= matvec(cl.unpack(cl.msg_lam), dm)
             cl.inc_eta -= matvec(cl.unpack(cl.inc_lam), dm)
             cl.bel_eta -= matvec(cl.unpack(cl.bel_lam), dv)
-            cl.mean[:, moved] = 0.0
-            cl.part = dict.fromkeys(cl.part)
+            for part in cl.part.values():
+                if part is not None and part.size:
+                    part[T:] -= matvec(cl.unpack(part[:T]), dv)
+            cl._mean[:, cl.man] = 0.0
+        fresh = self.opt.relinearize == "always"
         for gs in self.groups:
+            if gs.g.size == 0 or not any(c in shifts for c in gs.cls):
+                continue
             parts = []
-            for s in range(len(gs.g.dims)):
-                ids = gs.g.var[:, s]
-                part = np.zeros((gs.g.dims[s], ids.size))
-                for r, v in enumerate(ids):
-                    if int(v) in shift:
-                        part[:, r] = shift[int(v)]
-                parts.append(part)
-            dstack = np.concatenate(parts, axis=0)
-            if np.any(dstack):
+            for s, c in enumerate(gs.cls):
+                if c in shifts:
+                    parts.append(shifts[c][:, self.loc[gs.g.var[:, s]]])
+                else:
+                    parts.append(np.zeros((gs.g.dims[s], gs.g.size)))
+            dstack = np.concatenate(parts, axis=0) if len(parts) > 1 else parts[0]
+            if not np.any(dstack):
+                continue
+            if not (fresh and not gs.g.linear):  # potentials read before relinearising
                 gs.pot_eta -= matvec(gs.pot_lam, dstack)
-                gs.lin_mean -= dstack
+                gs.pair_P = None
+            gs.lin_mean -= dstack
         self._values_cache = None
 
     # -- linearisation -----------------------------------------------------------------
@@ -490,9 +565,7 @@ class GBPEngine:
         gs.pair_P = None
         x = self._slot_means(gs, rows)  # (D, b)
         if g.kind is not None:
-            xs = []
-            for s in range(len(g.dims)):
-                xs.append(np.ascontiguousarray(x[gs.slot_idx[s]].T))
+            xs = self._kind_inputs(gs, rows, x)
             params = {k: v[rows] for k, v in g.params.items()}
             new = g.kind.advance(xs, params)
             if new:
@@ -528,7 +601,10 @@ class GBPEngine:
                             return
                 else:
                     gs.active[rows] = True
-                lin = g.kind.linearize(xs, params)
+                if all(sp == lie.VECTOR for sp in g.kind.spaces):
+                    lin = g.kind.linearize(xs, params)
+                else:  # potentials in the chart at the origins: x0 = the tangent means
+                    lin = g.kind.linearize(xs, params, x0=x.T)
                 gs.pot_eta[:, rows] = lin.eta.T
                 if gs.rank1 and lin.row is not None:
                     # scalar residual: the potential is v vᵀ, v the whitened Jacobian row
@@ -767,6 +843,7 @@ class GBPEngine:
         return (
             gs.rank1
             and getattr(gs.g.kind, "rank1_potentials", None) is not None
+            and all(sp == lie.VECTOR for sp in gs.g.kind.spaces)
             and not gs.g.linear
             and (self.opt.relinearize == "always" or relinearise_all)
             and self.opt.damping == 0.0
@@ -1250,7 +1327,7 @@ class GBPEngine:
                 continue
             if g.kind is not None:
                 x = self._slot_means(gs, slice(None))
-                xs = [np.ascontiguousarray(x[gs.slot_idx[s]].T) for s in range(len(g.dims))]
+                xs = self._kind_inputs(gs, slice(None), x)
                 total += float(g.kind.errors(xs, g.params).sum())
             else:
                 if vals is None:
@@ -1347,13 +1424,3 @@ def _clean_support(lam: Array, eta: Array, thr: Array, full: Array, support: Arr
     if off.size:
         eta[off] = 0.0
     return eta
-
-
-def _complete(delta: gtsam.VectorValues, origins: gtsam.Values, variables: Variables):
-    """``delta`` with zero entries for every key of ``origins`` it lacks."""
-    out = gtsam.VectorValues(delta)
-    for i in np.flatnonzero(~variables.vector):
-        k = int(variables.keys[i])
-        if not out.exists(k):
-            out.insert(k, np.zeros(int(variables.dims[i])))
-    return out

@@ -1,9 +1,12 @@
 """The "analyse" step: a ``gtsam.NonlinearFactorGraph`` + ``Values`` → stacked groups.
 
 Factors made by a :class:`~gbp_gtsam.factors.FactorKind` are grouped by kind and
-linearised by the kind's batched kernel; every other factor (GTSAM built-ins, a
-user's own ``CustomFactor``) is grouped by its type and variable dimensions and
-linearised through its own ``linearize()``.
+linearised by the kind's batched kernel. GTSAM built-ins that
+:func:`gbp_gtsam.factors.builtin.translate` knows (Prior, Between, Range, Bearing on
+vectors, points and poses) are translated once, here, into equal kinds and batched
+the same way. Every other factor (a user's own ``CustomFactor``, other GTSAM types)
+is grouped by its type and variable dimensions and linearised through its own
+``linearize()``.
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 
+from gbp_gtsam import lie
+from gbp_gtsam.factors.builtin import translate as translate_builtin
 from gbp_gtsam.factors.kind import FactorKind, kind_of
 
 Array = np.ndarray
@@ -35,6 +40,10 @@ class Variables:
             False for manifold types (tangent coordinates at an origin in ``origins``).
         start: initial mean per variable (vector variables) or zeros (manifolds).
         origins: ``gtsam.Values`` holding the manifold variables' origins.
+        space: ``(V,)`` per variable ``"vector"``, a group of
+            :data:`gbp_gtsam.lie.GROUPS` (``"Pose2"``, …: batched numpy origins in the
+            engine, usable by factor kinds) or ``"other"`` (another GTSAM manifold type,
+            kept on GTSAM's path). Default: ``"vector"`` / ``"other"`` from ``vector``.
     """
 
     keys: Array
@@ -42,26 +51,29 @@ class Variables:
     vector: Array
     start: list[Array]
     origins: gtsam.Values = field(default_factory=gtsam.Values)
+    space: Array | None = None
 
     def __post_init__(self) -> None:
         self.index = {int(k): i for i, k in enumerate(self.keys)}
+        if self.space is None:
+            self.space = np.where(np.asarray(self.vector, dtype=bool), lie.VECTOR, lie.OTHER)
+        self.space = np.asarray(self.space, dtype=object)
 
     @classmethod
     def from_values(cls, initial: gtsam.Values, keys: list[int]) -> Variables:
         """Read ``keys`` out of ``initial``; errors name a missing or non-finite key."""
-        zero = initial.localCoordinates(initial)
-        dims, vector, start = [], [], []
-        origins = gtsam.Values()
         for k in keys:
             if not initial.exists(k):
                 raise ValueError(f"graph key {key_name(k)} has no initial value in `initial`")
-            d = int(zero.at(k).shape[0])
-            try:
-                v = np.asarray(initial.atVector(k), dtype=float)
-                is_vec = True
-            except RuntimeError:
-                is_vec = False
+        all_dims = initial.dims()
+        spaces = lie.space_names(initial, keys)
+        dims, vector, start = [], [], []
+        origins = gtsam.Values()
+        for k, space in zip(keys, spaces, strict=True):
+            d = int(all_dims[k])
+            is_vec = space == lie.VECTOR
             if is_vec:
+                v = np.asarray(initial.atVector(k), dtype=float)
                 if not np.all(np.isfinite(v)):
                     raise ValueError(f"initial value of {key_name(k)} is not finite: {v}")
                 start.append(v.copy())
@@ -75,7 +87,12 @@ class Variables:
             if not np.all(np.isfinite(origins.localCoordinates(origins).vector())):
                 raise ValueError("non-finite manifold initial value")
         return cls(
-            np.asarray(keys, dtype=np.int64), np.asarray(dims), np.asarray(vector), start, origins
+            np.asarray(keys, dtype=np.int64),
+            np.asarray(dims),
+            np.asarray(vector),
+            start,
+            origins,
+            np.asarray(spaces, dtype=object),
         )
 
 
@@ -106,6 +123,9 @@ class FactorGroup:
         echo: ``(B, a)`` group-local flat index ``row * a + slot`` of the message
             subtracted from the slot's belief to form the variable-to-factor
             message (default: the factor's own message to that slot).
+        linear_gtsam: a generic group of GTSAM factors that are linear (``*FactorVector``,
+            ``*FactorPoint2/3`` priors and betweens with a non-robust noise model): their
+            potential does not depend on the linearisation point.
     """
 
     label: str
@@ -117,6 +137,7 @@ class FactorGroup:
     source: Array | None = None
     send: Array | None = None
     echo: Array | None = None
+    linear_gtsam: bool = False
 
     def __post_init__(self) -> None:
         self.var = np.asarray(self.var, dtype=np.int64).reshape(-1, len(self.dims))
@@ -134,8 +155,11 @@ class FactorGroup:
 
     @property
     def linear(self) -> bool:
-        """Linearised once: a linear kind without a robust loss (whose weights move)."""
-        return bool(self.kind is not None and self.kind.linear and self.kind.robust is None)
+        """Linearised once: a linear kind without a robust loss (whose weights move), or
+        linear GTSAM factors (:attr:`linear_gtsam`)."""
+        if self.kind is None:
+            return bool(self.linear_gtsam)
+        return bool(self.kind.linear and self.kind.robust is None)
 
 
 def group_key(kind: FactorKind):
@@ -147,16 +171,33 @@ def group_key(kind: FactorKind):
         return ("kind-id", id(kind))
 
 
+#: GTSAM types whose error is affine in the variables (with a Gaussian noise model)
+LINEAR_GTSAM_TYPES = frozenset(
+    f"{p}Factor{t}" for p in ("Prior", "Between") for t in ("Vector", "Point2", "Point3")
+)
+
+
+def _is_linear_gtsam(factor) -> bool:
+    return type(factor).__name__ in LINEAR_GTSAM_TYPES and not isinstance(
+        factor.noiseModel(), gtsam.noiseModel.Robust
+    )
+
+
 def analyse(
-    graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values
+    graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, translate: bool = True
 ) -> tuple[Variables, list[FactorGroup]]:
     """Group the factors of ``graph`` by kind and shape.
+
+    Args:
+        translate: turn GTSAM built-ins into batched kinds
+            (:func:`gbp_gtsam.factors.builtin.translate`); False keeps every non-kind
+            factor on its own ``linearize()`` (the per-factor path).
 
     Raises:
         ValueError: naming the key or factor: a graph key missing from
             ``initial``, a key of ``initial`` that no factor touches, a non-finite
-            initial value, a kind factor on a non-vector variable, or a
-            constrained (σ = 0) noise model.
+            initial value, a kind factor on a variable of another type than its
+            slot's space, or a constrained (σ = 0) noise model.
     """
     keyvec = graph.keyVector()
     keys = sorted(int(k) for k in keyvec)
@@ -176,22 +217,23 @@ def analyse(
         found = kind_of(f)
         if found is not None:
             kind, params = found
-            for k in fkeys:
-                if not variables.vector[index[k]]:
-                    raise ValueError(
-                        f"factor {i} ({kind.name}) is on {key_name(k)}, which is not a vector "
-                        "value: factor kinds work on vector variables; use a GTSAM factor"
-                    )
+            _check_spaces(kind, fkeys, variables, i)
             buckets[group_key(kind)].append((i, fkeys, kind, params))
-        else:
-            if isinstance(f, gtsam.NoiseModelFactor) and f.noiseModel().isConstrained():
-                raise ValueError(
-                    f"factor {i} ({type(f).__name__} on "
-                    f"{', '.join(key_name(k) for k in fkeys)}) has a constrained (sigma = 0) "
-                    "noise model: GBP needs finite precision"
-                )
-            dims = tuple(int(variables.dims[index[k]]) for k in fkeys)
-            buckets[("gtsam", type(f).__name__, dims)].append((i, fkeys, None, f))
+            continue
+        if isinstance(f, gtsam.NoiseModelFactor) and f.noiseModel().isConstrained():
+            raise ValueError(
+                f"factor {i} ({type(f).__name__} on "
+                f"{', '.join(key_name(k) for k in fkeys)}) has a constrained (sigma = 0) "
+                "noise model: GBP needs finite precision"
+            )
+        found = translate_builtin(f) if translate else None
+        if found is not None and _spaces_match(found[0], fkeys, variables):
+            kind, params = found
+            buckets[group_key(kind)].append((i, fkeys, kind, params))
+            continue
+        dims = tuple(int(variables.dims[index[k]]) for k in fkeys)
+        linear = isinstance(f, gtsam.NoiseModelFactor) and _is_linear_gtsam(f)
+        buckets[("gtsam", type(f).__name__, dims, linear)].append((i, fkeys, None, f))
     groups = []
     for bkey, items in buckets.items():
         src = np.array([it[0] for it in items], dtype=np.int64)
@@ -199,7 +241,14 @@ def analyse(
         if bkey[0] == "gtsam":
             label = f"{bkey[1]}{bkey[2]}"
             groups.append(
-                FactorGroup(label, bkey[2], var, factors=[it[3] for it in items], source=src)
+                FactorGroup(
+                    label,
+                    bkey[2],
+                    var,
+                    factors=[it[3] for it in items],
+                    source=src,
+                    linear_gtsam=bkey[3],
+                )
             )
         else:
             kind = items[0][2]
@@ -217,3 +266,24 @@ def analyse(
         missing = [key_name(k) for k in variables.keys[~touched]]
         raise ValueError(f"variables with no factor: {', '.join(missing)}")
     return variables, groups
+
+
+def _spaces_match(kind: FactorKind, fkeys: list[int], variables: Variables) -> bool:
+    return all(
+        variables.space[variables.index[k]] == sp
+        for k, sp in zip(fkeys, kind.spaces, strict=True)
+    )
+
+
+def _check_spaces(kind: FactorKind, fkeys: list[int], variables: Variables, i: int) -> None:
+    kind.check_spaces()
+    for slot, (k, sp) in enumerate(zip(fkeys, kind.spaces, strict=True)):
+        have = variables.space[variables.index[k]]
+        if have != sp:
+            wanted = "vector value" if sp == lie.VECTOR else sp
+            held = {lie.VECTOR: "a vector", lie.OTHER: "a manifold value kinds do not support"}
+            raise ValueError(
+                f"factor {i} ({kind.name}) is on {key_name(k)}, which is not a {wanted}: it "
+                f"holds {held.get(have, 'a ' + str(have))} (slot {slot} of the kind is {sp!r}; "
+                f"kinds work on vectors and on {', '.join(sorted(lie.GROUPS))})"
+            )

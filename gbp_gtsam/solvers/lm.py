@@ -30,7 +30,7 @@ from typing import Literal
 import gtsam
 import numpy as np
 
-from gbp_gtsam.factors.kind import kind_of
+from gbp_gtsam.factors.kind import kind_of, read_slot
 from gbp_gtsam.solvers.graph import group_key
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
 
@@ -353,23 +353,25 @@ class _BatchedGraph:
             self.groups.append((kind, np.asarray(keys, dtype=np.int64), params))
         self.unit = {}
 
-    def _xs(self, values: gtsam.Values, keys: np.ndarray) -> list[np.ndarray]:
-        cache: dict[int, np.ndarray] = {}
+    def _xs(self, values: gtsam.Values, kind, keys: np.ndarray) -> list[np.ndarray]:
+        """Per slot, the values of ``keys[:, s]``: vectors ``(B, d)``, Lie groups
+        ``(B, *shape)`` (:mod:`gbp_gtsam.lie`)."""
+        cache: dict[tuple[int, str], np.ndarray] = {}
         out = []
-        for s in range(keys.shape[1]):
+        for s, (space, d) in enumerate(zip(kind.spaces, kind.dims, strict=True)):
             col = []
             for k in keys[:, s]:
                 k = int(k)
-                if k not in cache:
-                    cache[k] = values.atVector(k)
-                col.append(cache[k])
+                if (k, space) not in cache:
+                    cache[(k, space)] = read_slot(values, k, space, d)[0]
+                col.append(cache[(k, space)])
             out.append(np.stack(col))
         return out
 
     def linearize(self, values: gtsam.Values) -> gtsam.GaussianFactorGraph:
         lin = self.rest.linearize(values)
         for kind, keys, params in self.groups:
-            A, b, _ = kind.whitened(self._xs(values, keys), params)
+            A, b, _ = kind.whitened(self._xs(values, kind, keys), params)
             m = b.shape[1]
             unit = self.unit.setdefault(m, gtsam.noiseModel.Unit.Create(m))
             a = keys.shape[1]
@@ -389,7 +391,7 @@ class _BatchedGraph:
     def error(self, values: gtsam.Values) -> float:
         total = self.rest.error(values)
         for kind, keys, params in self.groups:
-            total += float(kind.errors(self._xs(values, keys), params).sum())
+            total += float(kind.errors(self._xs(values, kind, keys), params).sum())
         return float(total)
 
 

@@ -1,0 +1,444 @@
+"""GTSAM's own factors as batched kinds: Prior, Between, Range, Bearing, BearingRange.
+
+:func:`translate` turns one GTSAM factor into ``(kind, params)`` with the same
+residual, Jacobians and noise as the factor (GTSAM 4.3's conventions: local
+coordinates ``Log(z⁻¹ h)``, exact ``LogmapDerivative`` and ``Between`` Jacobians),
+or returns None for a factor it does not know (it then keeps the per-factor path).
+``analyse`` calls it once per factor, so a graph of built-ins is solved by the
+batched kernels. Per-instance parameters are the measurement ``z`` (a group element
+in :mod:`gbp_gtsam.lie`'s representation, a vector, or a scalar) and the noise's
+square-root information ``R`` ``(m, m)`` (GTSAM's ``noiseModel().R()``,
+``RᵀR = Σ⁻¹``). Robust noise models with a Huber, Cauchy or Tukey estimator are
+translated when their weights match ours exactly (:func:`robust_of`); any other
+robust model keeps the per-factor path.
+
+=========================================  ================================  ==========
+GTSAM factor                               kind                              residual
+=========================================  ================================  ==========
+``PriorFactor{Vector,Point2,Point3}``      :class:`PriorKind` (linear)       ``x - z``
+``PriorFactor{Rot2,Pose2,Rot3,Pose3}``     :class:`PriorKind`                ``Log(z⁻¹x)``
+``BetweenFactor{Vector,Point2,Point3}``    :class:`BetweenKind` (linear)     ``x2-x1-z``
+``BetweenFactor{Rot2,Pose2,Rot3,Pose3}``   :class:`BetweenKind`              ``Log(z⁻¹x1⁻¹x2)``
+``RangeFactor{2,3,2D,3D,Pose2,Pose3}``     :class:`RangeKind`                ``|t2-t1|-z``
+``BearingFactor{2D,Pose2}``                :class:`BearingKind`              angle
+``BearingRangeFactor{2D,Pose2}``           :class:`BearingRangeKind`         both
+=========================================  ================================  ==========
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+
+from gbp_gtsam import lie
+from gbp_gtsam.factors.kind import FactorKind
+
+Array = np.ndarray
+
+_V = lie.VECTOR
+
+
+def _info(params, batch: int) -> Array:
+    R = params["R"]
+    return np.swapaxes(R, 1, 2) @ R
+
+
+@dataclass(frozen=True)
+class PriorKind(FactorKind):
+    """GTSAM's ``PriorFactor<T>``: ``e = Local(z, x)``, ``∂e/∂x = LogmapDerivative(e)``.
+
+    Args:
+        space: ``"vector"`` or a group of :data:`gbp_gtsam.lie.GROUPS`.
+        d: tangent dimension.
+        robust: an M-estimator as in :class:`FactorKind`, or None.
+    """
+
+    space: str = _V
+    d: int = 1
+    robust: tuple[str, float] | None = None
+
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return "PriorFactor" + ("Vector" if self.space == _V else self.space)
+
+    @property
+    def linear(self) -> bool:  # type: ignore[override]
+        return self.space == _V
+
+    @property
+    def dims(self):
+        return (self.d,)
+
+    @property
+    def spaces(self):
+        return (self.space,)
+
+    @property
+    def residual_dim(self):
+        return self.d
+
+    @property
+    def param_shapes(self):  # type: ignore[override]
+        z = (self.d,) if self.space == _V else lie.GROUPS[self.space].shape
+        return {"z": z, "R": (self.d, self.d)}
+
+    def error(self, xs, params):
+        x, z = xs[0], params["z"]
+        B = x.shape[0]
+        if self.space == _V:
+            return x - z, (np.broadcast_to(np.eye(self.d), (B, self.d, self.d)).copy(),)
+        G = lie.GROUPS[self.space]
+        e = G.local(z, x)
+        return e, (G.dlog(e),)
+
+    def information(self, params, batch):
+        return _info(params, batch)
+
+
+@dataclass(frozen=True)
+class BetweenKind(FactorKind):
+    """GTSAM's ``BetweenFactor<T>``: ``e = Local(z, x1⁻¹ x2)``.
+
+    Jacobians: ``∂e/∂x2 = Jr⁻¹(e)``, ``∂e/∂x1 = -Jr⁻¹(e) Ad(h⁻¹)`` with ``h = x1⁻¹x2``
+    (vectors: ``-I``, ``I``).
+    """
+
+    space: str = _V
+    d: int = 1
+    robust: tuple[str, float] | None = None
+
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return "BetweenFactor" + ("Vector" if self.space == _V else self.space)
+
+    @property
+    def linear(self) -> bool:  # type: ignore[override]
+        return self.space == _V
+
+    @property
+    def dims(self):
+        return (self.d, self.d)
+
+    @property
+    def spaces(self):
+        return (self.space, self.space)
+
+    @property
+    def residual_dim(self):
+        return self.d
+
+    @property
+    def param_shapes(self):  # type: ignore[override]
+        z = (self.d,) if self.space == _V else lie.GROUPS[self.space].shape
+        return {"z": z, "R": (self.d, self.d)}
+
+    def error(self, xs, params):
+        x1, x2 = xs
+        z = params["z"]
+        B = x1.shape[0]
+        if self.space == _V:
+            eye = np.broadcast_to(np.eye(self.d), (B, self.d, self.d))
+            return x2 - x1 - z, (-eye, eye.copy())
+        G = lie.GROUPS[self.space]
+        h = G.between(x1, x2)
+        e = G.local(z, h)
+        J2 = G.dlog(e)
+        J1 = -J2 @ G.adjoint(G.inverse(h))
+        return e, (J1, J2)
+
+    def information(self, params, batch):
+        return _info(params, batch)
+
+
+def _translation(x: Array, space: str) -> tuple[Array, Array]:
+    """A slot's position ``t`` ``(B, k)`` and ``∂t/∂δ`` ``(B, k, d)`` (``x · Exp(δ)``)."""
+    if space == _V:
+        k = x.shape[1]
+        return x, np.broadcast_to(np.eye(k), (x.shape[0], k, k))
+    if space == "Pose2":
+        c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
+        D = np.zeros((x.shape[0], 2, 3))
+        D[:, 0, 0], D[:, 0, 1], D[:, 1, 0], D[:, 1, 1] = c, -s, s, c
+        return x[:, :2], D
+    if space == "Pose3":
+        D = np.zeros((x.shape[0], 3, 6))
+        D[:, :, 3:] = x[:, :3, :3]
+        return x[:, :3, 3], D
+    raise ValueError(f"no position on a {space} variable")
+
+
+def _space_dim(space: str, k: int) -> int:
+    return k if space == _V else lie.GROUPS[space].dim
+
+
+@dataclass(frozen=True)
+class RangeKind(FactorKind):
+    """GTSAM's ``RangeFactor``: ``e = |t2 - t1| - z`` between the positions of two
+    variables (``Point2``/``Point3`` vectors, the translation of a ``Pose2``/``Pose3``).
+
+    Args:
+        spaces_: the two slots' spaces; ``k``: 2 or 3 (the positions' dimension).
+    """
+
+    spaces_: tuple[str, str] = (_V, _V)
+    k: int = 2
+    robust: tuple[str, float] | None = None
+    param_shapes = {"z": (), "R": (1, 1)}
+
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return "RangeFactor" + "".join("Point" if s == _V else s for s in self.spaces_)
+
+    @property
+    def dims(self):
+        return tuple(_space_dim(s, self.k) for s in self.spaces_)
+
+    @property
+    def spaces(self):
+        return self.spaces_
+
+    @property
+    def residual_dim(self):
+        return 1
+
+    def error(self, xs, params):
+        (t1, D1), (t2, D2) = (_translation(x, s) for x, s in zip(xs, self.spaces_, strict=True))
+        diff = t2 - t1
+        r = np.linalg.norm(diff, axis=1)
+        u = (diff / np.maximum(r, 1e-300)[:, None])[:, None, :]  # (B, 1, k)
+        return (r - params["z"])[:, None], (-(u @ D1), u @ D2)
+
+    def information(self, params, batch):
+        return _info(params, batch)
+
+
+def _bearing(xs, spaces) -> tuple[Array, Array, Array]:
+    """Bearing angle ``(B,)`` from a Pose2 to a position, and its Jacobians ``(B, 1, d_i)``."""
+    pose, other = xs
+    t2, D2 = _translation(other, spaces[1])
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    gx, gy = t2[:, 0] - pose[:, 0], t2[:, 1] - pose[:, 1]
+    dx, dy = c * gx + s * gy, -s * gx + c * gy  # d = R1ᵀ (t2 - t1)
+    n2 = np.maximum(dx * dx + dy * dy, 1e-300)
+    ax, ay = -dy / n2, dx / n2  # ∂θ/∂d
+    B = pose.shape[0]
+    J1 = np.empty((B, 1, 3))
+    J1[:, 0, 0], J1[:, 0, 1] = -ax, -ay  # ∂d/∂δt = -I
+    J1[:, 0, 2] = ax * dy - ay * dx  # ∂d/∂δθ = [dy, -dx]
+    # ∂θ/∂t2 = (∂θ/∂d) R1ᵀ
+    g = np.stack([ax * c - ay * s, ax * s + ay * c], axis=1)[:, None, :]  # (B, 1, 2)
+    return np.arctan2(dy, dx), J1, g @ D2
+
+
+@dataclass(frozen=True)
+class BearingKind(FactorKind):
+    """GTSAM's 2-D ``BearingFactor``: the angle of the other variable's position in the
+    first (a Pose2)'s frame, against a ``Rot2`` measurement: ``e = wrap(θ - z)``."""
+
+    spaces_: tuple[str, str] = ("Pose2", _V)
+    robust: tuple[str, float] | None = None
+    param_shapes = {"z": (), "R": (1, 1)}
+
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return "BearingFactor" + ("Pose2" if self.spaces_[1] == "Pose2" else "2D")
+
+    @property
+    def dims(self):
+        return (3, _space_dim(self.spaces_[1], 2))
+
+    @property
+    def spaces(self):
+        return self.spaces_
+
+    @property
+    def residual_dim(self):
+        return 1
+
+    def error(self, xs, params):
+        th, J1, J2 = _bearing(xs, self.spaces_)
+        return lie.wrap(th - params["z"])[:, None], (J1, J2)
+
+    def information(self, params, batch):
+        return _info(params, batch)
+
+
+@dataclass(frozen=True)
+class BearingRangeKind(FactorKind):
+    """GTSAM's 2-D ``BearingRangeFactor``: ``e = [wrap(θ - z_θ), r - z_r]``."""
+
+    spaces_: tuple[str, str] = ("Pose2", _V)
+    robust: tuple[str, float] | None = None
+    param_shapes = {"z": (2,), "R": (2, 2)}
+
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return "BearingRangeFactor" + ("Pose2" if self.spaces_[1] == "Pose2" else "2D")
+
+    @property
+    def dims(self):
+        return (3, _space_dim(self.spaces_[1], 2))
+
+    @property
+    def spaces(self):
+        return self.spaces_
+
+    @property
+    def residual_dim(self):
+        return 2
+
+    def error(self, xs, params):
+        th, B1, B2 = _bearing(xs, self.spaces_)
+        e_r, (R1, R2) = RangeKind(self.spaces_, 2).error(xs, {"z": params["z"][:, 1]})
+        e = np.concatenate([lie.wrap(th - params["z"][:, 0])[:, None], e_r], axis=1)
+        return e, (np.concatenate([B1, R1], axis=1), np.concatenate([B2, R2], axis=1))
+
+    def information(self, params, batch):
+        return _info(params, batch)
+
+
+# -- reading GTSAM factors ---------------------------------------------------------------
+
+_GROUP_TYPES = ("Rot2", "Pose2", "Rot3", "Pose3")
+_VECTOR_TYPES = ("Vector", "Point2", "Point3")
+_RANGE = {
+    "RangeFactor2": ((_V, _V), 2),
+    "RangeFactor3": ((_V, _V), 3),
+    "RangeFactor2D": (("Pose2", _V), 2),
+    "RangeFactor3D": (("Pose3", _V), 3),
+    "RangeFactorPose2": (("Pose2", "Pose2"), 2),
+    "RangeFactorPose3": (("Pose3", "Pose3"), 3),
+}
+_BEARING = {"2D": ("Pose2", _V), "Pose2": ("Pose2", "Pose2")}
+
+#: estimator name → our robust-loss name (the weights are compared before use)
+_ESTIMATORS = {"Huber": "huber", "Cauchy": "cauchy", "Tukey": "tukey"}
+
+
+def robust_of(noise: gtsam.noiseModel.Robust) -> tuple[tuple[str, float], object] | None:
+    """``((loss, k), base noise)`` of a GTSAM robust model we reproduce exactly, else None.
+
+    GTSAM does not expose an estimator's parameter, so ``k`` is read off its weight
+    function (Huber: ``w(r) r`` for large ``r``; Cauchy: ``r √(w/(1-w))``; Tukey: the
+    root of ``w``), then GTSAM's weights and losses are compared with ours at a
+    spread of residuals (relative 1e-12), and the model must reweight the whole
+    whitened vector at once (block scheme, as ours): anything else returns None.
+    """
+    from gbp_gtsam.factors.kind import _robust_rho, _robust_weight
+
+    est = noise.robust()
+    loss = _ESTIMATORS.get(type(est).__name__)
+    if loss is None:
+        return None
+    if loss == "huber":
+        r = 1e6
+        k = est.weight(r) * r
+    elif loss == "cauchy":
+        r = 1.0
+        w = est.weight(r)
+        k = r * np.sqrt(w / (1.0 - w))
+    else:  # Tukey: w > 0 exactly on |r| < k; bisect for the edge of the support
+        lo, hi = 0.0, 1e9
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if est.weight(mid) > 0.0 else (lo, mid)
+        k = hi
+    if not (np.isfinite(k) and k > 0):
+        return None
+    rs = np.array([0.0, 0.1, 0.5, 0.9, 1.1, 2.0, 5.0, 50.0]) * k
+    rs = rs[np.abs(rs - k) > 1e-6 * k]  # keep off the kink
+    ours_w = _robust_weight((loss, float(k)), rs)
+    ours_rho = _robust_rho((loss, float(k)), rs)
+    theirs_w = np.array([est.weight(float(x)) for x in rs])
+    theirs_rho = np.array([est.loss(float(x)) for x in rs])
+    if not (
+        np.allclose(ours_w, theirs_w, rtol=1e-9, atol=1e-12)
+        and np.allclose(ours_rho, theirs_rho, rtol=1e-9, atol=1e-12)
+    ):
+        return None
+    base = noise.noise()
+    if not isinstance(base, gtsam.noiseModel.Gaussian) or base.isConstrained():
+        return None
+    # the reweighting scheme: a prior whose whitened residual has one large entry
+    # (beyond k) and small ones, linearised: a block scheme scales every row by √w(|r|)
+    m = base.dim()
+    R = np.asarray(base.R(), dtype=float)
+    white = np.full(m, 0.01 * k)
+    white[0] = 3.0 * k
+    x = np.linalg.solve(R, white)  # R x = white: the residual x - 0 whitens to `white`
+    values = gtsam.Values()
+    values.insert(0, x)
+    A, _ = gtsam.PriorFactorVector(0, np.zeros(m), noise).linearize(values).jacobian()
+    scale = np.sqrt(est.weight(float(np.linalg.norm(white))))
+    return ((loss, float(k)), base) if np.allclose(A, scale * R, rtol=1e-9, atol=1e-12) else None
+
+
+def _noise(factor) -> tuple[Array, tuple[str, float] | None] | None:
+    """``(R, robust)`` of a factor's noise model, or None if it is not translated."""
+    noise = factor.noiseModel()
+    robust = None
+    if isinstance(noise, gtsam.noiseModel.Robust):
+        found = robust_of(noise)
+        if found is None:
+            return None
+        robust, noise = found
+    if not isinstance(noise, gtsam.noiseModel.Gaussian) or noise.isConstrained():
+        return None
+    return np.asarray(noise.R(), dtype=float), robust
+
+
+def translate(factor: object) -> tuple[FactorKind, dict[str, Array]] | None:
+    """``(kind, params)`` equal to a GTSAM built-in factor, or None (keep GTSAM's path)."""
+    tname = type(factor).__name__
+    kind: FactorKind | None = None
+    z: Array | None = None
+    for prefix, cls in (("PriorFactor", PriorKind), ("BetweenFactor", BetweenKind)):
+        if not tname.startswith(prefix):
+            continue
+        space = tname[len(prefix) :]
+        if space not in _GROUP_TYPES + _VECTOR_TYPES:
+            return None
+        meas = factor.prior() if cls is PriorKind else factor.measured()
+        if space in _GROUP_TYPES:
+            G = lie.GROUPS[space]
+            z = np.asarray(G.from_gtsam(meas), dtype=float)
+            kind_args = (space, G.dim)
+        else:
+            z = np.asarray(meas, dtype=float).ravel()
+            kind_args = (_V, int(z.size))
+        noise = _noise(factor)
+        if noise is None:
+            return None
+        R, robust = noise
+        kind = cls(*kind_args, robust=robust)
+        break
+    else:
+        noise = None
+        if tname in _RANGE:
+            spaces, k = _RANGE[tname]
+            noise = _noise(factor)
+            if noise is None:
+                return None
+            kind = RangeKind(spaces, k, robust=noise[1])
+            z = np.asarray(float(factor.measured()))
+        elif tname.startswith("BearingFactor") and tname[13:] in _BEARING:
+            noise = _noise(factor)
+            if noise is None:
+                return None
+            kind = BearingKind(_BEARING[tname[13:]], robust=noise[1])
+            z = np.asarray(float(factor.measured().theta()))
+        elif tname.startswith("BearingRangeFactor") and tname[18:] in _BEARING:
+            noise = _noise(factor)
+            if noise is None:
+                return None
+            kind = BearingRangeKind(_BEARING[tname[18:]], robust=noise[1])
+            meas = factor.measured()
+            z = np.array([meas.bearing().theta(), float(meas.range())])
+        if kind is None:
+            return None
+        R = noise[0]
+    if R.shape != (kind.residual_dim, kind.residual_dim):
+        return None
+    return kind, {"z": z, "R": R}
