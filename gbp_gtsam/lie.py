@@ -36,8 +36,12 @@ _SMALL = 1e-4
 
 
 def wrap(theta: Array) -> Array:
-    """Angles wrapped to (-π, π] as GTSAM's ``Rot2.theta()`` gives them."""
-    return np.arctan2(np.sin(theta), np.cos(theta))
+    """Angles wrapped to (-π, π] as GTSAM's ``Rot2.theta()`` gives them (to rounding)."""
+    out = theta - (2.0 * np.pi) * np.round(theta * (0.5 / np.pi))
+    low = np.flatnonzero(out <= -np.pi)  # (np.where on a random mask is ~20x slower)
+    if low.size:
+        out[low] += 2.0 * np.pi
+    return out
 
 
 def skew(w: Array) -> Array:
@@ -50,11 +54,29 @@ def skew(w: Array) -> Array:
     return out
 
 
+def _small(theta: Array) -> tuple[Array, Array]:
+    """Indices where ``|θ| < _SMALL`` and a copy of ``θ`` with 1 there (safe to divide)."""
+    small = np.flatnonzero(np.abs(theta) < _SMALL)
+    safe = theta.copy() if small.size else theta
+    if small.size:
+        safe[small] = 1.0
+    return small, safe
+
+
 def _series(theta: Array, closed, series) -> Array:
-    """``closed(θ)`` where ``|θ| >= _SMALL``, ``series(θ)`` below (no 0/0)."""
-    small = np.abs(theta) < _SMALL
-    safe = np.where(small, 1.0, theta)
-    return np.where(small, series(theta), closed(safe))
+    """``closed(θ)`` where ``|θ| >= _SMALL``, ``series(θ)`` below (no 0/0). The few small
+    angles are patched by index (``np.where`` on a mask is slow on large batches)."""
+    small, safe = _small(theta)
+    out = np.asarray(closed(safe), dtype=float)
+    if small.size:
+        out = out.copy() if out.base is not None else out
+        out[small] = series(theta[small])
+    return out
+
+
+def half_cot(theta: Array) -> Array:
+    """``(θ/2) cot(θ/2)`` (series near 0; 0 at ±π)."""
+    return _series(theta, lambda t: 0.5 * t / np.tan(0.5 * t), lambda t: 1.0 - t * t / 12.0)
 
 
 class LieGroup:
@@ -220,7 +242,7 @@ class _Pose2(LieGroup):
     def logmap(self, x):
         th = wrap(x[:, 2])
         # V⁻¹ = [[a, b], [-b, a]] with a = (θ/2) cot(θ/2), b = θ/2
-        a = _series(th, lambda t: 0.5 * t / np.tan(0.5 * t), lambda t: 1.0 - t * t / 12.0)
+        a = half_cot(th)
         b = 0.5 * th
         out = np.empty_like(x)
         out[:, 0] = a * x[:, 0] + b * x[:, 1]
@@ -237,27 +259,41 @@ class _Pose2(LieGroup):
         return out
 
     def dlog(self, v):
-        return self.dlog_rows(v[:, 0], v[:, 1], v[:, 2])[1]
-
-    @staticmethod
-    def dlog_rows(r1: Array, r2: Array, th: Array) -> tuple[tuple[Array, ...], Array]:
-        """``Jr⁻¹`` of ``(r1, r2, θ)`` ``(n,)`` each: its distinct entries ``(a, b, p, q)``
-        (``[[a, -b, p], [b, a, q], [0, 0, 1]]``) and the ``(n, 3, 3)`` matrix."""
-        # Jr = [[M, m], [0, 1]], M = [[α, β], [-β, α]] (α = sinθ/θ, β = (1-cosθ)/θ), so
-        # Jr⁻¹ = [[M⁻¹, -M⁻¹ m], [0, 1]] with M⁻¹ = [[a, -b], [b, a]]
-        a = _series(th, lambda t: 0.5 * t / np.tan(0.5 * t), lambda t: 1.0 - t * t / 12.0)
-        b = 0.5 * th
-        f1 = _series(th, lambda t: (t - np.sin(t)) / t**2, lambda t: t / 6.0 - t**3 / 120.0)
-        f2 = _series(th, lambda t: (1.0 - np.cos(t)) / t**2, lambda t: 0.5 - t * t / 24.0)
-        m1 = r1 * f1 - r2 * f2
-        m2 = r1 * f2 + r2 * f1
-        p = -(a * m1 - b * m2)
-        q = -(b * m1 + a * m2)
-        out = np.zeros((th.shape[0], 3, 3))
+        a, b, p, q = self.dlog_rows(v[:, 0], v[:, 1], v[:, 2])
+        out = np.zeros((v.shape[0], 3, 3))
         out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = a, -b, p
         out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = b, a, q
         out[:, 2, 2] = 1.0
-        return (a, b, p, q), out
+        return out
+
+    @staticmethod
+    def dlog_rows(
+        r1: Array, r2: Array, th: Array, cos: Array | None = None, sin: Array | None = None
+    ) -> tuple[Array, Array, Array, Array]:
+        """The distinct entries ``(a, b, p, q)`` of ``Jr⁻¹(r1, r2, θ) = [[a, -b, p],
+        [b, a, q], [0, 0, 1]]``, each ``(n,)`` (``cos``, ``sin``: of θ, if known)."""
+        # Jr = [[M, m], [0, 1]], M = [[α, β], [-β, α]] (α = sinθ/θ, β = (1-cosθ)/θ), so
+        # Jr⁻¹ = [[M⁻¹, -M⁻¹ m], [0, 1]] with M⁻¹ = [[a, -b], [b, a]]
+        c = np.cos(th) if cos is None else cos
+        s = np.sin(th) if sin is None else sin
+        small, t = _small(th)
+        t2 = t * t
+        omc = 1.0 - c
+        if small.size:
+            omc = omc.copy()
+            omc[small] = 1.0
+        a = 0.5 * t * s / omc
+        f1 = (t - s) / t2
+        f2 = omc / t2
+        if small.size:
+            ts = th[small]
+            a[small] = 1.0 - ts * ts / 12.0
+            f1[small] = ts / 6.0 - ts**3 / 120.0
+            f2[small] = 0.5 - ts * ts / 24.0
+        b = 0.5 * th
+        m1 = r1 * f1 - r2 * f2
+        m2 = r1 * f2 + r2 * f1
+        return a, b, -(a * m1 - b * m2), -(b * m1 + a * m2)
 
 
 def _so3_coeffs(theta: Array) -> tuple[Array, Array, Array]:

@@ -45,6 +45,78 @@ def _info(params, batch: int) -> Array:
     return np.swapaxes(R, 1, 2) @ R
 
 
+def potentials_from_whitened(
+    A: Array, b: Array, x0: Array | None, robust: tuple[str, float] | None
+) -> tuple[Array, Array, Array]:
+    """Batch-last potentials from whitened Jacobians ``A`` ``(m, D, B)`` and ``b`` ``(m, B)``
+    (``|A δ - b|²``, ``b = -R e``) at chart point ``x0`` ``(D, B)`` (None: 0).
+
+    Returns ``η = Aᵀ(A x0 + b)`` ``(D, B)``, ``Λ = AᵀA`` ``(D, D, B)`` and the error
+    ``½|b|²`` ``(B,)`` (robust: ``ρ(|b|)``, with ``A, b`` scaled by ``√w``), each entry
+    one ``(B,)`` row (no ``(B, D, D)`` temporaries, nothing to transpose).
+    """
+    from gbp_gtsam.factors.kind import _robust_rho, _robust_weight
+
+    m, D, B = A.shape
+    sq = b[0] * b[0]
+    for k in range(1, m):
+        sq += b[k] * b[k]
+    r = np.sqrt(sq)
+    err = _robust_rho(robust, r)
+    if robust is not None:
+        scale = np.sqrt(_robust_weight(robust, r))
+        A = A * scale
+        b = b * scale
+    lam = np.empty((D, D, B))
+    tmp = np.empty(B)
+    for i in range(D):
+        for j in range(i, D):
+            t = lam[i, j]
+            np.multiply(A[0, i], A[0, j], out=t)
+            for k in range(1, m):
+                t += np.multiply(A[k, i], A[k, j], out=tmp)
+    for i in range(D):
+        for j in range(i + 1, D):
+            lam[j, i] = lam[i, j]
+    rhs = b
+    if x0 is not None and np.any(x0):
+        rhs = b.copy()
+        for k in range(m):
+            for j in range(D):
+                rhs[k] += A[k, j] * x0[j]
+    eta = np.empty((D, B))
+    for i in range(D):
+        t = eta[i]
+        np.multiply(A[0, i], rhs[0], out=t)
+        for k in range(1, m):
+            t += np.multiply(A[k, i], rhs[k], out=tmp)
+    return eta, lam, err
+
+
+def _whiten_rows(R: Array, J: list, e: list) -> tuple[Array, Array]:
+    """``A = R J`` ``(m, D, B)`` and ``b = -R e`` ``(m, B)`` from rows: ``R`` ``(B, m, m)``,
+    ``J[k][j]`` and ``e[k]`` ``(B,)`` rows (None = 0). Upper-triangular ``R`` (GTSAM's)
+    skips the zeros below its diagonal."""
+    m = len(e)
+    D = len(J[0])
+    B = R.shape[0]
+    Rr = np.ascontiguousarray(R.reshape(B, m * m).T)  # (m m, B): row i m + k is R_ik
+    nonzero = Rr.any(axis=1)
+    A = np.zeros((m, D, B))
+    b = np.zeros((m, B))
+    tmp = np.empty(B)
+    for i in range(m):
+        for k in range(m):
+            if not nonzero[i * m + k]:
+                continue
+            rik = Rr[i * m + k]
+            b[i] -= np.multiply(rik, e[k], out=tmp)
+            for j in range(D):
+                if J[k][j] is not None:
+                    A[i, j] += np.multiply(rik, J[k][j], out=tmp)
+    return A, b
+
+
 @dataclass(frozen=True)
 class PriorKind(FactorKind):
     """GTSAM's ``PriorFactor<T>``: ``e = Local(z, x)``, ``∂e/∂x = LogmapDerivative(e)``.
@@ -95,6 +167,26 @@ class PriorKind(FactorKind):
 
     def information(self, params, batch):
         return _info(params, batch)
+
+    def residual(self, xs, params):
+        x, z = xs[0], params["z"]
+        return x - z if self.space == _V else lie.GROUPS[self.space].local(z, x)
+
+    def linearize_batch_last(self, xs, params, x0):
+        """Potentials ``(η (D, B), Λ (D, D, B), error (B,))`` at ``xs``, chart point ``x0``
+        ``(D, B)`` (the GBP engine's fast path; the numbers of :meth:`linearize`)."""
+        if self.space == "Pose2":
+            x, z = xs[0], params["z"]
+            e = lie.Pose2.local(z, x).T  # (3, B)
+            a, b, p, q = lie.Pose2.dlog_rows(e[0], e[1], e[2])
+            one = np.ones_like(a)
+            J = [[a, -b, p], [b, a, q], [None, None, one]]
+            A, bw = _whiten_rows(params["R"], J, list(e))
+        else:
+            e, (J,) = self.error(xs, params)
+            A = np.einsum("bik,bkj->ijb", params["R"], J)
+            bw = -np.einsum("bik,bk->ib", params["R"], e)
+        return potentials_from_whitened(A, bw, x0, self.robust)
 
 
 @dataclass(frozen=True)
@@ -150,6 +242,50 @@ class BetweenKind(FactorKind):
 
     def information(self, params, batch):
         return _info(params, batch)
+
+    def residual(self, xs, params):
+        x1, x2 = xs
+        if self.space == _V:
+            return x2 - x1 - params["z"]
+        G = lie.GROUPS[self.space]
+        return G.local(params["z"], G.between(x1, x2))
+
+    def linearize_batch_last(self, xs, params, x0):
+        """Potentials ``(η (D, B), Λ (D, D, B), error (B,))`` at ``xs``, chart point ``x0``
+        ``(D, B)`` (the GBP engine's fast path; the numbers of :meth:`linearize`)."""
+        if self.space != "Pose2":
+            e, (J1, J2) = self.error(xs, params)
+            J = np.concatenate([J1, J2], axis=2)
+            A = np.einsum("bik,bkj->ijb", params["R"], J)
+            bw = -np.einsum("bik,bk->ib", params["R"], e)
+            return potentials_from_whitened(A, bw, x0, self.robust)
+        x1, x2, z = xs[0].T, xs[1].T, params["z"].T  # (3, B) rows
+        c1, s1 = np.cos(x1[2]), np.sin(x1[2])
+        c2, s2 = np.cos(x2[2]), np.sin(x2[2])
+        cz, sz = np.cos(z[2]), np.sin(z[2])
+        dx, dy = x2[0] - x1[0], x2[1] - x1[1]
+        hx, hy, ht = c1 * dx + s1 * dy, c1 * dy - s1 * dx, lie.wrap(x2[2] - x1[2])
+        ch, sh = c2 * c1 + s2 * s1, s2 * c1 - c2 * s1  # of ht = θ2 - θ1
+        ux, uy = hx - z[0], hy - z[1]
+        yx, yy, yt = cz * ux + sz * uy, cz * uy - sz * ux, lie.wrap(ht - z[2])
+        cy, sy = ch * cz + sh * sz, sh * cz - ch * sz  # of yt = ht - θz
+        # e = Log(y) = [V⁻¹ t, θ] with V⁻¹ = [[a, b], [-b, a]], and Jr⁻¹(e) =
+        # [[a, -b, p], [b, a, q], [0, 0, 1]] (the same a, b: both depend on θ only)
+        a, b = lie.half_cot(yt), 0.5 * yt
+        ex, ey = a * yx + b * yy, a * yy - b * yx
+        a, b, p, q = lie.Pose2.dlog_rows(ex, ey, yt, cy, sy)
+        # J1 = -Jr⁻¹ Ad(h⁻¹), Ad(h⁻¹) = [[ch, sh, ty], [-sh, ch, -tx], [0, 0, 1]] with
+        # (tx, ty) = -R(h)ᵀ t_h
+        tx, ty = -(ch * hx + sh * hy), -(ch * hy - sh * hx)
+        one = np.ones_like(a)
+        J1 = [
+            [-(a * ch + b * sh), -(a * sh - b * ch), -(a * ty + b * tx + p)],
+            [-(b * ch - a * sh), -(b * sh + a * ch), -(b * ty - a * tx + q)],
+            [None, None, -one],
+        ]
+        J = [J1[0] + [a, -b, p], J1[1] + [b, a, q], J1[2] + [None, None, one]]
+        A, bw = _whiten_rows(params["R"], J, [ex, ey, yt])
+        return potentials_from_whitened(A, bw, x0, self.robust)
 
 
 def _translation(x: Array, space: str) -> tuple[Array, Array]:

@@ -488,7 +488,7 @@ class FactorKind:
         The cost a solver's history and step acceptance need, without building potentials.
         """
         xs = tuple(np.asarray(x, dtype=float) for x in xs)
-        if self.numeric:  # no Jacobians needed
+        if type(self).residual is not FactorKind.residual:  # no Jacobians needed
             e = np.asarray(self.residual(xs, params), dtype=float)
             if e.shape != (xs[0].shape[0], self.residual_dim):
                 raise FactorShapeError(

@@ -531,14 +531,13 @@ class GBPEngine:
             self.origins = self.origins.retract(delta)
         for c, dv in shifts.items():
             cl = self.classes[c]
-            T = cl.iu.size
             dm = dv[:, cl.target]
-            cl.msg_eta -= matvec(cl.unpack(cl.msg_lam), dm)
-            cl.inc_eta -= matvec(cl.unpack(cl.inc_lam), dm)
-            cl.bel_eta -= matvec(cl.unpack(cl.bel_lam), dv)
+            _shift_packed(cl.msg, dm, cl.full)
+            _shift_packed(cl.inc, dm, cl.full)
+            _shift_packed(cl.bel, dv, cl.full)
             for part in cl.part.values():
                 if part is not None and part.size:
-                    part[T:] -= matvec(cl.unpack(part[:T]), dv)
+                    _shift_packed(part, dv, cl.full)
             cl._mean[:, cl.man] = 0.0
         fresh = self.opt.relinearize == "always"
         for gs in self.groups:
@@ -601,17 +600,25 @@ class GBPEngine:
                             return
                 else:
                     gs.active[rows] = True
-                if all(sp == lie.VECTOR for sp in g.kind.spaces):
-                    lin = g.kind.linearize(xs, params)
-                else:  # potentials in the chart at the origins: x0 = the tangent means
-                    lin = g.kind.linearize(xs, params, x0=x.T)
-                gs.pot_eta[:, rows] = lin.eta.T
-                if gs.rank1 and lin.row is not None:
-                    # scalar residual: the potential is v vᵀ, v the whitened Jacobian row
-                    v = np.ascontiguousarray(lin.row.T)  # (D, b)
-                    gs.vec[:, rows] = v
+                fast = None if gs.rank1 else getattr(g.kind, "linearize_batch_last", None)
+                if fast is not None:  # batch-last potentials, nothing to transpose
+                    eta, lam = self._fast_potentials(fast, xs, params, x)
+                    if rows.size == g.size and gs._lam is not None:
+                        gs._lam, gs.pot_eta = lam, eta  # (rows are all rows, in order)
+                    else:
+                        gs.full_potentials()[:, :, rows] = lam
+                        gs.pot_eta[:, rows] = eta
                 else:
-                    gs.full_potentials()[:, :, rows] = np.moveaxis(lin.lam, 0, -1)
+                    if all(sp == lie.VECTOR for sp in g.kind.spaces):
+                        lin = g.kind.linearize(xs, params)
+                    else:  # potentials in the chart at the origins: x0 = tangent means
+                        lin = g.kind.linearize(xs, params, x0=x.T)
+                    gs.pot_eta[:, rows] = lin.eta.T
+                    if gs.rank1 and lin.row is not None:
+                        # scalar residual: the potential is v vᵀ, v the whitened Jacobian row
+                        gs.vec[:, rows] = np.ascontiguousarray(lin.row.T)  # (D, b)
+                    else:
+                        gs.full_potentials()[:, :, rows] = np.moveaxis(lin.lam, 0, -1)
         else:
             vals = self._gtsam_values()
             for j, r in enumerate(rows):
@@ -631,9 +638,11 @@ class GBPEngine:
         if gs.rank1:
             v = gs.vec[:, rows]
             finite = np.isfinite(v).all(axis=0)
-        else:
-            finite = np.isfinite(gs.pot_lam[:, :, rows]).all(axis=(0, 1))
-        finite &= np.isfinite(gs.pot_eta[:, rows]).all(axis=0)
+        # (rows come sorted from flatnonzero: all of them are a slice, no gather)
+        sel = slice(None) if rows.size == g.size else rows
+        if not gs.rank1:
+            finite = np.isfinite(gs.pot_lam[:, :, sel]).all(axis=(0, 1))
+        finite &= np.isfinite(gs.pot_eta[:, sel]).all(axis=0)
         if not finite.all():
             raise self._nonfinite_potential(g, rows[np.flatnonzero(~finite)[0]])
         for s, ix in enumerate(gs.slot_idx):
@@ -642,9 +651,27 @@ class GBPEngine:
                 vs = np.abs(v[sl]).max(axis=0)
                 gs.noise[s][rows] = _NOISE * (vs * vs)
             else:
-                gs.noise[s][rows] = _NOISE * np.abs(gs._lam[sl, sl][:, :, rows]).max(axis=(0, 1))
+                gs.noise[s][rows] = _NOISE * np.abs(gs._lam[sl, sl][:, :, sel]).max(axis=(0, 1))
         gs.linearised[rows] = True
         gs.lin_mean[:, rows] = x
+
+    @staticmethod
+    def _fast_potentials(fast, xs: list[Array], params: dict, x: Array) -> tuple[Array, Array]:
+        """A kind's ``linearize_batch_last`` over blocks of at most ``_BLOCK`` rows (its
+        temporaries then stay in cache: ~2x faster than one call on 64k rows)."""
+        n = x.shape[1]
+        if n <= _BLOCK:
+            eta, lam, _ = fast(xs, params, x)
+            return eta, lam
+        D = x.shape[0]
+        size = -(-n // -(-n // _BLOCK))
+        eta, lam = np.empty((D, n)), np.empty((D, D, n))
+        for start in range(0, n, size):
+            sl = slice(start, min(n, start + size))
+            block = {k: v[sl] for k, v in params.items()}
+            e_b, l_b, _ = fast([xi[sl] for xi in xs], block, x[:, sl])
+            eta[:, sl], lam[:, :, sl] = e_b, l_b
+        return eta, lam
 
     def _nonfinite_potential(self, g: FactorGroup, r: int) -> GBPDivergenceError:
         """The error for factor ``r`` of ``g`` whose potential came out non-finite."""
@@ -1379,6 +1406,18 @@ def _scatter_sum(msg: Array, tgt: Array, V: int) -> Array:
     R = msg.shape[0]
     flat = tgt + (V * np.arange(R))[:, None]
     return np.bincount(flat.ravel(), weights=msg.ravel(), minlength=R * V).reshape(R, V)
+
+
+def _shift_packed(a: Array, dx: Array, full: Array) -> None:
+    """``η -= Λ dx`` in place on ``a`` ``(T + d, n)`` (packed precision rows over
+    information rows, ``full``: ``(d, d)`` packed index), ``dx`` ``(d, n)``: the
+    change of chart of re-centring. Row by row, without unpacking ``Λ``."""
+    d = full.shape[0]
+    T = a.shape[0] - d
+    for i in range(d):
+        row = a[T + i]
+        for j in range(d):
+            row -= a[full[i, j]] * dx[j]
 
 
 def _clean(lam: Array, eta: Array, thr: Array, full: Array) -> Array:
