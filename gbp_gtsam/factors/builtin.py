@@ -511,9 +511,8 @@ def robust_of(noise: gtsam.noiseModel.Robust) -> tuple[tuple[str, float], object
     return ((loss, float(k)), base) if np.allclose(A, scale * R, rtol=1e-9, atol=1e-12) else None
 
 
-def _noise(factor) -> tuple[Array, tuple[str, float] | None] | None:
-    """``(R, robust)`` of a factor's noise model, or None if it is not translated."""
-    noise = factor.noiseModel()
+def _noise(noise) -> tuple[Array, tuple[str, float] | None] | None:
+    """``(R, robust)`` of a noise model, or None if it is not translated."""
     robust = None
     if isinstance(noise, gtsam.noiseModel.Robust):
         found = robust_of(noise)
@@ -525,56 +524,71 @@ def _noise(factor) -> tuple[Array, tuple[str, float] | None] | None:
     return np.asarray(noise.R(), dtype=float), robust
 
 
+def _read_group(name: str):
+    G = lie.GROUPS[name]
+    if name == "Pose2":
+        return lambda m: np.array([m.x(), m.y(), m.theta()])
+    return lambda m: np.asarray(G.from_gtsam(m), dtype=float)
+
+
+def _recipes() -> dict:
+    """Per GTSAM type name: ``(make_kind(robust, z), read measurement)``."""
+    out: dict = {}
+    for prefix, cls, read in (
+        ("PriorFactor", PriorKind, lambda f: f.prior()),
+        ("BetweenFactor", BetweenKind, lambda f: f.measured()),
+    ):
+        for name in _GROUP_TYPES:
+            conv = _read_group(name)
+            dim = lie.GROUPS[name].dim
+            out[prefix + name] = (
+                lambda robust, z, cls=cls, name=name, dim=dim: cls(name, dim, robust=robust),
+                lambda f, read=read, conv=conv: conv(read(f)),
+            )
+        for name in _VECTOR_TYPES:
+            out[prefix + name] = (
+                lambda robust, z, cls=cls: cls(_V, int(z.size), robust=robust),
+                lambda f, read=read: np.asarray(read(f), dtype=float).ravel(),
+            )
+    for name, (spaces, k) in _RANGE.items():
+        out[name] = (
+            lambda robust, z, spaces=spaces, k=k: RangeKind(spaces, k, robust=robust),
+            lambda f: np.asarray(float(f.measured())),
+        )
+    for tail, spaces in _BEARING.items():
+        out["BearingFactor" + tail] = (
+            lambda robust, z, spaces=spaces: BearingKind(spaces, robust=robust),
+            lambda f: np.asarray(float(f.measured().theta())),
+        )
+        out["BearingRangeFactor" + tail] = (
+            lambda robust, z, spaces=spaces: BearingRangeKind(spaces, robust=robust),
+            lambda f: np.array([f.measured().bearing().theta(), float(f.measured().range())]),
+        )
+    return out
+
+
+_RECIPES = _recipes()
+#: the GTSAM factor types :func:`translate` turns into kinds
+TRANSLATED_TYPES = frozenset(_RECIPES)
+_KINDS: dict = {}  # (type name, robust, dim) -> kind: one instance per group
+
+
 def translate(factor: object) -> tuple[FactorKind, dict[str, Array]] | None:
     """``(kind, params)`` equal to a GTSAM built-in factor, or None (keep GTSAM's path)."""
     tname = type(factor).__name__
-    kind: FactorKind | None = None
-    z: Array | None = None
-    for prefix, cls in (("PriorFactor", PriorKind), ("BetweenFactor", BetweenKind)):
-        if not tname.startswith(prefix):
-            continue
-        space = tname[len(prefix) :]
-        if space not in _GROUP_TYPES + _VECTOR_TYPES:
-            return None
-        meas = factor.prior() if cls is PriorKind else factor.measured()
-        if space in _GROUP_TYPES:
-            G = lie.GROUPS[space]
-            z = np.asarray(G.from_gtsam(meas), dtype=float)
-            kind_args = (space, G.dim)
-        else:
-            z = np.asarray(meas, dtype=float).ravel()
-            kind_args = (_V, int(z.size))
-        noise = _noise(factor)
-        if noise is None:
-            return None
-        R, robust = noise
-        kind = cls(*kind_args, robust=robust)
-        break
-    else:
-        noise = None
-        if tname in _RANGE:
-            spaces, k = _RANGE[tname]
-            noise = _noise(factor)
-            if noise is None:
-                return None
-            kind = RangeKind(spaces, k, robust=noise[1])
-            z = np.asarray(float(factor.measured()))
-        elif tname.startswith("BearingFactor") and tname[13:] in _BEARING:
-            noise = _noise(factor)
-            if noise is None:
-                return None
-            kind = BearingKind(_BEARING[tname[13:]], robust=noise[1])
-            z = np.asarray(float(factor.measured().theta()))
-        elif tname.startswith("BearingRangeFactor") and tname[18:] in _BEARING:
-            noise = _noise(factor)
-            if noise is None:
-                return None
-            kind = BearingRangeKind(_BEARING[tname[18:]], robust=noise[1])
-            meas = factor.measured()
-            z = np.array([meas.bearing().theta(), float(meas.range())])
-        if kind is None:
-            return None
-        R = noise[0]
+    recipe = _RECIPES.get(tname)
+    if recipe is None:
+        return None
+    noise = _noise(factor.noiseModel())
+    if noise is None:
+        return None
+    R, robust = noise
+    make, read = recipe
+    z = read(factor)
+    key = (tname, robust, z.size)
+    kind = _KINDS.get(key)
+    if kind is None:
+        kind = _KINDS.setdefault(key, make(robust, z))
     if R.shape != (kind.residual_dim, kind.residual_dim):
         return None
     return kind, {"z": z, "R": R}

@@ -18,6 +18,7 @@ import gtsam
 import numpy as np
 
 from gbp_gtsam import lie
+from gbp_gtsam.factors.builtin import TRANSLATED_TYPES
 from gbp_gtsam.factors.builtin import translate as translate_builtin
 from gbp_gtsam.factors.kind import FactorKind, kind_of
 
@@ -214,28 +215,43 @@ def analyse(
         if f is None:
             continue
         fkeys = [int(k) for k in f.keys()]
-        found = kind_of(f)
-        if found is not None:
-            kind, params = found
-            _check_spaces(kind, fkeys, variables, i)
-            buckets[group_key(kind)].append((i, fkeys, kind, params))
-            continue
+        if isinstance(f, gtsam.CustomFactor):
+            found = kind_of(f)
+            if found is not None:
+                kind, params = found
+                buckets[(False, group_key(kind))].append((i, fkeys, kind, params))
+                continue
         if isinstance(f, gtsam.NoiseModelFactor) and f.noiseModel().isConstrained():
             raise ValueError(
                 f"factor {i} ({type(f).__name__} on "
                 f"{', '.join(key_name(k) for k in fkeys)}) has a constrained (sigma = 0) "
                 "noise model: GBP needs finite precision"
             )
-        found = translate_builtin(f) if translate else None
-        if found is not None and _spaces_match(found[0], fkeys, variables):
+        found = None
+        if translate and type(f).__name__ in TRANSLATED_TYPES:
+            found = translate_builtin(f)
+        if found is not None:
             kind, params = found
-            buckets[group_key(kind)].append((i, fkeys, kind, params))
+            buckets[(True, group_key(kind))].append((i, fkeys, kind, params, f))
             continue
-        dims = tuple(int(variables.dims[index[k]]) for k in fkeys)
-        linear = isinstance(f, gtsam.NoiseModelFactor) and _is_linear_gtsam(f)
-        buckets[("gtsam", type(f).__name__, dims, linear)].append((i, fkeys, None, f))
+        buckets[_generic_key(f, fkeys, variables)].append((i, fkeys, None, f))
+    # a translated factor on variables of other types than its kind's (GTSAM would raise
+    # when linearising it) keeps GTSAM's path, which reports it
+    for bkey in [b for b in buckets if b[0] is True]:
+        items = buckets[bkey]
+        kind = items[0][2]
+        var = np.array([[index[k] for k in it[1]] for it in items], dtype=np.int64)
+        bad = np.zeros(len(items), dtype=bool)
+        for s, sp in enumerate(kind.spaces):
+            bad |= variables.space[var[:, s]] != sp
+        if bad.any():
+            buckets[bkey] = [it for it, b in zip(items, bad, strict=True) if not b]
+            for it in (it for it, b in zip(items, bad, strict=True) if b):
+                buckets[_generic_key(it[4], it[1], variables)].append(it[:3] + (it[4],))
     groups = []
     for bkey, items in buckets.items():
+        if not items:
+            continue
         src = np.array([it[0] for it in items], dtype=np.int64)
         var = np.array([[index[k] for k in it[1]] for it in items], dtype=np.int64)
         if bkey[0] == "gtsam":
@@ -250,15 +266,17 @@ def analyse(
                     linear_gtsam=bkey[3],
                 )
             )
-        else:
-            kind = items[0][2]
-            params = {
-                name: np.stack([np.asarray(it[3][name]) for it in items])
-                for name in kind.param_shapes
-            }
-            groups.append(
-                FactorGroup(kind.name, tuple(kind.dims), var, kind=kind, params=params, source=src)
-            )
+            continue
+        kind = items[0][2]
+        if bkey[0] is False:
+            _check_spaces(kind, var, src, variables)
+        params = {
+            name: np.stack([np.asarray(it[3][name]) for it in items])
+            for name in kind.param_shapes
+        }
+        groups.append(
+            FactorGroup(kind.name, tuple(kind.dims), var, kind=kind, params=params, source=src)
+        )
     touched = np.zeros(len(keys), dtype=bool)
     for g in groups:
         touched[g.var.ravel()] = True
@@ -268,22 +286,27 @@ def analyse(
     return variables, groups
 
 
-def _spaces_match(kind: FactorKind, fkeys: list[int], variables: Variables) -> bool:
-    return all(
-        variables.space[variables.index[k]] == sp
-        for k, sp in zip(fkeys, kind.spaces, strict=True)
-    )
+def _generic_key(f, fkeys: list[int], variables: Variables) -> tuple:
+    """Bucket of a factor on GTSAM's own path: type, slot dimensions, linearity."""
+    dims = tuple(int(variables.dims[variables.index[k]]) for k in fkeys)
+    linear = isinstance(f, gtsam.NoiseModelFactor) and _is_linear_gtsam(f)
+    return ("gtsam", type(f).__name__, dims, linear)
 
 
-def _check_spaces(kind: FactorKind, fkeys: list[int], variables: Variables, i: int) -> None:
+def _check_spaces(kind: FactorKind, var: Array, src: Array, variables: Variables) -> None:
+    """Raise naming the first factor of a kind group on a variable of the wrong type."""
     kind.check_spaces()
-    for slot, (k, sp) in enumerate(zip(fkeys, kind.spaces, strict=True)):
-        have = variables.space[variables.index[k]]
-        if have != sp:
-            wanted = "vector value" if sp == lie.VECTOR else sp
-            held = {lie.VECTOR: "a vector", lie.OTHER: "a manifold value kinds do not support"}
-            raise ValueError(
-                f"factor {i} ({kind.name}) is on {key_name(k)}, which is not a {wanted}: it "
-                f"holds {held.get(have, 'a ' + str(have))} (slot {slot} of the kind is {sp!r}; "
-                f"kinds work on vectors and on {', '.join(sorted(lie.GROUPS))})"
-            )
+    for slot, sp in enumerate(kind.spaces):
+        have = variables.space[var[:, slot]]
+        wrong = np.flatnonzero(have != sp)
+        if not wrong.size:
+            continue
+        r = int(wrong[0])
+        k, got = int(variables.keys[var[r, slot]]), have[r]
+        wanted = "vector value" if sp == lie.VECTOR else sp
+        held = {lie.VECTOR: "a vector", lie.OTHER: "a manifold value kinds do not support"}
+        raise ValueError(
+            f"factor {int(src[r])} ({kind.name}) is on {key_name(k)}, which is not a {wanted}: "
+            f"it holds {held.get(got, 'a ' + str(got))} (slot {slot} of the kind is {sp!r}; "
+            f"kinds work on vectors and on {', '.join(sorted(lie.GROUPS))})"
+        )
