@@ -497,65 +497,98 @@ class GBPEngine:
         In the old chart a Gaussian ``(η, Λ)`` over ``ξ`` becomes ``(η - Λμ, Λ)`` over
         ``ξ - μ``: messages, incoming messages, beliefs (and their per-group sums), and
         stored potentials that are read again (all but those of nonlinear groups under
-        ``"always"``, which relinearise before every use). Means become 0.
+        ``"always"``, which relinearise before every use). Means become 0. The work is
+        proportional to the variables that moved (a sparse schedule moves few).
         """
         if not self.manifold.size:
             return
-        shifts: dict[int, Array] = {}
+        moved_any = np.zeros(len(self.vars.dims), dtype=bool)
+        shifts: dict[int, tuple[Array, Array]] = {}  # class -> (moved locals, their means)
         for c, cl in enumerate(self.classes):
             if cl.man is None or cl.man.size == 0:
                 continue
             m = np.take(cl.mean, cl.man, axis=1)  # (solves pending means first)
-            if not np.any(m):
+            nz = np.flatnonzero(np.any(m != 0.0, axis=0))
+            if not nz.size:
                 continue
-            dv = np.zeros((cl.d, cl.var.size))
-            dv[:, cl.man] = m
-            shifts[c] = dv
+            shifts[c] = (cl.man[nz], m[:, nz])
+            moved_any[cl.var[cl.man[nz]]] = True
         if not shifts:
             return
         for name, entry in self.lie.items():
             ids = entry[0]
-            dv = shifts.get(int(self.cls_of_var[ids[0]]))
-            if dv is None:
+            c = int(self.cls_of_var[ids[0]])
+            if c not in shifts:
                 continue
-            delta = dv[:, self.loc[ids]].T  # (n, d)
-            nz = np.flatnonzero(np.any(delta != 0.0, axis=1))
-            if nz.size:
-                entry[1][nz] = lie.GROUPS[name].retract(entry[1][nz], delta[nz])
+            loc, m = shifts[c]
+            rows = self.lie_pos[self.classes[c].var[loc]]
+            mine = rows >= 0  # (a class may hold several groups' variables)
+            mine &= self.space[self.classes[c].var[loc]] == name
+            if mine.any():
+                r = rows[mine]
+                entry[1][r] = lie.GROUPS[name].retract(entry[1][r], m[:, mine].T)
         if self.other.size:
             delta = gtsam.VectorValues()
             for i in self.other:
-                dv = shifts.get(int(self.cls_of_var[i]))
-                m = np.zeros(int(self.vars.dims[i])) if dv is None else dv[:, self.loc[i]]
-                delta.insert(int(self.vars.keys[i]), m)
+                delta.insert(int(self.vars.keys[i]), self.mean_of(i))
             self.origins = self.origins.retract(delta)
-        for c, dv in shifts.items():
+        for c, (loc, m) in shifts.items():
             cl = self.classes[c]
-            dm = dv[:, cl.target]
-            _shift_packed(cl.msg, dm, cl.full)
-            _shift_packed(cl.inc, dm, cl.full)
-            _shift_packed(cl.bel, dv, cl.full)
-            for part in cl.part.values():
-                if part is not None and part.size:
-                    _shift_packed(part, dv, cl.full)
-            cl._mean[:, cl.man] = 0.0
+            V = cl.var.size
+            if loc.size > V // 4:  # most variables moved: shift every column
+                dv = np.zeros((cl.d, V))
+                dv[:, loc] = m
+                dm = dv[:, cl.target]
+                _shift_packed(cl.msg, dm, cl.full)
+                _shift_packed(cl.inc, dm, cl.full)
+                _shift_packed(cl.bel, dv, cl.full)
+                for part in cl.part.values():
+                    if part is not None and part.size:
+                        _shift_packed(part, dv, cl.full)
+            else:  # only the columns of the moved variables and their messages
+                where = np.full(V, -1, dtype=np.int64)
+                where[loc] = np.arange(loc.size)
+                pos = where[cl.target]
+                cols = np.flatnonzero(pos >= 0)
+                dm = m[:, pos[cols]]
+                _shift_columns(cl.msg, cols, dm, cl.full)
+                _shift_columns(cl.inc, cols, dm, cl.full)
+                _shift_columns(cl.bel, loc, m, cl.full)
+                for part in cl.part.values():
+                    if part is not None and part.size:
+                        _shift_columns(part, loc, m, cl.full)
+            cl._mean[:, loc] = 0.0
         fresh = self.opt.relinearize == "always"
+        dvs = {}
+        for c, (loc, m) in shifts.items():
+            dv = np.zeros((self.classes[c].d, self.classes[c].var.size))
+            dv[:, loc] = m
+            dvs[c] = dv
         for gs in self.groups:
             if gs.g.size == 0 or not any(c in shifts for c in gs.cls):
                 continue
+            rows = np.flatnonzero(moved_any[gs.g.var].any(axis=1))
+            if not rows.size:
+                continue
+            keep_pot = not (fresh and not gs.g.linear)  # potentials read before relinearising
+            if not keep_pot and "lin_mean" not in gs.__dict__:
+                continue
             parts = []
             for s, c in enumerate(gs.cls):
-                if c in shifts:
-                    parts.append(shifts[c][:, self.loc[gs.g.var[:, s]]])
+                if c in dvs:
+                    parts.append(dvs[c][:, self.loc[gs.g.var[rows, s]]])
                 else:
-                    parts.append(np.zeros((gs.g.dims[s], gs.g.size)))
+                    parts.append(np.zeros((gs.g.dims[s], rows.size)))
             dstack = np.concatenate(parts, axis=0) if len(parts) > 1 else parts[0]
-            if not np.any(dstack):
-                continue
-            if not (fresh and not gs.g.linear):  # potentials read before relinearising
-                gs.pot_eta -= matvec(gs.pot_lam, dstack)
+            whole = rows.size == gs.g.size
+            sel = slice(None) if whole else rows
+            if keep_pot:
+                if whole:
+                    gs.pot_eta -= matvec(gs.pot_lam, dstack)
+                else:
+                    gs.pot_eta[:, rows] -= matvec(gs.pot_lam[:, :, rows], dstack)
                 gs.pair_P = None
-            gs.lin_mean -= dstack
+            gs.lin_mean[:, sel] -= dstack
         self._values_cache = None
 
     # -- linearisation -----------------------------------------------------------------
@@ -801,10 +834,17 @@ class GBPEngine:
                 continue
             if not receive_all:
                 self._refresh_incoming(gs, None if upd.all() else np.flatnonzero(upd), refresh)
-            self._update_messages(gs, None if upd.all() else np.flatnonzero(upd))
+            rows = None if upd.all() else np.flatnonzero(upd)
+            # few rows update (a sparse schedule): their message changes are added to the
+            # group's per-variable sums instead of re-summing the whole group
+            old = self._old_messages(gi, rows)
+            self._update_messages(gs, rows)
             gs.sent[upd] = gs.active[upd]
-            for c in set(gs.cls):
-                self.classes[c].part[gi] = None
+            if old is None:
+                for c in set(gs.cls):
+                    self.classes[c].part[gi] = None
+            else:
+                self._add_message_changes(gi, rows, old)
         # 3. beliefs and means
         change = 0.0
         self.lam_change = 0.0
@@ -812,6 +852,33 @@ class GBPEngine:
             change = max(change, self._update_beliefs(c, means))
         self._values_cache = None
         return change if means else None
+
+    def _old_messages(self, gi: int, rows: Array | None) -> list | None:
+        """The messages of ``rows`` of group ``gi`` before an update, when few rows update
+        and the group's sums exist (see :meth:`_add_message_changes`); else None."""
+        gs = self.groups[gi]
+        if rows is None or rows.size * 8 > gs.g.size:
+            return None
+        if any(self.classes[c].part.get(gi) is None for c in gs.cls):
+            return None
+        if any(self.classes[c].part[gi].size == 0 for c in gs.cls):
+            return None
+        return [
+            np.take(self.classes[c].msg, gs.off[s] + rows, axis=1) for s, c in enumerate(gs.cls)
+        ]
+
+    def _add_message_changes(self, gi: int, rows: Array, old: list) -> None:
+        """Add the change of the messages of ``rows`` to group ``gi``'s per-variable sums
+        (``cl.part``) in place; the class's beliefs are then re-summed from the parts."""
+        gs = self.groups[gi]
+        for s, c in enumerate(gs.cls):
+            cl = self.classes[c]
+            m = gs.off[s] + rows
+            delta = np.take(cl.msg, m, axis=1) - old[s]
+            part = cl.part[gi]
+            R = part.shape[0]
+            np.add.at(part, (np.arange(R)[:, None], cl.target[m][None, :]), delta)
+            cl.dirty = True
 
     def _linear_pair(
         self, gs: _GroupState, upd: Array, refresh: Mapping[int, Array] | None
@@ -1418,6 +1485,16 @@ def _shift_packed(a: Array, dx: Array, full: Array) -> None:
         row = a[T + i]
         for j in range(d):
             row -= a[full[i, j]] * dx[j]
+
+
+def _shift_columns(a: Array, cols: Array, dx: Array, full: Array) -> None:
+    """:func:`_shift_packed` on columns ``cols`` of ``a`` only (``dx`` ``(d, len(cols))``)."""
+    if not cols.size:
+        return
+    sub = np.take(a, cols, axis=1)
+    _shift_packed(sub, dx, full)
+    d = full.shape[0]
+    a[-d:, cols] = sub[-d:]
 
 
 def _clean(lam: Array, eta: Array, thr: Array, full: Array) -> Array:
