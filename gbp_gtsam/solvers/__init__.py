@@ -6,17 +6,21 @@ from gbp_gtsam.solvers.gbp import GBPConfig, solve_gbp
 from gbp_gtsam.solvers.graph import FactorGroup, Variables, analyse
 from gbp_gtsam.solvers.lm import LMConfig, solve_lm
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
+from gbp_gtsam.solvers.sweeps import FactorSchedule, ResidualPriority, TreeSweep
 
 __all__ = [
     "Comparison",
     "EngineOptions",
     "FactorGroup",
+    "FactorSchedule",
     "GBPConfig",
     "GBPDivergenceError",
     "GBPEngine",
     "IterationRecord",
     "LMConfig",
+    "ResidualPriority",
     "SolveResult",
+    "TreeSweep",
     "Variables",
     "analyse",
     "compare",

@@ -13,6 +13,7 @@ from gbp_gtsam.gaussian import PIVOT_TOL
 from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngine
 from gbp_gtsam.solvers.graph import analyse, key_name
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
+from gbp_gtsam.solvers.sweeps import FactorSchedule
 
 #: A user schedule: for iteration ``t`` (1-based), the graph indices of the factors
 #: that update. A sequence of index lists is cycled; a callable is called with ``t``.
@@ -37,7 +38,9 @@ class GBPConfig:
             ``"never"`` (linearise once). Linear kinds are linearised once in any case.
         relinearize_threshold: β of the ``"threshold"`` policy.
         schedule: None for synchronous flooding (every factor, every iteration),
-            or a :data:`Schedule`.
+            a :data:`Schedule`, or a :class:`~gbp_gtsam.solvers.sweeps.FactorSchedule`
+            (``TreeSweep()``, ``ResidualPriority()``: every factor updates at least once
+            in every ``schedule.period`` iterations).
         seed: seed of the generator used for dropout.
         track_error: evaluate the total factor-graph error after every iteration.
         pivot_tolerance: relative pivot floor of the batched Cholesky solves.
@@ -50,7 +53,7 @@ class GBPConfig:
     dropout: float = 0.0
     relinearize: str = "always"
     relinearize_threshold: float = 0.1
-    schedule: Schedule | None = None
+    schedule: Schedule | FactorSchedule | None = None
     seed: int = 0
     track_error: bool = True
     pivot_tolerance: float = PIVOT_TOL
@@ -70,7 +73,17 @@ class GBPConfig:
             )
 
 
-def _schedule_masks(engine: GBPEngine, schedule: Schedule, t: int) -> dict[int, np.ndarray]:
+def _schedule_masks(
+    engine: GBPEngine, schedule: Schedule | FactorSchedule, t: int
+) -> dict[int, np.ndarray]:
+    """Per group, the ``(B,)`` mask of the factors that update at iteration ``t``.
+
+    A :class:`~gbp_gtsam.solvers.sweeps.FactorSchedule` (tree sweeps, residual
+    priority) chooses with the engine's state in view; a sequence of index lists is
+    cycled; a callable gets ``t``.
+    """
+    if isinstance(schedule, FactorSchedule):
+        return schedule.masks(engine, t)
     ids = schedule(t) if callable(schedule) else schedule[(t - 1) % len(schedule)]
     ids = np.asarray(list(ids), dtype=np.int64)
     masks = {}
