@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import dataclass
 from functools import partial
 
 import gtsam
@@ -58,6 +59,32 @@ class DriftKind(FactorKind):
 
     def information(self, params, batch):
         return np.broadcast_to(np.eye(DIM) / self.sigma**2, (batch, DIM, DIM))
+
+
+@dataclass(frozen=True)
+class HingeKind(FactorKind):
+    """One-sided obstacle: ``e = max(0, r - |x - c|)`` on a 4-d vector (a ball of radius
+    ``r`` around ``c`` to stay out of), skipped outside the ball."""
+
+    sigma: float = 0.05
+    name = "bench_hinge"
+    param_shapes = {"c": (DIM,), "r": ()}
+    dims = (DIM,)
+    residual_dim = 1
+
+    def error(self, xs, params):
+        d = xs[0] - params["c"]
+        n = np.linalg.norm(d, axis=1)
+        inside = n < params["r"]
+        e = np.where(inside, params["r"] - n, 0.0)[:, None]
+        u = d / np.maximum(n, 1e-12)[:, None]
+        return e, (np.where(inside[:, None], -u, 0.0)[:, None, :],)
+
+    def information(self, params, batch):
+        return np.full((batch, 1, 1), self.sigma**-2)
+
+    def skip(self, xs, params):
+        return np.linalg.norm(xs[0] - params["c"], axis=1) >= params["r"]
 
 
 class PriorKind(FactorKind):
@@ -117,12 +144,15 @@ def _factory(factor: str):
 
 
 def build_chain(
-    n: int, seed: int = 0, factor: str = "plain"
+    n: int, seed: int = 0, factor: str = "plain", hinges: bool = False
 ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
     """The benchmark chain of ``n`` 4-d variables and a noisy initial guess.
 
     ``factor``: ``"plain"`` (hand-written ``gtsam.CustomFactor`` error functions) or
     ``"kind"`` (made by :meth:`FactorKind.custom_factor`, with its shape checks).
+    ``hinges``: also a :class:`HingeKind` on every 10th variable (from the 6th), a ball
+    of radius 0.5 centred 0.3 from the true state in a random direction: the optimum
+    is pressed into the balls (a large-residual, non-smooth cost).
     """
     rng = np.random.default_rng(seed)
     drift = DriftKind()
@@ -140,6 +170,12 @@ def build_chain(
     initial = gtsam.Values()
     for i in range(n):
         initial.insert(i, truth[i] + rng.normal(0.0, 0.5, DIM))
+    if hinges:
+        hinge = HingeKind()
+        for i in range(5, n, 10):
+            u = rng.normal(size=DIM)
+            c = truth[i] + 0.3 * u / np.linalg.norm(u)
+            graph.add(hinge.custom_factor([i], c=c, r=np.array(0.5)))
     return graph, initial
 
 
@@ -173,9 +209,17 @@ def main(argv: list[str] | None = None) -> None:
         args.sizes, args.compare_size = [100, 200, 400], 200
 
     n = args.compare_size
-    graph, initial = build_chain(n, factor=args.factor)
-    print(f"chain: {n} variables x {DIM}-d, {graph.size()} CustomFactors ({args.factor})")
     common = {"marginals": False}
+    for hinges in (False, True):
+        graph, initial = build_chain(n, factor=args.factor, hinges=hinges)
+        _compare(graph, initial, n, args, common, hinges)
+    _scaling(args, common)
+
+
+def _compare(graph, initial, n: int, args, common: dict, hinges: bool) -> None:
+    """Both methods on one chain: times, iterations, final errors, the optimum gap."""
+    what = "with a hinge factor on every 10th variable" if hinges else ""
+    print(f"\nchain: {n} variables x {DIM}-d, {graph.size()} CustomFactors ({args.factor}) {what}")
     py, py_total = _timed(graph, initial, LMConfig(method="python", **common), args.repeats)
     gt, gt_total = _timed(graph, initial, LMConfig(method="gtsam", **common))
     cmp = compare(py, gt, graph, variances=False)
@@ -190,6 +234,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"largest tangent difference between the optima: {cmp.max_mean_difference:.3e}")
     print(f"cost gap (python - gtsam): {cmp.cost_gap:.3e}")
 
+
+def _scaling(args, common: dict) -> None:
     print("\npython method scaling")
     print(f"{'n':>6} {'solve s':>9} {'iters':>6} {'ms/var':>8} {'ms/var/iter':>12}")
     for size in args.sizes:

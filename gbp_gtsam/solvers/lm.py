@@ -80,6 +80,12 @@ class LMConfig:
     max_diagonal: float = 1e32
     """Upper clamp of the Hessian diagonal used by ``diagonal_damping``."""
 
+    extrapolate: bool = True
+    """``"python"`` method: after an accepted step ``δ``, also try ``2δ, 4δ, …`` (up to
+    64δ) while the error keeps decreasing (one error evaluation each). Gauss–Newton
+    converges only linearly on large-residual problems (hinge factors pressed in); the
+    doubling skips most of that geometric tail."""
+
     marginals: bool = True
     """Give the result a lazy ``covariance_fn`` (``gtsam.Marginals``, built on first use)."""
 
@@ -395,6 +401,25 @@ class _BatchedGraph:
         return float(total)
 
 
+def _extrapolate(graph, values, delta, new_values, new_error: float):
+    """After an accepted step ``δ``: try ``2δ, 4δ, …`` while the error keeps decreasing.
+
+    Gauss–Newton converges only linearly on a large-residual problem (a hinge factor
+    pressed into, ``e`` of the order of ``σ``): every step is a fixed fraction of the
+    previous one, along nearly the same direction. Doubling the accepted step while it
+    pays costs one error evaluation per try and skips most of that geometric tail.
+    Returns the best values, their error and the scale of ``δ`` taken.
+    """
+    scale = 1.0
+    while scale < 64.0:
+        trial = values.retract(delta.scale(2.0 * scale))
+        err = graph.error(trial)
+        if not (math.isfinite(err) and err < new_error):
+            break
+        new_values, new_error, scale = trial, err, 2.0 * scale
+    return new_values, new_error, scale
+
+
 def _solve_python(
     graph: gtsam.NonlinearFactorGraph,
     initial: gtsam.Values,
@@ -460,14 +485,28 @@ def _solve_python(
                 )
             new_values = values.retract(delta)
             new_error = graph.error(new_values)
+            predicted = model_error - lin.error(delta)
             if math.isfinite(new_error) and new_error < error:
                 accepted = True
+                if config.extrapolate:
+                    new_values, new_error, scale = _extrapolate(
+                        graph, values, delta, new_values, new_error
+                    )
+                    step = step * scale
                 break
-            predicted = model_error - lin.error(delta)
-            if predicted <= max(config.absolute_tolerance, config.relative_tolerance * error):
+            tol = max(config.absolute_tolerance, config.relative_tolerance * error)
+            if predicted <= tol:
                 converged = True  # the local model promises no further decrease
                 break
-            lam *= config.lambda_factor
+            if math.isfinite(new_error) and new_error - error <= tol:
+                # the rejected step changed the error by no more than the tolerance
+                # (rounding at the optimum, or a kink): larger λ cannot gain more than
+                # that either (GTSAM's rule: stop searching λ when |Δerror| is that small)
+                converged = True
+                break
+            # a λ far below its initial value damps nothing: restart the increase from
+            # there instead of climbing back one factor per rejected solve
+            lam = max(lam, config.lambda_initial) * config.lambda_factor
             if lam > config.lambda_max:
                 break  # no decrease found even with the heaviest damping
         if config.verbose:
@@ -481,7 +520,13 @@ def _solve_python(
             break
         max_change = float(np.max(np.abs(step), initial=0.0))
         history.append(IterationRecord(iteration, float(new_error), max_change))
-        done = _converged(error, new_error, config) and max_change <= config.step_tolerance
+        # converged: the decrease is within tolerance and either the step is tiny or the
+        # local model promises no more than the tolerance either (a flat stretch, or the
+        # tail of a linearly converging large-residual problem, e.g. hinge factors)
+        tol = max(config.absolute_tolerance, config.relative_tolerance * error)
+        done = _converged(error, new_error, config) and (
+            max_change <= config.step_tolerance or predicted <= tol
+        )
         values, error, lin = new_values, new_error, None
         lam = max(lam / config.lambda_factor, config.lambda_min)
         if done:

@@ -12,10 +12,11 @@ dropout, if enabled, can skip an update). One such window is "a full round".
   the anchored variable. Each cycle of ``2 L + 1`` iterations (``L`` the tree's depth)
   starts with the off-tree factors (loop closures, factors of 3+ variables), then sends
   the root's information down the tree level by level (iterations ``2 … L+1``) and
-  collects it back up (``L+2 … 2L+1``); unary factors update at every iteration. On a tree, one cycle of a linear graph
-  gives the exact marginals, as ``L`` flooding iterations do, but each iteration
-  updates one level only: the engine's cost of an iteration is then proportional to
-  that level (see ``GBPEngine.recentre`` and its sparse belief sums).
+  collects it back up (``L+2 … 2L+1``); unary factors update at every iteration. On a
+  tree, the down pass alone gives the exact means of a linear graph, as ``L``
+  flooding iterations do, but each iteration updates one level only: the engine's
+  cost of an iteration is then proportional to that level (``GBPEngine.recentre``
+  and the sparse belief sums).
 * :class:`ResidualPriority`: each iteration, the ``fraction`` of factors whose
   variables' beliefs changed most since the factor last updated (belief change
   measured per variable as the mean step in standard deviations plus the relative
