@@ -1,7 +1,7 @@
 """Checks for users' own factors and graphs (and for this package's tests).
 
-* :func:`assert_jacobians_match`: a kind's analytic Jacobians equal central
-  finite differences of its error.
+* :func:`assert_jacobians_match`: a kind's hand-written Jacobians equal central
+  finite differences of its error (vector and Lie-group slots).
 * :func:`assert_kernel_matches_custom_factor`: the kind's batched GBP kernel and
   its ``gtsam.CustomFactor`` give the same linearisation.
 * :func:`assert_gbp_matches_lm`: GBP's fixed point equals the centralised LM
@@ -15,7 +15,8 @@ from collections.abc import Mapping, Sequence
 import gtsam
 import numpy as np
 
-from gbp_gtsam.factors.kind import FactorKind
+from gbp_gtsam import lie
+from gbp_gtsam.factors.kind import FactorKind, numeric_jacobians
 from gbp_gtsam.solvers.gbp import GBPConfig, solve_gbp
 from gbp_gtsam.solvers.graph import key_name
 from gbp_gtsam.solvers.result import SolveResult
@@ -24,24 +25,18 @@ Array = np.ndarray
 
 
 def numerical_jacobians(
-    kind: FactorKind, xs: Sequence[Array], params: Mapping[str, Array], eps: float = 1e-6
+    kind: FactorKind,
+    xs: Sequence[Array],
+    params: Mapping[str, Array],
+    eps: float | None = None,
+    method: str = "central",
 ) -> tuple[Array, ...]:
-    """Central-difference Jacobians ``((B, m, d_i), ...)`` of ``kind.error`` at ``xs``."""
-    xs = [np.asarray(x, dtype=float) for x in xs]
-    out = []
-    for i, x in enumerate(xs):
-        B, d = x.shape
-        J = np.zeros((B, kind.residual_dim, d))
-        for j in range(d):
-            plus = [y.copy() for y in xs]
-            minus = [y.copy() for y in xs]
-            plus[i][:, j] += eps
-            minus[i][:, j] -= eps
-            ep, _ = kind.checked_error(plus, params)
-            em, _ = kind.checked_error(minus, params)
-            J[:, :, j] = (ep - em) / (2 * eps)
-        out.append(J)
-    return tuple(out)
+    """Jacobians ``((B, m, d_i), ...)`` of ``kind``'s residual by differences over the
+    whole batch (:func:`gbp_gtsam.factors.kind.numeric_jacobians`): central differences
+    with step ``eps · max(1, |x|)`` on vector slots and ``eps`` along ``x · Exp(eps e_j)``
+    on Lie-group slots (default ``eps`` ≈ 6e-6), or ``method="complex"`` steps."""
+    _, jacs = numeric_jacobians(kind, xs, params, method=method, rel_step=eps)
+    return jacs
 
 
 def assert_jacobians_match(
@@ -53,13 +48,24 @@ def assert_jacobians_match(
     rtol: float = 1e-5,
     atol: float = 1e-6,
 ) -> None:
-    """Assert the analytic Jacobians of ``kind`` equal central differences.
+    """Assert the hand-written Jacobians of ``kind`` equal central differences of its
+    residual (the Jacobians the kit uses for a kind that leaves them out).
 
     Args:
-        xs: ``(B, d_i)`` per variable: the points to check (keep them away from
-            non-smooth points of the factor).
+        xs: ``(B, d_i)`` per variable (Lie-group slots: ``(B, *shape)``): the points to
+            check (keep them away from non-smooth points of the factor).
         params: per-instance parameters ``(B, ...)``.
+        eps: relative step (see :func:`numerical_jacobians`).
+
+    Raises:
+        AssertionError: naming the slot, instance and entry of the largest disagreement.
+        ValueError: the kind has no hand-written Jacobians (nothing to compare).
     """
+    if kind.numeric:
+        raise ValueError(
+            f"{kind.name}: its Jacobians are already numerical (it implements residual() "
+            "only); nothing to check"
+        )
     _, analytic = kind.checked_error(xs, params)
     numeric = numerical_jacobians(kind, xs, params, eps)
     for i, (a, n) in enumerate(zip(analytic, numeric, strict=True)):
@@ -90,10 +96,13 @@ def assert_kernel_matches_custom_factor(
         keys = list(range(1, len(xs) + 1))
         factor = kind.custom_factor(keys, **{k: np.asarray(v)[b] for k, v in params.items()})
         values = gtsam.Values()
-        for k, x in zip(keys, xs, strict=True):
-            values.insert(k, np.asarray(x[b], dtype=float))
+        for k, x, space in zip(keys, xs, kind.spaces, strict=True):
+            if space == lie.VECTOR:
+                values.insert(k, np.asarray(x[b], dtype=float))
+            else:
+                values.insert(k, lie.GROUPS[space].to_gtsam(np.asarray(x[b], dtype=float)))
         A, rhs = factor.linearize(values).jacobian()
-        x0 = np.concatenate([np.asarray(x[b], dtype=float) for x in xs])
+        x0 = kind.chart_point([np.asarray(x[b : b + 1], dtype=float) for x in xs])[0]
         lam = A.T @ A
         eta = A.T @ (A @ x0 + rhs)
         if lin.active[b]:

@@ -178,7 +178,10 @@ def numeric_jacobians(
         col += d
         big.append(rep.reshape(copies * B, *rep.shape[2:]))
     tiled = {k: np.concatenate([np.asarray(v)] * copies, axis=0) for k, v in params.items()}
-    e_all = np.asarray(kind.residual(tuple(big), tiled))
+    if type(kind).residual is not FactorKind.residual:
+        e_all = np.asarray(kind.residual(tuple(big), tiled))
+    else:  # a kind with hand-written Jacobians: difference its error (e.g. to check them)
+        e_all = np.asarray(kind.error(tuple(big), tiled)[0])
     m = kind.residual_dim
     if e_all.shape != (copies * B, m):
         raise FactorShapeError(
@@ -335,8 +338,9 @@ class FactorKind:
         return numeric_jacobians(self, xs, params, method=self.jacobian_method)
 
     def residual(self, xs: Sequence[Array], params: Params) -> Array:
-        """Unwhitened error ``(B, m)`` alone (a kind without hand-written Jacobians)."""
-        raise NotImplementedError
+        """Unwhitened error ``(B, m)`` alone: what a kind without hand-written Jacobians
+        implements (the default takes it from :meth:`error`)."""
+        return self.error(xs, params)[0]
 
     @property
     def numeric(self) -> bool:

@@ -520,13 +520,7 @@ def _solve_python(
             break
         max_change = float(np.max(np.abs(step), initial=0.0))
         history.append(IterationRecord(iteration, float(new_error), max_change))
-        # converged: the decrease is within tolerance and either the step is tiny or the
-        # local model promises no more than the tolerance either (a flat stretch, or the
-        # tail of a linearly converging large-residual problem, e.g. hinge factors)
-        tol = max(config.absolute_tolerance, config.relative_tolerance * error)
-        done = _converged(error, new_error, config) and (
-            max_change <= config.step_tolerance or predicted <= tol
-        )
+        done = _converged(error, new_error, config) and max_change <= config.step_tolerance
         values, error, lin = new_values, new_error, None
         lam = max(lam / config.lambda_factor, config.lambda_min)
         if done:
