@@ -46,7 +46,7 @@ def test_group_operations_equal_gtsam(group, scale):
     T = type(group.to_gtsam(a[0]))
     for i in range(n):
         A, B = group.to_gtsam(a[i]), group.to_gtsam(b[i])
-        one = lambda x: x[i : i + 1]  # noqa: E731
+        one = lambda x, i=i: x[i : i + 1]  # noqa: E731
         _close(group.compose(one(a), one(b))[0], group.from_gtsam(A.compose(B)), 1e-12)
         _close(group.between(one(a), one(b))[0], group.from_gtsam(A.between(B)), 1e-12)
         _close(group.inverse(one(a))[0], group.from_gtsam(A.inverse()), 1e-12)

@@ -55,7 +55,8 @@ def _compare(factor, values, keys, rtol=1e-9):
     found = translate(factor)
     assert found is not None, type(factor).__name__
     kind, params = found
-    xs = [read_slot(values, k, sp, d) for k, sp, d in zip(keys, kind.spaces, kind.dims, strict=True)]
+    slots = zip(keys, kind.spaces, kind.dims, strict=True)
+    xs = [read_slot(values, k, sp, d) for k, sp, d in slots]
     P = {k: np.asarray(v)[None] for k, v in params.items()}
     lin = kind.linearize(xs, P)
     A, b = factor.linearize(values).jacobian()

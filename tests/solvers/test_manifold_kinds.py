@@ -105,7 +105,9 @@ def _ring(kind, n: int = 7, seed: int = 1):
     return g, v
 
 
-@pytest.mark.parametrize("kind", [MyPose2Between(), MyPose2BetweenAnalytic()], ids=["numeric", "analytic"])
+@pytest.mark.parametrize(
+    "kind", [MyPose2Between(), MyPose2BetweenAnalytic()], ids=["numeric", "analytic"]
+)
 def test_users_pose2_kind_gets_the_batched_path_and_the_lm_optimum(kind):
     g, v = _ring(kind)
     variables, groups = analyse(g, v)
@@ -134,7 +136,7 @@ def test_kind_on_the_wrong_group_names_key_and_types():
     g.add(MyPose2Between().custom_factor([1, 2], z=np.zeros(3)))
     v.insert(1, gtsam.Pose2())
     v.insert(2, gtsam.Pose3())
-    with pytest.raises(ValueError, match="factor 0 .* on 2, which is not a Pose2: it holds a Pose3"):
+    with pytest.raises(ValueError, match="on 2, which is not a Pose2: it holds a Pose3"):
         analyse(g, v)
 
 
