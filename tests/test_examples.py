@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 def _load(name: str):
     spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up while being made
     spec.loader.exec_module(module)
     return module
 
@@ -28,3 +30,16 @@ def test_centralised_vs_distributed_example(tmp_path, capsys):
     # GBP on this chain (a tree) reaches the LM optimum and its exact marginals
     assert report["max_mean_difference"] < 1e-6
     assert report["cost_gap"] == pytest.approx(0.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("jacobian", ["analytic", "numeric"])
+def test_new_factor_template_example(tmp_path, capsys, jacobian):
+    example = _load("02_new_factor_template")
+    out = example.main(["--out", str(tmp_path), "--jacobian", jacobian])
+    assert "max mean difference" in capsys.readouterr().out
+    # GBP's fixed point on this loopy graph (odometry + landmark ranges) is LM's optimum
+    assert out["gbp"].converged
+    assert out["comparison"].max_mean_difference < 1e-6
+    assert (tmp_path / "graph.dot").read_text().count("landmark-range") == 36
+    for name in ("graph.png", "ellipses.png"):
+        assert (tmp_path / name).stat().st_size > 1000
