@@ -51,6 +51,7 @@ from gbp_gtsam.factors.builtin import BetweenKind
 from gbp_gtsam.solvers import (
     EngineOptions,
     FactorGroup,
+    GBPDivergenceError,
     GBPEngine,
     LMConfig,
     ResidualPriority,
@@ -125,6 +126,10 @@ def run_gtsam_lm(graph, values):
     return time.perf_counter() - t0, int(opt.iterations()), graph.error(out)
 
 
+#: also report when the error first comes within these multiples of f*
+MILESTONES = (1000.0, 100.0, 10.0)
+
+
 def run_gbp(graph, values, schedule, max_iterations: int, fstar: float, damping: float):
     """Engine loop (as ``solve_gbp``): iterate, then the graph error (timed apart)."""
     t0 = time.perf_counter()
@@ -135,12 +140,19 @@ def run_gbp(graph, values, schedule, max_iterations: int, fstar: float, damping:
     t_iter = t_err = 0.0
     updates = 0
     best, best_it, reached = np.inf, 0, None
+    marks = {}  # factor -> (iteration, seconds) when the error first came within factor·f*
+    diverged = None
     for t in range(1, max_iterations + 1):
         masks = None if schedule is None else _schedule_masks(engine, schedule, t)
         updates += n_factors if masks is None else int(sum(m.sum() for m in masks.values()))
         a = time.perf_counter()
-        engine.iterate(update=masks)
-        t_iter += time.perf_counter() - a
+        try:
+            engine.iterate(update=masks)
+        except GBPDivergenceError:
+            diverged = t
+            break
+        finally:
+            t_iter += time.perf_counter() - a
         a = time.perf_counter()
         err = engine.total_error()
         t_err += time.perf_counter() - a
@@ -148,6 +160,9 @@ def run_gbp(graph, values, schedule, max_iterations: int, fstar: float, damping:
             break
         if err < best:
             best, best_it = err, t
+        for m in MILESTONES:
+            if m not in marks and err <= m * fstar:
+                marks[m] = (t, t_analyse + t_iter)
         if err <= 1.01 * fstar:
             reached = t
             break
@@ -164,6 +179,8 @@ def run_gbp(graph, values, schedule, max_iterations: int, fstar: float, damping:
         "updates": updates / n_factors,
         "wall": t_analyse + t_iter,
         "factors": n_factors,
+        "marks": marks,
+        "diverged": diverged,
     }
 
 
@@ -265,11 +282,14 @@ def main(argv: list[str] | None = None) -> None:
             if r["reached"]:
                 where = f"within 1 % at iteration {r['reached']} ({r['wall']:.2f} s)"
             else:
+                what = "not within 1 %" if r["diverged"] is None else "diverged"
                 where = (
-                    f"not within 1 % in {r['iterations']} iterations ({r['wall']:.2f} s); "
+                    f"{what} in {r['iterations']} iterations ({r['wall']:.2f} s); "
                     f"best {r['best']:.6g} = {r['best'] / fstar:.3g} f* at {r['best_it']}"
                 )
             period = "" if sched is None else f", period {sched.period}"
+            for m, (it, sec) in sorted(r["marks"].items(), reverse=True):
+                where += f"; {m:g} f* at {it} ({sec:.1f} s)"
             print(
                 f"GBP {sname:<9}: {where}; {1e3 * r['per_it']:.2f} ms/iteration "
                 f"(+{1e3 * r['err_per_it']:.2f} ms error evaluation), "

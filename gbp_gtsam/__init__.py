@@ -5,7 +5,9 @@ The public surface, re-exported in this one place:
 * factors: :class:`FactorKind` and the planning factors;
 * solvers: :func:`solve_gbp`, :func:`solve_lm`, :func:`compare` and their configs;
 * scenarios: maps, global planners and metrics (``gbp_gtsam.scenarios``);
-* checks for your own factors: ``gbp_gtsam.testing``.
+* checks for your own factors: ``gbp_gtsam.testing``;
+* batched Lie groups for kinds on poses: ``gbp_gtsam.lie``; graph pictures:
+  ``gbp_gtsam.graph_viz``.
 """
 
 from gbp_gtsam.factors import (
@@ -25,7 +27,9 @@ from gbp_gtsam.solvers import (
     GBPDivergenceError,
     IterationRecord,
     LMConfig,
+    ResidualPriority,
     SolveResult,
+    TreeSweep,
     compare,
     solve_gbp,
     solve_lm,
@@ -46,8 +50,10 @@ __all__ = [
     "LMConfig",
     "ObstacleFactor",
     "PoseFactor",
+    "ResidualPriority",
     "SolveResult",
     "TrackingFactor",
+    "TreeSweep",
     "compare",
     "kind_of",
     "solve_gbp",

@@ -37,7 +37,7 @@ def test_new_factor_template_example(tmp_path, capsys, jacobian):
     example = _load("02_new_factor_template")
     out = example.main(["--out", str(tmp_path), "--jacobian", jacobian])
     assert "max mean difference" in capsys.readouterr().out
-    # GBP's fixed point on this loopy graph (odometry + landmark ranges) is LM's optimum
+    # odometry chain + unary landmark ranges: a tree, GBP reaches LM's optimum
     assert out["gbp"].converged
     assert out["comparison"].max_mean_difference < 1e-6
     assert (tmp_path / "graph.dot").read_text().count("landmark-range") == 36

@@ -1,5 +1,13 @@
 """Factor kinds: each written once, vectorised, yielding a CustomFactor and a GBP kernel."""
 
+from gbp_gtsam.factors.builtin import (
+    BearingKind,
+    BearingRangeKind,
+    BetweenKind,
+    PriorKind,
+    RangeKind,
+    translate,
+)
 from gbp_gtsam.factors.distance_field import DistanceField
 from gbp_gtsam.factors.dynamics import DynamicsFactor
 from gbp_gtsam.factors.inter_robot import InterRobotFactor
@@ -9,12 +17,16 @@ from gbp_gtsam.factors.kind import (
     Linearization,
     kind_of,
     noise_model_from_information,
+    numeric_jacobians,
 )
 from gbp_gtsam.factors.obstacle import ObstacleFactor
 from gbp_gtsam.factors.pose import PoseFactor
 from gbp_gtsam.factors.tracking import TrackingFactor
 
 __all__ = [
+    "BearingKind",
+    "BearingRangeKind",
+    "BetweenKind",
     "DistanceField",
     "DynamicsFactor",
     "FactorKind",
@@ -23,7 +35,11 @@ __all__ = [
     "Linearization",
     "ObstacleFactor",
     "PoseFactor",
+    "PriorKind",
+    "RangeKind",
     "TrackingFactor",
     "kind_of",
     "noise_model_from_information",
+    "numeric_jacobians",
+    "translate",
 ]
