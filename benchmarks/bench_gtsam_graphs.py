@@ -10,7 +10,8 @@ For each graph, measured in the same run:
   :class:`~gbp_gtsam.solvers.ResidualPriority`: iterations and wall time until the
   graph error is within 1 % of ``f*`` (or the best error within ``--max-iterations``),
   wall time per iteration, and µs per factor-iteration (flooding; for the sparse
-  schedules per factor *update*);
+  schedules per factor *update*), in the loop and, for flooding, steady (median of 10
+  iterations with nothing in between);
 * the per-factor path the translation replaces (``analyse(translate=False)``: every
   factor through its own ``linearize()``), µs per factor-iteration, a few iterations;
 * the prototyping kit's cost on the Pose2 graph: a GBP iteration with the between
@@ -41,6 +42,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
+from pathlib import Path
 
 import gtsam
 import numpy as np
@@ -184,6 +186,23 @@ def run_gbp(graph, values, schedule, max_iterations: int, fstar: float, damping:
     }
 
 
+def steady_cost(graph, values, iterations: int = 10) -> tuple[float, float]:
+    """Median wall and CPU seconds of a flooding iteration, nothing else run between
+    iterations (the convergence loop evaluates the graph error after each, which also
+    evicts caches)."""
+    variables, groups = analyse(graph, values)
+    engine = GBPEngine(variables, groups)
+    for _ in range(3):
+        engine.iterate()
+    times, cpu = [], []
+    for _ in range(iterations):
+        t0, c0 = time.perf_counter(), time.process_time()
+        engine.iterate()
+        times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return float(np.median(times)), float(np.median(cpu))
+
+
 def per_factor_path(graph, values, iterations: int = 2, linear_once: bool = True) -> float:
     """µs per factor-iteration of the pre-translation path (GTSAM ``linearize`` each);
     ``linear_once=False``: linear GTSAM factors relinearised at every iteration too, as
@@ -262,7 +281,10 @@ def main(argv: list[str] | None = None) -> None:
     if args.quick:
         args.graphs, args.max_iterations = ["pose3", "grid24"], 300
     loaders = dict(LOADERS, grid24=lambda: load_grid(24))
-    print(f"date {time.strftime('%Y-%m-%d %H:%M')}, GBP damping {args.damping}")
+    avg = Path("/proc/loadavg")
+    load = avg.read_text().split()[0] if avg.exists() else "?"
+    when = time.strftime("%Y-%m-%d %H:%M")
+    print(f"date {when}, load average {load}, GBP damping {args.damping}")
     for name in args.graphs:
         graph, values = loaders[name]()
         print(f"\n== {name}: {values.size()} variables, {graph.size()} factors")
@@ -297,6 +319,12 @@ def main(argv: list[str] | None = None) -> None:
                 f"{r['updates']:.1f} full-graph equivalents of updates, "
                 f"analyse {r['analyse']:.2f} s{period}"
             )
+        dt, cpu = steady_cost(graph, values)
+        print(
+            f"GBP flooding, steady: {1e3 * dt:.2f} ms/iteration, "
+            f"{1e6 * dt / graph.size():.3f} us per factor-iteration "
+            f"(CPU {1e6 * cpu / graph.size():.3f}; median of 10, no error evaluation between)"
+        )
         n_it = 1 if graph.size() > 50000 else 3
         us = per_factor_path(graph, values, iterations=n_it, linear_once=False)
         print(f"per-factor path, every factor relinearised: {us:.2f} us per factor-iteration")

@@ -45,6 +45,23 @@ def _info(params, batch: int) -> Array:
     return np.swapaxes(R, 1, 2) @ R
 
 
+def _whitened_errors(kind: FactorKind, xs, params) -> Array:
+    """``½|R e|²`` per instance (robust: ``ρ(|R e|)``) from the residual alone: what
+    :meth:`FactorKind.errors` gives, without forming ``RᵀR``."""
+    from gbp_gtsam.factors.kind import _robust_rho
+
+    e = np.asarray(kind.residual(xs, params), dtype=float)
+    R = params["R"]
+    m = e.shape[1]
+    sq = np.zeros(e.shape[0])
+    for i in range(m):
+        w = R[:, i, i] * e[:, i]
+        for k in range(i + 1, m):  # R is upper triangular (GTSAM's sqrt information)
+            w = w + R[:, i, k] * e[:, k]
+        sq += w * w
+    return _robust_rho(kind.robust, np.sqrt(sq))
+
+
 def potentials_from_whitened(
     A: Array, b: Array, x0: Array | None, robust: tuple[str, float] | None
 ) -> tuple[Array, Array, Array]:
@@ -168,6 +185,9 @@ class PriorKind(FactorKind):
     def information(self, params, batch):
         return _info(params, batch)
 
+    def errors(self, xs, params):
+        return _whitened_errors(self, xs, params)
+
     def residual(self, xs, params):
         x, z = xs[0], params["z"]
         return x - z if self.space == _V else lie.GROUPS[self.space].local(z, x)
@@ -242,6 +262,9 @@ class BetweenKind(FactorKind):
 
     def information(self, params, batch):
         return _info(params, batch)
+
+    def errors(self, xs, params):
+        return _whitened_errors(self, xs, params)
 
     def residual(self, xs, params):
         x1, x2 = xs
@@ -349,6 +372,9 @@ class RangeKind(FactorKind):
     def information(self, params, batch):
         return _info(params, batch)
 
+    def errors(self, xs, params):
+        return _whitened_errors(self, xs, params)
+
 
 def _bearing(xs, spaces) -> tuple[Array, Array, Array]:
     """Bearing angle ``(B,)`` from a Pose2 to a position, and its Jacobians ``(B, 1, d_i)``."""
@@ -400,6 +426,9 @@ class BearingKind(FactorKind):
     def information(self, params, batch):
         return _info(params, batch)
 
+    def errors(self, xs, params):
+        return _whitened_errors(self, xs, params)
+
 
 @dataclass(frozen=True)
 class BearingRangeKind(FactorKind):
@@ -433,6 +462,9 @@ class BearingRangeKind(FactorKind):
 
     def information(self, params, batch):
         return _info(params, batch)
+
+    def errors(self, xs, params):
+        return _whitened_errors(self, xs, params)
 
 
 # -- reading GTSAM factors ---------------------------------------------------------------
@@ -521,7 +553,10 @@ def _noise(noise) -> tuple[Array, tuple[str, float] | None] | None:
         robust, noise = found
     if not isinstance(noise, gtsam.noiseModel.Gaussian) or noise.isConstrained():
         return None
-    return np.asarray(noise.R(), dtype=float), robust
+    R = np.asarray(noise.R(), dtype=float)
+    if np.any(np.tril(R, -1)):  # an upper-triangular factor of the same information
+        R = np.linalg.cholesky(R.T @ R).T
+    return R, robust
 
 
 def _read_group(name: str):

@@ -64,6 +64,7 @@ def _compare(factor, values, keys, rtol=1e-9):
     lam, eta = A.T @ A, A.T @ (A @ x0 + b)
     scale_l, scale_e = max(1.0, np.abs(lam).max()), max(1.0, np.abs(eta).max())
     np.testing.assert_allclose(lin.error[0], factor.error(values), rtol=rtol, atol=1e-12)
+    np.testing.assert_allclose(kind.errors(xs, P)[0], factor.error(values), rtol=rtol, atol=1e-12)
     np.testing.assert_allclose(lin.lam[0], lam, atol=rtol * scale_l)
     np.testing.assert_allclose(lin.eta[0], eta, atol=rtol * scale_e)
     e, _ = kind.error(xs, P)
