@@ -12,7 +12,10 @@ default (``solve_lm`` evaluates them in batches; GTSAM's optimiser calls each on
 error function), or plain hand-written error functions with ``--factor plain`` (both
 methods then call GTSAM's per-factor Python callbacks, and the difference is the loop).
 The Python method stops on a tighter criterion (``step_tolerance``), so it may run an
-iteration or two more than GTSAM's and land closer to the optimum.
+iteration or two more than GTSAM's and land closer to the optimum. A second chain adds a
+one-sided (hinge) factor on every 10th variable (``HingeKind``): the optimum presses into
+the hinges, a large-residual, non-smooth cost on which Gauss–Newton converges only
+linearly; it is also solved without ``LMConfig.extrapolate`` to show what that buys.
 
 Prints the wall times of both methods on one size (default 1,000 variables), the
 speed-up and the largest tangent-space difference between the two optima, then the
@@ -233,6 +236,14 @@ def _compare(graph, initial, n: int, args, common: dict, hinges: bool) -> None:
     print(f"speed-up (gtsam / python solve time): {gt.wall_time / py.wall_time:.1f}x")
     print(f"largest tangent difference between the optima: {cmp.max_mean_difference:.3e}")
     print(f"cost gap (python - gtsam): {cmp.cost_gap:.3e}")
+    if hinges:  # what the step doubling buys on this large-residual, non-smooth cost
+        plain, _ = _timed(
+            graph, initial, LMConfig(method="python", extrapolate=False, **common), 1
+        )
+        print(
+            f"python without extrapolation: {plain.wall_time:.3f} s, {plain.iterations} "
+            f"iterations, final error {graph.error(plain.values):.8f}"
+        )
 
 
 def _scaling(args, common: dict) -> None:
