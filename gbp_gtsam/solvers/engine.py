@@ -17,7 +17,9 @@ and beliefs are summed back by scatter-add.
 
 Vector variables use absolute coordinates; manifold variables (Pose2, Rot3, ...)
 use tangent coordinates at an origin that is moved to the current mean before
-every iteration (messages are shifted accordingly).
+every iteration (messages are shifted accordingly). The origins of Rot2, Pose2,
+Rot3 and Pose3 variables are batched numpy arrays (:mod:`gbp_gtsam.lie`), which
+factor kinds read directly; other manifold types keep a ``gtsam.Values``.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
+from gbp_gtsam import lie
 from gbp_gtsam.gaussian import (
     PIVOT_TOL,
     RANK_TOL,
@@ -42,7 +45,7 @@ from gbp_gtsam.gaussian import (
     schur_rows_rank1_support,
     tri_index,
 )
-from gbp_gtsam.solvers.graph import FactorGroup, Variables, key_name
+from gbp_gtsam.solvers.graph import FactorGroup, Variables, _subset, key_name
 
 Array = np.ndarray
 
@@ -101,6 +104,8 @@ class _Class:
     pending: Array | None = None
     #: ``(weakref to the engine, class index)``: who solves the pending means
     resolve: tuple | None = None
+    #: local indices of the class's manifold variables (re-centred each iteration)
+    man: Array | None = None
 
     @property
     def mean(self) -> Array:
@@ -275,8 +280,26 @@ class GBPEngine:
         for gs in self.groups:
             gs.damping = self._damping_of(gs.g)
         self._layout()
-        self.manifold = np.flatnonzero(~variables.vector)
-        self.origins = gtsam.Values(variables.origins)
+        self.manifold = np.flatnonzero(~np.asarray(variables.vector, dtype=bool))
+        for cl in self.classes:
+            cl.man = np.flatnonzero(~np.asarray(variables.vector, dtype=bool)[cl.var])
+        # origins of manifold variables: batched arrays per Lie group, per variable its
+        # row (``lie_pos``); any other manifold type in a gtsam.Values (``origins``)
+        space = np.asarray(variables.space, dtype=object)
+        self.space = space
+        self.lie: dict[str, list] = {}
+        self.lie_pos = np.full(len(dims), -1, dtype=np.int64)
+        for name, group in lie.GROUPS.items():
+            ids = np.flatnonzero(space == name)
+            if ids.size:
+                self.lie[name] = [ids, group.read(variables.origins, variables.keys[ids])]
+                self.lie_pos[ids] = np.arange(ids.size)
+        self.other = np.flatnonzero(space == lie.OTHER)
+        self.origins = (
+            _subset(variables.origins, [int(variables.keys[i]) for i in self.other])
+            if self.other.size
+            else gtsam.Values()
+        )
         self.iteration = 0
         #: record, per group, which factors had their update in each iteration (after
         #: dropout; a factor that decided to skip still had its update) in ``last_update``
@@ -463,15 +486,42 @@ class GBPEngine:
         parts = self._means_per_slot(gs, rows)
         return np.concatenate(parts, axis=0) if len(parts) > 1 else parts[0]
 
+    def _lie_values(self, name: str, ids: Array, tangent: Array | None = None) -> Array:
+        """Values ``(n, *shape)`` of variables ``ids`` of Lie group ``name``: their origins
+        retracted by ``tangent`` ``(n, d)`` (default: their means)."""
+        group = lie.GROUPS[name]
+        origin = self.lie[name][1][self.lie_pos[ids]]
+        if tangent is None and ids.size:  # (a group's variables share one class)
+            cl = self.classes[self.cls_of_var[ids[0]]]
+            tangent = np.take(cl.mean, self.loc[ids], axis=1).T
+        if tangent is None or not np.any(tangent):
+            return origin
+        return group.retract(origin, tangent)
+
+    def _kind_inputs(self, gs: _GroupState, rows: Array | slice, x: Array) -> list[Array]:
+        """A kind group's per-slot inputs for ``rows`` given their stacked means ``x``
+        ``(D, b)``: vectors ``(b, d)``, Lie-group values ``(b, *shape)``."""
+        g = gs.g
+        xs = []
+        for s, space in enumerate(g.kind.spaces):
+            xm = np.ascontiguousarray(x[gs.slot_idx[s]].T)
+            if space == lie.VECTOR:
+                xs.append(xm)
+            else:
+                xs.append(self._lie_values(space, g.var[rows, s], xm))
+        return xs
+
     def values(self) -> gtsam.Values:
         """The current means as ``gtsam.Values``."""
-        if self.manifold.size:
+        if self.other.size:
             delta = gtsam.VectorValues()
-            for i in self.manifold:
+            for i in self.other:
                 delta.insert(int(self.vars.keys[i]), self.mean_of(i))
             out = self.origins.retract(delta)
         else:
             out = gtsam.Values()
+        for name, (ids, _) in self.lie.items():
+            lie.GROUPS[name].insert(out, self.vars.keys[ids], self._lie_values(name, ids))
         for cl in self.classes:
             for j, v in enumerate(cl.var):
                 if self.vars.vector[v]:
@@ -480,46 +530,103 @@ class GBPEngine:
 
     # -- manifold re-centring ----------------------------------------------------------
     def recentre(self) -> None:
-        """Move manifold origins to the current means and shift every message on them."""
+        """Move manifold origins to the current means and shift every message on them.
+
+        In the old chart a Gaussian ``(η, Λ)`` over ``ξ`` becomes ``(η - Λμ, Λ)`` over
+        ``ξ - μ``: messages, incoming messages, beliefs (and their per-group sums), and
+        stored potentials that are read again (all but those of nonlinear groups under
+        ``"always"``, which relinearise before every use). Means become 0. The work is
+        proportional to the variables that moved (a sparse schedule moves few).
+        """
         if not self.manifold.size:
             return
-        delta = gtsam.VectorValues()
-        shift = {}
-        for i in self.manifold:
-            m = self.mean_of(i)
-            if np.any(m != 0.0):
-                delta.insert(int(self.vars.keys[i]), m)
-                shift[int(i)] = m
-        if not shift:
-            return
-        self.origins = self.origins.retract(_complete(delta, self.origins, self.vars))
-        for cl in self.classes:
-            glob = cl.var
-            moved = np.array([int(v) in shift for v in glob])
-            if not moved.any():
+        moved_any = np.zeros(len(self.vars.dims), dtype=bool)
+        shifts: dict[int, tuple[Array, Array]] = {}  # class -> (moved locals, their means)
+        for c, cl in enumerate(self.classes):
+            if cl.man is None or cl.man.size == 0:
                 continue
-            dv = np.zeros((cl.d, glob.size))
-            for j in np.flatnonzero(moved):
-                dv[:, j] = shift[int(glob[j])]
-            dm = dv[:, cl.target]
-            cl.msg_eta -= matvec(cl.unpack(cl.msg_lam), dm)
-            cl.inc_eta -= matvec(cl.unpack(cl.inc_lam), dm)
-            cl.bel_eta -= matvec(cl.unpack(cl.bel_lam), dv)
-            cl.mean[:, moved] = 0.0
-            cl.part = dict.fromkeys(cl.part)
+            m = np.take(cl.mean, cl.man, axis=1)  # (solves pending means first)
+            nz = np.flatnonzero(np.any(m != 0.0, axis=0))
+            if not nz.size:
+                continue
+            shifts[c] = (cl.man[nz], m[:, nz])
+            moved_any[cl.var[cl.man[nz]]] = True
+        if not shifts:
+            return
+        for name, entry in self.lie.items():
+            ids = entry[0]
+            c = int(self.cls_of_var[ids[0]])
+            if c not in shifts:
+                continue
+            loc, m = shifts[c]
+            rows = self.lie_pos[self.classes[c].var[loc]]
+            mine = rows >= 0  # (a class may hold several groups' variables)
+            mine &= self.space[self.classes[c].var[loc]] == name
+            if mine.any():
+                r = rows[mine]
+                entry[1][r] = lie.GROUPS[name].retract(entry[1][r], m[:, mine].T)
+        if self.other.size:
+            delta = gtsam.VectorValues()
+            for i in self.other:
+                delta.insert(int(self.vars.keys[i]), self.mean_of(i))
+            self.origins = self.origins.retract(delta)
+        for c, (loc, m) in shifts.items():
+            cl = self.classes[c]
+            V = cl.var.size
+            if loc.size > V // 4:  # most variables moved: shift every column
+                dv = np.zeros((cl.d, V))
+                dv[:, loc] = m
+                dm = dv[:, cl.target]
+                _shift_packed(cl.msg, dm, cl.full)
+                _shift_packed(cl.inc, dm, cl.full)
+                _shift_packed(cl.bel, dv, cl.full)
+                for part in cl.part.values():
+                    if part is not None and part.size:
+                        _shift_packed(part, dv, cl.full)
+            else:  # only the columns of the moved variables and their messages
+                where = np.full(V, -1, dtype=np.int64)
+                where[loc] = np.arange(loc.size)
+                pos = where[cl.target]
+                cols = np.flatnonzero(pos >= 0)
+                dm = m[:, pos[cols]]
+                _shift_columns(cl.msg, cols, dm, cl.full)
+                _shift_columns(cl.inc, cols, dm, cl.full)
+                _shift_columns(cl.bel, loc, m, cl.full)
+                for part in cl.part.values():
+                    if part is not None and part.size:
+                        _shift_columns(part, loc, m, cl.full)
+            cl._mean[:, loc] = 0.0
+        fresh = self.opt.relinearize == "always"
+        dvs = {}
+        for c, (loc, m) in shifts.items():
+            dv = np.zeros((self.classes[c].d, self.classes[c].var.size))
+            dv[:, loc] = m
+            dvs[c] = dv
         for gs in self.groups:
+            if gs.g.size == 0 or not any(c in shifts for c in gs.cls):
+                continue
+            rows = np.flatnonzero(moved_any[gs.g.var].any(axis=1))
+            if not rows.size:
+                continue
+            keep_pot = not (fresh and not gs.g.linear)  # potentials read before relinearising
+            if not keep_pot and "lin_mean" not in gs.__dict__:
+                continue
             parts = []
-            for s in range(len(gs.g.dims)):
-                ids = gs.g.var[:, s]
-                part = np.zeros((gs.g.dims[s], ids.size))
-                for r, v in enumerate(ids):
-                    if int(v) in shift:
-                        part[:, r] = shift[int(v)]
-                parts.append(part)
-            dstack = np.concatenate(parts, axis=0)
-            if np.any(dstack):
-                gs.pot_eta -= matvec(gs.pot_lam, dstack)
-                gs.lin_mean -= dstack
+            for s, c in enumerate(gs.cls):
+                if c in dvs:
+                    parts.append(dvs[c][:, self.loc[gs.g.var[rows, s]]])
+                else:
+                    parts.append(np.zeros((gs.g.dims[s], rows.size)))
+            dstack = np.concatenate(parts, axis=0) if len(parts) > 1 else parts[0]
+            whole = rows.size == gs.g.size
+            sel = slice(None) if whole else rows
+            if keep_pot:
+                if whole:
+                    gs.pot_eta -= matvec(gs.pot_lam, dstack)
+                else:
+                    gs.pot_eta[:, rows] -= matvec(gs.pot_lam[:, :, rows], dstack)
+                gs.pair_P = None
+            gs.lin_mean[:, sel] -= dstack
         self._values_cache = None
 
     # -- linearisation -----------------------------------------------------------------
@@ -528,9 +635,7 @@ class GBPEngine:
         gs.pair_P = None
         x = self._slot_means(gs, rows)  # (D, b)
         if g.kind is not None:
-            xs = []
-            for s in range(len(g.dims)):
-                xs.append(np.ascontiguousarray(x[gs.slot_idx[s]].T))
+            xs = self._kind_inputs(gs, rows, x)
             params = {k: v[rows] for k, v in g.params.items()}
             new = g.kind.advance(xs, params)
             if new:
@@ -566,14 +671,25 @@ class GBPEngine:
                             return
                 else:
                     gs.active[rows] = True
-                lin = g.kind.linearize(xs, params)
-                gs.pot_eta[:, rows] = lin.eta.T
-                if gs.rank1 and lin.row is not None:
-                    # scalar residual: the potential is v vᵀ, v the whitened Jacobian row
-                    v = np.ascontiguousarray(lin.row.T)  # (D, b)
-                    gs.vec[:, rows] = v
+                fast = None if gs.rank1 else getattr(g.kind, "linearize_batch_last", None)
+                if fast is not None:  # batch-last potentials, nothing to transpose
+                    eta, lam = self._fast_potentials(fast, xs, params, x)
+                    if rows.size == g.size and gs._lam is not None:
+                        gs._lam, gs.pot_eta = lam, eta  # (rows are all rows, in order)
+                    else:
+                        gs.full_potentials()[:, :, rows] = lam
+                        gs.pot_eta[:, rows] = eta
                 else:
-                    gs.full_potentials()[:, :, rows] = np.moveaxis(lin.lam, 0, -1)
+                    if all(sp == lie.VECTOR for sp in g.kind.spaces):
+                        lin = g.kind.linearize(xs, params)
+                    else:  # potentials in the chart at the origins: x0 = tangent means
+                        lin = g.kind.linearize(xs, params, x0=x.T)
+                    gs.pot_eta[:, rows] = lin.eta.T
+                    if gs.rank1 and lin.row is not None:
+                        # scalar residual: the potential is v vᵀ, v the whitened Jacobian row
+                        gs.vec[:, rows] = np.ascontiguousarray(lin.row.T)  # (D, b)
+                    else:
+                        gs.full_potentials()[:, :, rows] = np.moveaxis(lin.lam, 0, -1)
         else:
             vals = self._gtsam_values()
             for j, r in enumerate(rows):
@@ -593,9 +709,11 @@ class GBPEngine:
         if gs.rank1:
             v = gs.vec[:, rows]
             finite = np.isfinite(v).all(axis=0)
-        else:
-            finite = np.isfinite(gs.pot_lam[:, :, rows]).all(axis=(0, 1))
-        finite &= np.isfinite(gs.pot_eta[:, rows]).all(axis=0)
+        # (rows come sorted from flatnonzero: all of them are a slice, no gather)
+        sel = slice(None) if rows.size == g.size else rows
+        if not gs.rank1:
+            finite = np.isfinite(gs.pot_lam[:, :, sel]).all(axis=(0, 1))
+        finite &= np.isfinite(gs.pot_eta[:, sel]).all(axis=0)
         if not finite.all():
             raise self._nonfinite_potential(g, rows[np.flatnonzero(~finite)[0]])
         for s, ix in enumerate(gs.slot_idx):
@@ -604,9 +722,27 @@ class GBPEngine:
                 vs = np.abs(v[sl]).max(axis=0)
                 gs.noise[s][rows] = _NOISE * (vs * vs)
             else:
-                gs.noise[s][rows] = _NOISE * np.abs(gs._lam[sl, sl][:, :, rows]).max(axis=(0, 1))
+                gs.noise[s][rows] = _NOISE * np.abs(gs._lam[sl, sl][:, :, sel]).max(axis=(0, 1))
         gs.linearised[rows] = True
         gs.lin_mean[:, rows] = x
+
+    @staticmethod
+    def _fast_potentials(fast, xs: list[Array], params: dict, x: Array) -> tuple[Array, Array]:
+        """A kind's ``linearize_batch_last`` over blocks of at most ``_BLOCK`` rows (its
+        temporaries then stay in cache: ~2x faster than one call on 64k rows)."""
+        n = x.shape[1]
+        if n <= _BLOCK:
+            eta, lam, _ = fast(xs, params, x)
+            return eta, lam
+        D = x.shape[0]
+        size = -(-n // -(-n // _BLOCK))
+        eta, lam = np.empty((D, n)), np.empty((D, D, n))
+        for start in range(0, n, size):
+            sl = slice(start, min(n, start + size))
+            block = {k: v[sl] for k, v in params.items()}
+            e_b, l_b, _ = fast([xi[sl] for xi in xs], block, x[:, sl])
+            eta[:, sl], lam[:, :, sl] = e_b, l_b
+        return eta, lam
 
     def _nonfinite_potential(self, g: FactorGroup, r: int) -> GBPDivergenceError:
         """The error for factor ``r`` of ``g`` whose potential came out non-finite."""
@@ -741,10 +877,17 @@ class GBPEngine:
                 continue
             if not receive_all:
                 self._refresh_incoming(gs, None if upd.all() else np.flatnonzero(upd), refresh)
-            self._update_messages(gs, None if upd.all() else np.flatnonzero(upd))
+            rows = None if upd.all() else np.flatnonzero(upd)
+            # few rows update (a sparse schedule): their message changes are added to the
+            # group's per-variable sums instead of re-summing the whole group
+            old = self._old_messages(gi, rows)
+            self._update_messages(gs, rows)
             self._mark_sent(gs, np.flatnonzero(upd), gs.active[upd])
-            for c in set(gs.cls):
-                self.classes[c].part[gi] = None
+            if old is None:
+                for c in set(gs.cls):
+                    self.classes[c].part[gi] = None
+            else:
+                self._add_message_changes(gi, rows, old)
         # 3. beliefs and means
         change = 0.0
         self.lam_change = 0.0
@@ -762,6 +905,33 @@ class GBPEngine:
             gs.sent[rows] = active | decaying
         else:
             gs.sent[rows] = active
+
+    def _old_messages(self, gi: int, rows: Array | None) -> list | None:
+        """The messages of ``rows`` of group ``gi`` before an update, when few rows update
+        and the group's sums exist (see :meth:`_add_message_changes`); else None."""
+        gs = self.groups[gi]
+        if rows is None or rows.size * 8 > gs.g.size:
+            return None
+        if any(self.classes[c].part.get(gi) is None for c in gs.cls):
+            return None
+        if any(self.classes[c].part[gi].size == 0 for c in gs.cls):
+            return None
+        return [
+            np.take(self.classes[c].msg, gs.off[s] + rows, axis=1) for s, c in enumerate(gs.cls)
+        ]
+
+    def _add_message_changes(self, gi: int, rows: Array, old: list) -> None:
+        """Add the change of the messages of ``rows`` to group ``gi``'s per-variable sums
+        (``cl.part``) in place; the class's beliefs are then re-summed from the parts."""
+        gs = self.groups[gi]
+        for s, c in enumerate(gs.cls):
+            cl = self.classes[c]
+            m = gs.off[s] + rows
+            delta = np.take(cl.msg, m, axis=1) - old[s]
+            part = cl.part[gi]
+            R = part.shape[0]
+            np.add.at(part, (np.arange(R)[:, None], cl.target[m][None, :]), delta)
+            cl.dirty = True
 
     def _linear_pair(
         self, gs: _GroupState, upd: Array, refresh: Mapping[int, Array] | None
@@ -820,6 +990,7 @@ class GBPEngine:
         return (
             gs.rank1
             and getattr(gs.g.kind, "rank1_potentials", None) is not None
+            and all(sp == lie.VECTOR for sp in gs.g.kind.spaces)
             and not gs.g.linear
             and (self.opt.relinearize == "always" or relinearise_all)
         )
@@ -1327,7 +1498,7 @@ class GBPEngine:
                 continue
             if g.kind is not None:
                 x = self._slot_means(gs, slice(None))
-                xs = [np.ascontiguousarray(x[gs.slot_idx[s]].T) for s in range(len(g.dims))]
+                xs = self._kind_inputs(gs, slice(None), x)
                 total += float(g.kind.errors(xs, g.params).sum())
             else:
                 if vals is None:
@@ -1381,6 +1552,28 @@ def _scatter_sum(msg: Array, tgt: Array, V: int) -> Array:
     return np.bincount(flat.ravel(), weights=msg.ravel(), minlength=R * V).reshape(R, V)
 
 
+def _shift_packed(a: Array, dx: Array, full: Array) -> None:
+    """``η -= Λ dx`` in place on ``a`` ``(T + d, n)`` (packed precision rows over
+    information rows, ``full``: ``(d, d)`` packed index), ``dx`` ``(d, n)``: the
+    change of chart of re-centring. Row by row, without unpacking ``Λ``."""
+    d = full.shape[0]
+    T = a.shape[0] - d
+    for i in range(d):
+        row = a[T + i]
+        for j in range(d):
+            row -= a[full[i, j]] * dx[j]
+
+
+def _shift_columns(a: Array, cols: Array, dx: Array, full: Array) -> None:
+    """:func:`_shift_packed` on columns ``cols`` of ``a`` only (``dx`` ``(d, len(cols))``)."""
+    if not cols.size:
+        return
+    sub = np.take(a, cols, axis=1)
+    _shift_packed(sub, dx, full)
+    d = full.shape[0]
+    a[-d:, cols] = sub[-d:]
+
+
 def _clean(lam: Array, eta: Array, thr: Array, full: Array) -> Array:
     """Zero the cancellation noise of Schur-complement messages, in place.
 
@@ -1424,13 +1617,3 @@ def _clean_support(lam: Array, eta: Array, thr: Array, full: Array, support: Arr
     if off.size:
         eta[off] = 0.0
     return eta
-
-
-def _complete(delta: gtsam.VectorValues, origins: gtsam.Values, variables: Variables):
-    """``delta`` with zero entries for every key of ``origins`` it lacks."""
-    out = gtsam.VectorValues(delta)
-    for i in np.flatnonzero(~variables.vector):
-        k = int(variables.keys[i])
-        if not out.exists(k):
-            out.insert(k, np.zeros(int(variables.dims[i])))
-    return out

@@ -15,6 +15,7 @@ from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngin
 from gbp_gtsam.solvers.graph import analyse, key_name
 from gbp_gtsam.solvers.identifiability import check_identifiable
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
+from gbp_gtsam.solvers.sweeps import FactorSchedule
 
 #: A user schedule: for iteration ``t`` (1-based), the graph indices of the factors
 #: that update. A sequence of index lists is cycled; a callable is called with ``t``.
@@ -41,7 +42,9 @@ class GBPConfig:
             ``"never"`` (linearise once). Linear kinds are linearised once in any case.
         relinearize_threshold: β of the ``"threshold"`` policy.
         schedule: None for synchronous flooding (every factor, every iteration),
-            or a :data:`Schedule`.
+            a :data:`Schedule`, or a :class:`~gbp_gtsam.solvers.sweeps.FactorSchedule`
+            (``TreeSweep()``, ``ResidualPriority()``: every factor updates at least once
+            in every ``schedule.period`` iterations).
         seed: seed of the generator used for dropout.
         track_error: evaluate the total factor-graph error after every iteration.
         pivot_tolerance: relative pivot floor of the batched Cholesky solves.
@@ -58,7 +61,7 @@ class GBPConfig:
     dropout: float = 0.0
     relinearize: str = "always"
     relinearize_threshold: float = 0.1
-    schedule: Schedule | None = None
+    schedule: Schedule | FactorSchedule | None = None
     seed: int = 0
     track_error: bool = True
     pivot_tolerance: float = PIVOT_TOL
@@ -78,8 +81,9 @@ class GBPConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0 <= v < 1):
                 raise ValueError(f"{name}={v!r}; expected 0 <= {name} < 1")
-        if self.schedule is not None and not callable(self.schedule):
-            if len(self.schedule) == 0:
+        sched = self.schedule
+        if sched is not None and not callable(sched) and not isinstance(sched, FactorSchedule):
+            if len(sched) == 0:
                 raise ValueError("schedule is empty; expected at least one list of factor indices")
         if not 0.0 <= self.damping < 1.0:
             raise ValueError(f"damping={self.damping}; expected 0 <= damping < 1")
@@ -91,7 +95,17 @@ class GBPConfig:
             )
 
 
-def _schedule_masks(engine: GBPEngine, schedule: Schedule, t: int) -> dict[int, np.ndarray]:
+def _schedule_masks(
+    engine: GBPEngine, schedule: Schedule | FactorSchedule, t: int
+) -> dict[int, np.ndarray]:
+    """Per group, the ``(B,)`` mask of the factors that update at iteration ``t``.
+
+    A :class:`~gbp_gtsam.solvers.sweeps.FactorSchedule` (tree sweeps, residual
+    priority) chooses with the engine's state in view; a sequence of index lists is
+    cycled; a callable gets ``t``.
+    """
+    if isinstance(schedule, FactorSchedule):
+        return schedule.masks(engine, t)
     ids = schedule(t) if callable(schedule) else schedule[(t - 1) % len(schedule)]
     ids = np.asarray(list(ids), dtype=np.int64)
     masks = {}
@@ -100,9 +114,9 @@ def _schedule_masks(engine: GBPEngine, schedule: Schedule, t: int) -> dict[int, 
     return masks
 
 
-def _check_schedule(schedule: Schedule | None, n: int) -> None:
+def _check_schedule(schedule: Schedule | FactorSchedule | None, n: int) -> None:
     """A sequence schedule must name valid factor indices and update every factor."""
-    if schedule is None or callable(schedule):
+    if schedule is None or callable(schedule) or isinstance(schedule, FactorSchedule):
         return
     seen = np.zeros(n, dtype=bool)
     for t, ids in enumerate(schedule, start=1):

@@ -1,9 +1,12 @@
 """The "analyse" step: a ``gtsam.NonlinearFactorGraph`` + ``Values`` → stacked groups.
 
 Factors made by a :class:`~gbp_gtsam.factors.FactorKind` are grouped by kind and
-linearised by the kind's batched kernel; every other factor (GTSAM built-ins, a
-user's own ``CustomFactor``) is grouped by its type and variable dimensions and
-linearised through its own ``linearize()``.
+linearised by the kind's batched kernel. GTSAM built-ins that
+:func:`gbp_gtsam.factors.builtin.translate` knows (Prior, Between, Range, Bearing on
+vectors, points and poses) are translated once, here, into equal kinds and batched
+the same way. Every other factor (a user's own ``CustomFactor``, other GTSAM types)
+is grouped by its type and variable dimensions and linearised through its own
+``linearize()``.
 """
 
 from __future__ import annotations
@@ -14,6 +17,9 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 
+from gbp_gtsam import lie
+from gbp_gtsam.factors.builtin import TRANSLATED_TYPES
+from gbp_gtsam.factors.builtin import translate as translate_builtin
 from gbp_gtsam.factors.kind import FactorKind, kind_of
 
 Array = np.ndarray
@@ -35,6 +41,10 @@ class Variables:
             False for manifold types (tangent coordinates at an origin in ``origins``).
         start: initial mean per variable (vector variables) or zeros (manifolds).
         origins: ``gtsam.Values`` holding the manifold variables' origins.
+        space: ``(V,)`` per variable ``"vector"``, a group of
+            :data:`gbp_gtsam.lie.GROUPS` (``"Pose2"``, …: batched numpy origins in the
+            engine, usable by factor kinds) or ``"other"`` (another GTSAM manifold type,
+            kept on GTSAM's path). Default: ``"vector"`` / ``"other"`` from ``vector``.
     """
 
     keys: Array
@@ -42,26 +52,29 @@ class Variables:
     vector: Array
     start: list[Array]
     origins: gtsam.Values = field(default_factory=gtsam.Values)
+    space: Array | None = None
 
     def __post_init__(self) -> None:
         self.index = {int(k): i for i, k in enumerate(self.keys)}
+        if self.space is None:
+            self.space = np.where(np.asarray(self.vector, dtype=bool), lie.VECTOR, lie.OTHER)
+        self.space = np.asarray(self.space, dtype=object)
 
     @classmethod
     def from_values(cls, initial: gtsam.Values, keys: list[int]) -> Variables:
         """Read ``keys`` out of ``initial``; errors name a missing or non-finite key."""
-        zero = initial.localCoordinates(initial)
-        dims, vector, start = [], [], []
-        origins = gtsam.Values()
         for k in keys:
             if not initial.exists(k):
                 raise ValueError(f"graph key {key_name(k)} has no initial value in `initial`")
-            d = int(zero.at(k).shape[0])
-            try:
-                v = np.asarray(initial.atVector(k), dtype=float)
-                is_vec = True
-            except RuntimeError:
-                is_vec = False
+        all_dims = initial.dims()
+        spaces = lie.space_names(initial, keys)
+        dims, vector, start = [], [], []
+        origins = gtsam.Values()
+        for k, space in zip(keys, spaces, strict=True):
+            d = int(all_dims[k])
+            is_vec = space == lie.VECTOR
             if is_vec:
+                v = np.asarray(initial.atVector(k), dtype=float)
                 if not np.all(np.isfinite(v)):
                     raise ValueError(f"initial value of {key_name(k)} is not finite: {v}")
                 start.append(v.copy())
@@ -75,7 +88,12 @@ class Variables:
             if not np.all(np.isfinite(origins.localCoordinates(origins).vector())):
                 raise ValueError("non-finite manifold initial value")
         return cls(
-            np.asarray(keys, dtype=np.int64), np.asarray(dims), np.asarray(vector), start, origins
+            np.asarray(keys, dtype=np.int64),
+            np.asarray(dims),
+            np.asarray(vector),
+            start,
+            origins,
+            np.asarray(spaces, dtype=object),
         )
 
 
@@ -109,6 +127,9 @@ class FactorGroup:
         damping: message damping α in [0, 1) of this group's factors, or None for the
             engine's (``EngineOptions.damping``): e.g. a planner damping only its
             inter-robot messages.
+        linear_gtsam: a generic group of GTSAM factors that are linear (``*FactorVector``,
+            ``*FactorPoint2/3`` priors and betweens with a non-robust noise model): their
+            potential does not depend on the linearisation point.
     """
 
     label: str
@@ -121,6 +142,7 @@ class FactorGroup:
     send: Array | None = None
     echo: Array | None = None
     damping: float | None = None
+    linear_gtsam: bool = False
 
     def __post_init__(self) -> None:
         if self.damping is not None and not 0.0 <= self.damping < 1.0:
@@ -142,8 +164,11 @@ class FactorGroup:
 
     @property
     def linear(self) -> bool:
-        """Linearised once: a linear kind without a robust loss (whose weights move)."""
-        return bool(self.kind is not None and self.kind.linear and self.kind.robust is None)
+        """Linearised once: a linear kind without a robust loss (whose weights move), or
+        linear GTSAM factors (:attr:`linear_gtsam`)."""
+        if self.kind is None:
+            return bool(self.linear_gtsam)
+        return bool(self.kind.linear and self.kind.robust is None)
 
 
 def group_key(kind: FactorKind):
@@ -155,16 +180,33 @@ def group_key(kind: FactorKind):
         return ("kind-id", id(kind))
 
 
+#: GTSAM types whose error is affine in the variables (with a Gaussian noise model)
+LINEAR_GTSAM_TYPES = frozenset(
+    f"{p}Factor{t}" for p in ("Prior", "Between") for t in ("Vector", "Point2", "Point3")
+)
+
+
+def _is_linear_gtsam(factor) -> bool:
+    return type(factor).__name__ in LINEAR_GTSAM_TYPES and not isinstance(
+        factor.noiseModel(), gtsam.noiseModel.Robust
+    )
+
+
 def analyse(
-    graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values
+    graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, translate: bool = True
 ) -> tuple[Variables, list[FactorGroup]]:
     """Group the factors of ``graph`` by kind and shape.
+
+    Args:
+        translate: turn GTSAM built-ins into batched kinds
+            (:func:`gbp_gtsam.factors.builtin.translate`); False keeps every non-kind
+            factor on its own ``linearize()`` (the per-factor path).
 
     Raises:
         ValueError: naming the key or factor: a graph key missing from
             ``initial``, a key of ``initial`` that no factor touches, a non-finite
-            initial value, a kind factor on a non-vector variable, or a
-            constrained (σ = 0) noise model.
+            initial value, a kind factor on a variable of another type than its
+            slot's space, or a constrained (σ = 0) noise model.
     """
     keyvec = graph.keyVector()
     keys = sorted(int(k) for k in keyvec)
@@ -181,43 +223,68 @@ def analyse(
         if f is None:
             continue
         fkeys = [int(k) for k in f.keys()]
-        found = kind_of(f)
+        if isinstance(f, gtsam.CustomFactor):
+            found = kind_of(f)
+            if found is not None:
+                kind, params = found
+                buckets[(False, group_key(kind))].append((i, fkeys, kind, params))
+                continue
+        if isinstance(f, gtsam.NoiseModelFactor) and f.noiseModel().isConstrained():
+            raise ValueError(
+                f"factor {i} ({type(f).__name__} on "
+                f"{', '.join(key_name(k) for k in fkeys)}) has a constrained (sigma = 0) "
+                "noise model: GBP needs finite precision"
+            )
+        found = None
+        if translate and type(f).__name__ in TRANSLATED_TYPES:
+            found = translate_builtin(f)
         if found is not None:
             kind, params = found
-            for k in fkeys:
-                if not variables.vector[index[k]]:
-                    raise ValueError(
-                        f"factor {i} ({kind.name}) is on {key_name(k)}, which is not a vector "
-                        "value: factor kinds work on vector variables; use a GTSAM factor"
-                    )
-            buckets[group_key(kind)].append((i, fkeys, kind, params))
-        else:
-            if isinstance(f, gtsam.NoiseModelFactor) and f.noiseModel().isConstrained():
-                raise ValueError(
-                    f"factor {i} ({type(f).__name__} on "
-                    f"{', '.join(key_name(k) for k in fkeys)}) has a constrained (sigma = 0) "
-                    "noise model: GBP needs finite precision"
-                )
-            dims = tuple(int(variables.dims[index[k]]) for k in fkeys)
-            buckets[("gtsam", type(f).__name__, dims)].append((i, fkeys, None, f))
+            buckets[(True, group_key(kind))].append((i, fkeys, kind, params, f))
+            continue
+        buckets[_generic_key(f, fkeys, variables)].append((i, fkeys, None, f))
+    # a translated factor on variables of other types than its kind's (GTSAM would raise
+    # when linearising it) keeps GTSAM's path, which reports it
+    for bkey in [b for b in buckets if b[0] is True]:
+        items = buckets[bkey]
+        kind = items[0][2]
+        var = np.array([[index[k] for k in it[1]] for it in items], dtype=np.int64)
+        bad = np.zeros(len(items), dtype=bool)
+        for s, sp in enumerate(kind.spaces):
+            bad |= variables.space[var[:, s]] != sp
+        if bad.any():
+            buckets[bkey] = [it for it, b in zip(items, bad, strict=True) if not b]
+            for it in (it for it, b in zip(items, bad, strict=True) if b):
+                buckets[_generic_key(it[4], it[1], variables)].append(it[:3] + (it[4],))
     groups = []
     for bkey, items in buckets.items():
+        if not items:
+            continue
         src = np.array([it[0] for it in items], dtype=np.int64)
         var = np.array([[index[k] for k in it[1]] for it in items], dtype=np.int64)
         if bkey[0] == "gtsam":
             label = f"{bkey[1]}{bkey[2]}"
             groups.append(
-                FactorGroup(label, bkey[2], var, factors=[it[3] for it in items], source=src)
+                FactorGroup(
+                    label,
+                    bkey[2],
+                    var,
+                    factors=[it[3] for it in items],
+                    source=src,
+                    linear_gtsam=bkey[3],
+                )
             )
-        else:
-            kind = items[0][2]
-            params = {
-                name: np.stack([np.asarray(it[3][name]) for it in items])
-                for name in kind.param_shapes
-            }
-            groups.append(
-                FactorGroup(kind.name, tuple(kind.dims), var, kind=kind, params=params, source=src)
-            )
+            continue
+        kind = items[0][2]
+        if bkey[0] is False:
+            _check_spaces(kind, var, src, variables)
+        params = {
+            name: np.stack([np.asarray(it[3][name]) for it in items])
+            for name in kind.param_shapes
+        }
+        groups.append(
+            FactorGroup(kind.name, tuple(kind.dims), var, kind=kind, params=params, source=src)
+        )
     touched = np.zeros(len(keys), dtype=bool)
     for g in groups:
         touched[g.var.ravel()] = True
@@ -225,3 +292,29 @@ def analyse(
         missing = [key_name(k) for k in variables.keys[~touched]]
         raise ValueError(f"variables with no factor: {', '.join(missing)}")
     return variables, groups
+
+
+def _generic_key(f, fkeys: list[int], variables: Variables) -> tuple:
+    """Bucket of a factor on GTSAM's own path: type, slot dimensions, linearity."""
+    dims = tuple(int(variables.dims[variables.index[k]]) for k in fkeys)
+    linear = isinstance(f, gtsam.NoiseModelFactor) and _is_linear_gtsam(f)
+    return ("gtsam", type(f).__name__, dims, linear)
+
+
+def _check_spaces(kind: FactorKind, var: Array, src: Array, variables: Variables) -> None:
+    """Raise naming the first factor of a kind group on a variable of the wrong type."""
+    kind.check_spaces()
+    for slot, sp in enumerate(kind.spaces):
+        have = variables.space[var[:, slot]]
+        wrong = np.flatnonzero(have != sp)
+        if not wrong.size:
+            continue
+        r = int(wrong[0])
+        k, got = int(variables.keys[var[r, slot]]), have[r]
+        wanted = "vector value" if sp == lie.VECTOR else sp
+        held = {lie.VECTOR: "a vector", lie.OTHER: "a manifold value kinds do not support"}
+        raise ValueError(
+            f"factor {int(src[r])} ({kind.name}) is on {key_name(k)}, which is not a {wanted}: "
+            f"it holds {held.get(got, 'a ' + str(got))} (slot {slot} of the kind is {sp!r}; "
+            f"kinds work on vectors and on {', '.join(sorted(lie.GROUPS))})"
+        )

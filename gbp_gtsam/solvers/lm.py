@@ -30,7 +30,7 @@ from typing import Literal
 import gtsam
 import numpy as np
 
-from gbp_gtsam.factors.kind import kind_of
+from gbp_gtsam.factors.kind import kind_of, read_slot
 from gbp_gtsam.solvers.graph import group_key
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
 
@@ -79,6 +79,12 @@ class LMConfig:
 
     max_diagonal: float = 1e32
     """Upper clamp of the Hessian diagonal used by ``diagonal_damping``."""
+
+    extrapolate: bool = True
+    """``"python"`` method: after an accepted step ``δ``, also try ``2δ, 4δ, …`` (up to
+    64δ) while the error keeps decreasing (one error evaluation each). Gauss–Newton
+    converges only linearly on large-residual problems (hinge factors pressed in); the
+    doubling skips most of that geometric tail."""
 
     marginals: bool = True
     """Give the result a lazy ``covariance_fn`` (``gtsam.Marginals``, built on first use)."""
@@ -353,23 +359,25 @@ class _BatchedGraph:
             self.groups.append((kind, np.asarray(keys, dtype=np.int64), params))
         self.unit = {}
 
-    def _xs(self, values: gtsam.Values, keys: np.ndarray) -> list[np.ndarray]:
-        cache: dict[int, np.ndarray] = {}
+    def _xs(self, values: gtsam.Values, kind, keys: np.ndarray) -> list[np.ndarray]:
+        """Per slot, the values of ``keys[:, s]``: vectors ``(B, d)``, Lie groups
+        ``(B, *shape)`` (:mod:`gbp_gtsam.lie`)."""
+        cache: dict[tuple[int, str], np.ndarray] = {}
         out = []
-        for s in range(keys.shape[1]):
+        for s, (space, d) in enumerate(zip(kind.spaces, kind.dims, strict=True)):
             col = []
             for k in keys[:, s]:
                 k = int(k)
-                if k not in cache:
-                    cache[k] = values.atVector(k)
-                col.append(cache[k])
+                if (k, space) not in cache:
+                    cache[(k, space)] = read_slot(values, k, space, d)[0]
+                col.append(cache[(k, space)])
             out.append(np.stack(col))
         return out
 
     def linearize(self, values: gtsam.Values) -> gtsam.GaussianFactorGraph:
         lin = self.rest.linearize(values)
         for kind, keys, params in self.groups:
-            A, b, _ = kind.whitened(self._xs(values, keys), params)
+            A, b, _ = kind.whitened(self._xs(values, kind, keys), params)
             m = b.shape[1]
             unit = self.unit.setdefault(m, gtsam.noiseModel.Unit.Create(m))
             a = keys.shape[1]
@@ -389,8 +397,27 @@ class _BatchedGraph:
     def error(self, values: gtsam.Values) -> float:
         total = self.rest.error(values)
         for kind, keys, params in self.groups:
-            total += float(kind.errors(self._xs(values, keys), params).sum())
+            total += float(kind.errors(self._xs(values, kind, keys), params).sum())
         return float(total)
+
+
+def _extrapolate(graph, values, delta, new_values, new_error: float):
+    """After an accepted step ``δ``: try ``2δ, 4δ, …`` while the error keeps decreasing.
+
+    Gauss–Newton converges only linearly on a large-residual problem (a hinge factor
+    pressed into, ``e`` of the order of ``σ``): every step is a fixed fraction of the
+    previous one, along nearly the same direction. Doubling the accepted step while it
+    pays costs one error evaluation per try and skips most of that geometric tail.
+    Returns the best values, their error and the scale of ``δ`` taken.
+    """
+    scale = 1.0
+    while scale < 64.0:
+        trial = values.retract(delta.scale(2.0 * scale))
+        err = graph.error(trial)
+        if not (math.isfinite(err) and err < new_error):
+            break
+        new_values, new_error, scale = trial, err, 2.0 * scale
+    return new_values, new_error, scale
 
 
 def _solve_python(
@@ -458,14 +485,28 @@ def _solve_python(
                 )
             new_values = values.retract(delta)
             new_error = graph.error(new_values)
+            predicted = model_error - lin.error(delta)
             if math.isfinite(new_error) and new_error < error:
                 accepted = True
+                if config.extrapolate:
+                    new_values, new_error, scale = _extrapolate(
+                        graph, values, delta, new_values, new_error
+                    )
+                    step = step * scale
                 break
-            predicted = model_error - lin.error(delta)
-            if predicted <= max(config.absolute_tolerance, config.relative_tolerance * error):
+            tol = max(config.absolute_tolerance, config.relative_tolerance * error)
+            if predicted <= tol:
                 converged = True  # the local model promises no further decrease
                 break
-            lam *= config.lambda_factor
+            if math.isfinite(new_error) and new_error - error <= tol:
+                # the rejected step changed the error by no more than the tolerance
+                # (rounding at the optimum, or a kink): larger λ cannot gain more than
+                # that either (GTSAM's rule: stop searching λ when |Δerror| is that small)
+                converged = True
+                break
+            # a λ far below its initial value damps nothing: restart the increase from
+            # there instead of climbing back one factor per rejected solve
+            lam = max(lam, config.lambda_initial) * config.lambda_factor
             if lam > config.lambda_max:
                 break  # no decrease found even with the heaviest damping
         if config.verbose:
