@@ -1,12 +1,14 @@
 """Obstacle factor: a unary scalar that grows toward obstacles.
 
-``mode="sdf"`` (default, the paper's definition on a true signed distance field)::
+``mode="sdf"`` (default, the paper's definition on a true signed distance field), with
+``c = sdf(p) − offset`` the clearance of a disc of radius ``offset`` at ``p`` (``offset`` =
+the robot's radius in the planner, so that ``d_o`` is measured from the robot's edge)::
 
-    h = max(0, 1 - sdf(p) / d_o)          (h = 1 on the obstacle boundary, > 1 inside)
-    dh/dp = -∇sdf(p) / d_o  where sdf < d_o, else 0;  dh/dv = 0;  z = 0
+    h = max(0, 1 - c / d_o)          (h = 1 where the disc touches an obstacle)
+    dh/dp = -∇sdf(p) / d_o  where c < d_o, else 0;  dh/dv = 0;  z = 0
 
-and the factor is skipped (sends no message) where ``sdf(p) >= d_o``. At
-``sdf = d_o`` exactly (the kink) the Jacobian is 0, matching the skip.
+and the factor is skipped (sends no message) where ``c >= d_o``. At ``c = d_o`` exactly
+(the kink) the Jacobian is 0, matching the skip. ``offset = 0`` measures from the centre.
 
 ``mode="gbpplanner"`` reproduces gbpplanner / magics: ``h = 1 - image(p)`` with the
 field's grey image in ``[0, 1]`` (1 = free) sampled at the pixel holding ``p``
@@ -39,7 +41,9 @@ class ObstacleFactor(FactorKind):
     Args:
         field: the map's :class:`DistanceField`.
         d_o: activation distance in metres (mode ``"sdf"``): active where
-            ``sdf(p) < d_o``. Default 2.0.
+            ``sdf(p) - offset < d_o``. Default 2.0.
+        offset: metres subtracted from the distance before the test and ``h`` (the
+            robot's radius: ``d_o`` then counts from its edge). Default 0 (the centre).
         sigma: ``σ_o`` of the scalar residual, default 0.005.
         mode: ``"sdf"`` (paper) or ``"gbpplanner"`` (their image lookup).
 
@@ -50,6 +54,7 @@ class ObstacleFactor(FactorKind):
     d_o: float = 2.0
     sigma: float = 0.005
     mode: str = "sdf"
+    offset: float = 0.0
 
     name: ClassVar[str] = "obstacle"
     param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {}
@@ -59,6 +64,8 @@ class ObstacleFactor(FactorKind):
             raise ValueError(f"obstacle factor: mode must be one of {_MODES}, got {self.mode!r}")
         if not (np.isfinite(self.d_o) and self.d_o > 0):
             raise ValueError(f"obstacle factor: d_o must be positive, got {self.d_o}")
+        if not (np.isfinite(self.offset) and self.offset >= 0):
+            raise ValueError(f"obstacle factor: offset must be >= 0, got {self.offset}")
         if not (np.isfinite(self.sigma) and self.sigma > 0):
             raise ValueError(f"obstacle factor: sigma must be positive, got {self.sigma}")
 
@@ -82,8 +89,9 @@ class ObstacleFactor(FactorKind):
         jac = np.zeros((x.shape[0], 1, 4))
         if self.mode == "sdf":
             sdf, grad = self.field._lookup(p)
-            active = sdf < self.d_o
-            h = np.where(active, 1.0 - sdf / self.d_o, 0.0)
+            c = sdf - self.offset
+            active = c < self.d_o
+            h = np.where(active, 1.0 - c / self.d_o, 0.0)
             jac[:, 0, :2] = np.where(active[:, None], -grad / self.d_o, 0.0)
         else:
             delta = self.field.resolution
@@ -99,8 +107,8 @@ class ObstacleFactor(FactorKind):
         return np.full((batch, 1, 1), 1.0 / self.sigma**2)
 
     def skip(self, xs: Sequence[Array], params: Params) -> Array | None:
-        """Mode ``"sdf"``: True where ``sdf(p) >= d_o``; mode ``"gbpplanner"``: never."""
+        """Mode ``"sdf"``: True where ``sdf(p) - offset >= d_o``; ``"gbpplanner"``: never."""
         if self.mode != "sdf":
             return None
         x = np.asarray(xs[0], dtype=float)
-        return self.field.distance(x[:, :2]) >= self.d_o
+        return self.field.distance(x[:, :2]) - self.offset >= self.d_o

@@ -164,6 +164,11 @@ class PlanningSpec:
     obstacle_distance: float = _spec(
         2.0, "activation distance d_o of the obstacle factor (m)", lo=0.0, open_lo=True
     )
+    obstacle_from: str = _spec(
+        "edge",
+        "obstacle_distance counts from the robot's edge or its centre",
+        choices=("edge", "centre"),
+    )
     waypoint_threshold: float = _spec(
         1.0, "a waypoint counts as reached within this (m)", lo=0.0, open_lo=True
     )

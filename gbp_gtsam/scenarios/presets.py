@@ -28,6 +28,7 @@ _REFERENCES = {
     "horizon_speed": "exponential",
     "start_at_rest": True,
     "link_handshake": False,
+    "obstacle_from": "centre",
 }
 
 #: planning settings per preset (keys of :class:`~gbp_gtsam.scenarios.config.PlanningSpec`)

@@ -56,6 +56,7 @@ def planner_config(scenario: Scenario, solver: str = "gbp", record_gap: bool = F
         sigma_interrobot=p.sigma_inter_robot,
         sigma_obstacle=p.sigma_obstacle,
         d_obstacle=p.obstacle_distance,
+        obstacle_from=p.obstacle_from,
         d_safe_multiplier=p.safety_multiplier,
         seed=scenario.seed,
         solver=solver,

@@ -75,6 +75,9 @@ class PlannerConfig:
     sigma_obstacle: float = 0.005
     #: obstacle activation distance d_o (m), ObstacleFactor mode "sdf"
     d_obstacle: float = 2.0
+    #: d_obstacle counts from the robot's "edge" (its radius off the distance field) or
+    #: its "centre" (the factor then only wakes once a robot of radius >= d_o touches)
+    obstacle_from: str = "edge"
     d_safe_multiplier: float = 2.2
     seed: int = 0
     solver: str = "gbp"
@@ -180,6 +183,7 @@ class PlannerConfig:
             ("horizon_speed", ("exponential", "arrive")),
             ("down_link", ("recompute", "freeze")),
             ("comms_failure_model", ("bernoulli", "exact")),
+            ("obstacle_from", ("edge", "centre")),
         ):
             if getattr(self, name) not in allowed:
                 raise ValueError(
@@ -356,7 +360,12 @@ class Simulator:
         self.inter = InterRobotFactor(sigma=config.sigma_interrobot)
         self.seen_kind = SeenInterRobot(self.inter)
         self.obstacle = (
-            ObstacleFactor(field, d_o=config.d_obstacle, sigma=config.sigma_obstacle)
+            ObstacleFactor(
+                field,
+                d_o=config.d_obstacle,
+                sigma=config.sigma_obstacle,
+                offset=config.radius if config.obstacle_from == "edge" else 0.0,
+            )
             if field is not None
             else None
         )

@@ -47,6 +47,23 @@ def test_measurement_matches_definition_and_skip(field):
     assert kind.error((np.array([[1.0, -0.5, 0, 0]]),), {})[0][0, 0] > 1.9
 
 
+def test_offset_measures_the_distance_from_a_robots_edge(field):
+    """offset = r: h = max(0, 1 - (sdf - r) / d_o), active within d_o of a disc of radius r."""
+    rng = np.random.default_rng(3)
+    r = 0.7
+    kind = ObstacleFactor(field, d_o=1.5, offset=r)
+    x = _states(rng, 400)
+    sdf = field.distance(x[:, :2])
+    e, (j,) = kind.error((x,), {})
+    np.testing.assert_allclose(e[:, 0], np.maximum(0.0, 1.0 - (sdf - r) / 1.5))
+    np.testing.assert_array_equal(kind.skip((x,), {}), sdf - r >= 1.5)
+    (j0,) = ObstacleFactor(field, d_o=1.5).error((x,), {})[1]
+    both = (sdf < 1.5) & (sdf - r < 1.5)
+    np.testing.assert_allclose(j[both], j0[both])  # the same gradient where both are active
+    with pytest.raises(ValueError, match="offset"):
+        ObstacleFactor(field, offset=-1.0)
+
+
 def test_sdf_jacobian_against_finite_differences(field):
     rng = np.random.default_rng(1)
     kind = ObstacleFactor(field, d_o=1.5)

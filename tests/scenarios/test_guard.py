@@ -99,6 +99,18 @@ def test_the_horizon_waits_for_a_slowed_robot():
     assert leashed <= 2 * v
 
 
+def test_the_obstacle_factor_counts_its_distance_from_the_robots_edge():
+    """complex_solo has the paper's 2 m robots: an obstacle factor active within 2 m of the
+    robot's *centre* only woke once the robot touched the wall (3 environment collisions
+    on seed 0's RRT* path, which keeps 2.07 m from the walls); from its edge, none."""
+    sc = load_scenario("complex_solo").replace(mode="wt", seed=0)
+    centre = run_scenario(sc, None, progress=False, plots=False,
+                          planner={"obstacle_from": "centre"})
+    edge = run_scenario(sc, None, progress=False, plots=False)
+    assert centre["environment_collisions"] > 0
+    assert edge["environment_collisions"] == 0 and edge["robots_arrived"] == 1
+
+
 # -- the guard ----------------------------------------------------------------------------
 
 
