@@ -96,10 +96,13 @@ class _KindErrorFunction:
             _PROBE.found = self
             return np.zeros(kind.residual_dim)
         keys = this.keys()
-        xs = tuple(
-            read_slot(values, k, space, d)
-            for k, space, d in zip(keys, kind.spaces, kind.dims, strict=True)
-        )
+        try:
+            xs = tuple(
+                read_slot(values, k, space, d)
+                for k, space, d in zip(keys, kind.spaces, kind.dims, strict=True)
+            )
+        except FactorShapeError as exc:
+            raise FactorShapeError(f"{kind.name} factor: {exc}") from None
         batched = {name: value[None] for name, value in self.params.items()}
         e, jacobians = kind.checked_error(xs, batched)
         if H is not None:
@@ -112,7 +115,13 @@ def read_slot(values: gtsam.Values, key: int, space: str, dim: int) -> Array:
     """One variable of ``values`` as a batch of one: ``(1, dim)`` for a vector,
     ``(1, *group.shape)`` for a Lie group of :data:`gbp_gtsam.lie.GROUPS`."""
     if space == lie.VECTOR:
-        return np.asarray(values.atVector(key), dtype=float).reshape(1, dim)
+        v = np.asarray(values.atVector(key), dtype=float)
+        if v.size != dim:
+            raise FactorShapeError(
+                f"key {gtsam.DefaultKeyFormatter(int(key))} holds a {v.size}-d value; the "
+                f"factor expects {dim}-d"
+            )
+        return v.reshape(1, dim)
     group = lie.GROUPS[space]
     return group.from_gtsam(group.at(values, key))[None]
 

@@ -1322,5 +1322,7 @@ def solve_joint(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values) -> gts
     """
     from gbp_gtsam.solvers.lm import LMConfig, solve_lm
 
-    config = LMConfig(max_iterations=200, marginals=False, check_information=False)
+    config = LMConfig(
+        max_iterations=200, marginals=False, check_information=False, check_jacobians=False
+    )
     return solve_lm(graph, initial, config).values

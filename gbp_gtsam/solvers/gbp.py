@@ -14,6 +14,7 @@ from gbp_gtsam.gaussian import PIVOT_TOL, RANK_TOL
 from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngine
 from gbp_gtsam.solvers.graph import analyse, key_name
 from gbp_gtsam.solvers.identifiability import check_identifiable
+from gbp_gtsam.solvers.jacobian_check import check_jacobians
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
 from gbp_gtsam.solvers.sweeps import FactorSchedule
 
@@ -52,6 +53,8 @@ class GBPConfig:
             diagonal entry is rank-deficient (rounding noise is not information).
         check_information: before iterating, refuse variables that no factor can ever
             inform (:mod:`~gbp_gtsam.solvers.identifiability`).
+        check_jacobians: before iterating, compare user-written factors' Jacobians with a
+            finite difference (:mod:`~gbp_gtsam.solvers.jacobian_check`; warns).
     """
 
     max_iterations: int = 200
@@ -67,8 +70,19 @@ class GBPConfig:
     pivot_tolerance: float = PIVOT_TOL
     rank_tolerance: float = RANK_TOL
     check_information: bool = True
+    check_jacobians: bool = True
 
     def __post_init__(self) -> None:
+        for name in ("track_error", "check_information", "check_jacobians"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}={getattr(self, name)!r}; expected True or False")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed={self.seed!r}; expected an integer >= 0")
+        for name in ("damping", "dropout"):
+            if isinstance(getattr(self, name), bool) or not isinstance(
+                getattr(self, name), int | float
+            ):
+                raise ValueError(f"{name}={getattr(self, name)!r}; expected a number in [0, 1)")
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int):
             raise ValueError(f"max_iterations={self.max_iterations!r}; expected an integer >= 1")
         if self.max_iterations < 1:
@@ -176,6 +190,7 @@ def solve_gbp(
     _check_schedule(config.schedule, graph.size())
     if config.check_information:
         check_identifiable(graph, initial, variables, groups)
+    suspects = check_jacobians(graph, initial, config.seed) if config.check_jacobians else []
     engine = GBPEngine(
         variables,
         groups,
@@ -245,6 +260,8 @@ def solve_gbp(
         )
         if bad:
             reason += f"; beliefs still singular: {_key_list(bad)}"
+    if not converged:
+        reason += _diagnosis(history, suspects)
     engine.recentre()
     singular = tuple(int(k) for k in engine.deficient_keys())
     covs = engine.covariances()
@@ -261,6 +278,24 @@ def solve_gbp(
         reason=reason,
         singular_keys=singular,
     )
+
+
+def _diagnosis(history: list[IterationRecord], suspects: list) -> str:
+    """What a failed solve's history suggests: a growing step, suspicious Jacobians."""
+    out = ""
+    steps = [h.max_change for h in history[-20:]]
+    if len(steps) >= 10 and steps[-1] > 1e3 * max(min(steps), 1e-300) and steps[-1] > 1e3:
+        out += (
+            f"; the means are diverging (largest change {min(steps):.3g} -> {steps[-1]:.3g} "
+            "over the last iterations): try damping, or check the factors' Jacobians"
+        )
+    if suspects:
+        out += (
+            "; factor(s) "
+            + ", ".join(str(m.index) for m in suspects[:10])
+            + " have Jacobians that disagree with finite differences of their errors"
+        )
+    return out
 
 
 def _key_list(keys: list[int], limit: int = 10) -> str:

@@ -318,3 +318,13 @@ def _check_spaces(kind: FactorKind, var: Array, src: Array, variables: Variables
             f"it holds {held.get(got, 'a ' + str(got))} (slot {slot} of the kind is {sp!r}; "
             f"kinds work on vectors and on {', '.join(sorted(lie.GROUPS))})"
         )
+    for slot, d in enumerate(kind.dims):
+        have = np.asarray(variables.dims)[var[:, slot]]
+        wrong = np.flatnonzero(have != d)
+        if wrong.size:
+            r = int(wrong[0])
+            k = int(variables.keys[var[r, slot]])
+            raise ValueError(
+                f"factor {int(src[r])} ({kind.name}) expects a {d}-d value in slot {slot}, but "
+                f"{key_name(k)} holds a {int(have[r])}-d value"
+            )

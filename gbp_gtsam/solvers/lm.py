@@ -32,6 +32,7 @@ import numpy as np
 
 from gbp_gtsam.factors.kind import kind_of, read_slot
 from gbp_gtsam.solvers.graph import group_key
+from gbp_gtsam.solvers.jacobian_check import check_jacobians
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
 
 _NEAR_VARIABLE = re.compile(r"near variable\s+(\d+)")
@@ -94,6 +95,11 @@ class LMConfig:
     i.e. the undamped system at the optimum is singular. Variables in ``initial`` that no
     factor touches are rejected before solving."""
 
+    check_jacobians: bool = True
+    """Before solving, compare user-written factors' Jacobians with a finite difference
+    (:mod:`~gbp_gtsam.solvers.jacobian_check`; warns, and a failed solve's ``reason`` names
+    the suspects)."""
+
     ordering: gtsam.Ordering | None = None
     """Elimination ordering of the linear solves; ``None`` = COLAMD, computed once."""
 
@@ -109,8 +115,10 @@ class LMConfig:
     def __post_init__(self) -> None:
         if self.method not in ("python", "gtsam"):
             raise ValueError(f"method must be 'python' or 'gtsam', got {self.method!r}")
-        if self.max_iterations < 0:
-            raise ValueError(f"max_iterations must be >= 0, got {self.max_iterations}")
+        if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int):
+            raise ValueError(f"max_iterations must be an integer >= 1, got {self.max_iterations!r}")
+        if self.max_iterations < 1:
+            raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations}")
         if not self.lambda_factor > 1.0:
             raise ValueError(f"lambda_factor must be > 1, got {self.lambda_factor}")
         if not 0.0 <= self.lambda_min <= self.lambda_initial <= self.lambda_max:
@@ -118,8 +126,15 @@ class LMConfig:
                 "need 0 <= lambda_min <= lambda_initial <= lambda_max, got "
                 f"{self.lambda_min}, {self.lambda_initial}, {self.lambda_max}"
             )
-        if self.relative_tolerance < 0 or self.absolute_tolerance < 0:
-            raise ValueError("tolerances must be >= 0")
+        if not self.lambda_initial > 0.0:
+            raise ValueError(
+                f"lambda_initial must be > 0 (λ is scaled by lambda_factor), got "
+                f"{self.lambda_initial}"
+            )
+        for name in ("relative_tolerance", "absolute_tolerance", "step_tolerance"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
         if not 0.0 < self.min_diagonal <= self.max_diagonal:
             raise ValueError("need 0 < min_diagonal <= max_diagonal")
 
@@ -158,6 +173,8 @@ def _check_inputs(
         raise TypeError(f"graph must be a gtsam.NonlinearFactorGraph, got {type(graph).__name__}")
     if not isinstance(initial, gtsam.Values):
         raise TypeError(f"initial must be a gtsam.Values, got {type(initial).__name__}")
+    if graph.nrFactors() == 0:
+        raise ValueError("the graph has no factors: nothing to solve")
     keys = _graph_keys(graph)
     have = {int(k) for k in initial.keys()}
     missing = [k for k in keys if k not in have]
@@ -252,10 +269,20 @@ def _check_information(
     dims: dict[int, int],
     lin: gtsam.GaussianFactorGraph | None = None,
 ) -> None:
-    """Raise ``ValueError`` naming a key if the undamped system at ``values`` is singular."""
+    """Raise ``ValueError`` naming a key if the undamped system at ``values`` is singular.
+
+    The test is GTSAM's sparse elimination of the undamped system (scale-free: a prior of
+    σ = 1e15 still informs its variable); only when it fails are the variables without
+    any information found and named, from the exact Hessian diagonal.
+    """
     if lin is None:
         lin = graph.linearize(values)
-    diag = _hessian_diagonal(lin, keys, dims)
+    try:
+        lin.optimize()
+        return
+    except RuntimeError as exc:
+        failure = exc
+    diag = _exact_hessian_diagonal(lin, keys, dims)
     empty = [k for k in keys if np.any(diag[k] == 0.0)]
     if empty:
         detail = ", ".join(
@@ -263,16 +290,33 @@ def _check_information(
             for k in empty[:_MAX_KEYS_SHOWN]
         )
         raise ValueError(
-            f"variable(s) with no information at the optimum: {detail} (every whitened "
-            "Jacobian entry <= 1e-12); LM's damping hid this, the undamped system is singular"
-        )
-    try:
-        lin.optimize()
-    except RuntimeError as exc:
-        raise ValueError(
-            f"the undamped linear system at the optimum is singular near variable "
-            f"{_near_variable(exc)}: a variable (or a gauge direction) has no information"
-        ) from exc
+            f"variable(s) with no information at the optimum: {detail} (no factor's Jacobian "
+            "touches them); LM's damping hid this, the undamped system is singular"
+        ) from failure
+    raise ValueError(
+        f"the undamped linear system at the optimum is singular near variable "
+        f"{_near_variable(failure)}: a variable (or a gauge direction) has no information"
+    ) from failure
+
+
+def _exact_hessian_diagonal(
+    lin: gtsam.GaussianFactorGraph, keys: list[int], dims: dict[int, int]
+) -> dict[int, np.ndarray]:
+    """Diagonal of ``AᵀA`` per key from every factor's dense whitened Jacobian (no
+    threshold: :func:`_hessian_diagonal` drops entries ``|a| <= 1e-12``)."""
+    out = {k: np.zeros(dims[k]) for k in keys}
+    for i in range(lin.size()):
+        factor = lin.at(i)
+        if factor is None:
+            continue
+        a, _ = factor.jacobian()
+        offset = 0
+        for k in factor.keys():
+            d = dims[int(k)]
+            if int(k) in out:
+                out[int(k)] += np.sum(a[:, offset : offset + d] ** 2, axis=0)
+            offset += d
+    return out
 
 
 class _LazyMarginals:
@@ -302,12 +346,21 @@ class _LazyMarginals:
 # -- the two back ends ---------------------------------------------------------------------
 
 
+def _negligible(decrease: float, error: float, config: LMConfig) -> bool:
+    """Whether a decrease of the error (achieved or predicted) is within the tolerances:
+    at most ``relative_tolerance · error``, or at most ``absolute_tolerance`` *and* less than
+    half the error. (GTSAM's rule has no second condition: a problem whose whole cost is
+    below the absolute tolerance, e.g. a σ = 1e15 prior, never moved from its start.)"""
+    if decrease <= config.relative_tolerance * error:
+        return True
+    return decrease <= config.absolute_tolerance and decrease < 0.5 * error
+
+
 def _converged(before: float, after: float, config: LMConfig) -> bool:
-    """GTSAM's rule: stop when the decrease is within the absolute or relative tolerance."""
+    """Stop when the decrease of an accepted step is negligible (:func:`_negligible`)."""
     if after <= 0.0:
         return True
-    decrease = before - after
-    return decrease <= config.absolute_tolerance or decrease <= config.relative_tolerance * before
+    return _negligible(before - after, before, config)
 
 
 def _damping_graph(
@@ -427,8 +480,11 @@ def _solve_python(
     keys: list[int],
     dims: dict[int, int],
     initial_error: float,
-) -> tuple[gtsam.Values, list[IterationRecord], int, bool, gtsam.GaussianFactorGraph | None]:
-    """The Python-driven LM loop. Returns values, history, iterations, converged, lin."""
+) -> tuple[
+    gtsam.Values, list[IterationRecord], int, bool, gtsam.GaussianFactorGraph | None, str
+]:
+    """The Python-driven LM loop. Returns values, history, iterations, converged, lin and
+    how it ended in words."""
     if config.batched_kinds:
         graph = _BatchedGraph(graph)  # same linearize/error, kind factors batched
     values = gtsam.Values(initial)
@@ -439,11 +495,12 @@ def _solve_python(
     ordering = config.ordering
     history: list[IterationRecord] = []
     converged = False
+    reason = f"max_iterations ({config.max_iterations}) reached"
     iterations = 0
     lin: gtsam.GaussianFactorGraph | None = None  # linearisation at `values`, if current
     for iteration in range(1, config.max_iterations + 1):
         if error <= 0.0:
-            converged = True
+            converged, reason = True, "converged: zero error"
             break
         iterations = iteration
         lin = graph.linearize(values)
@@ -495,20 +552,37 @@ def _solve_python(
                     step = step * scale
                 break
             tol = max(config.absolute_tolerance, config.relative_tolerance * error)
-            if predicted <= tol:
-                converged = True  # the local model promises no further decrease
+            if _negligible(predicted, error, config):
+                # the damped model promises no further decrease; when the damping dwarfs a
+                # tiny Hessian (σ = 1e15: information 1e-30) that says nothing, so the
+                # undamped (Gauss–Newton) step decides
+                gn = _gauss_newton_step(lin, ordering, graph, values, error, zero, config)
+                if gn is None:
+                    converged = True
+                    reason = "converged: the linearised model predicts no further decrease"
+                    break
+                delta, new_values, new_error = gn
+                step = delta.vector()
+                accepted = True
                 break
             if math.isfinite(new_error) and new_error - error <= tol:
                 # the rejected step changed the error by no more than the tolerance
                 # (rounding at the optimum, or a kink): larger λ cannot gain more than
                 # that either (GTSAM's rule: stop searching λ when |Δerror| is that small)
                 converged = True
+                reason = "converged: a rejected step changed the error within the tolerance"
                 break
             # a λ far below its initial value damps nothing: restart the increase from
             # there instead of climbing back one factor per rejected solve
             lam = max(lam, config.lambda_initial) * config.lambda_factor
-            if lam > config.lambda_max:
-                break  # no decrease found even with the heaviest damping
+            if lam > config.lambda_max:  # no decrease found even with the heaviest damping
+                reason = (
+                    f"no step decreased the error, even at λ = {config.lambda_max:g}, though "
+                    "the linearised model predicted a decrease: a factor's Jacobian may not "
+                    "be the derivative of its error (gbp_gtsam.testing.assert_jacobians_match "
+                    "checks a kind's)"
+                )
+                break
         if config.verbose:
             status = "accepted" if accepted else "stopped"
             shown = new_error if accepted else error
@@ -525,8 +599,29 @@ def _solve_python(
         lam = max(lam / config.lambda_factor, config.lambda_min)
         if done:
             converged = True
+            reason = f"converged after {iteration} iterations"
             break
-    return values, history, iterations, converged, lin
+    return values, history, iterations, converged, lin, reason
+
+
+def _gauss_newton_step(lin, ordering, graph, values, error, zero, config):
+    """The undamped step, if it is not negligible and decreases the error: ``(delta,
+    values, error)``; else None (also when the undamped system is singular)."""
+    try:
+        delta = lin.optimize(ordering) if ordering is not None else lin.optimize()
+    except RuntimeError:
+        return None
+    step = delta.vector()
+    if not np.all(np.isfinite(step)):
+        return None
+    predicted = lin.error(zero) - lin.error(delta)
+    if _negligible(predicted, error, config):
+        return None
+    new_values = values.retract(delta)
+    new_error = graph.error(new_values)
+    if not (math.isfinite(new_error) and new_error < error):
+        return None
+    return delta, new_values, new_error
 
 
 def _solve_gtsam(
@@ -575,7 +670,13 @@ def _solve_gtsam(
         converged = graph.error(initial) <= 0.0
     else:
         before, after = last
-        converged = after >= before or _converged(before, after, config)
+        decrease = before - after
+        converged = (  # GTSAM's own rule
+            after >= before
+            or after <= 0.0
+            or decrease <= config.absolute_tolerance
+            or decrease <= config.relative_tolerance * before
+        )
     return values, history, iterations, converged
 
 
@@ -608,18 +709,28 @@ def solve_lm(
     """
     config = LMConfig() if config is None else config
     keys, initial_error = _check_inputs(graph, initial, config)
+    suspects = check_jacobians(graph, initial) if config.check_jacobians else []
     dims = {int(k): int(d) for k, d in initial.dims().items()}
     lin = None
     start = time.perf_counter()
     if config.method == "python":
-        values, history, iterations, converged, lin = _solve_python(
+        values, history, iterations, converged, lin, reason = _solve_python(
             graph, initial, config, keys, dims, initial_error
         )
         solver = "lm"
     else:
         values, history, iterations, converged = _solve_gtsam(graph, initial, config)
         solver = "gtsam-lm"
+        reason = (
+            "converged (GTSAM's criteria)"
+            if converged
+            else f"stopped by GTSAM's optimiser after {iterations} iterations"
+        )
     wall_time = time.perf_counter() - start
+    if not converged and suspects:
+        reason += "; factor(s) " + ", ".join(str(m.index) for m in suspects[:10]) + (
+            " have Jacobians that disagree with finite differences of their errors"
+        )
     bad = _nonfinite_keys(values, keys)
     if bad:
         raise ValueError(f"LM result is not finite for key(s) {_fmt_keys(bad)}")
@@ -633,4 +744,5 @@ def solve_lm(
         converged=converged,
         solver=solver,
         covariance_fn=_LazyMarginals(graph, values) if config.marginals else None,
+        reason=reason,
     )
