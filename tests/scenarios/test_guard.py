@@ -20,9 +20,14 @@ from gbp_gtsam.scenarios.run import ScenarioRunner, run_scenario
 
 #: The loop these regressions were found in (before the references' loop choices became
 #: the defaults): robots start at their target speed, the horizon arrives exactly on its
-#: waypoints, no tracking delay, new links need both radios.
+#: waypoints, no tracking delay, new links need both radios, obstacle distances from the
+#: robots' centres.
 LOOP_2026_12 = dict(
-    start_at_rest=False, horizon_speed="arrive", tracking_delay=0, link_handshake=True
+    start_at_rest=False,
+    horizon_speed="arrive",
+    tracking_delay=0,
+    link_handshake=True,
+    obstacle_from="centre",
 )
 
 
