@@ -44,6 +44,10 @@ Rules implemented (``PlannerConfig`` defaults as of the branch point in brackets
   on the other slot, the other slot integrated out: ``M = Λ_rr + C``,
   ``Λ_s = Λ_ss − Λ_sr M⁺ Λ_rs``, ``η_s = η_s − Λ_sr M⁺ (η_r + c)`` (symmetrised).
   The incoming message from a variable is its belief minus this factor's message to it.
+* **Memory across timesteps.** Every message persists from one timestep to the next
+  (dynamics factors; inter-robot factors of pairs still linked, with what their ends
+  heard); only the anchors' messages move with their targets. A timestep starts from the
+  beliefs of those messages.
 * **Beliefs**: sum of a variable's incoming messages. **Means**: ``Λ⁻¹η``, except that a
   belief whose Cholesky pivot ``j`` is ``<= 1e-12·Λ_jj`` or ``<= 1e-9·max_i Λ_ii``
   (rounding noise of a rank-deficient sum) keeps its whole previous mean.
@@ -57,32 +61,37 @@ Rules implemented (``PlannerConfig`` defaults as of the branch point in brackets
   stored, refreshed at every external pass while up (so what is kept is the last
   external pass's, taken from the beliefs that pass started from). When the link is
   **down** the end linearises at ``(μ_a, stored view of b)`` and uses the stored incoming
-  message (its own side stays fresh: "recompute"); an end that never heard the other
-  sends nothing (with zero incoming precision ``b`` is free and integrating it out leaves
-  nothing: ``Λ_s = λ j_a j_aᵀ (1 − j_bᵀ(j_b j_bᵀ)⁺ j_b) = 0``, unit-tested). Each end
-  decides silence (``ρ >= d_safe``) at its own linearisation point.
-* **Warm start.** A robot's first timestep: before anything else its dynamics messages are
-  the exact BP messages of its own anchored chain (two anchors + dynamics factors: a
-  tree, so one forward and one backward sweep), and its means are that chain's belief
-  means.
+  message (its own side stays fresh: "recompute"). Both ends of a link hear together
+  (up is symmetric); an end that never heard the other sends nothing (with zero
+  incoming precision ``b`` is free and integrating it out leaves nothing:
+  ``Λ_s = λ j_a j_aᵀ (1 − j_bᵀ(j_b j_bᵀ)⁺ j_b) = 0``, unit-tested). Each end decides
+  silence (``ρ >= d_safe``) at its own linearisation point.
+* **Warm start.** In the first timestep after a robot's spawn, before any pass, its
+  dynamics messages are the exact BP messages of its own anchored chain (two anchors +
+  dynamics factors: a tree, so one forward and one backward sweep), and its means are
+  that chain's belief means.
 * **Motion** (after the passes): the new state is the plan interpolated linearly between
   the two horizon variables bracketing ``dt_sim`` [0.1 s]. The horizon state's position
   moves ``u·min(v, dist)·dt_sim`` toward the goal (``dist``, ``u`` from the old horizon
-  position) unless it is more than ``1.2 v T`` from the new state's position (strict),
-  and its velocity becomes ``u·min(v, dist)`` in both cases. A robot has arrived once its
-  new state is within (``<``) the config's radius of its goal: a flag only (it keeps
-  planning; others still avoid it).
+  position) unless it is more than ``horizon_leash·v·T`` [1.2] from the new state's
+  position (strict), and its velocity becomes ``u·min(v, dist)`` in both cases (held or
+  not). A robot has arrived once its new state is within (``<``) the *config's* radius
+  of its goal (not its own): a flag only (it keeps planning and can be pushed off its
+  goal; others still avoid it). (The Simulator adds the plan's increment to the state,
+  ``state + plan(dt) − μ_0``; the same to ~1e-26 m, ``μ_0`` being anchored at 1e30.)
 
 Numerics: the Schur complements use a symmetric eigen-decomposition pseudo-inverse that
 drops eigenvalues ``<= 1e-12`` times the largest. For a positive semi-definite potential
 ``Λ`` and incoming ``C``, ``null(M) = null(Λ_rr) ∩ null(C)``; on ``null(Λ_rr)`` the blocks
-``Λ_sr`` and ``η_r`` vanish (PSD block property, ``η = Λ x⁰ − λ J h`` with ``J`` zero there)
-and a Gaussian message's ``c`` lies in the range of ``C``. So every right-hand side lies in
+``Λ_sr`` and ``η_r`` vanish (PSD block property; ``η = Λ x⁰ − λ Jᵀ h`` with ``J`` zero
+there) and a Gaussian message's ``c`` lies in the range of ``C``. So every right-hand side lies in
 ``range(M)`` and *any* generalised inverse gives the same message: the pseudo-inverse here
 and the engine's Cholesky with floored pivots ("marginalise", whose floored pivots only
 ever meet rounding-sized components) both integrate the free directions out, which carry
-nothing. Means are ``solve(Λ, η)`` directly, the fixed point of the engine's Newton step
-``μ + Λ⁻¹(η − Λμ)``. This costs nothing in agreement: both are exact to rounding.
+nothing. (The engine also zeroes message entries below 1e-12 of the factor's own block
+as cancellation noise; this reference does not, and measured no difference from it.)
+Means are ``solve(Λ, η)`` directly, which the engine's Newton step ``μ + Λ⁻¹(η − Λμ)``
+equals in exact arithmetic.
 """
 
 from __future__ import annotations
@@ -205,17 +214,37 @@ def psd_pinv(M: Array, rtol: float = PINV_RTOL) -> Array:
     return (V * inv[:, None, :]) @ V.transpose(0, 2, 1)
 
 
-def message(P: Array, q: Array, s: int, C: Array, c: Array) -> tuple[Array, Array]:
+def message(
+    P: Array, q: Array, s: int, C: Array, c: Array, inverse: str = "pinv", floor: float = 0.0
+) -> tuple[Array, Array]:
     """Message of binary potentials ``(P, q)`` ``(B, 8, 8), (B, 8)`` onto slot ``s`` (0 or
-    1) given the incoming ``(C, c)`` ``(B, 4, 4), (B, 4)`` on the other slot."""
+    1) given the incoming ``(C, c)`` ``(B, 4, 4), (B, 4)`` on the other slot.
+
+    ``inverse``: ``"pinv"`` (:func:`psd_pinv`) or ``"solve"`` (LU, for a non-singular
+    ``M`` only): the same message rounded differently (tests use it to measure how far
+    rounding alone moves a run). ``floor`` > 0: precision entries ``<= floor`` times the
+    largest entry of ``P``'s own block are set to zero, and ``η`` on rows left without
+    precision (the engine's cancellation-noise rule, ``docs/gbp.md`` "Cleaning", at
+    ``floor = 1e-12``)."""
     S = slice(4 * s, 4 * s + 4)
     R = slice(4 - 4 * s, 8 - 4 * s)
-    Minv = psd_pinv(P[:, R, R] + C)
+    M = P[:, R, R] + C
     Psr = P[:, S, R]
-    K = Psr @ Minv
-    lam = P[:, S, S] - K @ Psr.transpose(0, 2, 1)
-    eta = q[:, S] - (K @ (q[:, R] + c)[:, :, None])[:, :, 0]
-    return 0.5 * (lam + lam.transpose(0, 2, 1)), eta
+    rhs = np.concatenate([Psr.transpose(0, 2, 1), (q[:, R] + c)[:, :, None]], axis=2)
+    if inverse == "pinv":
+        X = psd_pinv(M) @ rhs
+    elif inverse == "solve":
+        X = np.linalg.solve(M, rhs)
+    else:
+        raise ValueError(f"inverse must be 'pinv' or 'solve', got {inverse!r}")
+    lam = P[:, S, S] - Psr @ X[:, :, :4]
+    lam = 0.5 * (lam + lam.transpose(0, 2, 1))
+    eta = q[:, S] - (Psr @ X[:, :, 4:])[:, :, 0]
+    if floor > 0.0:
+        thr = floor * np.abs(P[:, S, S]).max(axis=(1, 2))
+        lam = np.where(np.abs(lam) <= thr[:, None, None], 0.0, lam)
+        eta = np.where((lam != 0.0).any(axis=2), eta, 0.0)
+    return lam, eta
 
 
 def belief_means(lam: Array, eta: Array, previous: Array) -> tuple[Array, Array]:
@@ -301,6 +330,9 @@ class IndependentPlanner:
     """The distributed planner, rebuilt from its rules (see the module docstring)."""
 
     cfg: RefConfig = field(default_factory=RefConfig)
+    #: how Schur complements invert, and their noise floor (see :func:`message`)
+    inverse: str = "pinv"
+    floor: float = 0.0
 
     def __post_init__(self) -> None:
         c = self.cfg
@@ -352,12 +384,12 @@ class IndependentPlanner:
         q = np.zeros((1, 8))
         C, c = L0, e0  # what variable k tells factor k (forward sweep)
         for k in range(K - 1):
-            lam, eta = message(P[k : k + 1], q, 1, C[None], c[None])
+            lam, eta = message(P[k : k + 1], q, 1, C[None], c[None], self.inverse, self.floor)
             rob.dyn_lam[k, 1], rob.dyn_eta[k, 1] = lam[0], eta[0]
             C, c = lam[0], eta[0]
         C, c = LK, eK  # what variable k + 1 tells factor k (backward sweep)
         for k in range(K - 2, -1, -1):
-            lam, eta = message(P[k : k + 1], q, 0, C[None], c[None])
+            lam, eta = message(P[k : k + 1], q, 0, C[None], c[None], self.inverse, self.floor)
             rob.dyn_lam[k, 0], rob.dyn_eta[k, 0] = lam[0], eta[0]
             C, c = lam[0], eta[0]
         bl, be = self.chain_beliefs([rob])
@@ -481,8 +513,8 @@ class IndependentPlanner:
                 c0 = (be[:, :m] - dyn_eta[:, :, 0]).reshape(-1, 4)
                 C1 = (bl[:, 1:] - dyn_lam[:, :, 1]).reshape(-1, 4, 4)
                 c1 = (be[:, 1:] - dyn_eta[:, :, 1]).reshape(-1, 4)
-                l0, e0 = message(Pd, qd, 0, C1, c1)
-                l1, e1 = message(Pd, qd, 1, C0, c0)
+                l0, e0 = message(Pd, qd, 0, C1, c1, self.inverse, self.floor)
+                l1, e1 = message(Pd, qd, 1, C0, c0, self.inverse, self.floor)
                 dyn_lam = np.stack([l0, l1], axis=1).reshape(N, m, 2, 4, 4)
                 dyn_eta = np.stack([e0, e1], axis=1).reshape(N, m, 2, 4)
                 bl, be = beliefs()
@@ -506,7 +538,9 @@ class IndependentPlanner:
                 active, Pf, qf = inter_robot_potential(xa, xb, d_safe, c.sigma_interrobot)
                 sends = active & (up_f | heard)  # never heard: the other end is free
                 if sends.any():
-                    lam, eta = message(Pf[sends], qf[sends], e, C[sends], cv[sends])
+                    lam, eta = message(
+                        Pf[sends], qf[sends], e, C[sends], cv[sends], self.inverse, self.floor
+                    )
                     new_lam[sends, e], new_eta[sends, e] = lam, eta
                 active_ends += int(sends.sum())
                 stale_sends += int((sends & ~up_f).sum())

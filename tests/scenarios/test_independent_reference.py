@@ -32,6 +32,8 @@ from .independent_planner import IndependentPlanner, RefConfig
 
 #: the agreement asserted where rounding differences do not grow (measured: ~5e-12)
 TOL = 1e-9
+#: comms range (m); not the 7 m between neighbours on the start circle (rounding decides)
+R_COMMS = 6.8
 
 
 # -- the reference's own pieces -------------------------------------------------------------
@@ -216,7 +218,8 @@ def test_belief_means_keep_a_singular_belief_where_it_was():
 
 
 # -- the planner beside the reference --------------------------------------------------------
-SPAWNS = {30: ([-9.0, 1.0], [9.0, -1.0], None), 50: ([1.0, 9.5], [-1.0, -9.5], 0.8)}
+#: robots spawned mid-run (step: start, goal, radius); the second is smaller than the config
+SPAWNS = {30: ([-9.0, 1.0], [9.0, -1.0], None), 40: ([9.0, 3.0], [-2.0, 0.0], 0.8)}
 
 
 def _team(cls, cfg, eps: float = 0.0):
@@ -250,32 +253,43 @@ def _gap(a, b) -> float:
     )
 
 
-def _run(kw: dict, steps: int, twins: bool = False):
-    """Planner and reference side by side: per-step gaps (and, with ``twins``, how far
-    each moves from itself when the starts are shifted by 1e-12 m)."""
+def _rounding_twin(cfg: RefConfig) -> IndependentPlanner:
+    """The reference with its Schur complements solved by LU instead of its pseudo-inverse:
+    the same numbers, rounded another way."""
+    return IndependentPlanner(cfg, inverse="solve")
+
+
+def _run(kw: dict, steps: int, twins: tuple[str, ...] = ()):
+    """Planner and reference side by side. Returns per-step gaps ``{"ref": (steps,), ...}``
+    (``twins`` add the gaps of the planner to the reference with the engine's noise floor,
+    ``"floor"``, and of the reference to its :func:`_rounding_twin`, ``"twin"``), the
+    simulator and the reference. Topology and arrivals are asserted equal at every step."""
     sim = _team(Simulator, PlannerConfig(**kw))
     ref = _team(IndependentPlanner, RefConfig(**kw))
-    if twins:
-        sim_p = _team(Simulator, PlannerConfig(**kw), 1e-12)
-        ref_p = _team(IndependentPlanner, RefConfig(**kw), 1e-12)
-    gaps, own = [], []
+    others = {
+        "floor": _team(lambda c: IndependentPlanner(c, floor=1e-12), RefConfig(**kw)),
+        "twin": _team(_rounding_twin, RefConfig(**kw)),
+    }
+    others = {k: v for k, v in others.items() if k in twins}
+    gaps = {k: [] for k in ("ref", *others)}
     for t in range(steps):
         _step(sim, t)
         _step(ref, t)
-        gaps.append(_gap(sim, ref))
-        if twins:
-            _step(sim_p, t)
-            _step(ref_p, t)
-            own.append(max(_gap(sim, sim_p), _gap(ref, ref_p)))
+        gaps["ref"].append(_gap(sim, ref))
+        for k, x in others.items():
+            _step(x, t)
+            gaps[k].append(_gap(ref, x) if k == "twin" else _gap(sim, x))
         snap, rec = sim.links[-1][1], ref.records[-1]
         np.testing.assert_array_equal(snap.pairs, rec.pairs, err_msg=f"links at step {t}")
         np.testing.assert_array_equal(snap.up, rec.up, err_msg=f"up links at step {t}")
         np.testing.assert_array_equal(snap.radio_off, rec.radio_off, err_msg=f"radios at {t}")
         assert [r.arrived for r in sim.robots] == [r.arrived for r in ref.robots]
-    return (np.array(gaps), np.array(own)) if twins else np.array(gaps), sim, ref
+    return {k: np.array(v) for k, v in gaps.items()}, sim, ref
 
 
-def _exercised(ref: IndependentPlanner, gamma: float, leash_held: bool) -> None:
+def _exercised(
+    ref: IndependentPlanner, gamma: float, leash_held: bool, small_arrives: bool = True
+) -> None:
     """The run did what the comparison claims to cover."""
     recs = ref.records
     sets = [{tuple(p) for p in r.pairs.tolist()} for r in recs]
@@ -286,6 +300,8 @@ def _exercised(ref: IndependentPlanner, gamma: float, leash_held: bool) -> None:
     contacts = set().union(*(r.contacts for r in recs))
     assert {6, 7} <= contacts, "the robots spawned mid-run must interact"
     assert sum(r.active_ends for r in recs) > 1000
+    if small_arrives:  # (the tolerance is the config's radius, not the robot's 0.8 m)
+        assert next(r for r in ref.robots if r.rid == 7).arrived, "the 0.8 m robot arrives"
     stale = sum(r.stale_sends for r in recs)
     if gamma > 0:
         assert stale > 100, "radios must be off while robots are in contact"
@@ -306,61 +322,71 @@ LONG_RUNS = {
 }
 
 
+def _per_step(g: np.ndarray) -> str:
+    return f"largest {g.max():.2e} at step {int(np.argmax(g))}; per step: " + " ".join(
+        f"{x:.0e}" for x in g
+    )
+
+
 @pytest.mark.parametrize("name", list(LONG_RUNS))
 def test_planner_matches_independent_reference(name):
-    kw = dict(r_comms=7.0, seed=4, sigma_interrobot=0.3, T_horizon=4.0, **LONG_RUNS[name])
-    gaps, _, ref = _run(kw, 120)
-    worst = int(np.argmax(gaps))
-    assert gaps.max() < TOL, (
-        f"{name}: largest gap {gaps.max():.2e} at step {worst}; per step: "
-        + " ".join(f"{g:.0e}" for g in gaps)
-    )
+    """120 steps, every robot's state, horizon state and means: within 1e-9 of the
+    reference (measured: 1.6e-10 at one step of the γ = 0 run, ~4e-12 elsewhere), and
+    within 2e-11 of it once it also drops message entries below 1e-12 of the factor's
+    block as the engine does (measured: <= 5e-12 at every step)."""
+    kw = dict(r_comms=R_COMMS, seed=4, sigma_interrobot=0.3, T_horizon=4.0, **LONG_RUNS[name])
+    gaps, _, ref = _run(kw, 120, twins=("floor",))
+    assert gaps["ref"].max() < TOL, f"{name}: " + _per_step(gaps["ref"])
+    assert gaps["floor"].max() < 2e-11, f"{name} (noise floor): " + _per_step(gaps["floor"])
     _exercised(ref, kw["gamma"], leash_held="leash" in name)
 
 
 def test_default_configuration_parts_only_as_rounding_does():
-    """Paper defaults (σ_i = 0.01, T = 10 s), first timestep, ``n`` iterations: the
-    planner and the reference differ exactly as much as either differs from itself when
-    the starts move by 1e-12 m (ratio ~1.2 at every ``n``), while that
-    perturbation grows ~20x per iteration to metres at ``n = 10``: chaos, not semantics."""
-    ratios, growth = [], []
+    """Paper defaults (PlannerConfig()), first timestep, ``n`` iterations: the planner and
+    the reference differ as much as the reference differs from its rounding twin (ratio
+    1.0-1.5 at every ``n``), while that difference grows ~10x per iteration (to ~1e-4 m
+    at ``n = 10``): rounding amplified by undamped GBP, not semantics."""
+    ratios, spread = [], []
     for n in range(1, 11):
-        kw = dict(r_comms=7.0, T_I=n, T_E=n)
-        out = []
-        for cls, cfg in ((Simulator, PlannerConfig(**kw)), (IndependentPlanner, RefConfig(**kw))):
-            for eps in (0.0, 1e-12):
-                team = _team(cls, cfg, eps)
-                team.step()
-                out.append(team)
-        sim, sim_p, ref, ref_p = out
-        own = max(_gap(sim, sim_p), _gap(ref, ref_p))
-        gap = _gap(sim, ref)
+        kw = dict(T_I=n, T_E=n)
+        sim = _team(Simulator, PlannerConfig(**kw))
+        ref = _team(IndependentPlanner, RefConfig(**kw))
+        alt = _team(_rounding_twin, RefConfig(**kw))
+        for x in (sim, ref, alt):
+            x.step()
+        gap, own = _gap(sim, ref), _gap(ref, alt)
         if n <= 2:
             assert gap < 1e-10, (n, gap)
         ratios.append(gap / own)
-        growth.append(own)
+        spread.append(own)
     assert max(ratios) < 3.0, ratios
-    assert growth[-1] > 1e4 * growth[1], growth  # the instability that forbids 1e-9
+    assert spread[-1] > 1e4 * spread[0], spread  # the instability that forbids 1e-9
 
 
-def test_default_strengths_match_within_their_own_sensitivity():
+def test_default_strengths_match_within_their_rounding_spread(seed: int = 4, steps: int = 120):
     """The paper's factor strengths and horizon over 120 steps (one external iteration per
-    timestep, radios off 40 %): the gap stays within 4x of how far each implementation
-    moves from itself when the starts move by 1e-12 m (measured: ratio <= 2.9 over five
-    seeds, gaps 1e-10 .. 5e-9)."""
-    kw = dict(r_comms=7.0, seed=4, gamma=0.4, T_E=1)
-    (gaps, own), _, ref = _run(kw, 120, twins=True)
-    bound = np.maximum(TOL, 4.0 * own)
-    bad = np.flatnonzero(gaps > bound)
-    assert bad.size == 0, f"steps {bad.tolist()}: gaps {gaps[bad]}, own {own[bad]}"
-    _exercised(ref, 0.4, leash_held=False)
+    timestep, radios off 40 %): at every step the gap is within 3x of how far the
+    reference moves from its rounding twin (measured: ratio <= 2.5, gap <= 8e-11)."""
+    kw = dict(r_comms=R_COMMS, seed=seed, gamma=0.4, T_E=1)
+    gaps, _, ref = _run(kw, steps, twins=("twin",))
+    gap, own = gaps["ref"], gaps["twin"]
+    bad = np.flatnonzero(gap > np.maximum(TOL, 3.0 * own))
+    assert bad.size == 0, f"steps {bad.tolist()}: gaps {gap[bad]}, twin spread {own[bad]}"
+    _exercised(ref, 0.4, leash_held=False, small_arrives=False)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2, 3, 5])
 @pytest.mark.parametrize("name", ["gamma0.4", "gamma0.4-TE4-leash"])
 def test_planner_matches_independent_reference_more_seeds(name, seed):
-    kw = dict(r_comms=7.0, seed=seed, sigma_interrobot=0.3, T_horizon=4.0, **LONG_RUNS[name])
-    gaps, _, ref = _run(kw, 200)
-    assert gaps.max() < TOL, f"largest gap {gaps.max():.2e} at step {int(np.argmax(gaps))}"
+    kw = dict(r_comms=R_COMMS, seed=seed, sigma_interrobot=0.3, T_horizon=4.0, **LONG_RUNS[name])
+    gaps, _, ref = _run(kw, 200, twins=("floor",))
+    assert gaps["ref"].max() < TOL, _per_step(gaps["ref"])
+    assert gaps["floor"].max() < 2e-11, _per_step(gaps["floor"])
     _exercised(ref, kw["gamma"], leash_held="leash" in name)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2, 3, 5])
+def test_default_strengths_more_seeds(seed):
+    test_default_strengths_match_within_their_rounding_spread(seed, 200)
