@@ -88,10 +88,16 @@ there) and a Gaussian message's ``c`` lies in the range of ``C``. So every right
 ``range(M)`` and *any* generalised inverse gives the same message: the pseudo-inverse here
 and the engine's Cholesky with floored pivots ("marginalise", whose floored pivots only
 ever meet rounding-sized components) both integrate the free directions out, which carry
-nothing. (The engine also zeroes message entries below 1e-12 of the factor's own block
-as cancellation noise; this reference does not, and measured no difference from it.)
-Means are ``solve(Λ, η)`` directly, which the engine's Newton step ``μ + Λ⁻¹(η − Λμ)``
-equals in exact arithmetic.
+nothing. Means are ``solve(Λ, η)`` directly, which the engine's Newton step
+``μ + Λ⁻¹(η − Λμ)`` equals in exact arithmetic.
+
+Two options exist for the tests: ``floor=1e-12`` also applies the engine's
+cancellation-noise rule (message precision entries ``<= 1e-12`` of the factor's own block
+set to zero, ``docs/gbp.md`` "Cleaning"; off by default: it is a numerical choice, not a
+rule of the planner), and ``inverse="solve"`` solves the Schur complements by LU instead
+of the pseudo-inverse: the same messages rounded differently, to measure how far rounding
+alone moves a run.
+
 """
 
 from __future__ import annotations

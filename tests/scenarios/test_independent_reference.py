@@ -6,14 +6,22 @@ rule it implements). First its own pieces are checked against closed forms, then
 links coming and going, robots spawning mid-run and radios off, comparing every robot's
 state, horizon state and horizon means at every timestep.
 
-Why not at the paper's factor strengths over long runs: there undamped GBP is unstable.
-In the very first timestep of the default configuration a 1e-12 m change of one start
-position grows ~20x per iteration, in the planner and in the reference alike, so two
-correct implementations that round differently part after a few iterations
-(:func:`test_default_configuration_parts_only_as_rounding_does`). The long runs therefore
-use weaker inter-robot factors and a shorter horizon (``σ_i = 0.3``, ``T = 4 s``), where
-a 1e-12 perturbation stays ~1e-12, and the default strengths with one external
-iteration per timestep, bounded against each implementation's own sensitivity.
+Agreement, measured (2026-12-15, 120 steps, seed 4; five seeds in the slow variants):
+within 1.6e-10 everywhere (that one step of the γ = 0 run; ~4e-12 elsewhere), and within
+5e-12 once the reference also applies the engine's cancellation-noise floor: the 1.6e-10
+is the engine dropping message entries below 1e-12 of a factor's block, amplified at a
+sensitive step, not a rule of the planner.
+
+Why not at the paper's factor strengths over these runs: there undamped GBP amplifies
+rounding. In the first timestep of ``PlannerConfig()`` (six robots in contact) the
+reference differs from its own *rounding twin* (the same messages solved by LU instead of
+a pseudo-inverse) by 1.7e-12 after one iteration and 5.7e-5 m after ten, and the planner
+differs from the reference by as much (ratio 1.0-1.5 at every iteration count,
+:func:`test_default_configuration_parts_only_as_rounding_does`): correct implementations
+that round differently part at ~10x per iteration, and over a run by metres. The long
+runs therefore use weaker inter-robot factors and a 4 s horizon (``σ_i = 0.3``,
+``T = 4 s``), where rounding differences stay ~1e-12, and the paper's strengths with one
+external iteration per timestep, bounded by the reference's rounding spread.
 """
 
 from __future__ import annotations
@@ -122,9 +130,15 @@ def test_warm_start_is_the_anchored_chain():
     for k in range(1, K - 1):
         blk = cov[4 * (k - 1) : 4 * k, 4 * (k - 1) : 4 * k]
         np.testing.assert_allclose(np.linalg.inv(lam[0, k]), blk, rtol=1e-8, atol=1e-14)
+    # the planner with no iterations at all plans exactly its warm start
+    sim = Simulator(PlannerConfig(T_horizon=4.0, T_I=0, T_E=0))
+    sim.spawn([1.0, -2.0], [6.0, 1.0])
+    sim.robots[0].state = rob.state.copy()
+    sim.plan()
+    np.testing.assert_allclose(sim.robots[0].mean, rob.mean, atol=1e-9)
 
 
-def _inter_robot_setup(rng, d_safe=2.2, sigma=0.01):
+def _inter_robot_setup(d_safe=2.2, sigma=0.01):
     xa = np.array([[0.3, 0.1, 1.0, 0.2]])
     xb = np.array([[1.5, 0.9, -0.5, 0.4]])
     active, P, q = ref_mod.inter_robot_potential(xa, xb, np.array([d_safe]), sigma)
@@ -133,7 +147,7 @@ def _inter_robot_setup(rng, d_safe=2.2, sigma=0.01):
 
 def test_inter_robot_factor_jacobian_is_the_derivative():
     d_safe = 2.2
-    xa, xb, active, P, q = _inter_robot_setup(None)
+    xa, xb, active, P, q = _inter_robot_setup()
     assert active[0]
 
     def h(x):
@@ -153,7 +167,7 @@ def test_inter_robot_message_is_the_scalar_marginal():
     ``r ~ N(h0 + j_a (x_a − a0) + j_b (μ_b − b0), σ² + j_b Σ_b j_bᵀ)``."""
     rng = np.random.default_rng(7)
     sigma = 0.01
-    xa, xb, _, P, q = _inter_robot_setup(rng, sigma=sigma)
+    xa, xb, _, P, q = _inter_robot_setup(sigma=sigma)
     x0 = np.concatenate([xa[0], xb[0]])
     d_safe = 2.2
     rho = np.linalg.norm(x0[:2] - x0[4:6])
@@ -177,7 +191,7 @@ def test_singular_incoming_is_integrated_out():
     """With no information on the other end the factor sends nothing; with information
     on some directions only, the pseudo-inverse message is the limit of adding a vanishing
     prior ``εI`` on the free ones (what the engine's floored pivots compute)."""
-    _, _, _, P, q = _inter_robot_setup(None)
+    _, _, _, P, q = _inter_robot_setup()
     lam, eta = ref_mod.message(P, q, 0, np.zeros((1, 4, 4)), np.zeros((1, 4)))
     scale = np.abs(P).max()
     assert np.abs(lam).max() < 1e-12 * scale and np.abs(eta).max() < 1e-12 * np.abs(q).max()
