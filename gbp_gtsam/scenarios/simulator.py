@@ -82,9 +82,11 @@ class PlannerConfig:
     seed: int = 0
     solver: str = "gbp"
     record_gap: bool = False
-    #: a robot within this distance (m) of its goal has arrived (default: its radius)
+    #: a robot within this distance (m) of its goal has arrived (default: its own radius)
     arrive_tol: float | None = None
-    #: "stop" (stays, others still avoid it) or "despawn"
+    #: "stop": an arrived robot stays in the simulation and keeps planning with its
+    #: horizon at its goal (others still avoid it; it can be pushed aside and returns), or
+    #: "despawn": it leaves
     on_arrival: str = "stop"
     #: how the global path is followed: "local" (straight to the goal, the original
     #: planner), "wt" (waypoints are successive horizon targets), "pt" (wt + tracking factors)
@@ -104,8 +106,10 @@ class PlannerConfig:
     tracking_switch: str = "radius_or_passed"
     #: tracking factor corner rule (eq. 3): "printed", "toward_corner" or "magics"
     tracking_corner: str = "printed"
-    #: the horizon state stops advancing while it is more than this multiple of
-    #: ``v_target · T_horizon`` ahead of the robot (0: never, as gbpplanner and magics)
+    #: the horizon state's position stops advancing while it is more than this multiple
+    #: of ``v_target · T_horizon`` ahead of the robot (0: never, as gbpplanner and magics);
+    #: its velocity anchor stays ``u · speed``, so the plan still ends moving and the robot
+    #: keeps closing in rather than braking for a halted target
     horizon_leash: float = 1.2
     #: a new robot's chain (anchors + dynamics) is solved before its first iteration
     #: (see ``Simulator._warm_start``); False: its messages start at zero
@@ -1127,7 +1131,10 @@ class Simulator:
         )
         goal = np.stack([r.goal for r in robots])
         g = goal - state[:, :2]
-        at_goal = np.sqrt(g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1]) < cfg.tolerance
+        tol = (
+            np.array([r.radius for r in robots]) if cfg.arrive_tol is None else cfg.arrive_tol
+        )
+        at_goal = np.sqrt(g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1]) < tol
         keep = []
         for i, r in enumerate(robots):
             r.state = state[i]

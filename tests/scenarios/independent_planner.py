@@ -75,9 +75,9 @@ Rules implemented (``PlannerConfig`` defaults as of the branch point in brackets
   moves ``u·min(v, dist)·dt_sim`` toward the goal (``dist``, ``u`` from the old horizon
   position) unless it is more than ``horizon_leash·v·T`` [1.2] from the new state's
   position (strict), and its velocity becomes ``u·min(v, dist)`` in both cases (held or
-  not). A robot has arrived once its new state is within (``<``) the *config's* radius
-  of its goal (not its own): a flag only (it keeps planning and can be pushed off its
-  goal; others still avoid it). (The Simulator adds the plan's increment to the state,
+  not). A robot has arrived once its new state is within (``<``) its own radius of its
+  goal: a flag only (it keeps planning and can be pushed off its goal; others still avoid
+  it). (The Simulator adds the plan's increment to the state,
   ``state + plan(dt) − μ_0``; the same to ~1e-26 m, ``μ_0`` being anchored at 1e30.)
 
 Numerics: the Schur complements use a symmetric eigen-decomposition pseudo-inverse that
@@ -605,6 +605,6 @@ class IndependentPlanner:
             pos = rob.horizon[:2] + (0.0 if held else 1.0) * u * speed * c.dt_sim
             rob.horizon = np.concatenate([pos, u * speed])
             g = rob.goal - rob.state[:2]
-            if float(np.sqrt(g @ g)) < c.radius:
+            if float(np.sqrt(g @ g)) < rob.radius:
                 rob.arrived = True
         return held_ids

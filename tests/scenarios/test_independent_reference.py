@@ -314,7 +314,7 @@ def _exercised(
     contacts = set().union(*(r.contacts for r in recs))
     assert {6, 7} <= contacts, "the robots spawned mid-run must interact"
     assert sum(r.active_ends for r in recs) > 1000
-    if small_arrives:  # (the tolerance is the config's radius, not the robot's 0.8 m)
+    if small_arrives:  # (within its own 0.8 m radius of its goal)
         assert next(r for r in ref.robots if r.rid == 7).arrived, "the 0.8 m robot arrives"
     stale = sum(r.stale_sends for r in recs)
     if gamma > 0:
