@@ -12,12 +12,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 import pytest
-
-from gbp_gtsam.factors import InterRobotFactor
-from gbp_gtsam.solvers import GBPConfig, solve_gbp
-from gbp_gtsam.solvers.engine import GBPEngine
-from gbp_gtsam.solvers.identifiability import UnidentifiableError
-from tests.solvers.gbp_graphs import (
+from gbp_graphs import (
     X,
     gtsam_optimum,
     loopy_grid,
@@ -26,6 +21,11 @@ from tests.solvers.gbp_graphs import (
     range_graph,
     vector_chain,
 )
+
+from gbp_gtsam.factors import InterRobotFactor
+from gbp_gtsam.solvers import GBPConfig, solve_gbp
+from gbp_gtsam.solvers.engine import GBPEngine
+from gbp_gtsam.solvers.identifiability import UnidentifiableError
 
 UNIT2 = gtsam.noiseModel.Isotropic.Sigma(2, 1.0)
 ODO = gtsam.noiseModel.Diagonal.Sigmas(np.array([0.2, 0.2, 0.1]))
