@@ -43,7 +43,14 @@ CASES: list[tuple[str, str, dict, int, str | None, dict]] = [
     ),
     ("junction_wt", "junction", {"mode": "wt", "robots__count": 20}, 150, None, {}),
     ("junction_magics", "junction", {"mode": "pt", "robots__count": 12}, 100, "magics", {}),
-    ("complex_sp_pt", "complex", {"mode": "pt", "planner": "sp", "robots__count": 8}, 150, None, {}),
+    (
+        "complex_sp_pt",
+        "complex",
+        {"mode": "pt", "planner": "sp", "robots__count": 8},
+        150,
+        None,
+        {},
+    ),
     (
         "complex_rrt_wt",
         "complex",
