@@ -32,9 +32,9 @@ def main() -> None:
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--baseline-steps", type=int, default=0)
     args = ap.parse_args()
-    cfg = PlannerConfig(
-        radius=1.0, v_target=2.0, T_horizon=10.0, dt_sim=0.1, r_comms=20.0,
-        sigma_dynamics=0.1, sigma_interrobot=0.01, T_I=10, T_E=10, seed=2,
+    cfg = PlannerConfig.gbpplanner_circle(
+        dt=0.1, r_comms=20.0, sigma_dynamics=0.1, sigma_inter_robot=0.01,
+        internal_iterations=10, external_iterations=10, seed=2,
     )
     for n in args.robots:
         sim = circle_simulator(n, cfg)

@@ -31,8 +31,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--solver",
         choices=["gbp", "lm"],
-        default="gbp",
-        help="distributed GBP, or the centralised LM reference in the loop",
+        default=None,
+        help="distributed GBP, or the centralised LM reference in the loop (default: the "
+        "scenario's solver, gbp)",
     )
     run.add_argument(
         "--set",
@@ -40,8 +41,9 @@ def _parser() -> argparse.ArgumentParser:
         default=[],
         metavar="SECTION.KEY=VALUE",
         help="override any scenario value, validated like the file: e.g. "
-        "--set planning.damping=0.5 --set robots.radius=2 --set duration=30 "
-        "(VALUE is read as TOML: numbers, true/false, quoted or bare strings)",
+        "--set planning.damping=0.5 --set robots.radius=2 --set tracking.r_switch=5 "
+        "--set map.resolution=0.5 --set duration=30 (sections: map, robots, planning, "
+        "tracking; VALUE is read as TOML: numbers, true/false, quoted or bare strings)",
     )
     run.add_argument(
         "--preset",
@@ -132,10 +134,15 @@ def _experiment(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
 
 
 def _overrides(items: Sequence[str]) -> dict:
-    """``--set section.key=value`` items as :meth:`Scenario.replace` keywords."""
+    """``--set section.key=value`` items as :meth:`Scenario.replace` keywords.
+
+    The key is checked here (unknown or renamed keys name the new name); the value by the
+    scenario's validator in :meth:`Scenario.replace`, as a file's would be.
+    """
+    import dataclasses
     import tomllib
 
-    from gbp_gtsam.scenarios.config import ScenarioError
+    from gbp_gtsam.scenarios.params import SECTIONS, ScenarioError, unknown_key
 
     out: dict = {}
     for item in items:
@@ -148,12 +155,19 @@ def _overrides(items: Sequence[str]) -> dict:
         except tomllib.TOMLDecodeError:
             value = raw.strip()  # a bare word: a string
         section, dot, name = key.partition(".")
-        if dot and section not in ("robots", "planning"):
+        if not dot:
+            section, name = "", key
+        if section not in SECTIONS or not section and dot:
             raise ScenarioError(
-                f"--set {key}: unknown section {section!r}; expected robots.KEY, planning.KEY "
-                "or a top-level key (mode, planner, seed, duration, ...)"
+                f"--set {key}: unknown section {section!r}; expected "
+                + ", ".join(f"{s}.KEY" for s in SECTIONS if s)
+                + " or a top-level key (mode, planner, seed, duration, ...)"
             )
-        out[f"{section}__{name}" if dot else key] = value
+        names = [f.name for f in dataclasses.fields(SECTIONS[section])]
+        if name not in names:
+            where = f"{section}." if section else ""
+            raise ScenarioError(f"--set {unknown_key(where, name, names)}")
+        out[f"{section}__{name}" if section else name] = value
     return out
 
 
@@ -161,7 +175,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     parser = _parser()
     args = parser.parse_args(argv)
-    from gbp_gtsam.scenarios.config import ScenarioError, load_scenario, shipped_scenarios
+    from gbp_gtsam.scenarios.config import (
+        ScenarioError,
+        ScenarioWarning,
+        load_scenario,
+        shipped_scenarios,
+    )
 
     if args.command == "list":
         for name in shipped_scenarios():
@@ -187,38 +206,54 @@ def main(argv: Sequence[str] | None = None) -> int:
         ("duration", "duration"),
         ("robots", "robots__count"),
         ("comms_failure", "planning__comms_failure"),
+        ("solver", "solver"),
     ):
         value = getattr(args, key)
         if value is not None:
             changes[target] = value
+    if args.record_gap:
+        changes["record_gap"] = True
+    import warnings
+
     try:
         if args.preset:
             from gbp_gtsam.scenarios.presets import preset_changes
 
             changes.update(preset_changes(args.preset))
         changes.update(_overrides(args.set))
-        scenario = load_scenario(args.scenario)
-        if changes:
-            scenario = scenario.replace(**changes)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", ScenarioWarning)
+            scenario = load_scenario(args.scenario, check=not changes)
+            if changes:
+                scenario = scenario.replace(**changes)
     except ScenarioError as exc:
         print(f"gbp-gtsam: error: {exc}", file=sys.stderr)
         return 2
+    for w in {str(w.message): w for w in caught if w.category is ScenarioWarning}:
+        print(f"gbp-gtsam: warning: {w}", file=sys.stderr)
     if args.steps is not None and args.steps < 1:
         parser.error(f"--steps must be >= 1, got {args.steps}")
     from pathlib import Path
 
+    from gbp_gtsam.scenarios.planners import NoPathFound
     from gbp_gtsam.scenarios.run import run_scenario
 
     out = Path(args.out) if args.out else Path("runs") / scenario.name
-    m = run_scenario(
-        scenario,
-        out,
-        solver=args.solver,
-        steps=args.steps,
-        record_gap=args.record_gap,
-        progress=not args.no_progress,
-        gif=not args.no_gif,
-    )
+    try:
+        m = run_scenario(
+            scenario,
+            out,
+            steps=args.steps,
+            progress=not args.no_progress,
+            gif=not args.no_gif,
+        )
+    except NoPathFound as exc:  # RRT*'s budget ran out for a goal the map connects
+        print(
+            f"gbp-gtsam: error: {scenario.source}: planner = {scenario.planner!r} found no "
+            f"global path within its budget: {exc}; try another seed or planner",
+            file=sys.stderr,
+        )
+        return 2
     keys = (
         "scenario",
         "mode",

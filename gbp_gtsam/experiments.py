@@ -552,12 +552,12 @@ class DistributedVsCentralised:
         ("circle: 4 robots meeting", "circle", 25,
          (("robots__count", 4), ("robots__circle_radius", 6.0))),
         ("junction PT: 12 robots", "junction", 120,
-         (("mode", "pt"), ("robots__count", 12), ("planning__tracking_jacobian", "exact"))),
+         (("mode", "pt"), ("robots__count", 12), ("tracking__tracking_jacobian", "exact"))),
         ("complex SP PT: 10 robots", "complex", 150,
          (("mode", "pt"), ("planner", "sp"), ("robots__count", 10),
-          ("planning__tracking_jacobian", "exact"))),
+          ("tracking__tracking_jacobian", "exact"))),
         ("junction PT, paper's Jacobian", "junction", 120,
-         (("mode", "pt"), ("robots__count", 12), ("planning__tracking_jacobian", "paper"))),
+         (("mode", "pt"), ("robots__count", 12), ("tracking__tracking_jacobian", "paper"))),
     )
     #: (label, planner settings) of the frozen runs
     frozen_settings: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = (

@@ -37,7 +37,7 @@ def test_dot_has_every_variable_factor_and_edge():
 
 
 def test_planner_joint_graph_exports_with_kind_names():
-    sim = Simulator(PlannerConfig(T_horizon=2.0))
+    sim = Simulator(PlannerConfig.gbpplanner_circle(horizon=2.0))
     sim.spawn([-3.0, 0.0], [3.0, 0.0])
     sim.spawn([3.0, 0.2], [-3.0, 0.2])
     sim.step()

@@ -34,12 +34,12 @@ _BUILT_IN = frozenset(
     {
         "radius",
         "v_target",
-        "T_horizon",
+        "horizon",
         "sigma_pose",
         "sigma_dynamics",
-        "sigma_interrobot",
+        "sigma_inter_robot",
         "sigma_obstacle",
-        "d_obstacle",
+        "obstacle_distance",
         "seed",
         "guard_speed_factor",
         "guard_margin",
@@ -82,7 +82,8 @@ def frozen_copy(sim: Simulator, **config: object) -> Simulator:
             "and factors from them (make a new Simulator)"
         )
     s = copy.deepcopy(sim)
-    changes = {"T_I": 1, "T_E": 1, "gamma": 0.0, "record_gap": False, **config}
+    changes = {"internal_iterations": 1, "external_iterations": 1, "comms_failure": 0.0,
+               "record_gap": False, **config}
     s.cfg = dataclasses.replace(s.cfg, **changes)
     s._options = dataclasses.replace(
         s._options,

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from gbp_gtsam.scenarios.params import section_of
+
 #: The references' common loop: where both do the same thing and our defaults differ.
 _REFERENCES = {
     "horizon_leash": 0.0,
@@ -31,7 +33,8 @@ _REFERENCES = {
     "obstacle_from": "centre",
 }
 
-#: planning settings per preset (keys of :class:`~gbp_gtsam.scenarios.config.PlanningSpec`)
+#: settings per preset (keys of :class:`~gbp_gtsam.scenarios.params.PlanningSpec` or
+#: :class:`~gbp_gtsam.scenarios.params.TrackingSpec`; each name is in one section)
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "magics": {
@@ -61,9 +64,9 @@ def preset_changes(name: str) -> dict[str, Any]:
     """
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; expected one of {', '.join(PRESETS)}")
-    return {f"planning__{k}": v for k, v in PRESETS[name].items()}
+    return {f"{section_of(k)}__{k}": v for k, v in PRESETS[name].items()}
 
 
 def apply_preset(scenario: Any, name: str) -> Any:
-    """``scenario`` with preset ``name``'s planning settings (validated like a file)."""
+    """``scenario`` with preset ``name``'s settings (validated like a file)."""
     return scenario.replace(**preset_changes(name))

@@ -33,59 +33,29 @@ from gbp_gtsam.provenance import versions
 from gbp_gtsam.scenarios.config import Scenario
 from gbp_gtsam.scenarios.guard import FLAGS, RunDivergedError
 from gbp_gtsam.scenarios.metrics import compute_run_metrics
-from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
+from gbp_gtsam.scenarios.params import section_of
+from gbp_gtsam.scenarios.planner_config import PlannerConfig
+from gbp_gtsam.scenarios.simulator import Simulator
 
 Array = np.ndarray
 
 
-def planner_config(scenario: Scenario, solver: str = "gbp", record_gap: bool = False):
-    """The :class:`PlannerConfig` of a scenario (SI units)."""
-    r, p = scenario.robots, scenario.planning
-    return PlannerConfig(
-        radius=r.radius,
-        v_target=r.v_target,
-        T_horizon=p.horizon,
-        dt_sim=p.dt,
-        r_comms=p.r_comms,
-        gamma=p.comms_failure,
-        T_I=p.internal_iterations,
-        T_E=p.external_iterations,
-        schedule=p.schedule,
-        sigma_pose=p.sigma_pose,
-        sigma_dynamics=p.sigma_dynamics,
-        sigma_interrobot=p.sigma_inter_robot,
-        sigma_obstacle=p.sigma_obstacle,
-        d_obstacle=p.obstacle_distance,
-        obstacle_from=p.obstacle_from,
-        d_safe_multiplier=p.safety_multiplier,
-        seed=scenario.seed,
-        solver=solver,
-        record_gap=record_gap,
-        on_arrival="despawn" if r.despawn else "stop",
-        mode=scenario.mode,
-        waypoint_threshold=p.waypoint_threshold,
-        sigma_tracking=p.sigma_tracking,
-        damping=p.damping,
-        inter_robot_damping=None if p.inter_robot_damping < 0 else p.inter_robot_damping,
-        obstacle_damping=None if p.obstacle_damping < 0 else p.obstacle_damping,
-        horizon_leash=p.horizon_leash,
-        warm_start=p.warm_start,
-        motion=p.motion,
-        guard_speed_factor=p.guard_speed_factor,
-        tracking_jacobian=p.tracking_jacobian,
-        tracking_switch=p.tracking_switch,
-        tracking_corner=p.tracking_corner,
-        r_switch=p.r_switch,
-        d_a=p.d_a,
-        s_v=p.s_v,
-        external_updates=p.external_updates,
-        horizon_speed=p.horizon_speed,
-        start_at_rest=p.start_at_rest,
-        tracking_delay=p.tracking_delay,
-        down_link=p.down_link,
-        link_handshake=p.link_handshake,
-        comms_failure_model=p.comms_failure_model,
-    )
+def planner_config(scenario: Scenario) -> PlannerConfig:
+    """The :class:`PlannerConfig` of a scenario (its sections' values; SI units)."""
+    return PlannerConfig.from_scenario(scenario)
+
+
+def with_planner(scenario: Scenario, **planner: Any) -> Scenario:
+    """``scenario`` with :class:`PlannerConfig` fields changed (each in its own section).
+
+    Raises:
+        ScenarioError: an unknown or renamed name, or a bad value (validated like a file).
+    """
+    changes = {}
+    for name, value in planner.items():
+        section = section_of(name)
+        changes[f"{section}__{name}" if section else name] = value
+    return scenario.replace(**changes) if changes else scenario
 
 
 @dataclass
@@ -133,18 +103,26 @@ class ScenarioRunner:
     def __init__(
         self,
         scenario: Scenario,
-        solver: str = "gbp",
-        record_gap: bool = False,
+        solver: str | None = None,
+        record_gap: bool | None = None,
         **planner: Any,
     ) -> None:
-        """``planner``: :class:`PlannerConfig` fields to override (e.g. ``warm_start=False``)."""
+        """``solver``, ``record_gap`` (None: the scenario's) and ``planner``:
+        :class:`PlannerConfig` fields to override (e.g. ``warm_start=False``); the
+        overrides land in :attr:`scenario`, validated like a file."""
+        if solver is not None:
+            planner["solver"] = solver
+        if record_gap is not None:
+            planner["record_gap"] = record_gap
+        scenario = with_planner(scenario, **planner)
         self.scenario = scenario
         self.rng = np.random.default_rng(scenario.seed)
-        self.config = dataclasses.replace(planner_config(scenario, solver, record_gap), **planner)
+        self.config = planner_config(scenario)
         world = scenario.map
-        has_obstacles = world.tiles is not None or world.polygons or world.boxes or world.walled
         self.field = (
-            world.distance_field(scenario.planning.map_resolution) if has_obstacles else None
+            world.distance_field(scenario.map_spec.resolution)
+            if scenario.has_obstacles()
+            else None
         )
         self.sim = Simulator(self.config, self.field, bounds=tuple(world.bounds))
         #: how the run ended: "completed" (duration or every robot arrived) or
@@ -216,7 +194,7 @@ class ScenarioRunner:
 
     def run(self, steps: int | None = None, progress: Callable[[int, int], None] | None = None):
         """Run ``steps`` timesteps (default: the scenario's duration) or until all arrived."""
-        n = steps if steps is not None else math.ceil(self.scenario.duration / self.config.dt_sim)
+        n = steps if steps is not None else math.ceil(self.scenario.duration / self.config.dt)
         self._spawn_due()
         if not self.sim.trajectory:
             self.sim._record()
@@ -291,9 +269,9 @@ def run_scenario(
     scenario: Scenario,
     out: str | Path | None = None,
     *,
-    solver: str = "gbp",
+    solver: str | None = None,
     steps: int | None = None,
-    record_gap: bool = False,
+    record_gap: bool | None = None,
     progress: bool = True,
     plots: bool = True,
     gif: bool = True,
@@ -301,10 +279,13 @@ def run_scenario(
 ) -> dict[str, Any]:
     """Run ``scenario``; write results into ``out`` (if given); return the metrics dict.
 
-    ``planner``: :class:`PlannerConfig` fields to override beyond the scenario's.
+    ``solver``, ``record_gap`` (None: the scenario's) and ``planner``
+    (:class:`PlannerConfig` fields) override the scenario's values; ``metrics["config"]``
+    holds the values the run used.
     """
     t0 = time.perf_counter()
     runner = ScenarioRunner(scenario, solver, record_gap, **(planner or {}))
+    scenario, solver = runner.scenario, runner.scenario.solver
     rec = runner.run(steps, progress_bar(progress, f"{scenario.name} "))
     wall = time.perf_counter() - t0
     m = compute_run_metrics(rec.positions, rec.radii, rec.times, scenario.map, rec.paths)
@@ -339,8 +320,7 @@ def run_scenario(
         "simulated_s": round(runner.sim.time, 9),
         "wall_time_s": wall,
         "versions": versions(),
-        "scenario_config": scenario.to_dict(),
-        "planner_config": dataclasses.asdict(runner.config),
+        "config": scenario.to_dict(),
         **m.to_dict(),
         "gap_max": max(rec.gaps) if rec.gaps else None,
         "gaps": rec.gaps or None,

@@ -18,7 +18,6 @@ factor identity.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -37,8 +36,8 @@ from gbp_gtsam.factors import (
     TrackingFactor,
 )
 from gbp_gtsam.factors.kind import Linearization, Params
-from gbp_gtsam.gaussian import RANK_TOL
 from gbp_gtsam.scenarios.guard import Guard, RunDivergedError
+from gbp_gtsam.scenarios.planner_config import PlannerConfig
 from gbp_gtsam.scenarios.recording import EMPTY, LinkSnapshot, link_snapshot
 from gbp_gtsam.scenarios.robots import (
     Robot,
@@ -50,178 +49,9 @@ from gbp_gtsam.scenarios.robots import (
 )
 from gbp_gtsam.solvers.engine import _NOISE, EngineOptions, GBPDivergenceError, GBPEngine
 from gbp_gtsam.solvers.graph import FactorGroup, Variables
-from gbp_gtsam.solvers.schedule import SCHEDULES, schedule
+from gbp_gtsam.solvers.schedule import schedule
 
 Array = np.ndarray
-
-
-@dataclass(frozen=True)
-class PlannerConfig:
-    """Parameters of the distributed planner (SI units: m, s, m/s)."""
-
-    radius: float = 1.0
-    v_target: float = 2.0
-    T_horizon: float = 10.0
-    dt_sim: float = 0.1
-    r_comms: float = 20.0
-    #: probability that a robot's radio is off for a whole timestep
-    gamma: float = 0.0
-    T_I: int = 10
-    T_E: int = 10
-    schedule: str = "interleave-evenly"
-    sigma_pose: float = 1e-15
-    sigma_dynamics: float = 0.1
-    sigma_interrobot: float = 0.01
-    sigma_obstacle: float = 0.005
-    #: obstacle activation distance d_o (m), ObstacleFactor mode "sdf"
-    d_obstacle: float = 2.0
-    #: d_obstacle counts from the robot's "edge" (its radius off the distance field) or
-    #: its "centre" (the factor then only wakes once a robot of radius >= d_o touches)
-    obstacle_from: str = "edge"
-    d_safe_multiplier: float = 2.2
-    seed: int = 0
-    solver: str = "gbp"
-    record_gap: bool = False
-    #: a robot within this distance (m) of its goal has arrived (default: its own radius)
-    arrive_tol: float | None = None
-    #: "stop": an arrived robot stays in the simulation and keeps planning with its
-    #: horizon at its goal (others still avoid it; it can be pushed aside and returns), or
-    #: "despawn": it leaves
-    on_arrival: str = "stop"
-    #: how the global path is followed: "local" (straight to the goal, the original
-    #: planner), "wt" (waypoints are successive horizon targets), "pt" (wt + tracking factors)
-    mode: str = "local"
-    #: the horizon state has reached a waypoint within this distance (m)
-    waypoint_threshold: float = 1.0
-    sigma_tracking: float = 0.15
-    #: tracking factor: waypoint switch radius, pull saturation, forward-pull divisor
-    r_switch: float = 1.0
-    d_a: float = 2.0
-    s_v: float = 5.0
-    #: tracking factor Jacobian: "paper" (eq. 5, sign toward the path) or "exact"
-    tracking_jacobian: str = "paper"
-    #: tracking factor segment switch: "radius" (the paper's rule) or "radius_or_passed"
-    #: (also once past the segment's end; without it a variable that cut a corner by more
-    #: than r_switch stays on the old segment's line and the robot stalls)
-    tracking_switch: str = "radius_or_passed"
-    #: tracking factor corner rule (eq. 3): "printed", "toward_corner" or "magics"
-    tracking_corner: str = "printed"
-    #: the horizon state's position stops advancing while it is more than this multiple
-    #: of ``v_target · T_horizon`` ahead of the robot (0: never, as gbpplanner and magics);
-    #: its velocity anchor stays ``u · speed``, so the plan still ends moving and the robot
-    #: keeps closing in rather than braking for a halted target
-    horizon_leash: float = 1.2
-    #: a new robot's chain (anchors + dynamics) is solved before its first iteration
-    #: (see ``Simulator._warm_start``); False: its messages start at zero
-    warm_start: bool = True
-    #: how the current state moves in a timestep: "interpolate" (the plan at ``dt_sim``
-    #: seconds ahead) or "first_step" (gbpplanner and magics: ``(dt_sim / t0)·(μ_1 − μ_0)``,
-    #: which extrapolates the first increment when ``dt_sim > t0``); equal for
-    #: ``dt_sim <= t0``
-    motion: str = "interpolate"
-    #: message damping α in [0, 1) of every factor (the paper and both references: 0)
-    damping: float = 0.0
-    #: damping of the inter-robot messages only (None: ``damping``); damping them alone
-    #: keeps every robot's internal iterations as they are
-    inter_robot_damping: float | None = None
-    #: damping of the obstacle messages only (None: ``damping``)
-    obstacle_damping: float | None = None
-    #: a belief's pivot below this fraction of its largest diagonal entry is rounding
-    #: noise: the belief is rank-deficient and keeps its mean (``gaussian.RANK_TOL``)
-    rank_tolerance: float = RANK_TOL
-    # -- the loop's choices, named against the references (docs/reproducing.md) --------
-    #: which factors an external iteration updates: "inter_robot" (magics, ours) or "all"
-    #: (gbpplanner: its external pass updates the robot's own factors too)
-    external_updates: str = "inter_robot"
-    #: the horizon state's speed toward its waypoint: "exponential" (gbpplanner, magics:
-    #: ``min(v, distance)`` m/s, slowing within ``v`` metres) or "arrive"
-    #: (``min(v, distance / dt)``: at ``v`` until it lands on the waypoint)
-    horizon_speed: str = "exponential"
-    #: robots start at rest (gbpplanner, magics) or at their target speed (False)
-    start_at_rest: bool = True
-    #: a new robot's tracking factors stay off for this many internal iterations (magics: 10)
-    tracking_delay: int = 10
-    #: a link whose radios are not both on: its copies "recompute" their message from the
-    #: robot's fresh belief and the stale view (magics, ours) or "freeze" (gbpplanner)
-    down_link: str = "recompute"
-    #: a new inter-robot factor needs both radios on (True), or is created for every
-    #: pair in range whatever the radios (False: both references)
-    link_handshake: bool = False
-    #: radios off in a timestep: "bernoulli" (each with probability γ: magics) or "exact"
-    #: (exactly round(γ N) robots: gbpplanner)
-    comms_failure_model: str = "bernoulli"
-    #: the guard flags a robot faster than this multiple of ``v_target`` ("diverged")
-    guard_speed_factor: float = 3.0
-    #: ... or more than this far (m) outside the map's bounds ("off_map")
-    guard_margin: float = 10.0
-
-    def __post_init__(self) -> None:
-        for name in ("radius", "v_target", "T_horizon", "dt_sim", "r_comms"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"PlannerConfig.{name} must be positive, got {v}")
-        if not 0.0 <= self.gamma <= 1.0:
-            raise ValueError(f"PlannerConfig.gamma must be in [0, 1], got {self.gamma}")
-        if self.T_I < 0 or self.T_E < 0:
-            raise ValueError(f"T_I and T_E must be >= 0, got {self.T_I}, {self.T_E}")
-        if self.schedule not in SCHEDULES:
-            raise ValueError(
-                f"unknown schedule {self.schedule!r}; valid schedules: {', '.join(SCHEDULES)}"
-            )
-        if self.solver not in ("gbp", "lm"):
-            raise ValueError(f"solver must be 'gbp' or 'lm', got {self.solver!r}")
-        if self.on_arrival not in ("stop", "despawn"):
-            raise ValueError(f"on_arrival must be 'stop' or 'despawn', got {self.on_arrival!r}")
-        if self.d_safe_multiplier <= 0:
-            raise ValueError("d_safe_multiplier must be positive")
-        for name in ("damping", "inter_robot_damping", "obstacle_damping"):
-            v = getattr(self, name)
-            if v is not None and not (math.isfinite(v) and 0.0 <= v < 1.0):
-                raise ValueError(f"PlannerConfig.{name} must be in [0, 1), got {v}")
-        if not (math.isfinite(self.rank_tolerance) and 0.0 <= self.rank_tolerance < 1.0):
-            raise ValueError(
-                f"PlannerConfig.rank_tolerance must be in [0, 1), got {self.rank_tolerance}"
-            )
-        for name, allowed in (
-            ("external_updates", ("inter_robot", "all")),
-            ("horizon_speed", ("exponential", "arrive")),
-            ("down_link", ("recompute", "freeze")),
-            ("comms_failure_model", ("bernoulli", "exact")),
-            ("obstacle_from", ("edge", "centre")),
-        ):
-            if getattr(self, name) not in allowed:
-                raise ValueError(
-                    f"PlannerConfig.{name} must be one of {', '.join(allowed)}, got "
-                    f"{getattr(self, name)!r}"
-                )
-        if isinstance(self.tracking_delay, bool) or not (
-            isinstance(self.tracking_delay, int) and self.tracking_delay >= 0
-        ):
-            raise ValueError(f"PlannerConfig.tracking_delay must be an integer >= 0, got "
-                             f"{self.tracking_delay!r}")
-        if self.motion not in ("interpolate", "first_step"):
-            raise ValueError(
-                f"motion must be 'interpolate' or 'first_step', got {self.motion!r}"
-            )
-        if not (math.isfinite(self.horizon_leash) and self.horizon_leash >= 0):
-            raise ValueError(f"PlannerConfig.horizon_leash must be >= 0, got {self.horizon_leash}")
-        if self.mode not in ("local", "wt", "pt"):
-            raise ValueError(f"mode must be 'local', 'wt' or 'pt', got {self.mode!r}")
-        for name in (
-            "waypoint_threshold",
-            "sigma_tracking",
-            "r_switch",
-            "d_a",
-            "s_v",
-            "guard_speed_factor",
-        ):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"PlannerConfig.{name} must be positive, got {v}")
-
-    @property
-    def tolerance(self) -> float:
-        return self.radius if self.arrive_tol is None else self.arrive_tol
 
 
 @dataclass(frozen=True)
@@ -340,7 +170,7 @@ class Simulator:
             bounds = tuple(float(v) for v in field.extent)
         #: flags robots whose state is not physical (see :mod:`gbp_gtsam.scenarios.guard`)
         self.guard = Guard(config.guard_speed_factor, bounds, config.guard_margin)
-        self.t0, self.steps = horizon_timesteps(config.radius, config.v_target, config.T_horizon)
+        self.t0, self.steps = horizon_timesteps(config.radius, config.v_target, config.horizon)
         self.K = int(self.steps.size)
         self.dts = step_dts(self.t0, self.steps)
         self.rng = np.random.default_rng(config.seed)
@@ -361,12 +191,12 @@ class Simulator:
         self._snapshot = EMPTY  # the last plan's links and radios (recording.py)
         self.pose = PoseFactor(sigma=config.sigma_pose)
         self.dynamics = DynamicsFactor(sigma=config.sigma_dynamics)
-        self.inter = InterRobotFactor(sigma=config.sigma_interrobot)
+        self.inter = InterRobotFactor(sigma=config.sigma_inter_robot)
         self.seen_kind = SeenInterRobot(self.inter)
         self.obstacle = (
             ObstacleFactor(
                 field,
-                d_o=config.d_obstacle,
+                d_o=config.obstacle_distance,
                 sigma=config.sigma_obstacle,
                 offset=config.radius if config.obstacle_from == "edge" else 0.0,
             )
@@ -424,7 +254,7 @@ class Simulator:
                 start,
                 goal,
                 self.cfg.v_target,
-                self.cfg.T_horizon,
+                self.cfg.horizon,
                 start_velocity=not self.cfg.start_at_rest,
             )
             rob = Robot(
@@ -441,7 +271,7 @@ class Simulator:
             current, horizon, means, waypoint, seg = initial_on_path(
                 path,
                 self.cfg.v_target,
-                self.cfg.T_horizon,
+                self.cfg.horizon,
                 self.steps,
                 start_velocity=not self.cfg.start_at_rest,
             )
@@ -595,7 +425,7 @@ class Simulator:
         send[:, 0] = alive
         radii = np.array([r.radius for r in self.robots])
         d_safe = self.inter.safety_distance(
-            radii[table.a[slots]], radii[table.b[slots]], self.cfg.d_safe_multiplier
+            radii[table.a[slots]], radii[table.b[slots]], self.cfg.safety_multiplier
         )
         return {
             "rows": rows,
@@ -952,7 +782,10 @@ class Simulator:
         near = _NearCopies(
             len(self.robots), self.K, links.a, links.b, reach2, ~links.up, seen
         )
-        internal, external = schedule(self.cfg.schedule, self.cfg.T_I, self.cfg.T_E)
+        cfg = self.cfg
+        internal, external = schedule(
+            cfg.schedule, cfg.internal_iterations, cfg.external_iterations
+        )
         # internal passes: the pose anchors' messages are their (fixed) potentials, set
         # by the carry-over, so they have nothing to recompute; gbpplanner's external
         # passes update the robots' own factors too (external_updates = "all")
@@ -1072,7 +905,7 @@ class Simulator:
     def _radios(self, N: int) -> Array:
         """This timestep's radios ``(N,)`` (True = on): each off with probability γ
         ("bernoulli"), or exactly ``round(γ N)`` of them, chosen at random ("exact")."""
-        gamma = self.cfg.gamma
+        gamma = self.cfg.comms_failure
         if gamma <= 0 or N == 0:
             return np.ones(N, bool)
         if self.cfg.comms_failure_model == "bernoulli":
@@ -1088,10 +921,10 @@ class Simulator:
         raise KeyError(label)
 
     def step(self) -> None:
-        """Advance the simulation by ``dt_sim``: :meth:`plan`, then move the robots."""
+        """Advance the simulation by ``dt``: :meth:`plan`, then move the robots."""
         self.plan()
         self._advance()
-        self.time += self.cfg.dt_sim
+        self.time += self.cfg.dt
         self.step_index += 1
         self._record()
 
@@ -1112,22 +945,22 @@ class Simulator:
         d = target - hor
         dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
         if cfg.horizon_speed == "arrive":
-            speed = np.minimum(cfg.v_target, dist / cfg.dt_sim)
+            speed = np.minimum(cfg.v_target, dist / cfg.dt)
         else:  # the references: min(v, distance), a first-order approach within v metres
             speed = np.minimum(cfg.v_target, dist)
         far = dist > 1e-12
         u = np.where(far[:, None], d / np.where(far, dist, 1.0)[:, None], 0.0)
-        step = u * speed[:, None] * cfg.dt_sim
+        step = u * speed[:, None] * cfg.dt
         if cfg.horizon_leash > 0:
             # the horizon waits while it is more than the leash ahead of the robot
             lead = hor - state[:, :2]
             held = lead[:, 0] ** 2 + lead[:, 1] ** 2 > (
-                cfg.horizon_leash * cfg.v_target * cfg.T_horizon
+                cfg.horizon_leash * cfg.v_target * cfg.horizon
             ) ** 2
             step[held] = 0.0
         new_hor = np.concatenate([hor + step, u * speed[:, None]], 1)
         self.guard.check(
-            self.time + cfg.dt_sim, [r.rid for r in robots], state, means, cfg.v_target
+            self.time + cfg.dt, [r.rid for r in robots], state, means, cfg.v_target
         )
         goal = np.stack([r.goal for r in robots])
         g = goal - state[:, :2]
@@ -1144,8 +977,8 @@ class Simulator:
                     r.waypoint += 1
             if not r.arrived and at_goal[i]:
                 r.arrived = True
-                r.arrived_at = round(self.time + cfg.dt_sim, 9)
-            if r.arrived and cfg.on_arrival == "despawn":
+                r.arrived_at = round(self.time + cfg.dt, 9)
+            if r.arrived and cfg.despawn:
                 self.finished.append(r)
             else:
                 keep.append(r)
@@ -1153,15 +986,15 @@ class Simulator:
 
     def _plan_increment(self, means: Array) -> Array:
         """How far each robot moves in one timestep: its plan ``means`` ``(N, K, 4)``
-        interpolated at ``dt_sim`` seconds ahead, minus the plan's start, ``(N, 4)``.
+        interpolated at ``dt`` seconds ahead, minus the plan's start, ``(N, 4)``.
 
-        Within the first gap (``dt_sim <= t_1``) this is the references' update
-        ``(dt_sim / t_1)·(μ_1 − μ_0)``; a longer timestep follows the plan through the
+        Within the first gap (``dt <= t_1``) this is the references' update
+        ``(dt / t_1)·(μ_1 − μ_0)``; a longer timestep follows the plan through the
         later variables instead of extrapolating the first step (which is unstable:
-        ``dt_sim / t0`` times the first increment).
+        ``dt / t0`` times the first increment).
         """
         times = self.t0 * self.steps
-        dt = self.cfg.dt_sim
+        dt = self.cfg.dt
         if self.cfg.motion == "first_step":
             return (dt / times[1]) * (means[:, 1] - means[:, 0])
         k = int(np.clip(np.searchsorted(times, dt, side="right") - 1, 0, self.K - 2))
@@ -1248,7 +1081,7 @@ class Simulator:
             pos = np.stack([r.state[:2] for r in self.robots])
             for i, j in cKDTree(pos).query_pairs(self.cfg.r_comms):
                 ds = self.inter.safety_distance(
-                    self.robots[i].radius, self.robots[j].radius, self.cfg.d_safe_multiplier
+                    self.robots[i].radius, self.robots[j].radius, self.cfg.safety_multiplier
                 )
                 for k in range(1, K):
                     graph.add(

@@ -359,7 +359,7 @@ def _world_of(metrics: Mapping[str, Any]) -> Map | None:
     """The map of a run, re-loaded from its scenario file or shipped name (None if gone)."""
     from gbp_gtsam.scenarios.config import ScenarioError, load_scenario, shipped_scenarios
 
-    cfg = metrics.get("scenario_config") or {}
+    cfg = metrics.get("config") or metrics.get("scenario_config") or {}
     for ref in (cfg.get("source"), metrics.get("source"), cfg.get("name")):
         if not ref or ref.startswith("<"):
             continue
@@ -405,7 +405,8 @@ def record_from_folder(folder: str | Path) -> tuple[RunRecord, dict[str, Any]]:
         ri = rows[:, 1].astype(int)
         pos[ti, ri] = rows[:, 2:4]
         vel[ti, ri] = rows[:, 4:6]
-    radius = float(((metrics.get("scenario_config") or {}).get("robots") or {}).get("radius", 1.0))
+    cfg = metrics.get("config") or metrics.get("scenario_config") or {}
+    radius = float((cfg.get("robots") or {}).get("radius", 1.0))
     by = {int(p["robot"]): p for p in paths}
     empty = np.zeros((0, 2))
     rec = RunRecord(
@@ -423,14 +424,19 @@ def record_from_folder(folder: str | Path) -> tuple[RunRecord, dict[str, Any]]:
 
 def run_meta(metrics: Mapping[str, Any]) -> dict[str, Any]:
     """The labels the viewer shows, from a ``metrics.json`` dict."""
-    cfg = metrics.get("planner_config") or {}
     keys = {"scenario": "scenario", "mode": "mode", "planner": "planner", "solver": "solver"}
     out = {k: metrics.get(src) for k, src in keys.items() if metrics.get(src) is not None}
     if "seed" in metrics:
         out["seed"] = metrics["seed"]
-    for k in ("gamma", "r_comms", "v_target"):
-        if k in cfg:
-            out[k] = cfg[k]
+    cfg = metrics.get("config")
+    if cfg is not None:  # one block, by section
+        planning, robots = cfg.get("planning") or {}, cfg.get("robots") or {}
+        found = {"gamma": planning.get("comms_failure"), "r_comms": planning.get("r_comms"),
+                 "v_target": robots.get("v_target")}
+        out.update({k: v for k, v in found.items() if v is not None})
+    else:  # a results folder written before the one config block
+        old = metrics.get("planner_config") or {}
+        out.update({k: old[k] for k in ("gamma", "r_comms", "v_target") if k in old})
     return out
 
 

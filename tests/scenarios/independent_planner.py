@@ -123,16 +123,16 @@ class RefConfig:
 
     radius: float = 1.0
     v_target: float = 2.0
-    T_horizon: float = 10.0
-    dt_sim: float = 0.1
+    horizon: float = 10.0
+    dt: float = 0.1
     r_comms: float = 20.0
-    gamma: float = 0.0
-    T_I: int = 10
-    T_E: int = 10
+    comms_failure: float = 0.0
+    internal_iterations: int = 10
+    external_iterations: int = 10
     sigma_pose: float = 1e-15
     sigma_dynamics: float = 0.1
-    sigma_interrobot: float = 0.01
-    d_safe_multiplier: float = 2.2
+    sigma_inter_robot: float = 0.01
+    safety_multiplier: float = 2.2
     horizon_leash: float = 1.2
     seed: int = 0
 
@@ -342,7 +342,7 @@ class IndependentPlanner:
 
     def __post_init__(self) -> None:
         c = self.cfg
-        self.t0, self.steps = horizon_grid(c.radius, c.v_target, c.T_horizon)
+        self.t0, self.steps = horizon_grid(c.radius, c.v_target, c.horizon)
         self.K = int(self.steps.size)
         self.dts = self.t0 * np.diff(self.steps).astype(float)
         self.P_dyn = dynamics_potential(self.dts, c.sigma_dynamics)  # (K-1, 8, 8)
@@ -362,7 +362,7 @@ class IndependentPlanner:
         dist = float(np.sqrt(d @ d))
         u = d / dist if dist > 1e-12 else np.zeros(2)
         state = np.concatenate([start, [0.0, 0.0]])
-        horizon = np.concatenate([start + u * min(c.v_target * c.T_horizon, dist), u * c.v_target])
+        horizon = np.concatenate([start + u * min(c.v_target * c.horizon, dist), u * c.v_target])
         w = (self.steps / self.steps[-1])[:, None]
         K = self.K
         rob = RefRobot(
@@ -440,7 +440,7 @@ class IndependentPlanner:
             self.pairs[key] = RefPair(
                 key[0],
                 key[1],
-                c.d_safe_multiplier * 0.5 * (ra.radius + rb.radius),
+                c.safety_multiplier * 0.5 * (ra.radius + rb.radius),
                 np.zeros((m, 2, 4, 4)),
                 np.zeros((m, 2, 4)),
                 np.zeros((m, 2, 4, 4)),
@@ -459,7 +459,7 @@ class IndependentPlanner:
         N = len(self.robots)
         if N == 0:
             return
-        radio = self.rng.random(N) >= c.gamma if c.gamma > 0 else np.ones(N, bool)
+        radio = self.rng.random(N) >= c.comms_failure if c.comms_failure > 0 else np.ones(N, bool)
         pairs, ia, ib, up = self._update_links(radio)
         for rob in self.robots:
             if not rob.planned:
@@ -511,7 +511,7 @@ class IndependentPlanner:
         contacts: set[int] = set()
         Pd = np.broadcast_to(self.P_dyn, (N, m, 8, 8)).reshape(-1, 8, 8)
         qd = np.zeros((N * m, 8))
-        internal, external = interleave_evenly(c.T_I, c.T_E)
+        internal, external = interleave_evenly(c.internal_iterations, c.external_iterations)
         for run_i, run_e in zip(internal, external, strict=True):
             if run_i:
                 # incoming: belief minus the factor's own message, both slots
@@ -541,7 +541,7 @@ class IndependentPlanner:
                 C = np.where(up_f[:, None, None], fresh_lam[e], inc_lam[:, e])
                 cv = np.where(up_f[:, None], fresh_eta[e], inc_eta[:, e])
                 xa, xb = (mu[0], other) if e == 0 else (other, mu[1])
-                active, Pf, qf = inter_robot_potential(xa, xb, d_safe, c.sigma_interrobot)
+                active, Pf, qf = inter_robot_potential(xa, xb, d_safe, c.sigma_inter_robot)
                 sends = active & (up_f | heard)  # never heard: the other end is free
                 if sends.any():
                     lam, eta = message(
@@ -587,9 +587,9 @@ class IndependentPlanner:
         c = self.cfg
         held_ids = []
         times = self.t0 * self.steps
-        k = int(np.searchsorted(times, c.dt_sim, side="right") - 1)
+        k = int(np.searchsorted(times, c.dt, side="right") - 1)
         k = min(max(k, 0), self.K - 2)
-        w = (c.dt_sim - times[k]) / (times[k + 1] - times[k])
+        w = (c.dt - times[k]) / (times[k + 1] - times[k])
         for rob in self.robots:
             rob.state = (1.0 - w) * rob.mean[k] + w * rob.mean[k + 1]
             d = rob.goal - rob.horizon[:2]
@@ -598,11 +598,11 @@ class IndependentPlanner:
             u = d / dist if dist > 1e-12 else np.zeros(2)
             lead = rob.horizon[:2] - rob.state[:2]
             held = c.horizon_leash > 0 and float(np.sqrt(lead @ lead)) > (
-                c.horizon_leash * c.v_target * c.T_horizon
+                c.horizon_leash * c.v_target * c.horizon
             )
             if held:
                 held_ids.append(rob.rid)
-            pos = rob.horizon[:2] + (0.0 if held else 1.0) * u * speed * c.dt_sim
+            pos = rob.horizon[:2] + (0.0 if held else 1.0) * u * speed * c.dt
             rob.horizon = np.concatenate([pos, u * speed])
             g = rob.goal - rob.state[:2]
             if float(np.sqrt(g @ g)) < rob.radius:

@@ -115,7 +115,8 @@ class ReferenceSimulator(Simulator):
                     self._update_factor(me, ("dyn", k), me.factors[("dyn", k)])
                 self._beliefs(me)
             self.robots[[r.rid for r in self.robots].index(rid)].mean = me.mean.copy()
-        internal, external = schedule(self.cfg.schedule, self.cfg.T_I, self.cfg.T_E)
+        c = self.cfg
+        internal, external = schedule(c.schedule, c.internal_iterations, c.external_iterations)
         for run_i, run_e in zip(internal, external, strict=True):
             if run_i:
                 self._iterate(wanted, external=False)
@@ -191,7 +192,7 @@ class ReferenceSimulator(Simulator):
             elif fid[0] == "ir":
                 ra = next(r for r in self.robots if r.rid == me.rid)
                 rb = next(r for r in self.robots if r.rid == fid[1])
-                ds = self.inter.safety_distance(ra.radius, rb.radius, self.cfg.d_safe_multiplier)
+                ds = self.inter.safety_distance(ra.radius, rb.radius, self.cfg.safety_multiplier)
                 params = {"d_safe": np.array([float(ds)])}
             else:
                 params = {}

@@ -20,7 +20,7 @@ from gbp_gtsam.testing import assert_planner_reaches_joint_optimum
 
 
 def _circle():
-    sim = Simulator(PlannerConfig())
+    sim = Simulator(PlannerConfig.gbpplanner_circle())
     for i in range(4):
         a = 2 * np.pi * i / 4 + 0.1
         sim.spawn([6 * np.cos(a), 6 * np.sin(a)], [-6 * np.cos(a), -6 * np.sin(a)])

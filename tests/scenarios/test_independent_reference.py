@@ -13,9 +13,9 @@ is the engine dropping message entries below 1e-12 of a factor's block, amplifie
 sensitive step, not a rule of the planner.
 
 Why not at the paper's factor strengths over these runs: there undamped GBP amplifies
-rounding. In the first timestep of ``PlannerConfig()`` (six robots in contact) the
-reference differs from its own *rounding twin* (the same messages solved by LU instead of
-a pseudo-inverse) by 1.7e-12 after one iteration and 5.7e-5 m after ten, and the planner
+rounding. In the first timestep of ``PlannerConfig.gbpplanner_circle()`` (six robots in
+contact) the reference differs from its own *rounding twin* (the same messages solved by
+LU instead of a pseudo-inverse) by 1.7e-12 after one iteration and 5.7e-5 m after ten, and the planner
 differs from the reference by as much (ratio 1.0-1.5 at every iteration count,
 :func:`test_default_configuration_parts_only_as_rounding_does`): correct implementations
 that round differently part at ~10x per iteration, and over a run by metres. The long
@@ -48,7 +48,7 @@ R_COMMS = 6.8
 def test_reference_defaults_are_the_planners():
     """RefConfig's defaults are PlannerConfig's (so a changed default shows up here), and
     the reference's horizon grid and schedule are the planner's."""
-    pc = PlannerConfig()
+    pc = PlannerConfig.gbpplanner_circle()
     for f in dataclasses.fields(RefConfig):
         assert getattr(pc, f.name) == f.default, f.name
     for radius, v, T in ((1.0, 2.0, 10.0), (1.0, 2.0, 4.0), (2.0, 1.5, 7.3), (0.3, 2.0, 0.2)):
@@ -105,7 +105,7 @@ def test_warm_start_is_the_anchored_chain():
     """A new robot's means are the cubic Hermite curve between its anchored states (the
     white-noise-acceleration prior's posterior mean) and its beliefs are the chain's exact
     marginals (a dense conditional solve)."""
-    ref = IndependentPlanner(RefConfig(T_horizon=4.0))
+    ref = IndependentPlanner(RefConfig(horizon=4.0))
     ref.spawn([1.0, -2.0], [6.0, 1.0])
     rob = ref.robots[0]
     rob.state = np.array([1.0, -2.0, 0.7, -0.4])  # not at rest: a general chain
@@ -131,7 +131,9 @@ def test_warm_start_is_the_anchored_chain():
         blk = cov[4 * (k - 1) : 4 * k, 4 * (k - 1) : 4 * k]
         np.testing.assert_allclose(np.linalg.inv(lam[0, k]), blk, rtol=1e-8, atol=1e-14)
     # the planner with no iterations at all plans exactly its warm start
-    sim = Simulator(PlannerConfig(T_horizon=4.0, T_I=0, T_E=0))
+    sim = Simulator(
+        PlannerConfig.gbpplanner_circle(horizon=4.0, internal_iterations=0, external_iterations=0)
+    )
     sim.spawn([1.0, -2.0], [6.0, 1.0])
     sim.robots[0].state = rob.state.copy()
     sim.plan()
@@ -278,7 +280,7 @@ def _run(kw: dict, steps: int, twins: tuple[str, ...] = ()):
     (``twins`` add the gaps of the planner to the reference with the engine's noise floor,
     ``"floor"``, and of the reference to its :func:`_rounding_twin`, ``"twin"``), the
     simulator and the reference. Topology and arrivals are asserted equal at every step."""
-    sim = _team(Simulator, PlannerConfig(**kw))
+    sim = _team(Simulator, PlannerConfig.gbpplanner_circle(**kw))
     ref = _team(IndependentPlanner, RefConfig(**kw))
     others = {
         "floor": _team(lambda c: IndependentPlanner(c, floor=1e-12), RefConfig(**kw)),
@@ -328,11 +330,11 @@ def _exercised(
 
 LONG_RUNS = {
     # weaker inter-robot factors and a 4 s horizon: 1e-12 perturbations stay ~1e-12
-    "gamma0": dict(gamma=0.0),
-    "gamma0.4": dict(gamma=0.4),
+    "gamma0": dict(comms_failure=0.0),
+    "gamma0.4": dict(comms_failure=0.4),
     # internal passes after the last external one (what a down link keeps is from
     # that pass), the horizon leash engaged, radios off
-    "gamma0.4-TE4-leash": dict(gamma=0.4, T_E=4, horizon_leash=1.1),
+    "gamma0.4-TE4-leash": dict(comms_failure=0.4, external_iterations=4, horizon_leash=1.1),
 }
 
 
@@ -348,22 +350,22 @@ def test_planner_matches_independent_reference(name):
     reference (measured: 1.6e-10 at one step of the γ = 0 run, ~4e-12 elsewhere), and
     within 2e-11 of it once it also drops message entries below 1e-12 of the factor's
     block as the engine does (measured: <= 5e-12 at every step)."""
-    kw = dict(r_comms=R_COMMS, seed=4, sigma_interrobot=0.3, T_horizon=4.0, **LONG_RUNS[name])
+    kw = dict(r_comms=R_COMMS, seed=4, sigma_inter_robot=0.3, horizon=4.0, **LONG_RUNS[name])
     gaps, _, ref = _run(kw, 120, twins=("floor",))
     assert gaps["ref"].max() < TOL, f"{name}: " + _per_step(gaps["ref"])
     assert gaps["floor"].max() < 2e-11, f"{name} (noise floor): " + _per_step(gaps["floor"])
-    _exercised(ref, kw["gamma"], leash_held="leash" in name)
+    _exercised(ref, kw["comms_failure"], leash_held="leash" in name)
 
 
 def test_default_configuration_parts_only_as_rounding_does():
-    """Paper defaults (PlannerConfig()), first timestep, ``n`` iterations: the planner and
-    the reference differ as much as the reference differs from its rounding twin (ratio
-    1.0-1.5 at every ``n``), while that difference grows ~10x per iteration (to ~1e-4 m
+    """gbpplanner's circle (PlannerConfig.gbpplanner_circle()), first timestep, ``n``
+    iterations: the planner and the reference differ as much as the reference differs from
+    its rounding twin (ratio 1.0-1.5 at every ``n``), while that difference grows ~10x per iteration (to ~1e-4 m
     at ``n = 10``): rounding amplified by undamped GBP, not semantics."""
     ratios, spread = [], []
     for n in range(1, 11):
-        kw = dict(T_I=n, T_E=n)
-        sim = _team(Simulator, PlannerConfig(**kw))
+        kw = dict(internal_iterations=n, external_iterations=n)
+        sim = _team(Simulator, PlannerConfig.gbpplanner_circle(**kw))
         ref = _team(IndependentPlanner, RefConfig(**kw))
         alt = _team(_rounding_twin, RefConfig(**kw))
         for x in (sim, ref, alt):
@@ -381,7 +383,7 @@ def test_default_strengths_match_within_their_rounding_spread(seed: int = 4, ste
     """The paper's factor strengths and horizon over 120 steps (one external iteration per
     timestep, radios off 40 %): at every step the gap is within 3x of how far the
     reference moves from its rounding twin (measured: ratio <= 2.5, gap <= 8e-11)."""
-    kw = dict(r_comms=R_COMMS, seed=seed, gamma=0.4, T_E=1)
+    kw = dict(r_comms=R_COMMS, seed=seed, comms_failure=0.4, external_iterations=1)
     gaps, _, ref = _run(kw, steps, twins=("twin",))
     gap, own = gaps["ref"], gaps["twin"]
     bad = np.flatnonzero(gap > np.maximum(TOL, 3.0 * own))
@@ -393,11 +395,11 @@ def test_default_strengths_match_within_their_rounding_spread(seed: int = 4, ste
 @pytest.mark.parametrize("seed", [1, 2, 3, 5])
 @pytest.mark.parametrize("name", ["gamma0.4", "gamma0.4-TE4-leash"])
 def test_planner_matches_independent_reference_more_seeds(name, seed):
-    kw = dict(r_comms=R_COMMS, seed=seed, sigma_interrobot=0.3, T_horizon=4.0, **LONG_RUNS[name])
+    kw = dict(r_comms=R_COMMS, seed=seed, sigma_inter_robot=0.3, horizon=4.0, **LONG_RUNS[name])
     gaps, _, ref = _run(kw, 200, twins=("floor",))
     assert gaps["ref"].max() < TOL, _per_step(gaps["ref"])
     assert gaps["floor"].max() < 2e-11, _per_step(gaps["floor"])
-    _exercised(ref, kw["gamma"], leash_held="leash" in name)
+    _exercised(ref, kw["comms_failure"], leash_held="leash" in name)
 
 
 @pytest.mark.slow

@@ -47,7 +47,7 @@ def _updates_per_pass(sim, steps=3):
 
 
 def _crossing(**cfg):
-    sim = Simulator(PlannerConfig(T_horizon=4.0, **cfg))
+    sim = Simulator(PlannerConfig.gbpplanner_circle(horizon=4.0, **cfg))
     sim.spawn([-3, 0.0], [3, 0.0])
     sim.spawn([3, 0.1], [-3, 0.1])
     return sim
@@ -71,7 +71,7 @@ def test_a_frozen_down_link_keeps_its_messages():
         for _ in range(12):
             sim.step()
         gi = sim.engine.groups[-1]
-        sim.cfg = PlannerConfig(**{**sim.cfg.__dict__, "gamma": 1.0})
+        sim.cfg = PlannerConfig(**{**sim.cfg.__dict__, "comms_failure": 1.0})
         before = sim.engine.classes[0].msg[:, gi.off[0] + np.arange(gi.g.size)].copy()
         sim.step()
         gi = sim.engine.groups[-1]
@@ -82,23 +82,25 @@ def test_a_frozen_down_link_keeps_its_messages():
 
 
 def test_exact_comms_failure_switches_off_round_gamma_n_radios():
-    sim = Simulator(PlannerConfig(gamma=0.3, comms_failure_model="exact", seed=1))
+    sim = Simulator(
+        PlannerConfig.gbpplanner_circle(comms_failure=0.3, comms_failure_model="exact", seed=1)
+    )
     counts = [int((~sim._radios(10)).sum()) for _ in range(50)]
     assert set(counts) == {3}
-    bern = Simulator(PlannerConfig(gamma=0.3, seed=1))
+    bern = Simulator(PlannerConfig.gbpplanner_circle(comms_failure=0.3, seed=1))
     assert len({int((~bern._radios(10)).sum()) for _ in range(50)}) > 1
 
 
 def test_start_at_rest_and_horizon_speed():
-    rest = Simulator(PlannerConfig())
+    rest = Simulator(PlannerConfig.gbpplanner_circle())
     rest.spawn([0, 0.0], [20, 0.0])
-    moving = Simulator(PlannerConfig(start_at_rest=False))
+    moving = Simulator(PlannerConfig.gbpplanner_circle(start_at_rest=False))
     moving.spawn([0, 0.0], [20, 0.0])
     assert np.allclose(rest.robots[0].state[2:], 0.0)
     assert np.allclose(moving.robots[0].state[2:], [2.0, 0.0])
     # near its goal the references' horizon slows as min(v, distance); "arrive" does not
     for mode, expect in (("exponential", 0.5), ("arrive", 2.0)):
-        sim = Simulator(PlannerConfig(horizon_speed=mode))
+        sim = Simulator(PlannerConfig.gbpplanner_circle(horizon_speed=mode))
         sim.spawn([0, 0.0], [20, 0.0])
         r = sim.robots[0]
         r.horizon = np.array([19.5, 0.0, 2.0, 0.0])

@@ -5,7 +5,7 @@ from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator, solve_joint
 
 
 def head_on(**kw):
-    sim = Simulator(PlannerConfig(**kw))
+    sim = Simulator(PlannerConfig.gbpplanner_circle(**kw))
     sim.spawn([-10, 0.0], [10, 0.0])
     sim.spawn([10, 0.05], [-10, 0.05])
     return sim
@@ -28,11 +28,11 @@ def test_gamma_one_stale_and_ignoring(handshake):
     """All radios off: with a handshake no inter-robot factor is created; without one (the
     references) the copies exist but never hear their partner, so they send nothing.
     Either way each robot moves as if alone."""
-    sim = head_on(gamma=1.0, T_horizon=4.0, link_handshake=handshake)
+    sim = head_on(comms_failure=1.0, horizon=4.0, link_handshake=handshake)
     for _ in range(5):
         sim.step()
     assert sim.inter_robot_copies == (0 if handshake else 2 * (sim.K - 1))
-    free = Simulator(PlannerConfig(T_horizon=4.0))
+    free = Simulator(PlannerConfig.gbpplanner_circle(horizon=4.0))
     free.spawn([-10, 0.0], [10, 0.0])
     for _ in range(5):
         free.step()
@@ -40,13 +40,13 @@ def test_gamma_one_stale_and_ignoring(handshake):
 
 
 def test_radio_off_keeps_stale_external_messages():
-    sim = head_on(T_horizon=4.0)
+    sim = head_on(horizon=4.0)
     for _ in range(3):
         sim.step()
     ir = sim.engine.groups[-1]
     assert ir.g.size > 0
     cfg = sim.cfg
-    sim.cfg = PlannerConfig(**{**cfg.__dict__, "gamma": 1.0})
+    sim.cfg = PlannerConfig(**{**cfg.__dict__, "comms_failure": 1.0})
     before_inc, seen = sim.received()  # what each copy heard last
     assert ir.g.size == before_inc.shape[1] == seen.shape[0]
     sim.step()
@@ -62,7 +62,7 @@ def test_radio_off_keeps_stale_external_messages():
 def test_determinism():
     runs = []
     for _ in range(2):
-        sim = head_on(gamma=0.3, T_horizon=4.0, seed=7)
+        sim = head_on(comms_failure=0.3, horizon=4.0, seed=7)
         for _ in range(8):
             sim.step()
         runs.append(np.array(sim.trajectory))
@@ -70,7 +70,11 @@ def test_determinism():
 
 
 def test_gbp_fixed_point_matches_joint_lm():
-    sim = Simulator(PlannerConfig(T_horizon=3.0, T_I=200, T_E=200, sigma_interrobot=0.05))
+    sim = Simulator(
+        PlannerConfig.gbpplanner_circle(
+            horizon=3.0, internal_iterations=200, external_iterations=200, sigma_inter_robot=0.05
+        )
+    )
     sim.spawn([-1.5, 0.0], [4, 0.0])
     sim.spawn([1.5, 0.3], [-4, 0.3])
     sim.spawn([0.0, -2.5], [0.0, 4])
@@ -83,23 +87,23 @@ def test_gbp_fixed_point_matches_joint_lm():
 
 
 def test_bad_input():
-    with pytest.raises(ValueError, match="gamma"):
-        PlannerConfig(gamma=1.5)
+    with pytest.raises(ValueError, match="comms_failure"):
+        PlannerConfig.gbpplanner_circle(comms_failure=1.5)
     with pytest.raises(ValueError, match="valid schedules: interleave-evenly"):
-        PlannerConfig(schedule="nope")
-    sim = Simulator(PlannerConfig())
+        PlannerConfig.gbpplanner_circle(schedule="nope")
+    sim = Simulator(PlannerConfig.gbpplanner_circle())
     sim.spawn([0, 0], [5, 5])
     with pytest.raises(ValueError, match="overlaps robot 0"):
         sim.spawn([0.5, 0], [5, 5])
 
 
 def test_record_gap_and_centralised_mode():
-    sim = head_on(T_horizon=3.0, record_gap=True)
+    sim = head_on(horizon=3.0, record_gap=True)
     for _ in range(8):  # robots start at rest: 8 timesteps to move 0.3 m
         sim.step()
     assert len(sim.gaps) == 8 and all(np.isfinite(sim.gaps))
     assert len(sim.gaps_velocity) == 8 and all(np.isfinite(sim.gaps_velocity))
-    lm = head_on(T_horizon=3.0, solver="lm")
+    lm = head_on(horizon=3.0, solver="lm")
     for _ in range(8):
         lm.step()
     # LM replaces GBP inside the same loop; both move the robots toward their goals

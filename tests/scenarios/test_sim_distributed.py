@@ -7,7 +7,9 @@ from .reference_robots import ReferenceSimulator
 
 
 def crowd(cls, **kw):
-    cfg = PlannerConfig(T_horizon=4.0, T_I=4, T_E=4, r_comms=12.0, **kw)
+    cfg = PlannerConfig.gbpplanner_circle(
+        horizon=4.0, internal_iterations=4, external_iterations=4, r_comms=12.0, **kw
+    )
     sim = cls(cfg)
     sim.spawn([-6, 0.0], [6, 0.2])
     sim.spawn([6, 0.3], [-6, 0.0])
@@ -17,7 +19,7 @@ def crowd(cls, **kw):
 
 @pytest.mark.parametrize("gamma,schedule", [(0.0, "interleave-evenly"), (0.4, "centred")])
 def test_batched_equals_per_robot_reference(gamma, schedule):
-    kw = dict(gamma=gamma, schedule=schedule, seed=3)
+    kw = dict(comms_failure=gamma, schedule=schedule, seed=3)
     if schedule == "centred":
         kw.update()
     a, b = crowd(Simulator, **kw), crowd(ReferenceSimulator, **kw)
@@ -38,7 +40,7 @@ def test_rebuilt_inter_robot_group_equals_reference(monkeypatch, gamma):
     """The other way of keeping the engine across timesteps (the inter-robot group
     rebuilt and its copies' messages carried over, taken when the slot table runs out
     or is compacted) gives the reference's numbers too."""
-    kw = dict(gamma=gamma, schedule="interleave-evenly", seed=5)
+    kw = dict(comms_failure=gamma, schedule="interleave-evenly", seed=5)
     a, b = crowd(Simulator, **kw), crowd(ReferenceSimulator, **kw)
     monkeypatch.setattr(Simulator, "_refit", lambda self, eng, links, means: None)
     for _ in range(10):

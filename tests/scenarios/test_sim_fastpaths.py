@@ -69,8 +69,13 @@ def test_fused_rank1_step_equals_generic_update(monkeypatch, damping):
 
     def crowd():
         sim = Simulator(
-            PlannerConfig(
-                T_horizon=4.0, T_I=4, T_E=4, r_comms=12.0, gamma=0.3, inter_robot_damping=damping
+            PlannerConfig.gbpplanner_circle(
+                horizon=4.0,
+                internal_iterations=4,
+                external_iterations=4,
+                r_comms=12.0,
+                comms_failure=0.3,
+                inter_robot_damping=damping,
             )
         )
         for start, goal in (([-6, 0.0], [6, 0.2]), ([6, 0.3], [-6, 0.0]), ([0.2, -6], [0, 6])):

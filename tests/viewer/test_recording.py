@@ -9,8 +9,8 @@ from gbp_gtsam.scenarios.simulator import PlannerConfig
 
 
 def _run(gamma: float, steps: int = 50, handshake: bool = False):
-    cfg = PlannerConfig(
-        radius=1.0, v_target=2.0, T_horizon=5.0, r_comms=15.0, gamma=gamma, seed=3,
+    cfg = PlannerConfig.gbpplanner_circle(
+        radius=1.0, v_target=2.0, horizon=5.0, r_comms=15.0, comms_failure=gamma, seed=3,
         link_handshake=handshake,
     )
     sim = circle_simulator(6, cfg, radius=12.0)
