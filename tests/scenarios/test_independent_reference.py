@@ -15,8 +15,8 @@ sensitive step, not a rule of the planner.
 Why not at the paper's factor strengths over these runs: there undamped GBP amplifies
 rounding. In the first timestep of ``PlannerConfig.gbpplanner_circle()`` (six robots in
 contact) the reference differs from its own *rounding twin* (the same messages solved by
-LU instead of a pseudo-inverse) by 1.7e-12 after one iteration and 5.7e-5 m after ten, and the planner
-differs from the reference by as much (ratio 1.0-1.5 at every iteration count,
+LU instead of a pseudo-inverse) by 1.7e-12 after one iteration and 5.7e-5 m after ten, and
+the planner differs from the reference by as much (ratio 1.0-1.5 at every iteration count,
 :func:`test_default_configuration_parts_only_as_rounding_does`): correct implementations
 that round differently part at ~10x per iteration, and over a run by metres. The long
 runs therefore use weaker inter-robot factors and a 4 s horizon (``σ_i = 0.3``,
@@ -360,8 +360,8 @@ def test_planner_matches_independent_reference(name):
 def test_default_configuration_parts_only_as_rounding_does():
     """gbpplanner's circle (PlannerConfig.gbpplanner_circle()), first timestep, ``n``
     iterations: the planner and the reference differ as much as the reference differs from
-    its rounding twin (ratio 1.0-1.5 at every ``n``), while that difference grows ~10x per iteration (to ~1e-4 m
-    at ``n = 10``): rounding amplified by undamped GBP, not semantics."""
+    its rounding twin (ratio 1.0-1.5 at every ``n``), while that difference grows ~10x per
+    iteration (to ~1e-4 m at ``n = 10``): rounding amplified by undamped GBP, not semantics."""
     ratios, spread = [], []
     for n in range(1, 11):
         kw = dict(internal_iterations=n, external_iterations=n)
