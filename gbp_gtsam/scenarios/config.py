@@ -267,7 +267,7 @@ class Scenario:
                     f"{self.mode!r}; expected a goal away from the start (or mode = 'local')"
                 )
         self._check_field_size()
-        if self.mode != "local" and self.planner != "straight":
+        if self.mode != "local" or self.planner != "straight":
             self._check_reachable(starts, goals)
         if r.spawn_rate > 0 and (r.count - 1) / r.spawn_rate >= self.duration:
             never = r.count - math.ceil(self.duration * r.spawn_rate - 1e-9)

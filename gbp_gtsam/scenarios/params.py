@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from gbp_gtsam.gaussian import RANK_TOL
+from gbp_gtsam.solvers.schedule import SCHEDULES
 
 
 class ScenarioError(ValueError):
@@ -221,15 +222,6 @@ class _Spec:
 
     def __post_init__(self) -> None:
         _validate(self, f"{self.SECTION}." if self.SECTION else "")
-
-
-SCHEDULES = (
-    "interleave-evenly",
-    "soon-as-possible",
-    "late-as-possible",
-    "centred",
-    "half-beginning-half-end",
-)
 
 
 @dataclass(frozen=True)

@@ -10,11 +10,14 @@ import pytest
 
 from gbp_gtsam.scenarios.config import (
     PlanningSpec,
+    RobotsSpec,
     Scenario,
     ScenarioError,
+    TrackingSpec,
     load_scenario,
     shipped_scenarios,
 )
+from gbp_gtsam.scenarios.planner_config import PlannerConfig
 
 
 def _data(name: str) -> dict:
@@ -40,8 +43,16 @@ def test_every_shipped_scenario_loads_and_checks():
         assert s.source == f"{name}.toml"
 
 
-def test_defaults_are_the_papers():
-    p = PlanningSpec()
+@pytest.mark.parametrize("source", ["specs", "PlannerConfig"])
+def test_defaults_are_the_papers(source):
+    """Section IV-B: r_R = 2 m, r_comms = 20 m, γ = 0, v_t = 5 m/s, t_{K-1} = 5 s,
+    T_I = T_E = 10, σ_d = 0.1, σ_p = 1e-15, σ_i = σ_o = 0.005, σ_t = 0.15, for the
+    scenario sections and the Python API alike."""
+    if source == "specs":
+        r, p, t = RobotsSpec(), PlanningSpec(), TrackingSpec()
+    else:
+        r = p = t = PlannerConfig()
+    assert (r.radius, r.v_target) == (2.0, 5.0)
     assert (p.horizon, p.r_comms, p.comms_failure) == (5.0, 20.0, 0.0)
     assert (p.internal_iterations, p.external_iterations) == (10, 10)
     assert (
@@ -49,7 +60,7 @@ def test_defaults_are_the_papers():
         p.sigma_pose,
         p.sigma_inter_robot,
         p.sigma_obstacle,
-        p.sigma_tracking,
+        t.sigma_tracking,
     ) == (0.1, 1e-15, 0.005, 0.005, 0.15)
 
 
@@ -95,16 +106,16 @@ def _toml(v):
             "planning",
             "comms_failure",
             1.5,
-            r"planning\.comms_failure = 1\.5: expected a value <= 1",
+            r"planning\.comms_failure = 1\.5: expected a number in \[0, 1\]",
         ),
         (
             "planning",
             "internal_iterations",
             2.5,
-            r"planning\.internal_iterations = 2\.5: expected an integer",
+            r"planning\.internal_iterations = 2\.5: expected an integer in \[0, 10000\]",
         ),
         ("planning", "schedule", "random", r"planning\.schedule = 'random': expected one of"),
-        ("robots", "radius", -1.0, r"robots\.radius = -1\.0: expected a value > 0"),
+        ("robots", "radius", -1.0, r"robots\.radius = -1\.0: expected a number > 0 m"),
         ("robots", "count", "many", r"robots\.count = 'many': expected an integer"),
         (None, "mode", "fast", r"mode = 'fast': expected one of wt, pt, local"),
         (None, "colour", "red", r"colour: unknown key"),
@@ -196,6 +207,9 @@ def test_replace_validates_and_keeps_the_rest():
     assert t.map == s.map and t.planning.horizon == s.planning.horizon
     with pytest.raises(ScenarioError, match=r"planning\.comms_failure = -0\.1"):
         s.replace(planning__comms_failure=-0.1)
+    with pytest.raises(ScenarioError, match=r"planning\.r_switch: renamed; use tracking\.r_switch"):
+        s.replace(planning__r_switch=2.0)
+    assert s.replace(tracking__r_switch=2.0).tracking.r_switch == 2.0
 
 
 def test_circle_candidates_are_antipodal():

@@ -32,11 +32,13 @@ def test_cli_run_writes_every_result_file(tmp_path, capsys):
         "path_lengths",
         "versions",
         "seed",
-        "scenario_config",
-        "planner_config",
+        "config",
     ):
         assert key in metrics
-    assert metrics["scenario_config"]["robots"]["count"] == 3
+    assert "scenario_config" not in metrics and "planner_config" not in metrics  # one block
+    assert metrics["config"]["robots"]["count"] == 3
+    assert metrics["config"]["planning"]["horizon"] == 5.0
+    assert set(metrics["config"]) >= {"seed", "mode", "map", "robots", "planning", "tracking"}
     with open(out / "trajectories.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert {int(r["robot"]) for r in rows} == {0, 1, 2}
