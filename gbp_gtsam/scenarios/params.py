@@ -224,6 +224,14 @@ class _Spec:
         _validate(self, f"{self.SECTION}." if self.SECTION else "")
 
 
+#: Every factor's σ lies in [SIGMA_MIN, SIGMA_MAX]: its precision 1/σ² and σ² stay finite
+#: with room for the products of message passing (σ_d = 1e-300 made the potentials
+#: non-finite, 1e200 overflowed; every σ at 1e-20 and 1e20 runs, tests/scenarios/
+#: test_config_validation.py). Strengths that run but make robots non-physical (σ_d >= 3 in
+#: the junction) are the guard's to flag.
+SIGMA_MIN, SIGMA_MAX = 1e-20, 1e20
+
+
 @dataclass(frozen=True)
 class RunSpec(_Spec):
     """The run: the scenario file's top-level keys."""
@@ -328,16 +336,16 @@ class PlanningSpec(_Spec):
     schedule: str = param(
         "interleave-evenly", "order of the internal and external iterations", choices=SCHEDULES
     )
-    sigma_dynamics: float = param(
-        0.1, "σ of the dynamics factor f_d", lo=1e-6, hi=1e3
-    )
+    sigma_dynamics: float = param(0.1, "σ of the dynamics factor f_d", lo=SIGMA_MIN, hi=SIGMA_MAX)
     sigma_pose: float = param(
-        1e-15, "σ of the pose (anchor) factor f_p", lo=1e-20, hi=1.0
+        1e-15, "σ of the pose (anchor) factor f_p", lo=SIGMA_MIN, hi=SIGMA_MAX
     )
     sigma_inter_robot: float = param(
-        0.005, "σ of the inter-robot factor f_i", lo=1e-9, hi=1e3
+        0.005, "σ of the inter-robot factor f_i", lo=SIGMA_MIN, hi=SIGMA_MAX
     )
-    sigma_obstacle: float = param(0.005, "σ of the obstacle factor f_o", lo=1e-9, hi=1e3)
+    sigma_obstacle: float = param(
+        0.005, "σ of the obstacle factor f_o", lo=SIGMA_MIN, hi=SIGMA_MAX
+    )
     safety_multiplier: float = param(
         2.2, "d_safe = multiplier · r (inter-robot factor)", lo=0.0, open_lo=True, hi=100.0
     )
@@ -426,7 +434,9 @@ class TrackingSpec(_Spec):
         1.0, "the horizon state has reached a waypoint within this", unit="m", lo=0.0,
         open_lo=True,
     )
-    sigma_tracking: float = param(0.15, "σ of the tracking factor f_t", lo=1e-9, hi=1e3)
+    sigma_tracking: float = param(
+        0.15, "σ of the tracking factor f_t", lo=SIGMA_MIN, hi=SIGMA_MAX
+    )
     r_switch: float = param(
         1.0, "switch radius r_switch of the tracking factor", unit="m", lo=0.0, open_lo=True
     )

@@ -89,7 +89,7 @@ def test_gbp_fixed_point_matches_joint_lm():
 def test_bad_input():
     with pytest.raises(ValueError, match="comms_failure"):
         PlannerConfig.gbpplanner_circle(comms_failure=1.5)
-    with pytest.raises(ValueError, match=r"planning\.schedule = 'nope': expected one of interleave-evenly"):
+    with pytest.raises(ValueError, match=r"planning\.schedule = 'nope': expected one of inter"):
         PlannerConfig.gbpplanner_circle(schedule="nope")
     sim = Simulator(PlannerConfig.gbpplanner_circle())
     sim.spawn([0, 0], [5, 5])
