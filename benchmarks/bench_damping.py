@@ -8,7 +8,7 @@ same seed:
   all robots at that timestep (same factors, one inter-robot factor per pair);
 * without it: ms per timestep of the planner alone.
 
-PT runs use the exact tracking Jacobian (``planning.tracking_jacobian = "exact"``): with the
+PT runs use the exact tracking Jacobian (``tracking.tracking_jacobian = "exact"``): with the
 paper's eq. 5, which is not a derivative, GBP's fixed point is not an optimum of any cost and
 the gap cannot vanish (a row with the paper's Jacobian is shown for comparison).
 
@@ -50,12 +50,12 @@ def scenarios(quick: bool):
     )
     junction = load_scenario("junction").replace(
         mode="pt", robots__count=8 if quick else 16, duration=25.0,
-        planning__tracking_jacobian="exact",
+        tracking__tracking_jacobian="exact",
     )
-    junction_paper = junction.replace(planning__tracking_jacobian="paper")
+    junction_paper = junction.replace(tracking__tracking_jacobian="paper")
     complex_sp = load_scenario("complex").replace(
         mode="pt", planner="sp", robots__count=6 if quick else 12, duration=25.0,
-        planning__tracking_jacobian="exact",
+        tracking__tracking_jacobian="exact",
     )
     out = [("circle, 4 robots on 6 m (local)", circle, 60)]
     n = 120 if quick else 250

@@ -166,7 +166,8 @@ def _overrides(items: Sequence[str]) -> dict:
         names = [f.name for f in dataclasses.fields(SECTIONS[section])]
         if name not in names:
             where = f"{section}." if section else ""
-            raise ScenarioError(f"--set {unknown_key(where, name, names)}")
+            hint = " (the map's geometry is set in the file)" if section == "map" else ""
+            raise ScenarioError(f"--set {unknown_key(where, name, names)}{hint}")
         out[f"{section}__{name}" if section else name] = value
     return out
 
