@@ -62,8 +62,13 @@ class InterRobotFactor(FactorKind):
     def residual_dim(self) -> int:
         return 1
 
-    def _geometry(self, xs: Sequence[Array], params: Params) -> tuple[Array, Array, Array]:
-        """Separation ``ρ`` ``(B,)``, unit direction ``u`` ``(B, 2)``, ``d_safe`` ``(B,)``."""
+    def geometry(self, xs: Sequence[Array], params: Params) -> tuple[Array, Array, Array]:
+        """Separation ``ρ = |p_a − p_b|`` ``(B,)`` (m), unit direction ``u`` ``(B, 2)`` from
+        robot b to robot a, and ``d_safe`` ``(B,)`` (m), for states ``xs = (x_a, x_b)``
+        ``(B, 4)`` each and ``params["d_safe"]``: what :meth:`error`, :meth:`skip` and
+        :meth:`linearize` are built from (e.g. for a kind that fuses them). Robots closer
+        than ``COINCIDENT_EPS`` take ``u`` along their relative velocity (else ``x``).
+        Raises ``ValueError`` unless every ``d_safe`` is positive."""
         xa = np.asarray(xs[0], dtype=float)
         xb = np.asarray(xs[1], dtype=float)
         d_safe = np.asarray(params["d_safe"], dtype=float).reshape(-1)
@@ -88,7 +93,7 @@ class InterRobotFactor(FactorKind):
 
     def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
         """``h`` ``(B, 1)`` and Jacobians ``(B, 1, 4)`` for robot a and robot b."""
-        rho, u, d_safe = self._geometry(xs, params)
+        rho, u, d_safe = self.geometry(xs, params)
         batch = rho.shape[0]
         inside = rho < d_safe
         h = np.where(inside, 1.0 - rho / d_safe, 0.0)
@@ -105,7 +110,7 @@ class InterRobotFactor(FactorKind):
 
     def skip(self, xs: Sequence[Array], params: Params) -> Array:
         """True where the robots are at least ``d_safe`` apart."""
-        rho, _, d_safe = self._geometry(xs, params)
+        rho, _, d_safe = self.geometry(xs, params)
         return rho >= d_safe
 
     def linearize(self, xs: Sequence[Array], params: Params) -> Linearization:
@@ -119,7 +124,7 @@ class InterRobotFactor(FactorKind):
             return super().linearize(xs, params)
         xa = np.asarray(xs[0], dtype=float)
         xb = np.asarray(xs[1], dtype=float)
-        rho, u, d_safe = self._geometry((xa, xb), params)
+        rho, u, d_safe = self.geometry((xa, xb), params)
         B = rho.shape[0]
         inside = rho < d_safe
         h = np.where(inside, 1.0 - rho / d_safe, 0.0)

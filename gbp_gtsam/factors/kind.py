@@ -310,6 +310,14 @@ class FactorKind:
     the state, so the solver linearises the factor once. Set :attr:`robust` to
     ``("huber" | "cauchy" | "tukey", k)`` for an M-estimator on the whitened
     residual norm (weights re-evaluated at every relinearisation).
+
+    Optional fast paths of the GBP engine (override to opt in; the defaults compute the
+    same numbers from :meth:`linearize`, and the engine uses a path only where the kind
+    overrides it, see :attr:`has_rank1_potentials` and
+    :attr:`has_linearize_batch_last`): :meth:`rank1_potentials` (a binary kind with a
+    scalar residual on vector slots: skip test and rank-1 potentials from one pass,
+    messages formed straight from them) and :meth:`linearize_batch_last` (potentials
+    already batch-last, nothing to transpose).
     """
 
     name: ClassVar[str] = "factor"
@@ -367,6 +375,56 @@ class FactorKind:
     def advance(self, xs: Sequence[Array], params: Params) -> dict[str, Array] | None:
         """Updated per-instance state before a relinearisation; None = stateless."""
         return None
+
+    # -- optional fast paths of the GBP engine ------------------------------------------
+    def rank1_potentials(
+        self, xs: Sequence[Array], params: Params
+    ) -> tuple[Array, Array, Array]:
+        """Skip mask ``(B,)``, information ``η`` ``(D, B)`` and whitened Jacobian row ``v``
+        ``(D, B)`` (``Λ = v vᵀ``) of a scalar-residual kind, batch last.
+
+        The GBP engine's fused rank-1 path: when a binary kind with
+        :attr:`residual_dim` 1 on vector slots overrides this method, a group of it
+        relinearized at every update forms its messages straight from these potentials
+        (one pass, no stored potentials). An override must return the numbers of
+        :meth:`skip` and :meth:`linearize` (``eta`` and ``row``, transposed), which is
+        what this default does.
+        """
+        if self.residual_dim != 1:
+            raise ValueError(
+                f"{self.name} factor: rank1_potentials needs a scalar residual, "
+                f"residual_dim is {self.residual_dim}"
+            )
+        lin = self.linearize(xs, params)
+        assert lin.row is not None  # (a scalar residual has a row)
+        return ~np.asarray(lin.active, dtype=bool), lin.eta.T, lin.row.T
+
+    @property
+    def has_rank1_potentials(self) -> bool:
+        """Whether the kind overrides :meth:`rank1_potentials` (the engine's fused rank-1
+        path then applies to its groups)."""
+        return type(self).rank1_potentials is not FactorKind.rank1_potentials
+
+    def linearize_batch_last(
+        self, xs: Sequence[Array], params: Params, x0: Array
+    ) -> tuple[Array, Array, Array]:
+        """Potentials ``(η (D, B), Λ (D, D, B), error (B,))`` at ``xs`` in the chart at
+        ``x0`` ``(D, B)``, batch last.
+
+        The GBP engine's fast linearization: when a kind overrides this method, the
+        engine calls it instead of :meth:`linearize` (in blocks of a few thousand
+        rows) for groups not kept as rank 1. An override must return the numbers of
+        :meth:`linearize` (with ``x0.T``), transposed, which is what this default does.
+        """
+        x0t = np.ascontiguousarray(np.asarray(x0, dtype=float).T)
+        lin = self.linearize(xs, params, x0=x0t)
+        return lin.eta.T, np.moveaxis(lin.lam, 0, -1), lin.error
+
+    @property
+    def has_linearize_batch_last(self) -> bool:
+        """Whether the kind overrides :meth:`linearize_batch_last` (the engine then uses
+        it)."""
+        return type(self).linearize_batch_last is not FactorKind.linearize_batch_last
 
     # -- derived -----------------------------------------------------------------------
     def check_spaces(self) -> None:

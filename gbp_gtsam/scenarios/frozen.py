@@ -115,7 +115,7 @@ def run_frozen(sim: Simulator, iterations: int, **config: object) -> FrozenRun:
         history.append(means)
     means = history[-1]
     if s.cfg.mode == "pt" and s.engine is not None and s.K > 2:
-        seg = s.engine.groups[s._group_index("tracking")].g.params["segment"]
+        seg = s.engine.group_params("tracking")["segment"]
         for r, row in zip(s.robots, np.asarray(seg).reshape(len(s.robots), s.K - 2), strict=True):
             r.segments[1 : s.K - 1] = row
     graph, values = s.joint_graph(means)

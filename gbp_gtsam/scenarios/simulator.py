@@ -48,7 +48,7 @@ from gbp_gtsam.scenarios.robots import (
     interpolate,
     step_dts,
 )
-from gbp_gtsam.solvers.engine import _NOISE, EngineOptions, GBPDivergenceError, GBPEngine
+from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngine, noise_levels
 from gbp_gtsam.solvers.graph import FactorGroup, Variables
 from gbp_gtsam.solvers.schedule import SCHEDULES, schedule
 
@@ -283,7 +283,7 @@ class SeenInterRobot(FactorKind):
             return self.skip(xs, params), lin.eta.T, lin.row.T
         xa = np.asarray(xs[0], dtype=float)
         xb = self.other(xs, params)
-        rho, u, d_safe = base._geometry((xa, xb), {"d_safe": params["d_safe"]})
+        rho, u, d_safe = base.geometry((xa, xb), {"d_safe": params["d_safe"]})
         B = rho.shape[0]
         inside = rho < d_safe
         h = np.where(inside, 1.0 - rho / d_safe, 0.0)
@@ -498,7 +498,7 @@ class Simulator:
         lin = self.dynamics.linearize((zero, zero), {"dt": self.dts})
         lam = np.ascontiguousarray(np.moveaxis(lin.lam, 0, -1))
         eta = np.zeros((8, K - 1))  # J x0 - e(x0) = 0 for e = J x
-        noise = [_NOISE * np.abs(lam[s, s]).max(axis=(0, 1)) for s in (slice(0, 4), slice(4, 8))]
+        noise = noise_levels(lam, (4, 4))
         return lam, eta, noise
 
     def _load_linear(self, eng: GBPEngine, N: int) -> None:
@@ -554,10 +554,10 @@ class Simulator:
             cl = eng.classes[0]
             cl.mean = np.ascontiguousarray(means.T)
             cl.pending = np.zeros(N * K, dtype=bool)
-            eng.groups[0].g.params["target"] = targets
+            eng.set_group_params("pose", target=targets)
             edited = [0, len(eng.groups) - 1]  # the anchors' and the inter-robot messages
         # a copy whose link is down sees the other robot where it last heard of it
-        eng.groups[-1].g.params["stale"][:] = np.repeat(~table.up, K - 1)
+        eng.set_group_params("inter_robot", stale=np.repeat(~table.up, K - 1))
         self._reset_anchors(eng)
         eng.refresh_beliefs(means=False, groups=edited)
         self._carry = {"engine": eng, "rid": rid, "table": table}
@@ -780,7 +780,7 @@ class Simulator:
         var = (new[:, None] * K + np.arange(K)).ravel()
         start = np.ascontiguousarray(cl.mean[:, var].T)
         base = np.arange(n)[:, None] * K
-        targets = eng.groups[0].g.params["target"].reshape(-1, 2, 4)[new].reshape(2 * n, 4)
+        targets = eng.group_params("pose")["target"].reshape(-1, 2, 4)[new].reshape(2 * n, 4)
         chain = GBPEngine(
             Variables(np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), start),
             [
@@ -858,10 +858,9 @@ class Simulator:
     ) -> None:
         """Copies ``new`` of the engine's inter-robot group keep what copies ``old`` of
         ``ogi`` last received (see :meth:`_received`): a down link uses it stale."""
-        gi = eng.groups[-1]
         x, seen = self._received(ogi, msg, inc, old)
-        eng.classes[0].inc[:, gi.off[1] + new] = x
-        gi.g.params["seen"][new] = seen
+        eng.set_incoming("inter_robot", 1, new, x)
+        eng.set_group_params("inter_robot", new, seen=seen)
 
     def _received(self, ogi: object, msg: Array, inc: Array, rows: Array) -> tuple[Array, Array]:
         """What copies ``rows`` of the previous inter-robot group ``ogi`` last received:
@@ -870,7 +869,7 @@ class Simulator:
         its snapshot (the twin's message has not changed since: only internal passes
         followed)."""
         x = np.take(inc, ogi.off[1] + rows, axis=1)
-        seen = np.take(ogi.g.params["seen"], rows, axis=0)
+        seen = np.take(ogi.params["seen"], rows, axis=0)
         heard = self._heard
         if heard is not None and heard["group"] is ogi:
             late = np.flatnonzero(heard["lazy"][rows])
@@ -911,10 +910,10 @@ class Simulator:
         lam_p = 1.0 / self.cfg.sigma_pose**2
         lam = np.zeros((4, 4, pg.g.size))
         lam[np.arange(4), np.arange(4)] = lam_p
-        eng.load_potentials(0, lam, lam_p * pg.g.params["target"].T)
+        eng.load_potentials(0, lam, lam_p * eng.group_params(0)["target"].T)
         idx = pg.off[0] + np.arange(pg.g.size)
         cl.msg_lam[:, idx] = np.where(cl.iu == cl.ju, lam_p, 0.0)[:, None]  # packed lam_p I
-        cl.msg_eta[:, idx] = lam_p * pg.g.params["target"].T
+        cl.msg_eta[:, idx] = lam_p * eng.group_params(0)["target"].T
 
     # -- one timestep ------------------------------------------------------------------
     def _solve_gbp(self, links: Links) -> Array:
@@ -944,10 +943,10 @@ class Simulator:
             refresh = np.ones(cl.target.size, dtype=bool)
             refresh[gi.off[1] + np.flatnonzero(down)] = False
             refresh_map = {0: refresh}
-        seen = gi.g.params["seen"]
+        seen = eng.group_params(ir)["seen"]
         twin = gi.g.echo[:, 1] // 2  # the copy whose message forms a copy's incoming one
         self._heard = None
-        reach2 = (gi.g.params["d_safe"] * (1.0 + 1e-9)) ** 2
+        reach2 = (eng.group_params(ir)["d_safe"] * (1.0 + 1e-9)) ** 2
         reach2[~np.repeat(links.code >= 0, self.K - 1)] = -1.0  # free slots: never near
         near = _NearCopies(
             len(self.robots), self.K, links.a, links.b, reach2, ~links.up, seen
@@ -988,7 +987,7 @@ class Simulator:
                 lazy = ~cand & ~down & gi.g.send[:, 0]  # (free slots hear nothing)
                 eager = lazy & cand[twin]
                 if eager.any():
-                    eng._refresh_incoming(gi, np.flatnonzero(eager), refresh_map)
+                    eng.refresh_incoming(ir, np.flatnonzero(eager), refresh_map)
                     lazy &= ~eager
                 self._heard = {
                     "group": gi,
@@ -1056,7 +1055,7 @@ class Simulator:
             means = self._means_from_values(solve_joint(graph, values))
         if cfg.mode == "pt" and cfg.solver == "gbp" and self.engine is not None and self.K > 2:
             # the segments GBP ended the timestep with (the joint graph below uses them)
-            seg = self.engine.groups[self._group_index("tracking")].g.params["segment"]
+            seg = self.engine.group_params("tracking")["segment"]
             seg = np.asarray(seg).reshape(N, self.K - 2)
             for r, row in zip(self.robots, seg, strict=True):
                 r.segments[1 : self.K - 1] = row

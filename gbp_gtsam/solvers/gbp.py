@@ -213,7 +213,7 @@ def solve_gbp(
     for t in range(1, config.max_iterations + 1):
         masks = None if config.schedule is None else _schedule_masks(engine, config.schedule, t)
         try:
-            change = engine.iterate(update=masks, relinearise_all=refresh_all)
+            change = engine.iterate(update=masks, relinearize_all=refresh_all)
         except GBPDivergenceError as exc:
             exc.partial = SolveResult(
                 values=engine.values(),

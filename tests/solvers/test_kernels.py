@@ -177,8 +177,9 @@ def test_packed_newton_step_matches_chol_solve(d, rank):
 
 
 def test_support_clean_matches_clean():
-    """Cancellation-noise cleaning restricted to a support gives _clean's result."""
-    from gbp_gtsam.solvers.engine import _clean, _clean_support
+    """Cancellation-noise cleaning restricted to a support gives clean's result."""
+    from gbp_gtsam.solvers.engine.noise import clean as _clean
+    from gbp_gtsam.solvers.engine.updates.support import clean_support as _clean_support
 
     rng = np.random.default_rng(9)
     d, B = 4, 30
@@ -201,7 +202,8 @@ def test_support_clean_matches_clean():
 def test_affine_blocks_and_their_sums():
     """Regular blocks of targets (a chain's slots) are found exactly, and summing through
     their strided views equals the scatter-add."""
-    from gbp_gtsam.solvers.engine import _affine_blocks, _scatter_sum
+    from gbp_gtsam.solvers.engine.layout import affine_blocks as _affine_blocks
+    from gbp_gtsam.solvers.engine.layout import scatter_sum as _scatter_sum
 
     N, K = 5, 7
     V = N * K

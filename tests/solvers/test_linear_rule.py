@@ -13,15 +13,15 @@ from gbp_gtsam.solvers import EngineOptions, GBPEngine, analyse, solve_lm
 
 
 def _counting(engine: GBPEngine) -> Counter:
-    """Count, per group label, the factor rows the engine linearises."""
+    """Count, per group label, the factor rows the engine linearizes."""
     counts: Counter = Counter()
-    inner = engine._linearise
+    inner = engine._linearize
 
     def counted(gs, rows):
         counts[gs.g.label] += int(np.size(rows))
         return inner(gs, rows)
 
-    engine._linearise = counted
+    engine._linearize = counted
     return counts
 
 
