@@ -65,7 +65,7 @@ def test_fused_rank1_step_equals_generic_update(monkeypatch, damping):
     failing, so stale incoming messages and views are exercised too; undamped and with
     the inter-robot messages damped)."""
     from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
-    from gbp_gtsam.solvers.engine import GBPEngine
+    from gbp_gtsam.solvers.engine.updates import fused_rank1
 
     def crowd():
         sim = Simulator(
@@ -79,17 +79,17 @@ def test_fused_rank1_step_equals_generic_update(monkeypatch, damping):
 
     fused = crowd()
     calls = []
-    orig = GBPEngine._rank1_step
+    orig = fused_rank1.step
 
-    def counted(self, *a, **k):
+    def counted(*a, **k):
         calls.append(1)
-        return orig(self, *a, **k)
+        return orig(*a, **k)
 
-    monkeypatch.setattr(GBPEngine, "_rank1_step", counted)
+    monkeypatch.setattr(fused_rank1, "step", counted)
     for _ in range(10):
         fused.step()
     assert calls  # the fused path ran
-    monkeypatch.setattr(GBPEngine, "_fused_rank1", lambda self, gs, r: False)
+    monkeypatch.setattr(fused_rank1, "applies", lambda eng, gs, r: False)
     generic = crowd()
     for _ in range(10):
         generic.step()
@@ -107,6 +107,7 @@ def test_linear_pair_step_equals_generic_update(monkeypatch):
     from gbp_gtsam.factors import DynamicsFactor, PoseFactor
     from gbp_gtsam.solvers import GBPConfig, solve_gbp
     from gbp_gtsam.solvers.engine import GBPEngine
+    from gbp_gtsam.solvers.engine.updates import pair
 
     rng = np.random.default_rng(5)
     dyn, pose = DynamicsFactor(sigma=0.3), PoseFactor(sigma=0.05)
@@ -127,7 +128,7 @@ def test_linear_pair_step_equals_generic_update(monkeypatch):
     )
     fast = solve_gbp(graph, initial, config)
     assert calls
-    monkeypatch.setattr(GBPEngine, "_linear_pair", lambda self, gs, upd, refresh: False)
+    monkeypatch.setattr(pair, "applies", lambda gs, upd, refresh: False)
     slow = solve_gbp(graph, initial, config)
     for key in initial.keys():
         a, b = fast.values.atVector(key), slow.values.atVector(key)

@@ -39,7 +39,7 @@ def test_gtsam_vector_factors_are_linearised_once(translate, policy):
     engine = GBPEngine(variables, groups, EngineOptions(relinearize=policy))
     counts = _counting(engine)
     for t in range(120):
-        engine.iterate(relinearise_all=(t % 5 == 4))  # even when told to relinearise all
+        engine.iterate(relinearize_all=(t % 5 == 4))  # even when told to relinearise all
     assert sum(counts.values()) == g.size()
     assert max_gap(engine.values(), solve_lm(g, v).values) < 1e-6
 
