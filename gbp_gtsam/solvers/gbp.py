@@ -14,7 +14,7 @@ from gbp_gtsam.gaussian import PIVOT_TOL, RANK_TOL
 from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngine
 from gbp_gtsam.solvers.graph import analyse, key_name
 from gbp_gtsam.solvers.identifiability import check_identifiable
-from gbp_gtsam.solvers.jacobian_check import check_jacobians
+from gbp_gtsam.solvers.jacobian_check import Mismatch, check_jacobians
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
 from gbp_gtsam.solvers.sweeps import FactorSchedule
 
@@ -120,10 +120,11 @@ def _schedule_masks(
     """
     if isinstance(schedule, FactorSchedule):
         return schedule.masks(engine, t)
-    ids = schedule(t) if callable(schedule) else schedule[(t - 1) % len(schedule)]
-    ids = np.asarray(list(ids), dtype=np.int64)
+    named = schedule(t) if callable(schedule) else schedule[(t - 1) % len(schedule)]
+    ids = np.asarray(list(named), dtype=np.int64)
     masks = {}
     for gi, gs in enumerate(engine.groups):
+        assert gs.g.source is not None  # (set by FactorGroup)
         masks[gi] = np.isin(gs.g.source, ids)
     return masks
 
@@ -133,8 +134,8 @@ def _check_schedule(schedule: Schedule | FactorSchedule | None, n: int) -> None:
     if schedule is None or callable(schedule) or isinstance(schedule, FactorSchedule):
         return
     seen = np.zeros(n, dtype=bool)
-    for t, ids in enumerate(schedule, start=1):
-        ids = np.asarray(list(ids), dtype=np.int64)
+    for t, named in enumerate(schedule, start=1):
+        ids = np.asarray(list(named), dtype=np.int64)
         bad = ids[(ids < 0) | (ids >= n)]
         if bad.size:
             raise ValueError(
@@ -213,7 +214,9 @@ def solve_gbp(
     for t in range(1, config.max_iterations + 1):
         masks = None if config.schedule is None else _schedule_masks(engine, config.schedule, t)
         try:
-            change = engine.iterate(update=masks, relinearize_all=refresh_all)
+            step = engine.iterate(update=masks, relinearize_all=refresh_all)
+            assert step is not None  # (means=True: the largest change of a mean)
+            change = step
         except GBPDivergenceError as exc:
             exc.partial = SolveResult(
                 values=engine.values(),
@@ -280,7 +283,7 @@ def solve_gbp(
     )
 
 
-def _diagnosis(history: list[IterationRecord], suspects: list) -> str:
+def _diagnosis(history: list[IterationRecord], suspects: list[Mismatch]) -> str:
     """What a failed solve's history suggests: a growing step, suspicious Jacobians."""
     out = ""
     steps = [h.max_change for h in history[-20:]]

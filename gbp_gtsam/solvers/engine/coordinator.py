@@ -138,7 +138,7 @@ class GBPEngine:
         for name, group in lie.GROUPS.items():
             ids = np.flatnonzero(space == name)
             if ids.size:
-                self.lie[name] = [ids, group.read(variables.origins, variables.keys[ids])]
+                self.lie[name] = [ids, group.read(variables.origins, variables.keys[ids].tolist())]
                 self.lie_pos[ids] = np.arange(ids.size)
         self.other: IntArray = np.flatnonzero(space == lie.OTHER)
         self.origins: gtsam.Values = (
@@ -748,7 +748,7 @@ class GBPEngine:
 
     def deficient_keys(self) -> list[int]:
         """Keys whose belief precision is singular (no information in some direction)."""
-        out = []
+        out: list[int] = []
         for cl in self.classes:
             cl.mean  # noqa: B018 (solves pending means, which updates ``deficient``)
             out.extend(int(self.vars.keys[v]) for v in cl.var[cl.deficient])

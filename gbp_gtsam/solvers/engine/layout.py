@@ -7,6 +7,8 @@ variables of equal chains) gathers and sums become strided views (:func:`block_v
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from gbp_gtsam.solvers.engine.types import FloatArray, IntArray
@@ -53,4 +55,5 @@ def scatter_sum(msg: FloatArray, tgt: IntArray, V: int) -> FloatArray:
     bincount over (row, variable) pairs sums every row at once."""
     R = msg.shape[0]
     flat = tgt + (V * np.arange(R))[:, None]
-    return np.bincount(flat.ravel(), weights=msg.ravel(), minlength=R * V).reshape(R, V)
+    out = np.bincount(flat.ravel(), weights=msg.ravel(), minlength=R * V)
+    return cast(FloatArray, out).reshape(R, V)  # (float: weighted counts)

@@ -78,9 +78,9 @@ def _kind_potentials(
         gs.pot_eta[:, rows] = eta
         gs.vec[:, rows] = vec
         return rows, x
-    skip = kind.skip(xs, params)
-    if skip is not None:
-        act = ~np.asarray(skip, dtype=bool).reshape(rows.size)
+    skipped = kind.skip(xs, params)
+    if skipped is not None:
+        act = ~np.asarray(skipped, dtype=bool).reshape(rows.size)
         gs.active[rows] = act
         if not act.all():  # linearize only the factors that send a message
             # (a skipped factor's stored potential goes stale unused: its message is zero)

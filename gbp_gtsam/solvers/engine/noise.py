@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from gbp_gtsam.solvers.engine.types import FloatArray
+from gbp_gtsam.solvers.engine.types import FloatArray, IntArray
 
 #: Message entries below this fraction of the factor's own block are cancellation noise.
 NOISE_FLOOR = 1e-12
@@ -34,7 +34,7 @@ def noise_levels(lam: FloatArray, dims: Sequence[int]) -> list[FloatArray]:
     return out
 
 
-def clean(lam: FloatArray, eta: FloatArray, thr: FloatArray, full: FloatArray) -> FloatArray:
+def clean(lam: FloatArray, eta: FloatArray, thr: FloatArray, full: IntArray) -> FloatArray:
     """Zero the cancellation noise of Schur-complement messages, in place.
 
     Entries of the packed ``lam`` ``(T, B)`` with ``|Λ_ij| <= thr`` (the ``(B,)`` noise

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gbp_gtsam.solvers.engine.state import GroupState
-from gbp_gtsam.solvers.engine.types import FloatArray, IntArray, Incoming, RefreshMap
+from gbp_gtsam.solvers.engine.types import FloatArray, Incoming, IntArray, RefreshMap
 
 if TYPE_CHECKING:
     from gbp_gtsam.solvers.engine.coordinator import GBPEngine

@@ -59,7 +59,9 @@ def support_message(
     r = 1 - s
     geom = (starts[s], dims[s], starts[r], dims[r], inc_r[0], inc_r[1])
     if support[r].size < dims[r]:
-        lam, eta_s = schur_rows_rank1_support(eta, vec, *geom, support[s], support[r], tol)
+        lam, eta_s = schur_rows_rank1_support(
+            eta, vec, *geom, support[s].tolist(), support[r].tolist(), tol
+        )
     else:
         lam, eta_s = schur_rows_rank1(None, eta, vec, *geom, tol)
     if support[s].size < dims[s]:
