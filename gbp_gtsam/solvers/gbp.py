@@ -12,7 +12,7 @@ import numpy as np
 
 from gbp_gtsam.gaussian import PIVOT_TOL, RANK_TOL
 from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngine
-from gbp_gtsam.solvers.graph import analyse, key_name
+from gbp_gtsam.solvers.graph import FactorGroup, Variables, analyse, key_name
 from gbp_gtsam.solvers.identifiability import check_identifiable
 from gbp_gtsam.solvers.jacobian_check import Mismatch, check_jacobians
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
@@ -192,77 +192,9 @@ def solve_gbp(
     if config.check_information:
         check_identifiable(graph, initial, variables, groups)
     suspects = check_jacobians(graph, initial, config.seed) if config.check_jacobians else []
-    engine = GBPEngine(
-        variables,
-        groups,
-        EngineOptions(
-            damping=config.damping,
-            dropout=config.dropout,
-            relinearize=config.relinearize,
-            relinearize_threshold=config.relinearize_threshold,
-            pivot_tolerance=config.pivot_tolerance,
-            rank_tolerance=config.rank_tolerance,
-        ),
-        rng=np.random.default_rng(config.seed),
-    )
-    engine.track_updates = True
+    engine = _engine(variables, groups, config)
     history: list[IterationRecord] = []
-    window = [np.zeros(gs.g.size, dtype=bool) for gs in engine.groups]
-    converged = False
-    reason = ""
-    refresh_all = False
-    for t in range(1, config.max_iterations + 1):
-        masks = None if config.schedule is None else _schedule_masks(engine, config.schedule, t)
-        try:
-            step = engine.iterate(update=masks, relinearize_all=refresh_all)
-            assert step is not None  # (means=True: the largest change of a mean)
-            change = step
-        except GBPDivergenceError as exc:
-            exc.partial = SolveResult(
-                values=engine.values(),
-                history=history,
-                iterations=t - 1,
-                wall_time=time.perf_counter() - t0,
-                converged=False,
-                solver="gbp",
-                reason=f"diverged at iteration {t}: {exc}",
-            )
-            raise
-        err = engine.total_error() if config.track_error else float("nan")
-        history.append(IterationRecord(t, err, change))
-        refresh_all = False
-        if not (change < config.tolerance and engine.lam_change < config.precision_tolerance):
-            for w in window:
-                w[:] = False  # something moved: a new window starts
-            continue
-        for gi, upd in engine.last_update.items():
-            window[gi] |= upd
-        if not all(w.all() for w in window):
-            continue  # still, but not every factor has had its update since
-        # a lazily relinearised graph must also be at its own linearisation point
-        if config.relinearize == "threshold" and engine.staleness() > config.tolerance:
-            refresh_all = True
-            for w in window:
-                w[:] = False
-            continue
-        bad = engine.deficient_keys()
-        if bad:
-            reason = (
-                f"fixed point after {t} iterations with singular beliefs (no information in "
-                f"some direction): {_key_list(bad)}"
-            )
-        else:
-            converged, reason = True, f"converged after {t} iterations"
-        break
-    else:
-        bad = engine.deficient_keys()
-        reason = (
-            f"max_iterations ({config.max_iterations}) reached without a fixed point "
-            f"(last largest mean change {history[-1].max_change:.3g}, largest relative "
-            f"precision change {engine.lam_change:.3g})"
-        )
-        if bad:
-            reason += f"; beliefs still singular: {_key_list(bad)}"
+    converged, reason = _iterate_to_fixed_point(engine, config, history, t0)
     if not converged:
         reason += _diagnosis(history, suspects)
     engine.recentre()
@@ -281,6 +213,97 @@ def solve_gbp(
         reason=reason,
         singular_keys=singular,
     )
+
+
+def _engine(variables: Variables, groups: list[FactorGroup], config: GBPConfig) -> GBPEngine:
+    """The engine for ``config``'s options, seeded, recording which factors update."""
+    engine = GBPEngine(
+        variables,
+        groups,
+        EngineOptions(
+            damping=config.damping,
+            dropout=config.dropout,
+            relinearize=config.relinearize,
+            relinearize_threshold=config.relinearize_threshold,
+            pivot_tolerance=config.pivot_tolerance,
+            rank_tolerance=config.rank_tolerance,
+        ),
+        rng=np.random.default_rng(config.seed),
+    )
+    engine.track_updates = True
+    return engine
+
+
+def _iteration(
+    engine: GBPEngine,
+    config: GBPConfig,
+    t: int,
+    relinearize_all: bool,
+    history: list[IterationRecord],
+    t0: float,
+) -> float:
+    """Iteration ``t``, recorded in ``history``; returns the largest change of a mean. On
+    divergence the error's ``partial`` is the result up to the last finite iteration."""
+    masks = None if config.schedule is None else _schedule_masks(engine, config.schedule, t)
+    try:
+        change = engine.iterate(update=masks, relinearize_all=relinearize_all)
+        assert change is not None  # (means=True: the largest change of a mean)
+    except GBPDivergenceError as exc:
+        exc.partial = SolveResult(
+            values=engine.values(),
+            history=history,
+            iterations=t - 1,
+            wall_time=time.perf_counter() - t0,
+            converged=False,
+            solver="gbp",
+            reason=f"diverged at iteration {t}: {exc}",
+        )
+        raise
+    err = engine.total_error() if config.track_error else float("nan")
+    history.append(IterationRecord(t, err, change))
+    return change
+
+
+def _iterate_to_fixed_point(
+    engine: GBPEngine, config: GBPConfig, history: list[IterationRecord], t0: float
+) -> tuple[bool, str]:
+    """Iterate until a fixed point (see :func:`solve_gbp`) or ``max_iterations``;
+    returns ``(converged, reason)``."""
+    window = [np.zeros(gs.g.size, dtype=bool) for gs in engine.groups]
+    refresh_all = False
+    for t in range(1, config.max_iterations + 1):
+        change = _iteration(engine, config, t, refresh_all, history, t0)
+        refresh_all = False
+        if not (change < config.tolerance and engine.lam_change < config.precision_tolerance):
+            for w in window:
+                w[:] = False  # something moved: a new window starts
+            continue
+        for gi, upd in engine.last_update.items():
+            window[gi] |= upd
+        if not all(w.all() for w in window):
+            continue  # still, but not every factor has had its update since
+        # a lazily relinearised graph must also be at its own linearisation point
+        if config.relinearize == "threshold" and engine.staleness() > config.tolerance:
+            refresh_all = True
+            for w in window:
+                w[:] = False
+            continue
+        bad = engine.deficient_keys()
+        if bad:
+            return False, (
+                f"fixed point after {t} iterations with singular beliefs (no information in "
+                f"some direction): {_key_list(bad)}"
+            )
+        return True, f"converged after {t} iterations"
+    bad = engine.deficient_keys()
+    reason = (
+        f"max_iterations ({config.max_iterations}) reached without a fixed point "
+        f"(last largest mean change {history[-1].max_change:.3g}, largest relative "
+        f"precision change {engine.lam_change:.3g})"
+    )
+    if bad:
+        reason += f"; beliefs still singular: {_key_list(bad)}"
+    return False, reason
 
 
 def _diagnosis(history: list[IterationRecord], suspects: list[Mismatch]) -> str:
