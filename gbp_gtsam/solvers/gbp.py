@@ -39,8 +39,8 @@ class GBPConfig:
         dropout: probability in [0, 1) that a factor skips its update in an iteration.
         relinearize: ``"always"`` (every update, at the current means),
             ``"threshold"`` (when a variable's mean moved more than
-            ``relinearize_threshold`` since the factor's last linearisation) or
-            ``"never"`` (linearise once). Linear kinds are linearised once in any case.
+            ``relinearize_threshold`` since the factor's last linearization) or
+            ``"never"`` (linearize once). Linear kinds are linearized once in any case.
         relinearize_threshold: β of the ``"threshold"`` policy.
         schedule: None for synchronous flooding (every factor, every iteration),
             a :data:`Schedule`, or a :class:`~gbp_gtsam.solvers.sweeps.FactorSchedule`
@@ -159,7 +159,7 @@ def solve_gbp(
 ) -> SolveResult:
     """Solve ``graph`` from ``initial`` by batched Gaussian belief propagation.
 
-    Factors made from a :class:`~gbp_gtsam.factors.FactorKind` are linearised by
+    Factors made from a :class:`~gbp_gtsam.factors.FactorKind` are linearized by
     the kind's batched kernel; every other factor through its own ``linearize()``.
 
     ``converged`` is True only at a fixed point: a run of iterations in which no mean
@@ -282,7 +282,7 @@ def _iterate_to_fixed_point(
             window[gi] |= upd
         if not all(w.all() for w in window):
             continue  # still, but not every factor has had its update since
-        # a lazily relinearised graph must also be at its own linearisation point
+        # a lazily relinearized graph must also be at its own linearization point
         if config.relinearize == "threshold" and engine.staleness() > config.tolerance:
             refresh_all = True
             for w in window:
