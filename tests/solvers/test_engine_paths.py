@@ -153,9 +153,7 @@ def test_support_message_equals_the_full_rank1_kernel(s):
     assert [x.tolist() for x in sups] == [[0, 1], [0, 1]]
     noise = support.slot_noise(v, s * d, sups[s])
     np.testing.assert_allclose(noise, 1e-12 * np.abs(v[s * d : s * d + 2]).max(axis=0) ** 2)
-    lam, eta = support.support_message(
-        q.copy(), v, s, (0, d), (d, d), inc, sups, noise, full, TOL
-    )
+    lam, eta = support.support_message(q.copy(), v, s, (0, d), (d, d), inc, sups, noise, full, TOL)
     lam_f, eta_f = rank1.rank1_message(q.copy(), v, s, (0, d), (d, d), inc, noise, full, TOL)
     np.testing.assert_allclose(lam, lam_f, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(eta, eta_f, rtol=1e-9, atol=1e-12)

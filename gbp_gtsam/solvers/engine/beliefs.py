@@ -81,8 +81,7 @@ def solve_means(eng: GBPEngine, c: int) -> float:
         bad = bad if every else moved[bad]
         keys = tuple(int(eng.vars.keys[cl.var[b]]) for b in bad)
         raise GBPDivergenceError(
-            f"GBP mean of {key_name(keys[0])} became non-finite at iteration "
-            f"{eng.iteration}",
+            f"GBP mean of {key_name(keys[0])} became non-finite at iteration {eng.iteration}",
             keys=keys,
         )
     change = float(np.abs(step).max()) if step.size else 0.0

@@ -663,16 +663,12 @@ class GBPEngine:
         # their factor is skipped), but a skipped factor whose message is already
         # zero has nothing to send
         if receive_all:
-            receive.refresh_incoming(
-                self, gs, None if upd.all() else np.flatnonzero(upd), refresh
-            )
+            receive.refresh_incoming(self, gs, None if upd.all() else np.flatnonzero(upd), refresh)
         upd &= gs.active | gs.sent
         if not upd.any():
             return
         if not receive_all:
-            receive.refresh_incoming(
-                self, gs, None if upd.all() else np.flatnonzero(upd), refresh
-            )
+            receive.refresh_incoming(self, gs, None if upd.all() else np.flatnonzero(upd), refresh)
         rows = None if upd.all() else np.flatnonzero(upd)
         # few rows update (a sparse schedule): their message changes are added to the
         # group's per-variable sums instead of re-summing the whole group
@@ -700,9 +696,7 @@ class GBPEngine:
         :func:`~gbp_gtsam.solvers.engine.beliefs.solve_means`."""
         return beliefs.solve_means(self, c)
 
-    def refresh_beliefs(
-        self, means: bool = True, groups: list[int] | None = None
-    ) -> float | None:
+    def refresh_beliefs(self, means: bool = True, groups: list[int] | None = None) -> float | None:
         """Recompute the beliefs from the stored messages and update the means.
 
         For callers that edit messages directly (e.g. carrying messages over to a

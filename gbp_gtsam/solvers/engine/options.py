@@ -12,9 +12,7 @@ class GBPDivergenceError(FloatingPointError):
     :func:`~gbp_gtsam.solvers.solve_gbp`) and ``keys`` the GTSAM keys of the variables
     concerned."""
 
-    def __init__(
-        self, message: str, partial: object = None, keys: tuple[int, ...] = ()
-    ) -> None:
+    def __init__(self, message: str, partial: object = None, keys: tuple[int, ...] = ()) -> None:
         super().__init__(message)
         self.partial = partial
         self.keys = tuple(int(k) for k in keys)

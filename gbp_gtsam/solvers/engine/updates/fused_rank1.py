@@ -225,4 +225,3 @@ def _clear_silenced(
             cl.msg_lam[:, idx] = 0.0
             cl.msg_eta[:, idx] = 0.0
     return fresh
-
