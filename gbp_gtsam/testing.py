@@ -4,6 +4,10 @@
   finite differences of its error (vector and Lie-group slots).
 * :func:`assert_kernel_matches_custom_factor`: the kind's batched GBP kernel and
   its ``gtsam.CustomFactor`` give the same linearisation.
+* :func:`assert_kernel_shapes`: the kind's error, Jacobians and potentials have the
+  documented batched shapes and are finite.
+* :func:`gtsam_information_form`: ``(AᵀA, Aᵀ(A x0 + b))`` of any GTSAM factor, to compare
+  a kind with a GTSAM factor of its own (e.g. ``PriorFactorVector``).
 * :func:`assert_gbp_matches_lm`: GBP's fixed point equals the centralised LM
   optimum (and, on trees, its marginal covariances).
 * :func:`assert_planner_reaches_joint_optimum`: at a planner state, the distributed
@@ -80,6 +84,42 @@ def assert_jacobians_match(
             )
 
 
+def gtsam_information_form(
+    factor: gtsam.NonlinearFactor, values: gtsam.Values, x0: Array
+) -> tuple[Array, Array]:
+    """Information form ``(AᵀA, Aᵀ(A x0 + b))`` ``((D, D), (D,))`` of ``factor.linearize``.
+
+    Args:
+        factor: any GTSAM factor on ``D`` stacked tangent coordinates.
+        values: the linearisation point (must hold the factor's keys).
+        x0: ``(D,)`` the point's chart coordinates, in the factor's key order (vector
+            variables: the vectors; Lie-group variables: 0, the tangent at the point), so
+            that the information vector is in the same absolute coordinates as
+            :attr:`~gbp_gtsam.factors.kind.Linearization.eta`.
+    """
+    A, rhs = factor.linearize(values).jacobian()
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (A.shape[1],):
+        raise ValueError(
+            f"x0 has shape {x0.shape}; the factor on keys "
+            f"{[key_name(k) for k in factor.keys()]} has {A.shape[1]} tangent coordinates"
+        )
+    return A.T @ A, A.T @ (A @ x0 + rhs)
+
+
+def _instance_values(
+    kind: FactorKind, keys: Sequence[int], xs: Sequence[Array], b: int
+) -> gtsam.Values:
+    """GTSAM ``Values`` holding instance ``b`` of ``xs`` on ``keys``."""
+    values = gtsam.Values()
+    for k, x, space in zip(keys, xs, kind.spaces, strict=True):
+        if space == lie.VECTOR:
+            values.insert(k, np.asarray(x[b], dtype=float))
+        else:
+            values.insert(k, lie.GROUPS[space].to_gtsam(np.asarray(x[b], dtype=float)))
+    return values
+
+
 def assert_kernel_matches_custom_factor(
     kind: FactorKind,
     xs: Sequence[Array],
@@ -87,27 +127,35 @@ def assert_kernel_matches_custom_factor(
     *,
     rtol: float = 1e-9,
     atol: float = 1e-9,
+    instances: Sequence[int] | None = None,
+    skipped_are_zero: bool = False,
 ) -> None:
     """Assert ``kind.linearize`` equals each instance's ``CustomFactor.linearize()``.
 
-    Compared in information form: ``AᵀA`` vs ``lam`` and ``Aᵀ(A x0 + b)`` vs ``eta``.
+    Compared in information form (:func:`gtsam_information_form`): ``AᵀA`` vs ``lam`` and
+    ``Aᵀ(A x0 + b)`` vs ``eta`` (``atol`` scaled by ``max(1, largest entry)``), and the
+    factor-graph error.
+
+    Args:
+        xs: ``(B, d_i)`` per variable (Lie-group slots: ``(B, *shape)``).
+        params: per-instance parameters ``(B, ...)``.
+        instances: the batch indices to compare (default: all ``B``).
+        skipped_are_zero: also compare instances the kind skips (``active`` False), where
+            the kernel's potential is zero: for a kind whose Jacobian vanishes wherever it
+            skips, GTSAM's linearisation must be zero there too. By default skipped
+            instances are compared on their error only (skipping is a GBP-side choice).
+
+    Raises:
+        AssertionError: naming the kind, the instance and the quantity that differs.
     """
     lin = kind.linearize(xs, params)
-    B = xs[0].shape[0]
-    for b in range(B):
-        keys = list(range(1, len(xs) + 1))
+    keys = list(range(1, len(xs) + 1))
+    for b in instances if instances is not None else range(xs[0].shape[0]):
         factor = kind.custom_factor(keys, **{k: np.asarray(v)[b] for k, v in params.items()})
-        values = gtsam.Values()
-        for k, x, space in zip(keys, xs, kind.spaces, strict=True):
-            if space == lie.VECTOR:
-                values.insert(k, np.asarray(x[b], dtype=float))
-            else:
-                values.insert(k, lie.GROUPS[space].to_gtsam(np.asarray(x[b], dtype=float)))
-        A, rhs = factor.linearize(values).jacobian()
+        values = _instance_values(kind, keys, xs, b)
         x0 = kind.chart_point([np.asarray(x[b : b + 1], dtype=float) for x in xs])[0]
-        lam = A.T @ A
-        eta = A.T @ (A @ x0 + rhs)
-        if lin.active[b]:
+        lam, eta = gtsam_information_form(factor, values, x0)
+        if lin.active[b] or skipped_are_zero:
             np.testing.assert_allclose(
                 lin.lam[b],
                 lam,
@@ -129,6 +177,45 @@ def assert_kernel_matches_custom_factor(
             atol=atol,
             err_msg=f"{kind.name} instance {b}: error",
         )
+
+
+def assert_kernel_shapes(
+    kind: FactorKind, xs: Sequence[Array], params: Mapping[str, Array]
+) -> None:
+    """Assert the batched shapes of ``kind``'s outputs for ``B = len(xs[0])`` instances.
+
+    Error ``(B, m)``, Jacobians ``(B, m, d_i)`` (checked by
+    :meth:`~gbp_gtsam.factors.kind.FactorKind.checked_error`), and the potentials of
+    :meth:`~gbp_gtsam.factors.kind.FactorKind.linearize`: ``eta`` ``(B, D)``, ``lam``
+    ``(B, D, D)``, ``active`` and ``error`` ``(B,)``, ``row`` ``(B, D)`` when ``m = 1``
+    (else None), with ``lam``, ``eta`` and ``error`` finite.
+
+    Raises:
+        AssertionError: naming the kind, the output and its shape.
+        FactorShapeError: from ``checked_error`` (wrong-shaped or non-finite error).
+    """
+    batch = xs[0].shape[0]
+    m = kind.residual_dim
+    kind.checked_error(xs, params)
+    lin = kind.linearize(xs, params)
+    D = int(sum(kind.dims))
+    expected: dict[str, tuple[int, ...] | None] = {
+        "eta": (batch, D),
+        "lam": (batch, D, D),
+        "active": (batch,),
+        "error": (batch,),
+        "row": (batch, D) if m == 1 else None,
+    }
+    for name, shape in expected.items():
+        got = getattr(lin, name)
+        got_shape = None if got is None else np.shape(got)
+        if got_shape != shape:
+            raise AssertionError(
+                f"{kind.name}: linearize().{name} has shape {got_shape}, expected {shape}"
+            )
+    for name in ("lam", "eta", "error"):
+        if not np.all(np.isfinite(getattr(lin, name))):
+            raise AssertionError(f"{kind.name}: linearize().{name} is not finite")
 
 
 def assert_gbp_matches_lm(

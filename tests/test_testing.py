@@ -13,11 +13,14 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent / "solvers"))
 from gbp_graphs import RangeKind, range_graph, vector_chain  # noqa: E402
 
+from gbp_gtsam.factors import Linearization  # noqa: E402
 from gbp_gtsam.solvers import GBPConfig  # noqa: E402
 from gbp_gtsam.testing import (  # noqa: E402
     assert_gbp_matches_lm,
     assert_jacobians_match,
     assert_kernel_matches_custom_factor,
+    assert_kernel_shapes,
+    gtsam_information_form,
 )
 
 
@@ -89,3 +92,82 @@ def test_errors_equal_the_linearisation_and_the_custom_factor():
         values.insert(2, xs[1][0])
         factor = kind.custom_factor([1, 2], r=params["r"][0])
         assert errs[0] == pytest.approx(factor.error(values), rel=1e-12)
+
+
+@dataclass(frozen=True)
+class _SkipsFar(RangeKind):
+    """Skips pairs farther apart than 4 m although its Jacobian is not zero there."""
+
+    name = "skips-far"
+
+    def skip(self, xs, p):
+        return np.linalg.norm(xs[1] - xs[0], axis=1) > 4.0
+
+
+@dataclass(frozen=True)
+class _WrongKernel(RangeKind):
+    """Its batched kernel doubles the information of instance 2 only."""
+
+    name = "wrong-kernel"
+
+    def linearize(self, xs, params, x0=None):
+        lin = super().linearize(xs, params, x0)
+        lam = lin.lam.copy()
+        lam[2] *= 2.0
+        return Linearization(lin.eta, lam, lin.active, lin.error, lin.row)
+
+
+def test_kernel_check_compares_the_chosen_instances_only():
+    rng = np.random.default_rng(4)
+    xs, params = _points(rng), {"r": np.full(5, 2.0)}
+    assert_kernel_matches_custom_factor(_WrongKernel(), xs, params, instances=[0, 1, 3, 4])
+    with pytest.raises(AssertionError, match="wrong-kernel instance 2: information"):
+        assert_kernel_matches_custom_factor(_WrongKernel(), xs, params, instances=[2])
+
+
+def test_kernel_check_on_skipped_instances_only_when_asked():
+    xs = (np.zeros((2, 2)), np.array([[1.0, 1.0], [5.0, 0.0]]))  # instance 1 is skipped
+    params = {"r": np.full(2, 2.0)}
+    assert not _SkipsFar().linearize(xs, params).active[1]
+    assert_kernel_matches_custom_factor(_SkipsFar(), xs, params)
+    with pytest.raises(AssertionError, match="skips-far instance 1: information"):
+        assert_kernel_matches_custom_factor(_SkipsFar(), xs, params, skipped_are_zero=True)
+
+
+def test_information_form_of_a_prior_is_the_closed_form():
+    key, sigma = gtsam.symbol("x", 0), 0.4
+    z, x = np.array([1.0, -2.0, 0.5]), np.array([0.3, 0.1, -0.7])
+    prior = gtsam.PriorFactorVector(key, z, gtsam.noiseModel.Isotropic.Sigma(3, sigma))
+    values = gtsam.Values()
+    values.insert(key, x)
+    lam, eta = gtsam_information_form(prior, values, x)
+    np.testing.assert_allclose(lam, np.eye(3) / sigma**2, rtol=1e-12)
+    np.testing.assert_allclose(eta, z / sigma**2, rtol=1e-12)  # eta = Λ z in absolute coords
+    with pytest.raises(ValueError, match="3 tangent coordinates"):
+        gtsam_information_form(prior, values, x[:2])
+
+
+def test_shape_check_passes_on_a_correct_kind_and_names_a_wrong_output():
+    @dataclass(frozen=True)
+    class _NoRow(RangeKind):
+        name = "no-row"
+
+        def linearize(self, xs, params, x0=None):
+            lin = super().linearize(xs, params, x0)
+            return Linearization(lin.eta, lin.lam, lin.active, lin.error, None)
+
+    @dataclass(frozen=True)
+    class _NanEta(RangeKind):
+        name = "nan-eta"
+
+        def linearize(self, xs, params, x0=None):
+            lin = super().linearize(xs, params, x0)
+            return Linearization(lin.eta * np.nan, lin.lam, lin.active, lin.error, lin.row)
+
+    rng = np.random.default_rng(5)
+    xs, params = _points(rng), {"r": np.full(5, 2.0)}
+    assert_kernel_shapes(RangeKind(), xs, params)
+    with pytest.raises(AssertionError, match=r"no-row: linearize\(\).row has shape None"):
+        assert_kernel_shapes(_NoRow(), xs, params)
+    with pytest.raises(AssertionError, match=r"nan-eta: linearize\(\).eta is not finite"):
+        assert_kernel_shapes(_NanEta(), xs, params)

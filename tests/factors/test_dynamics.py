@@ -2,14 +2,15 @@ import gtsam
 import numpy as np
 import pytest
 import scipy.linalg
-from conftest import (
-    BATCHES,
-    assert_custom_factor_matches_kernel,
-    assert_shapes,
-    numerical_jacobians,
-)
 
 from gbp_gtsam.factors import DynamicsFactor
+from gbp_gtsam.testing import (
+    assert_jacobians_match,
+    assert_kernel_matches_custom_factor,
+    assert_kernel_shapes,
+)
+
+BATCHES = (1, 7, 1000)  # one instance, a few, a planner-sized batch
 
 
 def _states(rng, batch):
@@ -20,7 +21,7 @@ def _states(rng, batch):
 def test_shapes(batch):
     rng = np.random.default_rng(batch)
     x0, x1, dt = _states(rng, batch)
-    assert_shapes(DynamicsFactor(), (x0, x1), {"dt": dt})
+    assert_kernel_shapes(DynamicsFactor(), (x0, x1), {"dt": dt})
 
 
 def test_residual_and_jacobians():
@@ -31,9 +32,7 @@ def test_residual_and_jacobians():
     # residual rows: position first, then velocity
     np.testing.assert_allclose(e[:, :2], x0[:, :2] + dt[:, None] * x0[:, 2:] - x1[:, :2])
     np.testing.assert_allclose(e[:, 2:], x0[:, 2:] - x1[:, 2:])
-    n0, n1 = numerical_jacobians(kind, (x0, x1), {"dt": dt})
-    np.testing.assert_allclose(j0, n0, atol=1e-8)
-    np.testing.assert_allclose(j1, n1, atol=1e-8)
+    assert_jacobians_match(kind, (x0, x1), {"dt": dt}, rtol=1e-7, atol=1e-8)
 
 
 def _van_loan_covariance(dt: float, sigma: float) -> np.ndarray:
@@ -68,7 +67,7 @@ def test_custom_factor_matches_kernel_and_hand_error():
     x0, x1, dt = _states(rng, 6)
     kind = DynamicsFactor(sigma=0.2)
     params = {"dt": dt}
-    assert_custom_factor_matches_kernel(kind, (x0, x1), params)
+    assert_kernel_matches_custom_factor(kind, (x0, x1), params)
     k0, k1 = gtsam.symbol("x", 0), gtsam.symbol("x", 1)
     for b in range(6):
         f = kind.custom_factor([k0, k1], dt=dt[b])

@@ -1,14 +1,15 @@
 import gtsam
 import numpy as np
 import pytest
-from conftest import (
-    BATCHES,
-    assert_custom_factor_matches_kernel,
-    assert_shapes,
-    numerical_jacobians,
-)
 
 from gbp_gtsam.factors import InterRobotFactor
+from gbp_gtsam.testing import (
+    assert_jacobians_match,
+    assert_kernel_matches_custom_factor,
+    assert_kernel_shapes,
+)
+
+BATCHES = (1, 7, 1000)  # one instance, a few, a planner-sized batch
 
 
 def _pairs(rng, n, spread=3.0):
@@ -24,7 +25,7 @@ def _pairs(rng, n, spread=3.0):
 def test_shapes(batch):
     rng = np.random.default_rng(batch)
     xa, xb = _pairs(rng, batch)
-    assert_shapes(InterRobotFactor(), (xa, xb), {"d_safe": rng.uniform(1, 5, batch)})
+    assert_kernel_shapes(InterRobotFactor(), (xa, xb), {"d_safe": rng.uniform(1, 5, batch)})
 
 
 def test_measurement_jacobian_and_skip():
@@ -38,9 +39,7 @@ def test_measurement_jacobian_and_skip():
     np.testing.assert_allclose(e[:, 0], np.where(dist < d_safe, 1 - dist / d_safe, 0.0))
     np.testing.assert_array_equal(kind.skip((xa, xb), params), dist >= d_safe)
     ok = np.abs(dist - d_safe) > 1e-4
-    na, nb = numerical_jacobians(kind, (xa, xb), params)
-    np.testing.assert_allclose(ja[ok], na[ok], atol=1e-7)
-    np.testing.assert_allclose(jb[ok], nb[ok], atol=1e-7)
+    assert_jacobians_match(kind, (xa[ok], xb[ok]), {"d_safe": d_safe[ok]}, rtol=1e-7, atol=1e-7)
     assert np.all(ja[:, :, 2:] == 0) and np.all(jb[:, :, 2:] == 0)
     lin = kind.linearize((xa, xb), params)
     np.testing.assert_array_equal(lin.active, dist < d_safe)
@@ -49,7 +48,8 @@ def test_measurement_jacobian_and_skip():
 def test_custom_factor_matches_kernel():
     rng = np.random.default_rng(1)
     xa, xb = _pairs(rng, 30, spread=1.0)
-    assert_custom_factor_matches_kernel(InterRobotFactor(), (xa, xb), {"d_safe": np.full(30, 2.2)})
+    params = {"d_safe": np.full(30, 2.2)}
+    assert_kernel_matches_custom_factor(InterRobotFactor(), (xa, xb), params, skipped_are_zero=True)
 
 
 def test_coincident_positions_are_finite_and_documented():

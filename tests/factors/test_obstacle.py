@@ -1,13 +1,14 @@
 import numpy as np
 import pytest
-from conftest import (
-    BATCHES,
-    assert_custom_factor_matches_kernel,
-    assert_shapes,
-    numerical_jacobians,
-)
 
 from gbp_gtsam.factors import DistanceField, ObstacleFactor
+from gbp_gtsam.testing import (
+    assert_jacobians_match,
+    assert_kernel_matches_custom_factor,
+    assert_kernel_shapes,
+)
+
+BATCHES = (1, 7, 1000)  # one instance, a few, a planner-sized batch
 
 RES = 0.1
 
@@ -28,7 +29,7 @@ def _states(rng, n, lo=-4.5, hi=4.5):
 @pytest.mark.parametrize("batch", BATCHES)
 def test_shapes(field, mode, batch):
     rng = np.random.default_rng(batch)
-    assert_shapes(ObstacleFactor(field, mode=mode), (_states(rng, batch),), {})
+    assert_kernel_shapes(ObstacleFactor(field, mode=mode), (_states(rng, batch),), {})
 
 
 def test_measurement_matches_definition_and_skip(field):
@@ -73,8 +74,7 @@ def test_sdf_jacobian_against_finite_differences(field):
     ok = np.all((frac > 0.01) & (frac < 0.99), axis=1) & (np.abs(sdf - 1.5) > 1e-3)
     x = x[ok]
     (j,) = kind.error((x,), {})[1]
-    (n,) = numerical_jacobians(kind, (x,), {}, eps=1e-6)
-    np.testing.assert_allclose(j, n, atol=1e-6)
+    assert_jacobians_match(kind, (x,), {}, eps=1e-6, rtol=1e-7, atol=1e-6)
     np.testing.assert_allclose(
         j[:, 0, :2], -field.gradient(x[:, :2]) / 1.5 * (sdf[ok] < 1.5)[:, None]
     )
@@ -86,7 +86,7 @@ def test_custom_factor_matches_kernel(field):
     for mode in ("sdf", "gbpplanner"):
         kind = ObstacleFactor(field, mode=mode)
         x = _states(rng, 40, -2.0, 3.0)
-        assert_custom_factor_matches_kernel(kind, (x,), {})
+        assert_kernel_matches_custom_factor(kind, (x,), {}, skipped_are_zero=True)
 
 
 def test_gbpplanner_mode_pixel_mapping_and_forward_difference(field):

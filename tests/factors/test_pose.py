@@ -1,15 +1,16 @@
 import gtsam
 import numpy as np
 import pytest
-from conftest import (
-    BATCHES,
-    assert_custom_factor_matches_kernel,
-    assert_shapes,
-    gtsam_information_form,
-    numerical_jacobians,
-)
 
 from gbp_gtsam.factors import DynamicsFactor, PoseFactor
+from gbp_gtsam.testing import (
+    assert_jacobians_match,
+    assert_kernel_matches_custom_factor,
+    assert_kernel_shapes,
+    gtsam_information_form,
+)
+
+BATCHES = (1, 7, 1000)  # one instance, a few, a planner-sized batch
 
 
 @pytest.mark.parametrize("batch", BATCHES)
@@ -17,7 +18,7 @@ def test_shapes(batch):
     rng = np.random.default_rng(batch)
     kind = PoseFactor()
     x = rng.normal(size=(batch, 4))
-    assert_shapes(kind, (x,), {"target": rng.normal(size=(batch, 4))})
+    assert_kernel_shapes(kind, (x,), {"target": rng.normal(size=(batch, 4))})
 
 
 def test_error_and_jacobian_against_finite_differences():
@@ -26,7 +27,7 @@ def test_error_and_jacobian_against_finite_differences():
     x, t = rng.normal(size=(20, 4)), rng.normal(size=(20, 4))
     e, (j,) = kind.error((x,), {"target": t})
     np.testing.assert_allclose(e, x - t)
-    np.testing.assert_allclose(j, numerical_jacobians(kind, (x,), {"target": t})[0], atol=1e-8)
+    assert_jacobians_match(kind, (x,), {"target": t}, rtol=1e-7, atol=1e-8)
 
 
 @pytest.mark.parametrize("sigma", [1e-15, 0.3])
@@ -35,12 +36,14 @@ def test_custom_factor_and_prior_factor_vector_match_kernel(sigma):
     kind = PoseFactor(sigma=sigma)
     x, t = rng.normal(size=(5, 4)), rng.normal(size=(5, 4))
     params = {"target": t}
-    assert_custom_factor_matches_kernel(kind, (x,), params)
+    assert_kernel_matches_custom_factor(kind, (x,), params)
     lin = kind.linearize((x,), params)
     key = gtsam.symbol("x", 0)
     for b in range(5):
         prior = gtsam.PriorFactorVector(key, t[b], gtsam.noiseModel.Isotropic.Sigma(4, sigma))
-        lam, eta = gtsam_information_form(prior, [key], [x[b]])
+        values = gtsam.Values()
+        values.insert(key, x[b])
+        lam, eta = gtsam_information_form(prior, values, x[b])
         np.testing.assert_allclose(lam, lin.lam[b], rtol=1e-12)
         np.testing.assert_allclose(eta, lin.eta[b], rtol=1e-9, atol=1e-9 * np.abs(eta).max())
         np.testing.assert_allclose(lin.eta[b], t[b] / sigma**2, rtol=1e-12)

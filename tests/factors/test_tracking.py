@@ -1,14 +1,15 @@
 import gtsam
 import numpy as np
 import pytest
-from conftest import (
-    BATCHES,
-    assert_custom_factor_matches_kernel,
-    assert_shapes,
-    numerical_jacobians,
-)
 
 from gbp_gtsam.factors import PoseFactor, TrackingFactor, kind_of
+from gbp_gtsam.testing import (
+    assert_jacobians_match,
+    assert_kernel_matches_custom_factor,
+    assert_kernel_shapes,
+)
+
+BATCHES = (1, 7, 1000)  # one instance, a few, a planner-sized batch
 
 PATHS = [
     np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 12.0]]),
@@ -34,7 +35,7 @@ def test_shapes(batch, jacobian):
     rng = np.random.default_rng(batch)
     kind = TrackingFactor(PATHS, jacobian=jacobian)
     x, params = _instances(rng, batch, kind)
-    assert_shapes(kind, (x,), params)
+    assert_kernel_shapes(kind, (x,), params)
 
 
 def test_batched_over_paths_equals_single_path_kinds():
@@ -87,17 +88,16 @@ def test_exact_jacobian_against_finite_differences(corner):
     m = kind.measure((x,), params)
     dist = np.linalg.norm(m["r"], axis=1)
     keep = (np.abs(dist - 3.0) > 1e-3) & (dist > 1e-3) & (np.linalg.norm(x[:, 2:], axis=1) > 1e-3)
-    for k in range(4):  # the corner branch must not flip under the perturbation
+    for k in range(4):  # the corner branch must not flip under the helper's steps
         for s in (-eps, eps):
             xp = x.copy()
-            xp[:, k] += s
+            xp[:, k] += s * np.maximum(1.0, np.abs(x[:, k]))  # numerical_jacobians' step
             keep &= kind.measure((xp,), params)["q"] == m["q"]
     x = x[keep]
     params = {k: v[keep] for k, v in params.items()}
     assert m["q"][keep].sum() > 20 and (~m["q"][keep]).sum() > 200
     (j,) = kind.error((x,), params)[1]
-    (n,) = numerical_jacobians(kind, (x,), params, eps=eps)
-    np.testing.assert_allclose(j, n, atol=1e-6)
+    assert_jacobians_match(kind, (x,), params, eps=eps, rtol=1e-7, atol=1e-6)
 
 
 def test_exact_jacobian_at_non_smooth_points():
@@ -141,7 +141,7 @@ def test_custom_factor_matches_kernel():
     for jacobian in ("paper", "exact"):
         kind = TrackingFactor(PATHS, jacobian=jacobian)
         x, params = _instances(rng, 25, kind)
-        assert_custom_factor_matches_kernel(kind, (x,), params)
+        assert_kernel_matches_custom_factor(kind, (x,), params)
 
 
 def test_advance_one_segment_per_call_and_stops_at_last():
