@@ -27,25 +27,27 @@ GTSAM factor                               kind                              res
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, cast
 
 import gtsam
 import numpy as np
 
 from gbp_gtsam import lie
-from gbp_gtsam.factors.kind import FactorKind
+from gbp_gtsam.factors.kind import FactorKind, Params
 
 Array = np.ndarray
 
 _V = lie.VECTOR
 
 
-def _info(params, batch: int) -> Array:
+def _info(params: Params, batch: int) -> Array:
     R = params["R"]
     return np.swapaxes(R, 1, 2) @ R
 
 
-def _whitened_errors(kind: FactorKind, xs, params) -> Array:
+def _whitened_errors(kind: FactorKind, xs: Sequence[Array], params: Params) -> Array:
     """``½|R e|²`` per instance (robust: ``ρ(|R e|)``) from the residual alone: what
     :meth:`FactorKind.errors` gives, without forming ``RᵀR``."""
     from gbp_gtsam.factors.kind import _robust_rho
@@ -110,7 +112,9 @@ def potentials_from_whitened(
     return eta, lam, err
 
 
-def _whiten_rows(R: Array, J: list, e: list) -> tuple[Array, Array]:
+def _whiten_rows(
+    R: Array, J: Sequence[Sequence[Array | None]], e: Sequence[Array]
+) -> tuple[Array, Array]:
     """``A = R J`` ``(m, D, B)`` and ``b = -R e`` ``(m, B)`` from rows: ``R`` ``(B, m, m)``,
     ``J[k][j]`` and ``e[k]`` ``(B,)`` rows (None = 0). Upper-triangular ``R`` (GTSAM's)
     skips the zeros below its diagonal."""
@@ -118,7 +122,7 @@ def _whiten_rows(R: Array, J: list, e: list) -> tuple[Array, Array]:
     D = len(J[0])
     B = R.shape[0]
     Rr = np.ascontiguousarray(R.reshape(B, m * m).T)  # (m m, B): row i m + k is R_ik
-    nonzero = Rr.any(axis=1)
+    nonzero = np.asarray(Rr.any(axis=1))
     A = np.zeros((m, D, B))
     b = np.zeros((m, B))
     tmp = np.empty(B)
@@ -129,8 +133,9 @@ def _whiten_rows(R: Array, J: list, e: list) -> tuple[Array, Array]:
             rik = Rr[i * m + k]
             b[i] -= np.multiply(rik, e[k], out=tmp)
             for j in range(D):
-                if J[k][j] is not None:
-                    A[i, j] += np.multiply(rik, J[k][j], out=tmp)
+                jkj = J[k][j]
+                if jkj is not None:
+                    A[i, j] += np.multiply(rik, jkj, out=tmp)
     return A, b
 
 
@@ -157,23 +162,23 @@ class PriorKind(FactorKind):
         return self.space == _V
 
     @property
-    def dims(self):
+    def dims(self) -> tuple[int, ...]:
         return (self.d,)
 
     @property
-    def spaces(self):
+    def spaces(self) -> tuple[str, ...]:
         return (self.space,)
 
     @property
-    def residual_dim(self):
+    def residual_dim(self) -> int:
         return self.d
 
     @property
-    def param_shapes(self):  # type: ignore[override]
+    def param_shapes(self) -> dict[str, tuple[int, ...]]:  # type: ignore[override]
         z = (self.d,) if self.space == _V else lie.GROUPS[self.space].shape
         return {"z": z, "R": (self.d, self.d)}
 
-    def error(self, xs, params):
+    def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
         x, z = xs[0], params["z"]
         B = x.shape[0]
         if self.space == _V:
@@ -182,17 +187,19 @@ class PriorKind(FactorKind):
         e = G.local(z, x)
         return e, (G.dlog(e),)
 
-    def information(self, params, batch):
+    def information(self, params: Params, batch: int) -> Array:
         return _info(params, batch)
 
-    def errors(self, xs, params):
+    def errors(self, xs: Sequence[Array], params: Params) -> Array:
         return _whitened_errors(self, xs, params)
 
-    def residual(self, xs, params):
+    def residual(self, xs: Sequence[Array], params: Params) -> Array:
         x, z = xs[0], params["z"]
         return x - z if self.space == _V else lie.GROUPS[self.space].local(z, x)
 
-    def linearize_batch_last(self, xs, params, x0):
+    def linearize_batch_last(
+        self, xs: Sequence[Array], params: Params, x0: Array | None
+    ) -> tuple[Array, Array, Array]:
         """Potentials ``(η (D, B), Λ (D, D, B), error (B,))`` at ``xs``, chart point ``x0``
         ``(D, B)`` (the GBP engine's fast path; the numbers of :meth:`linearize`)."""
         if self.space == "Pose2":
@@ -200,8 +207,8 @@ class PriorKind(FactorKind):
             e = lie.Pose2.local(z, x).T  # (3, B)
             a, b, p, q = lie.Pose2.dlog_rows(e[0], e[1], e[2])
             one = np.ones_like(a)
-            J = [[a, -b, p], [b, a, q], [None, None, one]]
-            A, bw = _whiten_rows(params["R"], J, list(e))
+            rows: list[list[Array | None]] = [[a, -b, p], [b, a, q], [None, None, one]]
+            A, bw = _whiten_rows(params["R"], rows, list(e))
         else:
             e, (J,) = self.error(xs, params)
             A = np.einsum("bik,bkj->ijb", params["R"], J)
@@ -230,23 +237,23 @@ class BetweenKind(FactorKind):
         return self.space == _V
 
     @property
-    def dims(self):
+    def dims(self) -> tuple[int, ...]:
         return (self.d, self.d)
 
     @property
-    def spaces(self):
+    def spaces(self) -> tuple[str, ...]:
         return (self.space, self.space)
 
     @property
-    def residual_dim(self):
+    def residual_dim(self) -> int:
         return self.d
 
     @property
-    def param_shapes(self):  # type: ignore[override]
+    def param_shapes(self) -> dict[str, tuple[int, ...]]:  # type: ignore[override]
         z = (self.d,) if self.space == _V else lie.GROUPS[self.space].shape
         return {"z": z, "R": (self.d, self.d)}
 
-    def error(self, xs, params):
+    def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
         x1, x2 = xs
         z = params["z"]
         B = x1.shape[0]
@@ -260,20 +267,24 @@ class BetweenKind(FactorKind):
         J1 = -J2 @ G.adjoint(G.inverse(h))
         return e, (J1, J2)
 
-    def information(self, params, batch):
+    def information(self, params: Params, batch: int) -> Array:
         return _info(params, batch)
 
-    def errors(self, xs, params):
+    def errors(self, xs: Sequence[Array], params: Params) -> Array:
         return _whitened_errors(self, xs, params)
 
-    def residual(self, xs, params):
+    def residual(self, xs: Sequence[Array], params: Params) -> Array:
         x1, x2 = xs
         if self.space == _V:
-            return x2 - x1 - params["z"]
+            d: Array = x2 - x1 - params["z"]
+            return d
         G = lie.GROUPS[self.space]
-        return G.local(params["z"], G.between(x1, x2))
+        e: Array = G.local(params["z"], G.between(x1, x2))
+        return e
 
-    def linearize_batch_last(self, xs, params, x0):
+    def linearize_batch_last(
+        self, xs: Sequence[Array], params: Params, x0: Array | None
+    ) -> tuple[Array, Array, Array]:
         """Potentials ``(η (D, B), Λ (D, D, B), error (B,))`` at ``xs``, chart point ``x0``
         ``(D, B)`` (the GBP engine's fast path; the numbers of :meth:`linearize`)."""
         if self.space != "Pose2":
@@ -301,13 +312,13 @@ class BetweenKind(FactorKind):
         # (tx, ty) = -R(h)ᵀ t_h
         tx, ty = -(ch * hx + sh * hy), -(ch * hy - sh * hx)
         one = np.ones_like(a)
-        J1 = [
+        rows1: list[list[Array | None]] = [
             [-(a * ch + b * sh), -(a * sh - b * ch), -(a * ty + b * tx + p)],
             [-(b * ch - a * sh), -(b * sh + a * ch), -(b * ty - a * tx + q)],
             [None, None, -one],
         ]
-        J = [J1[0] + [a, -b, p], J1[1] + [b, a, q], J1[2] + [None, None, one]]
-        A, bw = _whiten_rows(params["R"], J, [ex, ey, yt])
+        rows = [rows1[0] + [a, -b, p], rows1[1] + [b, a, q], rows1[2] + [None, None, one]]
+        A, bw = _whiten_rows(params["R"], rows, [ex, ey, yt])
         return potentials_from_whitened(A, bw, x0, self.robust)
 
 
@@ -351,32 +362,32 @@ class RangeKind(FactorKind):
         return "RangeFactor" + "".join("Point" if s == _V else s for s in self.spaces_)
 
     @property
-    def dims(self):
+    def dims(self) -> tuple[int, ...]:
         return tuple(_space_dim(s, self.k) for s in self.spaces_)
 
     @property
-    def spaces(self):
+    def spaces(self) -> tuple[str, ...]:
         return self.spaces_
 
     @property
-    def residual_dim(self):
+    def residual_dim(self) -> int:
         return 1
 
-    def error(self, xs, params):
+    def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
         (t1, D1), (t2, D2) = (_translation(x, s) for x, s in zip(xs, self.spaces_, strict=True))
         diff = t2 - t1
         r = np.linalg.norm(diff, axis=1)
         u = (diff / np.maximum(r, 1e-300)[:, None])[:, None, :]  # (B, 1, k)
         return (r - params["z"])[:, None], (-(u @ D1), u @ D2)
 
-    def information(self, params, batch):
+    def information(self, params: Params, batch: int) -> Array:
         return _info(params, batch)
 
-    def errors(self, xs, params):
+    def errors(self, xs: Sequence[Array], params: Params) -> Array:
         return _whitened_errors(self, xs, params)
 
 
-def _bearing(xs, spaces) -> tuple[Array, Array, Array]:
+def _bearing(xs: Sequence[Array], spaces: Sequence[str]) -> tuple[Array, Array, Array]:
     """Bearing angle ``(B,)`` from a Pose2 to a position, and its Jacobians ``(B, 1, d_i)``."""
     pose, other = xs
     t2, D2 = _translation(other, spaces[1])
@@ -408,25 +419,25 @@ class BearingKind(FactorKind):
         return "BearingFactor" + ("Pose2" if self.spaces_[1] == "Pose2" else "2D")
 
     @property
-    def dims(self):
+    def dims(self) -> tuple[int, ...]:
         return (3, _space_dim(self.spaces_[1], 2))
 
     @property
-    def spaces(self):
+    def spaces(self) -> tuple[str, ...]:
         return self.spaces_
 
     @property
-    def residual_dim(self):
+    def residual_dim(self) -> int:
         return 1
 
-    def error(self, xs, params):
+    def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
         th, J1, J2 = _bearing(xs, self.spaces_)
         return lie.wrap(th - params["z"])[:, None], (J1, J2)
 
-    def information(self, params, batch):
+    def information(self, params: Params, batch: int) -> Array:
         return _info(params, batch)
 
-    def errors(self, xs, params):
+    def errors(self, xs: Sequence[Array], params: Params) -> Array:
         return _whitened_errors(self, xs, params)
 
 
@@ -443,27 +454,27 @@ class BearingRangeKind(FactorKind):
         return "BearingRangeFactor" + ("Pose2" if self.spaces_[1] == "Pose2" else "2D")
 
     @property
-    def dims(self):
+    def dims(self) -> tuple[int, ...]:
         return (3, _space_dim(self.spaces_[1], 2))
 
     @property
-    def spaces(self):
+    def spaces(self) -> tuple[str, ...]:
         return self.spaces_
 
     @property
-    def residual_dim(self):
+    def residual_dim(self) -> int:
         return 2
 
-    def error(self, xs, params):
+    def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
         th, B1, B2 = _bearing(xs, self.spaces_)
         e_r, (R1, R2) = RangeKind(self.spaces_, 2).error(xs, {"z": params["z"][:, 1]})
         e = np.concatenate([lie.wrap(th - params["z"][:, 0])[:, None], e_r], axis=1)
         return e, (np.concatenate([B1, R1], axis=1), np.concatenate([B2, R2], axis=1))
 
-    def information(self, params, batch):
+    def information(self, params: Params, batch: int) -> Array:
         return _info(params, batch)
 
-    def errors(self, xs, params):
+    def errors(self, xs: Sequence[Array], params: Params) -> Array:
         return _whitened_errors(self, xs, params)
 
 
@@ -485,7 +496,9 @@ _BEARING = {"2D": ("Pose2", _V), "Pose2": ("Pose2", "Pose2")}
 _ESTIMATORS = {"Huber": "huber", "Cauchy": "cauchy", "Tukey": "tukey"}
 
 
-def robust_of(noise: gtsam.noiseModel.Robust) -> tuple[tuple[str, float], object] | None:
+def robust_of(
+    noise: gtsam.noiseModel.Robust,
+) -> tuple[tuple[str, float], gtsam.noiseModel.Base] | None:
     """``((loss, k), base noise)`` of a GTSAM robust model we reproduce exactly, else None.
 
     GTSAM does not expose an estimator's parameter, so ``k`` is read off its weight
@@ -496,7 +509,7 @@ def robust_of(noise: gtsam.noiseModel.Robust) -> tuple[tuple[str, float], object
     """
     from gbp_gtsam.factors.kind import _robust_rho, _robust_weight
 
-    est = noise.robust()
+    est: Any = noise.robust()  # a Huber, Cauchy, …: GTSAM's stubs type it as the base
     loss = _ESTIMATORS.get(type(est).__name__)
     if loss is None:
         return None
@@ -543,7 +556,7 @@ def robust_of(noise: gtsam.noiseModel.Robust) -> tuple[tuple[str, float], object
     return ((loss, float(k)), base) if np.allclose(A, scale * R, rtol=1e-9, atol=1e-12) else None
 
 
-def _noise(noise) -> tuple[Array, tuple[str, float] | None] | None:
+def _noise(noise: gtsam.noiseModel.Base) -> tuple[Array, tuple[str, float] | None] | None:
     """``(R, robust)`` of a noise model, or None if it is not translated."""
     robust = None
     if isinstance(noise, gtsam.noiseModel.Robust):
@@ -559,31 +572,45 @@ def _noise(noise) -> tuple[Array, tuple[str, float] | None] | None:
     return R, robust
 
 
-def _read_group(name: str):
+def _read_group(name: str) -> Callable[[Any], Array]:
     G = lie.GROUPS[name]
     if name == "Pose2":
         return lambda m: np.array([m.x(), m.y(), m.theta()])
     return lambda m: np.asarray(G.from_gtsam(m), dtype=float)
 
 
-def _recipes() -> dict:
+def _compose(outer: Callable[[Any], Array], inner: Callable[[Any], Any]) -> Callable[[Any], Array]:
+    """``f ↦ outer(inner(f))``."""
+    return lambda f: outer(inner(f))
+
+
+def _flat_vector(v: Any) -> Array:
+    return np.asarray(v, dtype=float).ravel()
+
+
+#: ``(make_kind(robust, z), read measurement)`` of one GTSAM factor type
+_Recipe = tuple[Callable[..., FactorKind], Callable[[Any], Array]]
+
+
+def _recipes() -> dict[str, _Recipe]:
     """Per GTSAM type name: ``(make_kind(robust, z), read measurement)``."""
-    out: dict = {}
-    for prefix, cls, read in (
+    out: dict[str, _Recipe] = {}
+    kinds: tuple[tuple[str, type[PriorKind | BetweenKind], Callable[[Any], Any]], ...] = (
         ("PriorFactor", PriorKind, lambda f: f.prior()),
         ("BetweenFactor", BetweenKind, lambda f: f.measured()),
-    ):
+    )
+    for prefix, cls, read in kinds:
         for name in _GROUP_TYPES:
             conv = _read_group(name)
             dim = lie.GROUPS[name].dim
             out[prefix + name] = (
                 lambda robust, z, cls=cls, name=name, dim=dim: cls(name, dim, robust=robust),
-                lambda f, read=read, conv=conv: conv(read(f)),
+                _compose(conv, read),
             )
         for name in _VECTOR_TYPES:
             out[prefix + name] = (
                 lambda robust, z, cls=cls: cls(_V, int(z.size), robust=robust),
-                lambda f, read=read: np.asarray(read(f), dtype=float).ravel(),
+                _compose(_flat_vector, read),
             )
     for name, (spaces, k) in _RANGE.items():
         out[name] = (
@@ -605,7 +632,9 @@ def _recipes() -> dict:
 _RECIPES = _recipes()
 #: the GTSAM factor types :func:`translate` turns into kinds
 TRANSLATED_TYPES = frozenset(_RECIPES)
-_KINDS: dict = {}  # (type name, robust, dim) -> kind: one instance per group
+_KINDS: dict[
+    tuple[str, tuple[str, float] | None, int], FactorKind
+] = {}  # (type name, robust, dim) -> kind: one instance per group
 
 
 def translate(factor: object) -> tuple[FactorKind, dict[str, Array]] | None:
@@ -614,7 +643,7 @@ def translate(factor: object) -> tuple[FactorKind, dict[str, Array]] | None:
     recipe = _RECIPES.get(tname)
     if recipe is None:
         return None
-    noise = _noise(factor.noiseModel())
+    noise = _noise(cast(gtsam.NoiseModelFactor, factor).noiseModel())  # a built-in's type
     if noise is None:
         return None
     R, robust = noise

@@ -141,7 +141,7 @@ class DistanceField:
         img = np.clip(img, 0.0, 1.0)
         grid.setflags(write=False)
         img.setflags(write=False)
-        return cls(grid=grid, image=img, extent=ext, outside=outside)  # type: ignore[arg-type]
+        return cls(grid=grid, image=img, extent=ext, outside=outside)
 
     @classmethod
     def from_image(
@@ -173,7 +173,7 @@ class DistanceField:
     @property
     def shape(self) -> tuple[int, int]:
         """``(h, w)`` of the occupancy image."""
-        return self.image.shape  # type: ignore[return-value]
+        return self.image.shape
 
     @property
     def resolution(self) -> float:

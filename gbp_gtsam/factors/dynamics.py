@@ -42,7 +42,8 @@ def wna_precision(dt: Array, sigma: float) -> Array:
     block[:, 1, 1] = 4.0 / dt
     # kron(block, I2): position rows first, then velocity rows.
     lam = np.einsum("bij,kl->bikjl", block, np.eye(2)).reshape(-1, 4, 4)
-    return lam / sigma**2
+    info: Array = lam / sigma**2
+    return info
 
 
 @dataclass(frozen=True)

@@ -52,7 +52,8 @@ class InterRobotFactor(FactorKind):
         """``d_safe = multiplier · (r_a + r_b) / 2`` (``r_b = r_a`` if omitted), metres."""
         ra = np.asarray(radius_a, dtype=float)
         rb = ra if radius_b is None else np.asarray(radius_b, dtype=float)
-        return multiplier * 0.5 * (ra + rb)
+        d_safe: Array = multiplier * 0.5 * (ra + rb)
+        return d_safe
 
     @property
     def dims(self) -> tuple[int, ...]:
@@ -108,15 +109,17 @@ class InterRobotFactor(FactorKind):
         rho, _, d_safe = self._geometry(xs, params)
         return rho >= d_safe
 
-    def linearize(self, xs: Sequence[Array], params: Params) -> Linearization:
+    def linearize(
+        self, xs: Sequence[Array], params: Params, x0: Array | None = None
+    ) -> Linearization:
         """:meth:`FactorKind.linearize` written out for this rank-1 kind (same math).
 
         ``J = [-g, 0, g, 0]`` with ``g = u / d_safe`` inside ``d_safe`` (0 outside, where
         the factor is skipped and everything is zero), ``Λ_f = λ J Jᵀ``,
         ``η_f = λ J (J x0 - h)``, ``row = √λ J``.
         """
-        if self.robust is not None:
-            return super().linearize(xs, params)
+        if self.robust is not None or x0 is not None:  # x0: another chart point
+            return super().linearize(xs, params, x0)
         xa = np.asarray(xs[0], dtype=float)
         xb = np.asarray(xs[1], dtype=float)
         rho, u, d_safe = self._geometry((xa, xb), params)

@@ -90,7 +90,9 @@ class _KindErrorFunction:
         self.kind = kind
         self.params = params
 
-    def __call__(self, this: gtsam.CustomFactor, values: gtsam.Values, H: object) -> Array:
+    def __call__(
+        self, this: gtsam.CustomFactor, values: gtsam.Values, H: list[Array] | None
+    ) -> Array:
         kind = self.kind
         if _PROBE.active:
             _PROBE.found = self
@@ -108,7 +110,8 @@ class _KindErrorFunction:
         if H is not None:
             for i, jac in enumerate(jacobians):
                 H[i] = np.asfortranarray(jac[0])
-        return e[0]
+        e0: Array = e[0]
+        return e0
 
 
 def read_slot(values: gtsam.Values, key: int, space: str, dim: int) -> Array:
@@ -130,7 +133,8 @@ def _slot_step(x: Array, space: str, rel_step: float) -> Array:
     """Per-instance, per-coordinate step ``(B, d)``: ``rel_step · max(1, |x|)`` on a vector
     slot (the variable's own scale), ``rel_step`` on a Lie-group tangent."""
     if space == lie.VECTOR:
-        return rel_step * np.maximum(1.0, np.abs(x))
+        step: Array = rel_step * np.maximum(1.0, np.abs(x))
+        return step
     return np.full((x.shape[0], lie.GROUPS[space].dim), rel_step)
 
 
@@ -260,7 +264,7 @@ def _robust_weight(kind_robust: tuple[str, float] | None, r: Array) -> Array:
     if kind_robust is None:
         return np.ones_like(r)
     name, k = kind_robust
-    a = np.abs(r)
+    a: Array = np.abs(r)
     if name == "huber":
         return np.where(a <= k, 1.0, k / np.maximum(a, 1e-300))
     if name == "cauchy":
@@ -275,7 +279,7 @@ def _robust_rho(kind_robust: tuple[str, float] | None, r: Array) -> Array:
     if kind_robust is None:
         return 0.5 * r**2
     name, k = kind_robust
-    a = np.abs(r)
+    a: Array = np.abs(r)
     if name == "huber":
         return np.where(a <= k, 0.5 * a**2, k * a - 0.5 * k**2)
     if name == "cauchy":
@@ -286,13 +290,23 @@ def _robust_rho(kind_robust: tuple[str, float] | None, r: Array) -> Array:
     raise ValueError(f"unknown robust loss {name!r}")
 
 
-def _robust_gtsam(kind_robust: tuple[str, float], base: gtsam.noiseModel.Base):
+def _robust_gtsam(
+    kind_robust: tuple[str, float], base: gtsam.noiseModel.Base
+) -> gtsam.noiseModel.Robust:
     name, k = kind_robust
-    est = {
+    estimators: dict[
+        str,
+        type[
+            gtsam.noiseModel.mEstimator.Huber
+            | gtsam.noiseModel.mEstimator.Cauchy
+            | gtsam.noiseModel.mEstimator.Tukey
+        ],
+    ] = {
         "huber": gtsam.noiseModel.mEstimator.Huber,
         "cauchy": gtsam.noiseModel.mEstimator.Cauchy,
         "tukey": gtsam.noiseModel.mEstimator.Tukey,
-    }[name].Create(k)
+    }
+    est = estimators[name].Create(k)
     return gtsam.noiseModel.Robust.Create(est, base)
 
 
@@ -396,7 +410,9 @@ class FactorKind:
             parts.append(x if sp == lie.VECTOR else np.zeros((x.shape[0], d)))
         return np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
 
-    def check_params(self, params: Params, batch: int | None = None) -> dict[str, Array]:
+    def check_params(
+        self, params: Mapping[str, object], batch: int | None = None
+    ) -> dict[str, Array]:
         """Validate per-instance parameters against :attr:`param_shapes`; returns arrays."""
         out: dict[str, Array] = {}
         missing = set(self.param_shapes) - set(params)
@@ -425,9 +441,7 @@ class FactorKind:
             out[key] = arr
         return out
 
-    def checked_error(
-        self, xs: Sequence[Array], params: Params
-    ) -> tuple[Array, tuple[Array, ...]]:
+    def checked_error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
         """:meth:`error` with every returned shape and value checked.
 
         Raises:

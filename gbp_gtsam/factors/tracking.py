@@ -74,7 +74,7 @@ _CORNERS = ("printed", "toward_corner", "magics")
 _SWITCHES = ("radius", "radius_or_passed", "projection")
 
 
-def _as_index(value: Array, what: str) -> Array:
+def _as_index(value: int | Array, what: str) -> Array:
     arr = np.asarray(value).reshape(-1)
     if arr.dtype.kind == "f":
         if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)):
@@ -104,7 +104,7 @@ class TrackingFactor(FactorKind):
     int, current segment ``0 <= segment <= n_path - 2``.
     """
 
-    paths: Sequence[Array]
+    paths: Sequence[Array] | Array
     r_switch: float = 1.0
     d_a: float = 2.0
     s_v: float = 5.0
