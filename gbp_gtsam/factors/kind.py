@@ -294,19 +294,11 @@ def _robust_gtsam(
     kind_robust: tuple[str, float], base: gtsam.noiseModel.Base
 ) -> gtsam.noiseModel.Robust:
     name, k = kind_robust
-    estimators: dict[
-        str,
-        type[
-            gtsam.noiseModel.mEstimator.Huber
-            | gtsam.noiseModel.mEstimator.Cauchy
-            | gtsam.noiseModel.mEstimator.Tukey
-        ],
-    ] = {
-        "huber": gtsam.noiseModel.mEstimator.Huber,
-        "cauchy": gtsam.noiseModel.mEstimator.Cauchy,
-        "tukey": gtsam.noiseModel.mEstimator.Tukey,
-    }
-    est = estimators[name].Create(k)
+    est = {
+        "huber": gtsam.noiseModel.mEstimator.Huber.Create,
+        "cauchy": gtsam.noiseModel.mEstimator.Cauchy.Create,
+        "tukey": gtsam.noiseModel.mEstimator.Tukey.Create,
+    }[name](k)
     return gtsam.noiseModel.Robust.Create(est, base)
 
 
@@ -441,7 +433,9 @@ class FactorKind:
             out[key] = arr
         return out
 
-    def checked_error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
+    def checked_error(
+        self, xs: Sequence[Array], params: Params
+    ) -> tuple[Array, tuple[Array, ...]]:
         """:meth:`error` with every returned shape and value checked.
 
         Raises:

@@ -130,7 +130,7 @@ class Comparison:
     def __str__(self) -> str:
         return self.table()
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, object]:
         """JSON-serialisable dict; keys formatted with ``gtsam.DefaultKeyFormatter``,
         non-finite numbers as ``None``."""
         per_key = {}

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from dataclasses import dataclass, field
+from typing import Any
 
 import gtsam
 import numpy as np
@@ -137,7 +138,7 @@ class FactorGroup:
     var: Array
     kind: FactorKind | None = None
     params: dict[str, Array] | None = None
-    factors: list | None = None
+    factors: list[gtsam.NonlinearFactor] | None = None
     source: Array | None = None
     send: Array | None = None
     echo: Array | None = None
@@ -171,7 +172,7 @@ class FactorGroup:
         return bool(self.kind.linear and self.kind.robust is None)
 
 
-def group_key(kind: FactorKind):
+def group_key(kind: FactorKind) -> tuple[object, ...]:
     """Kinds that compare equal (same type, same hyperparameters) share a group."""
     try:
         hash(kind)
@@ -186,7 +187,7 @@ LINEAR_GTSAM_TYPES = frozenset(
 )
 
 
-def _is_linear_gtsam(factor) -> bool:
+def _is_linear_gtsam(factor: gtsam.NoiseModelFactor) -> bool:
     return type(factor).__name__ in LINEAR_GTSAM_TYPES and not isinstance(
         factor.noiseModel(), gtsam.noiseModel.Robust
     )
@@ -217,7 +218,7 @@ def analyse(
         raise ValueError(f"`initial` has values no factor touches: {names}")
     variables = Variables.from_values(initial, keys)
     index = variables.index
-    buckets: dict = defaultdict(list)
+    buckets: dict[tuple[Any, ...], list[tuple[Any, ...]]] = defaultdict(list)
     for i in range(graph.size()):
         f = graph.at(i)
         if f is None:
@@ -250,6 +251,7 @@ def analyse(
         kind = items[0][2]
         var = np.array([[index[k] for k in it[1]] for it in items], dtype=np.int64)
         bad = np.zeros(len(items), dtype=bool)
+        assert variables.space is not None  # filled by Variables.__post_init__
         for s, sp in enumerate(kind.spaces):
             bad |= variables.space[var[:, s]] != sp
         if bad.any():
@@ -294,7 +296,9 @@ def analyse(
     return variables, groups
 
 
-def _generic_key(f, fkeys: list[int], variables: Variables) -> tuple:
+def _generic_key(
+    f: gtsam.NonlinearFactor, fkeys: list[int], variables: Variables
+) -> tuple[object, ...]:
     """Bucket of a factor on GTSAM's own path: type, slot dimensions, linearity."""
     dims = tuple(int(variables.dims[variables.index[k]]) for k in fkeys)
     linear = isinstance(f, gtsam.NoiseModelFactor) and _is_linear_gtsam(f)
@@ -304,6 +308,7 @@ def _generic_key(f, fkeys: list[int], variables: Variables) -> tuple:
 def _check_spaces(kind: FactorKind, var: Array, src: Array, variables: Variables) -> None:
     """Raise naming the first factor of a kind group on a variable of the wrong type."""
     kind.check_spaces()
+    assert variables.space is not None  # filled by Variables.__post_init__
     for slot, sp in enumerate(kind.spaces):
         have = variables.space[var[:, slot]]
         wrong = np.flatnonzero(have != sp)

@@ -74,7 +74,10 @@ def components(variables: Variables, groups: Sequence[FactorGroup]) -> tuple[int
             cols.append(g.var[:, s])
     r, c = np.concatenate(rows), np.concatenate(cols)
     adj = coo_matrix((np.ones(r.size), (r, c)), shape=(V, V))
-    return connected_components(adj, directed=False)
+    count: int
+    labels: Array
+    count, labels = connected_components(adj, directed=False)
+    return count, labels
 
 
 def _names(keys: Sequence[int], limit: int = 10) -> str:
@@ -106,9 +109,11 @@ def check_identifiable(
             m = np.full(g.size, g.kind.residual_dim)
             varies[comp] |= rank_may_vary(g.kind)
         else:
+            assert g.factors is not None  # a group without a kind holds its GTSAM factors
             m = np.array([f.dim() for f in g.factors])
-            varies[comp] |= np.array([rank_may_vary(None, f) for f in g.factors], dtype=bool)
+            varies[comp] |= np.array([rank_may_vary(None, f) for f in g.factors], dtype=np.bool_)
         np.add.at(have, comp, np.minimum(m, D))
+        assert g.source is not None  # filled by FactorGroup.__post_init__
         for c, src in zip(comp.tolist(), g.source.tolist(), strict=True):
             members[c].append(int(src))
     short = np.flatnonzero(have < need)

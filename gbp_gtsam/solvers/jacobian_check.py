@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import TypeGuard
 
 import gtsam
 import numpy as np
@@ -43,7 +44,7 @@ class Mismatch:
     relative_error: float
 
 
-def _checked(factor: object) -> bool:
+def _checked(factor: object) -> TypeGuard[gtsam.CustomFactor]:
     if not isinstance(factor, gtsam.CustomFactor):
         return False
     if isinstance(factor.noiseModel(), gtsam.noiseModel.Robust):

@@ -24,13 +24,13 @@ import math
 import re
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass
-from typing import Literal
+from dataclasses import dataclass, field
+from typing import Literal, Protocol, SupportsFloat, SupportsIndex, SupportsInt
 
 import gtsam
 import numpy as np
 
-from gbp_gtsam.factors.kind import kind_of, read_slot
+from gbp_gtsam.factors.kind import FactorKind, kind_of, read_slot
 from gbp_gtsam.solvers.graph import group_key
 from gbp_gtsam.solvers.jacobian_check import check_jacobians
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
@@ -364,12 +364,16 @@ def _converged(before: float, after: float, config: LMConfig) -> bool:
 
 
 def _damping_graph(
-    keys: list[int], dims: dict[int, int], lam: float, config: LMConfig, hdiag: dict | None
+    keys: list[int],
+    dims: dict[int, int],
+    lam: float,
+    config: LMConfig,
+    hdiag: dict[int, np.ndarray] | None,
 ) -> gtsam.GaussianFactorGraph:
     """One ``JacobianFactor`` ``||sqrt(λ D) δ_k||²`` per key (``D = I`` or clamped diag)."""
     damping = gtsam.GaussianFactorGraph()
     root = math.sqrt(lam)
-    parts: dict[int, tuple[np.ndarray, np.ndarray, gtsam.noiseModel.Base]] = {}
+    parts: dict[int, tuple[np.ndarray, np.ndarray, gtsam.noiseModel.Unit]] = {}
     for k in keys:
         d = dims[k]
         if d not in parts:
@@ -379,6 +383,9 @@ def _damping_graph(
             a = np.diag(np.sqrt(lam * np.clip(hdiag[k], config.min_diagonal, config.max_diagonal)))
         damping.add(gtsam.JacobianFactor(k, a, b, unit))
     return damping
+
+
+_Params = dict[str, np.ndarray]
 
 
 class _BatchedGraph:
@@ -392,7 +399,8 @@ class _BatchedGraph:
 
     def __init__(self, graph: gtsam.NonlinearFactorGraph) -> None:
         self.rest = gtsam.NonlinearFactorGraph()
-        buckets: dict = {}
+        #: group key -> (kind, keys of each factor, params of each factor)
+        buckets: dict[tuple[object, ...], tuple[FactorKind, list[list[int]], list[_Params]]] = {}
         for i in range(graph.size()):
             f = graph.at(i)
             if f is None:
@@ -406,13 +414,13 @@ class _BatchedGraph:
             buckets.setdefault(bkey, (kind, [], []))
             buckets[bkey][1].append([int(k) for k in f.keys()])
             buckets[bkey][2].append(params)
-        self.groups = []
+        self.groups: list[tuple[FactorKind, np.ndarray, _Params]] = []
         for kind, keys, plist in buckets.values():
             params = {n: np.stack([np.asarray(p[n]) for p in plist]) for n in kind.param_shapes}
             self.groups.append((kind, np.asarray(keys, dtype=np.int64), params))
-        self.unit = {}
+        self.unit: dict[int, gtsam.noiseModel.Unit] = {}
 
-    def _xs(self, values: gtsam.Values, kind, keys: np.ndarray) -> list[np.ndarray]:
+    def _xs(self, values: gtsam.Values, kind: FactorKind, keys: np.ndarray) -> list[np.ndarray]:
         """Per slot, the values of ``keys[:, s]``: vectors ``(B, d)``, Lie groups
         ``(B, *shape)`` (:mod:`gbp_gtsam.lie`)."""
         cache: dict[tuple[int, str], np.ndarray] = {}
@@ -454,7 +462,13 @@ class _BatchedGraph:
         return float(total)
 
 
-def _extrapolate(graph, values, delta, new_values, new_error: float):
+def _extrapolate(
+    graph: _Objective,
+    values: gtsam.Values,
+    delta: gtsam.VectorValues,
+    new_values: gtsam.Values,
+    new_error: float,
+) -> tuple[gtsam.Values, float, float]:
     """After an accepted step ``δ``: try ``2δ, 4δ, …`` while the error keeps decreasing.
 
     Gauss–Newton converges only linearly on a large-residual problem (a hinge factor
@@ -473,6 +487,40 @@ def _extrapolate(graph, values, delta, new_values, new_error: float):
     return new_values, new_error, scale
 
 
+class _Objective(Protocol):
+    """What the LM loop needs of a graph: a ``NonlinearFactorGraph`` or :class:`_BatchedGraph`."""
+
+    def linearize(self, values: gtsam.Values, /) -> gtsam.GaussianFactorGraph: ...
+
+    def error(self, values: gtsam.Values, /) -> float: ...
+
+
+@dataclass
+class _Damping:
+    """The damping ``λ`` and what the damped solves reuse from one iteration to the next."""
+
+    lam: float
+    ordering: gtsam.Ordering | None
+    cache: dict[float, gtsam.GaussianFactorGraph] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    """How the search for ``λ`` at one linearisation ended.
+
+    ``accepted``: ``values``/``error`` are the new point and ``step`` its tangent vector;
+    else ``step`` is the last rejected one. ``reason`` (when not None) says why the solve
+    stops, ``converged`` whether that is convergence.
+    """
+
+    accepted: bool
+    step: np.ndarray
+    values: gtsam.Values | None = None
+    error: float = math.nan
+    converged: bool = False
+    reason: str | None = None
+
+
 def _solve_python(
     graph: gtsam.NonlinearFactorGraph,
     initial: gtsam.Values,
@@ -485,14 +533,11 @@ def _solve_python(
 ]:
     """The Python-driven LM loop. Returns values, history, iterations, converged, lin and
     how it ended in words."""
-    if config.batched_kinds:
-        graph = _BatchedGraph(graph)  # same linearize/error, kind factors batched
+    objective: _Objective = _BatchedGraph(graph) if config.batched_kinds else graph
     values = gtsam.Values(initial)
     error = initial_error
-    damping_cache: dict[float, gtsam.GaussianFactorGraph] = {}
     zero = values.zeroVectors()
-    lam = config.lambda_initial
-    ordering = config.ordering
+    damping = _Damping(config.lambda_initial, config.ordering)
     history: list[IterationRecord] = []
     converged = False
     reason = f"max_iterations ({config.max_iterations}) reached"
@@ -503,100 +548,26 @@ def _solve_python(
             converged, reason = True, "converged: zero error"
             break
         iterations = iteration
-        lin = graph.linearize(values)
-        hdiag = _hessian_diagonal(lin, keys, dims) if config.diagonal_damping else None
-        model_error = lin.error(zero)
-        accepted = False
-        while True:
-            damped = lin.clone()
-            if hdiag is not None:
-                damped.push_back(_damping_graph(keys, dims, lam, config, hdiag))
-            else:  # λ often returns to an earlier value: reuse its damping factors
-                if lam not in damping_cache:
-                    damping_cache[lam] = _damping_graph(keys, dims, lam, config, None)
-                damped.push_back(damping_cache[lam])
-            if ordering is None:
-                ordering = gtsam.Ordering.ColamdGaussianFactorGraph(damped)
-            try:
-                delta = damped.optimize(ordering)
-            except RuntimeError as exc:  # GTSAM's "Indeterminate linear system"
-                bad = _nonfinite_columns(lin, keys, dims)
-                if bad is not None:
-                    raise ValueError(
-                        f"LM linearisation went non-finite at iteration {iteration} for "
-                        f"key(s) {bad}"
-                    ) from exc
-                lam *= config.lambda_factor  # still too ill-conditioned: damp harder
-                if lam > config.lambda_max:
-                    raise ValueError(
-                        f"damped linear system singular near variable {_near_variable(exc)} "
-                        f"at iteration {iteration} even at λ = {config.lambda_max:g}"
-                    ) from exc
-                continue
-            step = delta.vector()
-            if not np.all(np.isfinite(step)):
-                bad = [k for k in keys if not np.all(np.isfinite(delta.at(k)))]
-                raise ValueError(
-                    f"LM step went non-finite at iteration {iteration} for key(s) "
-                    f"{_fmt_keys(bad)} (λ = {lam:g})"
-                )
-            new_values = values.retract(delta)
-            new_error = graph.error(new_values)
-            predicted = model_error - lin.error(delta)
-            if math.isfinite(new_error) and new_error < error:
-                accepted = True
-                if config.extrapolate:
-                    new_values, new_error, scale = _extrapolate(
-                        graph, values, delta, new_values, new_error
-                    )
-                    step = step * scale
-                break
-            tol = max(config.absolute_tolerance, config.relative_tolerance * error)
-            if _negligible(predicted, error, config):
-                # the damped model promises no further decrease; when the damping dwarfs a
-                # tiny Hessian (σ = 1e15: information 1e-30) that says nothing, so the
-                # undamped (Gauss–Newton) step decides
-                gn = _gauss_newton_step(lin, ordering, graph, values, error, zero, config)
-                if gn is None:
-                    converged = True
-                    reason = "converged: the linearised model predicts no further decrease"
-                    break
-                delta, new_values, new_error = gn
-                step = delta.vector()
-                accepted = True
-                break
-            if math.isfinite(new_error) and new_error - error <= tol:
-                # the rejected step changed the error by no more than the tolerance
-                # (rounding at the optimum, or a kink): larger λ cannot gain more than
-                # that either (GTSAM's rule: stop searching λ when |Δerror| is that small)
-                converged = True
-                reason = "converged: a rejected step changed the error within the tolerance"
-                break
-            # a λ far below its initial value damps nothing: restart the increase from
-            # there instead of climbing back one factor per rejected solve
-            lam = max(lam, config.lambda_initial) * config.lambda_factor
-            if lam > config.lambda_max:  # no decrease found even with the heaviest damping
-                reason = (
-                    f"no step decreased the error, even at λ = {config.lambda_max:g}, though "
-                    "the linearised model predicted a decrease: a factor's Jacobian may not "
-                    "be the derivative of its error (gbp_gtsam.testing.assert_jacobians_match "
-                    "checks a kind's)"
-                )
-                break
+        lin = objective.linearize(values)
+        out = _search_lambda(
+            objective, lin, values, error, zero, damping, keys, dims, config, iteration
+        )
+        converged = converged or out.converged
+        reason = out.reason if out.reason is not None else reason
         if config.verbose:
-            status = "accepted" if accepted else "stopped"
-            shown = new_error if accepted else error
+            status = "accepted" if out.accepted else "stopped"
+            shown = out.error if out.accepted else error
             print(
-                f"[lm] iteration {iteration:3d}  error {shown:.6e}  λ {lam:.1e}  "
-                f"max|δ| {np.max(np.abs(step), initial=0.0):.3e}  {status}"
+                f"[lm] iteration {iteration:3d}  error {shown:.6e}  λ {damping.lam:.1e}  "
+                f"max|δ| {np.max(np.abs(out.step), initial=0.0):.3e}  {status}"
             )
-        if not accepted:
+        if not out.accepted or out.values is None:
             break
-        max_change = float(np.max(np.abs(step), initial=0.0))
-        history.append(IterationRecord(iteration, float(new_error), max_change))
-        done = _converged(error, new_error, config) and max_change <= config.step_tolerance
-        values, error, lin = new_values, new_error, None
-        lam = max(lam / config.lambda_factor, config.lambda_min)
+        max_change = float(np.max(np.abs(out.step), initial=0.0))
+        history.append(IterationRecord(iteration, float(out.error), max_change))
+        done = _converged(error, out.error, config) and max_change <= config.step_tolerance
+        values, error, lin = out.values, out.error, None
+        damping.lam = max(damping.lam / config.lambda_factor, config.lambda_min)
         if done:
             converged = True
             reason = f"converged after {iteration} iterations"
@@ -604,7 +575,137 @@ def _solve_python(
     return values, history, iterations, converged, lin, reason
 
 
-def _gauss_newton_step(lin, ordering, graph, values, error, zero, config):
+def _search_lambda(
+    objective: _Objective,
+    lin: gtsam.GaussianFactorGraph,
+    values: gtsam.Values,
+    error: float,
+    zero: gtsam.VectorValues,
+    damping: _Damping,
+    keys: list[int],
+    dims: dict[int, int],
+    config: LMConfig,
+    iteration: int,
+) -> _Outcome:
+    """Raise ``λ`` (``damping.lam``, updated in place) until a damped step decreases the
+    error, the model or a rejected step says the error cannot decrease (converged), or
+    ``λ`` passes ``config.lambda_max``."""
+    hdiag = _hessian_diagonal(lin, keys, dims) if config.diagonal_damping else None
+    model_error = lin.error(zero)
+    while True:
+        delta = _damped_solve(lin, hdiag, damping, keys, dims, config, iteration)
+        if delta is None:  # singular: λ was raised, solve again
+            continue
+        step = delta.vector()
+        new_values = values.retract(delta)
+        new_error = objective.error(new_values)
+        predicted = model_error - lin.error(delta)
+        if math.isfinite(new_error) and new_error < error:
+            if config.extrapolate:
+                new_values, new_error, scale = _extrapolate(
+                    objective, values, delta, new_values, new_error
+                )
+                step = step * scale
+            return _Outcome(True, step, new_values, new_error)
+        tol = max(config.absolute_tolerance, config.relative_tolerance * error)
+        if _negligible(predicted, error, config):
+            # the damped model promises no further decrease; when the damping dwarfs a
+            # tiny Hessian (σ = 1e15: information 1e-30) that says nothing, so the
+            # undamped (Gauss–Newton) step decides
+            gn = _gauss_newton_step(lin, damping.ordering, objective, values, error, zero, config)
+            if gn is None:
+                return _Outcome(
+                    False,
+                    step,
+                    converged=True,
+                    reason="converged: the linearised model predicts no further decrease",
+                )
+            delta, new_values, new_error = gn
+            return _Outcome(True, delta.vector(), new_values, new_error)
+        if math.isfinite(new_error) and new_error - error <= tol:
+            # the rejected step changed the error by no more than the tolerance
+            # (rounding at the optimum, or a kink): larger λ cannot gain more than
+            # that either (GTSAM's rule: stop searching λ when |Δerror| is that small)
+            return _Outcome(
+                False,
+                step,
+                converged=True,
+                reason="converged: a rejected step changed the error within the tolerance",
+            )
+        # a λ far below its initial value damps nothing: restart the increase from
+        # there instead of climbing back one factor per rejected solve
+        damping.lam = max(damping.lam, config.lambda_initial) * config.lambda_factor
+        if damping.lam > config.lambda_max:  # no decrease found even with the heaviest damping
+            return _Outcome(
+                False,
+                step,
+                reason=(
+                    f"no step decreased the error, even at λ = {config.lambda_max:g}, though "
+                    "the linearised model predicted a decrease: a factor's Jacobian may not "
+                    "be the derivative of its error (gbp_gtsam.testing.assert_jacobians_match "
+                    "checks a kind's)"
+                ),
+            )
+
+
+def _damped_solve(
+    lin: gtsam.GaussianFactorGraph,
+    hdiag: dict[int, np.ndarray] | None,
+    damping: _Damping,
+    keys: list[int],
+    dims: dict[int, int],
+    config: LMConfig,
+    iteration: int,
+) -> gtsam.VectorValues | None:
+    """The step of ``lin`` damped by ``damping.lam``, or None when that system is singular
+    (``damping.lam`` is then raised by ``config.lambda_factor``).
+
+    Raises:
+        ValueError: the linearisation or the step is not finite (naming the keys), or the
+            system stays singular up to ``config.lambda_max``.
+    """
+    damped = lin.clone()
+    if hdiag is not None:
+        damped.push_back(_damping_graph(keys, dims, damping.lam, config, hdiag))
+    else:  # λ often returns to an earlier value: reuse its damping factors
+        if damping.lam not in damping.cache:
+            damping.cache[damping.lam] = _damping_graph(keys, dims, damping.lam, config, None)
+        damped.push_back(damping.cache[damping.lam])
+    if damping.ordering is None:
+        damping.ordering = gtsam.Ordering.ColamdGaussianFactorGraph(damped)
+    try:
+        delta = damped.optimize(damping.ordering)
+    except RuntimeError as exc:  # GTSAM's "Indeterminate linear system"
+        bad = _nonfinite_columns(lin, keys, dims)
+        if bad is not None:
+            raise ValueError(
+                f"LM linearisation went non-finite at iteration {iteration} for key(s) {bad}"
+            ) from exc
+        damping.lam *= config.lambda_factor  # still too ill-conditioned: damp harder
+        if damping.lam > config.lambda_max:
+            raise ValueError(
+                f"damped linear system singular near variable {_near_variable(exc)} "
+                f"at iteration {iteration} even at λ = {config.lambda_max:g}"
+            ) from exc
+        return None
+    if not np.all(np.isfinite(delta.vector())):
+        nonfinite = [k for k in keys if not np.all(np.isfinite(delta.at(k)))]
+        raise ValueError(
+            f"LM step went non-finite at iteration {iteration} for key(s) "
+            f"{_fmt_keys(nonfinite)} (λ = {damping.lam:g})"
+        )
+    return delta
+
+
+def _gauss_newton_step(
+    lin: gtsam.GaussianFactorGraph,
+    ordering: gtsam.Ordering | None,
+    objective: _Objective,
+    values: gtsam.Values,
+    error: float,
+    zero: gtsam.VectorValues,
+    config: LMConfig,
+) -> tuple[gtsam.VectorValues, gtsam.Values, float] | None:
     """The undamped step, if it is not negligible and decreases the error: ``(delta,
     values, error)``; else None (also when the undamped system is singular)."""
     try:
@@ -618,10 +719,19 @@ def _gauss_newton_step(lin, ordering, graph, values, error, zero, config):
     if _negligible(predicted, error, config):
         return None
     new_values = values.retract(delta)
-    new_error = graph.error(new_values)
+    new_error = objective.error(new_values)
     if not (math.isfinite(new_error) and new_error < error):
         return None
     return delta, new_values, new_error
+
+
+@dataclass
+class _HookState:
+    """What :func:`_solve_gtsam`'s iteration hook keeps between calls."""
+
+    previous: gtsam.Values
+    optimizer: gtsam.LevenbergMarquardtOptimizer | None = None
+    last: tuple[float, float] | None = None  # (error before, error after) the last iterate
 
 
 def _solve_gtsam(
@@ -641,35 +751,39 @@ def _solve_gtsam(
     if config.ordering is not None:
         params.setOrdering(config.ordering)
     history: list[IterationRecord] = []
-    state: dict[str, object] = {"previous": gtsam.Values(initial), "last": None}
+    state = _HookState(previous=gtsam.Values(initial))
 
-    def hook(iteration: int, error_before: float, error_after: float) -> None:
+    def hook(
+        iteration: SupportsInt | SupportsIndex,
+        error_before: SupportsFloat | SupportsIndex,
+        error_after: SupportsFloat | SupportsIndex,
+    ) -> None:
         # Called after each iterate(); the optimiser already holds the new values.
         # values() is a view into the optimiser's state, which the next iterate()
         # frees: copy it, or a later read segfaults.
-        state["last"] = (error_before, error_after)
-        if error_after < error_before:
-            current = gtsam.Values(state["optimizer"].values())
-            change = state["previous"].localCoordinates(current).vector()
+        before, after = float(error_before), float(error_after)
+        state.last = (before, after)
+        if after < before and state.optimizer is not None:
+            current = gtsam.Values(state.optimizer.values())
+            change = state.previous.localCoordinates(current).vector()
             history.append(
                 IterationRecord(
-                    int(iteration), float(error_after), float(np.max(np.abs(change), initial=0.0))
+                    int(iteration), float(after), float(np.max(np.abs(change), initial=0.0))
                 )
             )
-            state["previous"] = current
+            state.previous = current
         if config.verbose:
-            print(f"[gtsam-lm] iteration {iteration:3d}  error {error_after:.6e}")
+            print(f"[gtsam-lm] iteration {int(iteration):3d}  error {after:.6e}")
 
     params.iterationHook = hook
     optimizer = gtsam.LevenbergMarquardtOptimizer(graph, initial, params)
-    state["optimizer"] = optimizer
+    state.optimizer = optimizer
     values = gtsam.Values(optimizer.optimize())
     iterations = int(optimizer.iterations())
-    last = state["last"]
-    if last is None:
+    if state.last is None:
         converged = graph.error(initial) <= 0.0
     else:
-        before, after = last
+        before, after = state.last
         decrease = before - after
         converged = (  # GTSAM's own rule
             after >= before

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import gtsam
@@ -49,7 +50,7 @@ class SolveResult:
     converged: bool
     solver: str
     covariances: dict[int, np.ndarray] = field(default_factory=dict)
-    covariance_fn: object | None = None
+    covariance_fn: Callable[[int], np.ndarray] | None = None
     reason: str = ""
     singular_keys: tuple[int, ...] = ()
 

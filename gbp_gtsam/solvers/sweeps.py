@@ -28,10 +28,14 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+if TYPE_CHECKING:
+    from gbp_gtsam.solvers.engine import GBPEngine
 
 Array = np.ndarray
 
@@ -46,12 +50,12 @@ class FactorSchedule:
 
     period: int = 1
 
-    def masks(self, engine, t: int) -> dict[int, Array]:
+    def masks(self, engine: GBPEngine, t: int) -> dict[int, Array]:
         """Per group index of ``engine``, the ``(B,)`` bool mask of the factors that
         update at iteration ``t`` (1-based)."""
         raise NotImplementedError
 
-    def _bind(self, engine) -> bool:
+    def _bind(self, engine: GBPEngine) -> bool:
         """True when ``engine`` is new to this schedule (state must be rebuilt)."""
         ref = getattr(self, "_engine", None)
         if ref is not None and ref() is engine:
@@ -60,7 +64,7 @@ class FactorSchedule:
         return True
 
 
-def _binary_edges(engine) -> tuple[Array, Array, Array, Array]:
+def _binary_edges(engine: GBPEngine) -> tuple[Array, Array, Array, Array]:
     """All binary factors as ``(u, v, group, row)`` arrays of global variable ids."""
     us, vs, gis, rows = [], [], [], []
     for gi, gs in enumerate(engine.groups):
@@ -74,10 +78,11 @@ def _binary_edges(engine) -> tuple[Array, Array, Array, Array]:
     if not us:
         e = np.zeros(0, dtype=np.int64)
         return e, e, e, e
-    return tuple(np.concatenate(x).astype(np.int64) for x in (us, vs, gis, rows))
+    u, v, g, r = (np.concatenate(x).astype(np.int64) for x in (us, vs, gis, rows))
+    return u, v, g, r
 
 
-def _bfs(A, r: int) -> tuple[Array, Array, Array]:
+def _bfs(A: Any, r: int) -> tuple[Array, Array, Array]:
     """Breadth-first ``(order, predecessors, depth)`` from ``r`` (depth -1 off its component)."""
     order, pred = breadth_first_order(A, r, directed=False, return_predecessors=True)
     depth = np.full(A.shape[0], -1, dtype=np.int64)
@@ -87,7 +92,7 @@ def _bfs(A, r: int) -> tuple[Array, Array, Array]:
     return order, pred, depth
 
 
-def _root_of(A, members: Array, anchored: Array) -> int:
+def _root_of(A: Any, members: Array, anchored: Array) -> int:
     """A root of small depth: the anchored variable (one with a unary factor) nearest to
     the component's approximate centre (midpoint of a double-sweep BFS diameter)."""
     _, _, d0 = _bfs(A, int(members[0]))
@@ -117,7 +122,7 @@ class TreeSweep(FactorSchedule):
     root: int | None = None
     levels: int = field(default=0, init=False)
 
-    def _build(self, engine) -> None:
+    def _build(self, engine: GBPEngine) -> None:
         V = len(engine.vars.dims)
         u, v, gi, row = _binary_edges(engine)
         A = coo_matrix((np.ones(u.size), (u, v)), shape=(V, V)).tocsr()
@@ -165,7 +170,7 @@ class TreeSweep(FactorSchedule):
             self._level[g] = lev
         self.period = 2 * self.levels + 1
 
-    def masks(self, engine, t: int) -> dict[int, Array]:
+    def masks(self, engine: GBPEngine, t: int) -> dict[int, Array]:
         if self._bind(engine):
             self._build(engine)
         L = self.levels
@@ -197,18 +202,18 @@ class ResidualPriority(FactorSchedule):
             raise ValueError(f"max_age={self.max_age}; expected >= 1")
         self.period = self.max_age
 
-    def _build(self, engine) -> None:
+    def _build(self, engine: GBPEngine) -> None:
         self._acc = np.zeros(len(engine.vars.dims))
-        self._prev = None
+        self._prev: dict[int, tuple[Array, Array]] | None = None
         self._snap = {g: np.full(gs.g.var.shape, -np.inf) for g, gs in enumerate(engine.groups)}
         self._last = {g: np.zeros(gs.g.size, dtype=np.int64) for g, gs in enumerate(engine.groups)}
 
-    def _changes(self, engine) -> Array:
+    def _changes(self, engine: GBPEngine) -> Array:
         """Per variable: mean step (in standard deviations) + relative precision change
         since the previous call."""
         out = np.zeros(len(engine.vars.dims))
         prev = self._prev or {}
-        now = {}
+        now: dict[int, tuple[Array, Array]] = {}
         vector = np.asarray(engine.vars.vector, dtype=bool)
         for c, cl in enumerate(engine.classes):
             if cl.var.size == 0:
@@ -216,6 +221,7 @@ class ResidualPriority(FactorSchedule):
             mean = cl.mean.copy()
             lam = cl.bel_lam.copy()
             now[c] = (mean, lam)
+            assert cl.full is not None  # set when the class is built
             diag = lam[cl.full[np.arange(cl.d), np.arange(cl.d)]]
             sd = np.sqrt(np.maximum(diag.max(axis=0), 0.0))
             if c in prev:
@@ -231,12 +237,12 @@ class ResidualPriority(FactorSchedule):
         self._prev = now
         return out
 
-    def masks(self, engine, t: int) -> dict[int, Array]:
+    def masks(self, engine: GBPEngine, t: int) -> dict[int, Array]:
         if self._bind(engine):
             self._build(engine)
         self._acc += self._changes(engine)
         acc = self._acc
-        prio = {}
+        prio: dict[int, Array] = {}
         for g, gs in enumerate(engine.groups):
             if gs.g.size == 0:
                 continue
