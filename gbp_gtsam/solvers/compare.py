@@ -169,6 +169,54 @@ def _variance_ratio(result_var: np.ndarray, reference_var: np.ndarray) -> np.nda
     return np.where(both_zero, 1.0, ratio)
 
 
+def _chosen_keys(
+    result: SolveResult, reference: SolveResult, keys: Sequence[int] | None
+) -> list[int]:
+    """The sorted keys to compare (``keys``, default all) after checking that both results
+    hold the same keys and that ``keys`` are among them.
+
+    Raises:
+        ValueError: naming the keys held by one result only, or the unknown ``keys``.
+    """
+    ref_keys = {int(k) for k in reference.values.keys()}
+    res_keys = {int(k) for k in result.values.keys()}
+    if ref_keys != res_keys:
+        only_ref = ", ".join(_fmt(k) for k in sorted(ref_keys - res_keys)[:10])
+        only_res = ", ".join(_fmt(k) for k in sorted(res_keys - ref_keys)[:10])
+        raise ValueError(
+            f"results hold different keys: only in reference [{only_ref}], "
+            f"only in result [{only_res}]"
+        )
+    if keys is None:
+        return sorted(ref_keys)
+    chosen = sorted({int(k) for k in keys})
+    unknown = [k for k in chosen if k not in ref_keys]
+    if unknown:
+        raise ValueError(f"keys not in the results: {', '.join(_fmt(k) for k in unknown)}")
+    return chosen
+
+
+def _variance_ratios(
+    result: SolveResult, reference: SolveResult, chosen: Sequence[int]
+) -> tuple[tuple[float, ...], ...]:
+    """Per key of ``chosen``, result / reference marginal variance per tangent direction.
+
+    Raises:
+        ValueError: naming a key whose covariances differ in dimension.
+    """
+    per_key = []
+    for k in chosen:
+        res_var = np.diag(np.atleast_2d(result.marginal_covariance(k)))
+        ref_var = np.diag(np.atleast_2d(reference.marginal_covariance(k)))
+        if res_var.shape != ref_var.shape:
+            raise ValueError(
+                f"marginal covariance of {_fmt(k)} has dimension {res_var.size} in the "
+                f"result and {ref_var.size} in the reference"
+            )
+        per_key.append(tuple(float(r) for r in _variance_ratio(res_var, ref_var)))
+    return tuple(per_key)
+
+
 def compare(
     result: SolveResult,
     reference: SolveResult,
@@ -191,48 +239,22 @@ def compare(
     Raises:
         ValueError: naming the keys if the two results do not hold the same keys.
     """
-    ref_keys = {int(k) for k in reference.values.keys()}
-    res_keys = {int(k) for k in result.values.keys()}
-    if ref_keys != res_keys:
-        only_ref = ", ".join(_fmt(k) for k in sorted(ref_keys - res_keys)[:10])
-        only_res = ", ".join(_fmt(k) for k in sorted(res_keys - ref_keys)[:10])
-        raise ValueError(
-            f"results hold different keys: only in reference [{only_ref}], "
-            f"only in result [{only_res}]"
-        )
-    if keys is None:
-        chosen = sorted(ref_keys)
-    else:
-        chosen = sorted({int(k) for k in keys})
-        unknown = [k for k in chosen if k not in ref_keys]
-        if unknown:
-            raise ValueError(f"keys not in the results: {', '.join(_fmt(k) for k in unknown)}")
-
+    chosen = _chosen_keys(result, reference, keys)
     local = reference.values.localCoordinates(result.values)
     diffs = np.array([np.linalg.norm(local.at(k)) for k in chosen], dtype=float)
+    worst: int | None = None
     if diffs.size:
         max_diff = float(np.max(diffs))
         rms_diff = float(np.sqrt(np.mean(diffs**2)))
         worst = chosen[int(np.argmax(diffs))]
     else:
         max_diff = rms_diff = 0.0
-        worst = None
 
     ratios: tuple[tuple[float, ...], ...] | None = None
     r_min = r_med = r_max = float("nan")
     if variances and _has_marginals(result) and _has_marginals(reference):
-        per_key = []
-        for k in chosen:
-            res_var = np.diag(np.atleast_2d(result.marginal_covariance(k)))
-            ref_var = np.diag(np.atleast_2d(reference.marginal_covariance(k)))
-            if res_var.shape != ref_var.shape:
-                raise ValueError(
-                    f"marginal covariance of {_fmt(k)} has dimension {res_var.size} in the "
-                    f"result and {ref_var.size} in the reference"
-                )
-            per_key.append(tuple(float(r) for r in _variance_ratio(res_var, ref_var)))
-        ratios = tuple(per_key)
-        flat = np.array([r for rs in per_key for r in rs], dtype=float)
+        ratios = _variance_ratios(result, reference, chosen)
+        flat = np.array([r for rs in ratios for r in rs], dtype=float)
         if flat.size:
             r_min, r_med, r_max = (float(np.min(flat)), float(np.median(flat)), float(np.max(flat)))
 
