@@ -155,36 +155,10 @@ class RRTStar:
         area = (xmax - xmin) * (ymax - ymin)
         gamma = self.gamma if self.gamma is not None else 1.1 * 2 * math.sqrt(1.5 * area / math.pi)
 
-        cap = 1024
-        nodes = np.empty((cap, 2))
-        cost = np.empty(cap)
-        parent = np.empty(cap, int)
-        nodes[0], cost[0], parent[0] = start, 0.0, -1
-        children: list[list[int]] = [[]]
-        n = 1
-        tree = cKDTree(nodes[:1])
-        n_tree = 1
+        tree = _Tree(start)
         goal_links: list[int] = []  # nodes with a clear edge to the goal within `step`
         first_solution = -1
-
-        def near(x: np.ndarray, r: float) -> np.ndarray:
-            idx = np.asarray(tree.query_ball_point(x, r), int)
-            if n > n_tree:
-                extra = np.arange(n_tree, n)
-                extra = extra[np.linalg.norm(nodes[n_tree:n] - x, axis=1) <= r]
-                idx = np.concatenate([idx, extra])
-            return idx
-
-        def nearest(x: np.ndarray) -> int:
-            d, i = tree.query(x)
-            if n > n_tree:
-                dd = np.linalg.norm(nodes[n_tree:n] - x, axis=1)
-                j = int(np.argmin(dd))
-                if dd[j] < d:
-                    return n_tree + j
-            return int(i)
-
-        pool: list[np.ndarray] = []
+        pool: list[np.ndarray] = []  # free samples not used yet
         t_start = time.perf_counter()
         it = 0
         while True:
@@ -196,94 +170,176 @@ class RRTStar:
             if rng.random() < self.goal_bias:
                 target = goal
             else:
-                for _ in range(64):  # uniform in the bounds, rejected in obstacles, in batches
-                    if pool:
-                        break
-                    cand_pts = lo + rng.random((256, 2)) * (hi - lo)
-                    ok = world.obstacle_distance(cand_pts) >= max(clearance, 1e-12)
-                    pool.extend(cand_pts[ok][::-1])
-                else:
+                free = _free_sample(pool, rng, world, lo, hi, clearance)
+                if free is None:
                     raise NoPathFound(
                         start, goal, budget, f"no free space found at clearance {clearance}"
                     )
-                target = pool.pop()
-            i_near = nearest(target)
-            delta = target - nodes[i_near]
-            dist = float(np.hypot(*delta))
-            if dist < 1e-9:
+                target = free
+            k = tree.extend(target, world, clearance, step, gamma)
+            if k is None:
                 continue
-            x_new = nodes[i_near] + delta * min(1.0, step / dist)
-            if world.obstacle_distance(x_new)[0] < max(clearance, 1e-12):
-                continue
-            radius = min(gamma * math.sqrt(math.log(n + 1) / (n + 1)), step)
-            cand = near(x_new, radius)
-            if i_near not in cand:
-                cand = np.append(cand, i_near)
-            d_cand = np.linalg.norm(nodes[cand] - x_new, axis=1)
-            keep = d_cand > 1e-9
-            cand, d_cand = cand[keep], d_cand[keep]
-            if len(cand) == 0:
-                continue
-            ends = np.repeat(x_new[None], len(cand), axis=0)
-            clear = world.segment_clear(nodes[cand], ends, clearance)
-            if not clear.any():
-                continue
-            via = np.where(clear, cost[cand] + d_cand, np.inf)
-            best = int(np.argmin(via))
-            # add the node
-            if n == cap:
-                cap *= 2
-                nodes = np.resize(nodes, (cap, 2))
-                cost = np.resize(cost, cap)
-                parent = np.resize(parent, cap)
-            k = n
-            nodes[k], cost[k], parent[k] = x_new, via[best], cand[best]
-            children.append([])
-            children[cand[best]].append(k)
-            n += 1
-            # rewire
-            better = clear & (cost[k] + d_cand < cost[cand] - 1e-12)
-            for j, dj in zip(cand[better], d_cand[better], strict=True):
-                old = parent[j]
-                children[old].remove(j)
-                parent[j] = k
-                children[k].append(j)
-                delta_c = cost[k] + dj - cost[j]
-                stack = [j]
-                while stack:  # propagate the saving to the whole subtree
-                    q = stack.pop()
-                    cost[q] += delta_c
-                    stack.extend(children[q])
-            # goal connection
+            x_new = tree.nodes[k]
             if np.hypot(*(goal - x_new)) <= step and world.segment_clear(
                 x_new[None], goal[None], clearance
             )[0]:
                 goal_links.append(k)
                 if first_solution < 0:
                     first_solution = it
-            if n - n_tree > max(32, n_tree // 4):
-                tree = cKDTree(nodes[:n])
-                n_tree = n
+            tree.reindex()
 
         if not goal_links:
-            raise NoPathFound(start, goal, budget, f"{n} tree nodes, none reaching the goal")
-        links = np.array(goal_links)
-        total = cost[links] + np.linalg.norm(nodes[links] - goal, axis=1)
-        i = int(links[np.argmin(total)])
-        chain = [goal]
-        while i >= 0:
-            chain.append(nodes[i].copy())
-            i = parent[i]
-        raw = np.array(chain[::-1])
+            raise NoPathFound(start, goal, budget, f"{tree.n} tree nodes, none reaching the goal")
+        raw = tree.best_path(np.array(goal_links), goal)
         path = shortcut(raw, world, clearance) if self.smooth else raw
+        n = tree.n
         return RRTStarResult(
             path=path,
             raw_path=raw,
             cost=path_length(path),
             raw_cost=path_length(raw),
-            nodes=nodes[:n].copy(),
-            parents=parent[:n].copy(),
-            costs=cost[:n].copy(),
+            nodes=tree.nodes[:n].copy(),
+            parents=tree.parent[:n].copy(),
+            costs=tree.cost[:n].copy(),
             iterations=it,
             first_solution=first_solution,
         )
+
+
+def _free_sample(
+    pool: list[np.ndarray],
+    rng: np.random.Generator,
+    world: Map,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    clearance: float,
+) -> np.ndarray | None:
+    """The next uniform sample of the bounds ``[lo, hi]`` at least ``clearance`` from the
+    obstacles, drawn in batches of 256 into ``pool``; None if 64 batches found none."""
+    for _ in range(64):
+        if pool:
+            break
+        cand_pts = lo + rng.random((256, 2)) * (hi - lo)
+        ok = world.obstacle_distance(cand_pts) >= max(clearance, 1e-12)
+        pool.extend(cand_pts[ok][::-1])
+    else:
+        return None
+    return pool.pop()
+
+
+class _Tree:
+    """The growing RRT* tree: node positions ``(n, 2)``, cost-to-come, parents, children.
+
+    Neighbour queries use a ``cKDTree`` over the first :attr:`n_indexed` nodes and a
+    linear scan over the ones added since (:meth:`reindex` rebuilds it).
+    """
+
+    def __init__(self, root: np.ndarray) -> None:
+        self.cap = 1024
+        self.nodes = np.empty((self.cap, 2))
+        self.cost = np.empty(self.cap)
+        self.parent = np.empty(self.cap, int)
+        self.nodes[0], self.cost[0], self.parent[0] = root, 0.0, -1
+        self.children: list[list[int]] = [[]]
+        self.n = 1
+        self.index = cKDTree(self.nodes[:1])
+        self.n_indexed = 1
+
+    def near(self, x: np.ndarray, r: float) -> np.ndarray:
+        """Indices of the nodes within ``r`` of ``x``."""
+        idx = np.asarray(self.index.query_ball_point(x, r), int)
+        if self.n > self.n_indexed:
+            extra = np.arange(self.n_indexed, self.n)
+            extra = extra[np.linalg.norm(self.nodes[self.n_indexed : self.n] - x, axis=1) <= r]
+            idx = np.concatenate([idx, extra])
+        return idx
+
+    def nearest(self, x: np.ndarray) -> int:
+        """Index of the node nearest to ``x``."""
+        d, i = self.index.query(x)
+        if self.n > self.n_indexed:
+            dd = np.linalg.norm(self.nodes[self.n_indexed : self.n] - x, axis=1)
+            j = int(np.argmin(dd))
+            if dd[j] < d:
+                return self.n_indexed + j
+        return int(i)
+
+    def extend(
+        self, target: np.ndarray, world: Map, clearance: float, step: float, gamma: float
+    ) -> int | None:
+        """Steer from the nearest node toward ``target`` by at most ``step``, connect the
+        new node to its cheapest clear neighbour and rewire through it; its index, or None
+        when no node is added (``target`` reached already, in collision, no clear edge)."""
+        i_near = self.nearest(target)
+        delta = target - self.nodes[i_near]
+        dist = float(np.hypot(*delta))
+        if dist < 1e-9:
+            return None
+        x_new = self.nodes[i_near] + delta * min(1.0, step / dist)
+        if world.obstacle_distance(x_new)[0] < max(clearance, 1e-12):
+            return None
+        n = self.n
+        radius = min(gamma * math.sqrt(math.log(n + 1) / (n + 1)), step)
+        cand = self.near(x_new, radius)
+        if i_near not in cand:
+            cand = np.append(cand, i_near)
+        d_cand = np.linalg.norm(self.nodes[cand] - x_new, axis=1)
+        keep = d_cand > 1e-9
+        cand, d_cand = cand[keep], d_cand[keep]
+        if len(cand) == 0:
+            return None
+        ends = np.repeat(x_new[None], len(cand), axis=0)
+        clear = world.segment_clear(self.nodes[cand], ends, clearance)
+        if not clear.any():
+            return None
+        via = np.where(clear, self.cost[cand] + d_cand, np.inf)
+        best = int(np.argmin(via))
+        k = self._add(x_new, via[best], cand[best])
+        better = clear & (self.cost[k] + d_cand < self.cost[cand] - 1e-12)
+        self._rewire(k, cand[better], d_cand[better])
+        return k
+
+    def _add(self, x: np.ndarray, cost: float, parent: int) -> int:
+        """Append a node (growing the arrays by doubling); its index."""
+        if self.n == self.cap:
+            self.cap *= 2
+            self.nodes = np.resize(self.nodes, (self.cap, 2))
+            self.cost = np.resize(self.cost, self.cap)
+            self.parent = np.resize(self.parent, self.cap)
+        k = self.n
+        self.nodes[k], self.cost[k], self.parent[k] = x, cost, parent
+        self.children.append([])
+        self.children[parent].append(k)
+        self.n += 1
+        return k
+
+    def _rewire(self, k: int, nodes: np.ndarray, dists: np.ndarray) -> None:
+        """Make ``k`` the parent of ``nodes`` (``dists`` from ``k``), propagating each
+        saving to the node's whole subtree."""
+        for j, dj in zip(nodes, dists, strict=True):
+            old = self.parent[j]
+            self.children[old].remove(j)
+            self.parent[j] = k
+            self.children[k].append(j)
+            delta_c = self.cost[k] + dj - self.cost[j]
+            stack = [j]
+            while stack:
+                q = stack.pop()
+                self.cost[q] += delta_c
+                stack.extend(self.children[q])
+
+    def reindex(self) -> None:
+        """Rebuild the k-d tree once the unindexed nodes exceed a quarter of the tree."""
+        if self.n - self.n_indexed > max(32, self.n_indexed // 4):
+            self.index = cKDTree(self.nodes[: self.n])
+            self.n_indexed = self.n
+
+    def best_path(self, links: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """``(m, 2)`` root → goal through the cheapest of the nodes ``links`` that see it."""
+        total = self.cost[links] + np.linalg.norm(self.nodes[links] - goal, axis=1)
+        i = int(links[np.argmin(total)])
+        chain = [goal]
+        while i >= 0:
+            chain.append(self.nodes[i].copy())
+            i = self.parent[i]
+        return np.array(chain[::-1])
