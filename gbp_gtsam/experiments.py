@@ -697,30 +697,48 @@ class DistributedVsCentralised:
     def report(self, records: Sequence[Mapping[str, Any]], out_dir: Path) -> dict[str, Any]:
         ok = _ok(records)
         frozen = self._frozen_report(ok, out_dir)
+        rows, series = self._summary(ok)
+        paths = {
+            "csv": _write_csv(out_dir / "dvc_summary.csv", rows),
+            "gaps_csv": _write_csv(out_dir / "dvc_gaps.csv", series),
+            "gap_png": out_dir / "dvc_gap.png",
+            "series_png": out_dir / "dvc_gap_per_step.png",
+            "time_png": out_dir / "dvc_time.png",
+        }
+        plt = _plt()
+        self._plot_gap(plt, rows, paths["gap_png"])
+        self._plot_gap_per_step(plt, rows, series, paths["series_png"])
+        self._plot_time(plt, rows, paths["time_png"])
+        text = "\n".join(
+            f"{r['axis']}={r['value']}: position gap mean {r['gap_mean']:.3g} m, max "
+            f"{r['gap_max']:.3g} m; velocity gap mean {r['gap_velocity_mean']:.3g} m/s; "
+            f"GBP {1e3 * r['gbp_time_per_step_s']:.1f} ms/step, "
+            f"LM {1e3 * r['lm_time_per_step_s']:.1f} ms/step"
+            for r in rows
+        )
+        paths.update(frozen["paths"])
+        return {"paths": paths, "text": frozen["text"] + "\n" + text}
 
-        def key_of(p: Mapping[str, Any]) -> tuple:
-            return (
-                p.get("planning__internal_iterations"),
-                p.get("planning__external_iterations"),
-                p.get("planning__comms_failure"),
-                p.get("planning__r_comms"),
-            )
-
-        gap = {}
-        timing: dict[tuple, list[float]] = {}
+    def _summary(
+        self, ok: Sequence[Mapping[str, Any]]
+    ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+        """One summary row per setting of :meth:`_settings` that ran, and one row per
+        (setting, seed, timestep) of the recorded gap."""
+        gap: dict[tuple[Any, ...], list[Mapping[str, Any]]] = {}
+        timing: dict[tuple[Any, ...], list[float]] = {}
         lm_time: dict[float, list[float]] = {}
         for r in ok:
             p, res = r["case"]["params"], r["result"]
             kind = p.get("tags", {}).get("kind")
             if kind == "gap":
-                gap.setdefault(key_of(p), []).append(r)
+                gap.setdefault(_dvc_setting(p), []).append(r)
             elif kind == "time":
-                timing.setdefault(key_of(p), []).append(res["wall_time_per_step_s"])
+                timing.setdefault(_dvc_setting(p), []).append(res["wall_time_per_step_s"])
             elif kind == "lm":
                 lm_time.setdefault(p["planning__r_comms"], []).append(res["wall_time_per_step_s"])
         rows, series = [], []
         for axis, value, over in self._settings():
-            k = key_of(over)
+            k = _dvc_setting(over)
             recs = gap.get(k, [])
             if not recs and k not in timing:
                 continue
@@ -763,17 +781,12 @@ class DistributedVsCentralised:
                             "gap": g,
                         }
                     )
-        paths = {
-            "csv": _write_csv(out_dir / "dvc_summary.csv", rows),
-            "gaps_csv": _write_csv(out_dir / "dvc_gaps.csv", series),
-            "gap_png": out_dir / "dvc_gap.png",
-            "series_png": out_dir / "dvc_gap_per_step.png",
-            "time_png": out_dir / "dvc_time.png",
-        }
-        plt = _plt()
-        axes_names = [("iterations", "T_I / T_E"), ("gamma", "γ"), ("r_comms", "r_comms [m]")]
+        return rows, series
+
+    def _plot_gap(self, plt: Any, rows: Sequence[Mapping[str, Any]], path: Path) -> None:
+        """Mean and max gap per setting, one panel per axis."""
         fig, axs = plt.subplots(1, 3, figsize=(13, 4))
-        for ax, (axis, label) in zip(axs, axes_names, strict=True):
+        for ax, (axis, label) in zip(axs, _DVC_AXES, strict=True):
             sel = [r for r in rows if r["axis"] == axis]
             xs = [str(r["value"]) for r in sel]
             ax.plot(xs, [r["gap_mean"] for r in sel], "o-", label="mean over timesteps")
@@ -785,11 +798,19 @@ class DistributedVsCentralised:
             ax.legend()
         fig.suptitle(f"Distributed GBP vs the joint LM optimum in operation ({self.scenario})")
         fig.tight_layout()
-        fig.savefig(paths["gap_png"], dpi=110)
+        fig.savefig(path, dpi=110)
         plt.close(fig)
 
+    def _plot_gap_per_step(
+        self,
+        plt: Any,
+        rows: Sequence[Mapping[str, Any]],
+        series: Sequence[Mapping[str, Any]],
+        path: Path,
+    ) -> None:
+        """The gap per timestep (mean over seeds), one line per setting, one panel per axis."""
         fig, axs = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
-        for ax, (axis, label) in zip(axs, axes_names, strict=True):
+        for ax, (axis, label) in zip(axs, _DVC_AXES, strict=True):
             for value in [r["value"] for r in rows if r["axis"] == axis]:
                 pts = [s for s in series if s["axis"] == axis and s["value"] == value]
                 seeds = sorted({s["seed"] for s in pts})
@@ -807,11 +828,13 @@ class DistributedVsCentralised:
         axs[0].set_ylabel("max |GBP − LM| of positions [m]")
         fig.suptitle("Gap per timestep")
         fig.tight_layout()
-        fig.savefig(paths["series_png"], dpi=110)
+        fig.savefig(path, dpi=110)
         plt.close(fig)
 
+    def _plot_time(self, plt: Any, rows: Sequence[Mapping[str, Any]], path: Path) -> None:
+        """GBP and LM wall time per timestep per setting, one panel per axis."""
         fig, axs = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
-        for ax, (axis, label) in zip(axs, axes_names, strict=True):
+        for ax, (axis, label) in zip(axs, _DVC_AXES, strict=True):
             sel = [r for r in rows if r["axis"] == axis]
             xs = [str(r["value"]) for r in sel]
             ax.plot(xs, [1e3 * r["gbp_time_per_step_s"] for r in sel], "o-", label="GBP")
@@ -822,17 +845,22 @@ class DistributedVsCentralised:
         axs[0].set_ylabel("wall time per timestep [ms]")
         fig.suptitle("Compute time: distributed GBP (all robots, one process) vs centralised LM")
         fig.tight_layout()
-        fig.savefig(paths["time_png"], dpi=110)
+        fig.savefig(path, dpi=110)
         plt.close(fig)
-        text = "\n".join(
-            f"{r['axis']}={r['value']}: position gap mean {r['gap_mean']:.3g} m, max "
-            f"{r['gap_max']:.3g} m; velocity gap mean {r['gap_velocity_mean']:.3g} m/s; "
-            f"GBP {1e3 * r['gbp_time_per_step_s']:.1f} ms/step, "
-            f"LM {1e3 * r['lm_time_per_step_s']:.1f} ms/step"
-            for r in rows
-        )
-        paths.update(frozen["paths"])
-        return {"paths": paths, "text": frozen["text"] + "\n" + text}
+
+
+def _dvc_setting(p: Mapping[str, Any]) -> tuple[Any, ...]:
+    """The setting a distributed-vs-centralised case ran: (T_I, T_E, γ, r_comms)."""
+    return (
+        p.get("planning__internal_iterations"),
+        p.get("planning__external_iterations"),
+        p.get("planning__comms_failure"),
+        p.get("planning__r_comms"),
+    )
+
+
+#: the swept axes of :class:`DistributedVsCentralised` and their plot labels
+_DVC_AXES = (("iterations", "T_I / T_E"), ("gamma", "γ"), ("r_comms", "r_comms [m]"))
 
 
 # ----------------------------------------------------------------------------- running

@@ -123,6 +123,14 @@ class RRTStar:
             parts.append(f"{self.max_seconds} s")
         return "RRT* budget of " + " / ".join(parts)
 
+    def _step_and_gamma(self, world: Map) -> tuple[float, float]:
+        """The steering step and the neighbour-radius constant (m) on ``world``."""
+        xmin, xmax, ymin, ymax = world.bounds
+        step = self.step if self.step is not None else 0.04 * math.hypot(xmax - xmin, ymax - ymin)
+        area = (xmax - xmin) * (ymax - ymin)
+        gamma = self.gamma if self.gamma is not None else 1.1 * 2 * math.sqrt(1.5 * area / math.pi)
+        return step, gamma
+
     def solve(
         self,
         start: np.ndarray,
@@ -151,10 +159,7 @@ class RRTStar:
         xmin, xmax, ymin, ymax = world.bounds
         lo = np.array([xmin, ymin])
         hi = np.array([xmax, ymax])
-        step = self.step if self.step is not None else 0.04 * math.hypot(xmax - xmin, ymax - ymin)
-        area = (xmax - xmin) * (ymax - ymin)
-        gamma = self.gamma if self.gamma is not None else 1.1 * 2 * math.sqrt(1.5 * area / math.pi)
-
+        step, gamma = self._step_and_gamma(world)
         tree = _Tree(start)
         goal_links: list[int] = []  # nodes with a clear edge to the goal within `step`
         first_solution = -1
