@@ -217,8 +217,35 @@ def analyse(
         names = ", ".join(key_name(k) for k in extra[:10])
         raise ValueError(f"`initial` has values no factor touches: {names}")
     variables = Variables.from_values(initial, keys)
-    index = variables.index
-    buckets: dict[tuple[Any, ...], list[tuple[Any, ...]]] = defaultdict(list)
+    buckets = _bucket_factors(graph, variables, translate)
+    _reroute_mismatched(buckets, variables)
+    groups = _build_groups(buckets, variables)
+    touched = np.zeros(len(keys), dtype=bool)
+    for g in groups:
+        touched[g.var.ravel()] = True
+    if not touched.all():
+        missing = [key_name(k) for k in variables.keys[~touched]]
+        raise ValueError(f"variables with no factor: {', '.join(missing)}")
+    return variables, groups
+
+
+#: bucket key -> items: kind factors ``(index, keys, kind, params)``, translated built-ins
+#: ``(index, keys, kind, params, factor)``, GTSAM's path ``(index, keys, None, factor)``.
+#: Keys: ``(False, group_key)`` (kinds), ``(True, group_key)`` (translated),
+#: :func:`_generic_key` (GTSAM's path).
+_Buckets = dict[tuple[Any, ...], list[tuple[Any, ...]]]
+
+
+def _bucket_factors(
+    graph: gtsam.NonlinearFactorGraph, variables: Variables, translate: bool
+) -> _Buckets:
+    """Sort the factors of ``graph`` into buckets of one kind and shape (see
+    :data:`_Buckets`), in graph order.
+
+    Raises:
+        ValueError: naming a factor with a constrained (σ = 0) noise model.
+    """
+    buckets: _Buckets = defaultdict(list)
     for i in range(graph.size()):
         f = graph.at(i)
         if f is None:
@@ -244,8 +271,13 @@ def analyse(
             buckets[(True, group_key(kind))].append((i, fkeys, kind, params, f))
             continue
         buckets[_generic_key(f, fkeys, variables)].append((i, fkeys, None, f))
-    # a translated factor on variables of other types than its kind's (GTSAM would raise
-    # when linearising it) keeps GTSAM's path, which reports it
+    return buckets
+
+
+def _reroute_mismatched(buckets: _Buckets, variables: Variables) -> None:
+    """Move each translated factor on variables of other types than its kind's (GTSAM would
+    raise when linearising it) back to GTSAM's path, which reports it."""
+    index = variables.index
     for bkey in [b for b in buckets if b[0] is True]:
         items = buckets[bkey]
         kind = items[0][2]
@@ -258,6 +290,15 @@ def analyse(
             buckets[bkey] = [it for it, b in zip(items, bad, strict=True) if not b]
             for it in (it for it, b in zip(items, bad, strict=True) if b):
                 buckets[_generic_key(it[4], it[1], variables)].append(it[:3] + (it[4],))
+
+
+def _build_groups(buckets: _Buckets, variables: Variables) -> list[FactorGroup]:
+    """One :class:`FactorGroup` per non-empty bucket, parameters stacked.
+
+    Raises:
+        ValueError: naming a kind factor on a variable of the wrong type or dimension.
+    """
+    index = variables.index
     groups = []
     for bkey, items in buckets.items():
         if not items:
@@ -287,13 +328,7 @@ def analyse(
         groups.append(
             FactorGroup(kind.name, tuple(kind.dims), var, kind=kind, params=params, source=src)
         )
-    touched = np.zeros(len(keys), dtype=bool)
-    for g in groups:
-        touched[g.var.ravel()] = True
-    if not touched.all():
-        missing = [key_name(k) for k in variables.keys[~touched]]
-        raise ValueError(f"variables with no factor: {', '.join(missing)}")
-    return variables, groups
+    return groups
 
 
 def _generic_key(
