@@ -403,6 +403,39 @@ class _State:
         self.progress.close()
 
 
+def _check_sweep(
+    cases: list[Case], fn: CaseFn, executor: str, workers: int | None, retries: int
+) -> None:
+    """Raise on arguments :func:`run_sweep` cannot run: non-cases, duplicate cases, an
+    unknown executor, bad ``retries``/``workers``, an ``fn`` worker processes cannot
+    receive."""
+    for c in cases:
+        if not isinstance(c, Case):
+            raise TypeError(f"expected Case objects, got {type(c).__name__}: {c!r}")
+    seen: dict[str, Case] = {}
+    for c in cases:
+        if c.id in seen:
+            raise ValueError(
+                f"duplicate case: {c.name!r} has the same name, params and seed "
+                f"as {seen[c.id].name!r} (id {c.id})"
+            )
+        seen[c.id] = c
+    if executor not in ("process", "serial", "dask"):
+        raise ValueError(f"executor = {executor!r}: expected 'process', 'serial' or 'dask'")
+    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+        raise ValueError(f"retries = {retries!r}: expected an integer >= 0")
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers = {workers!r}: expected an integer >= 1")
+    if executor == "process":
+        try:
+            pickle.dumps(fn)
+        except Exception as exc:  # noqa: BLE001
+            raise TypeError(
+                f"fn = {fn!r} cannot be sent to worker processes ({exc}); use an importable "
+                "top-level function, or executor='serial'"
+            ) from None
+
+
 def run_sweep(
     cases: Iterable[Case],
     fn: CaseFn,
@@ -444,33 +477,9 @@ def run_sweep(
         ImportError: ``executor="dask"`` without ``dask``/``distributed`` installed.
     """
     cases = list(cases)
-    for c in cases:
-        if not isinstance(c, Case):
-            raise TypeError(f"expected Case objects, got {type(c).__name__}: {c!r}")
-    seen: dict[str, Case] = {}
-    for c in cases:
-        if c.id in seen:
-            raise ValueError(
-                f"duplicate case: {c.name!r} has the same name, params and seed "
-                f"as {seen[c.id].name!r} (id {c.id})"
-            )
-        seen[c.id] = c
-    if executor not in ("process", "serial", "dask"):
-        raise ValueError(f"executor = {executor!r}: expected 'process', 'serial' or 'dask'")
-    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
-        raise ValueError(f"retries = {retries!r}: expected an integer >= 0")
-    if workers is not None and (not isinstance(workers, int) or workers < 1):
-        raise ValueError(f"workers = {workers!r}: expected an integer >= 1")
+    _check_sweep(cases, fn, executor, workers, retries)
     if executor == "dask":
         dist = _import_distributed()
-    if executor == "process":
-        try:
-            pickle.dumps(fn)
-        except Exception as exc:  # noqa: BLE001
-            raise TypeError(
-                f"fn = {fn!r} cannot be sent to worker processes ({exc}); use an importable "
-                "top-level function, or executor='serial'"
-            ) from None
 
     state = _State(cases, Path(out_dir), fn, progress)
     n_workers = workers or max(1, min(len(state.todo), os.cpu_count() or 1))
