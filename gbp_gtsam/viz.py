@@ -161,7 +161,6 @@ def animate_run(
     only the robots, horizons and time stamp (blitting), then frames share one palette.
     ``progress(i, n)`` is called after each of the ``n`` frames.
     """
-    from matplotlib.collections import EllipseCollection
     from PIL import Image
 
     frames = rec.horizons
@@ -171,43 +170,8 @@ def animate_run(
     n_all = rec.positions.shape[1]
     times = np.asarray(rec.times, float)
     colours = robot_colours(max(n_all, 1))
-    fig, ax = plt.subplots(figsize=(5.5, 5.5 * _aspect(world)), dpi=90)
-    _draw_map(ax, world)
-    segs = [np.asarray(gp) for gp in rec.paths if len(gp)]
-    if segs:
-        from matplotlib.collections import LineCollection
-
-        ax.add_collection(LineCollection(segs, colors="0.72", linewidths=0.5, zorder=1))
-    ax.set_xlabel("x (m)", fontsize=7)
-    ax.set_ylabel("y (m)", fontsize=7)
-    ax.tick_params(labelsize=6)
-    head = title or "run"
-    ax.set_title(f"{head}: {n_all} robot{'s' if n_all != 1 else ''}", fontsize=8)
-    fig.tight_layout()
-    robots = EllipseCollection(
-        [],
-        [],
-        [],
-        units="xy",
-        offsets=np.zeros((0, 2)),
-        offset_transform=ax.transData,
-        facecolors="none",
-        linewidths=0.9,
-        zorder=3,
-    )
-    ax.add_collection(robots)
-    dots = ax.scatter([], [], s=1.5, lw=0, zorder=2)
-    stamp = ax.text(
-        0.02,
-        0.98,
-        "",
-        transform=ax.transAxes,
-        ha="left",
-        va="top",
-        fontsize=7,
-        zorder=5,
-        bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": "0.6", "alpha": 0.85},
-    )
+    fig, ax = _gif_background(world, rec, title)
+    robots, dots, stamp = _gif_artists(ax)
     canvas = fig.canvas
     canvas.draw()
     background = canvas.copy_from_bbox(fig.bbox)
@@ -218,14 +182,7 @@ def animate_run(
         rids = np.asarray(rids, int)
         hz = np.asarray(hz, float).reshape(len(rids), -1, 2)
         c = colours[rids % len(colours)]
-        centres = hz[:, 0] if len(rids) else np.zeros((0, 2))
-        ti = int(np.searchsorted(times, float(t) - 1e-9))
-        if ti < len(times) and abs(times[ti] - float(t)) < 1e-6 and rids.size:
-            if rids.max() < n_all:  # the true positions (the horizon's first mean is a belief)
-                true = rec.positions[ti, rids]
-                ok = ~np.isnan(true[:, 0])
-                centres = np.where(ok[:, None], true, centres)
-        robots.set_offsets(centres)
+        robots.set_offsets(_frame_centres(rec, times, float(t), rids, hz))
         robots.set_widths(np.full(len(rids), 2 * radius))
         robots.set_heights(np.full(len(rids), 2 * radius))
         robots.set_angles(np.zeros(len(rids)))
@@ -250,6 +207,70 @@ def animate_run(
         loop=0,
         optimize=False,
     )
+
+
+def _gif_background(world, rec, title: str):
+    """The static part of every GIF frame: map, global paths, axes and title; ``(fig, ax)``."""
+    n_all = rec.positions.shape[1]
+    fig, ax = plt.subplots(figsize=(5.5, 5.5 * _aspect(world)), dpi=90)
+    _draw_map(ax, world)
+    segs = [np.asarray(gp) for gp in rec.paths if len(gp)]
+    if segs:
+        from matplotlib.collections import LineCollection
+
+        ax.add_collection(LineCollection(segs, colors="0.72", linewidths=0.5, zorder=1))
+    ax.set_xlabel("x (m)", fontsize=7)
+    ax.set_ylabel("y (m)", fontsize=7)
+    ax.tick_params(labelsize=6)
+    head = title or "run"
+    ax.set_title(f"{head}: {n_all} robot{'s' if n_all != 1 else ''}", fontsize=8)
+    fig.tight_layout()
+    return fig, ax
+
+
+def _gif_artists(ax):
+    """The artists redrawn in each frame, empty: robot circles, horizon dots, time stamp."""
+    from matplotlib.collections import EllipseCollection
+
+    robots = EllipseCollection(
+        [],
+        [],
+        [],
+        units="xy",
+        offsets=np.zeros((0, 2)),
+        offset_transform=ax.transData,
+        facecolors="none",
+        linewidths=0.9,
+        zorder=3,
+    )
+    ax.add_collection(robots)
+    dots = ax.scatter([], [], s=1.5, lw=0, zorder=2)
+    stamp = ax.text(
+        0.02,
+        0.98,
+        "",
+        transform=ax.transAxes,
+        ha="left",
+        va="top",
+        fontsize=7,
+        zorder=5,
+        bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": "0.6", "alpha": 0.85},
+    )
+    return robots, dots, stamp
+
+
+def _frame_centres(rec, times: np.ndarray, t: float, rids: np.ndarray, hz: np.ndarray):
+    """``(n, 2)`` robot centres at frame time ``t``: the recorded true positions where the
+    frame falls on a recorded timestep, else the horizons' first means (beliefs)."""
+    n_all = rec.positions.shape[1]
+    centres = hz[:, 0] if len(rids) else np.zeros((0, 2))
+    ti = int(np.searchsorted(times, t - 1e-9))
+    if ti < len(times) and abs(times[ti] - t) < 1e-6 and rids.size:
+        if rids.max() < n_all:  # the true positions (the horizon's first mean is a belief)
+            true = rec.positions[ti, rids]
+            ok = ~np.isnan(true[:, 0])
+            centres = np.where(ok[:, None], true, centres)
+    return centres
 
 
 def _rgb(canvas):
