@@ -76,7 +76,7 @@ def test_gbp_matches_lm_covariance_check_fails_on_a_loop():
         assert_gbp_matches_lm(g, v, covariance_rtol=1e-6)  # variances are not
 
 
-def test_errors_equal_the_linearisation_and_the_custom_factor():
+def test_errors_equal_the_linearization_and_the_custom_factor():
     @dataclass(frozen=True)
     class _Huber(RangeKind):
         robust: tuple = ("huber", 1.0)
