@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import gtsam
@@ -249,9 +250,11 @@ def assert_gbp_matches_lm(
     worst, worst_key = 0.0, None
     for k in keys:
         gap = float(np.abs(delta.at(k)).max())
-        if gap > worst:
+        if not gap <= worst:  # a non-finite gap is the worst
             worst, worst_key = gap, k
-    if worst > atol:
+            if not math.isfinite(gap):
+                break
+    if not worst <= atol:
         raise AssertionError(
             f"GBP mean of {key_name(worst_key)} differs from LM by {worst:.3g} > {atol:g} "
             f"after {res.iterations} iterations (converged={res.converged})"

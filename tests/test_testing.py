@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import gtsam
@@ -14,7 +14,7 @@ sys.path.insert(0, str(Path(__file__).parent / "solvers"))
 from gbp_graphs import RangeKind, range_graph, vector_chain  # noqa: E402
 
 from gbp_gtsam.factors import Linearization  # noqa: E402
-from gbp_gtsam.solvers import GBPConfig  # noqa: E402
+from gbp_gtsam.solvers import GBPConfig, solve_lm  # noqa: E402
 from gbp_gtsam.testing import (  # noqa: E402
     assert_gbp_matches_lm,
     assert_jacobians_match,
@@ -61,6 +61,17 @@ def test_gbp_matches_lm_fails_when_gbp_stops_early():
     g, v = range_graph()
     with pytest.raises(AssertionError, match="differs from LM"):
         assert_gbp_matches_lm(g, v, GBPConfig(max_iterations=2))
+
+
+def test_gbp_matches_lm_fails_on_a_non_finite_mean():
+    g, v = vector_chain(4)
+    ref = solve_lm(g, v)
+    bad = gtsam.Values(ref.values)
+    key = bad.keys()[2]
+    bad.update(key, np.array([np.nan, 0.0]))
+    name = gtsam.DefaultKeyFormatter(key)
+    with pytest.raises(AssertionError, match=f"GBP mean of {name} differs from LM by nan"):
+        assert_gbp_matches_lm(g, v, reference=replace(ref, values=bad))
 
 
 def test_gbp_matches_lm_covariance_check_fails_on_a_loop():
