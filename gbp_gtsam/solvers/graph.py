@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from dataclasses import dataclass, field
+from typing import Any
 
 import gtsam
 import numpy as np
@@ -137,7 +138,7 @@ class FactorGroup:
     var: Array
     kind: FactorKind | None = None
     params: dict[str, Array] | None = None
-    factors: list | None = None
+    factors: list[gtsam.NonlinearFactor] | None = None
     source: Array | None = None
     send: Array | None = None
     echo: Array | None = None
@@ -171,7 +172,7 @@ class FactorGroup:
         return bool(self.kind.linear and self.kind.robust is None)
 
 
-def group_key(kind: FactorKind):
+def group_key(kind: FactorKind) -> tuple[object, ...]:
     """Kinds that compare equal (same type, same hyperparameters) share a group."""
     try:
         hash(kind)
@@ -186,7 +187,7 @@ LINEAR_GTSAM_TYPES = frozenset(
 )
 
 
-def _is_linear_gtsam(factor) -> bool:
+def _is_linear_gtsam(factor: gtsam.NoiseModelFactor) -> bool:
     return type(factor).__name__ in LINEAR_GTSAM_TYPES and not isinstance(
         factor.noiseModel(), gtsam.noiseModel.Robust
     )
@@ -216,8 +217,35 @@ def analyse(
         names = ", ".join(key_name(k) for k in extra[:10])
         raise ValueError(f"`initial` has values no factor touches: {names}")
     variables = Variables.from_values(initial, keys)
-    index = variables.index
-    buckets: dict = defaultdict(list)
+    buckets = _bucket_factors(graph, variables, translate)
+    _reroute_mismatched(buckets, variables)
+    groups = _build_groups(buckets, variables)
+    touched = np.zeros(len(keys), dtype=bool)
+    for g in groups:
+        touched[g.var.ravel()] = True
+    if not touched.all():
+        missing = [key_name(k) for k in variables.keys[~touched]]
+        raise ValueError(f"variables with no factor: {', '.join(missing)}")
+    return variables, groups
+
+
+#: bucket key -> items: kind factors ``(index, keys, kind, params)``, translated built-ins
+#: ``(index, keys, kind, params, factor)``, GTSAM's path ``(index, keys, None, factor)``.
+#: Keys: ``(False, group_key)`` (kinds), ``(True, group_key)`` (translated),
+#: :func:`_generic_key` (GTSAM's path).
+_Buckets = dict[tuple[Any, ...], list[tuple[Any, ...]]]
+
+
+def _bucket_factors(
+    graph: gtsam.NonlinearFactorGraph, variables: Variables, translate: bool
+) -> _Buckets:
+    """Sort the factors of ``graph`` into buckets of one kind and shape (see
+    :data:`_Buckets`), in graph order.
+
+    Raises:
+        ValueError: naming a factor with a constrained (σ = 0) noise model.
+    """
+    buckets: _Buckets = defaultdict(list)
     for i in range(graph.size()):
         f = graph.at(i)
         if f is None:
@@ -243,19 +271,34 @@ def analyse(
             buckets[(True, group_key(kind))].append((i, fkeys, kind, params, f))
             continue
         buckets[_generic_key(f, fkeys, variables)].append((i, fkeys, None, f))
-    # a translated factor on variables of other types than its kind's (GTSAM would raise
-    # when linearising it) keeps GTSAM's path, which reports it
+    return buckets
+
+
+def _reroute_mismatched(buckets: _Buckets, variables: Variables) -> None:
+    """Move each translated factor on variables of other types than its kind's (GTSAM would
+    raise when linearising it) back to GTSAM's path, which reports it."""
+    index = variables.index
     for bkey in [b for b in buckets if b[0] is True]:
         items = buckets[bkey]
         kind = items[0][2]
         var = np.array([[index[k] for k in it[1]] for it in items], dtype=np.int64)
         bad = np.zeros(len(items), dtype=bool)
+        assert variables.space is not None  # filled by Variables.__post_init__
         for s, sp in enumerate(kind.spaces):
             bad |= variables.space[var[:, s]] != sp
         if bad.any():
             buckets[bkey] = [it for it, b in zip(items, bad, strict=True) if not b]
             for it in (it for it, b in zip(items, bad, strict=True) if b):
                 buckets[_generic_key(it[4], it[1], variables)].append(it[:3] + (it[4],))
+
+
+def _build_groups(buckets: _Buckets, variables: Variables) -> list[FactorGroup]:
+    """One :class:`FactorGroup` per non-empty bucket, parameters stacked.
+
+    Raises:
+        ValueError: naming a kind factor on a variable of the wrong type or dimension.
+    """
+    index = variables.index
     groups = []
     for bkey, items in buckets.items():
         if not items:
@@ -285,16 +328,12 @@ def analyse(
         groups.append(
             FactorGroup(kind.name, tuple(kind.dims), var, kind=kind, params=params, source=src)
         )
-    touched = np.zeros(len(keys), dtype=bool)
-    for g in groups:
-        touched[g.var.ravel()] = True
-    if not touched.all():
-        missing = [key_name(k) for k in variables.keys[~touched]]
-        raise ValueError(f"variables with no factor: {', '.join(missing)}")
-    return variables, groups
+    return groups
 
 
-def _generic_key(f, fkeys: list[int], variables: Variables) -> tuple:
+def _generic_key(
+    f: gtsam.NonlinearFactor, fkeys: list[int], variables: Variables
+) -> tuple[object, ...]:
     """Bucket of a factor on GTSAM's own path: type, slot dimensions, linearity."""
     dims = tuple(int(variables.dims[variables.index[k]]) for k in fkeys)
     linear = isinstance(f, gtsam.NoiseModelFactor) and _is_linear_gtsam(f)
@@ -304,6 +343,7 @@ def _generic_key(f, fkeys: list[int], variables: Variables) -> tuple:
 def _check_spaces(kind: FactorKind, var: Array, src: Array, variables: Variables) -> None:
     """Raise naming the first factor of a kind group on a variable of the wrong type."""
     kind.check_spaces()
+    assert variables.space is not None  # filled by Variables.__post_init__
     for slot, sp in enumerate(kind.spaces):
         have = variables.space[var[:, slot]]
         wrong = np.flatnonzero(have != sp)
