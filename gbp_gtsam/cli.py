@@ -22,7 +22,11 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="list the shipped scenarios")
     run = sub.add_parser("run", help="run a scenario and write its results")
     run.add_argument("scenario", help="shipped scenario name or path to a .toml file")
-    run.add_argument("--mode", choices=["wt", "pt", "local"], help="how global paths are followed")
+    run.add_argument(
+        "--mode",
+        choices=["wt", "pt", "local", "orca"],
+        help="how global paths are followed (orca: the ORCA baseline, no GBP)",
+    )
     run.add_argument("--planner", choices=["rrtstar", "sp", "straight"], help="global planner")
     run.add_argument("--robots", type=int, help="number of robots")
     run.add_argument("--seed", type=int, help="random seed")

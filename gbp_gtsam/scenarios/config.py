@@ -1,7 +1,8 @@
 """Scenario descriptions: frozen dataclasses loaded from TOML with validation.
 
 A scenario file has top-level keys ``name``, ``description``, ``seed``, ``duration``
-(simulated seconds), ``mode`` (``wt`` | ``pt`` | ``local``), ``planner``
+(simulated seconds), ``mode`` (``wt`` | ``pt`` | ``local`` | ``orca``: the ORCA baseline,
+:mod:`~gbp_gtsam.scenarios.orca`), ``planner``
 (``rrtstar`` | ``sp`` | ``straight``) and three tables: ``[map]`` (see
 :meth:`~gbp_gtsam.scenarios.maps.Map.from_dict`), ``[robots]`` (:class:`RobotsSpec`:
 who spawns where, when, and goes where) and ``[planning]`` (:class:`PlanningSpec`:
@@ -271,7 +272,7 @@ class Scenario:
     planner: str = "straight"
     source: str = "<scenario>"
 
-    MODES = ("wt", "pt", "local")
+    MODES = ("wt", "pt", "local", "orca")
     PLANNERS = ("rrtstar", "sp", "straight")
 
     @classmethod

@@ -140,13 +140,22 @@ class ScenarioRunner:
         """``planner``: :class:`PlannerConfig` fields to override (e.g. ``warm_start=False``)."""
         self.scenario = scenario
         self.rng = np.random.default_rng(scenario.seed)
-        self.config = dataclasses.replace(planner_config(scenario, solver, record_gap), **planner)
         world = scenario.map
-        has_obstacles = world.tiles is not None or world.polygons or world.boxes or world.walled
-        self.field = (
-            world.distance_field(scenario.planning.map_resolution) if has_obstacles else None
-        )
-        self.sim = Simulator(self.config, self.field, bounds=tuple(world.bounds))
+        if scenario.mode == "orca":  # the ORCA baseline (scenarios/orca.py): no GBP, no field
+            from gbp_gtsam.scenarios.orca import OrcaSimulator, orca_config
+
+            self.config = orca_config(scenario, **planner)
+            self.field = None
+            self.sim = OrcaSimulator(self.config, world)
+        else:
+            self.config = dataclasses.replace(
+                planner_config(scenario, solver, record_gap), **planner
+            )
+            has_obstacles = world.tiles is not None or world.polygons or world.boxes or world.walled
+            self.field = (
+                world.distance_field(scenario.planning.map_resolution) if has_obstacles else None
+            )
+            self.sim = Simulator(self.config, self.field, bounds=tuple(world.bounds))
         #: how the run ended: "completed" (duration or every robot arrived) or
         #: "diverged" (GBP's means went non-finite: the run stopped there)
         self.outcome = "completed"
