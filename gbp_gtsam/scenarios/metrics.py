@@ -1,4 +1,4 @@
-"""Metrics over recorded runs: collisions, perpendicular path deviation, times, lengths.
+"""Metrics over recorded runs: collisions, perpendicular path deviation, times, lengths, jerk.
 
 A run is recorded as ``positions`` ``(T, N, 2)`` metres (NaN where robot ``i`` is absent at
 sample ``t``: not spawned yet, or despawned), ``radii`` ``(N,)`` metres and sample ``times``
@@ -17,6 +17,13 @@ Perpendicular path deviation (PPD), over each robot's positions resampled every 
   vector form; zero-length segments are skipped;
 * ``ppd_sqrt_mean_segment``: ``sqrt(mean(d_seg))``, magics' formula on segments instead of
   lines (what this project reported as ``ppd_magics`` before 2026-12-15).
+
+Smoothness, per robot, from its recorded positions (no resampling): the jerk ``j = d³p/dt³``
+at every four consecutive present samples ``t_0 < t_1 < t_2 < t_3`` is estimated as six times
+the third divided difference, ``j = 6·p[t_0, t_1, t_2, t_3]``, which at a uniform step ``dt``
+is ``(p_3 − 3 p_2 + 3 p_1 − p_0) / dt³`` and is exact for a cubic; ``mean_squared_jerk`` is
+the mean of ``|j|²`` over the robot's windows (m²/s⁶; NaN for fewer than four consecutive
+samples). A constant-velocity line has zero jerk.
 
 Across robots, ``*_mean`` and ``*_std`` are the mean and the **sample** standard deviation
 (``ddof = 1``, as the script's ``statistics.stdev``).
@@ -202,6 +209,37 @@ def resample(track: np.ndarray, times: np.ndarray, period: float) -> np.ndarray:
     return out[ok]
 
 
+def squared_jerk(track: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """``|j|²`` (m²/s⁶) of one robot at every window of four consecutive present samples.
+
+    Args:
+        track: ``(T, 2)`` m, NaN where absent.
+        times: ``(T,)`` s, increasing.
+
+    Returns:
+        ``(w,)``: ``|6·p[t_0, t_1, t_2, t_3]|²`` per window (third divided difference; at a
+        uniform step ``(p_3 − 3 p_2 + 3 p_1 − p_0) / dt³``); windows spanning an absence
+        are skipped.
+    """
+    p = np.asarray(track, float)
+    t = np.asarray(times, float)
+    if len(p) < 4:
+        return np.zeros(0)
+    ok = ~np.isnan(p).any(axis=1)
+    win = ok[:-3] & ok[1:-2] & ok[2:-1] & ok[3:]
+    d1 = (p[1:] - p[:-1]) / (t[1:] - t[:-1])[:, None]  # p[t_i, t_i+1]
+    d2 = (d1[1:] - d1[:-1]) / (t[2:] - t[:-2])[:, None]
+    d3 = (d2[1:] - d2[:-1]) / (t[3:] - t[:-3])[:, None]
+    j = 6.0 * d3[win]
+    return j[:, 0] ** 2 + j[:, 1] ** 2
+
+
+def mean_squared_jerk(track: np.ndarray, times: np.ndarray) -> float:
+    """Mean of :func:`squared_jerk` over one robot's windows (m²/s⁶); NaN for none."""
+    sq = squared_jerk(track, times)
+    return float(sq.mean()) if sq.size else math.nan
+
+
 def ppd_rmse(d: np.ndarray) -> float:
     """``sqrt(mean(d²))`` (m): our reading of the paper's eq. 6. NaN for no samples."""
     d = np.asarray(d, float)
@@ -264,6 +302,9 @@ class RunMetrics:
         makespan: last time any robot is present minus the first time any is (s).
         travel_times: per robot, its last present time minus its first (s).
         path_lengths: per robot, length travelled over consecutive present samples (m).
+        mean_squared_jerk_per_robot: per robot the mean of ``|d³p/dt³|²`` from the recorded
+            positions (m²/s⁶, module docstring; NaN: fewer than four consecutive samples).
+        mean_squared_jerk_mean, mean_squared_jerk_std: their mean and sample std (m²/s⁶).
         sample_period: resampling period used for PPD (s).
     """
 
@@ -288,6 +329,9 @@ class RunMetrics:
     makespan: float
     travel_times: tuple[float, ...]
     path_lengths: tuple[float, ...]
+    mean_squared_jerk_per_robot: tuple[float, ...]
+    mean_squared_jerk_mean: float
+    mean_squared_jerk_std: float
     sample_period: float
 
     def to_dict(self) -> dict[str, Any]:
@@ -360,6 +404,8 @@ def compute_run_metrics(
     rm, rs = _mean_std(rmse_i)
     mm, ms = _mean_std(mag_i)
     sm, ss = _mean_std(seg_i)
+    jerk_i = tuple(mean_squared_jerk(p[:, i], times) for i in range(N))
+    jm, js = _mean_std(jerk_i)
     return RunMetrics(
         inter_robot_collisions=n_ir,
         inter_robot_events=tuple(ev_ir),
@@ -382,5 +428,8 @@ def compute_run_metrics(
         makespan=makespan,
         travel_times=tuple(travel),
         path_lengths=tuple(lengths),
+        mean_squared_jerk_per_robot=jerk_i,
+        mean_squared_jerk_mean=jm,
+        mean_squared_jerk_std=js,
         sample_period=sample_period,
     )

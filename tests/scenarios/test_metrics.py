@@ -17,10 +17,12 @@ from gbp_gtsam.scenarios.metrics import (
     distance_to_path,
     environment_collisions,
     inter_robot_collisions,
+    mean_squared_jerk,
     path_deviations,
     ppd_magics,
     ppd_rmse,
     resample,
+    squared_jerk,
 )
 
 
@@ -229,3 +231,64 @@ def test_shape_errors():
         inter_robot_collisions(np.zeros((3, 2, 2)), np.ones(3))
     with pytest.raises(ValueError, match="times"):
         compute_run_metrics(np.zeros((3, 2, 2)), np.ones(2), np.zeros(4))
+
+
+# ----------------------------------------------------------------------------- jerk
+
+
+def test_jerk_of_a_cubic_is_six_times_its_leading_coefficient():
+    # p(t) = a t³ + b t² + c t + d per axis: d³p/dt³ = 6 a exactly, so |j|² = 36 |a|²
+    times = np.arange(0.0, 5.0, 0.1)
+    a, b, c = np.array([0.3, -0.2]), np.array([1.0, 0.5]), np.array([2.0, -1.0])
+    track = a * times[:, None] ** 3 + b * times[:, None] ** 2 + c * times[:, None]
+    sq = squared_jerk(track, times)
+    assert sq.shape == (len(times) - 3,)
+    np.testing.assert_allclose(sq, 36.0 * (a @ a), rtol=1e-6)
+    assert mean_squared_jerk(track, times) == pytest.approx(36.0 * (a @ a), rel=1e-6)
+
+
+def test_jerk_divided_differences_are_exact_on_a_non_uniform_grid():
+    rng = np.random.default_rng(3)
+    times = np.cumsum(rng.uniform(0.05, 0.2, 40))
+    track = np.stack([2.0 * times**3 - times, -0.5 * times**3 + 4.0 * times**2], axis=1)
+    np.testing.assert_allclose(squared_jerk(track, times), 36.0 * (4.0 + 0.25), rtol=1e-6)
+
+
+def test_constant_velocity_and_constant_acceleration_have_zero_jerk():
+    times = np.arange(0.0, 10.0, 0.1)
+    line = np.array([1.0, 2.0]) + np.array([3.0, -4.0]) * times[:, None]
+    parabola = line + np.array([0.5, 0.25]) * times[:, None] ** 2
+    assert mean_squared_jerk(line, times) == pytest.approx(0.0, abs=1e-12)
+    assert mean_squared_jerk(parabola, times) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_jerk_of_a_circle_at_constant_speed():
+    # p = R (cos ωt, sin ωt): |d³p/dt³| = R ω³; the finite difference has O(dt²) error
+    R, w, dt = 5.0, 0.8, 0.01
+    times = np.arange(0.0, 6.0, dt)
+    track = R * np.stack([np.cos(w * times), np.sin(w * times)], axis=1)
+    assert mean_squared_jerk(track, times) == pytest.approx((R * w**3) ** 2, rel=1e-3)
+
+
+def test_jerk_skips_windows_across_an_absence_and_needs_four_samples():
+    times = np.arange(0.0, 2.0, 0.1)
+    track = np.stack([times**3, np.zeros_like(times)], axis=1)
+    track[8] = np.nan  # windows touching sample 8 are skipped
+    sq = squared_jerk(track, times)
+    assert len(sq) == len(times) - 3 - 4
+    np.testing.assert_allclose(sq, 36.0, rtol=1e-6)
+    assert math.isnan(mean_squared_jerk(track[:3], times[:3]))
+    assert math.isnan(mean_squared_jerk(np.full((10, 2), np.nan), times[:10]))
+
+
+def test_run_metrics_report_jerk_per_robot_mean_and_std():
+    times = np.arange(0.0, 3.0, 0.1)
+    pos = np.full((len(times), 3, 2), np.nan)
+    pos[:, 0] = np.stack([times, 0 * times], 1)  # constant velocity: 0
+    pos[:, 1] = np.stack([times**3, 10 + 0 * times], 1)  # cubic: 36
+    pos[:, 2] = np.stack([20 + 2 * times**3, 20 + 0 * times], 1)  # 144
+    m = compute_run_metrics(pos, np.ones(3), times)
+    np.testing.assert_allclose(m.mean_squared_jerk_per_robot, [0.0, 36.0, 144.0], atol=1e-6)
+    assert m.mean_squared_jerk_mean == pytest.approx(60.0, rel=1e-6)
+    assert m.mean_squared_jerk_std == pytest.approx(np.std([0.0, 36.0, 144.0], ddof=1), rel=1e-6)
+    assert "mean_squared_jerk_mean" in m.to_dict()
