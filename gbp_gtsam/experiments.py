@@ -71,6 +71,8 @@ SCALAR_METRICS = (
     "ppd_magics_mean",
     "ppd_magics_std",
     "makespan",
+    "mean_squared_jerk_mean",
+    "mean_squared_jerk_std",
     "gap_max",
 )
 
@@ -114,6 +116,7 @@ def run_case(case: Case) -> dict[str, Any]:
     out["wall_time_per_step_s"] = m["wall_time_s"] / steps
     out["ppd_rmse_per_robot"] = list(m.get("ppd_rmse_per_robot") or [])
     out["ppd_magics_per_robot"] = list(m.get("ppd_magics_per_robot") or [])
+    out["mean_squared_jerk_per_robot"] = list(m.get("mean_squared_jerk_per_robot") or [])
     gaps = m.get("gaps")
     if gaps:
         out["gaps"] = [float(g) for g in gaps]
@@ -228,10 +231,12 @@ PLANNER_LABEL = {"rrtstar": "RRT*", "sp": "SP", "straight": "straight"}
 class Table1:
     """Table I: the complex environment, solo and collaborative, WT and PT, RRT* and SP.
 
-    ``rows`` are ``(modality, mode, planner)``; a solo row runs ``solo_scenario`` (one
-    robot), a collaborative row ``collab_scenario`` with ``robots`` robots (``--full``:
-    ``full_robots[planner]`` with radius ``full_radius[planner]``, the paper's runs).
-    PPD mean/std are over all robots of all seeds (per-robot values), collisions are per run.
+    ``rows`` are ``(modality, mode, planner)``, mode ``wt``, ``pt`` or ``orca`` (the ORCA
+    baseline on the same global paths, :mod:`~gbp_gtsam.scenarios.orca`); a solo row runs
+    ``solo_scenario`` (one robot), a collaborative row ``collab_scenario`` with ``robots``
+    robots (``--full``: ``full_robots[planner]`` with radius ``full_radius[planner]``, the
+    paper's runs). PPD and jerk mean/std are over all robots of all seeds (per-robot
+    values), collisions are per run.
     """
 
     name: str = "table1"
@@ -244,6 +249,9 @@ class Table1:
         ("collaborative", "pt", "rrtstar"),
         ("collaborative", "wt", "sp"),
         ("collaborative", "pt", "sp"),
+        ("solo", "orca", "rrtstar"),
+        ("collaborative", "orca", "rrtstar"),
+        ("collaborative", "orca", "sp"),
     )
     seeds: int = 2
     robots: int = 4
@@ -296,8 +304,9 @@ class Table1:
 def table1_rows(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """Aggregate case records into Table I rows (paper order; rows without runs are left out).
 
-    Each row: modality, method (WT/PT), planner (RRT*/SP), runs, robots; ours for both PPD
-    formulas (mean and std over every robot of every run), collisions per run (mean); the
+    Each row: modality, method (WT/PT/ORCA), planner (RRT*/SP), runs, robots; ours for both
+    PPD formulas and the mean squared jerk (m²/s⁶) (mean and std over every robot of every
+    run), collisions per run (mean); the
     paper's numbers; and the PT-vs-WT change of the PPD mean in % for the same modality and
     planner (``(PT - WT) / WT · 100``; on the PT row, None on the WT row).
     """
@@ -310,7 +319,18 @@ def table1_rows(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
             PLANNER_LABEL.get(p.get("planner", ""), p.get("planner", "")),
         )
         groups.setdefault(key, []).append(r["result"])
-    order = list(PAPER_TABLE1) + sorted(k for k in groups if k not in PAPER_TABLE1)
+    rank = {m: i for i, m in enumerate(("solo", "collaborative", "WT", "PT", "ORCA"))}
+    planners = list(dict.fromkeys(k[2] for k in PAPER_TABLE1))
+    order = sorted(
+        set(PAPER_TABLE1) | set(groups),
+        key=lambda k: (
+            rank.get(k[0], 9),
+            planners.index(k[2]) if k[2] in planners else 9,
+            k[2],
+            rank.get(k[1], 9),
+            k[1],
+        ),
+    )
     rows: list[dict[str, Any]] = []
     for key in order:
         if key not in groups:
@@ -320,6 +340,8 @@ def table1_rows(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         mag = [x for r in res for x in (r.get("ppd_magics_per_robot") or [r.get("ppd_magics")])]
         rm, rs = _mean_std([_num(x) for x in rmse])
         mm, ms = _mean_std([_num(x) for x in mag])
+        jerk = [x for r in res for x in (r.get("mean_squared_jerk_per_robot") or [])]
+        jm, js = _mean_std([_num(x) for x in jerk])
         paper = PAPER_TABLE1.get(key, (math.nan,) * 4)
         rows.append(
             {
@@ -334,6 +356,8 @@ def table1_rows(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
                 "ppd_rmse_std": rs,
                 "inter_robot": float(np.mean([_num(r["inter_robot_collisions"]) for r in res])),
                 "environment": float(np.mean([_num(r["environment_collisions"]) for r in res])),
+                "jerk_mean": jm,
+                "jerk_std": js,
                 "paper_ppd_mean": paper[0],
                 "paper_ppd_std": paper[1],
                 "paper_inter_robot": paper[2],
@@ -371,8 +395,8 @@ def table1_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     head = (
         "| modality | method | planner | runs | PPD mean | PPD std | paper PPD mean | "
         "paper PPD std | PT vs WT | paper PT vs WT | PPD RMSE mean | PPD RMSE std | "
-        "PT vs WT (RMSE) | inter-robot | paper | environment | paper |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "PT vs WT (RMSE) | inter-robot | paper | environment | paper | jerk² mean | jerk² std |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = [
         f"| {r['modality']} | {r['method']} | {r['planner']} | {r['runs']} | "
@@ -381,7 +405,8 @@ def table1_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         f"{_pct(r['change_magics_pct'])} | {_pct(r['paper_change_pct'])} | "
         f"{_f(r['ppd_rmse_mean'])} | {_f(r['ppd_rmse_std'])} | {_pct(r['change_rmse_pct'])} | "
         f"{_f(r['inter_robot'], '{:.1f}')} | {_f(r['paper_inter_robot'], '{:.1f}')} | "
-        f"{_f(r['environment'], '{:.1f}')} | {_f(r['paper_environment'], '{:.1f}')} |"
+        f"{_f(r['environment'], '{:.1f}')} | {_f(r['paper_environment'], '{:.1f}')} | "
+        f"{_f(r.get('jerk_mean'), '{:.3g}')} | {_f(r.get('jerk_std'), '{:.3g}')} |"
         for r in rows
     ]
     note = (
@@ -391,7 +416,9 @@ def table1_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         'compare those columns with the paper. "PPD RMSE" is eq. 6 read as `sqrt(mean d²)` '
         "with d the distance to the nearest segment (ours). Mean and sample std (ddof 1) over "
         "every robot of every run; PT vs WT = (PT − WT) / WT of the PPD mean for the same "
-        "modality and planner.\n"
+        "modality and planner. ORCA: the ORCA baseline (RVO2) on the same global paths (no "
+        "paper numbers). jerk²: mean squared jerk per robot, mean of |d³p/dt³|² from third "
+        "divided differences of the recorded positions (m²/s⁶), mean and std over robots.\n"
     )
     return head + "\n".join(lines) + "\n" + note
 
