@@ -2,9 +2,10 @@
 
 World 100 m, dt 0.1 s, r 1 m, r_comms 20 m, v 2 m/s, T_horizon 10 s (15 variables),
 σ_d 0.1, σ_i 0.01, 10 iterations per timestep (one internal then one external each).
-Robots start on a circle of radius ``max(25, n r / 2)`` m (so a 1,000-robot circle does
-not overlap). Wall and CPU time (``time.process_time``: the machine may be shared) per
-timestep, and the peak resident memory of the process.
+Robots start on gbpplanner's circle, radius ``max(0.25·WORLD_SZ, sqrt(5 r / (2 − 2 cos(2π/N))))``
+m (WORLD_SZ = 100 m: 25 m up to ~70 robots, 35.6 m for 100, 356 m for 1,000), so every size
+is the C++ planner's own problem. Wall and CPU time (``time.process_time``: the machine may
+be shared) per timestep, and the peak resident memory of the process.
 With ``--baseline-steps N`` the same circle also runs N timesteps through the test
 suite's per-robot reference (``tests/scenarios/reference_robots.py``: one object per
 robot exchanging explicit messages, the same arithmetic), and the CPU time of those
@@ -16,13 +17,29 @@ Usage: ``PYTHONPATH=. python benchmarks/bench_planner.py [--robots 20 50 100] [-
 from __future__ import annotations
 
 import argparse
+import math
 import resource
 import time
 
 from gbp_gtsam.scenarios.circle import circle_simulator
 from gbp_gtsam.scenarios.simulator import PlannerConfig
 
-CPP_MS = {20: 49.0, 50: 452.0, 100: 900.0}
+#: gbpplanner (C++, unmodified at cc686fe, Release -O3, OpenMP, OMP_WAIT_POLICY=PASSIVE) on
+#: this circle, ms per timestep over the first 100 timesteps, whole process timed, measured
+#: side by side on this kind of 2-core machine on 2026-12-15: ../shared/docs/
+#: reference-notes.md, "The original planner's circle configuration". 2 threads:
+CPP_MS = {20: 58.0, 50: 435.0, 100: 1037.0}
+#: the same with 1 thread (not measured at 100 robots)
+CPP_MS_1_THREAD = {20: 67.0, 50: 662.0}
+WORLD_SZ = 100.0  # m, gbpplanner's config.json
+
+
+def gbpplanner_circle_radius(n: int, robot_radius: float, world: float = WORLD_SZ) -> float:
+    """gbpplanner's start circle (m): ``max(0.25 world, sqrt(5 r / (2 − 2 cos(2π / n))))``."""
+    if n < 2:
+        return 0.25 * world
+    arc = 2.0 - 2.0 * math.cos(2.0 * math.pi / n)
+    return max(0.25 * world, math.sqrt(5.0 * robot_radius / arc))
 
 
 def main() -> None:
@@ -37,7 +54,7 @@ def main() -> None:
         sigma_dynamics=0.1, sigma_interrobot=0.01, T_I=10, T_E=10, seed=2,
     )
     for n in args.robots:
-        sim = circle_simulator(n, cfg)
+        sim = circle_simulator(n, cfg, radius=gbpplanner_circle_radius(n, cfg.radius))
         factors = 0
         active = 0
         t = time.perf_counter()
@@ -64,7 +81,9 @@ def main() -> None:
         cpu_ms = 1e3 * cpu / args.steps
         upd = factors * 10 / dt  # every factor updates once per iteration, 10 iterations
         ref = CPP_MS.get(n)
-        ratio = f"{ref / ms:6.1f}x faster than C++" if ref else ""
+        ratio = f"{ref / ms:6.1f}x faster than C++ (2 threads)" if ref else ""
+        if n in CPP_MS_1_THREAD:
+            ratio += f", {CPP_MS_1_THREAD[n] / ms:.1f}x (1 thread)"
         ir = sim.inter_robot_copies
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         print(f"{n:5d} robots: {ms:8.1f} ms/timestep (CPU {cpu_ms:7.1f} ms), "
