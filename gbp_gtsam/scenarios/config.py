@@ -2,7 +2,8 @@
 
 A scenario file has top-level keys (:class:`~gbp_gtsam.scenarios.params.RunSpec`:
 ``name``, ``description``, ``seed``, ``duration``, ``mode``, ``planner``, ``solver``,
-``record_gap``) and four tables: ``[map]`` (the geometry of
+``record_gap``; ``mode = "orca"`` runs the ORCA baseline, :mod:`~gbp_gtsam.scenarios.orca`)
+and four tables: ``[map]`` (the geometry of
 :meth:`~gbp_gtsam.scenarios.maps.Map.from_dict` plus :class:`MapSpec`), ``[robots]``
 (:class:`RobotsSpec`), ``[planning]`` (:class:`PlanningSpec`, GBP and the loop) and
 ``[tracking]`` (:class:`TrackingSpec`). Each parameter has one name and one default (the

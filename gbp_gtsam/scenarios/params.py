@@ -243,8 +243,9 @@ class RunSpec(_Spec):
     mode: str = param(
         "local",
         "how the global path is followed: straight to the goal ('local'), waypoint tracking "
-        "('wt') or path tracking ('pt', wt plus tracking factors)",
-        choices=("wt", "pt", "local"),
+        "('wt'), path tracking ('pt', wt plus tracking factors) or the ORCA baseline on the "
+        "same waypoints ('orca', no GBP)",
+        choices=("wt", "pt", "local", "orca"),
     )
     planner: str = param(
         "straight",

@@ -117,14 +117,21 @@ class ScenarioRunner:
         scenario = with_planner(scenario, **planner)
         self.scenario = scenario
         self.rng = np.random.default_rng(scenario.seed)
-        self.config = planner_config(scenario)
         world = scenario.map
-        self.field = (
-            world.distance_field(scenario.map_spec.resolution)
-            if scenario.has_obstacles()
-            else None
-        )
-        self.sim = Simulator(self.config, self.field, bounds=tuple(world.bounds))
+        if scenario.mode == "orca":  # the ORCA baseline (scenarios/orca.py): no GBP, no field
+            from gbp_gtsam.scenarios.orca import OrcaSimulator, orca_config
+
+            self.config = orca_config(scenario)
+            self.field = None
+            self.sim = OrcaSimulator(self.config, world)
+        else:
+            self.config = planner_config(scenario)
+            self.field = (
+                world.distance_field(scenario.map_spec.resolution)
+                if scenario.has_obstacles()
+                else None
+            )
+            self.sim = Simulator(self.config, self.field, bounds=tuple(world.bounds))
         #: how the run ended: "completed" (duration or every robot arrived) or
         #: "diverged" (GBP's means went non-finite: the run stopped there)
         self.outcome = "completed"
@@ -321,6 +328,7 @@ def run_scenario(
         "wall_time_s": wall,
         "versions": versions(),
         "config": scenario.to_dict(),
+        **({"orca": dataclasses.asdict(runner.config)} if scenario.mode == "orca" else {}),
         **m.to_dict(),
         "gap_max": max(rec.gaps) if rec.gaps else None,
         "gaps": rec.gaps or None,
