@@ -89,11 +89,13 @@ def robot_colours(n: int) -> np.ndarray:
     return np.concatenate([rgb, np.ones((n, 1))], axis=1)
 
 
-def plot_run(world, rec, path: str | Path, title: str = "") -> None:
+def plot_run(world, rec, path: str | Path, title: str = "", status=None) -> None:
     """PNG of a run: map, every robot's global path (dashed), trajectory (solid), start (dot)
     and goal (cross), with a legend; one distinct colour per robot.
 
-    ``rec`` is a :class:`~gbp_gtsam.scenarios.run.RunRecord`.
+    ``rec`` is a :class:`~gbp_gtsam.scenarios.run.RunRecord`; ``status`` (optional) is
+    ``metrics.json``'s ``robot_status``: robots that did not arrive get a hollow square at
+    their last position, flagged robots a red ring, and the legend counts them.
     """
     from matplotlib.lines import Line2D
 
@@ -121,12 +123,39 @@ def plot_run(world, rec, path: str | Path, title: str = "") -> None:
         Line2D([], [], color="0.3", ls="", marker="o", ms=4, label="start"),
         Line2D([], [], color="0.3", ls="", marker="x", ms=5, label="goal"),
     ]
+    heading = f"{n} robot{'s' if n != 1 else ''} (one colour each)"
+    if status is not None:
+        missed = [s["robot"] for s in status if not s.get("arrived")]
+        flagged = [s["robot"] for s in status if set(s.get("flags", ())) - {"not_arrived"}]
+        for j in missed:
+            p = rec.positions[:, j]
+            p = p[~np.isnan(p[:, 0])]
+            if len(p):
+                ax.plot(*p[-1], "s", mfc="none", mec=colours[j], ms=7, mew=1.2, zorder=5)
+        for j in flagged:
+            p = rec.positions[:, j]
+            p = p[~np.isnan(p[:, 0])]
+            if len(p):
+                ax.plot(*p[-1], "o", mfc="none", mec="red", ms=11, mew=1.2, zorder=5)
+        heading = (
+            f"{n} robot{'s' if n != 1 else ''}: {n - len(missed)} arrived, "
+            f"{len(missed)} not, {len(flagged)} flagged"
+        )
+        handles.append(
+            Line2D([], [], color="0.3", ls="", marker="s", mfc="none", ms=6,
+                   label=f"not arrived: last position ({len(missed)})")
+        )
+        if flagged:
+            handles.append(
+                Line2D([], [], color="red", ls="", marker="o", mfc="none", ms=8,
+                       label=f"flagged by the guard ({len(flagged)})")
+            )
     ax.legend(
         handles=handles,
         loc="upper right",
         fontsize=7,
         framealpha=0.85,
-        title=f"{n} robots (one colour each)",
+        title=heading,
         title_fontsize=7,
     )
     ax.set_xlabel("x (m)")

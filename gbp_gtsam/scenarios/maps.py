@@ -184,6 +184,10 @@ def points_in_polygon(points: Array, vertices: Array) -> Array:
     return np.count_nonzero(straddles & (x < x_cross), axis=1) % 2 == 1
 
 
+class ThinWallError(ValueError):
+    """An obstacle thinner than the distance field's pixels (:meth:`Map.check_resolution`)."""
+
+
 def polygon_distance(points: Array, vertices: Array) -> Array:
     """Unsigned distance from points ``(n, 2)`` to a solid polygon ``(v, 2)``: ``(n,)``, 0 in it."""
     v = np.asarray(vertices, float)
@@ -680,11 +684,59 @@ class Map:
         return occ, tuple(float(v) for v in self.image_extent(resolution))  # type: ignore[return-value]
 
     def distance_field(self, resolution: float) -> Any:
-        """A :class:`gbp_gtsam.factors.DistanceField` built from :meth:`occupancy`."""
+        """A :class:`gbp_gtsam.factors.DistanceField` built from :meth:`occupancy`.
+
+        Raises:
+            ThinWallError: an obstacle thinner than ``resolution`` (its pixels would not
+                hold it: robots are driven through it).
+        """
         from gbp_gtsam.factors import DistanceField  # lazy: lives in the factors package
 
+        self.check_resolution(resolution)
         occupied, extent = self.occupancy(resolution)
         return DistanceField.from_occupancy(occupied, extent=extent)
+
+    def check_resolution(self, resolution: float) -> None:
+        """Refuse obstacles thinner than the distance field's pixel ``resolution`` (m).
+
+        Thickness: for tiles, the wall between two neighbouring corridors
+        (``tile_size · (1 − corridor_width)``); for a box its smaller side; for a polygon
+        twice its largest inscribed depth (sampled at a quarter pixel).
+
+        Raises:
+            ThinWallError: naming the map, the obstacle, its thickness and the resolution.
+        """
+        thin: list[str] = []
+        if self.tiles is not None:
+            wall = self.tiles.tile_size - self.tiles.width_m
+            if wall < resolution:
+                thin.append(f"tile walls ({wall:.3g} m between neighbouring corridors)")
+        for i, (x0, x1, y0, y1) in enumerate(self.boxes):
+            w = min(x1 - x0, y1 - y0)
+            if w < resolution:
+                thin.append(f"boxes[{i}] ({w:.3g} m thick)")
+        for i, poly in enumerate(self.polygon_arrays):
+            lo, hi = poly.min(axis=0), poly.max(axis=0)
+            step = max(resolution / 4, float(np.max(hi - lo)) / 400)
+            gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + step, step),
+                                 np.arange(lo[1], hi[1] + step, step))
+            pts = np.column_stack([gx.ravel(), gy.ravel()])
+            pts = pts[points_in_polygon(pts, poly)]
+            depth = 0.0
+            if len(pts):
+                edge = _chunked(
+                    lambda q, v=poly: point_segment_distance(q, v, np.roll(v, -1, axis=0)).min(1),
+                    pts,
+                )
+                depth = float(edge.max())
+            if 2 * depth < resolution:
+                thin.append(f"polygons[{i}] (about {2 * depth:.3g} m thick)")
+        if thin:
+            raise ThinWallError(
+                f"map {self.name!r}: {'; '.join(thin)} thinner than map_resolution = "
+                f"{resolution:g} m; the distance field cannot hold it (robots would be driven "
+                "through): make the obstacle thicker or planning.map_resolution smaller"
+            )
 
     # ---- corridor structure -------------------------------------------------------------
 

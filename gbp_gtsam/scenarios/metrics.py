@@ -261,8 +261,13 @@ class RunMetrics:
         ppd_rmse_mean, ppd_rmse_std: mean and sample standard deviation over robots of the
             per-robot values (the paper's Table I columns use magics' formula:
             ``ppd_magics_mean``, ``ppd_magics_std``); likewise for the other two.
-        makespan: last time any robot is present minus the first time any is (s).
-        travel_times: per robot, its last present time minus its first (s).
+        makespan: with ``arrival_times``, the last arrival minus the first time any robot is
+            present (s), NaN unless every robot arrived; without, the last time any robot is
+            present minus the first.
+        travel_times: per robot, with ``arrival_times`` its arrival time minus its first
+            present time (s; NaN: never arrived); without, its time present.
+        time_present: per robot, its last present time minus its first (s).
+        arrived: per robot whether it arrived (``arrival_times`` given), else ``()``.
         path_lengths: per robot, length travelled over consecutive present samples (m).
         sample_period: resampling period used for PPD (s).
     """
@@ -289,6 +294,8 @@ class RunMetrics:
     travel_times: tuple[float, ...]
     path_lengths: tuple[float, ...]
     sample_period: float
+    time_present: tuple[float, ...] = ()
+    arrived: tuple[bool, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly: lists instead of tuples, None instead of NaN."""
@@ -318,6 +325,7 @@ def compute_run_metrics(
     world: Map | None = None,
     paths: Sequence[np.ndarray | None] | None = None,
     sample_period: float = 0.1,
+    arrival_times: Sequence[float | None] | None = None,
 ) -> RunMetrics:
     """All metrics of one run.
 
@@ -328,6 +336,8 @@ def compute_run_metrics(
         world: map for environment collisions (None: not counted, 0).
         paths: per robot its planned ``(m, 2)`` polyline (None: no PPD).
         sample_period: PPD resampling period (s).
+        arrival_times: per robot the time (s) it reached its goal, None or NaN if it never
+            did; given, ``travel_times`` and ``makespan`` count arrivals only.
     """
     p = _check_run(positions, radii)
     times = np.asarray(times, float)
@@ -357,6 +367,22 @@ def compute_run_metrics(
         lengths.append(float(step[both].sum()))
     any_t = np.flatnonzero(present.any(axis=1))
     makespan = float(times[any_t[-1]] - times[any_t[0]]) if len(any_t) else math.nan
+    present_s = tuple(travel)
+    arrived: tuple[bool, ...] = ()
+    if arrival_times is not None:
+        if len(arrival_times) != N:
+            raise ValueError(f"need one arrival time per robot ({N}), got {len(arrival_times)}")
+        arr = np.array([math.nan if a is None else float(a) for a in arrival_times])
+        arrived = tuple(bool(a) for a in np.isfinite(arr))
+        first = np.array(
+            [times[np.flatnonzero(present[:, i])[0]] if present[:, i].any() else math.nan
+             for i in range(N)]
+        )
+        travel = [float(a - f) if ok else math.nan for a, f, ok in zip(arr, first, arrived,
+                                                                         strict=True)]
+        makespan = (
+            float(arr.max() - times[any_t[0]]) if N and all(arrived) and len(any_t) else math.nan
+        )
     rm, rs = _mean_std(rmse_i)
     mm, ms = _mean_std(mag_i)
     sm, ss = _mean_std(seg_i)
@@ -383,4 +409,6 @@ def compute_run_metrics(
         travel_times=tuple(travel),
         path_lengths=tuple(lengths),
         sample_period=sample_period,
+        time_present=present_s,
+        arrived=arrived,
     )

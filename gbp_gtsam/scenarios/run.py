@@ -12,7 +12,14 @@ robot has arrived, and writes into ``out``:
 * ``trajectories.csv``: ``t, robot, x, y, vx, vy`` per timestep and robot;
 * ``paths.json``: every robot's start, goal, global path and spawn time;
 * ``trajectories.png`` and ``run.gif``: the map, global paths and trajectories;
-* ``view.html`` and ``view_data.json``: the browser replay and its data (docs/viewer.md).
+* ``view.html`` and ``view_data.json``: the browser replay and its data (docs/viewer.md);
+* ``run_complete.json``: written last, once every other file is in place (its absence
+  means the folder is not one complete set of results).
+
+The folder is checked for writability before anything runs (:func:`prepare_output`).
+Files are written into a staging folder inside ``out`` and renamed into place; result
+files of an earlier run that this run does not rewrite (e.g. ``run.gif`` of a ``--no-gif``
+rerun) are removed. Nothing else in ``out`` is touched.
 """
 
 from __future__ import annotations
@@ -20,7 +27,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
+import shutil
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -215,24 +225,44 @@ class ScenarioRunner:
         return not self.pending and all(rob.arrived for rob in self.sim.robots)
 
     def run(self, steps: int | None = None, progress: Callable[[int, int], None] | None = None):
-        """Run ``steps`` timesteps (default: the scenario's duration) or until all arrived."""
-        n = steps if steps is not None else math.ceil(self.scenario.duration / self.config.dt_sim)
-        self._spawn_due()
-        if not self.sim.trajectory:
-            self.sim._record()
-        for i in range(n):
-            try:
-                self.sim.step()
-            except RunDivergedError as exc:
-                self.outcome, self.error = "diverged", str(exc)
-                break
+        """Run until the scenario's duration, every robot has arrived, or ``steps`` timesteps
+        (a cap: at most ``min(steps, ceil(duration / dt))``).
+
+        A ``KeyboardInterrupt`` (Ctrl-C) stops the run: what was simulated up to the last
+        complete timestep is kept and :attr:`outcome` is ``"interrupted"``.
+        """
+        n = math.ceil(self.scenario.duration / self.config.dt_sim)
+        if steps is not None:
+            n = min(n, steps)
+        sim = self.sim
+        kept = (0, 0, 0)
+        try:
             self._spawn_due()
-            if progress is not None:
-                progress(i + 1, n)
-            if self.done():
+            if not sim.trajectory:
+                sim._record()
+            kept = (len(sim.trajectory), len(sim.horizons), len(sim.links))
+            for i in range(n):
+                try:
+                    sim.step()
+                except RunDivergedError as exc:
+                    self.outcome, self.error = "diverged", str(exc)
+                    break
+                self._spawn_due()
+                kept = (len(sim.trajectory), len(sim.horizons), len(sim.links))
                 if progress is not None:
-                    progress(n, n)
-                break
+                    progress(i + 1, n)
+                if self.done():
+                    if progress is not None:
+                        progress(n, n)
+                    break
+        except KeyboardInterrupt:
+            # keep whole timesteps only: drop what the interrupted one had recorded
+            del sim.trajectory[kept[0] :], sim.horizons[kept[1] :], sim.links[kept[2] :]
+            t = sim.trajectory[-1][0] if sim.trajectory else 0.0
+            self.outcome = "interrupted"
+            self.error = f"interrupted (Ctrl-C) after t = {t:g} s of {self.scenario.duration:g} s"
+            if progress is not None:
+                sys.stderr.write("\n")
         return self.record()
 
     def record(self) -> RunRecord:
@@ -266,11 +296,31 @@ class ScenarioRunner:
         )
 
 
-def progress_bar(enabled: bool = True, label: str = "") -> Callable[[int, int], None] | None:
-    """A text progress bar on stderr (None when disabled or stderr is not a terminal)."""
-    if not enabled or not sys.stderr.isatty():
+def progress_bar(
+    enabled: bool = True, label: str = "", interval: float = 30.0
+) -> Callable[[int, int], None] | None:
+    """Progress on stderr: a bar on a terminal; otherwise one line at every 10 % of the run
+    or ``interval`` seconds, whichever comes first (None when disabled)."""
+    if not enabled:
         return None
     t0 = time.perf_counter()
+    if not sys.stderr.isatty():
+        last = {"decile": 0, "t": t0}
+
+        def lines(i: int, n: int) -> None:
+            now = time.perf_counter()
+            decile = int(10 * i / max(n, 1))
+            if decile > last["decile"] or now - last["t"] >= interval or i >= n:
+                if i >= n and last.get("done"):
+                    return
+                last.update(decile=decile, t=now, done=i >= n)
+                sys.stderr.write(
+                    f"{label.strip() or 'progress'}: {i}/{n} ({100 * i / max(n, 1):.0f} %), "
+                    f"{now - t0:.0f} s\n"
+                )
+                sys.stderr.flush()
+
+        return lines
 
     def show(i: int, n: int) -> None:
         w = 30
@@ -287,6 +337,71 @@ def progress_bar(enabled: bool = True, label: str = "") -> Callable[[int, int], 
     return show
 
 
+class OutputError(OSError):
+    """The results folder cannot be written; raised before the run (:func:`prepare_output`)."""
+
+
+#: Every file a run writes into its results folder; a rerun into the same folder removes
+#: those it does not rewrite (nothing else is ever deleted).
+RESULT_FILES = (
+    "metrics.json",
+    "trajectories.csv",
+    "paths.json",
+    "trajectories.png",
+    "run.gif",
+    "view.html",
+    "view_data.json",
+)
+#: Written last, once every result file is in place: the folder holds one complete run.
+MARKER = "run_complete.json"
+_STAGE_PREFIX = ".partial-"
+
+#: Units of ``metrics.json``'s fields (also in docs/guide.md, "What a run writes").
+UNITS = {
+    "simulated_s, makespan, travel_times, time_present, robot_status.arrival_time": "s",
+    "wall_time_s": "s (wall clock)",
+    "*_events": "(time s, robot ids...)",
+    "path_lengths, ppd_rmse*": "m",
+    "ppd_magics*, ppd_sqrt_mean_segment*": "sqrt(m): root of a mean distance in m",
+    "max_speed, robot_status.max_speed": "m/s",
+    "gap_max, gaps": "m (positions)",
+    "gap_velocity_max, gaps_velocity": "m/s",
+    "sample_period": "s",
+    "guard.margin_m": "m",
+    "planner_config": "SI: m, s, m/s, rad",
+    "scenario_config": "as in the scenario file (docs/scenarios.md)",
+}
+
+
+def prepare_output(out: str | Path) -> Path:
+    """Create the results folder ``out`` if needed and check it is writable (before a run).
+
+    Leftover staging folders of an earlier, killed run (``.partial-*``) are removed.
+
+    Raises:
+        OutputError: ``out`` is an existing file, or cannot be created or written.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"results folder {out}: is an existing file; expected a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(
+            f"results folder {out}: cannot be created ({exc.strerror or exc})"
+        ) from None
+    try:
+        fd, probe = tempfile.mkstemp(dir=out, prefix=".write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputError(f"results folder {out}: not writable ({exc.strerror or exc})") from None
+    for old in out.glob(f"{_STAGE_PREFIX}*"):
+        if old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+    return out
+
+
 def run_scenario(
     scenario: Scenario,
     out: str | Path | None = None,
@@ -301,18 +416,27 @@ def run_scenario(
 ) -> dict[str, Any]:
     """Run ``scenario``; write results into ``out`` (if given); return the metrics dict.
 
-    ``planner``: :class:`PlannerConfig` fields to override beyond the scenario's.
+    ``steps``: at most this many timesteps (the duration still applies). ``planner``:
+    :class:`PlannerConfig` fields to override beyond the scenario's. ``out`` is checked
+    for writability before the run (:class:`OutputError`). A Ctrl-C during the run stops
+    it and the results so far are written with ``outcome = "interrupted"``.
     """
+    if out is not None:
+        prepare_output(out)
     t0 = time.perf_counter()
     runner = ScenarioRunner(scenario, solver, record_gap, **(planner or {}))
     rec = runner.run(steps, progress_bar(progress, f"{scenario.name} "))
     wall = time.perf_counter() - t0
-    m = compute_run_metrics(rec.positions, rec.radii, rec.times, scenario.map, rec.paths)
-    arrived = [rob.rid for rob in runner.sim.finished] + [
-        rob.rid for rob in runner.sim.robots if rob.arrived
-    ]
     status = robot_status(runner)
+    arrivals = [x["arrival_time"] if x["arrived"] else None for x in status]
+    m = compute_run_metrics(
+        rec.positions, rec.radii, rec.times, scenario.map, rec.paths, arrival_times=arrivals
+    )
+    warned = stall_warnings(rec, [x["arrived"] for x in status], runner.config)
+    for x, w in zip(status, warned, strict=True):
+        x["warnings"] = w
     guard = runner.sim.guard
+    n_arrived = sum(x["arrived"] for x in status)
     metrics = {
         "scenario": scenario.name,
         "source": scenario.source,
@@ -321,8 +445,13 @@ def run_scenario(
         "solver": solver,
         "seed": scenario.seed,
         "robots": len(rec.paths),
-        "robots_arrived": len(arrived),
+        "robots_scheduled": scenario.robots.count,
+        "robots_arrived": n_arrived,
+        "robots_not_arrived": len(status) - n_arrived,
         "robots_not_spawned": len(runner.pending),
+        "robots_deadlocked": sum("deadlocked" in x["warnings"] for x in status),
+        "robots_driven_backwards": sum("driven_backwards" in x["warnings"] for x in status),
+        "all_arrived": bool(not runner.pending and n_arrived == len(status)),
         "outcome": runner.outcome,
         "error": runner.error,
         "robots_flagged": len(guard.flagged),
@@ -346,15 +475,51 @@ def run_scenario(
         "gaps": rec.gaps or None,
         "gap_velocity_max": max(rec.gaps_velocity) if rec.gaps_velocity else None,
         "gaps_velocity": rec.gaps_velocity or None,
+        "units": UNITS,
     }
+    metrics["summary"] = run_summary(metrics)
     if out is not None:
         write_results(Path(out), scenario, rec, metrics, plots=plots, gif=gif, progress=progress)
     return metrics
 
 
+def run_summary(m: dict[str, Any]) -> str:
+    """One line saying how a run ended (printed at the end of every CLI run)."""
+    n, a = m["robots"], m["robots_arrived"]
+    parts = [f"{a} of {n} robot{'s' if n != 1 else ''} arrived"]
+    if m["robots_not_arrived"]:
+        why = [
+            f"{m[k]} {label}"
+            for k, label in (
+                ("robots_deadlocked", "deadlocked"),
+                ("robots_driven_backwards", "driven backwards"),
+            )
+            if m.get(k)
+        ]
+        parts.append(
+            f"{m['robots_not_arrived']} did not" + (f" ({', '.join(why)})" if why else "")
+        )
+    elif m.get("robots_driven_backwards"):
+        parts.append(f"{m['robots_driven_backwards']} driven backwards on the way")
+    if m["robots_not_spawned"]:
+        parts.append(f"{m['robots_not_spawned']} never spawned")
+    if m["robots_flagged"]:
+        parts.append(f"{m['robots_flagged']} flagged by the guard")
+    head = {
+        "completed": "ran",
+        "diverged": "DIVERGED",
+        "interrupted": "INTERRUPTED",
+    }.get(m["outcome"], m["outcome"])
+    return (
+        f"{m['scenario']}: {head}, {m['steps']} steps ({m['simulated_s']:g} s simulated, "
+        f"{m['wall_time_s']:.0f} s wall); " + ", ".join(parts)
+    )
+
+
 def robot_status(runner: ScenarioRunner) -> list[dict[str, Any]]:
     """Per robot (in id order, the order of ``RunRecord``'s columns): whether and when it
-    arrived, its largest speed (m/s) and the guard's flags (plus ``"not_arrived"``)."""
+    arrived (s; None if it did not), its largest speed (m/s) and the guard's flags (plus
+    ``"not_arrived"``)."""
     sim = runner.sim
     robots = {r.rid: r for r in (*sim.finished, *sim.robots)}
     out = []
@@ -369,11 +534,97 @@ def robot_status(runner: ScenarioRunner) -> list[dict[str, Any]]:
                 "robot": j,
                 "rid": rid,
                 "arrived": arrived,
-                "arrival_time": None if r is None else r.arrived_at,
+                "arrival_time": r.arrived_at if arrived else None,
                 "max_speed": sim.guard.max_speed.get(rid),
                 "flags": flags,
             }
         )
+    return out
+
+
+def _along(points: Array, path: Array) -> Array:
+    """Signed arc length (m) along polyline ``path`` ``(m, 2)`` of the closest point to each
+    of ``points`` ``(n, 2)``: ``(n,)``; before the start (or past the end) it extends the
+    first (last) segment, so moving backwards from the start is negative."""
+    from gbp_gtsam.scenarios.maps import point_segment_distance
+
+    a, b = path[:-1], path[1:]
+    seg = b - a
+    ln = np.linalg.norm(seg, axis=1)
+    keep = ln > 0
+    a, seg, ln = a[keep], seg[keep], ln[keep]
+    if not len(a):
+        return np.zeros(len(points))
+    cum = np.concatenate([[0.0], np.cumsum(ln)[:-1]])
+    out = np.empty(len(points))
+    for i in range(0, len(points), 2048):
+        p = points[i : i + 2048]
+        k = point_segment_distance(p, a, a + seg).argmin(axis=1)
+        t = np.einsum("ij,ij->i", p - a[k], seg[k]) / ln[k]
+        lo = np.where(k == 0, -np.inf, 0.0)
+        hi = np.where(k == len(a) - 1, np.inf, ln[k])
+        out[i : i + 2048] = cum[k] + np.clip(t, lo, hi)
+    return out
+
+
+def stall_warnings(
+    rec: RunRecord, arrived: list[bool], config: PlannerConfig, window: float = 10.0
+) -> list[list[str]]:
+    """Per robot, what the run did wrong without the guard noticing (from the record only):
+
+    * ``"deadlocked"``: at the end of the run, two robots that have not arrived, each in
+      front of the other (the other is on its side of the goal) within
+      ``3 · d_safe_multiplier · (r_a + r_b) / 2`` of each other, and neither gained more
+      than ``0.05 · v_target · window`` metres on its goal over the last ``window`` s
+      (e.g. two robots exactly head-on: symmetric, no side to pass on);
+    * ``"driven_backwards"`` (``wt``/``pt`` mode): the robot moved more than two radii back
+      along its global path (signed arc length below its running maximum) while no other
+      robot was within that distance (so not pushed aside by traffic; e.g. a straight path
+      through a wall in PT, the obstacle pushing the robot back).
+    """
+    times, pos = np.asarray(rec.times, float), rec.positions
+    T, N = pos.shape[:2]
+    out: list[list[str]] = [[] for _ in range(N)]
+    if T < 2 or N == 0:
+        return out
+    radii = np.asarray(rec.radii, float)
+    goals = np.asarray(rec.goals, float)
+    if times[-1] - times[0] >= window - 1e-9:
+        k0 = int(np.searchsorted(times, times[-1] - window - 1e-9))
+        first, last = pos[k0], pos[-1]
+        stuck = [
+            i
+            for i in range(N)
+            if not arrived[i]
+            and not np.isnan(first[i, 0])
+            and not np.isnan(last[i, 0])
+            and np.linalg.norm(goals[i] - first[i]) - np.linalg.norm(goals[i] - last[i])
+            < 0.05 * config.v_target * window
+        ]
+        for x, i in enumerate(stuck):
+            for j in stuck[x + 1 :]:
+                d = last[j] - last[i]
+                near = np.linalg.norm(d) < 1.5 * config.d_safe_multiplier * (radii[i] + radii[j])
+                facing = d @ (goals[i] - last[i]) > 0 and -d @ (goals[j] - last[j]) > 0
+                if near and facing:
+                    for k in (i, j):
+                        if "deadlocked" not in out[k]:
+                            out[k].append("deadlocked")
+    if config.mode == "local":
+        return out
+    for i in range(N):
+        path = np.asarray(rec.paths[i], float).reshape(-1, 2)
+        present = np.flatnonzero(~np.isnan(pos[:, i, 0]))
+        if len(path) < 2 or len(present) < 2:
+            continue
+        s = _along(pos[present, i], path)
+        back = np.flatnonzero(np.maximum.accumulate(s) - s > 2 * radii[i])
+        for t in present[back]:
+            others = np.delete(pos[t], i, axis=0)
+            gap = np.linalg.norm(others - pos[t, i], axis=1)
+            if not np.any(gap < 3 * config.d_safe_multiplier * radii[i]):
+                out[i].append("driven_backwards")
+                break
     return out
 
 
@@ -385,9 +636,57 @@ def write_results(
     plots: bool,
     gif: bool,
     progress: bool = False,
+) -> list[str]:
+    """``metrics.json``, ``trajectories.csv``, ``paths.json``, PNG, GIF and viewer into ``out``.
+
+    Everything is written into a staging folder inside ``out`` first, then renamed into
+    place; result files of an earlier run that are not rewritten are removed; the marker
+    :data:`MARKER` is written last. Returns the names of the files written.
+    """
+    out = prepare_output(out)
+    (out / MARKER).unlink(missing_ok=True)  # from here on the folder is not complete
+    stage = Path(tempfile.mkdtemp(dir=out, prefix=_STAGE_PREFIX))
+    try:
+        _write_files(stage, scenario, rec, metrics, plots, gif, progress)
+        written = sorted(p.name for p in stage.iterdir() if p.is_file())
+        for name in RESULT_FILES:
+            if name not in written:
+                (out / name).unlink(missing_ok=True)
+        for name in written:
+            os.replace(stage / name, out / name)
+        _atomic_text(
+            out / MARKER,
+            json.dumps(
+                {
+                    "scenario": scenario.name,
+                    "outcome": metrics["outcome"],
+                    "summary": metrics.get("summary"),
+                    "files": written,
+                    "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                },
+                indent=1,
+            ),
+        )
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return written
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _write_files(
+    out: Path,
+    scenario: Scenario,
+    rec: RunRecord,
+    metrics: dict,
+    plots: bool,
+    gif: bool,
+    progress: bool,
 ) -> None:
-    """``metrics.json``, ``trajectories.csv``, ``paths.json``, PNG and GIF into ``out``."""
-    out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2, allow_nan=False))
     rows = []
     for j in range(rec.positions.shape[1]):
@@ -410,7 +709,7 @@ def write_results(
             "robot": j,
             "start": rec.starts[j].tolist(),
             "goal": rec.goals[j].tolist(),
-            "spawned_at": float(rec.spawn_times[j]),
+            "spawned_at": _round(float(rec.spawn_times[j])),
             "path": np.asarray(rec.paths[j]).tolist(),
         }
         for j in range(len(rec.paths))
@@ -419,7 +718,13 @@ def write_results(
     if plots:
         from gbp_gtsam import viz
 
-        viz.plot_run(scenario.map, rec, out / "trajectories.png", title=_title(scenario, metrics))
+        viz.plot_run(
+            scenario.map,
+            rec,
+            out / "trajectories.png",
+            title=_title(scenario, metrics),
+            status=metrics.get("robot_status"),
+        )
         if gif and rec.horizons:
             viz.animate_run(
                 scenario.map,
@@ -435,12 +740,28 @@ def write_results(
 
 
 def _title(scenario: Scenario, metrics: dict) -> str:
+    n = metrics["robots"]
+    ended = f"{metrics['robots_arrived']}/{n} arrived"
+    if metrics.get("robots_not_spawned"):
+        ended += f", {metrics['robots_not_spawned']} not spawned"
+    if metrics.get("robots_flagged"):
+        ended += f", {metrics['robots_flagged']} flagged"
+    if metrics.get("outcome", "completed") != "completed":
+        ended += f" ({metrics['outcome']})"
+    ppd = metrics["ppd_rmse"]
     return (
         f"{scenario.name}: {scenario.mode.upper()}, {scenario.planner}, "
-        f"{metrics['robots']} robots; collisions {metrics['inter_robot_collisions']} "
-        f"inter-robot, {metrics['environment_collisions']} env; "
-        f"PPD RMSE {metrics['ppd_rmse']:.2f} m"
+        f"{n} robot{'s' if n != 1 else ''}; {ended}\n"
+        f"collisions {metrics['inter_robot_collisions']} inter-robot, "
+        f"{metrics['environment_collisions']} env; "
+        f"PPD RMSE {'n/a' if ppd is None else f'{ppd:.2f} m'}; "
+        f"t = {metrics['simulated_s']:g} s"
     )
+
+
+def _round(x: float) -> float:
+    """``x`` to 9 significant digits (no float noise like 20.799999999999997 in outputs)."""
+    return float(f"{x:.9g}")
 
 
 def _jsonable(x: Any) -> Any:
@@ -453,6 +774,6 @@ def _jsonable(x: Any) -> Any:
         return _jsonable(x.tolist())
     if isinstance(x, np.generic):
         x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
+    if isinstance(x, float):
+        return _round(x) if math.isfinite(x) else None
     return x
