@@ -1,8 +1,9 @@
-"""Command line: ``gbp-gtsam run SCENARIO [options]`` (also ``python -m gbp_gtsam``).
+"""Command line: gbp-gtsam run SCENARIO [options] (also python -m gbp_gtsam).
 
-SCENARIO is a shipped scenario (``gbp-gtsam list``) or the path to a scenario TOML file.
-``gbp-gtsam experiment NAME`` runs (or resumes) one of the paper's experiments
-(``table1``, ``comms-failure``, ``distributed-vs-centralised``; docs/reproducing.md).
+SCENARIO is a shipped scenario (gbp-gtsam list) or the path to a scenario TOML file.
+gbp-gtsam experiment NAME runs (or resumes) one of the paper's experiments
+(table1, comms-failure, distributed-vs-centralised; docs/reproducing.md).
+gbp-gtsam view DIR writes and opens a results folder's browser replay.
 """
 
 from __future__ import annotations
@@ -12,21 +13,76 @@ import json
 import sys
 from collections.abc import Sequence
 
-#: Exit code of a run in which the guard flagged robots or GBP diverged.
-EXIT_FLAGGED = 4
+#: Exit codes (also in ``gbp-gtsam run --help`` and docs/guide.md).
+EXIT_OK = 0  #: ran; every robot arrived
+EXIT_ERROR = 1  #: an unexpected error (a bug: please report the traceback)
+EXIT_BAD_INPUT = 2  #: bad input (scenario, option, results folder): nothing ran
+EXIT_NOT_ARRIVED = 3  #: ran; some robots did not arrive (or never spawned)
+EXIT_FLAGGED = 4  #: the guard flagged robots, or GBP diverged and the run stopped
+EXIT_INTERRUPTED = 130  #: interrupted (Ctrl-C); what was simulated is saved
+
+EXIT_CODES = f"""exit codes:
+  {EXIT_OK}    ran, every robot arrived
+  {EXIT_BAD_INPUT}    bad input (scenario file, option value, results folder): nothing ran
+  {EXIT_NOT_ARRIVED}    ran, some robots did not arrive or never spawned
+  {EXIT_FLAGGED}    the guard flagged robots (non-physical speed, off the map, non-finite
+       state) or GBP diverged and the run stopped (--accept-flagged: not an error)
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C): the run so far is saved, outcome "interrupted"
+  {EXIT_ERROR}    unexpected error"""
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("gbp_gtsam")
+    except Exception:  # noqa: BLE001 - not installed as a distribution
+        return "unknown"
+
+
+class _Help(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults in the help (only where there is one), descriptions and epilogs as written."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        if action.default in (None, False, [], argparse.SUPPRESS):
+            return action.help or ""
+        return super()._get_help_string(action)
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gbp-gtsam", description=__doc__)
+    parser = argparse.ArgumentParser(prog="gbp-gtsam", description=__doc__, formatter_class=_Help)
+    parser.add_argument("--version", action="version", version=f"gbp-gtsam {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("list", help="list the shipped scenarios")
-    run = sub.add_parser("run", help="run a scenario and write its results")
+    sub.add_parser(
+        "list",
+        help="list the shipped scenarios",
+        description="The shipped scenarios: robot count, mode, planner, map, duration, file.",
+        formatter_class=_Help,
+    )
+    run = sub.add_parser(
+        "run",
+        help="run a scenario and write its results",
+        description="Run a scenario (a shipped name or a .toml file) and write its results "
+        "folder: metrics.json, trajectories.csv, paths.json, trajectories.png, run.gif, "
+        "view.html, and run_complete.json last. Options override the scenario's values.",
+        epilog=EXIT_CODES,
+        formatter_class=_Help,
+    )
     run.add_argument("scenario", help="shipped scenario name or path to a .toml file")
-    run.add_argument("--mode", choices=["wt", "pt", "local"], help="how global paths are followed")
-    run.add_argument("--planner", choices=["rrtstar", "sp", "straight"], help="global planner")
-    run.add_argument("--robots", type=int, help="number of robots")
-    run.add_argument("--seed", type=int, help="random seed")
-    run.add_argument("--comms-failure", type=float, help="probability a radio is off (0..1)")
+    run.add_argument(
+        "--mode", choices=["wt", "pt", "local"], help="how global paths are followed "
+        "(waypoint tracking, path tracking, or none); default: the scenario's"
+    )
+    run.add_argument(
+        "--planner", choices=["rrtstar", "sp", "straight"],
+        help="global planner; default: the scenario's",
+    )
+    run.add_argument("--robots", type=int, help="number of robots; default: the scenario's")
+    run.add_argument("--seed", type=int, help="random seed; default: the scenario's")
+    run.add_argument(
+        "--comms-failure", type=float,
+        help="probability a radio is off per timestep (0..1); default: the scenario's",
+    )
     run.add_argument("--gamma", type=float, dest="comms_failure", help=argparse.SUPPRESS)
     run.add_argument(
         "--solver",
@@ -49,29 +105,43 @@ def _parser() -> argparse.ArgumentParser:
         help="the planner loop of a reference implementation (applied before --set); "
         "see docs/reproducing.md",
     )
-    run.add_argument("--duration", type=float, help="simulated seconds")
-    run.add_argument("--steps", type=int, help="at most this many timesteps")
+    run.add_argument("--duration", type=float, help="simulated seconds; default: the scenario's")
+    run.add_argument(
+        "--steps",
+        type=int,
+        help="at most this many timesteps (a cap: the run still ends at the duration, or "
+        "once every robot has arrived)",
+    )
     run.add_argument(
         "--record-gap",
         action="store_true",
         help="record per timestep the gap to the joint LM optimum",
     )
-    run.add_argument("--out", default=None, help="results folder (default: runs/SCENARIO)")
-    run.add_argument("--no-progress", action="store_true")
-    run.add_argument("--no-gif", action="store_true")
+    run.add_argument(
+        "--out", default=None, help="results folder (default: runs/SCENARIO); checked for "
+        "writability before the run; result files of an earlier run there are replaced"
+    )
+    run.add_argument(
+        "--no-progress", action="store_true",
+        help="no progress on stderr (default: a bar on a terminal, else a line per 10 %%)",
+    )
+    run.add_argument(
+        "--no-gif", action="store_true", help="skip run.gif (the slowest output)"
+    )
     run.add_argument(
         "--accept-flagged",
         action="store_true",
-        help="exit 0 even if the guard flagged robots (non-physical speed, off the map, "
-        "non-finite state); default: exit code 4",
+        help=f"do not fail (exit {EXIT_FLAGGED}) when the guard flagged robots (non-physical "
+        "speed, off the map, non-finite state)",
     )
     view = sub.add_parser(
         "view",
         help="write a results folder's view.html (browser replay) and open it",
         description="Write DIR/view.html (a self-contained replay of the run) from "
         "DIR/view_data.json, or from DIR's trajectories when a run predates it; open it.",
+        formatter_class=_Help,
     )
-    view.add_argument("folder", help="a results folder (what `gbp-gtsam run --out` wrote)")
+    view.add_argument("folder", help="a results folder (what gbp-gtsam run --out wrote)")
     view.add_argument("--no-open", action="store_true", help="write the page, do not open it")
     from gbp_gtsam.experiments import EXPERIMENTS
 
@@ -80,6 +150,7 @@ def _parser() -> argparse.ArgumentParser:
         help="run or resume one of the paper's experiments (a resumable sweep)",
         description="Run or resume an experiment: a sweep of cases whose results are kept in "
         "--out (running again skips finished cases), then its CSV/Markdown/PNG report.",
+        formatter_class=_Help,
     )
     exp.add_argument("name", choices=sorted(EXPERIMENTS), help="which experiment")
     exp.add_argument("--out", default=None, help="results folder (default: runs/experiments/NAME)")
@@ -91,10 +162,15 @@ def _parser() -> argparse.ArgumentParser:
         default="process",
         help="worker processes on this machine, this process, or a Dask cluster",
     )
-    exp.add_argument("--scheduler", help="dask scheduler address (default: a LocalCluster)")
+    exp.add_argument(
+        "--scheduler",
+        help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (only with "
+        "--executor dask; default: a LocalCluster on this machine); an address that does not "
+        "answer within 10 s is an error",
+    )
     exp.add_argument("--workers", type=int, help="worker processes (default: the CPU count)")
     exp.add_argument("--full", action="store_true", help="the paper's sizes (seeds, robots); hours")
-    exp.add_argument("--no-progress", action="store_true")
+    exp.add_argument("--no-progress", action="store_true", help="no progress on stderr")
     return parser
 
 
@@ -107,18 +183,28 @@ def _experiment(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
         value = getattr(args, key)
         if value is not None and value < 1:
             parser.error(f"--{key} must be >= 1, got {value}")
+    if args.scheduler is not None and args.executor != "dask":
+        parser.error(f"--scheduler needs --executor dask (got --executor {args.executor})")
     out = Path(args.out) if args.out else Path("runs") / "experiments" / args.name
-    rep = run_experiment(
-        args.name,
-        out,
-        seeds=args.seeds,
-        robots=args.robots,
-        full=args.full,
-        executor=args.executor,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        progress=not args.no_progress,
-    )
+    try:
+        rep = run_experiment(
+            args.name,
+            out,
+            seeds=args.seeds,
+            robots=args.robots,
+            full=args.full,
+            executor=args.executor,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            progress=not args.no_progress,
+        )
+    except ConnectionError as exc:
+        print(f"gbp-gtsam: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"gbp-gtsam: interrupted; finished cases are kept in {out}/ (run again to "
+              "resume)", file=sys.stderr)
+        return EXIT_INTERRUPTED
     print(rep["text"])
     total = len(rep["records"])
     failed, flagged = rep["failed"], rep["flagged"]
@@ -129,6 +215,29 @@ def _experiment(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
         file=sys.stderr,
     )
     return 1 if failed else (EXIT_FLAGGED if flagged else 0)
+
+
+def _list() -> int:
+    from gbp_gtsam.scenarios.config import load_scenario, shipped_scenarios
+
+    rows = [("name", "robots", "mode", "planner", "map", "duration", "file")]
+    for name in shipped_scenarios():
+        s = load_scenario(name, check=False)
+        rows.append(
+            (
+                name,
+                str(s.robots.count),
+                s.mode,
+                s.planner,
+                s.map.name,
+                f"{s.duration:g} s",
+                str(s.source),
+            )
+        )
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
+    for r in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(r[:-1], widths, strict=True)) + "  " + r[-1])
+    return 0
 
 
 def _overrides(items: Sequence[str]) -> dict:
@@ -158,16 +267,13 @@ def _overrides(items: Sequence[str]) -> dict:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit code."""
+    """Entry point; returns the exit code (see :data:`EXIT_CODES`)."""
     parser = _parser()
     args = parser.parse_args(argv)
-    from gbp_gtsam.scenarios.config import ScenarioError, load_scenario, shipped_scenarios
+    from gbp_gtsam.scenarios.config import ScenarioError, load_scenario
 
     if args.command == "list":
-        for name in shipped_scenarios():
-            s = load_scenario(name, check=False)
-            print(f"{name:18s} {s.description}")
-        return 0
+        return _list()
     if args.command == "experiment":
         return _experiment(args, parser)
     if args.command == "view":
@@ -177,8 +283,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             view_folder(args.folder, open_browser=not args.no_open)
         except (FileNotFoundError, ValueError) as exc:
             print(f"gbp-gtsam: error: {exc}", file=sys.stderr)
-            return 2
-        return 0
+            return EXIT_BAD_INPUT
+        return EXIT_OK
     changes: dict = {}
     for key, target in (
         ("mode", "mode"),
@@ -202,29 +308,45 @@ def main(argv: Sequence[str] | None = None) -> int:
             scenario = scenario.replace(**changes)
     except ScenarioError as exc:
         print(f"gbp-gtsam: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     if args.steps is not None and args.steps < 1:
         parser.error(f"--steps must be >= 1, got {args.steps}")
     from pathlib import Path
 
-    from gbp_gtsam.scenarios.run import run_scenario
+    from gbp_gtsam.scenarios.maps import ThinWallError
+    from gbp_gtsam.scenarios.run import OutputError, prepare_output, run_scenario
 
     out = Path(args.out) if args.out else Path("runs") / scenario.name
-    m = run_scenario(
-        scenario,
-        out,
-        solver=args.solver,
-        steps=args.steps,
-        record_gap=args.record_gap,
-        progress=not args.no_progress,
-        gif=not args.no_gif,
-    )
+    try:
+        prepare_output(out)
+        m = run_scenario(
+            scenario,
+            out,
+            solver=args.solver,
+            steps=args.steps,
+            record_gap=args.record_gap,
+            progress=not args.no_progress,
+            gif=not args.no_gif,
+        )
+    except (OutputError, ThinWallError) as exc:
+        print(f"gbp-gtsam: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(
+            f"gbp-gtsam: interrupted while writing the results; {out}/ has no "
+            "run_complete.json (incomplete)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
     keys = (
         "scenario",
         "mode",
         "planner",
         "robots",
         "robots_arrived",
+        "robots_not_arrived",
+        "robots_not_spawned",
+        "outcome",
         "steps",
         "inter_robot_collisions",
         "environment_collisions",
@@ -235,6 +357,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     print(json.dumps({k: m.get(k) for k in keys}, default=float))
     print(f"results in {out}/", file=sys.stderr)
+    print(m["summary"], file=sys.stderr)
+    if m["outcome"] == "interrupted":
+        return EXIT_INTERRUPTED
     if m["outcome"] == "diverged" or m["robots_flagged"]:
         print(
             f"gbp-gtsam: {m['robots_flagged']} robot(s) flagged by the guard "
@@ -244,4 +369,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         if not args.accept_flagged:
             return EXIT_FLAGGED
-    return 0
+    if not m["all_arrived"]:
+        return EXIT_NOT_ARRIVED
+    return EXIT_OK

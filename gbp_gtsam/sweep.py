@@ -67,6 +67,9 @@ __all__ = [
 ]
 
 Executor = Literal["process", "serial", "dask"]
+
+#: Seconds to wait for a Dask scheduler given by address to answer.
+SCHEDULER_TIMEOUT = 10.0
 CaseFn = Callable[["Case"], dict]
 
 #: Columns every flattened row starts with (see :func:`results_table`).
@@ -499,7 +502,12 @@ def _run_serial(state: _State, retries: int) -> None:
 
 def _run_process(state: _State, retries: int, n_workers: int) -> None:
     ctx = multiprocessing.get_context("spawn")
-    pool = cf.ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx)
+    pool = cf.ProcessPoolExecutor(
+        max_workers=n_workers,
+        mp_context=ctx,
+        initializer=_die_with_parent,
+        initargs=(os.getpid(),),
+    )
     marker_dir = str(state.case_dir)
     futures: dict[cf.Future, tuple[Case, int]] = {}
 
@@ -541,6 +549,37 @@ def _run_process(state: _State, retries: int, n_workers: int) -> None:
             for proc in list((getattr(pool, "_processes", None) or {}).values()):
                 if proc.is_alive():
                     proc.terminate()
+
+
+def _die_with_parent(parent: int) -> None:
+    """Worker initializer: end this worker when the sweep's process dies, even by SIGKILL
+    (which runs no cleanup). On Linux the kernel sends SIGKILL to the worker
+    (``prctl(PR_SET_PDEATHSIG)``); elsewhere a daemon thread checks the parent every
+    second. Once the workers are gone, multiprocessing's resource tracker (which runs
+    until every process holding its pipe has exited) ends too."""
+    import signal
+    import threading
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            PR_SET_PDEATHSIG = 1
+            if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
+                if os.getppid() != parent:  # the parent died before prctl took effect
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent:
+                os._exit(1)
+            time.sleep(1.0)
+
+    threading.Thread(target=watch, name="sweep-parent-watch", daemon=True).start()
 
 
 def _report_broken(state: _State, exc: BrokenProcessPool) -> None:
@@ -587,7 +626,14 @@ def _run_dask(
         )
         client = dist.Client(cluster)
     else:
-        client = dist.Client(scheduler)
+        try:
+            client = dist.Client(scheduler, timeout=SCHEDULER_TIMEOUT)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ConnectionError(
+                f"no Dask scheduler answered at {scheduler!r} within {SCHEDULER_TIMEOUT:g} s "
+                f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); "
+                "expected the address of a running scheduler, e.g. tcp://HOST:8786"
+            ) from None
     futures: dict[Any, tuple[Case, int]] = {}
     try:
         todo = state.todo
