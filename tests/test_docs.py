@@ -59,3 +59,29 @@ def test_python_blocks_run(path: Path, tmp_path, monkeypatch):
 def test_every_new_doc_has_runnable_code():
     for name in ("guide.md", "gbp.md", "adding-a-factor.md"):
         assert python_blocks(ROOT / "docs" / name), f"docs/{name} has no ```python block"
+
+
+def test_guide_numbers_of_the_example_are_what_it_prints():
+    """docs/guide.md quotes the example's cost and iteration counts: they must be current."""
+    import importlib.util
+
+    from gbp_gtsam.solvers import GBPConfig, solve_gbp, solve_lm
+
+    spec = importlib.util.spec_from_file_location(
+        "_guide_example", ROOT / "examples" / "01_centralised_vs_distributed.py"
+    )
+    example = importlib.util.module_from_spec(spec)
+    sys.modules["_guide_example"] = example
+    spec.loader.exec_module(example)
+    graph, initial = example.build()
+    guide = (ROOT / "docs" / "guide.md").read_text(encoding="utf-8")
+    cost = graph.error(solve_lm(graph, initial).values)
+    assert f"cost (result, reference)       {cost:.3e}, {cost:.3e}" in guide
+    damped, plain = (
+        solve_gbp(graph, initial, GBPConfig(max_iterations=300, damping=d)) for d in (0.3, 0.0)
+    )
+    assert damped.converged and plain.converged
+    assert (
+        f"converges in {damped.iterations} iterations with damping 0.3 and in "
+        f"{plain.iterations}\nwithout" in guide
+    )

@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from gbp_gtsam.cli import main
+from gbp_gtsam.cli import EXIT_NOT_ARRIVED, main
 from gbp_gtsam.scenarios.metrics import inter_robot_collisions
 
 
@@ -25,7 +25,7 @@ def test_cli_writes_four_files(tmp_path):
                 "--no-progress",
             ]
         )
-        == 0
+        == EXIT_NOT_ARRIVED  # 4 steps: no robot arrives
     )
     for name in ("metrics.json", "trajectories.csv", "trajectories.png", "run.gif"):
         assert (out / name).stat().st_size > 0

@@ -146,7 +146,7 @@ def test_guard_rejects_bad_settings():
 
 def test_flagged_run_is_reported_in_metrics_and_the_cli_exit_code(tmp_path):
     """A guard that calls 0.5 v non-physical flags every moving robot: the run says so."""
-    from gbp_gtsam.cli import EXIT_FLAGGED, main
+    from gbp_gtsam.cli import EXIT_FLAGGED, EXIT_NOT_ARRIVED, main
 
     sc = load_scenario("junction").replace(robots__count=4, duration=3.0)
     with pytest.warns(RobotStateWarning):
@@ -161,8 +161,9 @@ def test_flagged_run_is_reported_in_metrics_and_the_cli_exit_code(tmp_path):
     assert main([*args, "--out", str(out), *strict]) == EXIT_FLAGGED
     saved = json.loads((out / "metrics.json").read_text())
     assert saved["robots_flagged"] == 3
-    assert main([*args, "--out", str(out), *strict, "--accept-flagged"]) == 0
-    assert main([*args, "--out", str(out)]) == 0
+    # accepted: the exit code says only that the robots have not arrived in 2 s
+    assert main([*args, "--out", str(out), *strict, "--accept-flagged"]) == EXIT_NOT_ARRIVED
+    assert main([*args, "--out", str(out)]) == EXIT_NOT_ARRIVED
 
 
 def test_gbp_divergence_stops_the_run_and_keeps_what_was_simulated(monkeypatch):

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from gbp_gtsam.cli import main
+from gbp_gtsam.cli import EXIT_NOT_ARRIVED, main
 from gbp_gtsam.scenarios.config import load_scenario
 from gbp_gtsam.scenarios.run import ScenarioRunner, run_scenario
 
@@ -18,7 +18,7 @@ def test_cli_run_writes_every_result_file(tmp_path, capsys):
     code = main(
         ["run", "junction", "--robots", "3", "--duration", "5", "--out", str(out), "--no-progress"]
     )
-    assert code == 0
+    assert code == EXIT_NOT_ARRIVED  # 5 s: the robots are on their way
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["robots"] == 3 and summary["mode"] == "pt" and summary["planner"] == "sp"
     metrics = json.loads((out / "metrics.json").read_text())

@@ -33,7 +33,7 @@ STATE = "window.viewerState && (viewerState.ready || viewerState.error) && viewe
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("junction")
     args = ["run", "junction", "--robots", "14", "--steps", "260", "--comms-failure", "0.2"]
-    assert main([*args, "--out", str(out), "--no-progress", "--no-gif"]) == 0
+    assert main([*args, "--out", str(out), "--no-progress", "--no-gif"]) in (0, 3)
     return out
 
 

@@ -138,7 +138,7 @@ def test_page_inlines_everything_and_escapes_the_data(tmp_path):
 def test_cli_run_writes_the_view_and_view_rebuilds_it(tmp_path, capsys):
     out = tmp_path / "run"
     args = ["run", "circle", "--robots", "3", "--steps", "5", "--out", str(out), "--no-progress"]
-    assert main(args + ["--no-gif"]) == 0
+    assert main(args + ["--no-gif"]) == 3  # EXIT_NOT_ARRIVED: 5 steps
     v = load_view_data(out)
     rows = np.loadtxt(out / "trajectories.csv", delimiter=",", skiprows=1)
     assert v.positions.shape == (6, 3, 2) and len(rows) == 18
