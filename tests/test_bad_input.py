@@ -108,8 +108,9 @@ def test_unwritable_output_paths_are_refused(tmp_path):
 
 def test_rerun_removes_stale_results_keeps_user_files_and_marks_completion(tmp_path):
     out = tmp_path / "out"
-    assert _run(tmp_path, out) == EXIT_OK
-    assert (out / "run.gif").exists() and (out / MARKER).exists()
+    assert _run(tmp_path, out, "--no-gif") == EXIT_OK
+    assert (out / MARKER).exists()
+    (out / "run.gif").write_bytes(b"GIF89a")  # as an earlier run with a GIF left it
     (out / "notes.txt").write_text("my notes")
     (out / ".partial-old").mkdir()  # left behind by a killed run
     assert _run(tmp_path, out, "--no-gif") == EXIT_OK
@@ -160,9 +161,9 @@ def test_ctrl_c_keeps_the_run_so_far_marked_interrupted(tmp_path, monkeypatch, c
 
 def test_sigint_of_a_cli_run_saves_it_and_exits_130(tmp_path):
     out = tmp_path / "out"
-    # far goals: the run lasts its 20 s (200 steps); a progress line every 10 %
+    # robot 1 arrives after about 10 s (100 steps of 200); a progress line every 10 %
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gbp_gtsam", "run", _near(tmp_path, 20.0, 40.0), "--out",
+        [sys.executable, "-m", "gbp_gtsam", "run", _near(tmp_path, 20.0, 19.0), "--out",
          str(out), "--no-gif"],
         stderr=subprocess.PIPE,
         stdout=subprocess.PIPE,
@@ -257,8 +258,8 @@ def test_arrivals_counts_summary_and_exit_codes(tmp_path, capsys):
     assert m["makespan"] == max(s["arrival_time"] for s in m["robot_status"])
     assert "2 of 2 robots arrived" in capsys.readouterr().err
 
-    out = tmp_path / "late"  # robot 1's goal is 35 m away: not in 6 s
-    assert _run(tmp_path, out, "--no-gif", goal_x=35.0) == EXIT_NOT_ARRIVED
+    out = tmp_path / "late"  # robot 1's goal is 19 m away: not in 6 s at 2 m/s
+    assert _run(tmp_path, out, "--no-gif", goal_x=19.0) == EXIT_NOT_ARRIVED
     m = json.loads((out / "metrics.json").read_text())
     late = m["robot_status"][1]
     assert not late["arrived"] and late["arrival_time"] is None
@@ -368,7 +369,7 @@ def test_a_wall_thinner_than_the_map_resolution_is_refused(tmp_path, capsys):
 
 
 def test_steps_is_a_cap_not_a_duration(tmp_path):
-    sc = load_scenario(_near(tmp_path, duration=1.0, goal_x=35.0))
+    sc = load_scenario(_near(tmp_path, duration=1.0, goal_x=19.0))
     m = run_scenario(sc, None, steps=100, progress=False, plots=False)
     assert m["steps"] == 10 and m["simulated_s"] == 1.0  # the duration still ends it
     m = run_scenario(sc, None, steps=4, progress=False, plots=False)
@@ -447,10 +448,11 @@ def test_progress_outside_a_terminal_is_a_line_per_tenth(capsys):
 
 def test_metrics_json_has_units_and_no_float_noise(tmp_path):
     out = tmp_path / "o"
-    _run(tmp_path, out, "--no-gif", duration=20.8, goal_x=35.0)
+    _run(tmp_path, out, "--no-gif", duration=2.3, goal_x=19.0)
     text = (out / "metrics.json").read_text()
     m = json.loads(text)
-    assert m["simulated_s"] == 20.8 and m["time_present"][1] == 20.8
+    # 23 additions of 0.1 s make 2.3000000000000003 s
+    assert m["simulated_s"] == 2.3 and m["time_present"] == [2.3, 2.3]
     assert "9999999" not in text and "0000001" not in text
     assert m["units"]["path_lengths, ppd_rmse*"] == "m"
     assert "s" == m["units"]["simulated_s, makespan, travel_times, time_present, "
@@ -480,7 +482,7 @@ def test_png_title_and_legend_say_how_the_run_ended(tmp_path, monkeypatch):
         seen.update(captured, title=title)
 
     monkeypatch.setattr(viz, "plot_run", spy)
-    _run(tmp_path, tmp_path / "o", "--no-gif", goal_x=35.0)
+    _run(tmp_path, tmp_path / "o", "--no-gif", goal_x=19.0)
     assert "1/2 arrived" in seen["title"]
     assert seen["heading"] == "2 robots: 1 arrived, 1 not, 0 flagged"
     assert {"global path", "start", "goal", "not arrived: last position (1)"} <= set(
