@@ -123,7 +123,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--no-progress", action="store_true",
-        help="no progress on stderr (default: a bar on a terminal, else a line per 10 %%)",
+        help="no progress on stderr (default: a bar on a terminal, else a line per 10 %% or "
+        "30 s)",
     )
     run.add_argument(
         "--no-gif", action="store_true", help="skip run.gif (the slowest output)"
@@ -218,8 +219,11 @@ def _experiment(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
 
 
 def _list() -> int:
+    from importlib import resources
+
     from gbp_gtsam.scenarios.config import load_scenario, shipped_scenarios
 
+    data = resources.files("gbp_gtsam.scenarios") / "data"
     rows = [("name", "robots", "mode", "planner", "map", "duration", "file")]
     for name in shipped_scenarios():
         s = load_scenario(name, check=False)
@@ -231,7 +235,7 @@ def _list() -> int:
                 s.planner,
                 s.map.name,
                 f"{s.duration:g} s",
-                str(s.source),
+                str(data / f"{name}.toml"),
             )
         )
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
