@@ -167,7 +167,7 @@ def _parser() -> argparse.ArgumentParser:
         "--scheduler",
         help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (only with "
         "--executor dask; default: a LocalCluster on this machine); an address that does not "
-        "answer within 10 s is an error",
+        "answer within 5 s is an error",
     )
     exp.add_argument("--workers", type=int, help="worker processes (default: the CPU count)")
     exp.add_argument("--full", action="store_true", help="the paper's sizes (seeds, robots); hours")
@@ -331,13 +331,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             record_gap=args.record_gap,
             progress=not args.no_progress,
             gif=not args.no_gif,
+            keep_interrupted=True,
         )
     except (OutputError, ThinWallError) as exc:
         print(f"gbp-gtsam: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(
-            f"gbp-gtsam: interrupted while writing the results; {out}/ has no "
+            f"gbp-gtsam: interrupted before the results were complete; {out}/ has no "
             "run_complete.json (incomplete)",
             file=sys.stderr,
         )

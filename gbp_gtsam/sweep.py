@@ -69,7 +69,7 @@ __all__ = [
 Executor = Literal["process", "serial", "dask"]
 
 #: Seconds to wait for a Dask scheduler given by address to answer.
-SCHEDULER_TIMEOUT = 10.0
+SCHEDULER_TIMEOUT = 5.0
 CaseFn = Callable[["Case"], dict]
 
 #: Columns every flattened row starts with (see :func:`results_table`).

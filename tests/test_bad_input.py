@@ -159,6 +159,21 @@ def test_ctrl_c_keeps_the_run_so_far_marked_interrupted(tmp_path, monkeypatch, c
     assert "INTERRUPTED" in capsys.readouterr().err
 
 
+def test_library_runs_let_the_interrupt_through(tmp_path, monkeypatch):
+    """Only the CLI keeps an interrupted run; a sweep's worker must not record half a case."""
+    from gbp_gtsam.scenarios.simulator import Simulator
+
+    def interrupted(self):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Simulator, "step", interrupted)
+    sc = load_scenario(_near(tmp_path))
+    with pytest.raises(KeyboardInterrupt):
+        run_scenario(sc, None, progress=False, plots=False)
+    m = run_scenario(sc, None, progress=False, plots=False, keep_interrupted=True)
+    assert m["outcome"] == "interrupted" and m["steps"] == 0
+
+
 def test_sigint_of_a_cli_run_saves_it_and_exits_130(tmp_path):
     out = tmp_path / "out"
     # robot 1 arrives after about 10 s (100 steps of 200); a progress line every 10 %

@@ -224,12 +224,18 @@ class ScenarioRunner:
     def done(self) -> bool:
         return not self.pending and all(rob.arrived for rob in self.sim.robots)
 
-    def run(self, steps: int | None = None, progress: Callable[[int, int], None] | None = None):
+    def run(
+        self,
+        steps: int | None = None,
+        progress: Callable[[int, int], None] | None = None,
+        keep_interrupted: bool = False,
+    ):
         """Run until the scenario's duration, every robot has arrived, or ``steps`` timesteps
         (a cap: at most ``min(steps, ceil(duration / dt))``).
 
-        A ``KeyboardInterrupt`` (Ctrl-C) stops the run: what was simulated up to the last
-        complete timestep is kept and :attr:`outcome` is ``"interrupted"``.
+        ``keep_interrupted``: a ``KeyboardInterrupt`` (Ctrl-C) stops the run, what was
+        simulated up to the last complete timestep is kept and :attr:`outcome` is
+        ``"interrupted"`` (default: the interrupt propagates, e.g. to a sweep).
         """
         n = math.ceil(self.scenario.duration / self.config.dt_sim)
         if steps is not None:
@@ -256,6 +262,8 @@ class ScenarioRunner:
                         progress(n, n)
                     break
         except KeyboardInterrupt:
+            if not keep_interrupted:
+                raise
             # keep whole timesteps only: drop what the interrupted one had recorded
             del sim.trajectory[kept[0] :], sim.horizons[kept[1] :], sim.links[kept[2] :]
             t = sim.trajectory[-1][0] if sim.trajectory else 0.0
@@ -413,19 +421,21 @@ def run_scenario(
     plots: bool = True,
     gif: bool = True,
     planner: dict[str, Any] | None = None,
+    keep_interrupted: bool = False,
 ) -> dict[str, Any]:
     """Run ``scenario``; write results into ``out`` (if given); return the metrics dict.
 
     ``steps``: at most this many timesteps (the duration still applies). ``planner``:
     :class:`PlannerConfig` fields to override beyond the scenario's. ``out`` is checked
-    for writability before the run (:class:`OutputError`). A Ctrl-C during the run stops
-    it and the results so far are written with ``outcome = "interrupted"``.
+    for writability before the run (:class:`OutputError`). ``keep_interrupted`` (the
+    CLI): a Ctrl-C during the run stops it and the results so far are written with
+    ``outcome = "interrupted"``; otherwise the ``KeyboardInterrupt`` propagates.
     """
     if out is not None:
         prepare_output(out)
     t0 = time.perf_counter()
     runner = ScenarioRunner(scenario, solver, record_gap, **(planner or {}))
-    rec = runner.run(steps, progress_bar(progress, f"{scenario.name} "))
+    rec = runner.run(steps, progress_bar(progress, f"{scenario.name} "), keep_interrupted)
     wall = time.perf_counter() - t0
     status = robot_status(runner)
     arrivals = [x["arrival_time"] if x["arrived"] else None for x in status]
