@@ -268,6 +268,13 @@ class Scenario:
                     f"{self.mode!r}; expected a goal away from the start (or mode = 'local')"
                 )
         self._check_field_size()
+        if self.has_obstacles():
+            from gbp_gtsam.scenarios.maps import ThinWallError
+
+            try:  # a wall thinner than the field's pixels would be driven through
+                self.map.check_resolution(self.map_spec.resolution)
+            except ThinWallError as exc:
+                raise ScenarioError(f"map.resolution: {exc}") from None
         if self.mode != "local" or self.planner != "straight":
             self._check_reachable(starts, goals)
         if r.spawn_rate > 0 and (r.count - 1) / r.spawn_rate >= self.duration:
