@@ -1,0 +1,155 @@
+"""The per-robot planner in one process: the coordinator's side of a timestep shared by
+every runtime, and :class:`PerRobotSimulator`, whose robots exchange their messages in
+memory (no transport, no faults).
+
+A runtime is a :class:`~gbp_gtsam.scenarios.simulator.Simulator` whose distributed solve
+(the ``_solve_timestep`` hook) is replaced: the Simulator stays the *world* (spawns,
+who is in range, radios, motion, arrival, recording), and each robot plans on its own
+(:class:`~gbp_gtsam.runtime.robot.RobotPlanner`) from what the world tells it at the
+start of a timestep (:class:`RobotCommand`: its state, horizon state and neighbours).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gbp_gtsam.runtime.robot import Neighbour, RobotPlanner, check_supported
+from gbp_gtsam.scenarios.simulator import Links, Simulator
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class RobotCommand:
+    """What a robot is told at the start of timestep ``step``.
+
+    ``state``, ``horizon`` ``(4,)``; ``neighbours``: its links this timestep. A robot new
+    to its runtime (first timestep, or restarted) also gets ``init``: ``{"mean" (K, 4),
+    "segments" (K,), "iterations" (), "radius" (), "path" (n, 2) or absent}``.
+    """
+
+    rid: int
+    step: int
+    state: Array
+    horizon: Array
+    neighbours: tuple[Neighbour, ...]
+    init: dict | None = None
+
+
+class CoordinatedSimulator(Simulator):
+    """A Simulator whose robots plan on their own; subclasses implement :meth:`_plan_robots`."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        check_supported(self.cfg)
+        #: robot ids whose planner holds state (not new to the runtime)
+        self.started: set[int] = set()
+
+    def _commands(self, links: Links) -> list[RobotCommand]:
+        """Per robot (slot order) its command for this timestep."""
+        robots = self.robots
+        nb: dict[int, list[Neighbour]] = {r.rid: [] for r in robots}
+        mult = self.cfg.d_safe_multiplier
+        for a, b, up in zip(links.a, links.b, links.up, strict=True):
+            ra, rb = robots[int(a)], robots[int(b)]
+            ds = float(self.inter.safety_distance(ra.radius, rb.radius, mult))
+            # a copy created while its link is down first looks where the other robot is
+            # (the batched planner's rule); a kept copy ignores it
+            seen = None if up else np.array(rb.mean[1:], dtype=float)
+            nb[ra.rid].append(Neighbour(rb.rid, bool(up), ds, seen))
+        out = []
+        for r in robots:
+            init = None
+            if r.rid not in self.started:
+                init = {
+                    "mean": np.array(r.mean, dtype=float),
+                    "segments": (
+                        np.zeros(self.K, np.int64)
+                        if r.segments is None
+                        else np.array(r.segments, dtype=np.int64)
+                    ),
+                    "iterations": int(r.iterations),
+                    "radius": float(r.radius),
+                }
+                if r.path is not None:
+                    init["path"] = np.array(r.path, dtype=float)
+            out.append(
+                RobotCommand(
+                    r.rid,
+                    self.step_index,
+                    np.array(r.state, dtype=float),
+                    np.array(r.horizon, dtype=float),
+                    tuple(nb[r.rid]),
+                    init,
+                )
+            )
+        return out
+
+    def _solve_timestep(self, links: Links) -> Array:
+        cmds = self._commands(links)
+        gone = self.started - {c.rid for c in cmds}
+        results = self._plan_robots(cmds, gone)
+        means = []
+        for r, c in zip(self.robots, cmds, strict=True):
+            res = results.get(c.rid)
+            if res is None:  # the robot did not answer: it follows its last plan
+                means.append(np.array(r.mean, dtype=float))
+                self.started.discard(c.rid)
+                continue
+            mean, segments, iterations = res
+            means.append(mean)
+            if r.segments is not None:
+                r.segments = np.array(segments, dtype=np.int64)
+            r.iterations = int(iterations)
+            self.started.add(c.rid)
+        self.started -= gone
+        return np.stack(means) if means else np.zeros((0, self.K, 4))
+
+    def _plan_robots(
+        self, cmds: list[RobotCommand], gone: set[int]
+    ) -> dict[int, tuple[Array, Array, int]]:
+        """Run the timestep of every robot of ``cmds`` (forget the robots ``gone``);
+        per robot id its means ``(K, 4)``, segments ``(K,)`` and iteration count."""
+        raise NotImplementedError
+
+
+class PerRobotSimulator(CoordinatedSimulator):
+    """Per-robot planners exchanging their messages in memory, all in lockstep."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.planners: dict[int, RobotPlanner] = {}
+
+    def _plan_robots(self, cmds, gone):
+        for rid in gone:
+            self.planners.pop(rid, None)
+        for c in cmds:
+            p = self.planners.get(c.rid)
+            if p is None or c.init is not None:
+                p = self.planners[c.rid] = RobotPlanner(
+                    self.cfg, c.rid, c.init["radius"], self.field, c.init.get("path")
+                )
+            init = c.init or {}
+            p.begin(
+                c.state,
+                c.horizon,
+                list(c.neighbours),
+                init.get("mean"),
+                init.get("segments"),
+                init.get("iterations"),
+            )
+        ps = [self.planners[c.rid] for c in cmds]
+        internal, external = ps[0].internal, ps[0].external
+        for run_i, run_e in zip(internal, external, strict=True):
+            if run_i:
+                for p in ps:
+                    p.internal_pass()
+            if run_e:
+                out = {p.rid: p.outgoing() for p in ps}  # all post, then all receive
+                for p in ps:
+                    p.external_pass(
+                        {src: out[src][p.rid] for src, ln in p.links.items() if ln.up}
+                    )
+        return {p.rid: (p.mean.copy(), p.segments.copy(), p.iterations) for p in ps}
