@@ -1,0 +1,123 @@
+"""Configuration of the networked runtime: endpoints, deadlines, injected faults."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class LinkFaults:
+    """Faults injected at the sender of one directed robot-to-robot link.
+
+    ``loss``: probability a message is dropped; ``delay`` s added to every message;
+    ``jitter`` s: a uniform extra delay in ``[0, jitter]``; ``reorder``: probability a
+    message is held back a further ``reorder_delay`` s, so that the link's next messages
+    overtake it.
+    """
+
+    loss: float = 0.0
+    delay: float = 0.0
+    jitter: float = 0.0
+    reorder: float = 0.0
+    reorder_delay: float = 0.02
+
+    def __post_init__(self) -> None:
+        for name in ("loss", "reorder"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+                raise ValueError(f"LinkFaults.{name} must be in [0, 1], got {v}")
+        for name in ("delay", "jitter", "reorder_delay"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"LinkFaults.{name} must be >= 0 s, got {v}")
+
+    @property
+    def any(self) -> bool:
+        return bool(self.loss or self.delay or self.jitter or self.reorder)
+
+
+@dataclass(frozen=True)
+class Faults:
+    """``default`` on every link, ``links``: ``((src, dst, LinkFaults), ...)`` overrides
+    for directed links (robot ids); ``seed`` of each worker's fault generator."""
+
+    default: LinkFaults = field(default_factory=LinkFaults)
+    links: tuple[tuple[int, int, LinkFaults], ...] = ()
+    seed: int = 0
+
+    def for_link(self, src: int, dst: int) -> LinkFaults:
+        for a, b, f in self.links:
+            if a == src and b == dst:
+                return f
+        return self.default
+
+    @property
+    def max_delay(self) -> float:
+        fs = [self.default, *(f for _, _, f in self.links)]
+        return max(f.delay + f.jitter + (f.reorder_delay if f.reorder else 0.0) for f in fs)
+
+    @classmethod
+    def from_json(cls, text: str) -> Faults:
+        """From ``{"loss": .., "delay": .., ..., "links": [[src, dst, {...}], ...],
+        "seed": ..}`` (the CLI's ``--faults``)."""
+        d = json.loads(text)
+        if not isinstance(d, dict):
+            raise ValueError(f"--faults must be a JSON object, got {text!r}")
+        links = tuple((int(a), int(b), LinkFaults(**f)) for a, b, f in d.pop("links", []))
+        seed = int(d.pop("seed", 0))
+        return cls(LinkFaults(**d), links, seed)
+
+
+@dataclass(frozen=True)
+class RuntimeOptions:
+    """How the networked runtime runs.
+
+    Args:
+        nodes_per_process: robot nodes per worker process (asyncio tasks).
+        listen: the coordinator's Zenoh endpoint (port 0: a free port is chosen).
+        worker_listen: each worker's own endpoint (peers connect to each other there).
+        connect: further endpoints every session connects to (e.g. a router).
+        multicast: Zenoh multicast scouting (off: peers find each other through the
+            coordinator's endpoint and gossip; on for robots on one LAN).
+        round_timeout: s a robot waits in an external pass for its neighbours' messages
+            before it proceeds with what it has (stale where nothing came).
+        step_timeout: s the coordinator waits for a timestep's replies.
+        start_timeout: s to wait for the worker processes to join.
+        faults: transport faults injected per link.
+        launch: start the worker processes here (False: they are started elsewhere,
+            e.g. on other machines, and join the coordinator's endpoint).
+        restart: restart a worker process that died.
+    """
+
+    nodes_per_process: int = 8
+    listen: str = "tcp/127.0.0.1:0"
+    worker_listen: str = "tcp/127.0.0.1:0"
+    connect: tuple[str, ...] = ()
+    multicast: bool = False
+    round_timeout: float = 30.0
+    step_timeout: float = 300.0
+    start_timeout: float = 120.0
+    faults: Faults = field(default_factory=Faults)
+    launch: bool = True
+    restart: bool = True
+
+    def __post_init__(self) -> None:
+        if isinstance(self.nodes_per_process, bool) or not (
+            isinstance(self.nodes_per_process, int) and self.nodes_per_process >= 1
+        ):
+            raise ValueError(
+                f"RuntimeOptions.nodes_per_process must be an integer >= 1, got "
+                f"{self.nodes_per_process!r}"
+            )
+        for name in ("round_timeout", "step_timeout", "start_timeout"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"RuntimeOptions.{name} must be positive (s), got {v}")
+        for ep in (self.listen, self.worker_listen, *self.connect):
+            if "/" not in ep:
+                raise ValueError(
+                    f"RuntimeOptions: endpoint {ep!r} is not a Zenoh locator "
+                    "(expected e.g. 'tcp/127.0.0.1:7447')"
+                )
