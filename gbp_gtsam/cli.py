@@ -65,6 +65,9 @@ def _parser() -> argparse.ArgumentParser:
         help="exit 0 even if the guard flagged robots (non-physical speed, off the map, "
         "non-finite state); default: exit code 4",
     )
+    from gbp_gtsam.runtime.scenario import add_arguments as _runtime_arguments
+
+    _runtime_arguments(run)
     view = sub.add_parser(
         "view",
         help="write a results folder's view.html (browser replay) and open it",
@@ -209,6 +212,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from gbp_gtsam.scenarios.run import run_scenario
 
+    if args.runtime != "in-process":  # robots as nodes (docs/runtime.md)
+        from gbp_gtsam.runtime.scenario import runner_for
+
+        run_scenario = runner_for(args)
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     m = run_scenario(
         scenario,

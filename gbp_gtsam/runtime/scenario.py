@@ -1,0 +1,149 @@
+"""Scenario runs on the networked runtime: ``gbp-gtsam run SCENARIO --runtime zenoh``.
+
+The run is the in-process one (:func:`gbp_gtsam.scenarios.run.run_scenario`: spawns,
+metrics, trajectories, plots, viewer) with its Simulator replaced by a
+:class:`~gbp_gtsam.runtime.coordinator.NetworkedSimulator` (or, ``runtime="per-robot"``,
+the in-memory :class:`~gbp_gtsam.runtime.local.PerRobotSimulator`). The results folder
+also gets ``runtime.json``: the per-robot message counters and the timing.
+
+Everything this module needs from the scenario runner goes through :func:`_simulator_hook`
+(the one place that knows how ``run.py`` builds its Simulator).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gbp_gtsam.runtime.options import Faults, RuntimeOptions
+
+RUNTIMES = ("in-process", "zenoh", "per-robot")
+
+
+@contextmanager
+def _simulator_hook(factory: Callable[..., Any]) -> Iterator[None]:
+    """While active, ``run_scenario``/``ScenarioRunner`` build their Simulator with
+    ``factory(config, field, bounds=...)``. (A ``simulator=`` parameter of
+    ``ScenarioRunner`` would make this unnecessary.)"""
+    from gbp_gtsam.scenarios import run as run_module
+
+    if not hasattr(run_module, "Simulator"):
+        raise RuntimeError(
+            "gbp_gtsam.scenarios.run no longer builds a 'Simulator': update "
+            "gbp_gtsam.runtime.scenario._simulator_hook"
+        )
+    old = run_module.Simulator
+    run_module.Simulator = factory
+    try:
+        yield
+    finally:
+        run_module.Simulator = old
+
+
+def run_scenario_on(
+    runtime: str,
+    scenario,
+    out: str | Path | None = None,
+    *,
+    options: RuntimeOptions | None = None,
+    **kwargs: Any,
+) -> dict[str, Any]:
+    """:func:`~gbp_gtsam.scenarios.run.run_scenario` with the robots on ``runtime``
+    ("zenoh" or "per-robot"); returns its metrics dict. ``kwargs``: run_scenario's."""
+    from gbp_gtsam.runtime.coordinator import NetworkedSimulator
+    from gbp_gtsam.runtime.local import PerRobotSimulator
+    from gbp_gtsam.scenarios import run as run_module
+
+    if runtime not in RUNTIMES[1:]:
+        raise ValueError(f"runtime must be one of {', '.join(RUNTIMES[1:])}, got {runtime!r}")
+    made: list = []
+    capacity = scenario.robots.count
+
+    def factory(config, field=None, bounds=None):
+        if runtime == "zenoh":
+            sim = NetworkedSimulator(
+                config, field, bounds=bounds, capacity=capacity, options=options
+            )
+        else:
+            sim = PerRobotSimulator(config, field, bounds=bounds)
+        made.append(sim)
+        return sim
+
+    t0 = time.perf_counter()
+    try:
+        with _simulator_hook(factory):
+            metrics = run_module.run_scenario(scenario, out, **kwargs)
+        report = _report(runtime, made, time.perf_counter() - t0)
+    finally:
+        for sim in made:
+            if hasattr(sim, "close"):
+                sim.close()
+    if out is not None:
+        Path(out, "runtime.json").write_text(json.dumps(report, indent=1))
+    return metrics
+
+
+def _report(runtime: str, sims: list, wall: float) -> dict[str, Any]:
+    out: dict[str, Any] = {"runtime": runtime, "wall_s": wall}
+    for sim in sims:
+        rt = getattr(sim, "runtime", None)
+        if rt is None:
+            continue
+        s = rt.stats()
+        secs = np.asarray(sim.step_seconds)
+        out.update(
+            {
+                "nodes_per_process": rt.opt.nodes_per_process,
+                "workers": rt.n_workers,
+                "endpoint": rt.endpoint,
+                "timesteps": int(secs.size),
+                "ms_per_timestep": float(secs.mean() * 1e3) if secs.size else None,
+                "expected_blocks": int(sim.expected_blocks),
+                "counters": {str(k): v for k, v in sorted(s["robots"].items())},
+                "dropped": {"workers": s["workers"], "coordinator": s["coordinator"]},
+                "restarts": s["restarts"],
+            }
+        )
+    return out
+
+
+# -- CLI ------------------------------------------------------------------------------------
+def add_arguments(run: argparse.ArgumentParser) -> None:
+    """The ``run`` subcommand's runtime options."""
+    run.add_argument(
+        "--runtime",
+        choices=RUNTIMES,
+        default="in-process",
+        help="where the robots plan: all in this process (batched engine), one node per "
+        "robot over Zenoh, or per-robot nodes in memory (docs/runtime.md)",
+    )
+    run.add_argument("--nodes-per-process", type=int, default=8, metavar="K",
+                     help="--runtime zenoh: robot nodes per worker process")
+    run.add_argument("--listen", default="tcp/127.0.0.1:0", metavar="ENDPOINT",
+                     help="--runtime zenoh: the coordinator's Zenoh endpoint")
+    run.add_argument("--faults", default=None, metavar="JSON",
+                     help='--runtime zenoh: injected faults, e.g. \'{"loss": 0.1}\'')
+
+
+def runner_for(args: argparse.Namespace) -> Callable[..., dict[str, Any]]:
+    """A ``run_scenario``-like callable for the parsed ``run`` arguments."""
+    if args.nodes_per_process < 1:
+        raise SystemExit(f"gbp-gtsam: error: --nodes-per-process must be >= 1, got "
+                         f"{args.nodes_per_process}")
+    faults = Faults.from_json(args.faults) if args.faults else Faults()
+    options = RuntimeOptions(
+        nodes_per_process=args.nodes_per_process, listen=args.listen, faults=faults,
+        round_timeout=0.5 if faults.default.any or faults.links else 30.0,
+    )
+
+    def run(scenario, out=None, **kwargs):
+        return run_scenario_on(args.runtime, scenario, out, options=options, **kwargs)
+
+    return run
