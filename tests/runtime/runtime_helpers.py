@@ -1,0 +1,35 @@
+"""Helpers of the runtime tests: scenario runners with a chosen Simulator."""
+
+import numpy as np
+
+from gbp_gtsam.scenarios.config import load_scenario
+from gbp_gtsam.scenarios.run import ScenarioRunner
+
+
+def runner(name, robots, sim_cls=None, **sim_kw):
+    """A ScenarioRunner of a shipped scenario with ``robots`` robots, its Simulator
+    replaced by ``sim_cls(config, field, bounds=..., **sim_kw)`` (None: the batched one)."""
+    sc = load_scenario(name).replace(robots__count=robots)
+    r = ScenarioRunner(sc)
+    if sim_cls is not None:
+        r.sim = sim_cls(r.config, r.field, bounds=tuple(sc.map.bounds), **sim_kw)
+    return r
+
+
+def lockstep(runners, steps, check):
+    """Step ``runners`` together (spawning as the scenario says); ``check(runners, i)``
+    after every timestep."""
+    for r in runners:
+        r._spawn_due()
+    for i in range(steps):
+        for r in runners:
+            r.sim.step()
+            r._spawn_due()
+        check(runners, i)
+
+
+def max_mean_gap(a, b):
+    assert [r.rid for r in a.sim.robots] == [r.rid for r in b.sim.robots]
+    gaps = [np.abs(ra.mean - rb.mean).max() for ra, rb in zip(a.sim.robots, b.sim.robots)]
+    gaps += [np.abs(ra.state - rb.state).max() for ra, rb in zip(a.sim.robots, b.sim.robots)]
+    return max(gaps, default=0.0)
