@@ -299,7 +299,7 @@ class ZenohRuntime:
             for rid, row in zip(d.fields["robots"], d.fields["counts"], strict=True):
                 if int(rid) >= wire.WORKER:
                     workers[w] = dict(zip(dc, map(int, row[len(rc):]), strict=True))
-                else:
+                elif int(rid) < self.capacity:
                     robots[int(rid)] = dict(zip(rc, map(int, row[: len(rc)]), strict=True))
         return {"robots": robots, "workers": workers, "coordinator": dict(self.dropped),
                 "restarts": self.restarts, "missing_workers": sorted(want)}

@@ -1,0 +1,148 @@
+"""Robots as worker processes over Zenoh (loopback, peer mode): equal to the in-process
+run without faults, complete and counted with injected faults, surviving a killed
+process."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("zenoh")
+
+from runtime_helpers import lockstep, max_mean_gap, runner  # noqa: E402
+
+from gbp_gtsam.runtime import wire  # noqa: E402
+from gbp_gtsam.runtime.coordinator import NetworkedSimulator  # noqa: E402
+from gbp_gtsam.runtime.local import PerRobotSimulator  # noqa: E402
+from gbp_gtsam.runtime.options import Faults, LinkFaults, RuntimeOptions  # noqa: E402
+
+
+def networked(name, robots, **opt):
+    return runner(
+        name, robots, NetworkedSimulator, capacity=robots, options=RuntimeOptions(**opt)
+    )
+
+
+def totals(stats):
+    rows = list(stats["robots"].values())
+    return {k: sum(r[k] for r in rows) for k in rows[0]}
+
+
+def test_no_faults_equals_in_process_and_drops_foreign_datagrams(no_leaks):
+    a = runner("circle", 8)  # the batched engine
+    b = runner("circle", 8, PerRobotSimulator)
+    c = networked("circle", 8, nodes_per_process=3)  # 3 processes
+    gaps_batched, gaps_local = [], []
+    try:
+        rt = c.sim.start()
+        no_leaks.extend(rt.launcher.pids())
+        # foreign or malformed datagrams on robots' keys: counted and dropped
+        p = rt.prefix
+        rt._put(f"{p}/r/0/m", b"not a datagram at all" * 3)
+        rt._put(f"{p}/r/1/m", wire.encode(wire.MSG, rt.run ^ 1, 5, 1, 0, 0,
+                                          {"block": np.zeros((c.sim.K - 1, 24))}))
+        rt._put(f"{p}/r/2/m", wire.encode(wire.MSG, rt.run, 5, 3, 0, 0,
+                                          {"block": np.zeros((c.sim.K - 1, 24))}))
+        rt._put(f"{p}/r/4/m", wire.encode(wire.MSG, rt.run, 5, 4, 0, 0,
+                                          {"block": np.zeros((3, 24))}))
+
+        def check(rs, i):
+            gaps_batched.append(max_mean_gap(rs[0], rs[2]))
+            gaps_local.append(max_mean_gap(rs[1], rs[2]))
+
+        lockstep([a, b, c], 5, check)
+        stats = rt.stats()
+    finally:
+        c.sim.close()
+    assert max(gaps_local) == 0.0  # the same arithmetic, float64 bits on the wire
+    assert max(gaps_batched) < 1e-9
+    t = totals(stats)
+    assert t["sent"] == c.sim.expected_blocks > 0
+    assert t["received"] == t["fresh"] == t["sent"]
+    assert t["lost"] == t["missed"] == t["late"] == 0
+    assert all(r["steps"] == 5 for r in stats["robots"].values())
+    dropped = {k: sum(w[k] for w in stats["workers"].values()) for k in wire.REASONS}
+    assert dropped["magic"] == dropped["run"] == dropped["address"] == dropped["body"] == 1
+
+
+def test_loss_delay_reordering_complete_and_counts_add_up(no_leaks):
+    faults = Faults(
+        LinkFaults(loss=0.2, delay=0.002, jitter=0.01, reorder=0.2, reorder_delay=0.03),
+        links=((0, 1, LinkFaults(loss=1.0)),),  # one directed link never delivers
+        seed=4,
+    )
+    c = networked("circle", 8, nodes_per_process=4, round_timeout=0.1, faults=faults)
+    try:
+        no_leaks.extend(c.sim.start().launcher.pids())
+        c.run(6)
+        stats = c.sim.runtime.stats()
+    finally:
+        c.sim.close()
+    assert c.outcome == "completed" and c.sim.step_index == 6
+    R = stats["robots"]
+    assert all(r["steps"] == 6 for r in R.values())
+    t = totals(stats)
+    assert t["sent"] == c.sim.expected_blocks
+    assert t["sent"] - t["lost"] == t["received"]  # every block not lost arrived
+    for r in R.values():  # and each was used, superseded, expired or is still waiting
+        assert r["received"] == r["fresh"] + r["late"] + r["superseded"] + r["expired"] + (
+            r["pending"]
+        )
+    assert 0.1 < t["lost"] / t["sent"] < 0.35
+    assert t["reordered"] > 0 and t["missed"] > 0 and t["delayed"] > 0
+    assert np.isfinite(np.stack([r.mean for r in c.sim.robots])).all()
+
+
+@pytest.mark.slow
+def test_killed_worker_is_restarted_and_its_robots_rejoin(no_leaks):
+    c = networked("circle", 6, nodes_per_process=3, round_timeout=0.3)
+    try:
+        rt = c.sim.start()
+        no_leaks.extend(rt.launcher.pids())
+        c._spawn_due()
+        for _ in range(3):
+            c.sim.step()
+        rt.launcher.kill(1)  # robots 3, 4, 5
+        c.sim.step()  # they do not answer: they follow their last plans
+        assert rt.restarts == 1 and not ({3, 4, 5} & c.sim.started)
+        no_leaks.extend(rt.launcher.pids())
+        before = {r.rid: r.mean.copy() for r in c.sim.robots}
+        for _ in range(3):
+            c.sim.step()
+        stats = rt.stats()
+    finally:
+        c.sim.close()
+    assert {3, 4, 5} <= c.sim.started  # answering again, re-initialised
+    assert all(not np.array_equal(before[r.rid], r.mean) for r in c.sim.robots)
+    assert stats["robots"][4]["steps"] == 3  # the new process's counters
+    assert stats["robots"][0]["steps"] == 7
+
+
+@pytest.mark.slow
+def test_soak_50_robots_1000_timesteps(no_leaks):
+    """50 robots in 7 processes for 1,000 timesteps: nothing leaks (processes, sockets),
+    the counters add up, and a timestep does not get slower as the run goes on."""
+    import os
+
+    from gbp_gtsam.scenarios.simulator import PlannerConfig
+
+    steps = int(os.environ.get("GBP_SOAK_STEPS", "1000"))
+    cfg = PlannerConfig(T_horizon=4.0, T_I=5, T_E=5, r_comms=10.0, seed=1)
+    sim = NetworkedSimulator(
+        cfg, capacity=50, options=RuntimeOptions(nodes_per_process=8, round_timeout=5.0)
+    )
+    ang = np.linspace(0.0, 2 * np.pi, 50, endpoint=False)
+    for t in ang:  # 50 robots 7.5 m apart on a circle, each to the antipode
+        p = 60.0 * np.array([np.cos(t), np.sin(t)])
+        sim.spawn(p, -p)
+    try:
+        no_leaks.extend(sim.start().launcher.pids())
+        for _ in range(steps):
+            sim.step()
+        stats = sim.runtime.stats()
+    finally:
+        sim.close()
+    t = totals(stats)
+    assert t["sent"] == sim.expected_blocks > 0
+    assert t["received"] == t["fresh"] == t["sent"] and t["missed"] == 0
+    secs = np.asarray(sim.step_seconds)
+    n = max(steps // 10, 1)
+    assert np.median(secs[-n:]) < 2.0 * np.median(secs[:n]) + 0.05
