@@ -81,7 +81,7 @@ def solve(A: Array, Y: Array, singular: str, rank_tol: float = 0.0) -> tuple[Arr
     ``(B, n, k)`` -> ``X`` ``(B, n, k)``, ``deficient`` ``(B,)``. Matrices whose Cholesky
     pivots all pass ``chol_solve``'s test are solved by LAPACK (the same numbers to
     rounding, much faster for a few small matrices); the others by ``chol_solve``."""
-    B, n = A.shape[0], A.shape[1]
+    B = A.shape[0]
     X = np.empty(Y.shape)
     bad = np.ones(B, dtype=bool)
     if B:

@@ -30,6 +30,7 @@ def lockstep(runners, steps, check):
 
 def max_mean_gap(a, b):
     assert [r.rid for r in a.sim.robots] == [r.rid for r in b.sim.robots]
-    gaps = [np.abs(ra.mean - rb.mean).max() for ra, rb in zip(a.sim.robots, b.sim.robots)]
-    gaps += [np.abs(ra.state - rb.state).max() for ra, rb in zip(a.sim.robots, b.sim.robots)]
+    pairs = list(zip(a.sim.robots, b.sim.robots, strict=True))
+    gaps = [np.abs(ra.mean - rb.mean).max() for ra, rb in pairs]
+    gaps += [np.abs(ra.state - rb.state).max() for ra, rb in pairs]
     return max(gaps, default=0.0)

@@ -3,13 +3,12 @@ against the batched engine of the in-process Simulator, run side by side."""
 
 import numpy as np
 import pytest
+from runtime_helpers import lockstep, max_mean_gap, runner
 
 from gbp_gtsam.gaussian import chol_solve
 from gbp_gtsam.runtime.local import PerRobotSimulator
 from gbp_gtsam.runtime.robot import solve
 from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
-
-from runtime_helpers import lockstep, max_mean_gap, runner
 
 
 def test_circle_8_robots_equals_batched_engine():
