@@ -152,10 +152,25 @@ class ZenohRuntime:
                 )
                 for w in range(self.n_workers):
                     self.launcher.start(w)
+            else:
+                print(self.instructions(), file=sys.stderr, flush=True)
             self._join(range(self.n_workers))
         except BaseException:
             self.close()
             raise
+
+    def instructions(self) -> str:
+        """How to start this run's workers by hand (``launch=False``)."""
+        lines = [
+            f"gbp-gtsam runtime: waiting {self.opt.start_timeout:g} s for {self.n_workers} "
+            f"worker(s) at {self.endpoint}; copy {self.spec} to each machine and run:"
+        ]
+        for w in range(self.n_workers):
+            lines.append(
+                f"  python -m gbp_gtsam.runtime.worker --spec run.pkl --wid {w} "
+                f"--connect {self.endpoint} --listen tcp/0.0.0.0:0"
+            )
+        return "\n".join(lines)
 
     # -- transport ---------------------------------------------------------------------
     def _put(self, key: str, data: bytes) -> None:

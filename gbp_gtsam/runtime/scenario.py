@@ -128,6 +128,11 @@ def add_arguments(run: argparse.ArgumentParser) -> None:
                      help="--runtime zenoh: robot nodes per worker process")
     run.add_argument("--listen", default="tcp/127.0.0.1:0", metavar="ENDPOINT",
                      help="--runtime zenoh: the coordinator's Zenoh endpoint")
+    run.add_argument("--worker-listen", default="tcp/127.0.0.1:0", metavar="ENDPOINT",
+                     help="--runtime zenoh: each launched worker's own endpoint")
+    run.add_argument("--no-launch", action="store_true",
+                     help="--runtime zenoh: start no workers here; they join from other "
+                     "machines (the commands are printed)")
     run.add_argument("--faults", default=None, metavar="JSON",
                      help='--runtime zenoh: injected faults, e.g. \'{"loss": 0.1}\'')
 
@@ -140,6 +145,7 @@ def runner_for(args: argparse.Namespace) -> Callable[..., dict[str, Any]]:
     faults = Faults.from_json(args.faults) if args.faults else Faults()
     options = RuntimeOptions(
         nodes_per_process=args.nodes_per_process, listen=args.listen, faults=faults,
+        worker_listen=args.worker_listen, launch=not args.no_launch,
         round_timeout=0.5 if faults.default.any or faults.links else 30.0,
     )
 

@@ -146,3 +146,33 @@ def test_soak_50_robots_1000_timesteps(no_leaks):
     secs = np.asarray(sim.step_seconds)
     n = max(steps // 10, 1)
     assert np.median(secs[-n:]) < 2.0 * np.median(secs[:n]) + 0.05
+
+
+@pytest.mark.slow
+def test_workers_started_by_hand_join_the_coordinator(no_leaks, monkeypatch):
+    """``launch=False`` (robots on other machines): the coordinator prints the worker
+    commands and waits; workers started from them (here: on loopback) join and plan."""
+    from gbp_gtsam.runtime import coordinator
+
+    started = []
+    printed = coordinator.ZenohRuntime.instructions
+
+    def start_by_hand(self):
+        text = printed(self)
+        la = coordinator.Launcher(self.spec, self.endpoint, "tcp/127.0.0.1:0", self.dir)
+        for w in range(self.n_workers):
+            la.start(w)
+        started.append(la)
+        return text
+
+    monkeypatch.setattr(coordinator.ZenohRuntime, "instructions", start_by_hand)
+    a = runner("circle", 4, PerRobotSimulator)
+    c = networked("circle", 4, nodes_per_process=2, launch=False)
+    try:
+        c.sim.start()
+        no_leaks.extend(started[0].pids())
+        lockstep([a, c], 3, lambda rs, i: None)
+    finally:
+        c.sim.close()
+        started[0].stop()
+    assert max_mean_gap(a, c) == 0.0
