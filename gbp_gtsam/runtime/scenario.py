@@ -142,7 +142,13 @@ def runner_for(args: argparse.Namespace) -> Callable[..., dict[str, Any]]:
     if args.nodes_per_process < 1:
         raise SystemExit(f"gbp-gtsam: error: --nodes-per-process must be >= 1, got "
                          f"{args.nodes_per_process}")
-    faults = Faults.from_json(args.faults) if args.faults else Faults()
+    try:
+        faults = Faults.from_json(args.faults) if args.faults else Faults()
+    except (ValueError, TypeError) as exc:  # (JSONDecodeError is a ValueError)
+        raise SystemExit(
+            f"gbp-gtsam: error: --faults {args.faults!r}: {exc} (expected a JSON object of "
+            "loss, delay, jitter, reorder, reorder_delay, links, seed)"
+        ) from None
     options = RuntimeOptions(
         nodes_per_process=args.nodes_per_process, listen=args.listen, faults=faults,
         worker_listen=args.worker_listen, launch=not args.no_launch,
