@@ -150,7 +150,9 @@ class Worker:
         self.planners: dict[int, RobotPlanner] = {}
         self.tasks: dict[int, asyncio.Task] = {}
         self.pubs: dict[str, object] = {}
-        self.rng = np.random.default_rng([self.opt.faults.seed, wid])
+        #: per directed link its fault generator: which blocks are lost or held back does
+        #: not depend on how the process interleaves its robots
+        self.rngs: dict[tuple[int, int], np.random.Generator] = {}
         self.stopped = asyncio.Event()
         self.mesh_epoch = -1
         self.heard: dict[int, int] = {}
@@ -187,7 +189,12 @@ class Worker:
         c = self.counts[src]
         c["sent"] += 1
         f = self.opt.faults.for_link(src, dst)
-        u = self.rng.random(3) if f.any else None
+        u = None
+        if f.any:
+            rng = self.rngs.get((src, dst))
+            if rng is None:
+                rng = self.rngs[src, dst] = np.random.default_rng([self.opt.faults.seed, src, dst])
+            u = rng.random(3)
         if u is not None and u[0] < f.loss:
             c["lost"] += 1
             return
