@@ -90,14 +90,16 @@ def solve(A: Array, Y: Array, singular: str, rank_tol: float = 0.0) -> tuple[Arr
         except np.linalg.LinAlgError:
             L = None
         if L is not None:
-            piv = np.einsum("bii->bi", L) ** 2
-            d0 = np.einsum("bii->bi", A)
+            piv = np.diagonal(L, axis1=1, axis2=2) ** 2
+            d0 = np.diagonal(A, axis1=1, axis2=2)
             floor = PIVOT_TOL * np.abs(d0)
             if rank_tol > 0.0:
                 floor = np.maximum(floor, rank_tol * np.abs(d0).max(axis=1, keepdims=True))
             bad = ~np.all(piv > floor, axis=1)
-    good = ~bad
     deficient = np.zeros(B, dtype=bool)
+    if not bad.any():  # the usual case: no masks, no copies
+        return np.linalg.solve(A, Y), deficient
+    good = ~bad
     if good.any():
         X[good] = np.linalg.solve(A[good], Y[good])
     if bad.any():
