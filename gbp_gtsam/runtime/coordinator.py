@@ -18,6 +18,7 @@ from __future__ import annotations
 import pickle
 import queue
 import secrets
+import shutil
 import socket
 import subprocess
 import sys
@@ -145,6 +146,7 @@ class ZenohRuntime:
         self.pubs: dict[str, object] = {}
         self.launcher = None
         self.closed = False
+        self.failed = False
         try:
             if options.launch:
                 self.launcher = Launcher(
@@ -156,6 +158,7 @@ class ZenohRuntime:
                 print(self.instructions(), file=sys.stderr, flush=True)
             self._join(range(self.n_workers))
         except BaseException:
+            self.failed = True
             self.close()
             raise
 
@@ -335,6 +338,8 @@ class ZenohRuntime:
             pub.undeclare()
         self.sub.undeclare()
         self.session.close()
+        if not self.failed:  # keep the workers' logs of a run that failed
+            shutil.rmtree(self.dir, ignore_errors=True)
 
 
 def _step_fields(c: RobotCommand) -> dict[str, Array]:
