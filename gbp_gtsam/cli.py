@@ -138,6 +138,9 @@ def _parser() -> argparse.ArgumentParser:
         help=f"do not fail (exit {EXIT_FLAGGED}) when the guard flagged robots (non-physical "
         "speed, off the map, non-finite state)",
     )
+    from gbp_gtsam.runtime.scenario import add_arguments as _runtime_arguments
+
+    _runtime_arguments(run)
     view = sub.add_parser(
         "view",
         help="write a results folder's view.html (browser replay) and open it",
@@ -346,6 +349,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     from gbp_gtsam.scenarios.planners import NoPathFound
     from gbp_gtsam.scenarios.run import OutputError, prepare_output, run_scenario
 
+    if args.runtime != "in-process":  # robots as nodes (docs/runtime.md)
+        from gbp_gtsam.runtime.scenario import runner_for
+
+        run_scenario = runner_for(args)
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     try:
         prepare_output(out)
