@@ -128,6 +128,9 @@ class RobotsSpec:
     )
     spawn_rate: float = _spec(0.0, "robots per second (0 = all at t = 0)", lo=0.0)
     despawn: bool = _spec(True, "robots leave the simulation at their goal")
+    arrive_tolerance: float = _spec(
+        0.0, "a robot has arrived within this distance of its goal (m; 0: its radius)", lo=0.0
+    )
     starts: tuple = _spec((), "explicit layout: start points [[x, y], ...]")
     goals: tuple = _spec((), "explicit layout: goal points [[x, y], ...]")
 
@@ -401,6 +404,8 @@ class Scenario:
             return np.asarray(r.starts, float).reshape(-1, 2), np.asarray(r.goals, float).reshape(
                 -1, 2
             )
+        if r.layout == "junction":  # two-way entries: in on the inbound lane, out on the outbound
+            return self.map.entries()
         ends = self.map.dead_ends()
         return ends, ends
 
@@ -418,10 +423,16 @@ class Scenario:
                     f"{self.source}: robots.count = {r.count}: expected {len(r.starts)} "
                     "(the number of explicit starts)"
                 )
-        if r.layout in ("junction", "dead-ends") and len(self.map.dead_ends()) < 2:
+        if r.layout == "dead-ends" and len(self.map.dead_ends()) < 2:
             raise ScenarioError(
                 f"{self.source}: robots.layout = {r.layout!r}: the map has "
                 f"{len(self.map.dead_ends())} entries/dead ends, expected at least 2"
+            )
+        if r.layout == "junction" and len(self.map.entries()[0]) < 2:
+            raise ScenarioError(
+                f"{self.source}: robots.layout = 'junction': the map has "
+                f"{len(self.map.entries()[0])} border entries (corridors running into the "
+                "grid's edge), expected at least 2"
             )
         starts, goals = self.spawn_candidates()
         for label, pts in (("start", starts), ("goal", goals)):

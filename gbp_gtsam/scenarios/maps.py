@@ -317,11 +317,13 @@ class Centerlines:
         edges: ``(e, 2)`` node index pairs (each corridor piece once).
         terminals: indices of degree-1 nodes (dead-end tile centres and border entries): the
             spawn and goal areas.
+        entries: indices of the border entries (a subset of ``terminals``, in node order).
     """
 
     nodes: Array = field(repr=False)
     edges: Array = field(repr=False)
     terminals: Array = field(repr=False)
+    entries: Array = field(repr=False, default_factory=lambda: np.zeros(0, int))
 
 
 @dataclass(frozen=True)
@@ -708,6 +710,34 @@ class Map:
         c = self._centerlines
         return c.nodes[c.terminals].copy()
 
+    def entries(self) -> tuple[Array, Array]:
+        """The border entries as two-way roads: ``(inbound, outbound)``, each ``(k, 2)`` (m).
+
+        Row ``i`` of both belongs to the same border entry (in :meth:`dead_ends`' order of the
+        entries). Traffic keeps to the right, each lane in the middle of its half of the
+        corridor (a quarter of the corridor width from the centre line, as the structured
+        planner's lanes): ``inbound[i]`` is on the lane heading into the map, ``outbound[i]``
+        on the lane heading out, both abreast of the entry's centre-line point (half a
+        corridor width inside the border). A robot spawned at an inbound point and leaving by
+        another entry's outbound point never meets the robots leaving by its own entry
+        head-on. Dead-end tiles are not entries (their corridor ends at a wall). Empty for
+        maps without border entries.
+        """
+        c = self._centerlines
+        if self.tiles is None or not len(c.entries):
+            return np.zeros((0, 2)), np.zeros((0, 2))
+        q = self.tiles.width_m / 4
+        inbound, outbound = [], []
+        for e in c.entries:
+            (row,) = np.flatnonzero((c.edges == e).any(axis=1))
+            inner = c.edges[row][c.edges[row] != e][0]
+            d = c.nodes[e] - c.nodes[inner]
+            d = d / np.linalg.norm(d)  # pointing out of the map
+            right = np.array([d[1], -d[0]])
+            outbound.append(c.nodes[e] + q * right)
+            inbound.append(c.nodes[e] - q * right)
+        return np.array(inbound), np.array(outbound)
+
 
 # ---------------------------------------------------------------------------------------------
 # building the centre lines
@@ -724,6 +754,7 @@ def _build_centerlines(tiles: Tiles) -> Centerlines:
                 index[(r, c)] = len(nodes)
                 nodes.append(tiles.tile_center(r, c))
     edges: list[tuple[int, int]] = []
+    entries: list[int] = []
     inset = tiles.tile_size / 2 - tiles.width_m / 2
     for (r, c), i in index.items():
         for side in tiles.openings(r, c):
@@ -737,9 +768,15 @@ def _build_centerlines(tiles: Tiles) -> Centerlines:
                 x, y = nodes[i]
                 nodes.append((x + ux * inset, y + uy * inset))
                 edges.append((i, len(nodes) - 1))
+                entries.append(len(nodes) - 1)
     e = np.array(edges, int).reshape(-1, 2)
     degree = np.bincount(e.ravel(), minlength=len(nodes))
-    return Centerlines(np.array(nodes, float).reshape(-1, 2), e, np.flatnonzero(degree == 1))
+    return Centerlines(
+        np.array(nodes, float).reshape(-1, 2),
+        e,
+        np.flatnonzero(degree == 1),
+        np.array(entries, int),
+    )
 
 
 # ---------------------------------------------------------------------------------------------

@@ -31,6 +31,7 @@ import numpy as np
 
 from gbp_gtsam.provenance import versions
 from gbp_gtsam.scenarios.config import Scenario
+from gbp_gtsam.scenarios.flow import flow_of, write_flow
 from gbp_gtsam.scenarios.guard import FLAGS, RunDivergedError
 from gbp_gtsam.scenarios.metrics import compute_run_metrics
 from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
@@ -62,6 +63,7 @@ def planner_config(scenario: Scenario, solver: str = "gbp", record_gap: bool = F
         solver=solver,
         record_gap=record_gap,
         on_arrival="despawn" if r.despawn else "stop",
+        arrive_tol=r.arrive_tolerance if r.arrive_tolerance > 0 else None,
         mode=scenario.mode,
         waypoint_threshold=p.waypoint_threshold,
         sigma_tracking=p.sigma_tracking,
@@ -159,6 +161,8 @@ class ScenarioRunner:
         self.pending: list[_Pending] = self._schedule_spawns()
         self.paths: dict[int, Array] = {}
         self.meta: dict[int, dict[str, Any]] = {}
+        #: per spawn pass ``(t s, robots due but still waiting for a free start)``
+        self.queue_log: list[tuple[float, int]] = []
 
     # -- spawning -----------------------------------------------------------------------
     def _schedule_spawns(self) -> list[_Pending]:
@@ -183,7 +187,14 @@ class ScenarioRunner:
         return True
 
     def _spawn_due(self) -> None:
-        """Spawn every pending robot that is due and whose start is free (queue order)."""
+        """Spawn every pending robot that is due and whose start is free (queue order).
+
+        The queue's rule: a robot due at ``t`` spawns at the first timestep from ``t`` on at
+        which no robot's bounding circle (including one spawned in the same pass) comes
+        within 0.5 m of its own at its start; robots queued at the same start leave in due
+        order, a robot at a free start does not wait for one at a blocked start. The number
+        still waiting after the pass is appended to :attr:`queue_log`.
+        """
         still = []
         taken: list[Array] = []
         r = self.scenario.robots.radius
@@ -209,6 +220,8 @@ class ScenarioRunner:
             }
             taken.append(p.start)
         self.pending = still
+        now = self.sim.time + 1e-9
+        self.queue_log.append((round(self.sim.time, 9), sum(p.due <= now for p in still)))
 
     # -- running ------------------------------------------------------------------------
     def done(self) -> bool:
@@ -347,8 +360,11 @@ def run_scenario(
         "gap_velocity_max": max(rec.gaps_velocity) if rec.gaps_velocity else None,
         "gaps_velocity": rec.gaps_velocity or None,
     }
+    flow = flow_of(runner)
+    metrics["flow"] = flow.summary()
     if out is not None:
         write_results(Path(out), scenario, rec, metrics, plots=plots, gif=gif, progress=progress)
+        write_flow(Path(out), flow, plot=plots, title=scenario.name)
     return metrics
 
 
