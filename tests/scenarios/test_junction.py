@@ -1,0 +1,168 @@
+"""The junction as a two-way crossing: entries, the spawn queue, and robots flowing through.
+
+Closed forms: the 100 m junction with a 16 m corridor has its border entries on the centre
+lines 42 m from the centre (half a corridor width inside the border) and its lanes a quarter
+of the corridor width (4 m) off the centre lines, on the right of the direction of travel.
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gbp_gtsam.scenarios.config import ScenarioError, load_scenario
+from gbp_gtsam.scenarios.flow import flow_of
+from gbp_gtsam.scenarios.maps import Map
+from gbp_gtsam.scenarios.planners import LanePlanner
+from gbp_gtsam.scenarios.run import ScenarioRunner
+
+DATA = Path(__file__).resolve().parents[2] / "gbp_gtsam" / "scenarios" / "data"
+
+
+def _arrived(runner: ScenarioRunner) -> int:
+    sim = runner.sim
+    return sum(r.arrived for r in (*sim.finished, *sim.robots))
+
+
+def test_entries_are_the_lanes_abreast_of_the_border_entries():
+    inbound, outbound = Map.junction().entries()
+    # N, E, S, W (the order of the border entries); right-hand traffic
+    np.testing.assert_allclose(inbound, [[-4, 42], [42, 4], [4, -42], [-42, -4]], atol=1e-12)
+    np.testing.assert_allclose(outbound, [[4, 42], [42, -4], [-4, -42], [-42, 4]], atol=1e-12)
+    ends = Map.junction().dead_ends()
+    np.testing.assert_allclose(np.linalg.norm(inbound - ends, axis=1), 4.0)
+    np.testing.assert_allclose(np.linalg.norm(outbound - inbound, axis=1), 8.0)
+    # dead-end tiles (the complex map has no corridor into its border) are not entries
+    assert Map.complex().entries()[0].shape == (0, 2)
+    assert Map.open((0, 1, 0, 1)).entries()[1].shape == (0, 2)
+
+
+def test_routes_enter_on_the_inbound_lane_and_leave_on_the_outbound_lane():
+    world = Map.junction()
+    inbound, outbound = world.entries()
+    centre_out = world.dead_ends() / 42.0  # unit vectors out of the map, per side
+    planner = LanePlanner()
+    rng = np.random.default_rng(0)
+    for a, b in itertools.permutations(range(4), 2):
+        path = planner.plan(inbound[a], outbound[b], world, rng, 1.0)
+        np.testing.assert_array_equal(path[0], inbound[a])
+        np.testing.assert_array_equal(path[-1], outbound[b])
+        first = (path[1] - path[0]) / np.linalg.norm(path[1] - path[0])
+        last = (path[-1] - path[-2]) / np.linalg.norm(path[-1] - path[-2])
+        np.testing.assert_allclose(first, -centre_out[a], atol=1e-12)  # straight in
+        np.testing.assert_allclose(last, centre_out[b], atol=1e-12)  # straight out
+        assert world.segment_clear(path[:-1], path[1:], 1.0).all()
+        # every segment keeps to the right of its direction of travel: the lane is 4 m to
+        # the right of the corridor centre line it runs along
+        for p, q in itertools.pairwise(path):
+            d = (q - p) / np.linalg.norm(q - p)
+            right = np.array([d[1], -d[0]])
+            mid = (p + q) / 2
+            along_x = abs(d[0]) > 0.5  # an east-west corridor: centre line y = 0
+            offset = mid[1] if along_x else mid[0]
+            assert offset * (right[1] if along_x else right[0]) == pytest.approx(4.0)
+
+
+def test_junction_layout_spawns_inbound_and_leaves_by_another_side():
+    s = load_scenario("junction").replace(robots__count=200)
+    starts, goals = s.spawn_candidates()
+    inbound, outbound = s.map.entries()
+    np.testing.assert_array_equal(starts, inbound)
+    np.testing.assert_array_equal(goals, outbound)
+    runner = ScenarioRunner(s)
+    side_in = [int(np.argmin(np.linalg.norm(inbound - p.start, axis=1))) for p in runner.pending]
+    side_out = [int(np.argmin(np.linalg.norm(outbound - p.goal, axis=1))) for p in runner.pending]
+    assert all(a != b for a, b in zip(side_in, side_out, strict=True))
+    assert set(side_in) == set(side_out) == {0, 1, 2, 3}
+    # no robot's start is within two robot diameters of any robot's goal (no head-on meeting)
+    gap = np.linalg.norm(inbound[:, None] - outbound[None], axis=2).min()
+    assert gap >= 8.0 - 1e-12
+
+
+def test_junction_layout_needs_border_entries(tmp_path):
+    text = (DATA / "junction.toml").read_text()
+    text = text.replace('tiles = { grid = ["┼"]', 'tiles = { grid = [" ╷ ", "╶┼╴", " ╵ "]')
+    path = tmp_path / "closed.toml"
+    path.write_text(text.replace("tile_size = 100.0", "tile_size = 40.0"))
+    with pytest.raises(ScenarioError, match="0 border entries"):
+        load_scenario(path)
+
+
+def test_spawn_queue_follows_its_rule():
+    """Due robots wait until their start is free; the logged queue is what the per-robot
+    due and spawn times say it was."""
+    s = load_scenario("junction").replace(robots__count=14, robots__spawn_rate=40.0, seed=3)
+    runner = ScenarioRunner(s)
+    runner.run(steps=12)
+    meta = runner.meta
+    pos = {}  # positions by (time, rid) from the recorded trajectory
+    for t, rid, x, y, *_ in runner.sim.trajectory:
+        pos[(round(t, 9), int(rid))] = np.array([x, y])
+    for rid, m in meta.items():
+        assert m["spawned_at"] >= m["due"] - 1e-9
+        # at its spawn time no robot present before it was within 2 r + 0.5 m of its start
+        t = round(m["spawned_at"], 9)
+        others = [p for (tt, o), p in pos.items() if tt == t and o != rid and o < rid]
+        if others:
+            d = np.linalg.norm(np.array(others) - m["start"], axis=1)
+            assert d.min() >= 2 * s.robots.radius + 0.5 - 1e-9
+    # robots spawned in the same pass keep the same distance from each other's starts
+    for a, b in itertools.combinations(meta, 2):
+        if meta[a]["spawned_at"] == meta[b]["spawned_at"]:
+            d = np.linalg.norm(meta[a]["start"] - meta[b]["start"])
+            assert d >= 2 * s.robots.radius + 0.5
+    # robots at the same start leave in due order
+    for a, b in itertools.combinations(sorted(meta, key=lambda r: meta[r]["due"]), 2):
+        if np.array_equal(meta[a]["start"], meta[b]["start"]):
+            assert meta[a]["spawned_at"] <= meta[b]["spawned_at"]
+    # the queue log, recomputed from due and spawn times
+    due = np.array([m["due"] for m in meta.values()] + [p.due for p in runner.pending])
+    spawned = np.array([m["spawned_at"] for m in meta.values()] + [np.inf] * len(runner.pending))
+    for t, n in runner.queue_log:
+        assert n == np.count_nonzero((due <= t + 1e-9) & (spawned > t + 1e-9))
+    assert max(n for _, n in runner.queue_log) > 0  # 40/s is more than four entries take
+
+
+def _scaled_junction(tmp_path: Path) -> Path:
+    """The shipped junction with 50 m tiles and the same 16 m corridor (a shorter crossing)."""
+    text = (DATA / "junction.toml").read_text()
+    assert "tile_size = 100.0, corridor_width = 0.16" in text
+    path = tmp_path / "junction50.toml"
+    path.write_text(text.replace("tile_size = 100.0, corridor_width = 0.16",
+                                 "tile_size = 50.0, corridor_width = 0.32"))
+    return path
+
+
+def test_small_junction_every_robot_spawns_and_arrives(tmp_path):
+    """Fast representative of the 200-robot run below (on main before the two-way entries
+    only 2 of these 6 robots arrived within the 13 s: the others met the spawns at the dead
+    end they shared as goal, or passed it more than their radius away)."""
+    s = load_scenario(_scaled_junction(tmp_path)).replace(
+        robots__count=6, duration=13.0, seed=0
+    )
+    runner = ScenarioRunner(s)
+    runner.run()
+    assert runner.outcome == "completed"
+    assert not runner.pending and len(runner.meta) == 6
+    assert _arrived(runner) == 6 and not runner.sim.robots
+    assert not runner.sim.guard.flagged
+    f = flow_of(runner).summary()
+    assert (f["spawned"], f["arrived"], f["queued_at_end"]) == (6, 6, 0)
+
+
+@pytest.mark.slow
+def test_junction_200_robots_at_2_per_s_all_spawn_and_arrive():
+    """200 robots at 2/s for 150 s, γ = 0 (on main before the two-way entries: 161 of 200
+    arrived)."""
+    s = load_scenario("junction").replace(robots__count=200, duration=150.0)
+    runner = ScenarioRunner(s)
+    runner.run()
+    assert runner.outcome == "completed"
+    f = flow_of(runner).summary()
+    assert f["spawned"] == 200 and f["queued_at_end"] == 0 and not runner.pending
+    assert f["arrived"] == 200 == _arrived(runner)
+    assert not runner.sim.guard.flagged
+    assert f["sustained"]

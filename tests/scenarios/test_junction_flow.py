@@ -1,0 +1,136 @@
+"""Flow through a run: in- and outflow per bin, the steady window, the sweep's verdict.
+
+Synthetic spawn and arrival times, counted by hand."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from gbp_gtsam.experiments import EXPERIMENTS, JunctionFlow
+from gbp_gtsam.scenarios.flow import Flow, write_flow
+
+
+def _flow(**kw) -> Flow:
+    # 10 robots due every 0.5 s (2/s); robot 3 waits 1 s; robots 8, 9 never spawn;
+    # a 3 s crossing, robot 7 still travelling at the end (7 s)
+    due = np.arange(10) * 0.5
+    spawned = due.copy()
+    spawned[3] += 1.0
+    spawned[8:] = np.nan
+    arrived = spawned + 3.0
+    arrived[7] = np.nan
+    qt = np.arange(0, 7.01, 0.5)
+    queue = np.array([0, 0, 0, 1, 1, 0, 0, 0, 1, 2, 2, 2, 2, 2, 2], float)
+    args = dict(rate=2.0, due=due, spawned=spawned, arrived=arrived, queue_times=qt,
+                queue=queue, end=7.0, bin=2.0)
+    args.update(kw)
+    return Flow(**args)
+
+
+def test_series_counts_per_bin():
+    s = _flow().series()
+    np.testing.assert_allclose(s["t0"], [0, 2, 4, 6])
+    np.testing.assert_allclose(s["t1"], [2, 4, 6, 7])  # the last bin is cut at the end
+    # spawned at 0, .5, 1 | 2.5, 2, 2.5, 3, 3.5
+    np.testing.assert_array_equal(s["robots_in"], [3, 5, 0, 0])
+    # arrived at | 3, 3.5 | 4, 5.5, 5, 5.5 | 6
+    np.testing.assert_array_equal(s["robots_out"], [0, 2, 4, 1])
+    np.testing.assert_allclose(s["in_per_s"], [1.5, 2.5, 0.0, 0.0])
+    np.testing.assert_allclose(s["out_per_s"], [0.0, 1.0, 2.0, 1.0])
+    np.testing.assert_array_equal(s["present"], [3, 6, 2, 1])
+    np.testing.assert_allclose(s["queue_max"], [1, 1, 2, 2])
+    np.testing.assert_allclose(s["queue_mean"], [0.25, 0.25, 1.75, 2.0])
+
+
+def test_window_rates_and_summary():
+    f = _flow()
+    assert f.window() == (3.0, 4.5)  # first arrival .. last due time
+    r_in, r_out = f.rates(3.0, 4.5)
+    assert r_in == pytest.approx(2 / 1.5)  # spawned at 3.0, 3.5
+    assert r_out == pytest.approx(3 / 1.5)  # arrived at 3.0, 3.5, 4.0
+    sm = f.summary()
+    assert (sm["robots"], sm["spawned"], sm["arrived"]) == (10, 8, 7)
+    assert sm["queued_at_end"] == 2 and sm["not_due_at_end"] == 0
+    assert sm["spawn_delay_max_s"] == pytest.approx(1.0)
+    assert sm["spawn_delay_mean_s"] == pytest.approx(1.0 / 8)
+    assert sm["queue_max"] == 2
+    assert sm["sustained"] is False  # in 1.33/s < 0.9 · 2/s
+    assert _flow(rate=1.4).summary()["sustained"] is True  # 1.33 and 2.0 >= 0.9 · 1.4
+    # all at t = 0: no rate, no window, no verdict
+    none = _flow(rate=0.0).summary()
+    assert none["sustained"] is None and none["window_s"] == [None, None]
+
+
+def test_sustained_when_out_tracks_in():
+    n, lam = 200, 2.0
+    due = np.arange(n) / lam
+    f = Flow(rate=lam, due=due, spawned=due + 0.1, arrived=due + 20.0,
+             queue_times=due, queue=np.zeros(n), end=130.0)
+    sm = f.summary()
+    assert sm["sustained"] is True
+    assert sm["in_rate"] == pytest.approx(lam, rel=0.02)
+    assert sm["out_rate"] == pytest.approx(lam, rel=0.03)
+    # the same input, the output at half the rate: not sustained
+    slow = Flow(rate=lam, due=due, spawned=due + 0.1, arrived=20.0 + 2 * due,
+                queue_times=due, queue=np.zeros(n), end=430.0)
+    assert slow.summary()["sustained"] is False
+
+
+def test_bad_input_is_named():
+    with pytest.raises(ValueError, match="Flow.spawned: expected shape"):
+        _flow(spawned=np.zeros(3))
+    with pytest.raises(ValueError, match="Flow.bin"):
+        _flow(bin=0.0)
+
+
+def test_write_flow_csv_and_png(tmp_path):
+    f = _flow()
+    paths = write_flow(tmp_path, f, plot=True, title="synthetic")
+    rows = list(csv.DictReader(open(paths["flow_csv"], newline="")))
+    assert [int(r["robots_in"]) for r in rows] == [3, 5, 0, 0]
+    assert [int(r["robots_out"]) for r in rows] == [0, 2, 4, 1]
+    assert paths["flow_png"].stat().st_size > 0
+
+
+def _record(rate: float, seed: int, sustained: bool) -> dict:
+    return {
+        "status": "ok",
+        "case": {"params": {"robots__spawn_rate": rate, "robots__count": 10}, "seed": seed},
+        "result": {
+            "robots_arrived": 10, "inter_robot_collisions": 0, "environment_collisions": 0,
+            "wall_time_s": 1.0,
+            "flow": {"spawned": 10, "queued_at_end": 0, "in_rate": rate,
+                     "out_rate": rate if sustained else rate / 2, "sustained": sustained,
+                     "queue_max": 1, "spawn_delay_mean_s": 0.1, "spawn_delay_max_s": 0.5},
+        },
+    }
+
+
+def test_sweep_cases_and_largest_sustained_rate(tmp_path):
+    exp = EXPERIMENTS["junction-flow"]
+    assert isinstance(exp, JunctionFlow)
+    cases = exp.cases()
+    assert [c.params["robots__spawn_rate"] for c in cases] == list(exp.rates)
+    for c in cases:
+        lam, n = c.params["robots__spawn_rate"], c.params["robots__count"]
+        assert n == round(lam * exp.spawn_s)
+        assert c.params["duration"] == pytest.approx((n - 1) / lam + exp.drain_s)
+    full = exp.cases(full=True)
+    assert len(full) == len(exp.full_rates) * exp.full_runs
+    # 4/s fails in one of two runs; 6/s is sustained again, but above a failure: 2/s wins
+    recs = [_record(1.0, 0, True), _record(1.0, 1, True), _record(2.0, 0, True),
+            _record(2.0, 1, True), _record(4.0, 0, True), _record(4.0, 1, False),
+            _record(6.0, 0, True), _record(6.0, 1, True)]
+    rep = exp.report(recs, tmp_path)
+    assert rep["largest_sustained"] == 2.0
+    assert "largest sustained spawn rate: 2 robots/s" in rep["text"]
+    means = list(csv.DictReader(open(rep["paths"]["means_csv"], newline="")))
+    assert [int(m["sustained_runs"]) for m in means] == [2, 2, 1, 2]
+    assert math.isclose(float(means[2]["out_rate_mean"]), (4.0 + 2.0) / 2)
+    assert rep["paths"]["png"].stat().st_size > 0
+    with pytest.raises(ValueError, match="rates"):
+        JunctionFlow(rates=(0.0,)).cases()
