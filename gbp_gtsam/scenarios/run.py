@@ -220,8 +220,12 @@ class ScenarioRunner:
             }
             taken.append(p.start)
         self.pending = still
-        now = self.sim.time + 1e-9
-        self.queue_log.append((round(self.sim.time, 9), sum(p.due <= now for p in still)))
+        now, waiting = self.sim.time + 1e-9, 0
+        for p in still:  # in due order
+            if p.due > now:
+                break
+            waiting += 1
+        self.queue_log.append((round(self.sim.time, 9), waiting))
 
     # -- running ------------------------------------------------------------------------
     def done(self) -> bool:
