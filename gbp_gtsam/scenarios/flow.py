@@ -9,9 +9,12 @@ then leaves). From these three times per robot and the queue length per timestep
 
 * **inflow** and **outflow** per time bin: robots spawned / arrived in the bin divided by the
   bin's length (robots/s);
-* the **steady window** ``[t_a, t_b]``: from the first arrival (the first robot has crossed,
-  so the pipe is full) to the last robot's due time (the input stops); the in-rate and
-  out-rate are the robots spawned / arrived in it divided by its length;
+* the **lag** ``L``: the median travel time (arrival minus spawn) of the robots that arrived;
+* the **steady window** ``[t_a, t_b] = [L, last due time]``: from when the first robots have
+  crossed (the pipe is full) to when the input stops. The **in-rate** is the robots spawned in
+  it divided by its length, the **out-rate** the robots arrived in the same window shifted by
+  the lag, ``[t_a + L, t_b + L]`` (cut at the end of the run), divided by the same length, so
+  that a junction passing every robot on with the same delay has equal rates;
 * **sustained**: both rates at least ``tolerance`` (0.9) times the requested λ, i.e. the
   input is not held back by the queue and the output keeps up with it.
 
@@ -111,22 +114,31 @@ class Flow:
         }
 
     # ---- the steady window --------------------------------------------------------------------
-    def window(self) -> tuple[float, float]:
-        """``(t_a, t_b)`` s: first arrival to the last due time (NaN, NaN if empty)."""
-        if self.rate <= 0 or not np.isfinite(self.arrived).any() or not len(self.due):
-            return math.nan, math.nan
-        t_a = float(np.nanmin(self.arrived))
-        t_b = float(min(np.max(self.due), self.end))
-        return (t_a, t_b) if t_b > t_a else (math.nan, math.nan)
+    def lag(self) -> float:
+        """Median travel time (s) of the robots that arrived (NaN if none)."""
+        ok = np.isfinite(self.arrived) & np.isfinite(self.spawned)
+        return float(np.median(self.arrived[ok] - self.spawned[ok])) if ok.any() else math.nan
 
-    def rates(self, t_a: float, t_b: float) -> tuple[float, float]:
-        """Robots spawned and arrived per second in ``[t_a, t_b)``."""
-        if not (math.isfinite(t_a) and math.isfinite(t_b) and t_b > t_a):
+    def window(self) -> tuple[float, float]:
+        """The input's steady window ``(t_a, t_b) = (lag, last due time)`` s (NaN, NaN if
+        there is no rate, no arrival, or the input stops before the lag)."""
+        lag = self.lag()
+        if self.rate <= 0 or not math.isfinite(lag) or not len(self.due):
             return math.nan, math.nan
-        span = t_b - t_a
+        t_b = float(min(np.max(self.due), self.end))
+        return (lag, t_b) if t_b > lag else (math.nan, math.nan)
+
+    def rates(self) -> tuple[float, float]:
+        """In-rate over the steady window and out-rate over it shifted by the lag (robots/s;
+        the shifted window is cut at the end of the run)."""
+        t_a, t_b = self.window()
+        if not math.isfinite(t_a):
+            return math.nan, math.nan
+        lag = self.lag()
+        o_a, o_b = t_a + lag, min(t_b + lag, self.end + 1e-9)
         n_in = int(np.count_nonzero((self.spawned >= t_a) & (self.spawned < t_b)))
-        n_out = int(np.count_nonzero((self.arrived >= t_a) & (self.arrived < t_b)))
-        return n_in / span, n_out / span
+        n_out = int(np.count_nonzero((self.arrived >= o_a) & (self.arrived < o_b)))
+        return n_in / (t_b - t_a), (n_out / (o_b - o_a) if o_b > o_a else math.nan)
 
     def summary(self, tolerance: float = SUSTAINED_FRACTION) -> dict[str, Any]:
         """Plain-data summary: counts, the steady window's rates, the queue and spawn delays.
@@ -135,11 +147,11 @@ class Flow:
         stopped).
         """
         t_a, t_b = self.window()
-        r_in, r_out = self.rates(t_a, t_b)
+        r_in, r_out = self.rates()
         spawned = np.isfinite(self.spawned)
         delay = self.spawned[spawned] - self.due[spawned]
         sustained = None
-        if self.rate > 0 and math.isfinite(r_in):
+        if self.rate > 0 and math.isfinite(r_in) and math.isfinite(r_out):
             sustained = bool(r_in >= tolerance * self.rate and r_out >= tolerance * self.rate)
         return {
             "spawn_rate": self.rate,
@@ -149,6 +161,7 @@ class Flow:
             "queued_at_end": int(np.count_nonzero(~spawned & (self.due <= self.end + 1e-9))),
             "not_due_at_end": int(np.count_nonzero(~spawned & (self.due > self.end + 1e-9))),
             "window_s": [_f(t_a), _f(t_b)],
+            "lag_s": _f(self.lag()),
             "in_rate": _f(r_in),
             "out_rate": _f(r_out),
             "sustained": sustained,
@@ -222,7 +235,10 @@ def write_flow(out: Path, flow: Flow, plot: bool = True, title: str = "") -> dic
             a1.axhline(flow.rate, color="k", lw=0.8, ls="--", label=f"requested {flow.rate:g}/s")
         t_a, t_b = flow.window()
         if math.isfinite(t_a):
-            a1.axvspan(t_a, t_b, color="0.9", zorder=0, label="steady window")
+            lag = flow.lag()
+            a1.axvspan(t_a, t_b, color="0.9", zorder=0, label="steady window (in)")
+            a1.axvspan(t_a + lag, min(t_b + lag, flow.end), color="0.8", alpha=0.5, zorder=0,
+                       label=f"shifted by the lag {lag:.1f} s (out)")
         a1.set_ylabel(f"robots/s ({flow.bin:g} s bins)")
         a1.legend(fontsize=8, loc="upper right")
         a1.grid(alpha=0.3)
@@ -235,7 +251,7 @@ def write_flow(out: Path, flow: Flow, plot: bool = True, title: str = "") -> dic
         sm = flow.summary()
         fig.suptitle(
             (title + ": " if title else "")
-            + f"in {_fmt(sm['in_rate'])}/s, out {_fmt(sm['out_rate'])}/s in the steady window; "
+            + f"in {_fmt(sm['in_rate'])}/s, out {_fmt(sm['out_rate'])}/s (steady window); "
             f"{sm['spawned']}/{sm['robots']} spawned, {sm['arrived']} arrived",
             fontsize=9,
         )

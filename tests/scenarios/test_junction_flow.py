@@ -48,18 +48,21 @@ def test_series_counts_per_bin():
 
 def test_window_rates_and_summary():
     f = _flow()
-    assert f.window() == (3.0, 4.5)  # first arrival .. last due time
-    r_in, r_out = f.rates(3.0, 4.5)
-    assert r_in == pytest.approx(2 / 1.5)  # spawned at 3.0, 3.5
-    assert r_out == pytest.approx(3 / 1.5)  # arrived at 3.0, 3.5, 4.0
+    assert f.lag() == 3.0  # every crossing takes 3 s
+    assert f.window() == (3.0, 4.5)  # the lag .. the last due time
+    r_in, r_out = f.rates()
+    assert r_in == pytest.approx(2 / 1.5)  # spawned in [3, 4.5): at 3.0, 3.5
+    assert r_out == pytest.approx(1 / 1.0)  # arrived in [6, 7.5) cut at the end 7: at 6.0
     sm = f.summary()
     assert (sm["robots"], sm["spawned"], sm["arrived"]) == (10, 8, 7)
     assert sm["queued_at_end"] == 2 and sm["not_due_at_end"] == 0
     assert sm["spawn_delay_max_s"] == pytest.approx(1.0)
     assert sm["spawn_delay_mean_s"] == pytest.approx(1.0 / 8)
     assert sm["queue_max"] == 2
-    assert sm["sustained"] is False  # in 1.33/s < 0.9 · 2/s
-    assert _flow(rate=1.4).summary()["sustained"] is True  # 1.33 and 2.0 >= 0.9 · 1.4
+    assert sm["lag_s"] == 3.0
+    assert sm["sustained"] is False  # in 1.33/s, out 1/s < 0.9 · 2/s
+    assert _flow(rate=1.1).summary()["sustained"] is True  # 1.33 and 1.0 >= 0.9 · 1.1
+    assert _flow(rate=1.2).summary()["sustained"] is False  # out 1.0 < 0.9 · 1.2
     # all at t = 0: no rate, no window, no verdict
     none = _flow(rate=0.0).summary()
     assert none["sustained"] is None and none["window_s"] == [None, None]
