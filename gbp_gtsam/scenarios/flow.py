@@ -16,7 +16,8 @@ then leaves). From these three times per robot and the queue length per timestep
   the lag, ``[t_a + L, t_b + L]`` (cut at the end of the run), divided by the same length, so
   that a junction passing every robot on with the same delay has equal rates;
 * **sustained**: both rates at least ``tolerance`` (0.9) times the requested λ, i.e. the
-  input is not held back by the queue and the output keeps up with it.
+  input is not held back by the queue and the output keeps up with it (undecided, None, when
+  the steady window is shorter than the lag).
 
 The largest λ at which a junction run is sustained is measured by the ``junction-flow``
 experiment (:class:`gbp_gtsam.experiments.JunctionFlow`).
@@ -144,14 +145,14 @@ class Flow:
         """Plain-data summary: counts, the steady window's rates, the queue and spawn delays.
 
         ``sustained`` is None without a rate or a window (nothing arrived before the input
-        stopped).
+        stopped), or when the window is shorter than the lag (too short to tell).
         """
         t_a, t_b = self.window()
         r_in, r_out = self.rates()
         spawned = np.isfinite(self.spawned)
         delay = self.spawned[spawned] - self.due[spawned]
-        sustained = None
-        if self.rate > 0 and math.isfinite(r_in) and math.isfinite(r_out):
+        sustained = None  # also when the window is shorter than the lag: too short to tell
+        if math.isfinite(r_in) and math.isfinite(r_out) and t_b - t_a >= self.lag():
             sustained = bool(r_in >= tolerance * self.rate and r_out >= tolerance * self.rate)
         return {
             "spawn_rate": self.rate,

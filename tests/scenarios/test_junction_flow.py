@@ -5,6 +5,7 @@ Synthetic spawn and arrival times, counted by hand."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 
 import numpy as np
@@ -60,9 +61,7 @@ def test_window_rates_and_summary():
     assert sm["spawn_delay_mean_s"] == pytest.approx(1.0 / 8)
     assert sm["queue_max"] == 2
     assert sm["lag_s"] == 3.0
-    assert sm["sustained"] is False  # in 1.33/s, out 1/s < 0.9 · 2/s
-    assert _flow(rate=1.1).summary()["sustained"] is True  # 1.33 and 1.0 >= 0.9 · 1.1
-    assert _flow(rate=1.2).summary()["sustained"] is False  # out 1.0 < 0.9 · 1.2
+    assert sm["sustained"] is None  # a 1.5 s window, shorter than the 3 s lag: undecided
     # all at t = 0: no rate, no window, no verdict
     none = _flow(rate=0.0).summary()
     assert none["sustained"] is None and none["window_s"] == [None, None]
@@ -77,10 +76,21 @@ def test_sustained_when_out_tracks_in():
     assert sm["sustained"] is True
     assert sm["in_rate"] == pytest.approx(lam, rel=0.02)
     assert sm["out_rate"] == pytest.approx(lam, rel=0.03)
-    # the same input, the output at half the rate: not sustained
-    slow = Flow(rate=lam, due=due, spawned=due + 0.1, arrived=20.0 + 2 * due,
-                queue_times=due, queue=np.zeros(n), end=430.0)
+    # the same input, every other robot never arrives: out 1/s, not sustained
+    half = np.where(np.arange(n) % 2 == 0, due + 20.0, np.nan)
+    slow = Flow(rate=lam, due=due, spawned=due + 0.1, arrived=half,
+                queue_times=due, queue=np.zeros(n), end=130.0)
+    assert slow.summary()["out_rate"] == pytest.approx(1.0, rel=0.03)
     assert slow.summary()["sustained"] is False
+    # the input held back to 1.5/s by the queue (every robot waits longer than the last)
+    late = due + 0.1 + np.arange(n) / 6.0
+    held = Flow(rate=lam, due=due, spawned=late, arrived=late + 20.0,
+                queue_times=due, queue=np.zeros(n), end=200.0)
+    assert held.summary()["in_rate"] == pytest.approx(1.5, rel=0.03)
+    assert held.summary()["sustained"] is False
+    # at 1.8/s requested the same 2/s run is sustained (>= 0.9 · 1.8), at 2.3/s not
+    assert dataclasses.replace(f, rate=1.8).summary()["sustained"] is True
+    assert dataclasses.replace(f, rate=2.3).summary()["sustained"] is False
 
 
 def test_bad_input_is_named():
