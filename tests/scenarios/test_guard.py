@@ -51,12 +51,16 @@ def _drive(scenario, steps, **planner):
 
 # -- root causes --------------------------------------------------------------------------
 
+#: the junction as these failures were found (before the two-way entries of 2026-12-18):
+#: each side's dead end both spawn and goal point, arrival within the robot's radius
+OLD_JUNCTION = {"robots__layout": "dead-ends", "robots__arrive_tolerance": 0.0}
+
 
 def test_rounding_noise_in_beliefs_no_longer_drives_spawning_robots():
     """Junction WT, 40 robots: with the new robots' chains not warm-started, beliefs made of
     low-rank messages are numerically full rank with noise directions; solving them sent
     horizon variables to 54 m/s (10.8 v) right after spawning."""
-    sc = load_scenario("junction").replace(mode="wt", robots__count=40, seed=0)
+    sc = load_scenario("junction").replace(mode="wt", robots__count=40, seed=0, **OLD_JUNCTION)
     v = sc.robots.v_target
     _, plan_noise, _ = _drive(sc, 80, warm_start=False, rank_tolerance=0.0, **LOOP_2026_12)
     _, plan_fixed, _ = _drive(sc, 80, warm_start=False, **LOOP_2026_12)
@@ -83,7 +87,9 @@ def test_new_robots_solve_their_own_chain_before_planning():
 def test_long_timesteps_follow_the_plan():
     """dt = 3 s (30 time units t0): extrapolating the plan's first step reached 1e27 m/s;
     following the plan through its variables stays bounded."""
-    sc = load_scenario("junction").replace(robots__count=20, seed=0, planning__dt=3.0)
+    sc = load_scenario("junction").replace(
+        robots__count=20, seed=0, planning__dt=3.0, **OLD_JUNCTION
+    )
     v = sc.robots.v_target
     state_first, _, _ = _drive(sc, 20, motion="first_step", **LOOP_2026_12)
     state_plan, _, run = _drive(sc, 20, **LOOP_2026_12)
@@ -95,7 +101,8 @@ def test_the_horizon_waits_for_a_slowed_robot():
     """Junction PT at γ = 0.7: robots slowed by others fell 45 m behind their horizon state
     and then raced at 2.2 v to catch it (the references' horizon never waits)."""
     sc = load_scenario("junction").replace(
-        mode="pt", robots__count=40, seed=0, duration=40.0, planning__comms_failure=0.7
+        mode="pt", robots__count=40, seed=0, duration=40.0, planning__comms_failure=0.7,
+        **OLD_JUNCTION,
     )
     v = sc.robots.v_target
     loose, _, _ = _drive(sc, 220, horizon_leash=0.0, **LOOP_2026_12)  # > 2 v at t = 20.8 s
