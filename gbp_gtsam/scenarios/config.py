@@ -201,6 +201,8 @@ class Scenario:
             return np.asarray(r.starts, float).reshape(-1, 2), np.asarray(r.goals, float).reshape(
                 -1, 2
             )
+        if r.layout == "junction":  # two-way entries: in on the inbound lane, out on the outbound
+            return self.map.entries()
         ends = self.map.dead_ends()
         return ends, ends
 
@@ -231,10 +233,16 @@ class Scenario:
                     f"robots.count = {r.count}: expected {len(r.starts)} "
                     "(the number of explicit starts)"
                 )
-        if r.layout in ("junction", "dead-ends") and len(self.map.dead_ends()) < 2:
+        if r.layout == "dead-ends" and len(self.map.dead_ends()) < 2:
             raise ScenarioError(
                 f"robots.layout = {r.layout!r}: the map has "
                 f"{len(self.map.dead_ends())} entries/dead ends, expected at least 2"
+            )
+        if r.layout == "junction" and len(self.map.entries()[0]) < 2:
+            raise ScenarioError(
+                f"{self.source}: robots.layout = 'junction': the map has "
+                f"{len(self.map.entries()[0])} border entries (corridors running into the "
+                "grid's edge), expected at least 2"
             )
         starts, goals = self.spawn_candidates()
         key = {"circle": "robots.circle_radius"}.get(r.layout, "robots.layout")

@@ -41,6 +41,7 @@ import numpy as np
 
 from gbp_gtsam.provenance import versions
 from gbp_gtsam.scenarios.config import Scenario
+from gbp_gtsam.scenarios.flow import flow_of, write_flow
 from gbp_gtsam.scenarios.guard import FLAGS, RunDivergedError
 from gbp_gtsam.scenarios.metrics import compute_run_metrics
 from gbp_gtsam.scenarios.params import section_of
@@ -154,6 +155,8 @@ class ScenarioRunner:
         self.pending: list[_Pending] = self._schedule_spawns()
         self.paths: dict[int, Array] = {}
         self.meta: dict[int, dict[str, Any]] = {}
+        #: per spawn pass ``(t s, robots due but still waiting for a free start)``
+        self.queue_log: list[tuple[float, int]] = []
 
     # -- spawning -----------------------------------------------------------------------
     def _schedule_spawns(self) -> list[_Pending]:
@@ -178,7 +181,14 @@ class ScenarioRunner:
         return True
 
     def _spawn_due(self) -> None:
-        """Spawn every pending robot that is due and whose start is free (queue order)."""
+        """Spawn every pending robot that is due and whose start is free (queue order).
+
+        The queue's rule: a robot due at ``t`` spawns at the first timestep from ``t`` on at
+        which no robot's bounding circle (including one spawned in the same pass) comes
+        within 0.5 m of its own at its start; robots queued at the same start leave in due
+        order, a robot at a free start does not wait for one at a blocked start. The number
+        still waiting after the pass is appended to :attr:`queue_log`.
+        """
         still = []
         taken: list[Array] = []
         r = self.scenario.robots.radius
@@ -204,6 +214,12 @@ class ScenarioRunner:
             }
             taken.append(p.start)
         self.pending = still
+        now, waiting = self.sim.time + 1e-9, 0
+        for p in still:  # in due order
+            if p.due > now:
+                break
+            waiting += 1
+        self.queue_log.append((round(self.sim.time, 9), waiting))
 
     # -- running ------------------------------------------------------------------------
     def done(self) -> bool:
@@ -474,9 +490,12 @@ def run_scenario(
         "gaps_velocity": rec.gaps_velocity or None,
         "units": UNITS,
     }
+    flow = flow_of(runner)
+    metrics["flow"] = flow.summary()
     metrics["summary"] = run_summary(metrics)
     if out is not None:
         write_results(Path(out), scenario, rec, metrics, plots=plots, gif=gif, progress=progress)
+        write_flow(Path(out), flow, plot=plots, title=scenario.name)
     return metrics
 
 
