@@ -6,10 +6,13 @@ from gbp_gtsam.scenarios.config import load_scenario
 from gbp_gtsam.scenarios.run import ScenarioRunner
 
 
-def runner(name, robots, sim_cls=None, **sim_kw):
+def runner(name, robots, sim_cls=None, tracking_jacobian=None, **sim_kw):
     """A ScenarioRunner of a shipped scenario with ``robots`` robots, its Simulator
-    replaced by ``sim_cls(config, field, bounds=..., **sim_kw)`` (None: the batched one)."""
+    replaced by ``sim_cls(config, field, bounds=..., **sim_kw)`` (None: the batched one);
+    ``tracking_jacobian``: the scenario's ``tracking.tracking_jacobian`` (None: as shipped)."""
     sc = load_scenario(name).replace(robots__count=robots)
+    if tracking_jacobian is not None:
+        sc = sc.replace(tracking__tracking_jacobian=tracking_jacobian)
     r = ScenarioRunner(sc)
     if sim_cls is not None:
         r.sim = sim_cls(r.config, r.field, bounds=tuple(sc.map.bounds), **sim_kw)

@@ -42,8 +42,16 @@ def test_circle_gap_is_the_batched_engines_own_sensitivity():
 
 
 def test_junction_equals_batched_engine():
-    """Mode pt: tracking factors (segments, delay), obstacles, spawns at 2/s, despawns."""
-    a, b = runner("junction", 8), runner("junction", 8, PerRobotSimulator)
+    """Mode pt: tracking factors (segments, delay), obstacles, spawns at 2/s, despawns.
+
+    With the exact tracking Jacobian. The paper's (eq. 5) points along ``x - x_meas`` with
+    norm ``d_a``: undefined where a horizon state lies on its path, as every robot does when
+    it spawns on the two-way junction's inbound lane, so there the direction is picked by
+    rounding noise and the two implementations' 1e-12 differences grow to ~1e-7 in one
+    timestep (measured 2026-12-18; on the dead-ends junction, where spawns are off the path
+    line, both Jacobians agree to 1e-11)."""
+    a = runner("junction", 8, tracking_jacobian="exact")
+    b = runner("junction", 8, PerRobotSimulator, tracking_jacobian="exact")
     gaps = []
     lockstep([a, b], 16, lambda rs, i: gaps.append(max_mean_gap(*rs)))
     assert max(gaps) < 1e-9
@@ -55,7 +63,8 @@ def test_junction_equals_batched_engine():
 
 @pytest.mark.slow
 def test_junction_12_robots_long_equals_batched_engine():
-    a, b = runner("junction", 12), runner("junction", 12, PerRobotSimulator)
+    a = runner("junction", 12, tracking_jacobian="exact")
+    b = runner("junction", 12, PerRobotSimulator, tracking_jacobian="exact")
     gaps, present = [], []
 
     def check(rs, i):
