@@ -41,7 +41,7 @@ import numpy as np
 
 from gbp_gtsam.provenance import versions
 from gbp_gtsam.scenarios.config import Scenario
-from gbp_gtsam.scenarios.flow import flow_of, write_flow
+from gbp_gtsam.scenarios.flow import Flow, flow_of, write_flow
 from gbp_gtsam.scenarios.guard import FLAGS, RunDivergedError
 from gbp_gtsam.scenarios.metrics import compute_run_metrics
 from gbp_gtsam.scenarios.params import section_of
@@ -354,6 +354,8 @@ class OutputError(OSError):
 #: those it does not rewrite (nothing else is ever deleted).
 RESULT_FILES = (
     "metrics.json",
+    "flow.csv",
+    "flow.png",
     "trajectories.csv",
     "paths.json",
     "trajectories.png",
@@ -494,8 +496,9 @@ def run_scenario(
     metrics["flow"] = flow.summary()
     metrics["summary"] = run_summary(metrics)
     if out is not None:
-        write_results(Path(out), scenario, rec, metrics, plots=plots, gif=gif, progress=progress)
-        write_flow(Path(out), flow, plot=plots, title=scenario.name)
+        write_results(
+            Path(out), scenario, rec, metrics, plots=plots, gif=gif, progress=progress, flow=flow
+        )
     return metrics
 
 
@@ -652,8 +655,10 @@ def write_results(
     plots: bool,
     gif: bool,
     progress: bool = False,
+    flow: Flow | None = None,
 ) -> list[str]:
-    """``metrics.json``, ``trajectories.csv``, ``paths.json``, PNG, GIF and viewer into ``out``.
+    """``metrics.json``, ``trajectories.csv``, ``paths.json``, PNG, GIF and viewer into ``out``
+    (and ``flow.csv``/``flow.png`` of ``flow``, if given).
 
     Everything is written into a staging folder inside ``out`` first, then renamed into
     place; result files of an earlier run that are not rewritten are removed; the marker
@@ -664,6 +669,8 @@ def write_results(
     stage = Path(tempfile.mkdtemp(dir=out, prefix=_STAGE_PREFIX))
     try:
         _write_files(stage, scenario, rec, metrics, plots, gif, progress)
+        if flow is not None:
+            write_flow(stage, flow, plot=plots, title=scenario.name)
         written = sorted(p.name for p in stage.iterdir() if p.is_file())
         for name in RESULT_FILES:
             if name not in written:

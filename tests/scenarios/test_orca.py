@@ -59,7 +59,7 @@ def test_junction_at_low_density_arrives_without_collisions():
     assert _min_pair_distance(rec.positions) > 2.0 * s.robots.radius
 
 
-@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("seed", [1, 2])  # turning robots (seed 0 crosses straight)
 def test_a_lone_robot_follows_its_global_path(seed):
     # alone, ORCA's velocity is the preferred one: straight at v_target to each waypoint,
     # switching within waypoint_threshold of it, so it stays within that of the path and
