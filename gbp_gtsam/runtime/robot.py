@@ -32,7 +32,6 @@ from gbp_gtsam.factors import (
     DynamicsFactor,
     InterRobotFactor,
     ObstacleFactor,
-    TrackingFactor,
 )
 from gbp_gtsam.gaussian import PIVOT_TOL, chol_solve
 from gbp_gtsam.scenarios.robots import horizon_timesteps, step_dts
@@ -171,16 +170,7 @@ class RobotPlanner:
         if cfg.mode == "pt" and K > 2:
             if path is None:
                 raise ValueError(f"robot {rid}: mode 'pt' needs a global path")
-            self.tracking = TrackingFactor(
-                [np.asarray(path, dtype=float)],
-                r_switch=cfg.r_switch,
-                d_a=cfg.d_a,
-                s_v=cfg.s_v,
-                sigma=cfg.sigma_tracking,
-                jacobian=cfg.tracking_jacobian,
-                switch=cfg.tracking_switch,
-                corner=cfg.tracking_corner,
-            )
+            self.tracking = cfg.tracking_factor([np.asarray(path, dtype=float)])
         zero = np.zeros((K - 1, 4))
         dyn = DynamicsFactor(sigma=cfg.sigma_dynamics).linearize((zero, zero), {"dt": self.dts})
         self.dyn_P = np.asarray(dyn.lam)  # (K-1, 8, 8), linear: fixed

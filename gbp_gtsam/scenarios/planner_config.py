@@ -28,6 +28,9 @@ from gbp_gtsam.scenarios.params import (
 )
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from gbp_gtsam.factors import TrackingFactor
     from gbp_gtsam.scenarios.config import Scenario
 
 #: gbpplanner's circle (``circle.toml``), which PlannerConfig's defaults were until they
@@ -75,6 +78,23 @@ class _Methods:
         """Arrival distance (m): ``arrive_tol``, or the robot radius when left out."""
         tol = self.arrive_tol  # type: ignore[attr-defined]
         return self.radius if tol is None else tol  # type: ignore[attr-defined]
+
+    def tracking_factor(self, paths: Sequence[Any], **overrides: Any) -> TrackingFactor:
+        """The tracking factor of robots following ``paths`` (each ``(n, 2)`` m) with this
+        config's tracking settings; ``overrides``: TrackingFactor fields to set otherwise."""
+        from gbp_gtsam.factors import TrackingFactor
+
+        kw: dict[str, Any] = dict(
+            r_switch=self.r_switch,  # type: ignore[attr-defined]
+            d_a=self.d_a,  # type: ignore[attr-defined]
+            s_v=self.s_v,  # type: ignore[attr-defined]
+            sigma=self.sigma_tracking,  # type: ignore[attr-defined]
+            jacobian=self.tracking_jacobian,  # type: ignore[attr-defined]
+            switch=self.tracking_switch,  # type: ignore[attr-defined]
+            corner=self.tracking_corner,  # type: ignore[attr-defined]
+        )
+        kw.update(overrides)
+        return TrackingFactor(list(paths), **kw)
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> PlannerConfig:

@@ -534,16 +534,7 @@ class Simulator:
                 )
             )
         if self.cfg.mode == "pt" and K > 2:
-            tracking = TrackingFactor(
-                [r.path for r in self.robots],
-                r_switch=self.cfg.r_switch,
-                d_a=self.cfg.d_a,
-                s_v=self.cfg.s_v,
-                sigma=self.cfg.sigma_tracking,
-                jacobian=self.cfg.tracking_jacobian,
-                switch=self.cfg.tracking_switch,
-                corner=self.cfg.tracking_corner,
-            )
+            tracking = self.cfg.tracking_factor([r.path for r in self.robots])
             self.tracking = tracking
             groups.append(
                 FactorGroup(
@@ -1045,14 +1036,10 @@ class Simulator:
         if self.cfg.mode == "pt" and K > 2 and self.robots:
             # the exact Jacobian: LM needs the derivative of h (GBP with the paper's
             # Jacobian, eq. 5, has a fixed point that is not an optimum of this cost)
-            tracking = TrackingFactor(
+            tracking = self.cfg.tracking_factor(
                 [r.path for r in self.robots],
-                r_switch=self.cfg.r_switch,
-                d_a=self.cfg.d_a,
-                s_v=self.cfg.s_v,
-                sigma=self.cfg.sigma_tracking,
                 jacobian="exact",
-                corner=self.cfg.tracking_corner,
+                switch=TrackingFactor.switch,  # segments are fixed here: the factor's default
             )
         for i, r in enumerate(self.robots):
             mu = r.mean if means is None else means[i]
