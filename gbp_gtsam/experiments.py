@@ -139,7 +139,7 @@ def _frozen_case(scenario: Any, spec: Mapping[str, Any]) -> dict[str, Any]:
 
     runner = ScenarioRunner(scenario)
     runner._spawn_due()
-    runner.sim._record()
+    runner.sim.record()
     for _ in range(int(spec["state_steps"])):
         runner.sim.step()
         runner._spawn_due()

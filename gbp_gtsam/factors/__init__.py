@@ -11,6 +11,7 @@ from gbp_gtsam.factors.builtin import (
 from gbp_gtsam.factors.distance_field import DistanceField
 from gbp_gtsam.factors.dynamics import DynamicsFactor
 from gbp_gtsam.factors.inter_robot import InterRobotFactor
+from gbp_gtsam.factors.inter_robot_seen import SeenInterRobot
 from gbp_gtsam.factors.kind import (
     FactorKind,
     FactorShapeError,
@@ -37,6 +38,7 @@ __all__ = [
     "PoseFactor",
     "PriorKind",
     "RangeKind",
+    "SeenInterRobot",
     "TrackingFactor",
     "kind_of",
     "noise_model_from_information",

@@ -111,4 +111,5 @@ class ObstacleFactor(FactorKind):
         if self.mode != "sdf":
             return None
         x = np.asarray(xs[0], dtype=float)
-        return self.field.distance(x[:, :2]) - self.offset >= self.d_o
+        far: Array = self.field.distance(x[:, :2]) - self.offset >= self.d_o
+        return far

@@ -3,7 +3,7 @@ every runtime, and :class:`PerRobotSimulator`, whose robots exchange their messa
 memory (no transport, no faults).
 
 A runtime is a :class:`~gbp_gtsam.scenarios.simulator.Simulator` whose distributed solve
-(the ``_solve_timestep`` hook) is replaced: the Simulator stays the *world* (spawns,
+(the ``solve_timestep`` hook) is replaced: the Simulator stays the *world* (spawns,
 who is in range, radios, motion, arrival, recording), and each robot plans on its own
 (:class:`~gbp_gtsam.runtime.robot.RobotPlanner`) from what the world tells it at the
 start of a timestep (:class:`RobotCommand`: its state, horizon state and neighbours).
@@ -87,7 +87,7 @@ class CoordinatedSimulator(Simulator):
             )
         return out
 
-    def _solve_timestep(self, links: Links) -> Array:
+    def solve_timestep(self, links: Links) -> Array:
         cmds = self._commands(links)
         gone = self.started - {c.rid for c in cmds}
         results = self._plan_robots(cmds, gone)

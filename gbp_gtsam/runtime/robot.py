@@ -34,8 +34,8 @@ from gbp_gtsam.factors import (
     ObstacleFactor,
 )
 from gbp_gtsam.gaussian import PIVOT_TOL, chol_solve
+from gbp_gtsam.scenarios.planner_config import PlannerConfig
 from gbp_gtsam.scenarios.robots import horizon_timesteps, step_dts
-from gbp_gtsam.scenarios.simulator import PlannerConfig
 from gbp_gtsam.solvers.schedule import schedule
 
 Array = np.ndarray

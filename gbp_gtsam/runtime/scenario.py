@@ -6,8 +6,8 @@ metrics, trajectories, plots, viewer) with its Simulator replaced by a
 the in-memory :class:`~gbp_gtsam.runtime.local.PerRobotSimulator`). The results folder
 also gets ``runtime.json``: the per-robot message counters and the timing.
 
-Everything this module needs from the scenario runner goes through :func:`_simulator_hook`
-(the one place that knows how ``run.py`` builds its Simulator).
+The runtime's simulator reaches the run through ``run_scenario``'s ``simulator`` factory
+(:func:`gbp_gtsam.scenarios.run.build_world`).
 """
 
 from __future__ import annotations
@@ -15,8 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -25,26 +24,6 @@ import numpy as np
 from gbp_gtsam.runtime.options import Faults, RuntimeOptions
 
 RUNTIMES = ("in-process", "zenoh", "per-robot")
-
-
-@contextmanager
-def _simulator_hook(factory: Callable[..., Any]) -> Iterator[None]:
-    """While active, ``run_scenario``/``ScenarioRunner`` build their Simulator with
-    ``factory(config, field, bounds=...)``. (A ``simulator=`` parameter of
-    ``ScenarioRunner`` would make this unnecessary.)"""
-    from gbp_gtsam.scenarios import run as run_module
-
-    if not hasattr(run_module, "Simulator"):
-        raise RuntimeError(
-            "gbp_gtsam.scenarios.run no longer builds a 'Simulator': update "
-            "gbp_gtsam.runtime.scenario._simulator_hook"
-        )
-    old = run_module.Simulator
-    run_module.Simulator = factory
-    try:
-        yield
-    finally:
-        run_module.Simulator = old
 
 
 def run_scenario_on(
@@ -78,8 +57,7 @@ def run_scenario_on(
 
     t0 = time.perf_counter()
     try:
-        with _simulator_hook(factory):
-            metrics = run_module.run_scenario(scenario, out, **kwargs)
+        metrics = run_module.run_scenario(scenario, out, simulator=factory, **kwargs)
         report = _report(runtime, made, time.perf_counter() - t0)
     finally:
         for sim in made:

@@ -24,7 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gbp_gtsam.scenarios.simulator import Simulator, solve_joint
+from gbp_gtsam.scenarios.joint_graph import solve_joint
+from gbp_gtsam.scenarios.simulator import Simulator
+from gbp_gtsam.scenarios.team_engine import TeamEngine
 
 Array = np.ndarray
 
@@ -85,14 +87,7 @@ def frozen_copy(sim: Simulator, **config: object) -> Simulator:
     changes = {"internal_iterations": 1, "external_iterations": 1, "comms_failure": 0.0,
                "record_gap": False, **config}
     s.cfg = dataclasses.replace(s.cfg, **changes)
-    s._options = dataclasses.replace(
-        s._options,
-        damping=s.cfg.damping,
-        rank_tolerance=s.cfg.rank_tolerance,
-    )
-    s._carry = None
-    s._heard = None
-    s.engine = None
+    s.team = TeamEngine(s.cfg, s.kinds, s.dts)  # no messages: the next solve starts afresh
     return s
 
 
@@ -107,20 +102,20 @@ def run_frozen(sim: Simulator, iterations: int, **config: object) -> FrozenRun:
     if not s.robots:
         raise ValueError("the simulator has no robots")
     s.radio = np.ones(len(s.robots), dtype=bool)
-    links = s._links()
+    links = s.current_links()
     history = []
     for _ in range(iterations):
-        means = s._solve_gbp(links)
+        means = s.team.solve(s.robots, links)
         for r, mu in zip(s.robots, means, strict=True):
             r.mean = mu  # as plan() does: the next pass starts from these means
         history.append(means)
     means = history[-1]
-    if s.cfg.mode == "pt" and s.engine is not None and s.K > 2:
-        seg = s.engine.group_params("tracking")["segment"]
-        for r, row in zip(s.robots, np.asarray(seg).reshape(len(s.robots), s.K - 2), strict=True):
+    seg = s.team.segments()
+    if seg is not None:  # as plan() does: the joint graph uses GBP's segments
+        for r, row in zip(s.robots, seg, strict=True):
             r.segments[1 : s.K - 1] = row
     graph, values = s.joint_graph(means)
-    optimum = s._means_from_values(solve_joint(graph, values))
+    optimum = s.means_from_values(solve_joint(graph, values))
     stack = np.stack(history)  # (n, N, K, 4)
     diff = np.abs(stack - optimum[None])
     return FrozenRun(

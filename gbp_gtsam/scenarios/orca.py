@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gbp_gtsam.scenarios.guard import Guard
+from gbp_gtsam.scenarios.world import World
 
 if TYPE_CHECKING:
     from gbp_gtsam.scenarios.config import Scenario
@@ -220,9 +221,9 @@ class OrcaRobot:
     arrived_at: float | None = None
 
 
-class OrcaSimulator:
-    """ORCA for a team of robots, with the interface :class:`ScenarioRunner` drives
-    (``spawn``, ``step``, ``robots``, ``finished``, ``trajectory``, ``guard``, ...).
+class OrcaSimulator(World):
+    """ORCA for a team of robots: a :class:`~gbp_gtsam.scenarios.world.World` that
+    :class:`ScenarioRunner` drives like the GBP simulator (``spawn``, ``step``).
 
     Args:
         config: the ORCA parameters.
@@ -244,17 +245,10 @@ class OrcaSimulator:
                 self._rvo.add_obstacle([tuple(map(float, v)) for v in poly])
             self._rvo.process_obstacles()
             bounds = tuple(float(v) for v in world.bounds)
-        self.guard = Guard(c.guard_speed_factor, bounds, c.guard_margin)
+        # the GBP-only records (horizons, radio links, LM gaps) stay empty here
+        super().__init__(Guard(c.guard_speed_factor, bounds, c.guard_margin))
         self.robots: list[OrcaRobot] = []
         self.finished: list[OrcaRobot] = []
-        self.time = 0.0
-        self.step_index = 0
-        self.trajectory: list[tuple[float, int, float, float, float, float]] = []
-        #: GBP-only records, empty here (no horizons, radio links or LM gaps)
-        self.horizons: list = []
-        self.links: list = []
-        self.gaps: list[float] = []
-        self.gaps_velocity: list[float] = []
         self._parked = 0
         self.rng = np.random.default_rng(c.seed)
 
@@ -399,9 +393,4 @@ class OrcaSimulator:
         self.robots = keep
         self.time = t_new
         self.step_index += 1
-        self._record()
-
-    def _record(self) -> None:
-        t = round(self.time, 9)
-        for r in self.robots:
-            self.trajectory.append((t, r.rid, *map(float, r.state)))
+        self.record()

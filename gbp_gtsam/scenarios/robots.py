@@ -163,3 +163,19 @@ def initial_on_path(
         means[-1, 2:] = 0.0 if s[-1] >= L - 1e-9 else u[-1] * v_target
     waypoint = int(min(seg[-1] + 1, len(path) - 1))
     return means[0].copy(), means[-1].copy(), means, waypoint, seg
+
+
+def check_path(path: Array, start: Array, goal: Array) -> Array:
+    """A validated ``(n, 2)`` global path from ``start`` to ``goal``."""
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] < 2:
+        raise ValueError(f"a global path must be (n >= 2, 2), got shape {path.shape}")
+    if not np.all(np.isfinite(path)):
+        raise ValueError("a global path must be finite")
+    if np.linalg.norm(path[0] - start) > 1e-6 or np.linalg.norm(path[-1] - goal) > 1e-6:
+        raise ValueError(
+            f"a global path must run from the start {start.tolist()} to the goal "
+            f"{goal.tolist()}, got {path[0].tolist()} ... {path[-1].tolist()}"
+        )
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-9])
+    return path[keep] if keep.sum() >= 2 else np.stack([start, goal])

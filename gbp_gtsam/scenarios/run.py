@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from gbp_gtsam.factors import DistanceField
 from gbp_gtsam.provenance import versions
 from gbp_gtsam.scenarios.config import Scenario
 from gbp_gtsam.scenarios.flow import Flow, flow_of, write_flow
@@ -47,6 +48,7 @@ from gbp_gtsam.scenarios.metrics import compute_run_metrics
 from gbp_gtsam.scenarios.params import section_of
 from gbp_gtsam.scenarios.planner_config import PlannerConfig
 from gbp_gtsam.scenarios.simulator import Simulator
+from gbp_gtsam.scenarios.world import World
 
 Array = np.ndarray
 
@@ -108,6 +110,40 @@ class RunRecord:
     links: list = field(default_factory=list)
 
 
+#: ``factory(config, field, bounds=...)`` → a :class:`Simulator` (or subclass) for a GBP run
+SimulatorFactory = Callable[..., Simulator]
+
+
+def build_world(
+    scenario: Scenario, simulator: SimulatorFactory | None = None
+) -> tuple[Any, DistanceField | None, World]:
+    """The configuration, distance field and world a run of ``scenario`` uses.
+
+    Mode ``orca``: the ORCA baseline (:class:`~gbp_gtsam.scenarios.orca.OrcaSimulator`,
+    no GBP, no field). Every other mode: the planner's :class:`PlannerConfig`, the map's
+    distance field (None without obstacles) and ``simulator(config, field, bounds=...)``
+    (default :class:`Simulator`; a runtime passes its own, e.g.
+    :func:`gbp_gtsam.runtime.scenario.run_scenario_on`).
+    """
+    world = scenario.map
+    if scenario.mode == "orca":
+        if simulator is not None:
+            raise ValueError(
+                "mode 'orca' runs the ORCA baseline: a simulator factory applies only to the "
+                "GBP modes (local, wt, pt)"
+            )
+        from gbp_gtsam.scenarios.orca import OrcaSimulator, orca_config
+
+        config = orca_config(scenario)
+        return config, None, OrcaSimulator(config, world)
+    config = planner_config(scenario)
+    field = (
+        world.distance_field(scenario.map_spec.resolution) if scenario.has_obstacles() else None
+    )
+    factory = Simulator if simulator is None else simulator
+    return config, field, factory(config, field, bounds=tuple(world.bounds))
+
+
 class ScenarioRunner:
     """One run of a scenario; :meth:`run` it, then read :attr:`record`."""
 
@@ -116,11 +152,14 @@ class ScenarioRunner:
         scenario: Scenario,
         solver: str | None = None,
         record_gap: bool | None = None,
+        simulator: SimulatorFactory | None = None,
         **planner: Any,
     ) -> None:
         """``solver``, ``record_gap`` (None: the scenario's) and ``planner``:
         :class:`PlannerConfig` fields to override (e.g. ``warm_start=False``); the
-        overrides land in :attr:`scenario`, validated like a file."""
+        overrides land in :attr:`scenario`, validated like a file. ``simulator``: what
+        the robots run on (see :func:`build_world`; default the batched GBP
+        :class:`Simulator`)."""
         if solver is not None:
             planner["solver"] = solver
         if record_gap is not None:
@@ -128,21 +167,7 @@ class ScenarioRunner:
         scenario = with_planner(scenario, **planner)
         self.scenario = scenario
         self.rng = np.random.default_rng(scenario.seed)
-        world = scenario.map
-        if scenario.mode == "orca":  # the ORCA baseline (scenarios/orca.py): no GBP, no field
-            from gbp_gtsam.scenarios.orca import OrcaSimulator, orca_config
-
-            self.config = orca_config(scenario)
-            self.field = None
-            self.sim = OrcaSimulator(self.config, world)
-        else:
-            self.config = planner_config(scenario)
-            self.field = (
-                world.distance_field(scenario.map_spec.resolution)
-                if scenario.has_obstacles()
-                else None
-            )
-            self.sim = Simulator(self.config, self.field, bounds=tuple(world.bounds))
+        self.config, self.field, self.sim = build_world(scenario, simulator)
         #: how the run ended: "completed" (duration or every robot arrived) or
         #: "diverged" (GBP's means went non-finite: the run stopped there)
         self.outcome = "completed"
@@ -246,7 +271,7 @@ class ScenarioRunner:
         try:
             self._spawn_due()
             if not sim.trajectory:
-                sim._record()
+                sim.record()
             kept = (len(sim.trajectory), len(sim.horizons), len(sim.links))
             for i in range(n):
                 try:
@@ -424,6 +449,7 @@ def run_scenario(
     gif: bool = True,
     planner: dict[str, Any] | None = None,
     keep_interrupted: bool = False,
+    simulator: SimulatorFactory | None = None,
 ) -> dict[str, Any]:
     """Run ``scenario``; write results into ``out`` (if given); return the metrics dict.
 
@@ -433,12 +459,15 @@ def run_scenario(
     still applies). ``out`` is checked for writability before the run
     (:class:`OutputError`). ``keep_interrupted`` (the CLI): a Ctrl-C during the run stops it
     and the results so far are written with ``outcome = "interrupted"``; otherwise the
-    ``KeyboardInterrupt`` propagates.
+    ``KeyboardInterrupt`` propagates. ``simulator``: what the robots run on (see
+    :func:`build_world`).
     """
     if out is not None:
         prepare_output(out)
     t0 = time.perf_counter()
-    runner = ScenarioRunner(scenario, solver, record_gap, **(planner or {}))
+    runner = ScenarioRunner(
+        scenario, solver, record_gap, simulator=simulator, **(planner or {})
+    )
     scenario, solver = runner.scenario, runner.scenario.solver
     rec = runner.run(steps, progress_bar(progress, f"{scenario.name} "), keep_interrupted)
     wall = time.perf_counter() - t0

@@ -1,161 +1,64 @@
-"""The distributed GBP planner's timestep loop: neighbours, radios, schedule, advance.
+"""The distributed GBP planner's timestep, as one run flows: scenario → robots → links →
+engine → means → motion → record.
 
-Every robot owns ``K`` horizon variables and its internal factors (two pose anchors,
-``K-1`` dynamics factors, optionally ``K-2`` obstacle factors). For every pair of
-robots within ``r_comms`` and every ``k = 1..K-1``, each robot owns a *directed copy*
-of the inter-robot factor ``(own_k, other_k)`` that only sends to its own variable;
-the message it receives from ``other_k`` is the other robot's belief minus the
-message of the twin copy, so the batch is exactly BP on the joint graph (one factor
-per pair per k). A link whose radios are not both on keeps its stale incoming
-message and its stale view of the other robot's mean (the linearisation point).
+:class:`Simulator` is the world of a GBP run (a :class:`~gbp_gtsam.scenarios.world.World`):
+robots spawn into it (:meth:`Simulator.spawn`); each :meth:`Simulator.step` draws the radios
+and links (:mod:`gbp_gtsam.scenarios.links`), plans every robot's horizon on the batched
+engine (:mod:`gbp_gtsam.scenarios.team_engine`, or the centralised joint graph of
+:mod:`gbp_gtsam.scenarios.joint_graph` with ``solver = "lm"``), moves the robots along
+their plans (:mod:`gbp_gtsam.scenarios.motion`), and records the timestep.
 
-All robots' factors run in one :class:`~gbp_gtsam.solvers.GBPEngine`, kept while the
-robots are the same: each timestep the anchors move and the inter-robot copies of pairs
-that came or went are redefined in their slots (a slot table with spare free slots); a
-spawn or despawn builds a new engine and carries surviving factors' messages over by
-factor identity.
+The distributed solve is one method, :meth:`Simulator.solve_timestep`: the per-robot
+runtimes (:mod:`gbp_gtsam.runtime`) and the tests' reference planner replace it and keep
+the rest of the world.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import ClassVar
 
 import gtsam
 import numpy as np
-from scipy.spatial import cKDTree
 
-from gbp_gtsam.factors import (
-    DistanceField,
-    DynamicsFactor,
-    FactorKind,
-    InterRobotFactor,
-    ObstacleFactor,
-    PoseFactor,
-    TrackingFactor,
-)
-from gbp_gtsam.factors.kind import Linearization, Params
+from gbp_gtsam.factors import DistanceField, TrackingFactor
 from gbp_gtsam.scenarios.guard import Guard, RunDivergedError
+from gbp_gtsam.scenarios.joint_graph import (
+    joint_graph,
+    means_from_values,
+    solve_joint,
+    variable_key,
+)
+from gbp_gtsam.scenarios.kinds import PlanningKinds
+from gbp_gtsam.scenarios.links import Links, draw_radios, find_links
+from gbp_gtsam.scenarios.motion import advance_horizons, at_goal, plan_increment
 from gbp_gtsam.scenarios.planner_config import PlannerConfig
-from gbp_gtsam.scenarios.recording import EMPTY, LinkSnapshot, link_snapshot
+from gbp_gtsam.scenarios.recording import EMPTY, link_snapshot
 from gbp_gtsam.scenarios.robots import (
     Robot,
+    check_path,
     horizon_timesteps,
     initial_horizon,
     initial_on_path,
     interpolate,
     step_dts,
 )
-from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngine, noise_levels
-from gbp_gtsam.solvers.graph import FactorGroup, Variables
-from gbp_gtsam.solvers.schedule import schedule
+from gbp_gtsam.scenarios.team_engine import TeamEngine
+from gbp_gtsam.scenarios.world import World
+from gbp_gtsam.solvers.engine import GBPDivergenceError, GBPEngine
 
 Array = np.ndarray
 
-
-@dataclass(frozen=True)
-class SeenInterRobot(FactorKind):
-    """The inter-robot kind linearised at the *other* robot's mean as last received.
-
-    Per-instance params: ``d_safe`` ``()``, ``stale`` ``()`` (bool: the link is down)
-    and ``seen`` ``(4,)``, the other robot's state as last communicated. A stale copy
-    sees the other robot at ``seen`` instead of ``xs[1]`` (its current mean, which an up
-    link hears at every exchange).
-    """
-
-    base: InterRobotFactor = field(default_factory=InterRobotFactor)
-    name: ClassVar[str] = "inter_robot_seen"
-    param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {
-        "d_safe": (),
-        "stale": (),
-        "seen": (4,),
-    }
-
-    @property
-    def dims(self) -> tuple[int, ...]:
-        return self.base.dims
-
-    @property
-    def residual_dim(self) -> int:
-        return self.base.residual_dim
-
-    @staticmethod
-    def other(xs: Sequence[Array], params: Params) -> Array:
-        """The other robot's state ``(B, 4)`` as this copy sees it."""
-        stale = np.asarray(params["stale"], dtype=bool).reshape(-1)
-        if stale.all():
-            return np.asarray(params["seen"], dtype=float)
-        if not stale.any():
-            return np.asarray(xs[1], dtype=float)
-        return np.where(stale[:, None], params["seen"], xs[1])
-
-    def error(self, xs: Sequence[Array], params: Params):
-        return self.base.error((xs[0], self.other(xs, params)), {"d_safe": params["d_safe"]})
-
-    def information(self, params: Params, batch: int) -> Array:
-        return self.base.information(params, batch)
-
-    def skip(self, xs: Sequence[Array], params: Params) -> Array:
-        return self.base.skip((xs[0], self.other(xs, params)), {"d_safe": params["d_safe"]})
-
-    def linearize(self, xs: Sequence[Array], params: Params) -> Linearization:
-        return self.base.linearize((xs[0], self.other(xs, params)), {"d_safe": params["d_safe"]})
-
-    def rank1_potentials(self, xs: Sequence[Array], params: Params):
-        """:meth:`skip` and the rank-1 potentials of :meth:`linearize` from one geometry
-        pass, batch last (the engine's fast path): ``skip`` ``(B,)``, ``η`` ``(8, B)``
-        and the whitened row ``v`` ``(8, B)`` (``Λ = v vᵀ``), the same numbers as
-        :meth:`linearize`'s ``eta`` and ``row``."""
-        base = self.base
-        if base.robust is not None:  # no fused path: the generic one, transposed
-            lin = self.linearize(xs, params)
-            return self.skip(xs, params), lin.eta.T, lin.row.T
-        xa = np.asarray(xs[0], dtype=float)
-        xb = self.other(xs, params)
-        rho, u, d_safe = base.geometry((xa, xb), {"d_safe": params["d_safe"]})
-        B = rho.shape[0]
-        inside = rho < d_safe
-        h = np.where(inside, 1.0 - rho / d_safe, 0.0)
-        g0 = np.where(inside, u[:, 0] / d_safe, 0.0)
-        g1 = np.where(inside, u[:, 1] / d_safe, 0.0)
-        lam_i = 1.0 / base.sigma**2
-        rhs = -(g0 * (xa[:, 0] - xb[:, 0]) + g1 * (xa[:, 1] - xb[:, 1])) - h
-        eta = np.zeros((8, B))
-        row = np.zeros((8, B))
-        sq = np.sqrt(lam_i)
-        for i, gi in ((0, -g0), (1, -g1), (4, g0), (5, g1)):
-            eta[i] = gi * lam_i * rhs
-            row[i] = gi * sq
-        return rho >= d_safe, eta, row
+__all__ = ["Links", "PlannerConfig", "Simulator", "solve_joint"]
 
 
-@dataclass
-class Links:
-    """Ordered robot pairs with an inter-robot factor, sorted by ``(rid_a, rid_b)``.
-
-    ``a``, ``b``: ``(P,)`` robot slots; ``code``: ``(P,)`` ``rid_a * M + rid_b``;
-    ``twin``: ``(P,)`` index of the pair ``(b, a)``; ``up``: ``(P,)`` both radios on.
-    """
-
-    a: Array
-    b: Array
-    code: Array
-    twin: Array
-    up: Array
-
-
-_CODE = 1 << 31
-
-
-
-
-class Simulator:
-    """Distributed GBP planning for a team of robots (see module docstring).
+class Simulator(World):
+    """Distributed GBP planning for a team of robots (see the module docstring).
 
     Args:
         config: the planner's parameters.
         field: optional :class:`DistanceField` of the obstacles.
+        bounds: ``(xmin, xmax, ymin, ymax)`` m of the map, for the guard (default: the
+            field's extent).
     """
 
     def __init__(
@@ -164,12 +67,12 @@ class Simulator:
         field: DistanceField | None = None,
         bounds: tuple[float, float, float, float] | None = None,
     ) -> None:
-        self.cfg = config
-        self.field = field
         if bounds is None and field is not None:
             bounds = tuple(float(v) for v in field.extent)
         #: flags robots whose state is not physical (see :mod:`gbp_gtsam.scenarios.guard`)
-        self.guard = Guard(config.guard_speed_factor, bounds, config.guard_margin)
+        super().__init__(Guard(config.guard_speed_factor, bounds, config.guard_margin))
+        self.cfg = config
+        self.field = field
         self.t0, self.steps = horizon_timesteps(config.radius, config.v_target, config.horizon)
         self.K = int(self.steps.size)
         self.dts = step_dts(self.t0, self.steps)
@@ -177,43 +80,26 @@ class Simulator:
         self.robots: list[Robot] = []
         self.finished: list[Robot] = []
         self._next_rid = 0
-        self.time = 0.0
-        self.step_index = 0
         self._pair_codes = np.zeros(0, dtype=np.int64)  # ordered pairs with a factor
         self.radio = np.ones(0, dtype=bool)
-        #: with ``record_gap``: per timestep the largest |GBP − joint LM optimum| of any
-        #: horizon position (m) and velocity (m/s) component
-        self.gaps: list[float] = []
-        self.gaps_velocity: list[float] = []
-        self.trajectory: list[tuple[float, int, float, float, float, float]] = []
-        self.horizons: list[tuple[float, Array]] = []  # (t, (N, K, 2)) for animations
-        self.links: list[tuple[float, LinkSnapshot]] = []  # per horizons entry, for viewers
         self._snapshot = EMPTY  # the last plan's links and radios (recording.py)
-        self.pose = PoseFactor(sigma=config.sigma_pose)
-        self.dynamics = DynamicsFactor(sigma=config.sigma_dynamics)
-        self.inter = InterRobotFactor(sigma=config.sigma_inter_robot)
-        self.seen_kind = SeenInterRobot(self.inter)
-        self.obstacle = (
-            ObstacleFactor(
-                field,
-                d_o=config.obstacle_distance,
-                sigma=config.sigma_obstacle,
-                offset=config.radius if config.obstacle_from == "edge" else 0.0,
-            )
-            if field is not None
-            else None
-        )
-        self._carry: dict | None = None
-        self._heard: dict | None = None  # receptions left for later (see _solve_gbp)
-        self._engine_rng = np.random.default_rng(0)  # unused: the planner's engine has no dropout
-        self._dyn_block = self._dynamics_block()
-        self._options = EngineOptions(
-            damping=config.damping,
-            relinearize="always",
-            rank_tolerance=config.rank_tolerance,
-        )
-        self.engine: GBPEngine | None = None
-        self.tracking: TrackingFactor | None = None
+        self.kinds = PlanningKinds.from_config(config, field)
+        self.pose = self.kinds.pose
+        self.dynamics = self.kinds.dynamics
+        self.inter = self.kinds.inter
+        self.obstacle = self.kinds.obstacle
+        #: the batched GBP engine of the robots (kept across timesteps)
+        self.team = TeamEngine(config, self.kinds, self.dts)
+
+    @property
+    def engine(self) -> GBPEngine | None:
+        """The batched engine of the last GBP solve (None before it)."""
+        return self.team.engine
+
+    @property
+    def tracking(self) -> TrackingFactor | None:
+        """The tracking factor of the last GBP solve (mode ``pt``), or None."""
+        return self.team.tracking
 
     # -- robots ------------------------------------------------------------------------
     def spawn(
@@ -267,7 +153,7 @@ class Simulator:
                 spawned_at=self.time,
             )
         else:
-            path = _check_path(np.stack([start, goal]) if path is None else path, start, goal)
+            path = check_path(np.stack([start, goal]) if path is None else path, start, goal)
             current, horizon, means, waypoint, seg = initial_on_path(
                 path,
                 self.cfg.v_target,
@@ -291,673 +177,111 @@ class Simulator:
         self.robots.append(rob)
         return rob.rid
 
-    # -- topology ----------------------------------------------------------------------
-    def _links(self) -> Links:
-        """Update the pair set from a KD-tree within ``r_comms`` and this timestep's radios."""
-        N = len(self.robots)
-        rid = np.array([r.rid for r in self.robots], dtype=np.int64)
-        if N < 2:
-            self._pair_codes = np.zeros(0, dtype=np.int64)
-            e = np.zeros(0, dtype=np.int64)
-            return Links(e, e, e, e, np.zeros(0, bool))
-        pos = np.stack([r.state[:2] for r in self.robots])
-        near = cKDTree(pos).query_pairs(self.cfg.r_comms, output_type="ndarray")
-        i, j = near[:, 0], near[:, 1]
-        a = np.concatenate([i, j])
-        b = np.concatenate([j, i])
-        code = rid[a] * _CODE + rid[b]
-        if self.cfg.link_handshake:
-            # a new factor needs a handshake: both radios on; existing ones persist (the
-            # condition is symmetric, so twins stay together)
-            keep = np.isin(code, self._pair_codes) | (self.radio[a] & self.radio[b])
-            a, b, code = a[keep], b[keep], code[keep]
-        order = np.argsort(code)
-        a, b, code = a[order], b[order], code[order]
-        twin = np.searchsorted(code, rid[b] * _CODE + rid[a])
-        self._pair_codes = code
-        return Links(a, b, code, twin, self.radio[a] & self.radio[b])
-
-    # -- engine ------------------------------------------------------------------------
-    def _dynamics_block(self) -> tuple[Array, Array, list[Array]]:
-        """One robot's dynamics potentials ``(8, 8, K-1)`` (and their noise levels): the
-        factors are linear and ``dt`` is fixed, so they are the same every timestep."""
-        K = self.K
-        if K < 2:
-            return np.zeros((8, 8, 0)), np.zeros((8, 0)), [np.zeros(0), np.zeros(0)]
-        zero = np.zeros((K - 1, 4))
-        lin = self.dynamics.linearize((zero, zero), {"dt": self.dts})
-        lam = np.ascontiguousarray(np.moveaxis(lin.lam, 0, -1))
-        eta = np.zeros((8, K - 1))  # J x0 - e(x0) = 0 for e = J x
-        noise = noise_levels(lam, (4, 4))
-        return lam, eta, noise
-
-    def _load_linear(self, eng: GBPEngine, N: int) -> None:
-        """Dynamics potentials without linearising (linear, fixed ``dt``)."""
-        lam, eta, noise = self._dyn_block
-        eng.load_potentials(
-            1, np.tile(lam, (1, 1, N)), np.tile(eta, (1, N)), [np.tile(x, N) for x in noise]
-        )
-
-    def _build(self, links: Links) -> tuple[GBPEngine, Links]:
-        """The engine for the current robots and links, messages carried over, and the
-        links as laid out in its inter-robot group (see :meth:`_slots`).
-
-        While the robots are the same (no spawn, no despawn) the previous engine is
-        kept: its anchors move, and the inter-robot copies of pairs that came or went
-        are redefined in place (every other copy keeps its messages where they are).
-        Otherwise a new engine is built and every surviving factor's messages are
-        copied over.
-        """
-        K, N = self.K, len(self.robots)
-        rid = np.array([r.rid for r in self.robots], dtype=np.int64)
-        means = np.stack([r.mean for r in self.robots]).reshape(N * K, 4)
-        targets = np.stack(
-            [np.stack([r.state for r in self.robots]), np.stack([r.horizon for r in self.robots])],
-            axis=1,
-        ).reshape(2 * N, 4)
-        old = self._carry
-        same = old is not None and np.array_equal(old["rid"], rid)
-        table = self._refit(old["engine"], links, means) if same else None
-        if table is not None:
-            eng = old["engine"]
-        else:
-            table = self._slots(links)
-            inter = self._inter_group(table, means)
-            if same:  # the same robots: only the inter-robot group is rebuilt
-                eng = old["engine"]
-                old_gs, arrays = eng.replace_group(len(eng.groups) - 1, inter)
-                self._carry_links(eng, table, old_gs, arrays[0], old["table"].code)
-            else:
-                eng = self._new_engine(means, targets, inter)
-                self._carry_robots(eng, rid)
-                if self.cfg.warm_start:
-                    self._warm_start(eng, rid)
-                gi = eng.groups[-1]
-                gi.sent[:] = False  # new copies hold no message yet and start silent
-                gi.active[:] = False
-                if old is not None:
-                    o = old["engine"]
-                    arrays = (o.classes[0].msg, o.classes[0].inc)
-                    self._carry_links(eng, table, o.groups[-1], arrays, old["table"].code)
-        edited = None
-        if same:
-            cl = eng.classes[0]
-            cl.mean = np.ascontiguousarray(means.T)
-            cl.pending = np.zeros(N * K, dtype=bool)
-            eng.set_group_params("pose", target=targets)
-            edited = [0, len(eng.groups) - 1]  # the anchors' and the inter-robot messages
-        # a copy whose link is down sees the other robot where it last heard of it
-        eng.set_group_params("inter_robot", stale=np.repeat(~table.up, K - 1))
-        self._reset_anchors(eng)
-        eng.refresh_beliefs(means=False, groups=edited)
-        self._carry = {"engine": eng, "rid": rid, "table": table}
-        return eng, table
-
-    def _slots(self, links: Links) -> Links:
-        """A fresh slot table for ``links``: one slot per ordered pair, then spare free
-        slots (code -1, link up, its own twin) for pairs that come later."""
-        P = links.a.size
-        spare = P // 8 + 8
-        free = np.arange(P, P + spare)
-        z = np.zeros(spare, dtype=np.int64)
-        return Links(
-            np.concatenate([links.a, z]),
-            np.concatenate([links.b, z]),
-            np.concatenate([links.code, z - 1]),
-            np.concatenate([links.twin, free]),
-            np.concatenate([links.up, np.ones(spare, bool)]),
-        )
-
-    def _slot_rows(self, table: Links, slots: Array, means: Array) -> dict:
-        """The inter-robot copies of ``slots`` of ``table``: their rows and definitions
-        (a free slot's copies send nothing and echo themselves)."""
-        K = self.K
-        m = K - 1
-        ks = np.arange(1, K)
-        alive = np.repeat(table.code[slots] >= 0, m)
-        rows = (slots[:, None] * m + ks - 1).ravel()
-        var = np.stack(
-            [table.a[slots, None] * K + ks, table.b[slots, None] * K + ks], axis=-1
-        ).reshape(-1, 2)
-        twin_rows = (table.twin[slots, None] * m + ks - 1).ravel()
-        echo = np.stack([rows * 2, np.where(alive, twin_rows * 2, rows * 2 + 1)], axis=-1)
-        send = np.zeros((rows.size, 2), dtype=bool)
-        send[:, 0] = alive
-        radii = np.array([r.radius for r in self.robots])
-        d_safe = self.inter.safety_distance(
-            radii[table.a[slots]], radii[table.b[slots]], self.cfg.safety_multiplier
-        )
-        return {
-            "rows": rows,
-            "var": var,
-            "send": send,
-            "echo": echo,
-            "params": {
-                "d_safe": np.repeat(d_safe, m),
-                "stale": np.zeros(rows.size, dtype=bool),
-                "seen": np.take(means, var[:, 1], 0),
-            },
-        }
-
-    def _refit(self, eng: GBPEngine, links: Links, means: Array) -> Links | None:
-        """Fit ``links`` into the kept engine's slots: pairs that stay keep theirs, pairs
-        that went free theirs, new pairs take free ones. Returns the new table, or None
-        when the free slots do not suffice (or far outnumber the pairs: time to compact)."""
-        old = self._carry["table"]
-        n_slots = old.code.size
-        alive = old.code >= 0
-        order = np.argsort(old.code)
-        sc = old.code[order]
-        pos = np.minimum(np.searchsorted(sc, links.code), n_slots - 1)
-        found = sc[pos] == links.code if n_slots else np.zeros(links.code.size, bool)
-        slot = np.where(found, order[pos], -1) if n_slots else np.full(links.code.size, -1)
-        gone = alive.copy()
-        gone[slot[found]] = False  # alive slots of pairs that are no longer linked
-        free = np.flatnonzero(~alive | gone)
-        new = np.flatnonzero(~found)
-        if new.size > free.size or free.size - new.size > max(64, links.a.size):
-            return None
-        slot[new] = free[: new.size]
-        code = np.full(n_slots, -1, dtype=np.int64)
-        code[slot] = links.code
-        a, b = old.a.copy(), old.b.copy()
-        a[slot], b[slot] = links.a, links.b
-        twin = np.arange(n_slots)
-        twin[slot] = slot[links.twin]
-        up = np.ones(n_slots, dtype=bool)
-        up[slot] = links.up
-        table = Links(a, b, code, twin, up)
-        gi = eng.groups[-1]
-        # a kept copy whose link is now down uses what it heard last (formed now where
-        # that was left for later at the last external pass)
-        m = self.K - 1
-        stale = slot[np.flatnonzero(found & ~links.up)]
-        if stale.size:
-            rows = (stale[:, None] * m + np.arange(m)).ravel()
-            cl = eng.classes[0]
-            self._keep_received(eng, gi, cl.msg, cl.inc, rows, rows)
-        redo = np.concatenate([np.flatnonzero(gone), slot[new]])
-        if redo.size:
-            d = self._slot_rows(table, redo, means)
-            ir = len(eng.groups) - 1
-            eng.set_group_rows(ir, d["rows"], d["var"], d["send"], d["echo"], d["params"])
-        return table
-
-    def _inter_group(self, table: Links, means: Array) -> FactorGroup:
-        """The inter-robot copies of a slot table (pair-major: copy ``p * (K-1) + k - 1``
-        of slot ``p``)."""
-        d = self._slot_rows(table, np.arange(table.code.size), means)
-        return FactorGroup(
-            "inter_robot",
-            (4, 4),
-            d["var"],
-            kind=self.seen_kind,
-            params=d["params"],
-            send=d["send"],
-            echo=d["echo"],
-            damping=self.cfg.inter_robot_damping,
-        )
-
-    def _new_engine(self, means: Array, targets: Array, inter: FactorGroup) -> GBPEngine:
-        """A fresh engine: variables, the robots' own groups, then ``inter`` (last)."""
-        K, N = self.K, len(self.robots)
-        V = N * K
-        variables = Variables(
-            np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), means
-        )
-        base = np.arange(N)[:, None] * K
-        groups = [
-            FactorGroup(
-                "pose",
-                (4,),
-                (base + np.array([0, K - 1])).reshape(-1, 1),
-                kind=self.pose,
-                params={"target": targets},
-            ),
-            FactorGroup(
-                "dynamics",
-                (4, 4),
-                np.stack([base + np.arange(K - 1), base + np.arange(1, K)], axis=-1).reshape(-1, 2),
-                kind=self.dynamics,
-                params={"dt": np.tile(self.dts, N)},
-            ),
-        ]
-        if self.obstacle is not None:
-            groups.append(
-                FactorGroup(
-                    "obstacle",
-                    (4,),
-                    (base + np.arange(1, K - 1)).reshape(-1, 1),
-                    kind=self.obstacle,
-                    params={},
-                    damping=self.cfg.obstacle_damping,
-                )
-            )
-        if self.cfg.mode == "pt" and K > 2:
-            tracking = self.cfg.tracking_factor([r.path for r in self.robots])
-            self.tracking = tracking
-            groups.append(
-                FactorGroup(
-                    "tracking",
-                    (4,),
-                    (base + np.arange(1, K - 1)).reshape(-1, 1),
-                    kind=tracking,
-                    params={
-                        "path": np.repeat(np.arange(N), K - 2),
-                        "segment": np.concatenate([r.segments[1 : K - 1] for r in self.robots]),
-                    },
-                )
-            )
-        groups.append(inter)
-        eng = GBPEngine(variables, groups, self._options, rng=self._engine_rng)
-        self._load_linear(eng, N)
-        return eng
-
-    def _carry_robots(self, eng: GBPEngine, rid: Array) -> None:
-        """Copy the robots' own factors' messages (all but the anchors, reset later)
-        from the previous engine, for robots present in both."""
-        if self._carry is None:
-            return
-        o = self._carry["engine"]
-        cl, ocl = eng.classes[0], o.classes[0]
-        ir = len(eng.groups) - 1
-        _, new_slot, old_slot = np.intersect1d(rid, self._carry["rid"], return_indices=True)
-        msg_new, msg_old = [], []
-        for g in range(1, ir):
-            per = eng.groups[g].g.size // max(len(rid), 1)
-            j = np.arange(per)
-            nr = (new_slot[:, None] * per + j).ravel()
-            orow = (old_slot[:, None] * per + j).ravel()
-            for s in range(len(eng.groups[g].g.dims)):
-                msg_new.append(eng.groups[g].off[s] + nr)
-                msg_old.append(o.groups[g].off[s] + orow)
-        if msg_new:
-            ni, oi = np.concatenate(msg_new), np.concatenate(msg_old)
-            cl.msg[:, ni] = np.take(ocl.msg, oi, axis=1)
-
-    def _warm_start(self, eng: GBPEngine, rid: Array) -> None:
-        """Give robots new to the engine the exact beliefs of their own anchored chain.
-
-        A new robot's messages start at zero: for its first iterations its middle
-        variables know nothing of its two anchors (information travels one variable per
-        iteration along the chain), and its nonlinear factors (tracking, obstacle,
-        inter-robot), relinearised at every update, then act on beliefs made of their
-        own rank-1 potentials alone and can drive the means anywhere (tens of metres in
-        one iteration, robots at 100+ m/s one timestep after spawning). So, as a robot
-        would on its own hardware before it starts planning, its linear chain (the two
-        pose anchors and the dynamics factors) is solved first: ``K - 1`` iterations of
-        GBP on that tree give its exact marginals. Those dynamics messages and means
-        are loaded for the new robots; every other factor starts as before.
-        """
-        if self.K < 2:
-            return
-        known = self._carry["rid"] if self._carry is not None else np.zeros(0, np.int64)
-        new = np.flatnonzero(~np.isin(rid, known))
-        if new.size == 0:
-            return
-        K, n = self.K, new.size
-        V = n * K
-        cl = eng.classes[0]
-        var = (new[:, None] * K + np.arange(K)).ravel()
-        start = np.ascontiguousarray(cl.mean[:, var].T)
-        base = np.arange(n)[:, None] * K
-        targets = eng.group_params("pose")["target"].reshape(-1, 2, 4)[new].reshape(2 * n, 4)
-        chain = GBPEngine(
-            Variables(np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), start),
-            [
-                FactorGroup(
-                    "pose",
-                    (4,),
-                    (base + np.array([0, K - 1])).reshape(-1, 1),
-                    kind=self.pose,
-                    params={"target": targets},
-                ),
-                FactorGroup(
-                    "dynamics",
-                    (4, 4),
-                    np.stack([base + np.arange(K - 1), base + np.arange(1, K)], axis=-1).reshape(
-                        -1, 2
-                    ),
-                    kind=self.dynamics,
-                    params={"dt": np.tile(self.dts, n)},
-                ),
-            ],
-            self._options,
-            rng=self._engine_rng,
-        )
-        self._load_linear(chain, n)
-        self._reset_anchors(chain)
-        chain.refresh_beliefs(means=False)
-        for _ in range(K - 1):  # the chain's diameter: exact on a tree
-            chain.iterate(means=False)
-        ccl = chain.classes[0]
-        dg, cdg = eng.groups[1], chain.groups[1]
-        rows = (new[:, None] * (K - 1) + np.arange(K - 1)).ravel()
-        for s in (0, 1):
-            cl.msg[:, dg.off[s] + rows] = ccl.msg[:, cdg.off[s] : cdg.off[s] + rows.size]
-        mean = ccl.mean
-        cl.mean[:, var] = mean
-        for j, slot in enumerate(new):
-            self.robots[slot].mean = np.ascontiguousarray(mean[:, j * K : (j + 1) * K].T)
-
-    def _carry_links(
-        self,
-        eng: GBPEngine,
-        links: Links,
-        ogi: object,
-        arrays: tuple[Array, Array],
-        old_code: Array,
-    ) -> None:
-        """Copy the surviving inter-robot copies' state from the previous group ``ogi``
-        (its class arrays ``(msg, inc)``): messages of copies that hold one, incoming
-        messages of copies whose link is now down (an up copy receives before it sends),
-        the stale views, and which copies are silent (all new copies are)."""
-        cl = eng.classes[0]
-        gi = eng.groups[-1]
-        gi.sent[:] = False
-        gi.active[:] = False
-        msg, inc = arrays
-        live = np.flatnonzero(links.code >= 0)
-        _, nr_pair, or_pair = np.intersect1d(links.code[live], old_code, return_indices=True)
-        nr_pair = live[nr_pair]
-        m = self.K - 1
-        j = np.arange(m)
-        nr = (nr_pair[:, None] * m + j).ravel()
-        orow = (or_pair[:, None] * m + j).ravel()
-        # slot 1 never sends, and a copy that has not sent holds a zero message
-        held = ogi.sent[orow]
-        cl.msg[:, gi.off[0] + nr[held]] = np.take(msg, ogi.off[0] + orow[held], axis=1)
-        stale = ~np.repeat(links.up, m)[nr]
-        if stale.any():
-            self._keep_received(eng, ogi, msg, inc, orow[stale], nr[stale])
-        gi.sent[nr] = ogi.sent[orow]
-        gi.active[nr] = ogi.active[orow]
-        gi.silent[nr] = ogi.silent[orow]
-
-    def _keep_received(
-        self, eng: GBPEngine, ogi: object, msg: Array, inc: Array, old: Array, new: Array
-    ) -> None:
-        """Copies ``new`` of the engine's inter-robot group keep what copies ``old`` of
-        ``ogi`` last received (see :meth:`_received`): a down link uses it stale."""
-        x, seen = self._received(ogi, msg, inc, old)
-        eng.set_incoming("inter_robot", 1, new, x)
-        eng.set_group_params("inter_robot", new, seen=seen)
-
-    def _received(self, ogi: object, msg: Array, inc: Array, rows: Array) -> tuple[Array, Array]:
-        """What copies ``rows`` of the previous inter-robot group ``ogi`` last received:
-        incoming messages ``(T + d, n)`` and views of the other robot ``(n, 4)``, those
-        left for later at the last external pass (see ``_solve_gbp``) formed now from
-        its snapshot (the twin's message has not changed since: only internal passes
-        followed)."""
-        x = np.take(inc, ogi.off[1] + rows, axis=1)
-        seen = np.take(ogi.params["seen"], rows, axis=0)
-        heard = self._heard
-        if heard is not None and heard["group"] is ogi:
-            late = np.flatnonzero(heard["lazy"][rows])
-            if late.size:
-                r = rows[late]
-                other = ogi.g.var[r, 1]  # variable ids are their class columns
-                x[:, late] = np.take(heard["bel"], other, axis=1) - np.take(
-                    msg, ogi.off[0] + ogi.g.echo[r, 1] // 2, axis=1
-                )
-            # every up link heard the other robot's mean at the last external pass
-            up = np.flatnonzero(heard["up"][rows])
-            if up.size:
-                seen[up] = np.take(heard["mean"], ogi.g.var[rows[up], 1], axis=1).T
-        return x, seen
-
-    @property
-    def inter_robot_copies(self) -> int:
-        """How many inter-robot factor copies the current engine holds (one per ordered
-        pair of linked robots per horizon step; free slots not counted)."""
-        if self.engine is None:
-            return 0
-        return int(self.engine.groups[-1].g.send[:, 0].sum())
-
-    def received(self) -> tuple[Array, Array]:
-        """Per inter-robot copy of the current engine, what it last received: incoming
-        messages ``(T + d, n)`` (packed precision rows, then information rows) and its
-        view of the other robot ``(n, 4)``. A copy's link uses these while it is down."""
-        eng = self.engine
-        gi = eng.groups[-1]
-        cl = eng.classes[0]
-        return self._received(gi, cl.msg, cl.inc, np.arange(gi.g.size))
-
-    def _reset_anchors(self, eng: GBPEngine) -> None:
-        """Pose anchors' potentials and messages at their new targets (a unary message
-        needs no input: it is the potential)."""
-        cl = eng.classes[0]
-        pg = eng.groups[0]
-        lam_p = 1.0 / self.cfg.sigma_pose**2
-        lam = np.zeros((4, 4, pg.g.size))
-        lam[np.arange(4), np.arange(4)] = lam_p
-        eng.load_potentials(0, lam, lam_p * eng.group_params(0)["target"].T)
-        idx = pg.off[0] + np.arange(pg.g.size)
-        cl.msg_lam[:, idx] = np.where(cl.iu == cl.ju, lam_p, 0.0)[:, None]  # packed lam_p I
-        cl.msg_eta[:, idx] = lam_p * eng.group_params(0)["target"].T
-
     # -- one timestep ------------------------------------------------------------------
-    def _solve_gbp(self, links: Links) -> Array:
-        """Run the schedule on the batched engine; returns means ``(N, K, 4)``.
+    def step(self) -> None:
+        """Advance the simulation by ``dt``: :meth:`plan`, move the robots, record."""
+        self.plan()
+        self._advance()
+        self.time += self.cfg.dt
+        self.step_index += 1
+        self.record()
 
-        In an external pass only the *candidate* inter-robot copies update: those
-        whose robots are within ``d_safe`` (checked here straight from the positions,
-        with a hair of margin; the kind's own skip test then decides exactly) and
-        those that still hold a non-zero message (which a skipped factor clears).
-        Every other copy is skipped and already sends zero, so it has nothing to do
-        until the timestep's last external iteration, where every up link receives
-        (its incoming message and its view of the other robot are brought up to date:
-        what a link keeps while its radios are down). A non-candidate's reception is
-        formed only if its link goes down (from a snapshot of that pass, see
-        :meth:`_received`); an up copy sees the other robot's current mean.
-        """
-        eng, links = self._build(links)  # links: as laid out in the engine's slots
-        self.engine = eng
-        ir = len(eng.groups) - 1
-        gi = eng.groups[ir]
-        P = gi.g.size
-        cl = eng.classes[0]
-        down = ~np.repeat(links.up, self.K - 1)
-        any_down = bool(down.any())
-        refresh_map = None
-        if any_down:
-            refresh = np.ones(cl.target.size, dtype=bool)
-            refresh[gi.off[1] + np.flatnonzero(down)] = False
-            refresh_map = {0: refresh}
-        seen = eng.group_params(ir)["seen"]
-        twin = gi.g.echo[:, 1] // 2  # the copy whose message forms a copy's incoming one
-        self._heard = None
-        reach2 = (eng.group_params(ir)["d_safe"] * (1.0 + 1e-9)) ** 2
-        reach2[~np.repeat(links.code >= 0, self.K - 1)] = -1.0  # free slots: never near
-        near = _NearCopies(
-            len(self.robots), self.K, links.a, links.b, reach2, ~links.up, seen
-        )
+    def current_links(self) -> Links:
+        """This timestep's links from the robots' positions and :attr:`radio` (a new pair
+        needs both radios on when ``link_handshake`` is set; see :func:`find_links`)."""
+        if len(self.robots) < 2:
+            self._pair_codes = np.zeros(0, dtype=np.int64)
+        rid = np.array([r.rid for r in self.robots], dtype=np.int64)
+        pos = np.stack([r.state[:2] for r in self.robots]) if self.robots else np.zeros((0, 2))
+        existing = self._pair_codes if self.cfg.link_handshake else None
+        links = find_links(pos, rid, self.cfg.r_comms, self.radio, existing)
+        if len(self.robots) >= 2:
+            self._pair_codes = links.code
+        return links
+
+    def radios(self, n: int) -> Array:
+        """This timestep's radios ``(n,)`` (True = on), drawn with the communication failure
+        rate γ from the simulator's generator (see :func:`draw_radios`)."""
         cfg = self.cfg
-        internal, external = schedule(
-            cfg.schedule, cfg.internal_iterations, cfg.external_iterations
-        )
-        # internal passes: the pose anchors' messages are their (fixed) potentials, set
-        # by the carry-over, so they have nothing to recompute; gbpplanner's external
-        # passes update the robots' own factors too (external_updates = "all")
-        pose_off = {0: np.zeros(eng.groups[0].g.size, bool)}
-        every = self.cfg.external_updates == "all"
-        none_int = (
-            pose_off if every else {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
-        )
-        none_ext = {**pose_off, ir: np.zeros(P, bool)}
-        delayed = self._tracking_delayed(eng)
-        freeze = down if self.cfg.down_link == "freeze" and any_down else None
-        last_ext = int(np.flatnonzero(external)[-1]) if np.any(external) else -1
-        for it, (run_i, run_e) in enumerate(zip(internal, external, strict=True)):
-            if run_i:
-                eng.iterate(update={**none_ext, **delayed()}, means=False)
-            if not run_e:
-                continue
-            mean = cl.mean
-            own = {**none_int, **delayed()} if every else none_int
-            if P == 0:
-                eng.iterate(update={**own, ir: gi.sent.copy()}, receive_all=True)
-                continue
-            cand = gi.sent.copy()
-            cand[near.within(mean)] = True
-            if freeze is not None:  # gbpplanner: a factor across a down link does not update
-                cand &= ~freeze
-            last = it == last_ext
-            if last:
-                # every up link receives now; a non-candidate's reception is only used
-                # if its link goes down, so it is left for then (_carry_links) from a
-                # snapshot of the beliefs and means, except where the twin is about to
-                # send (its message changes in this iteration)
-                lazy = ~cand & ~down & gi.g.send[:, 0]  # (free slots hear nothing)
-                eager = lazy & cand[twin]
-                if eager.any():
-                    eng.refresh_incoming(ir, np.flatnonzero(eager), refresh_map)
-                    lazy &= ~eager
-                self._heard = {
-                    "group": gi,
-                    "bel": cl.bel.copy(),
-                    "mean": mean.copy(),
-                    "lazy": lazy,
-                    "up": ~down & gi.g.send[:, 0],  # the live copies that heard
-                }
-            eng.iterate(
-                update={**own, ir: cand},
-                refresh=refresh_map,
-                receive_all=last,
-                means=False,
-                keep_incoming=last,  # a copy reads what it received only once down
-            )
-        return cl.mean.T.reshape(len(self.robots), self.K, 4).copy()
-
-    def _tracking_delayed(self, eng: GBPEngine):
-        """A callable giving, before each internal pass, the tracking group's update mask
-        with the rows of robots younger than ``tracking_delay`` internal iterations off
-        (``{}`` when none is), and counting the pass for every robot."""
-        if self.cfg.mode != "pt" or self.K <= 2:
-            return dict
-        ti = self._group_index("tracking")
-        age = np.array([r.iterations for r in self.robots], dtype=np.int64)
-        delay = self.cfg.tracking_delay
-        per = self.K - 2
-
-        def mask() -> dict:
-            young = age < delay
-            for r in self.robots:
-                r.iterations += 1
-            age[:] += 1
-            if not young.any():
-                return {}
-            return {ti: np.repeat(~young, per)}
-
-        return mask
+        return draw_radios(self.rng, n, cfg.comms_failure, cfg.comms_failure_model)
 
     def plan(self) -> None:
         """This timestep's solve (radios, links, GBP or LM); sets every robot's ``mean``."""
         cfg = self.cfg
         N = len(self.robots)
-        self.radio = self._radios(N)
-        links = self._links()
+        self.radio = self.radios(N)
+        links = self.current_links()
         rid = np.array([r.rid for r in self.robots])
         self._snapshot = link_snapshot(rid, links.a, links.b, links.up, self.radio)
         if not N:
             return
         if cfg.solver == "gbp":
-            try:
-                means = self._solve_timestep(links)
-            except GBPDivergenceError as exc:
-                slots = sorted({int(k) // self.K for k in exc.keys if 0 <= k < N * self.K})
-                rids = np.array([self.robots[i].rid for i in slots], dtype=np.int64)
-                states = np.full((rids.size, 4), np.nan)
-                self.guard.check(self.time, rids, states, np.full((rids.size, 1, 4), np.nan), 1.0)
-                raise RunDivergedError(
-                    f"GBP diverged at t = {self.time:g} s (robots {rids.tolist()}): {exc}",
-                    rids=tuple(rids.tolist()),
-                    time=self.time,
-                ) from exc
+            means = self._solve_guarded(links)
         else:
             graph, values = self.joint_graph()
-            means = self._means_from_values(solve_joint(graph, values))
-        if cfg.mode == "pt" and cfg.solver == "gbp" and self.engine is not None and self.K > 2:
-            # the segments GBP ended the timestep with (the joint graph below uses them)
-            seg = self.engine.group_params("tracking")["segment"]
-            seg = np.asarray(seg).reshape(N, self.K - 2)
+            means = self.means_from_values(solve_joint(graph, values))
+        seg = self.team.segments() if cfg.solver == "gbp" else None
+        if seg is not None:  # the segments GBP ended the timestep with (the joint graph uses them)
             for r, row in zip(self.robots, seg, strict=True):
                 r.segments[1 : self.K - 1] = row
         if cfg.record_gap:
             graph, values = self.joint_graph(means)
-            ref = self._means_from_values(solve_joint(graph, values))
+            ref = self.means_from_values(solve_joint(graph, values))
             diff = np.abs(ref - means)
             self.gaps.append(float(diff[:, :, :2].max()))
             self.gaps_velocity.append(float(diff[:, :, 2:].max()))
         for r, mu in zip(self.robots, means, strict=True):
             r.mean = mu
 
-    def _radios(self, N: int) -> Array:
-        """This timestep's radios ``(N,)`` (True = on): each off with probability γ
-        ("bernoulli"), or exactly ``round(γ N)`` of them, chosen at random ("exact")."""
-        gamma = self.cfg.comms_failure
-        if gamma <= 0 or N == 0:
-            return np.ones(N, bool)
-        if self.cfg.comms_failure_model == "bernoulli":
-            return self.rng.random(N) >= gamma
-        on = np.ones(N, bool)
-        on[self.rng.permutation(N)[: int(round(gamma * N))]] = False
-        return on
+    def _solve_guarded(self, links: Links) -> Array:
+        """:meth:`solve_timestep`; a GBP divergence flags its robots and stops the run
+        (:class:`RunDivergedError`)."""
+        N = len(self.robots)
+        try:
+            return self.solve_timestep(links)
+        except GBPDivergenceError as exc:
+            slots = sorted({int(k) // self.K for k in exc.keys if 0 <= k < N * self.K})
+            rids = np.array([self.robots[i].rid for i in slots], dtype=np.int64)
+            states = np.full((rids.size, 4), np.nan)
+            self.guard.check(self.time, rids, states, np.full((rids.size, 1, 4), np.nan), 1.0)
+            raise RunDivergedError(
+                f"GBP diverged at t = {self.time:g} s (robots {rids.tolist()}): {exc}",
+                rids=tuple(rids.tolist()),
+                time=self.time,
+            ) from exc
 
-    def _group_index(self, label: str) -> int:
-        for i, gs in enumerate(self.engine.groups):
-            if gs.g.label == label:
-                return i
-        raise KeyError(label)
+    def solve_timestep(self, links: Links) -> Array:
+        """The distributed solve of one timestep: the robots' means ``(N, K, 4)``.
 
-    def step(self) -> None:
-        """Advance the simulation by ``dt``: :meth:`plan`, then move the robots."""
-        self.plan()
-        self._advance()
-        self.time += self.cfg.dt
-        self.step_index += 1
-        self._record()
-
-    def _solve_timestep(self, links: Links) -> Array:
-        """Hook: the distributed solve of one timestep, means ``(N, K, 4)``."""
-        return self._solve_gbp(links)
+        The batched engine here (:class:`TeamEngine`); a runtime that plans each robot on
+        its own overrides this and keeps the rest of the world."""
+        return self.team.solve(self.robots, links)
 
     def _advance(self) -> None:
+        """Move every robot along its plan and its horizon toward its waypoint; check the
+        guard; mark arrivals (and drop arrived robots with ``despawn``)."""
         cfg = self.cfg
         robots = self.robots
         if not robots:
             return
-        # all robots at once (rows of (N, .) arrays), then the per-robot bookkeeping
         means = np.stack([r.mean for r in robots])
-        state = np.stack([r.state for r in robots]) + self._plan_increment(means)
+        increment = plan_increment(means, self.t0 * self.steps, cfg.dt, cfg.motion)
+        state = np.stack([r.state for r in robots]) + increment
         hor = np.stack([r.horizon[:2] for r in robots])
         target = np.stack([r.goal if r.path is None else r.path[r.waypoint] for r in robots])
-        d = target - hor
-        dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-        if cfg.horizon_speed == "arrive":
-            speed = np.minimum(cfg.v_target, dist / cfg.dt)
-        else:  # the references: min(v, distance), a first-order approach within v metres
-            speed = np.minimum(cfg.v_target, dist)
-        far = dist > 1e-12
-        u = np.where(far[:, None], d / np.where(far, dist, 1.0)[:, None], 0.0)
-        step = u * speed[:, None] * cfg.dt
-        if cfg.horizon_leash > 0:
-            # the horizon waits while it is more than the leash ahead of the robot
-            lead = hor - state[:, :2]
-            held = lead[:, 0] ** 2 + lead[:, 1] ** 2 > (
-                cfg.horizon_leash * cfg.v_target * cfg.horizon
-            ) ** 2
-            step[held] = 0.0
-        new_hor = np.concatenate([hor + step, u * speed[:, None]], 1)
-        self.guard.check(
-            self.time + cfg.dt, [r.rid for r in robots], state, means, cfg.v_target
+        new_hor = advance_horizons(
+            hor,
+            target,
+            state,
+            v_target=cfg.v_target,
+            dt=cfg.dt,
+            horizon_speed=cfg.horizon_speed,
+            leash=cfg.horizon_leash,
+            horizon_s=cfg.horizon,
         )
-        goal = np.stack([r.goal for r in robots])
-        g = goal - state[:, :2]
-        tol = (
-            np.array([r.radius for r in robots]) if cfg.arrive_tol is None else cfg.arrive_tol
-        )
-        at_goal = np.sqrt(g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1]) < tol
+        self.guard.check(self.time + cfg.dt, [r.rid for r in robots], state, means, cfg.v_target)
+        tol = np.array([r.radius for r in robots]) if cfg.arrive_tol is None else cfg.arrive_tol
+        arrived = at_goal(state, np.stack([r.goal for r in robots]), tol)
         keep = []
         for i, r in enumerate(robots):
             r.state = state[i]
@@ -965,7 +289,7 @@ class Simulator:
             if r.path is not None and r.waypoint < len(r.path) - 1:
                 if np.linalg.norm(r.path[r.waypoint] - r.horizon[:2]) < cfg.waypoint_threshold:
                     r.waypoint += 1
-            if not r.arrived and at_goal[i]:
+            if not r.arrived and arrived[i]:
                 r.arrived = True
                 r.arrived_at = round(self.time + cfg.dt, 9)
             if r.arrived and cfg.despawn:
@@ -974,28 +298,12 @@ class Simulator:
                 keep.append(r)
         self.robots = keep
 
-    def _plan_increment(self, means: Array) -> Array:
-        """How far each robot moves in one timestep: its plan ``means`` ``(N, K, 4)``
-        interpolated at ``dt`` seconds ahead, minus the plan's start, ``(N, 4)``.
-
-        Within the first gap (``dt <= t_1``) this is the references' update
-        ``(dt / t_1)·(μ_1 − μ_0)``; a longer timestep follows the plan through the
-        later variables instead of extrapolating the first step (which is unstable:
-        ``dt / t0`` times the first increment).
-        """
-        times = self.t0 * self.steps
-        dt = self.cfg.dt
-        if self.cfg.motion == "first_step":
-            return (dt / times[1]) * (means[:, 1] - means[:, 0])
-        k = int(np.clip(np.searchsorted(times, dt, side="right") - 1, 0, self.K - 2))
-        w = (dt - times[k]) / (times[k + 1] - times[k])
-        return (1.0 - w) * means[:, k] + w * means[:, k + 1] - means[:, 0]
-
-    def _record(self) -> None:
-        t = round(self.time, 9)
-        for r in self.robots:
-            self.trajectory.append((t, r.rid, *map(float, r.state)))
+    def record(self) -> None:
+        """Record the robots' states, and their horizons and links for animations and the
+        viewer."""
+        super().record()
         if self.robots:
+            t = round(self.time, 9)
             self.horizons.append(
                 (
                     t,
@@ -1005,150 +313,32 @@ class Simulator:
             )
             self.links.append((t, self._snapshot))
 
-    def run(self, steps: int, progress: object | None = None) -> None:
-        """Run ``steps`` timesteps, or until every robot has arrived."""
-        if not self.trajectory:
-            self._record()
-        for n in range(steps):
-            self.step()
-            if progress is not None:
-                progress(n + 1, steps)
-            if all(r.arrived for r in self.robots):
-                break
+    # -- what the engine holds ---------------------------------------------------------
+    @property
+    def inter_robot_copies(self) -> int:
+        """How many inter-robot factor copies the current engine holds (one per ordered
+        pair of linked robots per horizon step; free slots not counted)."""
+        return self.team.inter_robot_copies
+
+    def received(self) -> tuple[Array, Array]:
+        """Per inter-robot copy of the current engine, what it last received: incoming
+        messages ``(T + d, n)`` (packed precision rows, then information rows) and its
+        view of the other robot ``(n, 4)``. A copy's link uses these while it is down."""
+        return self.team.received()
 
     # -- centralised reference ---------------------------------------------------------
     def key(self, slot: int, k: int) -> int:
         """GTSAM key of variable ``k`` of the robot in ``slot`` (``rid * K + k``)."""
-        return int(self.robots[slot].rid * self.K + k)
+        return variable_key(self.robots[slot].rid, k, self.K)
 
     def joint_graph(
         self, means: Array | None = None
     ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
-        """The joint graph of all robots (one inter-robot factor per pair per k).
+        """The joint graph of all robots (see :func:`~gbp_gtsam.scenarios.joint_graph.joint_graph`);
+        ``means`` ``(N, K, 4)`` (default: the robots' current estimates) are the initial
+        values."""
+        return joint_graph(self.robots, self.cfg, self.kinds, self.dts, means)
 
-        Pairs are those within ``r_comms`` now; ``means`` ``(N, K, 4)`` (default: the
-        robots' current estimates) are the initial values.
-        """
-        K = self.K
-        graph = gtsam.NonlinearFactorGraph()
-        values = gtsam.Values()
-        tracking = None
-        if self.cfg.mode == "pt" and K > 2 and self.robots:
-            # the exact Jacobian: LM needs the derivative of h (GBP with the paper's
-            # Jacobian, eq. 5, has a fixed point that is not an optimum of this cost)
-            tracking = self.cfg.tracking_factor(
-                [r.path for r in self.robots],
-                jacobian="exact",
-                switch=TrackingFactor.switch,  # segments are fixed here: the factor's default
-            )
-        for i, r in enumerate(self.robots):
-            mu = r.mean if means is None else means[i]
-            for k in range(K):
-                values.insert(self.key(i, k), np.asarray(mu[k], dtype=float))
-            graph.add(self.pose.custom_factor([self.key(i, 0)], target=r.state))
-            graph.add(self.pose.custom_factor([self.key(i, K - 1)], target=r.horizon))
-            for k in range(K - 1):
-                graph.add(
-                    self.dynamics.custom_factor(
-                        [self.key(i, k), self.key(i, k + 1)], dt=np.float64(self.dts[k])
-                    )
-                )
-            if self.obstacle is not None:
-                for k in range(1, K - 1):
-                    graph.add(self.obstacle.custom_factor([self.key(i, k)]))
-            if tracking is not None:
-                for k in range(1, K - 1):
-                    graph.add(
-                        tracking.custom_factor(
-                            [self.key(i, k)], path=np.int64(i), segment=np.int64(r.segments[k])
-                        )
-                    )
-        if len(self.robots) > 1:
-            pos = np.stack([r.state[:2] for r in self.robots])
-            for i, j in cKDTree(pos).query_pairs(self.cfg.r_comms):
-                ds = self.inter.safety_distance(
-                    self.robots[i].radius, self.robots[j].radius, self.cfg.safety_multiplier
-                )
-                for k in range(1, K):
-                    graph.add(
-                        self.inter.custom_factor(
-                            [self.key(i, k), self.key(j, k)], d_safe=np.float64(ds)
-                        )
-                    )
-        return graph, values
-
-    def _means_from_values(self, values: gtsam.Values) -> Array:
-        return np.stack(
-            [
-                np.stack([values.atVector(self.key(i, k)) for k in range(self.K)])
-                for i in range(len(self.robots))
-            ]
-        )
-
-
-class _NearCopies:
-    """The inter-robot copies within reach (``d_safe`` with a hair of margin) at given means.
-
-    Copies are stored pair-major (copy ``p * m + k - 1`` pairs variable ``k`` of robots
-    ``la[p]`` and ``lb[p]``), so the test gathers whole robot rows (``np.take`` along
-    the robot axis is ~5x faster than a gather per copy). A down link's other end is
-    where it was last heard of (``seen``), fixed for the timestep.
-    """
-
-    def __init__(
-        self, N: int, K: int, la: Array, lb: Array, reach2: Array, down: Array, seen: Array
-    ) -> None:
-        self.N, self.K, self.la, self.lb = N, K, la, lb
-        m = K - 1
-        self.reach2 = reach2.reshape(la.size, m)
-        self.down = np.flatnonzero(down)  # pairs whose link is down
-        self.seen_xy = seen.reshape(la.size, m, 4)[self.down, :, :2].transpose(2, 0, 1).copy()
-
-    def within(self, mean: Array) -> Array:
-        """Indices of the copies within reach at ``mean`` ``(4, V)``."""
-        X = mean[0].reshape(self.N, self.K)[:, 1:]
-        Y = mean[1].reshape(self.N, self.K)[:, 1:]
-        dx = np.take(X, self.la, 0)
-        dy = np.take(Y, self.la, 0)
-        if self.down.size:  # the other end where it was heard of (rows of a down pair)
-            bx, by = np.take(X, self.lb, 0), np.take(Y, self.lb, 0)
-            bx[self.down], by[self.down] = self.seen_xy[0], self.seen_xy[1]
-            dx -= bx
-            dy -= by
-        else:
-            dx -= np.take(X, self.lb, 0)
-            dy -= np.take(Y, self.lb, 0)
-        dx *= dx
-        dy *= dy
-        dx += dy
-        return np.flatnonzero(dx < self.reach2)
-
-
-def _check_path(path: Array, start: Array, goal: Array) -> Array:
-    """A validated ``(n, 2)`` global path from ``start`` to ``goal``."""
-    path = np.asarray(path, dtype=float)
-    if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] < 2:
-        raise ValueError(f"a global path must be (n >= 2, 2), got shape {path.shape}")
-    if not np.all(np.isfinite(path)):
-        raise ValueError("a global path must be finite")
-    if np.linalg.norm(path[0] - start) > 1e-6 or np.linalg.norm(path[-1] - goal) > 1e-6:
-        raise ValueError(
-            f"a global path must run from the start {start.tolist()} to the goal "
-            f"{goal.tolist()}, got {path[0].tolist()} ... {path[-1].tolist()}"
-        )
-    keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-9])
-    return path[keep] if keep.sum() >= 2 else np.stack([start, goal])
-
-
-def solve_joint(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values) -> gtsam.Values:
-    """The centralised optimum of a joint graph by :func:`~gbp_gtsam.solvers.solve_lm`.
-
-    Factor kinds are linearised in batches; no marginals; the information check is off
-    (velocities of a stopped robot may be unconstrained by anything but its anchors).
-    """
-    from gbp_gtsam.solvers.lm import LMConfig, solve_lm
-
-    config = LMConfig(
-        max_iterations=200, marginals=False, check_information=False, check_jacobians=False
-    )
-    return solve_lm(graph, initial, config).values
+    def means_from_values(self, values: gtsam.Values) -> Array:
+        """The robots' horizon means ``(N, K, 4)`` read from ``values``."""
+        return means_from_values(values, self.robots, self.K)

@@ -70,7 +70,7 @@ class ReferenceSimulator(Simulator):
         super().__init__(*args, **kwargs)
         self.ref: dict[int, RefRobot] = {}
 
-    def _solve_timestep(self, links: Links) -> np.ndarray:
+    def solve_timestep(self, links: Links) -> np.ndarray:
         K = self.K
         rob = {r.rid: r for r in self.robots}
         for rid in list(self.ref):

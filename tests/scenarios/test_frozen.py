@@ -32,7 +32,7 @@ def _circle():
 def _state(name, steps, **kw):
     runner = ScenarioRunner(load_scenario(name).replace(**kw), tracking_jacobian="exact")
     runner._spawn_due()
-    runner.sim._record()
+    runner.sim.record()
     for _ in range(steps):
         runner.sim.step()
         runner._spawn_due()

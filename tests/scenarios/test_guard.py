@@ -36,7 +36,7 @@ def _drive(scenario, steps, **planner):
     variable (m/s), and the runner."""
     run = ScenarioRunner(scenario, **planner)
     run._spawn_due()
-    run.sim._record()
+    run.sim.record()
     state = plan = 0.0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RobotStateWarning)
@@ -178,14 +178,14 @@ def test_gbp_divergence_stops_the_run_and_keeps_what_was_simulated(monkeypatch):
     from gbp_gtsam.solvers.engine import GBPDivergenceError
 
     sc = load_scenario("junction").replace(robots__count=3, duration=5.0)
-    orig = simmod.Simulator._solve_timestep
+    orig = simmod.Simulator.solve_timestep
 
     def failing(self, links):
         if self.step_index == 7:
             raise GBPDivergenceError("mean of 5 became non-finite", keys=(5,))
         return orig(self, links)
 
-    monkeypatch.setattr(simmod.Simulator, "_solve_timestep", failing)
+    monkeypatch.setattr(simmod.Simulator, "solve_timestep", failing)
     with pytest.warns(RobotStateWarning, match="not finite"):
         m = run_scenario(sc, None, progress=False, plots=False)
     assert m["outcome"] == "diverged" and "t = 0.7" in m["error"]

@@ -85,10 +85,10 @@ def test_exact_comms_failure_switches_off_round_gamma_n_radios():
     sim = Simulator(
         PlannerConfig.gbpplanner_circle(comms_failure=0.3, comms_failure_model="exact", seed=1)
     )
-    counts = [int((~sim._radios(10)).sum()) for _ in range(50)]
+    counts = [int((~sim.radios(10)).sum()) for _ in range(50)]
     assert set(counts) == {3}
     bern = Simulator(PlannerConfig.gbpplanner_circle(comms_failure=0.3, seed=1))
-    assert len({int((~bern._radios(10)).sum()) for _ in range(50)}) > 1
+    assert len({int((~bern.radios(10)).sum()) for _ in range(50)}) > 1
 
 
 def test_start_at_rest_and_horizon_speed():

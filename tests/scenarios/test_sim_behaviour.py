@@ -80,8 +80,8 @@ def test_gbp_fixed_point_matches_joint_lm():
     sim.spawn([0.0, -2.5], [0.0, 4])
     sim.plan()  # one timestep of many iterations, anchors fixed: a static problem
     graph, values = sim.joint_graph(np.stack([r.mean for r in sim.robots]))
-    gbp = sim._means_from_values(values)
-    lm = sim._means_from_values(solve_joint(graph, values))
+    gbp = sim.means_from_values(values)
+    lm = sim.means_from_values(solve_joint(graph, values))
     assert sim.engine.groups[-1].active.any()
     assert np.abs(gbp - lm).max() < 1e-4
 

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
+from gbp_gtsam.scenarios.team_engine import TeamEngine
 
 from .reference_robots import ReferenceSimulator
 
@@ -42,7 +43,7 @@ def test_rebuilt_inter_robot_group_equals_reference(monkeypatch, gamma):
     or is compacted) gives the reference's numbers too."""
     kw = dict(comms_failure=gamma, schedule="interleave-evenly", seed=5)
     a, b = crowd(Simulator, **kw), crowd(ReferenceSimulator, **kw)
-    monkeypatch.setattr(Simulator, "_refit", lambda self, eng, links, means: None)
+    monkeypatch.setattr(TeamEngine, "_refit", lambda self, eng, links, means: None)
     for _ in range(10):
         a.step()
         b.step()

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gbp_gtsam.factors import InterRobotFactor
+from gbp_gtsam.factors import InterRobotFactor, SeenInterRobot
 from gbp_gtsam.gaussian import schur_rows
-from gbp_gtsam.scenarios.simulator import SeenInterRobot
 
 
 def test_seen_rank1_potentials_match_linearize():

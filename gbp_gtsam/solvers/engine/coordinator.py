@@ -418,6 +418,57 @@ class GBPEngine:
             )
         cl.inc[:, idx] = msgs
 
+    # -- outgoing messages --------------------------------------------------------------
+    def messages(self, group: GroupRef, slot: int, rows: AnyArray | None = None) -> FloatArray:
+        """The messages factors ``rows`` (default all) of ``group`` last sent on ``slot``:
+        ``(T + d, n)`` (packed precision rows, then information rows), a copy."""
+        gs = self.group(group)
+        cl = self.classes[gs.cls[slot]]
+        idx = np.arange(gs.g.size) if rows is None else np.asarray(rows, dtype=np.int64)
+        out: FloatArray = np.take(cl.msg, gs.off[slot] + idx, axis=1)
+        return out
+
+    def set_messages(
+        self, group: GroupRef, slot: int, rows: AnyArray, messages: FloatArray
+    ) -> None:
+        """Set the messages ``(T + d, n)`` that factors ``rows`` of ``group`` send on
+        ``slot`` (e.g. carried over from another engine, or a unary factor's fixed
+        potential). The beliefs are not re-summed: call :meth:`refresh_beliefs` after the
+        edits (the messages of a factor that has not sent are zero: see
+        :attr:`GroupState.sent`)."""
+        gs = self.group(group)
+        cl = self.classes[gs.cls[slot]]
+        idx = gs.off[slot] + np.asarray(rows, dtype=np.int64)
+        msgs = np.asarray(messages, dtype=float)
+        if msgs.shape != (cl.T + cl.d, idx.size):
+            raise ValueError(
+                f"group {gs.g.label} slot {slot}: messages of shape {msgs.shape}, "
+                f"expected {(cl.T + cl.d, idx.size)}"
+            )
+        cl.msg[:, idx] = msgs
+        self._values_cache = None
+
+    def set_means(self, ids: AnyArray, means: FloatArray) -> None:
+        """Set the means ``(n, d)`` of vector variables ``ids`` (one class, e.g. a
+        planner's new linearisation points); their pending mean solves are dropped."""
+        idx = np.asarray(ids, dtype=np.int64).reshape(-1)
+        vals = np.asarray(means, dtype=float)
+        if idx.size == 0:
+            return
+        c = int(self.cls_of_var[idx[0]])
+        if np.any(self.cls_of_var[idx] != c):
+            raise ValueError("set_means: the variables must share one tangent dimension")
+        if not np.all(np.asarray(self.vars.vector, dtype=bool)[idx]):
+            raise ValueError("set_means: only vector variables (Lie-group means are tangents)")
+        cl = self.classes[c]
+        if vals.shape != (idx.size, cl.d):
+            raise ValueError(f"set_means: means of shape {vals.shape}, expected {(idx.size, cl.d)}")
+        loc = self.loc[idx]
+        # written over any pending solve of these variables (the others keep theirs)
+        cl._mean[:, loc] = vals.T
+        cl.pending[loc] = False
+        self._values_cache = None
+
     # -- state access ------------------------------------------------------------------
     def mean_of(self, i: int) -> FloatArray:
         """Tangent-space mean ``(d,)`` of variable ``i`` (absolute for vectors)."""
