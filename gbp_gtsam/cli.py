@@ -12,6 +12,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 #: Exit codes (also in ``gbp-gtsam run --help`` and docs/guide.md).
 EXIT_OK = 0  #: ran; every robot arrived
@@ -59,6 +60,13 @@ def _parser() -> argparse.ArgumentParser:
         description="The shipped scenarios: robot count, mode, planner, map, duration, file.",
         formatter_class=_Help,
     )
+    _add_run(sub)
+    _add_view_and_experiment(sub)
+    return parser
+
+
+def _add_run(sub: Any) -> None:
+    """The ``run`` subcommand's options."""
     run = sub.add_parser(
         "run",
         help="run a scenario and write its results",
@@ -141,6 +149,10 @@ def _parser() -> argparse.ArgumentParser:
     from gbp_gtsam.runtime.scenario import add_arguments as _runtime_arguments
 
     _runtime_arguments(run)
+
+
+def _add_view_and_experiment(sub: Any) -> None:
+    """The ``view`` and ``experiment`` subcommands' options."""
     view = sub.add_parser(
         "view",
         help="write a results folder's view.html (browser replay) and open it",
@@ -178,7 +190,6 @@ def _parser() -> argparse.ArgumentParser:
     exp.add_argument("--workers", type=int, help="worker processes (default: the CPU count)")
     exp.add_argument("--full", action="store_true", help="the paper's sizes (seeds, robots); hours")
     exp.add_argument("--no-progress", action="store_true", help="no progress on stderr")
-    return parser
 
 
 def _experiment(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
@@ -293,21 +304,37 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (see :data:`EXIT_CODES`)."""
     parser = _parser()
     args = parser.parse_args(argv)
-    from gbp_gtsam.scenarios.config import ScenarioError, ScenarioWarning, load_scenario
-
     if args.command == "list":
         return _list()
     if args.command == "experiment":
         return _experiment(args, parser)
     if args.command == "view":
-        from gbp_gtsam.viewer.command import view_folder
+        return _view(args)
+    scenario = _scenario_of(args)
+    if isinstance(scenario, int):  # an exit code: the scenario or its changes are bad
+        return scenario
+    if args.steps is not None and args.steps < 1:
+        parser.error(f"--steps must be >= 1, got {args.steps}")
+    return _run(args, scenario)
 
-        try:
-            view_folder(args.folder, open_browser=not args.no_open)
-        except (FileNotFoundError, ValueError) as exc:
-            print(f"gbp-gtsam: error: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
-        return EXIT_OK
+
+def _view(args: argparse.Namespace) -> int:
+    """``gbp-gtsam view DIR``."""
+    from gbp_gtsam.viewer.command import view_folder
+
+    try:
+        view_folder(args.folder, open_browser=not args.no_open)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"gbp-gtsam: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return EXIT_OK
+
+
+def _scenario_of(args: argparse.Namespace) -> Any:
+    """The scenario ``gbp-gtsam run`` asks for, with its options, presets and ``--set``
+    changes applied and validated (its warnings printed), or :data:`EXIT_BAD_INPUT`."""
+    from gbp_gtsam.scenarios.config import ScenarioError, ScenarioWarning, load_scenario
+
     changes: dict = {}
     for key, target in (
         ("mode", "mode"),
@@ -341,8 +368,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     for w in {str(w.message): w for w in caught if w.category is ScenarioWarning}:
         print(f"gbp-gtsam: warning: {w}", file=sys.stderr)
-    if args.steps is not None and args.steps < 1:
-        parser.error(f"--steps must be >= 1, got {args.steps}")
+    return scenario
+
+
+def _run(args: argparse.Namespace, scenario: Any) -> int:
+    """``gbp-gtsam run``: run ``scenario``, write its results, print the summary; the
+    exit code says how it went."""
     from pathlib import Path
 
     from gbp_gtsam.scenarios.maps import ThinWallError
@@ -381,26 +412,34 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERRUPTED
-    keys = (
-        "scenario",
-        "mode",
-        "planner",
-        "robots",
-        "robots_arrived",
-        "robots_not_arrived",
-        "robots_not_spawned",
-        "outcome",
-        "steps",
-        "inter_robot_collisions",
-        "environment_collisions",
-        "ppd_rmse",
-        "ppd_magics",
-        "makespan",
-        "gap_max",
-    )
-    print(json.dumps({k: m.get(k) for k in keys}, default=float))
+    print(json.dumps({k: m.get(k) for k in _RUN_KEYS}, default=float))
     print(f"results in {out}/", file=sys.stderr)
     print(m["summary"], file=sys.stderr)
+    return _exit_code(m, args.accept_flagged)
+
+
+#: the metrics ``gbp-gtsam run`` prints as one JSON line
+_RUN_KEYS = (
+    "scenario",
+    "mode",
+    "planner",
+    "robots",
+    "robots_arrived",
+    "robots_not_arrived",
+    "robots_not_spawned",
+    "outcome",
+    "steps",
+    "inter_robot_collisions",
+    "environment_collisions",
+    "ppd_rmse",
+    "ppd_magics",
+    "makespan",
+    "gap_max",
+)
+
+
+def _exit_code(m: dict, accept_flagged: bool) -> int:
+    """A finished run's exit code from its metrics (flagged robots reported)."""
     if m["outcome"] == "interrupted":
         return EXIT_INTERRUPTED
     if m["outcome"] == "diverged" or m["robots_flagged"]:
@@ -410,7 +449,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             + (f"; the run stopped: {m['error']}" if m["outcome"] == "diverged" else ""),
             file=sys.stderr,
         )
-        if not args.accept_flagged:
+        if not accept_flagged:
             return EXIT_FLAGGED
     if not m["all_arrived"]:
         return EXIT_NOT_ARRIVED

@@ -362,6 +362,42 @@ def _mean_std(values: Sequence[float]) -> tuple[float, float]:
     return float(v.mean()), (float(v.std(ddof=1)) if len(v) > 1 else math.nan)
 
 
+def _times_and_lengths(
+    p: np.ndarray, times: np.ndarray, arrival_times: Sequence[float | None] | None
+) -> tuple[list[float], tuple[float, ...], list[float], float, tuple[bool, ...]]:
+    """Per robot its travel time (s; arrivals only when ``arrival_times`` is given), time
+    present (s) and path length (m); the makespan (s) and who arrived (see
+    :func:`compute_run_metrics`)."""
+    N = p.shape[1]
+    present = ~np.isnan(p).any(axis=2)
+    travel, lengths = [], []
+    for i in range(N):
+        idx = np.flatnonzero(present[:, i])
+        travel.append(float(times[idx[-1]] - times[idx[0]]) if len(idx) else math.nan)
+        both = present[1:, i] & present[:-1, i]
+        step = np.linalg.norm(np.diff(p[:, i], axis=0), axis=1)
+        lengths.append(float(step[both].sum()))
+    any_t = np.flatnonzero(present.any(axis=1))
+    makespan = float(times[any_t[-1]] - times[any_t[0]]) if len(any_t) else math.nan
+    present_s = tuple(travel)
+    arrived: tuple[bool, ...] = ()
+    if arrival_times is not None:
+        if len(arrival_times) != N:
+            raise ValueError(f"need one arrival time per robot ({N}), got {len(arrival_times)}")
+        arr = np.array([math.nan if a is None else float(a) for a in arrival_times])
+        arrived = tuple(bool(a) for a in np.isfinite(arr))
+        first = np.array(
+            [times[np.flatnonzero(present[:, i])[0]] if present[:, i].any() else math.nan
+             for i in range(N)]
+        )
+        travel = [float(a - f) if ok else math.nan for a, f, ok in zip(arr, first, arrived,
+                                                                         strict=True)]
+        makespan = (
+            float(arr.max() - times[any_t[0]]) if N and all(arrived) and len(any_t) else math.nan
+        )
+    return travel, present_s, lengths, makespan, arrived
+
+
 def compute_run_metrics(
     positions: np.ndarray,
     radii: np.ndarray,
@@ -401,32 +437,7 @@ def compute_run_metrics(
     seg_i = tuple(ppd_sqrt_mean_segment(d) for d in devs)
     pooled = np.concatenate(devs) if devs else np.zeros(0)
     pooled_lines = np.concatenate(lines) if lines else np.zeros(0)
-    present = ~np.isnan(p).any(axis=2)
-    travel, lengths = [], []
-    for i in range(N):
-        idx = np.flatnonzero(present[:, i])
-        travel.append(float(times[idx[-1]] - times[idx[0]]) if len(idx) else math.nan)
-        both = present[1:, i] & present[:-1, i]
-        step = np.linalg.norm(np.diff(p[:, i], axis=0), axis=1)
-        lengths.append(float(step[both].sum()))
-    any_t = np.flatnonzero(present.any(axis=1))
-    makespan = float(times[any_t[-1]] - times[any_t[0]]) if len(any_t) else math.nan
-    present_s = tuple(travel)
-    arrived: tuple[bool, ...] = ()
-    if arrival_times is not None:
-        if len(arrival_times) != N:
-            raise ValueError(f"need one arrival time per robot ({N}), got {len(arrival_times)}")
-        arr = np.array([math.nan if a is None else float(a) for a in arrival_times])
-        arrived = tuple(bool(a) for a in np.isfinite(arr))
-        first = np.array(
-            [times[np.flatnonzero(present[:, i])[0]] if present[:, i].any() else math.nan
-             for i in range(N)]
-        )
-        travel = [float(a - f) if ok else math.nan for a, f, ok in zip(arr, first, arrived,
-                                                                         strict=True)]
-        makespan = (
-            float(arr.max() - times[any_t[0]]) if N and all(arrived) and len(any_t) else math.nan
-        )
+    travel, present_s, lengths, makespan, arrived = _times_and_lengths(p, times, arrival_times)
     rm, rs = _mean_std(rmse_i)
     mm, ms = _mean_std(mag_i)
     sm, ss = _mean_std(seg_i)

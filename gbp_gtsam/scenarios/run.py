@@ -468,10 +468,27 @@ def run_scenario(
     runner = ScenarioRunner(
         scenario, solver, record_gap, simulator=simulator, **(planner or {})
     )
-    scenario, solver = runner.scenario, runner.scenario.solver
+    scenario = runner.scenario
     rec = runner.run(steps, progress_bar(progress, f"{scenario.name} "), keep_interrupted)
     wall = time.perf_counter() - t0
     status = robot_status(runner)
+    metrics = _run_metrics(runner, rec, status, wall)
+    flow = flow_of(runner)
+    metrics["flow"] = flow.summary()
+    metrics["summary"] = run_summary(metrics)
+    if out is not None:
+        write_results(
+            Path(out), scenario, rec, metrics, plots=plots, gif=gif, progress=progress, flow=flow
+        )
+    return metrics
+
+
+def _run_metrics(
+    runner: ScenarioRunner, rec: RunRecord, status: list[dict[str, Any]], wall: float
+) -> dict[str, Any]:
+    """The metrics dict of a finished run (see :func:`run_scenario`): outcome, counts,
+    guard, per-robot status, the config and the trajectory metrics."""
+    scenario = runner.scenario
     arrivals = [x["arrival_time"] if x["arrived"] else None for x in status]
     m = compute_run_metrics(
         rec.positions, rec.radii, rec.times, scenario.map, rec.paths, arrival_times=arrivals
@@ -486,7 +503,7 @@ def run_scenario(
         "source": scenario.source,
         "mode": scenario.mode,
         "planner": scenario.planner,
-        "solver": solver,
+        "solver": scenario.solver,
         "seed": scenario.seed,
         "robots": len(rec.paths),
         "robots_scheduled": scenario.robots.count,
@@ -521,13 +538,6 @@ def run_scenario(
         "gaps_velocity": rec.gaps_velocity or None,
         "units": UNITS,
     }
-    flow = flow_of(runner)
-    metrics["flow"] = flow.summary()
-    metrics["summary"] = run_summary(metrics)
-    if out is not None:
-        write_results(
-            Path(out), scenario, rec, metrics, plots=plots, gif=gif, progress=progress, flow=flow
-        )
     return metrics
 
 

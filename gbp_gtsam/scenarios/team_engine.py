@@ -519,7 +519,7 @@ class TeamEngine:
             refresh_map = {0: refresh}
         seen = eng.group_params(ir)["seen"]
         twin = gi.g.echo[:, 1] // 2  # the copy whose message forms a copy's incoming one
-        self._heard = None
+        self._heard = None  # (set at the last external pass)
         reach2 = (eng.group_params(ir)["d_safe"] * (1.0 + 1e-9)) ** 2
         reach2[~np.repeat(links.code >= 0, self.K - 1)] = -1.0  # free slots: never near
         near = NearCopies(len(self.robots), self.K, links.a, links.b, reach2, ~links.up, seen)
@@ -555,22 +555,7 @@ class TeamEngine:
                 cand &= ~freeze
             last = it == last_ext
             if last:
-                # every up link receives now; a non-candidate's reception is only used
-                # if its link goes down, so it is left for then (_carry_links) from a
-                # snapshot of the beliefs and means, except where the twin is about to
-                # send (its message changes in this iteration)
-                lazy = ~cand & ~down & gi.g.send[:, 0]  # (free slots hear nothing)
-                eager = lazy & cand[twin]
-                if eager.any():
-                    eng.refresh_incoming(ir, np.flatnonzero(eager), refresh_map)
-                    lazy &= ~eager
-                self._heard = {
-                    "group": gi,
-                    "bel": cl.bel.copy(),
-                    "mean": mean.copy(),
-                    "lazy": lazy,
-                    "up": ~down & gi.g.send[:, 0],  # the live copies that heard
-                }
+                self._heard = self._last_receptions(eng, cand, down, twin, refresh_map)
             eng.iterate(
                 update={**own, ir: cand},
                 refresh=refresh_map,
@@ -579,6 +564,30 @@ class TeamEngine:
                 keep_incoming=last,  # a copy reads what it received only once down
             )
         return cl.mean.T.reshape(len(self.robots), self.K, 4).copy()
+
+    def _last_receptions(
+        self, eng: GBPEngine, cand: Array, down: Array, twin: Array, refresh_map: dict | None
+    ) -> dict:
+        """Before the timestep's last external pass, in which every up link receives: a
+        non-candidate copy's reception is used only if its link goes down, so it is left
+        for then (:meth:`_received`) from a snapshot of the beliefs and means returned
+        here, except where the twin is about to send (its message changes in this pass):
+        those receive now."""
+        ir = len(eng.groups) - 1
+        gi = eng.groups[ir]
+        cl = eng.classes[0]
+        lazy = ~cand & ~down & gi.g.send[:, 0]  # (free slots hear nothing)
+        eager = lazy & cand[twin]
+        if eager.any():
+            eng.refresh_incoming(ir, np.flatnonzero(eager), refresh_map)
+            lazy &= ~eager
+        return {
+            "group": gi,
+            "bel": cl.bel.copy(),
+            "mean": cl.mean.copy(),
+            "lazy": lazy,
+            "up": ~down & gi.g.send[:, 0],  # the live copies that heard
+        }
 
     def _tracking_delayed(self, eng: GBPEngine):
         """A callable giving, before each internal pass, the tracking group's update mask
