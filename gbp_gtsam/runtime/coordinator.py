@@ -32,12 +32,57 @@ from gbp_gtsam.runtime import wire
 from gbp_gtsam.runtime.local import CoordinatedSimulator, RobotCommand
 from gbp_gtsam.runtime.options import RuntimeOptions
 from gbp_gtsam.runtime.worker import COUNTERS, key_prefix, zenoh_config
+from gbp_gtsam.scenarios.guard import RunDivergedError
 
 Array = np.ndarray
 
 
 class RuntimeError_(RuntimeError):
     """The networked runtime could not start or lost its workers."""
+
+
+class RuntimeFailedError(RunDivergedError, RuntimeError_):
+    """The networked run cannot give this timestep's answer; it stops instead of guessing.
+
+    Raised by :meth:`ZenohRuntime.step` (so by ``Simulator.step``) before the timestep
+    changes anything: what was simulated up to it is kept (a
+    :class:`~gbp_gtsam.scenarios.run.ScenarioRunner` stops there, as for a diverged run;
+    :func:`~gbp_gtsam.runtime.scenario.run_scenario_on` reports ``outcome = "failed"``).
+    ``step``: the timestep; ``rids``: the robots concerned.
+    """
+
+    def __init__(self, message: str, step: int, rids: tuple[int, ...] = ()) -> None:
+        super().__init__(message, rids=rids)
+        self.step = step
+
+
+class RoundTimeoutError(RuntimeFailedError):
+    """Exact mode: robot ``rid``'s external pass ``pass_`` of timestep ``step`` did not get
+    the blocks of ``missing`` (sender robot ids) within ``waited`` s (``hard_limit``)."""
+
+    def __init__(
+        self, rid: int, step: int, pass_: int, missing: tuple[int, ...], waited: float,
+        logs: str = "",
+    ) -> None:
+        super().__init__(
+            f"robot {rid}, timestep {step}, external pass {pass_}: no block from robot(s) "
+            f"{list(missing)} within the hard limit ({waited:.1f} s waited); exact mode does "
+            f"not replace a missing message, the run stops{logs}",
+            step,
+            (rid,),
+        )
+        self.rid, self.pass_, self.missing, self.waited = rid, pass_, missing, waited
+
+
+class NoReplyError(RuntimeFailedError):
+    """Robots ``rids`` did not answer timestep ``step``: their worker processes ``dead``
+    exited (exact mode, or no restart), or they are alive and silent past
+    ``step_timeout``."""
+
+    def __init__(self, rids: tuple[int, ...], step: int, dead: tuple[int, ...], why: str):
+        super().__init__(f"robot(s) {list(rids)} did not answer timestep {step}: {why}",
+                         step, rids)
+        self.dead = dead
 
 
 def free_endpoint(endpoint: str) -> str:
@@ -270,6 +315,12 @@ class ZenohRuntime:
         dead: set[int] = set()
         while waiting and time.monotonic() < end:
             d = self._next(0.05)
+            if d is not None and d.kind == wire.FAIL and d.step == step:
+                self.failed = True  # keep the workers' logs
+                raise RoundTimeoutError(
+                    d.src, step, d.pass_, tuple(int(r) for r in d.fields["missing"]),
+                    float(d.fields["waited"]), f" (worker logs in {self.dir})",
+                )
             if d is not None and d.kind == wire.REPLY and d.step == step and d.src in waiting:
                 f = d.fields
                 out[d.src] = (
@@ -281,7 +332,22 @@ class ZenohRuntime:
                 for w in {self.worker_of(r) for r in waiting}:
                     if not self.launcher.alive(w):
                         dead.add(w)
-                        waiting -= {r for r in waiting if self.worker_of(r) == w}
+                        lost = {r for r in waiting if self.worker_of(r) == w}
+                        if self.opt.exact or not self.opt.restart:
+                            self.failed = True
+                            raise NoReplyError(
+                                tuple(sorted(lost)), step, (w,),
+                                f"worker process {w} exited (exit code "
+                                f"{self.launcher.procs[w].poll()}; logs in {self.dir})",
+                            )
+                        waiting -= lost
+        if waiting:  # alive and silent: never silently "follow the last plan"
+            self.failed = True
+            raise NoReplyError(
+                tuple(sorted(waiting)), step, (),
+                f"no reply within step_timeout = {self.opt.step_timeout:g} s although their "
+                f"worker processes are alive (logs in {self.dir})",
+            )
         if dead and self.opt.restart and self.launcher is not None:
             for w in sorted(dead):
                 self.launcher.procs[w].wait()
@@ -382,6 +448,8 @@ class NetworkedSimulator(CoordinatedSimulator):
         self.step_seconds: list[float] = []
         #: per timestep: the expected robot-to-robot blocks (up ordered pairs x T_E)
         self.expected_blocks = 0
+        #: the error that stopped the run (:class:`RuntimeFailedError`), if one did
+        self.failure: RuntimeFailedError | None = None
 
     def start(self) -> ZenohRuntime:
         if self.runtime is None:
@@ -393,7 +461,11 @@ class NetworkedSimulator(CoordinatedSimulator):
         t = time.perf_counter()
         T_E = int(np.count_nonzero(_external(self.cfg)))
         self.expected_blocks += T_E * sum(sum(n.up for n in c.neighbours) for c in cmds)
-        out = rt.step(cmds, gone)
+        try:
+            out = rt.step(cmds, gone)
+        except RuntimeFailedError as exc:
+            self.failure = exc
+            raise
         self.step_seconds.append(time.perf_counter() - t)
         return out
 
@@ -420,4 +492,7 @@ def _external(cfg) -> Array:
     return schedule(cfg.schedule, cfg.internal_iterations, cfg.external_iterations)[1]
 
 
-__all__ = ["COUNTERS", "Launcher", "NetworkedSimulator", "ZenohRuntime", "free_endpoint"]
+__all__ = [
+    "COUNTERS", "Launcher", "NetworkedSimulator", "NoReplyError", "RoundTimeoutError",
+    "RuntimeFailedError", "ZenohRuntime", "free_endpoint",
+]

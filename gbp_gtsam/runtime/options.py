@@ -54,6 +54,11 @@ class Faults:
         return self.default
 
     @property
+    def any(self) -> bool:
+        """Whether any fault is injected on any link."""
+        return self.default.any or any(f.any for _, _, f in self.links)
+
+    @property
     def max_delay(self) -> float:
         fs = [self.default, *(f for _, _, f in self.links)]
         return max(f.delay + f.jitter + (f.reorder_delay if f.reorder else 0.0) for f in fs)
@@ -81,14 +86,35 @@ class RuntimeOptions:
         connect: further endpoints every session connects to (e.g. a router).
         multicast: Zenoh multicast scouting (off: peers find each other through the
             coordinator's endpoint and gossip; on for robots on one LAN).
-        round_timeout: s a robot waits in an external pass for its neighbours' messages
-            before it proceeds with what it has (stale where nothing came).
-        step_timeout: s the coordinator waits for a timestep's replies.
+        round_timeout: what a robot does at an external pass when a neighbour's block of
+            that pass has not come (docs/runtime.md, "Stale messages"):
+
+            * ``None`` (the default): **exact** synchronous timesteps. The robot waits for
+              every expected block of the pass; nothing missing is ever replaced by a
+              stale copy. Only when ``hard_limit`` s pass does the run fail, with
+              :class:`~gbp_gtsam.runtime.coordinator.RoundTimeoutError` (robot, timestep,
+              pass, missing senders); what was computed before that timestep is kept.
+            * a number of s: **deadline** mode, for lossy links (injected faults) or robots
+              that cannot wait. After ``round_timeout`` s the robot proceeds with what it
+              has (stale where nothing came); each such pass is counted (``timeouts``,
+              and ``fresh``/``late``/``missed`` per block) per robot, in ``runtime.json``
+              and in ``metrics.json``'s ``runtime`` block. A run in which a round timed out
+              while no fault was injected is *flagged* there (``runtime.flagged``).
+        hard_limit: s an exact-mode robot waits in one external pass before the run fails
+            (generous: only a stalled or dead process should reach it). Must be below
+            ``step_timeout``.
+        step_timeout: s the coordinator waits for a timestep's replies. A robot whose
+            worker process is alive and that does not reply by then fails the run
+            (:class:`~gbp_gtsam.runtime.coordinator.NoReplyError`), in either mode.
         start_timeout: s to wait for the worker processes to join.
         faults: transport faults injected per link.
         launch: start the worker processes here (False: they are started elsewhere,
             e.g. on other machines, and join the coordinator's endpoint).
-        restart: restart a worker process that died.
+        restart: deadline mode: restart a worker process that died (its robots follow
+            their last plans for that timestep, their neighbours proceed stale; counted
+            in ``restarts``). In exact mode a dead worker fails the run
+            (:class:`~gbp_gtsam.runtime.coordinator.NoReplyError`): the timestep it was
+            in cannot be exact.
     """
 
     nodes_per_process: int = 8
@@ -96,7 +122,8 @@ class RuntimeOptions:
     worker_listen: str = "tcp/127.0.0.1:0"
     connect: tuple[str, ...] = ()
     multicast: bool = False
-    round_timeout: float = 30.0
+    round_timeout: float | None = None
+    hard_limit: float = 120.0
     step_timeout: float = 300.0
     start_timeout: float = 120.0
     faults: Faults = field(default_factory=Faults)
@@ -111,13 +138,38 @@ class RuntimeOptions:
                 f"RuntimeOptions.nodes_per_process must be an integer >= 1, got "
                 f"{self.nodes_per_process!r}"
             )
-        for name in ("round_timeout", "step_timeout", "start_timeout"):
+        for name in ("round_timeout", "hard_limit", "step_timeout", "start_timeout"):
             v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"RuntimeOptions.{name} must be positive (s), got {v}")
+            if name == "round_timeout" and v is None:
+                continue
+            if isinstance(v, bool) or not (
+                isinstance(v, int | float) and math.isfinite(v) and v > 0
+            ):
+                raise ValueError(f"RuntimeOptions.{name} must be positive (s), got {v!r}")
+        lossy = [f for f in (self.faults.default, *(f for _, _, f in self.faults.links)) if f.loss]
+        if self.round_timeout is None and lossy:
+            raise ValueError(
+                "RuntimeOptions: injected loss needs deadline mode (round_timeout in s); "
+                "exact mode (round_timeout=None) would wait for lost blocks until hard_limit"
+            )
+        if self.round_timeout is None and self.hard_limit >= self.step_timeout:
+            raise ValueError(
+                f"RuntimeOptions.hard_limit ({self.hard_limit} s) must be below step_timeout "
+                f"({self.step_timeout} s): a robot's failure report must reach the coordinator"
+            )
         for ep in (self.listen, self.worker_listen, *self.connect):
             if "/" not in ep:
                 raise ValueError(
                     f"RuntimeOptions: endpoint {ep!r} is not a Zenoh locator "
                     "(expected e.g. 'tcp/127.0.0.1:7447')"
                 )
+
+    @property
+    def exact(self) -> bool:
+        """Exact synchronous timesteps (``round_timeout is None``)."""
+        return self.round_timeout is None
+
+    @property
+    def pass_wait(self) -> float:
+        """s a robot waits for one pass's blocks: the deadline, or the hard limit."""
+        return self.hard_limit if self.round_timeout is None else float(self.round_timeout)

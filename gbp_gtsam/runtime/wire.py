@@ -2,7 +2,7 @@
 
 Every datagram is ``header | body | crc32``::
 
-    header  "<4sBBIIIIHI": magic b"GBPZ", version (1), kind, run token (u32),
+    header  "<4sBBIIIIHI": magic b"GBPZ", version (2), kind, run token (u32),
             src (u32), dst (u32), step (u32), pass (u16), body length (u32)
     body    a sequence of named arrays: u8 name length, name (ascii), u8 dtype code
             (0 float64, 1 int64, 2 uint8), u8 ndim, ndim x u32 dims, little-endian data
@@ -26,7 +26,8 @@ import numpy as np
 Array = np.ndarray
 
 MAGIC = b"GBPZ"
-VERSION = 1
+#: 2: kind FAIL (an exact-mode robot's pass past the hard limit)
+VERSION = 2
 _HEADER = struct.Struct("<4sBBIIIIHI")
 _CRC = struct.Struct("<I")
 HEADER_SIZE = _HEADER.size
@@ -46,11 +47,12 @@ STATS = 8  # coordinator -> worker: send your counters
 STATS_REPLY = 9  # worker -> coordinator
 STOP = 10  # coordinator -> worker: exit
 HELLO = 11  # worker -> coordinator: the process is up
+FAIL = 12  # robot -> coordinator: exact mode, a pass's blocks missing past the hard limit
 
 KINDS = {
     MSG: "msg", STEP: "step", REPLY: "reply", DROP: "drop", MESH: "mesh", PING: "ping",
     MESH_OK: "mesh_ok", STATS: "stats", STATS_REPLY: "stats_reply", STOP: "stop",
-    HELLO: "hello",
+    HELLO: "hello", FAIL: "fail",
 }
 REASONS = ("short", "magic", "version", "kind", "length", "crc", "run", "address", "body")
 
@@ -70,6 +72,7 @@ _SCHEMA: dict[int, dict[str, tuple[int, tuple]]] = {
     },
     REPLY: {"mean": (0, ("K", 4)), "segments": (1, ("K",)), "iterations": (1, ())},
     STATS_REPLY: {"names": (2, (None,)), "robots": (1, (None,)), "counts": (1, (None, None))},
+    FAIL: {"missing": (1, (None,)), "waited": (0, ())},  # senders absent, s waited
 }
 #: optional fields per kind
 _OPTIONAL: dict[int, dict[str, tuple[int, tuple]]] = {

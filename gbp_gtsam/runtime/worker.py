@@ -10,8 +10,11 @@ keys only, so a robot receives what is addressed to it and nothing else:
 * ``gbpz/<run>/w/<W>``: the worker's control (MESH, PING, STATS, STOP).
 
 A robot node runs its timestep when its STEP arrives: internal passes locally; at each
-external pass it publishes a block to every neighbour whose link is up and waits (at most
-``round_timeout``) for theirs; then it replies to the coordinator. Every datagram is
+external pass it publishes a block to every neighbour whose link is up and waits for
+theirs; then it replies to the coordinator. Exact mode (``round_timeout=None``): it waits
+for every block of the pass; past ``hard_limit`` it reports FAIL (the missing senders) to
+the coordinator, which fails the run, and abandons the timestep. Deadline mode: past
+``round_timeout`` it proceeds with what it has (counted ``timeouts``, ``missed``). Every datagram is
 validated (:mod:`.wire`); a bad one is counted by reason and dropped.
 """
 
@@ -45,6 +48,7 @@ COUNTERS = (
     "superseded",  # arrived after a newer block from the same robot was used
     "expired",  # older than the previous timestep when the robot pruned its inbox
     "missed",  # a pass in which nothing new came from a neighbour expected (stale)
+    "timeouts",  # passes whose wait ended with a neighbour's block of the pass missing
     "pending",  # still in the inbox when the counters were read
     "steps",  # timesteps run
 )
@@ -94,11 +98,13 @@ class Inbox:
                 del box[t]
                 self.counts["expired"] += 1
 
-    async def gather(
-        self, stamp: tuple[int, int], expected: set[int], timeout: float
-    ) -> dict[int, Array]:
-        """Wait until every robot of ``expected`` sent its block of ``stamp`` (or
-        ``timeout`` s passed); per sender the newest block up to ``stamp`` not used yet."""
+    def absent(self, stamp: tuple[int, int], expected: set[int]) -> list[int]:
+        """The senders of ``expected`` whose block of ``stamp`` has not come."""
+        return sorted(s for s in expected if stamp not in self.pending.get(s, {}))
+
+    async def wait(self, stamp: tuple[int, int], expected: set[int], timeout: float) -> bool:
+        """Wait until every robot of ``expected`` sent its block of ``stamp`` or
+        ``timeout`` s passed; whether every block came (False: counted ``timeouts``)."""
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout
         while any(stamp not in self.pending.get(s, {}) for s in expected):
@@ -110,6 +116,21 @@ class Inbox:
                 await asyncio.wait_for(self.event.wait(), left)
             except TimeoutError:
                 pass
+        if self.absent(stamp, expected):
+            self.counts["timeouts"] += 1
+            return False
+        return True
+
+    async def gather(
+        self, stamp: tuple[int, int], expected: set[int], timeout: float
+    ) -> dict[int, Array]:
+        """:meth:`wait`, then per sender the newest block up to ``stamp`` not used yet
+        (deadline mode: a missing block leaves the sender out, counted ``missed``)."""
+        await self.wait(stamp, expected, timeout)
+        return self.take(stamp, expected)
+
+    def take(self, stamp: tuple[int, int], expected: set[int]) -> dict[int, Array]:
+        """Per sender of ``expected`` the newest block up to ``stamp`` not used yet."""
         out = {}
         for s in expected:
             box = self.pending.get(s, {})
@@ -179,9 +200,12 @@ class Worker:
             )
         pub.put(data)
 
-    def to_coord(self, kind: int, src: int, step: int = 0, fields=None) -> None:
+    def to_coord(
+        self, kind: int, src: int, step: int = 0, fields=None, pass_: int = 0
+    ) -> None:
         self.put(
-            f"{self.prefix}/coord", wire.encode(kind, self.run, src, wire.COORD, step, 0, fields)
+            f"{self.prefix}/coord",
+            wire.encode(kind, self.run, src, wire.COORD, step, pass_, fields),
         )
 
     def send_block(self, src: int, dst: int, step: int, e: int, block: Array) -> None:
@@ -335,8 +359,21 @@ class Worker:
                 out = p.outgoing()
                 for dst, blk in out.items():
                     self.send_block(rid, dst, step, e, blk)
-                got = await inbox.gather((step, e), set(out), self.opt.round_timeout)
-                p.external_pass(got)
+                want = set(out)
+                t0 = asyncio.get_running_loop().time()
+                if not await inbox.wait((step, e), want, self.opt.pass_wait) and self.opt.exact:
+                    # exact mode: never a stale block in place of a missing one
+                    missing = inbox.absent((step, e), want)
+                    waited = asyncio.get_running_loop().time() - t0
+                    self.counts[rid]["missed"] += len(missing)
+                    self.to_coord(
+                        wire.FAIL, rid, step,
+                        {"missing": np.array(missing, np.int64), "waited": np.array(waited)},
+                        pass_=e,
+                    )
+                    self.planners.pop(rid, None)  # its state is mid-timestep: not reusable
+                    return
+                p.external_pass(inbox.take((step, e), want))
                 e += 1
             else:
                 await asyncio.sleep(0)

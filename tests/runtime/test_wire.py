@@ -51,7 +51,7 @@ def _recrc(data: bytes) -> bytes:
     [
         (lambda: b"", "short"),
         (lambda: b"XXXX" + msg()[4:], "magic"),
-        (lambda: _recrc(msg()[:4] + bytes([2]) + msg()[5:]), "version"),
+        (lambda: _recrc(msg()[:4] + bytes([wire.VERSION - 1]) + msg()[5:]), "version"),
         (lambda: _recrc(msg()[:5] + bytes([99]) + msg()[6:]), "kind"),
         (lambda: msg()[:-9] + msg()[-4:], "length"),
         (lambda: msg()[:40] + bytes([msg()[40] ^ 1]) + msg()[41:], "crc"),
