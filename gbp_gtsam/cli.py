@@ -26,7 +26,9 @@ EXIT_CODES = f"""exit codes:
   {EXIT_BAD_INPUT}    bad input (scenario file, option value, results folder): nothing ran
   {EXIT_NOT_ARRIVED}    ran, some robots did not arrive or never spawned
   {EXIT_FLAGGED}    the guard flagged robots (non-physical speed, off the map, non-finite
-       state) or GBP diverged and the run stopped (--accept-flagged: not an error)
+       state) or GBP diverged and the run stopped (--accept-flagged: not an error);
+       --runtime zenoh: the run failed (a robot could not answer exactly; always an
+       error) or the runtime flagged it (metrics.json runtime.flags)
   {EXIT_INTERRUPTED}  interrupted (Ctrl-C): the run so far is saved, outcome "interrupted"
   {EXIT_ERROR}    unexpected error"""
 
@@ -403,6 +405,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(m["summary"], file=sys.stderr)
     if m["outcome"] == "interrupted":
         return EXIT_INTERRUPTED
+    if m["outcome"] == "failed":  # the networked runtime could not answer (docs/runtime.md)
+        print(f"gbp-gtsam: the run stopped: {m['error']}", file=sys.stderr)
+        return EXIT_FLAGGED
+    if m.get("runtime", {}).get("flagged"):
+        print(
+            "gbp-gtsam: the runtime flagged the run (not the exact synchronous answer): "
+            + ", ".join(m["runtime"]["flags"]),
+            file=sys.stderr,
+        )
+        if not args.accept_flagged:
+            return EXIT_FLAGGED
     if m["outcome"] == "diverged" or m["robots_flagged"]:
         print(
             f"gbp-gtsam: {m['robots_flagged']} robot(s) flagged by the guard "

@@ -4,7 +4,10 @@ The run is the in-process one (:func:`gbp_gtsam.scenarios.run.run_scenario`: spa
 metrics, trajectories, plots, viewer) with its Simulator replaced by a
 :class:`~gbp_gtsam.runtime.coordinator.NetworkedSimulator` (or, ``runtime="per-robot"``,
 the in-memory :class:`~gbp_gtsam.runtime.local.PerRobotSimulator`). The results folder
-also gets ``runtime.json``: the per-robot message counters and the timing.
+also gets ``runtime.json``: the per-robot message counters and the timing, and
+``metrics.json`` a ``runtime`` block (:func:`runtime_block`: exact or deadline mode, the
+block counts, round timeouts, flags). A run the runtime could not answer exactly stops
+with ``outcome = "failed"`` and the error in ``metrics.json``'s ``error``.
 
 Everything this module needs from the scenario runner goes through :func:`_simulator_hook`
 (the one place that knows how ``run.py`` builds its Simulator).
@@ -85,9 +88,102 @@ def run_scenario_on(
         for sim in made:
             if hasattr(sim, "close"):
                 sim.close()
+    failure = next((s.failure for s in made if getattr(s, "failure", None) is not None), None)
+    if failure is not None:  # the runner stopped as for a diverged run: say what happened
+        metrics["outcome"], metrics["error"] = "failed", str(failure)
+    if "block" in report:
+        metrics["runtime"] = report["block"]
+    if failure is not None or "block" in report:
+        metrics["summary"] = _summary(metrics, run_module)
     if out is not None:
         Path(out, "runtime.json").write_text(json.dumps(report, indent=1))
+        if "block" in report or failure is not None:
+            _amend_results(Path(out), metrics)
     return metrics
+
+
+def _summary(m: dict[str, Any], run_module) -> str:
+    text = run_module.run_summary(m)
+    block = m.get("runtime")
+    if block and block["flagged"]:
+        text += "; FLAGGED by the runtime: " + ", ".join(block["flags"])
+    return text
+
+
+def _amend_results(out: Path, metrics: dict[str, Any]) -> None:
+    """Add the runtime's outcome, error, summary and ``runtime`` block to the written
+    ``metrics.json`` (and the completion marker), each file replaced atomically; the
+    marker is removed first and rewritten last, so the folder is never half updated."""
+    from gbp_gtsam.scenarios.run import MARKER
+
+    path = out / "metrics.json"
+    if not path.exists():
+        return
+    marker = out / MARKER
+    mark = json.loads(marker.read_text()) if marker.exists() else None
+    marker.unlink(missing_ok=True)
+    m = json.loads(path.read_text())
+    for k in ("outcome", "error", "summary", "runtime"):
+        if k in metrics:
+            m[k] = metrics[k]
+    _atomic(path, json.dumps(m, indent=2, allow_nan=False))
+    if mark is not None:
+        mark.update(outcome=metrics["outcome"], summary=metrics.get("summary"))
+        _atomic(marker, json.dumps(mark, indent=1))
+
+
+def _atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+
+
+def runtime_block(
+    opt: RuntimeOptions, stats: dict, expected_blocks: int, failure: BaseException | None
+) -> dict[str, Any]:
+    """``metrics.json``'s ``runtime`` block: the mode, the robot-to-robot block counts
+    (totals and per robot), the round timeouts, and ``flags`` (``flagged``: the run's
+    numbers are not the exact synchronous ones although no fault was injected, or the
+    counts are incomplete):
+
+    * ``round_timeout_without_faults``: a pass went on without a neighbour's block while
+      no fault was injected (deadline mode);
+    * ``worker_restarted``: a worker process died and was restarted (its robots followed
+      their last plans for a timestep);
+    * ``counters_incomplete``: a worker did not report its counters;
+    * ``failed``: the run stopped with an error (``metrics.json``'s ``error``).
+    """
+    robots = stats["robots"]
+    names = ("sent", "lost", "received", "fresh", "late", "missed", "superseded", "expired",
+             "pending", "timeouts")
+    totals = {k: sum(r.get(k, 0) for r in robots.values()) for k in names}
+    faults = opt.faults.any
+    flags = []
+    if totals["timeouts"] and not faults:
+        flags.append("round_timeout_without_faults")
+    if stats["restarts"]:
+        flags.append("worker_restarted")
+    if stats["missing_workers"]:
+        flags.append("counters_incomplete")
+    if failure is not None:
+        flags.append("failed")
+    return {
+        "mode": "exact" if opt.exact else "deadline",
+        "round_timeout_s": opt.round_timeout,
+        "hard_limit_s": opt.hard_limit if opt.exact else None,
+        "faults_injected": faults,
+        "expected_blocks": int(expected_blocks),
+        "blocks": {k: totals[k] for k in names if k != "timeouts"},
+        "round_timeouts": totals["timeouts"],
+        "restarts": stats["restarts"],
+        "per_robot": {
+            str(rid): {"fresh": r["fresh"], "late": r["late"], "missed": r["missed"],
+                       "round_timeouts": r["timeouts"]}
+            for rid, r in sorted(robots.items())
+        },
+        "flagged": bool(flags),
+        "flags": flags,
+    }
 
 
 def _report(runtime: str, sims: list, wall: float) -> dict[str, Any]:
@@ -109,6 +205,7 @@ def _report(runtime: str, sims: list, wall: float) -> dict[str, Any]:
                 "counters": {str(k): v for k, v in sorted(s["robots"].items())},
                 "dropped": {"workers": s["workers"], "coordinator": s["coordinator"]},
                 "restarts": s["restarts"],
+                "block": runtime_block(rt.opt, s, sim.expected_blocks, sim.failure),
             }
         )
     return out
@@ -135,6 +232,10 @@ def add_arguments(run: argparse.ArgumentParser) -> None:
                      "machines (the commands are printed)")
     run.add_argument("--faults", default=None, metavar="JSON",
                      help='--runtime zenoh: injected faults, e.g. \'{"loss": 0.1}\'')
+    run.add_argument("--round-timeout", type=float, default=None, metavar="S",
+                     help="--runtime zenoh: deadline mode, a robot's external pass goes on "
+                     "after S s with stale copies of missing blocks (default: exact "
+                     "timesteps without --faults, 0.5 s with; docs/runtime.md)")
 
 
 def runner_for(args: argparse.Namespace) -> Callable[..., dict[str, Any]]:
@@ -149,11 +250,17 @@ def runner_for(args: argparse.Namespace) -> Callable[..., dict[str, Any]]:
             f"gbp-gtsam: error: --faults {args.faults!r}: {exc} (expected a JSON object of "
             "loss, delay, jitter, reorder, reorder_delay, links, seed)"
         ) from None
-    options = RuntimeOptions(
-        nodes_per_process=args.nodes_per_process, listen=args.listen, faults=faults,
-        worker_listen=args.worker_listen, launch=not args.no_launch,
-        round_timeout=0.5 if faults.default.any or faults.links else 30.0,
-    )
+    round_timeout = args.round_timeout
+    if round_timeout is None and faults.any:
+        round_timeout = 0.5  # lossy links: a deadline, late blocks counted
+    try:
+        options = RuntimeOptions(
+            nodes_per_process=args.nodes_per_process, listen=args.listen, faults=faults,
+            worker_listen=args.worker_listen, launch=not args.no_launch,
+            round_timeout=round_timeout,  # None: exact synchronous timesteps
+        )
+    except ValueError as exc:
+        raise SystemExit(f"gbp-gtsam: error: {exc}") from None
 
     def run(scenario, out=None, **kwargs):
         return run_scenario_on(args.runtime, scenario, out, options=options, **kwargs)
