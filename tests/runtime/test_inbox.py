@@ -73,3 +73,30 @@ def test_bad_options_name_the_field(make, match):
 def test_faults_from_json_per_link():
     f = Faults.from_json('{"loss": 0.1, "links": [[0, 1, {"loss": 1.0}]], "seed": 3}')
     assert f.for_link(0, 1).loss == 1.0 and f.for_link(1, 0).loss == 0.1 and f.seed == 3
+
+
+def test_exact_mode_is_the_default_and_refuses_loss():
+    o = RuntimeOptions()
+    assert o.exact and o.round_timeout is None and o.pass_wait == o.hard_limit
+    assert RuntimeOptions(round_timeout=0.5).pass_wait == 0.5
+    with pytest.raises(ValueError, match="deadline mode"):
+        RuntimeOptions(faults=Faults(LinkFaults(loss=0.1)))
+    with pytest.raises(ValueError, match="deadline mode"):
+        RuntimeOptions(faults=Faults(links=((0, 1, LinkFaults(loss=1.0)),)))
+    RuntimeOptions(faults=Faults(LinkFaults(delay=0.01)))  # delays: exact still possible
+    with pytest.raises(ValueError, match="hard_limit"):
+        RuntimeOptions(hard_limit=300.0, step_timeout=300.0)
+
+
+def test_wait_reports_a_missing_block_and_counts_the_timeout():
+    async def go():
+        c = Counter()
+        box = Inbox(c)
+        box.put(1, (0, 0), blk(1))
+        assert not await box.wait((0, 0), {1, 2}, timeout=0.01)
+        assert box.absent((0, 0), {1, 2}) == [2] and c["timeouts"] == 1
+        box.put(2, (0, 0), blk(2))
+        assert await box.wait((0, 0), {1, 2}, timeout=0.01) and c["timeouts"] == 1
+        assert set(box.take((0, 0), {1, 2})) == {1, 2} and c["fresh"] == 2
+
+    asyncio.run(go())

@@ -122,8 +122,10 @@ def test_killed_worker_is_restarted_and_its_robots_rejoin(no_leaks):
 
 @pytest.mark.slow
 def test_soak_50_robots_1000_timesteps(no_leaks):
-    """50 robots in 7 processes for 1,000 timesteps: nothing leaks (processes, sockets),
-    the counters add up, and a timestep does not get slower as the run goes on."""
+    """50 robots in 7 processes for 1,000 timesteps in exact mode (no deadline: a loaded
+    machine makes timesteps slower, never different): nothing leaks (processes, sockets),
+    every block is used in its own pass, and a timestep does not get slower as the run
+    goes on."""
     import os
 
     from gbp_gtsam.scenarios.simulator import PlannerConfig
@@ -133,7 +135,7 @@ def test_soak_50_robots_1000_timesteps(no_leaks):
         horizon=4.0, internal_iterations=5, external_iterations=5, r_comms=10.0, seed=1
     )
     sim = NetworkedSimulator(
-        cfg, capacity=50, options=RuntimeOptions(nodes_per_process=8, round_timeout=5.0)
+        cfg, capacity=50, options=RuntimeOptions(nodes_per_process=8)
     )
     ang = np.linspace(0.0, 2 * np.pi, 50, endpoint=False)
     for t in ang:  # 50 robots 7.5 m apart on a circle, each to the antipode
@@ -148,7 +150,7 @@ def test_soak_50_robots_1000_timesteps(no_leaks):
         sim.close()
     t = totals(stats)
     assert t["sent"] == sim.expected_blocks > 0
-    assert t["received"] == t["fresh"] == t["sent"] and t["missed"] == 0
+    assert t["received"] == t["fresh"] == t["sent"] and t["missed"] == t["timeouts"] == 0
     secs = np.asarray(sim.step_seconds)
     n = max(steps // 10, 1)
     assert np.median(secs[-n:]) < 2.0 * np.median(secs[:n]) + 0.05
@@ -182,3 +184,121 @@ def test_workers_started_by_hand_join_the_coordinator(no_leaks, monkeypatch):
         c.sim.close()
         started[0].stop()
     assert max_mean_gap(a, c) == 0.0
+
+
+def _stall(pid):
+    """Stop a worker process (SIGSTOP): alive, silent, its robots send nothing."""
+    import os
+    import signal
+
+    os.kill(pid, signal.SIGSTOP)
+
+
+def _resume(pid):
+    import os
+    import signal
+
+    try:
+        os.kill(pid, signal.SIGCONT)
+    except ProcessLookupError:
+        pass
+
+
+def test_stalled_neighbour_without_faults_fails_the_run_naming_it(no_leaks):
+    """Exact mode (no faults): a neighbour whose process stalls is waited for, never
+    replaced by its stale message; past the hard limit the run stops with a
+    RoundTimeoutError naming robot, timestep, pass and missing senders, and the
+    ScenarioRunner keeps every timestep before it."""
+    from gbp_gtsam.runtime.coordinator import RoundTimeoutError
+
+    c = networked("circle", 8, nodes_per_process=4, hard_limit=1.5, step_timeout=30.0)
+    pid = None
+    try:
+        rt = c.sim.start()
+        no_leaks.extend(rt.launcher.pids())
+        c._spawn_due()
+        c.sim.step()  # timestep 0 exact
+        kept = [list(r.mean.ravel()) for r in c.sim.robots]
+        pid = rt.launcher.procs[1].pid  # robots 4..7
+        _stall(pid)
+        c.run(3)  # the runner stops at the failing timestep, as for a diverged run
+        err = c.sim.failure
+        assert isinstance(err, RoundTimeoutError)
+        assert c.outcome == "diverged" and c.error == str(err)  # (run_scenario_on: "failed")
+        assert err.step == 1 and err.rid in range(4) and err.waited >= 1.5
+        assert err.missing and set(err.missing) <= set(range(4, 8))
+        assert f"robot {err.rid}, timestep 1, external pass {err.pass_}" in str(err)
+        assert str(list(err.missing)) in str(err)
+        # nothing of the failed timestep was applied: timestep 0 is what is kept
+        assert c.sim.step_index == 1 and len(c.sim.step_seconds) == 1
+        assert [list(r.mean.ravel()) for r in c.sim.robots] == kept
+    finally:
+        if pid is not None:
+            _resume(pid)
+        c.sim.close()
+
+
+def test_stalled_neighbour_in_deadline_mode_without_faults_is_flagged(no_leaks):
+    """Deadline mode without injected faults: a round that times out is counted and the
+    run is flagged in its results (metrics.json's runtime block)."""
+    import threading
+
+    from gbp_gtsam.runtime.scenario import runtime_block
+
+    opt = RuntimeOptions(nodes_per_process=4, round_timeout=0.1)
+    c = networked("circle", 8, nodes_per_process=4, round_timeout=0.1)
+    pid = None
+    try:
+        rt = c.sim.start()
+        no_leaks.extend(rt.launcher.pids())
+        c._spawn_due()
+        c.sim.step()
+        pid = rt.launcher.procs[1].pid
+        _stall(pid)
+        threading.Timer(1.5, _resume, (pid,)).start()
+        c.sim.step()  # completes once worker 1 resumes; worker 0's robots went on stale
+        stats = rt.stats()
+    finally:
+        if pid is not None:
+            _resume(pid)
+        c.sim.close()
+    t = totals(stats)
+    assert t["timeouts"] > 0 and t["missed"] > 0
+    assert t["fresh"] + t["late"] + t["missed"] == t["sent"] == c.sim.expected_blocks
+    block = runtime_block(opt, stats, c.sim.expected_blocks, None)
+    assert block["flagged"] and block["flags"] == ["round_timeout_without_faults"]
+    assert block["round_timeouts"] == t["timeouts"] and block["mode"] == "deadline"
+    assert sum(r["round_timeouts"] for r in block["per_robot"].values()) == t["timeouts"]
+
+
+def test_loss_counts_add_up_in_metrics_json(tmp_path, no_leaks):
+    """With injected loss (deadline mode) the run completes, unflagged, and metrics.json's
+    runtime block holds the per-robot and total counts, which add up."""
+    import json
+
+    from gbp_gtsam.runtime.scenario import run_scenario_on
+    from gbp_gtsam.scenarios.config import load_scenario
+
+    sc = load_scenario("circle").replace(robots__count=8)
+    opt = RuntimeOptions(nodes_per_process=4, round_timeout=0.1,
+                         faults=Faults(LinkFaults(loss=0.25), seed=2))
+    out = tmp_path / "run"
+    m = run_scenario_on("zenoh", sc, out, options=opt, steps=4, plots=False, gif=False,
+                        progress=False)
+    written = json.loads((out / "metrics.json").read_text())
+    rt = json.loads((out / "runtime.json").read_text())
+    b = written["runtime"]
+    assert b == m["runtime"] and written["outcome"] == "completed"
+    assert b["mode"] == "deadline" and b["faults_injected"] and not b["flagged"]
+    n = b["blocks"]
+    assert n["sent"] == b["expected_blocks"] == rt["expected_blocks"] > 0
+    assert n["sent"] - n["lost"] == n["received"] and n["lost"] > 0
+    assert n["fresh"] + n["late"] + n["missed"] == n["sent"]  # one outcome per expected block
+    assert b["round_timeouts"] > 0 and n["missed"] > 0
+    per = b["per_robot"]
+    assert set(per) == set(rt["counters"]) and len(per) == 8
+    for k in ("fresh", "late", "missed"):
+        assert sum(r[k] for r in per.values()) == n[k]
+        assert all(per[rid][k] == rt["counters"][rid][k] for rid in per)
+    marker = json.loads((out / "run_complete.json").read_text())
+    assert marker["outcome"] == "completed" and "metrics.json" in marker["files"]
