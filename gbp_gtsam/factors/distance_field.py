@@ -59,7 +59,7 @@ def _signed_pixels(occupied: Array) -> Array:
     d_in = _transform(occupied).astype(float)  # obstacle pixels: distance to free space
     d_out[d_out > _HUGE] = cap + 0.5
     d_in[d_in > _HUGE] = cap + 0.5
-    return np.where(occupied, -(d_in - 0.5), d_out - 0.5)
+    return np.asarray(np.where(occupied, -(d_in - 0.5), d_out - 0.5))
 
 
 @dataclass(frozen=True, eq=False)

@@ -266,24 +266,24 @@ def _robust_weight(kind_robust: tuple[str, float] | None, r: Array) -> Array:
     name, k = kind_robust
     a: Array = np.abs(r)
     if name == "huber":
-        return np.where(a <= k, 1.0, k / np.maximum(a, 1e-300))
+        return np.asarray(np.where(a <= k, 1.0, k / np.maximum(a, 1e-300)))
     if name == "cauchy":
-        return 1.0 / (1.0 + (a / k) ** 2)
+        return np.asarray(1.0 / (1.0 + (a / k) ** 2))
     if name == "tukey":
-        return np.where(a <= k, (1.0 - (a / k) ** 2) ** 2, 0.0)
+        return np.asarray(np.where(a <= k, (1.0 - (a / k) ** 2) ** 2, 0.0))
     raise ValueError(f"unknown robust loss {name!r}; expected 'huber', 'cauchy' or 'tukey'")
 
 
 def _robust_rho(kind_robust: tuple[str, float] | None, r: Array) -> Array:
     """The M-estimator's loss ``rho(r)`` (GTSAM's convention: ``0.5 r^2`` near 0)."""
     if kind_robust is None:
-        return 0.5 * r**2
+        return np.asarray(0.5 * r**2)
     name, k = kind_robust
     a: Array = np.abs(r)
     if name == "huber":
-        return np.where(a <= k, 0.5 * a**2, k * a - 0.5 * k**2)
+        return np.asarray(np.where(a <= k, 0.5 * a**2, k * a - 0.5 * k**2))
     if name == "cauchy":
-        return 0.5 * k**2 * np.log1p((a / k) ** 2)
+        return np.asarray(0.5 * k**2 * np.log1p((a / k) ** 2))
     if name == "tukey":
         inside = k**2 / 6.0 * (1.0 - (1.0 - (a / k) ** 2) ** 3)
         return np.where(a <= k, inside, k**2 / 6.0)

@@ -111,4 +111,4 @@ class ObstacleFactor(FactorKind):
         if self.mode != "sdf":
             return None
         x = np.asarray(xs[0], dtype=float)
-        return self.field.distance(x[:, :2]) - self.offset >= self.d_o
+        return np.asarray(self.field.distance(x[:, :2]) - self.offset >= self.d_o)
