@@ -39,10 +39,17 @@ def _run(tmp_path, name, *extra):
 
 
 def _same_outputs(a, b, exact=False):
+    """The same results; ``b``'s ``runtime`` block (networked runs only) aside, which must
+    say the run was exact and unflagged."""
     for f in ("trajectories.csv", "paths.json"):
         assert (a / f).read_bytes() == (b / f).read_bytes(), f
-    _numbers(json.loads((a / "metrics.json").read_text()),
-             json.loads((b / "metrics.json").read_text()), exact=exact)
+    mb = json.loads((b / "metrics.json").read_text())
+    block = mb.pop("runtime", None)
+    if block is not None:
+        assert block["mode"] == "exact" and not block["flagged"], block
+        assert block["blocks"]["fresh"] == block["blocks"]["sent"] == block["expected_blocks"]
+        assert block["round_timeouts"] == block["blocks"]["missed"] == 0
+    _numbers(json.loads((a / "metrics.json").read_text()), mb, exact=exact)
     assert (b / "trajectories.png").exists() and (b / "view.html").exists()
 
 
@@ -69,7 +76,8 @@ def test_zenoh_runtime_writes_the_in_process_outputs(tmp_path):
 @pytest.mark.parametrize(
     "extra,match",
     [(["--nodes-per-process", "0"], "nodes-per-process"), (["--faults", "{loss"], "--faults"),
-     (["--faults", '{"loss": 2}'], "loss")],
+     (["--faults", '{"loss": 2}'], "loss"),
+     (["--faults", '{"loss": 0.1}', "--round-timeout", "0"], "round_timeout")],
 )
 def test_bad_runtime_arguments_are_clear_errors(tmp_path, extra, match):
     with pytest.raises(SystemExit, match=match):

@@ -302,3 +302,39 @@ def test_loss_counts_add_up_in_metrics_json(tmp_path, no_leaks):
         assert all(per[rid][k] == rt["counters"][rid][k] for rid in per)
     marker = json.loads((out / "run_complete.json").read_text())
     assert marker["outcome"] == "completed" and "metrics.json" in marker["files"]
+
+
+def test_failed_run_is_written_as_failed_with_its_error(tmp_path, no_leaks, monkeypatch):
+    """run_scenario_on: an exact run whose neighbour stalls past the hard limit writes the
+    timesteps before it, outcome "failed", the named error and the runtime block's flag."""
+    import json
+    import threading
+
+    from gbp_gtsam.runtime.scenario import run_scenario_on
+    from gbp_gtsam.scenarios.config import load_scenario
+
+    plan = NetworkedSimulator._plan_robots
+
+    def stalling(self, cmds, gone):
+        if self.step_index == 1:  # timestep 1: worker 1 stops, resumes after the failure
+            pid = self.runtime.launcher.procs[1].pid
+            no_leaks.extend(self.runtime.launcher.pids())
+            _stall(pid)
+            threading.Timer(4.0, _resume, (pid,)).start()
+        return plan(self, cmds, gone)
+
+    monkeypatch.setattr(NetworkedSimulator, "_plan_robots", stalling)
+    sc = load_scenario("circle").replace(robots__count=8)
+    opt = RuntimeOptions(nodes_per_process=4, hard_limit=1.5, step_timeout=30.0)
+    out = tmp_path / "run"
+    m = run_scenario_on("zenoh", sc, out, options=opt, steps=3, plots=False, gif=False,
+                        progress=False)
+    written = json.loads((out / "metrics.json").read_text())
+    marker = json.loads((out / "run_complete.json").read_text())
+    assert m["outcome"] == written["outcome"] == marker["outcome"] == "failed"
+    assert written["error"].startswith("robot ") and "timestep 1, external pass" in m["error"]
+    assert written["steps"] == 1  # timestep 0 kept
+    b = written["runtime"]
+    assert b["mode"] == "exact" and b["flagged"] and "failed" in b["flags"]
+    assert b["round_timeouts"] > 0 and marker["summary"] == written["summary"]
+    assert "FLAGGED by the runtime" in written["summary"]
