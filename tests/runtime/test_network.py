@@ -236,6 +236,18 @@ def test_stalled_neighbour_without_faults_fails_the_run_naming_it(no_leaks):
         if pid is not None:
             _resume(pid)
         c.sim.close()
+    assert (rt.dir / "worker1.0.log").exists()  # a failed run keeps the workers' logs
+    _remove_logs(str(err))
+
+
+def _remove_logs(message):
+    """Remove the worker logs a failed run kept (named in its error)."""
+    import re
+    import shutil
+
+    found = re.search(r"logs in (\S+?)\)", message)
+    assert found, message
+    shutil.rmtree(found.group(1))
 
 
 def test_stalled_neighbour_in_deadline_mode_without_faults_is_flagged(no_leaks):
@@ -338,3 +350,4 @@ def test_failed_run_is_written_as_failed_with_its_error(tmp_path, no_leaks, monk
     assert b["mode"] == "exact" and b["flagged"] and "failed" in b["flags"]
     assert b["round_timeouts"] > 0 and marker["summary"] == written["summary"]
     assert "FLAGGED by the runtime" in written["summary"]
+    _remove_logs(m["error"])
