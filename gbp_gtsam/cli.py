@@ -178,6 +178,12 @@ def _add_view_and_experiment(sub: Any) -> None:
     exp.add_argument("--seeds", type=int, help="runs (seeds) per setting")
     exp.add_argument("--robots", type=int, help="robots per (collaborative) run")
     exp.add_argument(
+        "--duration",
+        type=float,
+        help="simulated seconds per run (table1, comms-failure; default: the experiment's, "
+        "with --full the paper's)",
+    )
+    exp.add_argument(
         "--executor",
         choices=["process", "serial", "dask"],
         default="process",
@@ -217,7 +223,11 @@ def _experiment(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
             workers=args.workers,
             scheduler=args.scheduler,
             progress=not args.no_progress,
+            duration=args.duration,
         )
+    except ValueError as exc:  # e.g. --duration for an experiment without one
+        print(f"gbp-gtsam: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except ConnectionError as exc:
         print(f"gbp-gtsam: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -1048,17 +1048,26 @@ def run_experiment(
     workers: int | None = None,
     scheduler: str | None = None,
     progress: bool = True,
+    duration: float | None = None,
     **changes: Any,
 ) -> dict[str, Any]:
     """Run (or resume) an experiment's sweep into ``out_dir`` and write its report files.
 
-    ``changes`` replace fields of the experiment first (e.g. ``gammas=(0.0, 0.5)``).
+    ``changes`` replace fields of the experiment first (e.g. ``gammas=(0.0, 0.5)``);
+    ``duration`` (s) the simulated time of its runs (``full_duration`` with ``full``), for
+    the experiments that have one (Table I, communication failure).
 
     Returns:
         ``{"records", "paths" (name -> file), "text" (a printable summary), "ran" (how many
         cases ran this time; 0 when everything was resumed)}``.
     """
     exp = EXPERIMENTS[experiment] if isinstance(experiment, str) else experiment
+    if duration is not None:
+        if not hasattr(exp, "duration"):
+            raise ValueError(f"experiment {exp.name!r} has no duration to set")
+        if not duration > 0:
+            raise ValueError(f"duration must be > 0 s, got {duration}")
+        changes["full_duration" if full else "duration"] = float(duration)
     if changes:
         exp = dataclasses.replace(exp, **changes)
     out = Path(out_dir)

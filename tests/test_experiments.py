@@ -266,3 +266,17 @@ def test_dask_local_cluster_matches_serial(tmp_path):
     assert dask["ran"] == 2
     assert _numbers(serial["records"]) == _numbers(dask["records"])
     assert {r["worker"]["pid"] for r in dask["records"]} != {serial["records"][0]["worker"]["pid"]}
+
+
+def test_experiment_duration_sets_the_runs_simulated_time(tiny, tmp_path, capsys):
+    out = tmp_path / "cf"
+    args = ["experiment", "comms-failure", "--out", str(out), "--no-progress",
+            "--executor", "serial", "--duration", "0.7"]
+    assert cli.main(args) == 0
+    runs = _csv(out / "comms_failure_runs.csv")
+    steps = [json.loads(p.read_text())["result"]["steps"] for p in (out / "cases").glob("*.json")]
+    assert len(runs) == 4 and set(steps) == {7}  # 0.7 s at dt 0.1 s (TINY's is 1.5 s)
+    bad = ["experiment", "distributed-vs-centralised", "--out", str(tmp_path / "d"),
+           "--no-progress", "--executor", "serial", "--duration", "3"]
+    assert cli.main(bad) == cli.EXIT_BAD_INPUT
+    assert "has no duration" in capsys.readouterr().err
