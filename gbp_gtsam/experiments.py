@@ -195,6 +195,20 @@ def _mean_std(values: Sequence[float]) -> tuple[float, float]:
     return float(v.mean()), (float(v.std(ddof=1)) if len(v) > 1 else math.nan)
 
 
+def _over_runs(values: Sequence[float]) -> tuple[float, float, float]:
+    """Mean, sample std and the half-width of the 95 % confidence interval of the mean
+    (Student's t with ``n - 1`` degrees of freedom) of per-run values; NaN where undefined."""
+    from scipy.stats import t as student_t
+
+    v = np.array([x for x in values if x is not None and not math.isnan(x)], float)
+    if not len(v):
+        return math.nan, math.nan, math.nan
+    if len(v) < 2:
+        return float(v.mean()), math.nan, math.nan
+    sd = float(v.std(ddof=1))
+    return float(v.mean()), sd, float(student_t.ppf(0.975, len(v) - 1) * sd / math.sqrt(len(v)))
+
+
 def _seeds(n: int, paper: Sequence[int] | None = None) -> list[int]:
     """``n`` seeds: the paper's list first (if given), then 0, 1, 2, ... not yet used."""
     out = list(paper or [])[:n]
@@ -314,14 +328,18 @@ def table1_rows(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     planner (``(PT - WT) / WT · 100``; on the PT row, None on the WT row).
     """
     groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = {}
-    for r in _ok(records):
+    flagged: dict[tuple[str, str, str], int] = {}
+    for r in records:
         p = r["case"]["params"]
         key = (
             p.get("tags", {}).get("modality", "collaborative"),
             str(p.get("mode", "")).upper(),
             PLANNER_LABEL.get(p.get("planner", ""), p.get("planner", "")),
         )
-        groups.setdefault(key, []).append(r["result"])
+        if r.get("status") == "ok" and r.get("result") is not None:
+            groups.setdefault(key, []).append(r["result"])
+        elif r.get("status") == "flagged":
+            flagged[key] = flagged.get(key, 0) + 1
     rank = {m: i for i, m in enumerate(("solo", "collaborative", "WT", "PT", "ORCA"))}
     planners = list(dict.fromkeys(k[2] for k in PAPER_TABLE1))
     order = sorted(
@@ -346,12 +364,24 @@ def table1_rows(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         jerk = [x for r in res for x in (r.get("mean_squared_jerk_per_robot") or [])]
         jm, js = _mean_std([_num(x) for x in jerk])
         paper = PAPER_TABLE1.get(key, (math.nan,) * 4)
+        per_run = [  # each run's PPD mean over its robots
+            _mean_std([_num(x) for x in (r.get("ppd_magics_per_robot") or [r.get("ppd_magics")])])
+            for r in res
+        ]
+        pm, ps, pci = _over_runs([m for m, _ in per_run])
+        im, isd, ici = _over_runs([_num(r["inter_robot_collisions"]) for r in res])
         rows.append(
             {
                 "modality": key[0],
                 "method": key[1],
                 "planner": key[2],
                 "runs": len(res),
+                "runs_flagged": flagged.get(key, 0),
+                "ppd_runs_mean": pm,
+                "ppd_runs_std": ps,
+                "ppd_runs_ci95": pci,
+                "inter_robot_runs_std": isd,
+                "inter_robot_ci95": ici,
                 "robots": float(np.mean([_num(r.get("robots")) for r in res])),
                 "ppd_magics_mean": mm,
                 "ppd_magics_std": ms,
@@ -422,6 +452,49 @@ def table1_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         "modality and planner. ORCA: the ORCA baseline (RVO2) on the same global paths (no "
         "paper numbers). jerk²: mean squared jerk per robot, mean of |d³p/dt³|² from third "
         "divided differences of the recorded positions (m²/s⁶), mean and std over robots.\n"
+    )
+    return head + "\n".join(lines) + "\n" + note + "\n" + table1_runs_markdown(rows)
+
+
+def _beside(ours: float, ci: float, paper: float) -> str:
+    """Whether the paper's value lies within our 95 % interval ("within"), or how far out."""
+    if any(math.isnan(x) for x in (ours, ci, paper)):
+        return "–"
+    gap = abs(ours - paper)
+    if gap <= ci:
+        return "within"
+    return f"outside ({gap / ci:.1f}× the half-width)" if ci > 0 else "outside"
+
+
+def table1_runs_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The uncertainty of Table I over runs: per row the mean ± std over runs of the runs'
+    PPD means (magics) and of the collisions per run, each with its 95 % interval, and
+    whether the paper's value lies within it; flagged runs (left out) counted."""
+    head = (
+        "| modality | method | planner | runs | flagged | PPD over runs | 95 % CI | paper | "
+        "paper vs ours | inter-robot over runs | 95 % CI | paper | paper vs ours |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for r in rows:
+        pm, ps, pci = r["ppd_runs_mean"], r["ppd_runs_std"], r["ppd_runs_ci95"]
+        im, isd, ici = r["inter_robot"], r["inter_robot_runs_std"], r["inter_robot_ci95"]
+        lines.append(
+            f"| {r['modality']} | {r['method']} | {r['planner']} | {r['runs']} | "
+            f"{r['runs_flagged']} | {_f(pm)} ± {_f(ps)} | ± {_f(pci)} | "
+            f"{_f(r['paper_ppd_mean'])} | {_beside(pm, pci, r['paper_ppd_mean'])} | "
+            f"{_f(im, '{:.1f}')} ± {_f(isd, '{:.1f}')} | ± {_f(ici, '{:.1f}')} | "
+            f"{_f(r['paper_inter_robot'], '{:.1f}')} | "
+            f"{_beside(im, ici, r['paper_inter_robot'])} |"
+        )
+    note = (
+        "\nOver runs: each run's PPD mean (magics' formula, mean over its robots), then the "
+        "mean ± sample std over runs and the half-width of the 95 % confidence interval of "
+        "that mean (Student's t, n − 1 degrees of freedom); the same for the inter-robot "
+        "collisions per run. \"flagged\": runs in which the guard flagged a robot (speed "
+        "above 3 × v_target, off the map, or non-finite), left out of every column. \"paper "
+        "vs ours\": whether the paper's value lies within our interval (the paper gives no "
+        "interval of its own: its std is over robots).\n"
     )
     return head + "\n".join(lines) + "\n" + note
 

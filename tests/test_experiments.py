@@ -228,6 +228,36 @@ def test_table1_writer_on_synthetic_results():
     assert "| -25 % | -28 % |" in lines[3]
     assert "| collaborative | PT | SP |" in lines[5] and "| -16 % |" in lines[5]
     assert "`sqrt(mean d)`" in md and "infinite lines" in md  # the paper's numbers' formula
+    # over runs: SP PT's runs have PPD means 0.6 and 0.6 (magics), collisions 1 and 3;
+    # the 95 % CI half-width with n = 2 is t(0.975, 1) = 12.706 times s / sqrt(2)
+    assert sp_pt["ppd_runs_mean"] == pytest.approx(0.6) and sp_pt["ppd_runs_std"] == 0.0
+    assert sp_pt["inter_robot_ci95"] == pytest.approx(12.7062047 * math.sqrt(2) / math.sqrt(2))
+    assert solo_pt["ppd_runs_ci95"] != solo_pt["ppd_runs_ci95"]  # one run: no interval (NaN)
+    assert "| collaborative | PT | SP | 2 | 0 | 0.60 ± 0.00 | ± 0.00 | 0.54 | outside |" in md
+
+
+def test_table1_interval_over_runs_and_the_paper_beside_it():
+    runs = [_fake("collaborative", "pt", "sp", [m], [m], seed=i) for i, m in
+            enumerate([0.5, 0.6, 0.7])]
+    (row,) = table1_rows(runs)
+    half = 4.30265273 * 0.1 / math.sqrt(3)  # t(0.975, 2) s / sqrt(n), s = 0.1
+    assert row["ppd_runs_mean"] == pytest.approx(0.6) and row["ppd_runs_std"] == pytest.approx(0.1)
+    assert row["ppd_runs_ci95"] == pytest.approx(half)
+    assert "| 0.60 ± 0.10 | ± 0.25 | 0.54 | within |" in table1_markdown([row])
+    far = [_fake("collaborative", "pt", "sp", [m], [m], seed=i) for i, m in
+           enumerate([0.9, 1.0, 1.1])]
+    (row,) = table1_rows(far)
+    assert f"outside ({(1.0 - 0.54) / half:.1f}× the half-width)" in table1_markdown([row])
+
+
+def test_table1_counts_flagged_runs_and_leaves_them_out():
+    ok = _fake("collaborative", "wt", "sp", [0.8], [1.0], seed=0)
+    bad = dict(_fake("collaborative", "wt", "sp", [9.0], [9.0], seed=1), status="flagged")
+    (row,) = table1_rows([ok, bad])
+    assert row["runs"] == 1 and row["runs_flagged"] == 1
+    assert row["ppd_magics_mean"] == pytest.approx(0.8)  # the flagged run's 9.0 left out
+    md = table1_markdown([row])
+    assert "| collaborative | WT | SP | 1 | 1 |" in md
 
 
 def test_run_case_returns_scalars_and_seeds_from_case():
