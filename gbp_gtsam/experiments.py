@@ -281,6 +281,11 @@ class Table1:
     full_duration: float = 300.0
     #: collaborative robots per second (None: the scenario's)
     spawn_rate: float | None = None
+    #: under ``--full``, per planner (unless ``spawn_rate`` is set): 190 SP robots at the
+    #: scenario's 0.5 /s would need 380 s to be due, more than the 300 s run (39 of them
+    #: never spawned), so they come at 1 /s, all due by 190 s; RRT*'s 100 at 0.5 /s are
+    #: due by 200 s (the paper gives no rate)
+    full_spawn_rate: tuple[tuple[str, float], ...] = (("sp", 1.0),)
 
     def cases(
         self, seeds: int | None = None, robots: int | None = None, full: bool = False
@@ -301,8 +306,11 @@ class Table1:
                 params["robots__count"] = n
                 if full:
                     params["robots__radius"] = dict(self.full_radius)[planner]
-                if self.spawn_rate is not None:
-                    params["robots__spawn_rate"] = self.spawn_rate
+                rate = self.spawn_rate
+                if rate is None and full:
+                    rate = dict(self.full_spawn_rate).get(planner)
+                if rate is not None:
+                    params["robots__spawn_rate"] = rate
             for s in _seeds(n_seeds, self.paper_seeds if full else None):
                 out.append(Case(f"table1-{modality}-{mode}-{planner}-s{s}", params, s))
         return out

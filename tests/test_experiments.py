@@ -101,6 +101,11 @@ def test_experiments_are_frozen_data():
     collab_rrt = [c for c in t1 if c.name.startswith("table1-collaborative-wt-rrtstar")]
     assert sorted(c.seed for c in collab_rrt) == [0, 31, 227, 252, 805]
     assert {c.params["robots__count"] for c in collab_rrt} == {100}
+    assert all("robots__spawn_rate" not in c.params for c in collab_rrt)  # the scenario's 0.5
+    # every one of SP's 190 robots is due within the 300 s run
+    for c in (c for c in t1 if c.name.startswith("table1-collaborative-pt-sp")):
+        due_last = (c.params["robots__count"] - 1) / c.params["robots__spawn_rate"]
+        assert c.params["robots__count"] == 190 and due_last < c.params["duration"]
     dvc = EXPERIMENTS["distributed-vs-centralised"].cases()
     assert len({c.id for c in dvc}) == len(dvc)
     assert any(c.params.get("solver") == "lm" for c in dvc)
