@@ -18,8 +18,9 @@ import pytest
 
 from gbp_gtsam.cli import main
 from gbp_gtsam.scenarios.metrics import distance_to_path
-from gbp_gtsam.viewer import build_view_data, load_view_data, write_view
+from gbp_gtsam.viewer import build_view_data, write_view
 from gbp_gtsam.viewer.chromium import Chromium, find_chromium
+from gbp_gtsam.viewer.expected import expected_state, trajectory_rows
 
 pytestmark = pytest.mark.skipif(
     find_chromium() is None,
@@ -52,32 +53,12 @@ def _open(browser, page: Path, fragment: str = "", network: bool = False) -> dic
 
 
 def _csv(run_dir: Path) -> np.ndarray:
-    return np.loadtxt(run_dir / "trajectories.csv", delimiter=",", skiprows=1)
+    return trajectory_rows(run_dir)
 
 
 def _expected(run_dir: Path, t: float) -> dict:
     """What the page should draw at time t, from the run's files."""
-    rows = _csv(run_dir)
-    times = np.unique(rows[:, 0])
-    i = int(np.searchsorted(times, t + 1e-9) - 1)
-    now = rows[np.isclose(rows[:, 0], times[i])]
-    present = set(now[:, 1].astype(int).tolist())
-    v = load_view_data(run_dir)
-    f = int(np.searchsorted(v.frame_index, i, side="right") - 1)
-    pairs, up, off = v.links[f]
-    both = [a in present and b in present for a, b in pairs.tolist()]
-    ids, _ = v.horizons[f]
-    return {
-        "time": times[i],
-        "timeIndex": i,
-        "robotsPresent": len(present),
-        "linksDrawn": int(np.sum(both)),
-        "linksUp": int(np.sum(up[both])),
-        "linksDown": int(np.sum(~up[both])),
-        "radioOff": len(present & set(off.tolist())),
-        "horizonsDrawn": len(present & set(ids.tolist())),
-        "rows": {int(r[1]): r for r in now},
-    }
+    return expected_state(run_dir, t)
 
 
 def _not_blank(png: bytes) -> None:

@@ -1,0 +1,17 @@
+"""A lone robot on the structured planner's lanes in the complex map, WT and PT, the paper's
+five RRT* seeds: is Table I's SP WT gap to the paper there without any other robot?
+
+    python docs/results/solo_sp_check.py
+"""
+
+import numpy as np, warnings
+warnings.simplefilter("ignore")
+from gbp_gtsam.scenarios.config import load_scenario
+from gbp_gtsam.scenarios.run import run_scenario
+for mode in ("wt", "pt"):
+    vals = []
+    for seed in (0, 31, 227, 252, 805):
+        sc = load_scenario("complex_solo").replace(mode=mode, planner="sp", seed=seed)
+        m = run_scenario(sc, None, progress=False, plots=False)
+        vals.append(m["ppd_magics"])
+    print(mode, "solo SP PPD (magics) per seed", np.round(vals, 3), "mean", round(float(np.mean(vals)), 3))
