@@ -453,7 +453,7 @@ def _exit_code(m: dict, accept_flagged: bool) -> int:
             + ", ".join(m["runtime"]["flags"]),
             file=sys.stderr,
         )
-        if not args.accept_flagged:
+        if not accept_flagged:
             return EXIT_FLAGGED
     if m["outcome"] == "diverged" or m["robots_flagged"]:
         print(
