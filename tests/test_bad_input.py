@@ -357,10 +357,13 @@ def test_real_head_on_pair_and_straight_path_through_a_wall():
     m = run_scenario(load_scenario("circle").replace(robots__count=2), None, progress=False,
                      plots=False)
     assert m["robots_deadlocked"] == 2 and m["robots_arrived"] == 0
+    assert [s["reason"] for s in m["robot_status"]] == ["deadlocked"] * 2
+    assert m["reasons"]["deadlocked"] == 2 and "2 deadlocked" in m["summary"]
     sc = load_scenario("junction_solo").replace(mode="pt", planner="straight", seed=1,
                                                 duration=20.0)
     m = run_scenario(sc, None, progress=False, plots=False)
     assert m["robots_driven_backwards"] == 1 and "driven backwards" in m["summary"]
+    assert m["robot_status"][0]["reason"] == "driven_backwards"
 
 
 def test_a_wall_thinner_than_the_map_resolution_is_refused(tmp_path, capsys):

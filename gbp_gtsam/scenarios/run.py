@@ -395,6 +395,9 @@ _STAGE_PREFIX = ".partial-"
 #: Units of ``metrics.json``'s fields (also in docs/guide.md, "What a run writes").
 UNITS = {
     "simulated_s, makespan, travel_times, time_present, robot_status.arrival_time": "s",
+    "robot_status.remaining_m": "m (path length left)",
+    "robot_status.remaining_s": "s (at v_target)",
+    "reasons": "robots (why not arrived; queued/not_due: never spawned)",
     "wall_time_s": "s (wall clock)",
     "*_events": "(time s, robot ids...)",
     "path_lengths, ppd_rmse*": "m",
@@ -493,11 +496,21 @@ def _run_metrics(
     m = compute_run_metrics(
         rec.positions, rec.radii, rec.times, scenario.map, rec.paths, arrival_times=arrivals
     )
-    warned = stall_warnings(rec, [x["arrived"] for x in status], planner_config(scenario))
+    config = planner_config(scenario)
+    warned = stall_warnings(rec, [x["arrived"] for x in status], config)
     for x, w in zip(status, warned, strict=True):
         x["warnings"] = w
+    for x, why in zip(status, not_arrived_reasons(rec, status, config), strict=True):
+        x.update(why)
     guard = runner.sim.guard
     n_arrived = sum(x["arrived"] for x in status)
+    reasons = dict.fromkeys(REASONS, 0)
+    for x in status:
+        if x["reason"] is not None:
+            reasons[x["reason"]] += 1
+    now = runner.sim.time + 1e-9
+    reasons["not_due"] = sum(p.due > now for p in runner.pending)
+    reasons["queued"] = len(runner.pending) - reasons["not_due"]
     metrics = {
         "scenario": scenario.name,
         "source": scenario.source,
@@ -512,6 +525,7 @@ def _run_metrics(
         "robots_not_spawned": len(runner.pending),
         "robots_deadlocked": sum("deadlocked" in x["warnings"] for x in status),
         "robots_driven_backwards": sum("driven_backwards" in x["warnings"] for x in status),
+        "reasons": reasons,
         "all_arrived": bool(not runner.pending and n_arrived == len(status)),
         "outcome": runner.outcome,
         "error": runner.error,
@@ -545,22 +559,37 @@ def run_summary(m: dict[str, Any]) -> str:
     """One line saying how a run ended (printed at the end of every CLI run)."""
     n, a = m["robots"], m["robots_arrived"]
     parts = [f"{a} of {n} robot{'s' if n != 1 else ''} arrived"]
+    reasons = m.get("reasons") or {}
     if m["robots_not_arrived"]:
         why = [
-            f"{m[k]} {label}"
-            for k, label in (
-                ("robots_deadlocked", "deadlocked"),
-                ("robots_driven_backwards", "driven backwards"),
-            )
-            if m.get(k)
+            f"{reasons[k]} {k.replace('_', ' ')}"
+            for k in REASONS
+            if reasons.get(k)
         ]
+        if not reasons:  # metrics of a run before per-robot reasons
+            why = [
+                f"{m[k]} {label}"
+                for k, label in (
+                    ("robots_deadlocked", "deadlocked"),
+                    ("robots_driven_backwards", "driven backwards"),
+                )
+                if m.get(k)
+            ]
         parts.append(
             f"{m['robots_not_arrived']} did not" + (f" ({', '.join(why)})" if why else "")
         )
     elif m.get("robots_driven_backwards"):
         parts.append(f"{m['robots_driven_backwards']} driven backwards on the way")
     if m["robots_not_spawned"]:
-        parts.append(f"{m['robots_not_spawned']} never spawned")
+        waiting = [
+            f"{reasons[k]} {label}"
+            for k, label in (("queued", "queued"), ("not_due", "not yet due"))
+            if reasons.get(k)
+        ]
+        parts.append(
+            f"{m['robots_not_spawned']} never spawned"
+            + (f" ({', '.join(waiting)})" if waiting else "")
+        )
     if m["robots_flagged"]:
         parts.append(f"{m['robots_flagged']} flagged by the guard")
     head = {
@@ -577,7 +606,9 @@ def run_summary(m: dict[str, Any]) -> str:
 def robot_status(runner: ScenarioRunner) -> list[dict[str, Any]]:
     """Per robot (in id order, the order of ``RunRecord``'s columns): whether and when it
     arrived (s; None if it did not), its largest speed (m/s) and the guard's flags (plus
-    ``"not_arrived"``)."""
+    ``"not_arrived"``). :func:`run_scenario`'s metrics add ``warnings``
+    (:func:`stall_warnings`) and ``reason``, ``remaining_m``, ``remaining_s``
+    (:func:`not_arrived_reasons`)."""
     sim = runner.sim
     robots = {r.rid: r for r in (*sim.finished, *sim.robots)}
     out = []
@@ -595,6 +626,84 @@ def robot_status(runner: ScenarioRunner) -> list[dict[str, Any]]:
                 "arrival_time": r.arrived_at if arrived else None,
                 "max_speed": sim.guard.max_speed.get(rid),
                 "flags": flags,
+            }
+        )
+    return out
+
+
+#: why a spawned robot did not arrive, in the order the first that applies is chosen
+#: (:func:`not_arrived_reasons`); ``metrics["reasons"]`` also counts the robots that never
+#: spawned: ``queued`` (due, waiting for a free start) and ``not_due`` (due after the end)
+REASONS = (
+    "non_finite",
+    "diverged",
+    "off_map",
+    "deadlocked",
+    "driven_backwards",
+    "stuck_near_goal",
+    "stalled",
+    "en_route",
+)
+
+
+def not_arrived_reasons(
+    rec: RunRecord,
+    status: list[dict[str, Any]],
+    config: PlannerConfig,
+    window: float = 10.0,
+) -> list[dict[str, Any]]:
+    """Per robot (``status`` as :func:`robot_status` gives it, with its ``warnings`` from
+    :func:`stall_warnings`): ``reason`` why it did not arrive (None if it did),
+    ``remaining_m``, its remaining path length (m, from the closest point of its global
+    path to its last position on to the goal; None if it arrived), and ``remaining_s``, the
+    time it would need for that at ``v_target`` (s).
+
+    The reason is the first of :data:`REASONS` that applies:
+
+    * ``non_finite``, ``diverged``, ``off_map``: the guard's flags (its state is not
+      physical, so nothing else about it is meaningful);
+    * ``deadlocked``, ``driven_backwards``: the stall warnings;
+    * ``stuck_near_goal``: at the end within ``near = tolerance + 2 · safety_multiplier ·
+      radius`` of its goal (e.g. another robot parked on it) and it gained less than
+      ``0.05 · v_target · window`` on its goal over the last ``window`` s;
+    * ``stalled``: the same lack of progress farther from its goal (e.g. in a jam);
+    * ``en_route``: still gaining on its goal at the end, or present for less than
+      ``window`` s (the run ended before it could arrive).
+    """
+    times, pos = np.asarray(rec.times, float), rec.positions
+    out: list[dict[str, Any]] = []
+    for i, x in enumerate(status):
+        if x["arrived"]:
+            out.append({"reason": None, "remaining_m": None, "remaining_s": None})
+            continue
+        present = np.flatnonzero(~np.isnan(pos[:, i, 0])) if len(times) else np.zeros(0, int)
+        last = pos[present[-1], i] if len(present) else None
+        goal = np.asarray(rec.goals[i], float)
+        remaining = None
+        if last is not None and np.all(np.isfinite(last)):
+            path = np.asarray(rec.paths[i], float).reshape(-1, 2)
+            length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+            s = float(_along(last[None], path)[0]) if len(path) >= 2 else length
+            remaining = max(0.0, length - min(max(s, 0.0), length))
+        flags, warnings = set(x.get("flags", ())), set(x.get("warnings", ()))
+        reason = next((f for f in REASONS[:5] if f in flags | warnings), None)
+        if reason is None and remaining is not None and last is not None:
+            t_last = times[present[-1]]
+            k0 = present[np.searchsorted(times[present], t_last - window - 1e-9)]
+            left = float(np.linalg.norm(goal - last))
+            if t_last - times[present[0]] < window - 1e-9:
+                reason = "en_route"
+            elif np.linalg.norm(goal - pos[k0, i]) - left >= 0.05 * config.v_target * window:
+                reason = "en_route"
+            elif left <= config.tolerance + 2 * config.safety_multiplier * float(rec.radii[i]):
+                reason = "stuck_near_goal"
+            else:
+                reason = "stalled"
+        out.append(
+            {
+                "reason": reason or "en_route",
+                "remaining_m": remaining,
+                "remaining_s": None if remaining is None else remaining / config.v_target,
             }
         )
     return out
