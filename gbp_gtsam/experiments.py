@@ -117,6 +117,8 @@ def run_case(case: Case) -> dict[str, Any]:
     out["wall_time_per_step_s"] = m["wall_time_s"] / steps
     if m.get("flow") is not None:
         out["flow"] = m["flow"]
+    if m.get("reasons") is not None:  # why robots did not arrive (docs/scenarios.md)
+        out["reasons"] = {k: n for k, n in m["reasons"].items() if n}
     out["ppd_rmse_per_robot"] = list(m.get("ppd_rmse_per_robot") or [])
     out["ppd_magics_per_robot"] = list(m.get("ppd_magics_per_robot") or [])
     out["mean_squared_jerk_per_robot"] = list(m.get("mean_squared_jerk_per_robot") or [])
@@ -907,7 +909,9 @@ class JunctionFlow:
     ``SUSTAINED_FRACTION`` (0.9) of λ. The largest sustained rate is the largest λ of the
     sweep at which every run, and every run at every smaller λ, is sustained. The paper's
     simulator (magics) reports its junction's output tracking the input up to about 6
-    robots/s.
+    robots/s. ``start_at_rest``: None keeps the scenario's (the shipped junction: robots
+    start at rest); False makes robots enter moving at ``v_target`` (case names end in
+    ``-moving``, ``-rest`` for True).
     """
 
     name: str = "junction-flow"
@@ -922,11 +926,17 @@ class JunctionFlow:
     full_rates: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
     full_spawn_s: float = 120.0
     full_runs: int = 3
+    start_at_rest: bool | None = None
 
     def cases(
         self, seeds: int | None = None, robots: int | None = None, full: bool = False
     ) -> list[Case]:
         n_seeds = seeds or (self.full_runs if full else self.runs)
+        entry = ""
+        extra: dict[str, Any] = {}
+        if self.start_at_rest is not None:
+            entry = "-rest" if self.start_at_rest else "-moving"
+            extra["planning__start_at_rest"] = bool(self.start_at_rest)
         spawn_s = self.full_spawn_s if full else self.spawn_s
         out = []
         for lam in self.full_rates if full else self.rates:
@@ -941,9 +951,10 @@ class JunctionFlow:
                 "robots__spawn_rate": float(lam),
                 "planning__comms_failure": float(self.comms_failure),
                 "duration": (n - 1) / lam + self.drain_s,
+                **extra,
             }
             for s in range(n_seeds):
-                out.append(Case(f"flow-{self.mode}-r{lam:g}-n{n}-s{s}", params, s))
+                out.append(Case(f"flow-{self.mode}{entry}-r{lam:g}-n{n}-s{s}", params, s))
         return out
 
     def report(self, records: Sequence[Mapping[str, Any]], out_dir: Path) -> dict[str, Any]:
@@ -967,6 +978,9 @@ class JunctionFlow:
                     "spawn_delay_max_s": _num(f.get("spawn_delay_max_s")),
                     "inter_robot_collisions": res["inter_robot_collisions"],
                     "environment_collisions": res["environment_collisions"],
+                    "not_arrived": " ".join(
+                        f"{k}:{n}" for k, n in (res.get("reasons") or {}).items()
+                    ),
                     "wall_time_s": res["wall_time_s"],
                 }
             )

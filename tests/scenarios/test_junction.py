@@ -153,6 +153,27 @@ def test_small_junction_every_robot_spawns_and_arrives(tmp_path):
     assert (f["spawned"], f["arrived"], f["queued_at_end"]) == (6, 6, 0)
 
 
+def test_robots_entering_moving_take_6_per_s_at_rest_about_3():
+    """48 robots due at 6/s over 7.8 s. Entering at the lane's speed
+    (``start_at_rest = false``), a start is free again 0.5 s after a spawn: all spawn within
+    9 s, none waiting 2 s, 0.6 s on average. Starting at rest (the shipped junction), a
+    robot needs ~1.1 s to clear its start, an entry takes ~0.9 robots/s (about 3.3/s for the
+    four) and 16 of the 48 are still queued at 9 s."""
+    s = load_scenario("junction").replace(robots__count=48, robots__spawn_rate=6.0,
+                                          duration=9.0)
+    moving = ScenarioRunner(s, start_at_rest=False)
+    moving.run()
+    f = flow_of(moving)
+    assert not moving.pending and f.summary()["spawned"] == 48
+    delay = f.spawned - f.due  # a side drawn several times in a row makes a short queue
+    assert delay.max() < 2.0 and delay.mean() < 0.6
+    assert not moving.sim.guard.flagged
+    rest = ScenarioRunner(s)
+    rest.run()
+    assert rest.scenario.planning.start_at_rest and len(rest.pending) >= 12
+    assert max(n for _, n in rest.queue_log) >= 12
+
+
 @pytest.mark.slow
 def test_junction_200_robots_at_2_per_s_all_spawn_and_arrive():
     """200 robots at 2/s for 150 s, γ = 0 (on main before the two-way entries: 161 of 200

@@ -147,3 +147,13 @@ def test_sweep_cases_and_largest_sustained_rate(tmp_path):
     assert rep["paths"]["png"].stat().st_size > 0
     with pytest.raises(ValueError, match="rates"):
         JunctionFlow(rates=(0.0,)).cases()
+    # the scenario's entry by default; robots entering moving on request, named so
+    assert all("planning__start_at_rest" not in c.params for c in cases)
+    moving = dataclasses.replace(exp, start_at_rest=False).cases()
+    assert all(c.params["planning__start_at_rest"] is False for c in moving)
+    assert moving[0].name.startswith("flow-pt-moving-r1-")
+    # why robots did not arrive, per run
+    recs[0]["result"]["reasons"] = {"deadlocked": 2, "en_route": 1}
+    rep = exp.report(recs, tmp_path)
+    runs = list(csv.DictReader(open(rep["paths"]["runs_csv"], newline="")))
+    assert runs[0]["not_arrived"] == "deadlocked:2 en_route:1" and runs[1]["not_arrived"] == ""
