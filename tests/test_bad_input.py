@@ -359,11 +359,17 @@ def test_real_head_on_pair_and_straight_path_through_a_wall():
     assert m["robots_deadlocked"] == 2 and m["robots_arrived"] == 0
     assert [s["reason"] for s in m["robot_status"]] == ["deadlocked"] * 2
     assert m["reasons"]["deadlocked"] == 2 and "2 deadlocked" in m["summary"]
+    # a straight path through the corner's wall: on the junction as it was before its two-way
+    # entries (dead ends as start and goal) the obstacle pushes the robot back along it; from
+    # the two-way entries (since 2026-12-18) it holds the robot where it is
     sc = load_scenario("junction_solo").replace(mode="pt", planner="straight", seed=1,
                                                 duration=20.0)
-    m = run_scenario(sc, None, progress=False, plots=False)
+    before = sc.replace(robots__layout="dead-ends", robots__arrive_tol=1.0)
+    m = run_scenario(before, None, progress=False, plots=False)
     assert m["robots_driven_backwards"] == 1 and "driven backwards" in m["summary"]
     assert m["robot_status"][0]["reason"] == "driven_backwards"
+    m = run_scenario(sc, None, progress=False, plots=False)
+    assert m["robot_status"][0]["reason"] == "stalled" and "1 stalled" in m["summary"]
 
 
 def test_a_wall_thinner_than_the_map_resolution_is_refused(tmp_path, capsys):
