@@ -4,6 +4,8 @@
   finite differences of its error (vector and Lie-group slots).
 * :func:`assert_kernel_matches_custom_factor`: the kind's batched GBP kernel and
   its ``gtsam.CustomFactor`` give the same linearisation.
+* :func:`assert_fast_path_matches`: a kind's fast ``linearize_batch_last`` gives the
+  potentials of its generic :meth:`~gbp_gtsam.factors.FactorKind.linearize`.
 * :func:`assert_kernel_shapes`: the kind's error, Jacobians and potentials have the
   documented batched shapes and are finite.
 * :func:`gtsam_information_form`: ``(AᵀA, Aᵀ(A x0 + b))`` of any GTSAM factor, to compare
@@ -82,6 +84,42 @@ def assert_jacobians_match(
                 f"{kind.name}: Jacobian {i} differs from central differences; worst at "
                 f"instance {worst[0]}, entry {worst[1:]}: analytic {a[worst]:.6g} vs "
                 f"numerical {n[worst]:.6g}"
+            )
+
+
+def assert_fast_path_matches(
+    kind: FactorKind,
+    xs: Sequence[Array],
+    params: Mapping[str, Array],
+    *,
+    exact: bool = True,
+    rtol: float = 1e-12,
+) -> None:
+    """Assert the kind's :meth:`~gbp_gtsam.factors.FactorKind.linearize_batch_last`
+    (an override: the engine's fast path) returns the potentials of the generic route
+    (:meth:`FactorKind.linearize` at the same points, transposed), bit for bit with
+    ``exact`` (else to ``rtol``). Pass only instances the kind does not skip (the
+    engine linearizes only those)."""
+    if not kind.has_linearize_batch_last:
+        raise ValueError(f"{kind.name}: no fast path (linearize_batch_last not overridden)")
+    xs = tuple(np.asarray(x, dtype=float) for x in xs)
+    x0 = np.ascontiguousarray(kind.chart_point(xs).T)
+    fast = kind.linearize_batch_last(xs, dict(params), x0)
+    generic = FactorKind.linearize_batch_last(kind, xs, dict(params), x0)
+    for name, f, g in zip(("eta", "lam", "error"), fast, generic, strict=True):
+        f, g = np.asarray(f), np.asarray(g)
+        if f.shape != g.shape:
+            raise AssertionError(f"{kind.name}: fast {name} has shape {f.shape}, not {g.shape}")
+        if exact and name != "error":
+            same = np.array_equal(f, g)
+        else:
+            scale = max(1.0, float(np.abs(g).max(initial=0)))
+            same = np.allclose(f, g, rtol=rtol, atol=rtol * scale)
+        if not same:
+            worst = np.unravel_index(np.argmax(np.abs(f - g)), f.shape)
+            raise AssertionError(
+                f"{kind.name}: fast path's {name} differs from linearize(); worst at "
+                f"{worst}: fast {f[worst]!r} vs generic {g[worst]!r}"
             )
 
 

@@ -182,42 +182,51 @@ class DistanceField:
         return (self.extent[1] - self.extent[0]) / self.shape[1]
 
     def _lookup(self, points: Array) -> tuple[Array, Array]:
+        val, grad = self._bilinear(points, True)
+        assert grad is not None
+        return val, grad
+
+    def _bilinear(self, points: Array, gradient: bool) -> tuple[Array, Array | None]:
+        """The field's bilinear interpolation at ``points`` ``(n, 2)``: the distance
+        ``(n,)`` and, with ``gradient``, its gradient ``(n, 2)`` (else None)."""
         pts = np.asarray(points, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 2:
             raise ValueError(f"points must have shape (n, 2), got {pts.shape}")
         xmin, xmax, ymin, ymax = self.extent
-        inside = (
-            (pts[:, 0] >= xmin) & (pts[:, 0] <= xmax) & (pts[:, 1] >= ymin) & (pts[:, 1] <= ymax)
-        )
-        q = np.stack([np.clip(pts[:, 0], xmin, xmax), np.clip(pts[:, 1], ymin, ymax)], axis=1)
+        px, py = pts[:, 0], pts[:, 1]
+        inside = (px >= xmin) & (px <= xmax) & (py >= ymin) & (py <= ymax)
+        qx, qy = np.clip(px, xmin, xmax), np.clip(py, ymin, ymax)
         s = self.resolution
         g = self.grid
-        u = (q[:, 0] - xmin) / s + 0.5  # padded column coordinate of the point
-        v = (ymax - q[:, 1]) / s + 0.5  # padded row coordinate
+        u = (qx - xmin) / s + 0.5  # padded column coordinate of the point
+        v = (ymax - qy) / s + 0.5  # padded row coordinate
         j = np.clip(np.floor(u).astype(np.intp), 0, g.shape[1] - 2)
         i = np.clip(np.floor(v).astype(np.intp), 0, g.shape[0] - 2)
         tx, ty = u - j, v - i
         f00, f01 = g[i, j], g[i, j + 1]
         f10, f11 = g[i + 1, j], g[i + 1, j + 1]
         val = (1 - ty) * ((1 - tx) * f00 + tx * f01) + ty * ((1 - tx) * f10 + tx * f11)
-        d_du = (1 - ty) * (f01 - f00) + ty * (f11 - f10)
-        d_dv = (1 - tx) * (f10 - f00) + tx * (f11 - f01)
-        grad = np.stack([d_du / s, -d_dv / s], axis=1)  # v grows as y decreases
+        grad = None
+        if gradient:
+            d_du = (1 - ty) * (f01 - f00) + ty * (f11 - f10)
+            d_dv = (1 - tx) * (f10 - f00) + tx * (f11 - f01)
+            grad = np.stack([d_du / s, -d_dv / s], axis=1)  # v grows as y decreases
         out = ~inside
         if np.any(out):
-            off = pts - q
+            off = pts - np.stack([qx, qy], axis=1)
             if self.outside == "obstacle":
                 dist = np.linalg.norm(off, axis=1)
                 val = np.where(out, -dist, val)
-                unit = -off / np.maximum(dist, 1e-300)[:, None]
-                grad = np.where(out[:, None], unit, grad)
-            else:
+                if grad is not None:
+                    unit = -off / np.maximum(dist, 1e-300)[:, None]
+                    grad = np.where(out[:, None], unit, grad)
+            elif grad is not None:
                 grad = np.where(off != 0.0, 0.0, grad)
         return val, grad
 
     def distance(self, points: Array) -> Array:
         """Signed distance (m) ``(n,)`` at ``points`` ``(n, 2)`` (m)."""
-        return self._lookup(points)[0]
+        return self._bilinear(points, False)[0]
 
     def gradient(self, points: Array) -> Array:
         """Gradient of :meth:`distance` ``(n, 2)`` (dimensionless) at ``points`` ``(n, 2)``."""

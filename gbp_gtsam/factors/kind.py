@@ -309,6 +309,30 @@ def _robust_gtsam(
     return gtsam.noiseModel.Robust.Create(est, base)
 
 
+def planar_scalar_potentials(
+    jx: Array, jy: Array, e: Array, x0: Array, info: float
+) -> tuple[Array, Array, Array]:
+    """Batch-last potentials ``(η (D, B), Λ (D, D, B), error (B,))`` of a unary factor
+    with a scalar residual ``e`` ``(B,)``, a scalar information ``info`` and a Jacobian
+    row ``[jx, jy, 0, …]`` (only the first two coordinates of ``x0`` ``(D, B)`` enter).
+
+    The arithmetic of :meth:`FactorKind.linearize` (``Λ = Jᵀ info J``, ``η = Jᵀ info
+    (J x0 - e)``, error ``0.5 e info e``) written on rows, for kinds' fast
+    :meth:`FactorKind.linearize_batch_last` (the tracking and obstacle factors): the
+    same numbers, to the last bit, without the ``(B, m, D)`` temporaries.
+    """
+    D, B = x0.shape
+    wx, wy = jx * info, jy * info  # Jᵀ info
+    rhs = (jx * x0[0] + jy * x0[1]) - e  # J x0 - e
+    eta = np.zeros((D, B))
+    eta[0], eta[1] = wx * rhs, wy * rhs
+    lam = np.zeros((D, D, B))
+    lam[0, 0], lam[0, 1] = wx * jx, wx * jy
+    lam[1, 0], lam[1, 1] = wy * jx, wy * jy
+    r = np.sqrt(np.maximum(e * info * e, 0.0))
+    return eta, lam, 0.5 * r**2
+
+
 class FactorKind:
     """Base class of a factor kind.
 

@@ -29,7 +29,7 @@ from typing import ClassVar
 import numpy as np
 
 from gbp_gtsam.factors.distance_field import DistanceField
-from gbp_gtsam.factors.kind import Array, FactorKind, Params
+from gbp_gtsam.factors.kind import Array, FactorKind, Params, planar_scalar_potentials
 
 _MODES = ("sdf", "gbpplanner")
 
@@ -82,17 +82,24 @@ class ObstacleFactor(FactorKind):
         row, col, inside = self.field.pixel_of(p)
         return np.where(inside, 1.0 - self.field.image[row, col], 0.0)
 
+    def _sdf_rows(self, p: Array) -> tuple[Array, Array, Array]:
+        """Mode ``"sdf"`` at positions ``p`` ``(B, 2)``: ``h`` and its Jacobian on
+        position, rows ``(B,)`` ``(∂/∂x, ∂/∂y)`` (the one implementation: :meth:`error`
+        and the engine's fast path both read it)."""
+        sdf, grad = self.field._lookup(p)
+        c = sdf - self.offset
+        active = c < self.d_o
+        h = np.where(active, 1.0 - c / self.d_o, 0.0)
+        jac = np.where(active[:, None], -grad / self.d_o, 0.0)
+        return h, jac[:, 0], jac[:, 1]
+
     def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
         """``h`` ``(B, 1)`` and its Jacobian ``(B, 1, 4)``."""
         x = np.asarray(xs[0], dtype=float)
         p = x[:, :2]
         jac = np.zeros((x.shape[0], 1, 4))
         if self.mode == "sdf":
-            sdf, grad = self.field._lookup(p)
-            c = sdf - self.offset
-            active = c < self.d_o
-            h = np.where(active, 1.0 - c / self.d_o, 0.0)
-            jac[:, 0, :2] = np.where(active[:, None], -grad / self.d_o, 0.0)
+            h, jac[:, 0, 0], jac[:, 0, 1] = self._sdf_rows(p)
         else:
             delta = self.field.resolution
             h = self._image_h(p)
@@ -101,6 +108,17 @@ class ObstacleFactor(FactorKind):
                 step[k] = delta
                 jac[:, 0, k] = (self._image_h(p + step) - h) / delta
         return h[:, None], (jac,)
+
+    def linearize_batch_last(
+        self, xs: Sequence[Array], params: Params, x0: Array
+    ) -> tuple[Array, Array, Array]:
+        """The engine's fast path (mode ``"sdf"``): :meth:`linearize`'s potentials, batch
+        last, from :meth:`_sdf_rows` without the per-call checks (the engine checks the
+        potentials it stores); mode ``"gbpplanner"`` takes the generic route."""
+        if self.mode != "sdf" or self.robust is not None:
+            return super().linearize_batch_last(xs, params, x0)
+        h, jx, jy = self._sdf_rows(np.asarray(xs[0], dtype=float)[:, :2])
+        return planar_scalar_potentials(jx, jy, h, x0, 1.0 / self.sigma**2)
 
     def information(self, params: Params, batch: int) -> Array:
         """``σ_o⁻²`` ``(B, 1, 1)``."""

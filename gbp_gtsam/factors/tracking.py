@@ -67,7 +67,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from gbp_gtsam.factors.kind import Array, FactorKind, Params
+from gbp_gtsam.factors.kind import Array, FactorKind, Params, planar_scalar_potentials
 
 _JACOBIANS = ("paper", "exact")
 _CORNERS = ("printed", "toward_corner", "magics")
@@ -114,6 +114,7 @@ class TrackingFactor(FactorKind):
     switch: str = "radius"
     table: Array = field(init=False, repr=False)
     lengths: Array = field(init=False, repr=False)
+    unit: Array = field(init=False, repr=False)
 
     name: ClassVar[str] = "tracking"
     param_shapes: ClassVar[dict[str, tuple[int, ...]]] = {"path": (), "segment": ()}
@@ -165,11 +166,18 @@ class TrackingFactor(FactorKind):
         for j, pts in enumerate(polylines):
             table[j, : pts.shape[0]] = pts
             table[j, pts.shape[0] :] = pts[-1]
+        # unit direction of every segment (eq. 1's l_i / |l_i|), computed once; the padding
+        # (zero-length "segments" past a path's end) is never indexed
+        seg_vec = table[:, 1:] - table[:, :-1]
+        seg_len = np.sqrt(seg_vec[..., 0] * seg_vec[..., 0] + seg_vec[..., 1] * seg_vec[..., 1])
+        unit = seg_vec / np.where(seg_len > 0, seg_len, 1.0)[..., None]
         table.setflags(write=False)
         lengths.setflags(write=False)
+        unit.setflags(write=False)
         object.__setattr__(self, "paths", tuple(polylines))
         object.__setattr__(self, "table", table)
         object.__setattr__(self, "lengths", lengths)
+        object.__setattr__(self, "unit", unit)
 
     @property
     def dims(self) -> tuple[int, ...]:
@@ -231,6 +239,51 @@ class TrackingFactor(FactorKind):
         return {"path": path, "segment": np.where(near & can, seg + 1, seg)}
 
     # -- measurement -----------------------------------------------------------------------
+    def _geometry(
+        self, px: Array, py: Array, vx: Array, vy: Array, path: Array, seg: Array
+    ) -> dict[str, Array]:
+        """Eqs. 1-4 on coordinate rows ``(B,)`` (the one implementation of the
+        measurement: :meth:`measure` and the engine's fast path both read it). ``path``
+        and ``seg`` are taken as valid indices. Returns the rows of the segment direction
+        ``d`` and the previous one ``dp`` (0 on the first segment), the speed, the corner
+        condition ``q`` and ``r = x_pos - x_meas``, ``h``."""
+        table = self.table
+        a = table[path, seg]
+        prev = table[path, np.maximum(seg - 1, 0)]
+        has_prev = seg > 0
+        d = self.unit[path, seg]  # (b - a) / |b - a|
+        dx, dy = d[:, 0], d[:, 1]
+        ax, ay = a[:, 0], a[:, 1]
+        t = (px - ax) * dx + (py - ay) * dy
+        projx, projy = ax + t * dx, ay + t * dy
+        dp = np.where(has_prev[:, None], self.unit[path, np.maximum(seg - 1, 0)], 0.0)
+        dpx, dpy = dp[:, 0], dp[:, 1]
+        qx, qy = prev[:, 0], prev[:, 1]
+        tp = (px - qx) * dpx + (py - qy) * dpy
+        ppx, ppy = qx + tp * dpx, qy + tp * dpy
+        ox, oy = projx - ax, projy - ay
+        on = np.sqrt(ox * ox + oy * oy)
+        ox, oy = ppx - ax, ppy - ay
+        q = has_prev & (on < self.r_switch) & (np.sqrt(ox * ox + oy * oy) < self.r_switch)
+        if self.corner == "magics":
+            q &= on > 0.01 * self.r_switch
+        speed = np.sqrt(vx * vx + vy * vy)
+        pull = speed / self.s_v
+        mx, my = projx + dx * pull, projy + dy * pull  # on the line, ahead
+        if self.corner == "magics":
+            cx, cy = projx + ppx - px, projy + ppy - py
+        else:
+            sign = -1.0 if self.corner == "printed" else 1.0
+            cx = px + 0.5 * ((projx - px) + sign * (ppx - px))
+            cy = py + 0.5 * ((projy - py) + sign * (ppy - py))
+        xmx, xmy = np.where(q, cx, mx), np.where(q, cy, my)  # x_meas
+        rx, ry = px - xmx, py - xmy
+        h = np.minimum(1.0, np.sqrt(rx * rx + ry * ry) / self.d_a)
+        return {
+            "dx": dx, "dy": dy, "dpx": dpx, "dpy": dpy, "speed": speed, "q": q,
+            "xmx": xmx, "xmy": xmy, "rx": rx, "ry": ry, "h": h,
+        }  # fmt: skip
+
     def measure(self, xs: Sequence[Array], params: Params) -> dict[str, Array]:
         """Intermediate quantities of eqs. 1-4, all batched.
 
@@ -238,37 +291,14 @@ class TrackingFactor(FactorKind):
         ``h`` ``(B,)``, ``q`` ``(B,)`` bool, ``dr_dx`` and ``dr_dv`` ``(B, 2, 2)``.
         """
         x = np.asarray(xs[0], dtype=float)
-        pos, vel = x[:, :2], x[:, 2:]
+        vel = x[:, 2:]
         path, seg = self._indices(params["path"], params["segment"])
-        a = self.table[path, seg]
-        b = self.table[path, seg + 1]
-        prev = self.table[path, np.maximum(seg - 1, 0)]
-        has_prev = seg > 0
-
-        d = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
-        proj = a + np.einsum("bi,bi->b", pos - a, d)[:, None] * d
-        lp = a - prev
-        lp_norm = np.linalg.norm(lp, axis=1, keepdims=True)
-        dp = np.where(has_prev[:, None], lp / np.where(lp_norm > 0, lp_norm, 1.0), 0.0)
-        proj_prev = prev + np.einsum("bi,bi->b", pos - prev, dp)[:, None] * dp
-        q = (
-            has_prev
-            & (np.linalg.norm(proj - a, axis=1) < self.r_switch)
-            & (np.linalg.norm(proj_prev - a, axis=1) < self.r_switch)
-        )
-        if self.corner == "magics":
-            q &= np.linalg.norm(proj - a, axis=1) > 0.01 * self.r_switch
-
-        speed = np.linalg.norm(vel, axis=1)
-        meas_line = proj + d * (speed / self.s_v)[:, None]
-        if self.corner == "magics":
-            meas_corner = proj + proj_prev - pos
-        else:
-            sign = -1.0 if self.corner == "printed" else 1.0
-            meas_corner = pos + 0.5 * ((proj - pos) + sign * (proj_prev - pos))
-        x_meas = np.where(q[:, None], meas_corner, meas_line)
-        r = pos - x_meas
-        h = np.minimum(1.0, np.linalg.norm(r, axis=1) / self.d_a)
+        g = self._geometry(x[:, 0], x[:, 1], x[:, 2], x[:, 3], path, seg)
+        q, speed = g["q"], g["speed"]
+        d = np.stack([g["dx"], g["dy"]], axis=1)
+        dp = np.stack([g["dpx"], g["dpy"]], axis=1)
+        r = np.stack([g["rx"], g["ry"]], axis=1)
+        x_meas = np.stack([g["xmx"], g["xmy"]], axis=1)
 
         eye = np.eye(2)
         ddT = np.einsum("bi,bj->bij", d, d)
@@ -282,24 +312,51 @@ class TrackingFactor(FactorKind):
             dr_corner = eye - 0.5 * (ddT + dpdpT)
         dr_dx = np.where(q[:, None, None], dr_corner, eye - ddT)
         dr_dv = np.where(q[:, None, None], 0.0, -np.einsum("bi,bj->bij", d, vhat) / self.s_v)
-        return {"x_meas": x_meas, "r": r, "h": h, "q": q, "dr_dx": dr_dx, "dr_dv": dr_dv}
+        return {"x_meas": x_meas, "r": r, "h": g["h"], "q": q, "dr_dx": dr_dx, "dr_dv": dr_dv}
 
     def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
         """``h`` ``(B, 1)`` and the Jacobian ``(B, 1, 4)`` of the chosen mode."""
-        m = self.measure(xs, params)
-        r, h = m["r"], m["h"]
-        batch = h.shape[0]
-        dist = np.linalg.norm(r, axis=1)
+        batch = np.shape(xs[0])[0]
         jac = np.zeros((batch, 1, 4))
         if self.jacobian == "paper":
-            nz = h > 0
-            jac[:, 0, :2] = np.where(nz[:, None], r / np.where(nz, h, 1.0)[:, None], 0.0)
-        else:
-            live = (dist > 0) & (dist <= self.d_a)
-            rhat = np.where(live[:, None], r / np.where(live, dist, 1.0)[:, None], 0.0)
-            jac[:, 0, :2] = np.einsum("bi,bij->bj", rhat, m["dr_dx"]) / self.d_a
-            jac[:, 0, 2:] = np.einsum("bi,bij->bj", rhat, m["dr_dv"]) / self.d_a
+            x = np.asarray(xs[0], dtype=float)
+            path, seg = self._indices(params["path"], params["segment"])
+            g = self._geometry(x[:, 0], x[:, 1], x[:, 2], x[:, 3], path, seg)
+            h = g["h"]
+            jac[:, 0, 0], jac[:, 0, 1] = self._paper_row(g)
+            return h[:, None], (jac,)
+        m = self.measure(xs, params)
+        r, h = m["r"], m["h"]
+        dist = np.linalg.norm(r, axis=1)
+        live = (dist > 0) & (dist <= self.d_a)
+        rhat = np.where(live[:, None], r / np.where(live, dist, 1.0)[:, None], 0.0)
+        jac[:, 0, :2] = np.einsum("bi,bij->bj", rhat, m["dr_dx"]) / self.d_a
+        jac[:, 0, 2:] = np.einsum("bi,bij->bj", rhat, m["dr_dv"]) / self.d_a
         return h[:, None], (jac,)
+
+    @staticmethod
+    def _paper_row(g: dict[str, Array]) -> tuple[Array, Array]:
+        """Eq. 5's Jacobian (sign toward the path) on position, rows ``(B,)`` ``(∂/∂x,
+        ∂/∂y)``: ``r / h``, 0 where ``h = 0`` (velocity entries are 0)."""
+        h = g["h"]
+        nz = h > 0
+        inv = np.where(nz, h, 1.0)
+        return np.where(nz, g["rx"] / inv, 0.0), np.where(nz, g["ry"] / inv, 0.0)
+
+    def linearize_batch_last(
+        self, xs: Sequence[Array], params: Params, x0: Array
+    ) -> tuple[Array, Array, Array]:
+        """The engine's fast path: :meth:`linearize`'s potentials, batch last, from
+        :meth:`_geometry` and :meth:`_paper_row` without the per-call checks (the engine
+        checks the potentials it stores). ``jacobian="exact"`` takes the generic route."""
+        if self.jacobian != "paper" or self.robust is not None:
+            return super().linearize_batch_last(xs, params, x0)
+        x = x0  # (4, B): vector slots, the chart point is the means themselves
+        path = np.asarray(params["path"])
+        seg = np.asarray(params["segment"])
+        g = self._geometry(x[0], x[1], x[2], x[3], path, seg)
+        jx, jy = self._paper_row(g)
+        return planar_scalar_potentials(jx, jy, g["h"], x, 1.0 / self.sigma**2)
 
     def information(self, params: Params, batch: int) -> Array:
         """``σ_t⁻²`` ``(B, 1, 1)``."""

@@ -3,9 +3,11 @@ import pytest
 
 from gbp_gtsam.factors import DistanceField, ObstacleFactor
 from gbp_gtsam.testing import (
+    assert_fast_path_matches,
     assert_jacobians_match,
     assert_kernel_matches_custom_factor,
     assert_kernel_shapes,
+    numerical_jacobians,
 )
 
 BATCHES = (1, 7, 1000)  # one instance, a few, a planner-sized batch
@@ -137,3 +139,46 @@ def test_sdf_mode_at_the_activation_kink():
     # just inside the active zone: the one-sided derivative, -grad/d_o = (+1/d_o, 0)
     np.testing.assert_allclose(j[1, 0], [1.0 / d_o, 0.0, 0.0, 0.0], atol=1e-6)
     assert not kind.skip((x,), {})[1]
+
+
+@pytest.mark.parametrize("outside", ["obstacle", "clamp"])
+@pytest.mark.parametrize("mode", ["sdf", "gbpplanner"])
+def test_fast_path_equals_generic_linearize(mode, outside):
+    """The engine's batch-last fast path gives linearize()'s potentials bit for bit on
+    the factors it is given (the engine passes the ones the skip test keeps), also
+    outside the field."""
+    c = (np.arange(100) + 0.5) * RES
+    X, Y = np.meshgrid(c - 5.0, 5.0 - c)
+    fld = DistanceField.from_occupancy(
+        np.hypot(X - 1.0, Y + 0.5) <= 1.5, (-5.0, 5.0, -5.0, 5.0), blur=0.5, outside=outside
+    )
+    kind = ObstacleFactor(fld, d_o=1.5, offset=0.5, mode=mode)
+    assert kind.has_linearize_batch_last
+    rng = np.random.default_rng(9)
+    x = _states(rng, 3000, -6.0, 6.0)
+    skip = kind.skip((x,), {})
+    if skip is not None:
+        assert skip.any() and not skip.all()
+        x = x[~skip]
+    assert_fast_path_matches(kind, (x,), {})
+    # the distance alone (the skip test's) is the lookup's
+    np.testing.assert_array_equal(fld.distance(x[:, :2]), fld._lookup(x[:, :2])[0])
+
+
+def test_fast_path_against_finite_differences(field):
+    """λ J Jᵀ and λ J (J x - h) with J the residual's finite differences."""
+    rng = np.random.default_rng(10)
+    kind = ObstacleFactor(field, d_o=1.5)
+    x = _states(rng, 2000)
+    frac = (x[:, :2] / RES - 0.5) % 1.0  # off the interpolant's cell edges
+    sdf = field.distance(x[:, :2])
+    x = x[np.all((frac > 0.01) & (frac < 0.99), axis=1) & (sdf < 1.5 - 1e-3)]
+    (J,) = numerical_jacobians(kind, (x,), {})
+    J = J[:, 0, :]
+    lam_o = 1.0 / kind.sigma**2
+    h = kind.residual((x,), {})[:, 0]
+    eta, lam, err = kind.linearize_batch_last((x,), {}, np.ascontiguousarray(x.T))
+    np.testing.assert_allclose(lam, lam_o * np.einsum("bi,bj->ijb", J, J), rtol=1e-6, atol=1e-3)
+    rhs = np.einsum("bi,bi->b", J, x) - h
+    np.testing.assert_allclose(eta, lam_o * (J * rhs[:, None]).T, rtol=1e-6, atol=1e-2)
+    np.testing.assert_allclose(err, 0.5 * lam_o * h**2, rtol=1e-12)

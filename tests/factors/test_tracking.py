@@ -4,9 +4,11 @@ import pytest
 
 from gbp_gtsam.factors import PoseFactor, TrackingFactor, kind_of
 from gbp_gtsam.testing import (
+    assert_fast_path_matches,
     assert_jacobians_match,
     assert_kernel_matches_custom_factor,
     assert_kernel_shapes,
+    numerical_jacobians,
 )
 
 BATCHES = (1, 7, 1000)  # one instance, a few, a planner-sized batch
@@ -298,3 +300,48 @@ def test_magics_corner_needs_the_projection_off_the_waypoint():
 def test_switch_rule_is_validated():
     with pytest.raises(ValueError, match="switch must be one of"):
         TrackingFactor([PATHS[0]], switch="sometimes")
+
+
+@pytest.mark.parametrize("corner", ["printed", "toward_corner", "magics"])
+@pytest.mark.parametrize("jacobian", ["paper", "exact"])
+def test_fast_path_equals_generic_linearize(corner, jacobian):
+    """The engine's batch-last fast path gives linearize()'s potentials bit for bit."""
+    rng = np.random.default_rng(7)
+    kind = TrackingFactor(PATHS, jacobian=jacobian, corner=corner, r_switch=2.0)
+    assert kind.has_linearize_batch_last
+    x, params = _instances(rng, 3000, kind)
+    x[:20, 2:] = 0.0  # at rest: |v| = 0
+    assert_fast_path_matches(kind, (x,), params)
+
+
+def test_fast_path_against_finite_differences():
+    """The fast path's potentials are λ J Jᵀ and λ J (J x - h) with J the finite
+    differences of the residual (the exact Jacobian; the paper's eq. 5 is not a
+    derivative, its fast path is checked against linearize() above) and its error
+    0.5 λ h² of the residual."""
+    rng = np.random.default_rng(8)
+    for jacobian in ("paper", "exact"):
+        kind = TrackingFactor(PATHS, jacobian=jacobian, d_a=3.0)
+        x, params = _instances(rng, 2000, kind)
+        m = kind.measure((x,), params)
+        dist = np.linalg.norm(m["r"], axis=1)
+        speed = np.linalg.norm(x[:, 2:], axis=1)
+        keep = (np.abs(dist - 3.0) > 1e-2) & (dist > 1e-2) & (speed > 1e-2)
+        for k in range(4):  # the corner branch must not flip under the steps
+            for s in (-1e-6, 1e-6):
+                xp = x.copy()
+                xp[:, k] += s * np.maximum(1.0, np.abs(x[:, k]))
+                keep &= kind.measure((xp,), params)["q"] == m["q"]
+        x, params = x[keep], {k: v[keep] for k, v in params.items()}
+        lam_t = 1.0 / kind.sigma**2
+        h = kind.residual((x,), params)[:, 0]
+        eta, lam, err = kind.linearize_batch_last((x,), params, np.ascontiguousarray(x.T))
+        np.testing.assert_allclose(err, 0.5 * lam_t * h**2, rtol=1e-12)
+        if jacobian == "exact":
+            (J,) = numerical_jacobians(kind, (x,), params)
+            J = J[:, 0, :]  # (B, 4)
+            np.testing.assert_allclose(
+                lam, lam_t * np.einsum("bi,bj->ijb", J, J), atol=1e-5 * lam_t
+            )
+            rhs = np.einsum("bi,bi->b", J, x) - h
+            np.testing.assert_allclose(eta, lam_t * (J * rhs[:, None]).T, atol=1e-4 * lam_t)
