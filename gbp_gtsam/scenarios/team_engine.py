@@ -563,6 +563,9 @@ class TeamEngine:
                 means=False,
                 keep_incoming=last,  # a copy reads what it received only once down
             )
+        if delayed.passes:
+            for r in self.robots:
+                r.iterations += delayed.passes
         return cl.mean.T.reshape(len(self.robots), self.K, 4).copy()
 
     def _last_receptions(
@@ -592,24 +595,38 @@ class TeamEngine:
     def _tracking_delayed(self, eng: GBPEngine):
         """A callable giving, before each internal pass, the tracking group's update mask
         with the rows of robots younger than ``tracking_delay`` internal iterations off
-        (``{}`` when none is), and counting the pass for every robot."""
+        (``{}`` when none is), and counting the pass for every robot (its ``passes``
+        attribute: :meth:`_solve_gbp` adds them to the robots' ``iterations`` at the
+        end of the timestep)."""
         if self.cfg.mode != "pt" or self.K <= 2:
-            return dict
+            return _NoDelay()
         ti = eng.group_index("tracking")
         age = np.array([r.iterations for r in self.robots], dtype=np.int64)
         delay = self.cfg.tracking_delay
         per = self.K - 2
+        youngest = int(age.min(initial=delay))
 
         def mask() -> dict:
-            young = age < delay
-            for r in self.robots:
-                r.iterations += 1
-            age[:] += 1
+            passes = mask.passes  # type: ignore[attr-defined]
+            mask.passes = passes + 1  # type: ignore[attr-defined]
+            if youngest + passes >= delay:  # (no robot is young any more)
+                return {}
+            young = age + passes < delay
             if not young.any():
                 return {}
             return {ti: np.repeat(~young, per)}
 
+        mask.passes = 0  # type: ignore[attr-defined]
         return mask
+
+
+class _NoDelay:
+    """No tracking factors to delay: an empty mask, no passes counted."""
+
+    passes = 0
+
+    def __call__(self) -> dict:
+        return {}
 
 
 class NearCopies:
