@@ -636,12 +636,6 @@ class NearCopies:
     ``la[p]`` and ``lb[p]``), so the test gathers whole robot rows (``np.take`` along
     the robot axis is ~5x faster than a gather per copy). A down link's other end is
     where it was last heard of (``seen``), fixed for the timestep.
-
-    Most linked pairs are far apart (``r_comms`` is many times ``d_safe``): a pair whose
-    horizons' bounding boxes are farther apart than its largest reach has no copy
-    within it, and only the other pairs are tested copy by copy. The box test is exact:
-    rounding is monotone, so the computed gap between the boxes is never more than the
-    computed distance of any copy (the same indices as testing every copy).
     """
 
     def __init__(
@@ -650,52 +644,24 @@ class NearCopies:
         self.N, self.K, self.la, self.lb = N, K, la, lb
         m = K - 1
         self.reach2 = reach2.reshape(la.size, m)
-        self.reach2_max = self.reach2.max(axis=1, initial=-1.0)
-        self.down_mask = np.asarray(down, dtype=bool)  # (P,) per pair
-        self.down = np.flatnonzero(self.down_mask)  # pairs whose link is down
+        self.down = np.flatnonzero(down)  # pairs whose link is down
         self.seen_xy = seen.reshape(la.size, m, 4)[self.down, :, :2].transpose(2, 0, 1).copy()
 
     def within(self, mean: Array) -> Array:
         """Indices of the copies within reach at ``mean`` ``(4, V)``."""
         X = mean[0].reshape(self.N, self.K)[:, 1:]
         Y = mean[1].reshape(self.N, self.K)[:, 1:]
-        m = self.K - 1
-        pairs = self._box_candidates(X, Y)
-        la, lb = self.la[pairs], self.lb[pairs]
-        dx = np.take(X, la, 0)
-        dy = np.take(Y, la, 0)
-        down = self.down_mask[pairs]
-        if down.any():  # the other end where it was heard of (rows of a down pair)
-            bx, by = np.take(X, lb, 0), np.take(Y, lb, 0)
-            at = np.searchsorted(self.down, pairs[down])
-            bx[down], by[down] = self.seen_xy[0][at], self.seen_xy[1][at]
+        dx = np.take(X, self.la, 0)
+        dy = np.take(Y, self.la, 0)
+        if self.down.size:  # the other end where it was heard of (rows of a down pair)
+            bx, by = np.take(X, self.lb, 0), np.take(Y, self.lb, 0)
+            bx[self.down], by[self.down] = self.seen_xy[0], self.seen_xy[1]
             dx -= bx
             dy -= by
         else:
-            dx -= np.take(X, lb, 0)
-            dy -= np.take(Y, lb, 0)
+            dx -= np.take(X, self.lb, 0)
+            dy -= np.take(Y, self.lb, 0)
         dx *= dx
         dy *= dy
         dx += dy
-        hit = dx < self.reach2[pairs]
-        r, k = np.nonzero(hit)
-        out: Array = pairs[r] * m + k
-        return out
-
-    def _box_candidates(self, X: Array, Y: Array) -> Array:
-        """The pairs (sorted) that may have a copy within reach: down pairs, and up
-        pairs whose horizons' bounding boxes are within the pair's largest reach."""
-        # (fmin/fmax skip NaN: a robot's NaN variables are never near, its others may be)
-        x0, x1 = np.fmin.reduce(X, axis=1), np.fmax.reduce(X, axis=1)
-        y0, y1 = np.fmin.reduce(Y, axis=1), np.fmax.reduce(Y, axis=1)
-        la, lb = self.la, self.lb
-        gx = np.maximum(np.take(x0, la) - np.take(x1, lb), np.take(x0, lb) - np.take(x1, la))
-        gy = np.maximum(np.take(y0, la) - np.take(y1, lb), np.take(y0, lb) - np.take(y1, la))
-        np.maximum(gx, 0.0, out=gx)
-        np.maximum(gy, 0.0, out=gy)
-        gx *= gx
-        gy *= gy
-        gx += gy
-        may = gx < self.reach2_max
-        may |= self.down_mask
-        return np.flatnonzero(may)
+        return np.flatnonzero(dx < self.reach2)
