@@ -214,12 +214,21 @@ class ScenarioRunner:
         order, a robot at a free start does not wait for one at a blocked start. The number
         still waiting after the pass is appended to :attr:`queue_log`.
         """
-        still = []
+        still: list[_Pending] = []
         taken: list[Array] = []
         r = self.scenario.robots.radius
-        for p in self.pending:
-            ok = p.due <= self.sim.time + 1e-9
-            ok = ok and self._free(p.start, r)
+        now = self.sim.time + 1e-9
+        # starts found occupied in this pass stay occupied (a pass only adds robots), so each
+        # start is tested against the robots at most once however long its queue
+        blocked: set[tuple[float, float]] = set()
+        for k, p in enumerate(self.pending):
+            if p.due > now:  # the queue is in due order: the rest are not due either
+                still.extend(self.pending[k:])
+                break
+            start = (float(p.start[0]), float(p.start[1]))
+            ok = start not in blocked and self._free(p.start, r)
+            if not ok:
+                blocked.add(start)
             ok = ok and all(np.linalg.norm(p.start - q) >= 2 * r + 0.5 for q in taken)
             if not ok:
                 still.append(p)
@@ -239,7 +248,7 @@ class ScenarioRunner:
             }
             taken.append(p.start)
         self.pending = still
-        now, waiting = self.sim.time + 1e-9, 0
+        waiting = 0
         for p in still:  # in due order
             if p.due > now:
                 break
