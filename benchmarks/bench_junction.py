@@ -1,6 +1,7 @@
 """The junction at size: CPU ms per timestep against the robots alive.
 
-Runs ``junction`` (mode ``pt`` unless ``--mode``) with ``--robots`` robots for
+Runs ``junction`` (or ``--scenario NAME`` with ``--set KEY=VALUE`` changes; mode ``pt``
+unless ``--mode``) with ``--robots`` robots for
 ``--duration`` simulated seconds and prints, per window of ``--window`` timesteps, the
 robots alive (mean), the inter-robot copies of the engine, and the CPU milliseconds
 (``time.process_time``: the machine may be shared) per timestep, split into the
@@ -30,6 +31,23 @@ import numpy as np
 
 from gbp_gtsam.scenarios.config import load_scenario
 from gbp_gtsam.scenarios.run import ScenarioRunner
+
+#: the scenario and its changes (``--scenario``, ``--set``); the junction by default
+_SCENARIO: dict = {"name": "junction", "changes": {}}
+
+
+def _scenario(robots: int, duration: float, mode: str):
+    sc = load_scenario(_SCENARIO["name"])
+    return sc.replace(mode=mode, robots__count=robots, duration=duration, **_SCENARIO["changes"])
+
+
+def _value(text: str):
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return text
 
 
 class _Clock:
@@ -74,7 +92,7 @@ def compare(robots: int, duration: float, mode: str) -> tuple[float, float, int]
     """Two runs of the same scenario stepped in lockstep, one with the fast paths and one
     without, so both see the same load on a shared machine; returns their solve CPU
     seconds ``(with, without)`` and the timesteps (the trajectories are the same)."""
-    sc = load_scenario("junction").replace(mode=mode, robots__count=robots, duration=duration)
+    sc = _scenario(robots, duration, mode)
     fast = _FastPaths()
     runners = [ScenarioRunner(sc), ScenarioRunner(sc)]
     spent = [0.0, 0.0]
@@ -113,7 +131,7 @@ def run(
     profile_from: float = 0.0,
 ) -> dict:
     """One run; ``prof`` (if given) profiles the timesteps from ``profile_from`` s on."""
-    sc = load_scenario("junction").replace(mode=mode, robots__count=robots, duration=duration)
+    sc = _scenario(robots, duration, mode)
     t0 = time.process_time()
     runner = ScenarioRunner(sc)
     sim = runner.sim
@@ -192,12 +210,17 @@ def main() -> None:
                     help="profile only the timesteps from T simulated seconds on")
     ap.add_argument("--top", type=int, default=30)
     ap.add_argument("--compare", action="store_true")
+    ap.add_argument("--scenario", default="junction", help="a shipped scenario (junction)")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="Scenario.replace changes, e.g. planner=sp robots__radius=1")
     args = ap.parse_args()
+    _SCENARIO["name"] = args.scenario
+    _SCENARIO["changes"] = {k: _value(v) for k, v in (kv.split("=", 1) for kv in args.set)}
     if args.compare:
         with_fast, without, steps = compare(args.robots, args.duration, args.mode)
         print(
-            f"junction {args.mode} robots {args.robots} duration {args.duration:g} s, lockstep "
-            f"comparison, solve CPU per timestep: with the fast paths "
+            f"{args.scenario} {args.mode} robots {args.robots} duration {args.duration:g} s, "
+            f"lockstep comparison, solve CPU per timestep: with the fast paths "
             f"{1e3 * with_fast / steps:.1f} ms, without {1e3 * without / steps:.1f} ms: "
             f"{without / max(with_fast, 1e-12):.2f}x"
         )
@@ -211,7 +234,7 @@ def main() -> None:
         print(s.getvalue())
     alive = np.array([r[1] for r in res["rows"]])
     print(
-        f"junction {args.mode} robots {args.robots} duration {args.duration:g} s: "
+        f"{args.scenario} {args.mode} robots {args.robots} duration {args.duration:g} s: "
         f"{res['steps']} timesteps, CPU {res['cpu']:.1f} s "
         f"({1e3 * res['cpu'] / max(res['steps'], 1):.1f} ms/step, solve "
         f"{1e3 * res['plan'] / max(res['steps'], 1):.1f} ms/step), peak alive "
