@@ -579,11 +579,16 @@ class CommsFailure:
                 sel = [x for x in runs if x["mode"] == mode and x["gamma"] == g]
                 row: dict[str, Any] = {"mode": mode, "gamma": g, "runs": len(sel)}
                 for k in metrics:
-                    row[f"{k}_mean"], row[f"{k}_std"] = _mean_std([_num(x[k]) for x in sel])
+                    vals = [_num(x[k]) for x in sel]
+                    row[f"{k}_mean"], row[f"{k}_std"] = _mean_std(vals)
+                    row[f"{k}_ci95"] = _over_runs(vals)[2]
                 means.append(row)
+        md = out_dir / "comms_failure.md"
+        md.write_text(comms_markdown(means), encoding="utf-8")
         paths = {
             "runs_csv": _write_csv(out_dir / "comms_failure_runs.csv", runs),
             "means_csv": _write_csv(out_dir / "comms_failure_means.csv", means),
+            "markdown": md,
             "collisions_png": out_dir / "comms_failure_collisions.png",
             "ppd_png": out_dir / "comms_failure_ppd.png",
         }
@@ -632,6 +637,49 @@ class CommsFailure:
 
 
 # ----------------------------------------------------------------------------- GBP vs LM
+
+
+def comms_markdown(means: Sequence[Mapping[str, Any]]) -> str:
+    """Figures 4 and 5 as a table: per γ, WT and PT side by side (mean ± std over runs, and
+    the 95 % interval's half-width), and PT − WT of the collisions with whether the two
+    intervals overlap."""
+    by = {(m["mode"], m["gamma"]): m for m in means}
+    head = (
+        "| γ | runs | inter-robot WT | inter-robot PT | PT − WT | intervals | environment WT | "
+        "environment PT | PPD WT (m) | PPD PT (m) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+
+    def cell(m: Mapping[str, Any] | None, k: str, fmt: str) -> str:
+        if m is None:
+            return "–"
+        return f"{_f(m[k + '_mean'], fmt)} ± {_f(m[k + '_std'], fmt)} (± {_f(m[k + '_ci95'], fmt)})"
+
+    lines = []
+    for g in sorted({m["gamma"] for m in means}):
+        wt, pt = by.get(("WT", g)), by.get(("PT", g))
+        diff, overlap = "–", "–"
+        if wt is not None and pt is not None:
+            a, b = wt["inter_robot_collisions_mean"], pt["inter_robot_collisions_mean"]
+            ca, cb = wt["inter_robot_collisions_ci95"], pt["inter_robot_collisions_ci95"]
+            diff = _f(b - a, "{:+.1f}")
+            if not (math.isnan(ca) or math.isnan(cb)):
+                overlap = "overlap" if abs(b - a) <= ca + cb else "apart"
+        runs = "/".join(str(m["runs"]) for m in (wt, pt) if m is not None)
+        lines.append(
+            f"| {g:.1f} | {runs} | {cell(wt, 'inter_robot_collisions', '{:.1f}')} | "
+            f"{cell(pt, 'inter_robot_collisions', '{:.1f}')} | {diff} | {overlap} | "
+            f"{cell(wt, 'environment_collisions', '{:.1f}')} | "
+            f"{cell(pt, 'environment_collisions', '{:.1f}')} | "
+            f"{cell(wt, 'ppd_magics', '{:.2f}')} | {cell(pt, 'ppd_magics', '{:.2f}')} |"
+        )
+    note = (
+        "\nCollisions per run and PPD (magics' formula, per run over its robots): mean ± sample "
+        "std over runs, in brackets the half-width of the 95 % interval of the mean (Student's "
+        "t). \"intervals\": whether WT's and PT's collision intervals overlap (\"apart\": the "
+        "difference is larger than the spread).\n"
+    )
+    return head + "\n".join(lines) + "\n" + note
 
 
 @dataclass(frozen=True)

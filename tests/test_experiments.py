@@ -57,6 +57,7 @@ TINY = {
 OUTPUTS = {
     "table1": ["table1.csv", "table1.md"],
     "comms-failure": [
+        "comms_failure.md",
         "comms_failure_runs.csv",
         "comms_failure_means.csv",
         "comms_failure_collisions.png",
@@ -143,6 +144,9 @@ def test_experiment_end_to_end_through_cli(name, tiny, tmp_path, capsys):
             ("WT", 0.0), ("PT", 0.0), ("WT", 0.5), ("PT", 0.5)
         }  # fmt: skip
         assert len(_csv(out / "comms_failure_runs.csv")) == 4
+        assert all("inter_robot_collisions_ci95" in m for m in means)
+        md = (out / "comms_failure.md").read_text()
+        assert md.startswith("| γ | runs |") and "| 0.5 | 1/1 |" in md
     if name == "distributed-vs-centralised":
         summary = _csv(out / "dvc_summary.csv")
         assert {r["axis"] for r in summary} == {"iterations", "gamma", "r_comms"}
