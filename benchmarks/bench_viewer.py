@@ -103,19 +103,24 @@ def main() -> None:
                 raise SystemExit(f"viewer error: {st['error']}")
             print(f"browser load       : {t_load:6.2f} s wall (page's own decode+first render "
                   f"{st['loadMs'] / 1e3:.2f} s)")
-            bench = b.evaluate("viewer.bench(60)")
-            print(f"render per frame   : mean {bench['meanMs']:.1f} ms, p95 {bench['p95Ms']:.1f} "
-                  f"ms, max {bench['maxMs']:.1f} ms over {bench['frames']} frames")
-            b.evaluate("viewer.setIndex(0); viewer.play()")
-            r0 = b.evaluate("viewerState.renders")
-            time.sleep(3.0)
-            r1, t1 = b.evaluate("[viewerState.renders, viewerState.time]")
-            b.evaluate("viewer.pause()")
-            print(f"playing (1x)       : {(r1 - r0) / 3.0:.1f} frames/s, t advanced to {t1:.2f} s")
-            png = b.screenshot(out / "bench_screenshot.png")
-            print(f"screenshot         : {len(png) / 1e3:.0f} kB -> {out / 'bench_screenshot.png'}")
+            _render_and_play(b, out)
     if tmp:
         print(f"(files in {tmp})")
+
+
+def _render_and_play(b, out: Path) -> None:
+    """The page's render time per frame, its frame rate while playing and a screenshot."""
+    bench = b.evaluate("viewer.bench(60)")
+    print(f"render per frame   : mean {bench['meanMs']:.1f} ms, p95 {bench['p95Ms']:.1f} "
+          f"ms, max {bench['maxMs']:.1f} ms over {bench['frames']} frames")
+    b.evaluate("viewer.setIndex(0); viewer.play()")
+    r0 = b.evaluate("viewerState.renders")
+    time.sleep(3.0)
+    r1, t1 = b.evaluate("[viewerState.renders, viewerState.time]")
+    b.evaluate("viewer.pause()")
+    print(f"playing (1x)       : {(r1 - r0) / 3.0:.1f} frames/s, t advanced to {t1:.2f} s")
+    png = b.screenshot(out / "bench_screenshot.png")
+    print(f"screenshot         : {len(png) / 1e3:.0f} kB -> {out / 'bench_screenshot.png'}")
 
 
 def bench_run(folder: Path, check_times: list[float]) -> None:
@@ -159,17 +164,7 @@ def bench_run(folder: Path, check_times: list[float]) -> None:
             print(f"t = {tc:7.1f} s      : page " + ", ".join(f"{k} {page[k]}" for k in keys)
                   + ("  = the run's files" if same else
                      "  != files: " + ", ".join(f"{k} {exp[k]}" for k in keys)))
-        bench = b.evaluate("viewer.bench(60)")
-        print(f"render per frame   : mean {bench['meanMs']:.1f} ms, p95 {bench['p95Ms']:.1f} "
-              f"ms, max {bench['maxMs']:.1f} ms over {bench['frames']} frames")
-        b.evaluate("viewer.setIndex(0); viewer.play()")
-        r0 = b.evaluate("viewerState.renders")
-        time.sleep(3.0)
-        r1 = b.evaluate("viewerState.renders")
-        b.evaluate("viewer.pause()")
-        print(f"playing (1x)       : {(r1 - r0) / 3.0:.1f} frames/s")
-        png = b.screenshot(folder / "bench_screenshot.png")
-        print(f"screenshot         : {len(png) / 1e3:.0f} kB -> {folder / 'bench_screenshot.png'}")
+        _render_and_play(b, folder)
     if bad:
         raise SystemExit(f"{bad} check time(s) where the page differs from the run's files")
 

@@ -260,13 +260,13 @@ class TeamEngine:
             damping=self.cfg.inter_robot_damping,
         )
 
-    def _new_engine(self, means: Array, targets: Array, inter: FactorGroup) -> GBPEngine:
-        """A fresh engine: variables, the robots' own groups, then ``inter`` (last)."""
-        K, N = self.K, len(self.robots)
-        V = N * K
-        variables = Variables(np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), means)
-        base = np.arange(N)[:, None] * K
-        groups = [
+    def _chain_groups(self, n: int, targets: Array) -> list[FactorGroup]:
+        """The linear chains of ``n`` robots (``K`` variables each, robot-major): their two
+        pose anchors (``targets`` ``(2 n, 4)``: start and horizon state per robot) and
+        ``K - 1`` dynamics factors."""
+        K = self.K
+        base = np.arange(n)[:, None] * K
+        return [
             FactorGroup(
                 "pose",
                 (4,),
@@ -279,9 +279,17 @@ class TeamEngine:
                 (4, 4),
                 np.stack([base + np.arange(K - 1), base + np.arange(1, K)], axis=-1).reshape(-1, 2),
                 kind=self.kinds.dynamics,
-                params={"dt": np.tile(self.dts, N)},
+                params={"dt": np.tile(self.dts, n)},
             ),
         ]
+
+    def _new_engine(self, means: Array, targets: Array, inter: FactorGroup) -> GBPEngine:
+        """A fresh engine: variables, the robots' own groups, then ``inter`` (last)."""
+        K, N = self.K, len(self.robots)
+        V = N * K
+        variables = Variables(np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), means)
+        base = np.arange(N)[:, None] * K
+        groups = self._chain_groups(N, targets)
         if self.kinds.obstacle is not None:
             groups.append(
                 FactorGroup(
@@ -353,28 +361,10 @@ class TeamEngine:
         V = n * K
         var = (new[:, None] * K + np.arange(K)).ravel()
         start = np.ascontiguousarray(eng.classes[0].mean[:, var].T)
-        base = np.arange(n)[:, None] * K
         targets = eng.group_params("pose")["target"].reshape(-1, 2, 4)[new].reshape(2 * n, 4)
         chain = GBPEngine(
             Variables(np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), start),
-            [
-                FactorGroup(
-                    "pose",
-                    (4,),
-                    (base + np.array([0, K - 1])).reshape(-1, 1),
-                    kind=self.kinds.pose,
-                    params={"target": targets},
-                ),
-                FactorGroup(
-                    "dynamics",
-                    (4, 4),
-                    np.stack([base + np.arange(K - 1), base + np.arange(1, K)], axis=-1).reshape(
-                        -1, 2
-                    ),
-                    kind=self.kinds.dynamics,
-                    params={"dt": np.tile(self.dts, n)},
-                ),
-            ],
+            self._chain_groups(n, targets),
             self._options,
             rng=self._engine_rng,
         )

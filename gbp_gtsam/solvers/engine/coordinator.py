@@ -407,16 +407,24 @@ class GBPEngine:
         went down). A factor uses them while :meth:`iterate`'s ``refresh`` leaves them
         stale; a refreshed one overwrites them (dropping a reception:
         :meth:`iterate` with ``keep_incoming=False``)."""
+        cl, idx, msgs = self._message_columns(group, slot, rows, messages, "incoming messages")
+        cl.inc[:, idx] = msgs
+
+    def _message_columns(
+        self, group: GroupRef, slot: int, rows: AnyArray, messages: FloatArray, what: str
+    ) -> tuple[VariableClass, IntArray, FloatArray]:
+        """The class, its message columns of factors ``rows`` of ``group`` on ``slot`` and
+        ``messages`` checked to be ``(T + d, n)``."""
         gs = self.group(group)
         cl = self.classes[gs.cls[slot]]
-        idx = gs.off[slot] + np.asarray(rows, dtype=np.int64)
+        idx: IntArray = gs.off[slot] + np.asarray(rows, dtype=np.int64)
         msgs = np.asarray(messages, dtype=float)
         if msgs.shape != (cl.T + cl.d, idx.size):
             raise ValueError(
-                f"group {gs.g.label} slot {slot}: incoming messages of shape {msgs.shape}, "
+                f"group {gs.g.label} slot {slot}: {what} of shape {msgs.shape}, "
                 f"expected {(cl.T + cl.d, idx.size)}"
             )
-        cl.inc[:, idx] = msgs
+        return cl, idx, msgs
 
     # -- outgoing messages --------------------------------------------------------------
     def messages(self, group: GroupRef, slot: int, rows: AnyArray | None = None) -> FloatArray:
@@ -436,15 +444,7 @@ class GBPEngine:
         potential). The beliefs are not re-summed: call :meth:`refresh_beliefs` after the
         edits (the messages of a factor that has not sent are zero: see
         :attr:`GroupState.sent`)."""
-        gs = self.group(group)
-        cl = self.classes[gs.cls[slot]]
-        idx = gs.off[slot] + np.asarray(rows, dtype=np.int64)
-        msgs = np.asarray(messages, dtype=float)
-        if msgs.shape != (cl.T + cl.d, idx.size):
-            raise ValueError(
-                f"group {gs.g.label} slot {slot}: messages of shape {msgs.shape}, "
-                f"expected {(cl.T + cl.d, idx.size)}"
-            )
+        cl, idx, msgs = self._message_columns(group, slot, rows, messages, "messages")
         cl.msg[:, idx] = msgs
         self._values_cache = None
 
