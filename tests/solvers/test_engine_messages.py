@@ -60,3 +60,30 @@ def test_set_means_checks_shape():
     assert np.array_equal(eng.mean_of(3), np.ones(4))
     with pytest.raises(ValueError, match="means of shape"):
         eng.set_means([1], np.ones((2, 4)))
+
+
+def test_rows_outside_a_group_are_refused_not_written_into_its_neighbour():
+    eng = _chain()
+    for _ in range(2):
+        eng.iterate()
+    before = eng.messages("dynamics", 0)  # the pose group's columns come right before
+    pose = eng.messages("pose", 0)
+    x = np.ones((14, 1))
+    with pytest.raises(IndexError, match=r"group pose: rows must be in \[0, 2\)"):
+        eng.set_messages("pose", 0, [2], x)  # row 2 of pose would be dynamics' column
+    with pytest.raises(IndexError, match="rows must be in"):
+        eng.set_incoming("dynamics", 1, [-1], x)
+    with pytest.raises(IndexError, match="rows must be in"):
+        eng.messages("pose", 0, [5])
+    with pytest.raises(IndexError, match="slot 2 out of range"):
+        eng.incoming("dynamics", 2)
+    np.testing.assert_array_equal(eng.messages("dynamics", 0), before)  # nothing written
+    np.testing.assert_array_equal(eng.messages("pose", 0), pose)
+
+
+def test_set_means_refuses_ids_outside_the_graph():
+    eng = _chain()
+    with pytest.raises(IndexError, match=r"variable ids must be in \[0, 5\)"):
+        eng.set_means([-1], np.ones((1, 4)))  # would wrap to the last variable
+    with pytest.raises(IndexError, match="variable ids"):
+        eng.set_means([5], np.ones((1, 4)))

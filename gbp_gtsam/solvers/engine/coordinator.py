@@ -393,10 +393,8 @@ class GBPEngine:
         """What factors ``rows`` (default all) of ``group`` last received on ``slot``:
         their incoming messages ``(T + d, n)`` (packed precision rows, then information
         rows), a copy."""
-        gs = self.group(group)
-        cl = self.classes[gs.cls[slot]]
-        idx = np.arange(gs.g.size) if rows is None else np.asarray(rows, dtype=np.int64)
-        out: FloatArray = np.take(cl.inc, gs.off[slot] + idx, axis=1)
+        _, cl, idx = self._columns(group, slot, rows)
+        out: FloatArray = np.take(cl.inc, idx, axis=1)
         return out
 
     def set_incoming(
@@ -410,14 +408,32 @@ class GBPEngine:
         cl, idx, msgs = self._message_columns(group, slot, rows, messages, "incoming messages")
         cl.inc[:, idx] = msgs
 
+    def _columns(
+        self, group: GroupRef, slot: int, rows: AnyArray | None
+    ) -> tuple[GroupState, VariableClass, IntArray]:
+        """The group, the class of its ``slot`` and the class columns of that slot's
+        messages of factors ``rows`` (default all). Rows outside the group are refused:
+        their columns would be another group's messages."""
+        gs = self.group(group)
+        n_slots = len(gs.g.dims)
+        if not 0 <= slot < n_slots:
+            raise IndexError(f"group {gs.g.label}: slot {slot} out of range [0, {n_slots})")
+        cl = self.classes[gs.cls[slot]]
+        B = gs.g.size
+        r = np.arange(B) if rows is None else np.asarray(rows, dtype=np.int64).reshape(-1)
+        if r.size and (r.min() < 0 or r.max() >= B):
+            raise IndexError(
+                f"group {gs.g.label}: rows must be in [0, {B}), got {r.min()}..{r.max()}"
+            )
+        idx: IntArray = gs.off[slot] + r
+        return gs, cl, idx
+
     def _message_columns(
         self, group: GroupRef, slot: int, rows: AnyArray, messages: FloatArray, what: str
     ) -> tuple[VariableClass, IntArray, FloatArray]:
-        """The class, its message columns of factors ``rows`` of ``group`` on ``slot`` and
-        ``messages`` checked to be ``(T + d, n)``."""
-        gs = self.group(group)
-        cl = self.classes[gs.cls[slot]]
-        idx: IntArray = gs.off[slot] + np.asarray(rows, dtype=np.int64)
+        """:meth:`_columns` of factors ``rows`` and ``messages`` checked to be
+        ``(T + d, n)``."""
+        gs, cl, idx = self._columns(group, slot, rows)
         msgs = np.asarray(messages, dtype=float)
         if msgs.shape != (cl.T + cl.d, idx.size):
             raise ValueError(
@@ -430,10 +446,8 @@ class GBPEngine:
     def messages(self, group: GroupRef, slot: int, rows: AnyArray | None = None) -> FloatArray:
         """The messages factors ``rows`` (default all) of ``group`` last sent on ``slot``:
         ``(T + d, n)`` (packed precision rows, then information rows), a copy."""
-        gs = self.group(group)
-        cl = self.classes[gs.cls[slot]]
-        idx = np.arange(gs.g.size) if rows is None else np.asarray(rows, dtype=np.int64)
-        out: FloatArray = np.take(cl.msg, gs.off[slot] + idx, axis=1)
+        _, cl, idx = self._columns(group, slot, rows)
+        out: FloatArray = np.take(cl.msg, idx, axis=1)
         return out
 
     def set_messages(
@@ -455,6 +469,9 @@ class GBPEngine:
         vals = np.asarray(means, dtype=float)
         if idx.size == 0:
             return
+        V = self.cls_of_var.size
+        if idx.min() < 0 or idx.max() >= V:
+            raise IndexError(f"set_means: variable ids must be in [0, {V}), got {idx.tolist()}")
         c = int(self.cls_of_var[idx[0]])
         if np.any(self.cls_of_var[idx] != c):
             raise ValueError("set_means: the variables must share one tangent dimension")
