@@ -347,13 +347,15 @@ class TrackingFactor(FactorKind):
         self, xs: Sequence[Array], params: Params, x0: Array
     ) -> tuple[Array, Array, Array]:
         """The engine's fast path: :meth:`linearize`'s potentials, batch last, from
-        :meth:`_geometry` and :meth:`_paper_row` without the per-call checks (the engine
-        checks the potentials it stores). ``jacobian="exact"`` takes the generic route."""
+        :meth:`_geometry` and :meth:`_paper_row` (the indices checked as the generic route
+        does; no shape checks of the results: the engine checks the potentials it stores).
+        ``jacobian="exact"`` takes the generic route."""
         if self.jacobian != "paper" or self.robust is not None:
             return super().linearize_batch_last(xs, params, x0)
         x = x0  # (4, B): vector slots, the chart point is the means themselves
-        path = np.asarray(params["path"])
-        seg = np.asarray(params["segment"])
+        # the same checks as the generic route: a segment past a path's end would read the
+        # table's padding (zero-length segments) instead of failing
+        path, seg = self._indices(params["path"], params["segment"])
         g = self._geometry(x[0], x[1], x[2], x[3], path, seg)
         jx, jy = self._paper_row(g)
         return planar_scalar_potentials(jx, jy, g["h"], x, 1.0 / self.sigma**2)

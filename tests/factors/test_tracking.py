@@ -314,6 +314,20 @@ def test_fast_path_equals_generic_linearize(corner, jacobian):
     assert_fast_path_matches(kind, (x,), params)
 
 
+def test_fast_path_refuses_a_segment_past_the_path_as_the_generic_route_does():
+    kind = TrackingFactor(PATHS, jacobian="paper")
+    x = np.zeros((1, 4))
+    last = int(kind.lengths[0]) - 2
+    bad = {"path": np.zeros(1, int), "segment": np.array([last + 1])}
+    with pytest.raises(ValueError, match="segment out of range"):
+        kind.linearize((x,), bad)
+    with pytest.raises(ValueError, match="segment out of range"):
+        kind.linearize_batch_last((x,), bad, x.T.copy())
+    with pytest.raises(ValueError, match="path ids must be in"):
+        kind.linearize_batch_last((x,), {"path": np.array([9]), "segment": np.zeros(1, int)},
+                                  x.T.copy())
+
+
 def test_fast_path_against_finite_differences():
     """The fast path's potentials are λ J Jᵀ and λ J (J x - h) with J the finite
     differences of the residual (the exact Jacobian; the paper's eq. 5 is not a
