@@ -83,7 +83,8 @@ def frozen_copy(sim: Simulator, **config: object) -> Simulator:
             f"frozen_copy cannot change {', '.join(fixed)}: the simulator built its horizon "
             "and factors from them (make a new Simulator)"
         )
-    s = copy.deepcopy(sim)
+    # everything but the batched engine, which is replaced below (copying it is wasted)
+    s = copy.deepcopy(sim, memo={id(sim.team): None})
     changes = {"internal_iterations": 1, "external_iterations": 1, "comms_failure": 0.0,
                "record_gap": False, **config}
     s.cfg = dataclasses.replace(s.cfg, **changes)

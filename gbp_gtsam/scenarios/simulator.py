@@ -189,14 +189,11 @@ class Simulator(World):
     def current_links(self) -> Links:
         """This timestep's links from the robots' positions and :attr:`radio` (a new pair
         needs both radios on when ``link_handshake`` is set; see :func:`find_links`)."""
-        if len(self.robots) < 2:
-            self._pair_codes = np.zeros(0, dtype=np.int64)
         rid = np.array([r.rid for r in self.robots], dtype=np.int64)
         pos = np.stack([r.state[:2] for r in self.robots]) if self.robots else np.zeros((0, 2))
         existing = self._pair_codes if self.cfg.link_handshake else None
         links = find_links(pos, rid, self.cfg.r_comms, self.radio, existing)
-        if len(self.robots) >= 2:
-            self._pair_codes = links.code
+        self._pair_codes = links.code  # (empty below two robots)
         return links
 
     def radios(self, n: int) -> Array:
