@@ -92,7 +92,7 @@ def _amend_results(out: Path, metrics: dict[str, Any]) -> None:
     """Add the runtime's outcome, error, summary and ``runtime`` block to the written
     ``metrics.json`` (and the completion marker), each file replaced atomically; the
     marker is removed first and rewritten last, so the folder is never half updated."""
-    from gbp_gtsam.scenarios.run import MARKER
+    from gbp_gtsam.scenarios.run import MARKER, atomic_text
 
     path = out / "metrics.json"
     if not path.exists():
@@ -104,16 +104,10 @@ def _amend_results(out: Path, metrics: dict[str, Any]) -> None:
     for k in ("outcome", "error", "summary", "runtime"):
         if k in metrics:
             m[k] = metrics[k]
-    _atomic(path, json.dumps(m, indent=2, allow_nan=False))
+    atomic_text(path, json.dumps(m, indent=2, allow_nan=False))
     if mark is not None:
         mark.update(outcome=metrics["outcome"], summary=metrics.get("summary"))
-        _atomic(marker, json.dumps(mark, indent=1))
-
-
-def _atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+        atomic_text(marker, json.dumps(mark, indent=1))
 
 
 def runtime_block(

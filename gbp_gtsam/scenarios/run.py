@@ -834,7 +834,7 @@ def write_results(
                 (out / name).unlink(missing_ok=True)
         for name in written:
             os.replace(stage / name, out / name)
-        _atomic_text(
+        atomic_text(
             out / MARKER,
             json.dumps(
                 {
@@ -852,7 +852,8 @@ def write_results(
     return written
 
 
-def _atomic_text(path: Path, text: str) -> None:
+def atomic_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file beside it, replaced atomically."""
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(text, encoding="utf-8")
     os.replace(tmp, path)
