@@ -244,6 +244,7 @@ class Scenario:
                 f"{len(self.map.entries()[0])} border entries (corridors running into the "
                 "grid's edge), expected at least 2"
             )
+        self._check_lane_spread()
         starts, goals = self.spawn_candidates()
         key = {"circle": "robots.circle_radius"}.get(r.layout, "robots.layout")
         xmin, xmax, ymin, ymax = self.map.bounds
@@ -293,6 +294,25 @@ class Scenario:
                 "and never spawn",
                 ScenarioWarning,
                 stacklevel=3,
+            )
+
+    def _check_lane_spread(self) -> None:
+        """A lane spread needs the junction layout's lanes and must keep robots in them."""
+        r = self.robots
+        if r.lane_spread == 0.0:
+            return
+        if r.layout != "junction":
+            raise ScenarioError(
+                f"robots.lane_spread = {r.lane_spread:g}: only the 'junction' layout has lanes "
+                f"to spread robots across; expected 0 with robots.layout = {r.layout!r}"
+            )
+        lane = self.map.tiles.width_m / 4 if self.map.tiles is not None else 0.0
+        widest = 2.0 * (lane - r.radius)
+        if r.lane_spread > widest + 1e-9:
+            raise ScenarioError(
+                f"robots.lane_spread = {r.lane_spread:g} m: a robot of radius {r.radius:g} m "
+                f"would leave its lane (half-width {lane:g} m: a quarter of the corridor); "
+                f"expected at most 2 · ({lane:g} - {r.radius:g}) = {max(widest, 0.0):g} m"
             )
 
     def has_obstacles(self) -> bool:

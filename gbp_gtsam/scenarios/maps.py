@@ -775,20 +775,28 @@ class Map:
         head-on. Dead-end tiles are not entries (their corridor ends at a wall). Empty for
         maps without border entries.
         """
+        if self.tiles is None or not len(self._centerlines.entries):
+            return np.zeros((0, 2)), np.zeros((0, 2))
+        c = self._centerlines
+        q = self.tiles.width_m / 4
+        d = self.entry_directions()
+        right = np.stack([d[:, 1], -d[:, 0]], axis=1)
+        points = c.nodes[c.entries]
+        return points - q * right, points + q * right
+
+    def entry_directions(self) -> Array:
+        """Unit vectors ``(k, 2)`` along each border entry's corridor, pointing out of the map
+        (rows as in :meth:`entries`); empty for maps without border entries."""
         c = self._centerlines
         if self.tiles is None or not len(c.entries):
-            return np.zeros((0, 2)), np.zeros((0, 2))
-        q = self.tiles.width_m / 4
-        inbound, outbound = [], []
+            return np.zeros((0, 2))
+        out = []
         for e in c.entries:
             (row,) = np.flatnonzero((c.edges == e).any(axis=1))
             inner = c.edges[row][c.edges[row] != e][0]
             d = c.nodes[e] - c.nodes[inner]
-            d = d / np.linalg.norm(d)  # pointing out of the map
-            right = np.array([d[1], -d[0]])
-            outbound.append(c.nodes[e] + q * right)
-            inbound.append(c.nodes[e] - q * right)
-        return np.array(inbound), np.array(outbound)
+            out.append(d / np.linalg.norm(d))
+        return np.array(out)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -303,6 +303,14 @@ class RobotsSpec(_Spec):
         optional=True,
         kind=float,
     )
+    lane_spread: float = param(
+        0.0,
+        "junction layout: each robot keeps a place across its lane drawn uniformly from a "
+        "band this wide around the lane's centre, its whole path offset by it (magics: 5 m "
+        "lanes, robots placed at random across them; 0: every robot on the lane's centre)",
+        unit="m",
+        lo=0.0,
+    )
     starts: tuple = param((), "explicit layout: start points [[x, y], ...]", unit="m")
     goals: tuple = param((), "explicit layout: goal points [[x, y], ...]", unit="m")
 

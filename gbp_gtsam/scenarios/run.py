@@ -47,6 +47,7 @@ from gbp_gtsam.scenarios.guard import FLAGS, RunDivergedError
 from gbp_gtsam.scenarios.metrics import compute_run_metrics
 from gbp_gtsam.scenarios.params import section_of
 from gbp_gtsam.scenarios.planner_config import PlannerConfig
+from gbp_gtsam.scenarios.planners.offset import offset_path
 from gbp_gtsam.scenarios.simulator import Simulator
 from gbp_gtsam.scenarios.world import World
 
@@ -73,9 +74,12 @@ def with_planner(scenario: Scenario, **planner: Any) -> Scenario:
 
 @dataclass
 class _Pending:
-    start: Array
-    goal: Array
+    start: Array  # m, where the robot spawns (its lane place, when spread)
+    goal: Array  # m
     due: float  # s
+    offset: float = 0.0  # m, right of travel: its place across its lane (robots.lane_spread)
+    lane_start: Array | None = None  # m, the lane-centre points the route is planned between
+    lane_goal: Array | None = None
 
 
 @dataclass
@@ -112,6 +116,11 @@ class RunRecord:
 
 #: ``factory(config, field, bounds=...)`` → a :class:`Simulator` (or subclass) for a GBP run
 SimulatorFactory = Callable[..., Simulator]
+
+
+def _right(d: Array) -> Array:
+    """The right normal ``(d_y, -d_x)`` of direction ``d`` ``(2,)``."""
+    return np.array([d[1], -d[0]])
 
 
 def build_world(
@@ -196,8 +205,22 @@ class ScenarioRunner:
             a = int(self.rng.integers(len(starts)))
             b = int(self.rng.integers(len(goals) - 1))
             b += b >= a
-            out.append(_Pending(starts[a], goals[b], float(due[i])))
+            p = _Pending(starts[a], goals[b], float(due[i]))
+            if r.lane_spread > 0:  # drawn only then: a run without spread keeps its draws
+                p = self._spread(p, float(self.rng.uniform(-0.5, 0.5)) * r.lane_spread)
+            out.append(p)
         return out
+
+    def _spread(self, p: _Pending, offset: float) -> _Pending:
+        """``p`` placed ``offset`` m right of its lanes' centres: the start across the inbound
+        lane, the goal across the outbound lane (the route is offset when it is planned)."""
+        inbound, outbound = self.scenario.map.entries()
+        out_dir = self.scenario.map.entry_directions()  # (k, 2) unit, pointing out of the map
+        a = int(np.flatnonzero((inbound == p.start).all(axis=1))[0])
+        b = int(np.flatnonzero((outbound == p.goal).all(axis=1))[0])
+        start = p.start + offset * _right(-out_dir[a])  # heading in
+        goal = p.goal + offset * _right(out_dir[b])  # heading out
+        return _Pending(start, goal, p.due, offset, p.start, p.goal)
 
     def _free(self, point: Array, radius: float) -> bool:
         for rob in self.sim.robots:
@@ -233,11 +256,7 @@ class ScenarioRunner:
             if not ok:
                 still.append(p)
                 continue
-            path = None
-            if self.planner is not None:
-                path = self.planner.plan(p.start, p.goal, self.scenario.map, self.rng, r)
-            elif self.scenario.mode != "local":
-                path = np.stack([p.start, p.goal])
+            path = self._route(p, r)
             rid = self.sim.spawn(p.start, p.goal, path=path)
             self.paths[rid] = np.stack([p.start, p.goal]) if path is None else np.asarray(path)
             self.meta[rid] = {
@@ -254,6 +273,20 @@ class ScenarioRunner:
                 break
             waiting += 1
         self.queue_log.append((round(self.sim.time, 9), waiting))
+
+    def _route(self, p: _Pending, radius: float) -> Array | None:
+        """The global path of ``p`` (None in local mode without a planner). A robot placed
+        across its lane (``robots.lane_spread``) follows the lane route offset by its place
+        with the structured planner; other planners plan from its start to its goal."""
+        if self.planner is None:
+            return None if self.scenario.mode == "local" else np.stack([p.start, p.goal])
+        world = self.scenario.map
+        if p.lane_start is None or self.scenario.planner != "sp":
+            return self.planner.plan(p.start, p.goal, world, self.rng, radius)
+        route = self.planner.plan(p.lane_start, p.lane_goal, world, self.rng, radius)
+        path = offset_path(route, p.offset)
+        path[0], path[-1] = p.start, p.goal  # the same points, without the rounding
+        return path
 
     # -- running ------------------------------------------------------------------------
     def done(self) -> bool:
