@@ -45,7 +45,13 @@ Segment index (per-instance param ``segment``):
   ``r_switch`` of the segment's end waypoint ``p_{i+1}`` (``switch="radius"``, the paper's
   rule; ``"radius_or_passed"`` also once the projection is past the segment's end;
   ``"projection"``, magics: where the *projection* ``P_i`` is within ``r_switch`` of
-  ``p_{i+1}``) and ``i+1`` is not the last waypoint; it never decreases. So a variable
+  ``p_{i+1}``; ``"projection_or_passed"``: once ``P_i`` is within ``r_switch`` of
+  ``p_{i+1}`` or past it, i.e. ``(x - p_i)·l_i / |l_i| > |l_i| - r_switch``, magics' rule
+  without its blind spot beyond ``p_{i+1} + r_switch``) and ``i+1`` is not the last
+  waypoint; it never decreases. The rules differ for a variable pushed sideways off the
+  path: ``"radius"`` holds it on the old segment's line for ever, ``"radius_or_passed"``
+  until it is past the segment's end, the projection rules switch it as they would on
+  the path (docs/results: the junction gridlocks with the first two). So a variable
   passes at most one waypoint per relinearisation, and a path that doubles back is
   followed leg by leg (a point close to a later leg is not captured by it).
 * Across timesteps the instance keeps its ``segment``: horizon variables have fixed
@@ -71,7 +77,7 @@ from gbp_gtsam.factors.kind import Array, FactorKind, Params, planar_scalar_pote
 
 _JACOBIANS = ("paper", "exact")
 _CORNERS = ("printed", "toward_corner", "magics")
-_SWITCHES = ("radius", "radius_or_passed", "projection")
+_SWITCHES = ("radius", "radius_or_passed", "projection", "projection_or_passed")
 
 
 def _as_index(value: int | Array, what: str) -> Array:
@@ -98,7 +104,8 @@ class TrackingFactor(FactorKind):
         sigma: ``σ_t`` of the scalar residual, default 0.15.
         jacobian: ``"paper"`` (eq. 5, sign toward the path) or ``"exact"``.
         corner: ``"printed"`` (eq. 3 as printed), ``"toward_corner"`` or ``"magics"``.
-        switch: ``"radius"`` (the paper), ``"radius_or_passed"`` or ``"projection"``.
+        switch: ``"radius"`` (the paper), ``"radius_or_passed"``, ``"projection"`` (magics)
+            or ``"projection_or_passed"``.
 
     Per-instance params: ``path`` ``()`` int, index into ``paths``; ``segment`` ``()``
     int, current segment ``0 <= segment <= n_path - 2``.
@@ -211,6 +218,8 @@ class TrackingFactor(FactorKind):
     def advance(self, xs: Sequence[Array], params: Params) -> dict[str, Array]:
         """Move each instance to the next segment when within ``r_switch`` of its end.
 
+        With ``switch="projection_or_passed"`` it moves on once its projection on segment
+        ``i`` is within ``r_switch`` of the end or beyond it, however far it is from the line.
         With ``switch="radius_or_passed"`` an instance also moves on once its projection
         on segment ``i`` lies beyond the segment's end (``(x - p_i)·l_i ≥ |l_i|²``): a
         variable that cut the corner by more than ``r_switch`` is not held on the old
@@ -229,6 +238,11 @@ class TrackingFactor(FactorKind):
             )
             proj = start + t[:, None] * seg_vec
             near = np.linalg.norm(proj - end, axis=1) < self.r_switch
+        elif self.switch == "projection_or_passed":
+            seg_vec = end - start
+            length = np.sqrt(np.einsum("bi,bi->b", seg_vec, seg_vec))
+            along = np.einsum("bi,bi->b", x[:, :2] - start, seg_vec) / length
+            near = along > length - self.r_switch
         else:
             near = np.linalg.norm(x[:, :2] - end, axis=1) < self.r_switch
         if self.switch == "radius_or_passed":

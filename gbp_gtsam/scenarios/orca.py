@@ -19,7 +19,7 @@ The stepping uses the ``pyrvo`` bindings of the RVO2 C++ library (optional extra
    ``velocity · dt``;
 3. a robot's waypoint moves on when the robot is within ``waypoint_threshold`` of it, or
    has passed it (its projection on the current segment lies beyond the segment's end):
-   the same two rules as the GBP tracking factor's default ``radius_or_passed``, applied to
+   the same two rules as the GBP tracking factor's ``radius_or_passed``, applied to
    the robot's position (ORCA has no horizon state);
 4. a robot within its radius of its goal has arrived (as the GBP simulator's default
    ``arrive_tol``); with ``despawn`` it leaves, else it stays at its goal as an agent.

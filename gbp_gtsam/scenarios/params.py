@@ -462,11 +462,12 @@ class TrackingSpec(_Spec):
         choices=("paper", "exact"),
     )
     tracking_switch: str = param(
-        "radius_or_passed",
+        "projection_or_passed",
         "when a tracking factor moves to the next segment: within r_switch of the waypoint "
-        "('radius', the paper), also once past the segment's end ('radius_or_passed'), or "
-        "its projection within r_switch ('projection', magics)",
-        choices=("radius", "radius_or_passed", "projection"),
+        "('radius', the paper), also once past the segment's end ('radius_or_passed'), its "
+        "projection within r_switch of the end ('projection', magics), or that projection "
+        "within r_switch of the end or past it ('projection_or_passed')",
+        choices=("radius", "radius_or_passed", "projection", "projection_or_passed"),
     )
     tracking_corner: str = param(
         "printed",

@@ -359,3 +359,28 @@ def test_fast_path_against_finite_differences():
             )
             rhs = np.einsum("bi,bi->b", J, x) - h
             np.testing.assert_allclose(eta, lam_t * (J * rhs[:, None]).T, atol=1e-4 * lam_t)
+
+
+def test_switch_projection_or_passed_has_no_blind_spot():
+    """Within r_switch of the end along the segment, or past it, however far from the line:
+    magics' projection rule plus the points it never switches (projected beyond the end
+    by more than r_switch)."""
+    path = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    x = np.array(
+        [
+            [9.5, -2.0, 1.0, 0.0],  # 0.5 m before the end along, 2 m off: both switch
+            [8.5, 0.3, 2.0, 0.0],  # 1.5 m before the end: neither
+            [15.0, 5.0, 0.0, 2.0],  # 5 m past the end: only the new rule
+            [9.01, 4.0, 0.0, 0.0],  # 0.99 m before the end, 4 m off the line
+            [8.99, 0.0, 0.0, 0.0],  # 1.01 m before the end, on the line
+        ]
+    )
+    params = {"path": np.zeros(5, int), "segment": np.zeros(5, int)}
+    new = TrackingFactor([path], switch="projection_or_passed").advance((x,), params)
+    proj = TrackingFactor([path], switch="projection").advance((x,), params)
+    assert new["segment"].tolist() == [1, 0, 1, 1, 0]
+    assert proj["segment"].tolist() == [1, 0, 0, 1, 0]
+    last = {"path": np.zeros(1, int), "segment": np.ones(1, int)}
+    beyond = np.array([[10.0, 20.0, 0.0, 0.0]])
+    rule = TrackingFactor([path], switch="projection_or_passed")
+    assert rule.advance((beyond,), last)["segment"].tolist() == [1]

@@ -28,6 +28,7 @@ LOOP_2026_12 = dict(
     tracking_delay=0,
     link_handshake=True,
     obstacle_from="centre",
+    tracking_switch="radius_or_passed",  # the default until 2026-12-24
 )
 
 

@@ -187,3 +187,30 @@ def test_junction_200_robots_at_2_per_s_all_spawn_and_arrive():
     assert f["arrived"] == 200 == _arrived(runner)
     assert not runner.sim.guard.flagged
     assert f["sustained"]
+
+
+def _crossing(runner: ScenarioRunner, half: float = 8.0) -> tuple[float, float]:
+    """Mean speed (m/s) of robots inside the 16 m x 16 m crossing, and their mean number."""
+    rec = runner.record()
+    inside = (np.abs(rec.positions[..., 0]) < half) & (np.abs(rec.positions[..., 1]) < half)
+    speed = np.linalg.norm(rec.velocities, axis=2)
+    return float(np.nanmean(speed[inside])), float(inside.sum(axis=1).mean())
+
+
+@pytest.mark.slow
+def test_path_tracking_keeps_the_crossing_moving():
+    """PT, 300 robots at 2/s for 150 s. With the switch rule that was the default until
+    2026-12-24 (``radius_or_passed``) the crossing crawled at 2.5 m/s with 12 robots in it,
+    and at 1,200 robots it gridlocked (337 deadlocked, 417 never spawned); switching once
+    the projection is within r_switch of the segment's end it moves at WT's speed (4.1)."""
+    base = load_scenario("junction").replace(mode="pt", robots__count=300, duration=150.0)
+    speeds = {}
+    for rule in ("projection_or_passed", "radius_or_passed"):
+        runner = ScenarioRunner(base.replace(tracking__tracking_switch=rule))
+        runner.run()
+        speeds[rule] = _crossing(runner)
+        if rule == "projection_or_passed":
+            assert _arrived(runner) >= 260
+            assert not runner.sim.guard.flagged
+    assert speeds["projection_or_passed"][0] > 3.8 and speeds["projection_or_passed"][1] < 8
+    assert speeds["radius_or_passed"][0] < 3.0 and speeds["radius_or_passed"][1] > 10
