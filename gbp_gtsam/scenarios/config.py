@@ -203,8 +203,19 @@ class Scenario:
             )
         if r.layout == "junction":  # two-way entries: in on the inbound lane, out on the outbound
             return self.map.entries()
+        if r.two_way:  # leave by the outbound half of a dead end, arrive on the inbound half
+            return self.map.two_way_ends(self.wall_clearance())
         ends = self.map.dead_ends()
         return ends, ends
+
+    def wall_clearance(self) -> float:
+        """Centre-to-wall distance (m) below which the obstacle factor acts on a robot:
+        ``radius + obstacle_distance`` (distance from the edge) or ``obstacle_distance``
+        (from the centre, at least the radius)."""
+        p, r = self.planning, self.robots.radius
+        if p.obstacle_from == "edge":
+            return r + p.obstacle_distance
+        return max(p.obstacle_distance, r)
 
     def check(self) -> None:
         """Every combination the planner needs, before anything runs.

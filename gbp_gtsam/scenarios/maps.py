@@ -772,31 +772,60 @@ class Map:
         on the lane heading out, both abreast of the entry's centre-line point (half a
         corridor width inside the border). A robot spawned at an inbound point and leaving by
         another entry's outbound point never meets the robots leaving by its own entry
-        head-on. Dead-end tiles are not entries (their corridor ends at a wall). Empty for
-        maps without border entries.
+        head-on. Dead-end tiles are not entries (their corridor ends at a wall; see
+        :meth:`two_way_ends`). Empty for maps without border entries.
         """
-        if self.tiles is None or not len(self._centerlines.entries):
-            return np.zeros((0, 2)), np.zeros((0, 2))
-        c = self._centerlines
-        q = self.tiles.width_m / 4
-        d = self.entry_directions()
-        right = np.stack([d[:, 1], -d[:, 0]], axis=1)
-        points = c.nodes[c.entries]
-        return points - q * right, points + q * right
+        return self._two_way(self._centerlines.entries)
+
+    def two_way_ends(self, clearance: float = 0.0) -> tuple[Array, Array]:
+        """Every spawn/goal area (:meth:`dead_ends`' rows) as a two-way road:
+        ``(leaving, arriving)``, each ``(k, 2)`` (m).
+
+        ``leaving[i]`` is on the half of terminal ``i``'s corridor that leads away from it,
+        ``arriving[i]`` on the half that leads into it (right-hand traffic, abreast of the
+        terminal's centre-line point), so robots leaving an area do not meet the robots
+        arriving there head-on, as in the paper's simulator (magics' complex scenario spawns
+        and ends its streams on opposite halves of each dead end). The points are a quarter
+        of the corridor width off the centre line, or less so that they keep ``clearance`` m
+        (e.g. the robot's radius plus the obstacle factor's reach) from the corridor's walls;
+        on the centre line if the corridor is narrower than ``2 clearance``. For border
+        entries with ``clearance <= width / 4`` these are :meth:`entries`.
+        """
+        if self.tiles is None:
+            return self._two_way(self._centerlines.terminals)
+        half = self.tiles.width_m / 2
+        offset = min(half / 2, max(half - clearance, 0.0))
+        return self._two_way(self._centerlines.terminals, offset)
 
     def entry_directions(self) -> Array:
         """Unit vectors ``(k, 2)`` along each border entry's corridor, pointing out of the map
         (rows as in :meth:`entries`); empty for maps without border entries."""
+        return self._outward(self._centerlines.entries)
+
+    def _outward(self, nodes: Array) -> Array:
+        """Unit vectors ``(k, 2)`` from each degree-1 centre-line node's neighbour to it."""
         c = self._centerlines
-        if self.tiles is None or not len(c.entries):
+        if self.tiles is None or not len(nodes):
             return np.zeros((0, 2))
         out = []
-        for e in c.entries:
+        for e in nodes:
             (row,) = np.flatnonzero((c.edges == e).any(axis=1))
             inner = c.edges[row][c.edges[row] != e][0]
             d = c.nodes[e] - c.nodes[inner]
             out.append(d / np.linalg.norm(d))
         return np.array(out)
+
+    def _two_way(self, nodes: Array, offset: float | None = None) -> tuple[Array, Array]:
+        """``(in, out)`` lane points ``offset`` m (default: a quarter of the corridor width)
+        abreast of degree-1 nodes: ``in`` heading away from the node's end, ``out`` toward
+        it."""
+        if self.tiles is None or not len(nodes):
+            return np.zeros((0, 2)), np.zeros((0, 2))
+        q = self.tiles.width_m / 4 if offset is None else offset
+        d = self._outward(nodes)
+        right = np.stack([d[:, 1], -d[:, 0]], axis=1)
+        points = self._centerlines.nodes[nodes]
+        return points - q * right, points + q * right
 
 
 # ---------------------------------------------------------------------------------------------

@@ -303,6 +303,12 @@ class RobotsSpec(_Spec):
         optional=True,
         kind=float,
     )
+    two_way: bool = param(
+        True,
+        "dead-ends layout: a robot spawns on the half of a dead end's corridor leading out "
+        "and ends on the half leading in (right-hand traffic, a quarter of the corridor width "
+        "off its centre line, as magics' complex scenario); false: both at its centre",
+    )
     lane_spread: float = param(
         0.0,
         "junction layout: each robot keeps a place across its lane drawn uniformly from a "

@@ -54,7 +54,7 @@ def _drive(scenario, steps, **planner):
 
 #: the junction as these failures were found (before the two-way entries of 2026-12-18):
 #: each side's dead end both spawn and goal point, arrival within the robot's radius
-OLD_JUNCTION = {"robots__layout": "dead-ends", "robots__arrive_tol": None}
+OLD_JUNCTION = {"robots__layout": "dead-ends", "robots__arrive_tol": None, "robots__two_way": False}
 
 
 def test_rounding_noise_in_beliefs_no_longer_drives_spawning_robots():
@@ -75,7 +75,8 @@ def test_new_robots_solve_their_own_chain_before_planning():
     factors, relinearised at every update, pull its middle variables to 169 m/s within a
     timestep. Warm-started (its anchored chain solved first), it does not."""
     sc = load_scenario("complex").replace(
-        mode="pt", planner="rrtstar", robots__count=16, seed=0, duration=60.0
+        mode="pt", planner="rrtstar", robots__count=16, seed=0, duration=60.0,
+        robots__two_way=False,  # dead ends as they were: spawn and goal at the centre
     )
     v = sc.robots.v_target
     refs = dict(horizon_leash=0.0, motion="first_step", **LOOP_2026_12)
@@ -116,7 +117,7 @@ def test_the_obstacle_factor_counts_its_distance_from_the_robots_edge():
     """complex_solo has the paper's 2 m robots: an obstacle factor active within 2 m of the
     robot's *centre* only woke once the robot touched the wall (3 environment collisions
     on seed 0's RRT* path, which keeps 2.07 m from the walls); from its edge, none."""
-    sc = load_scenario("complex_solo").replace(mode="wt", seed=0)
+    sc = load_scenario("complex_solo").replace(mode="wt", seed=0, robots__two_way=False)
     centre = run_scenario(sc, None, progress=False, plots=False,
                           planner={"obstacle_from": "centre"})
     edge = run_scenario(sc, None, progress=False, plots=False)

@@ -214,3 +214,68 @@ def test_path_tracking_keeps_the_crossing_moving():
             assert not runner.sim.guard.flagged
     assert speeds["projection_or_passed"][0] > 3.8 and speeds["projection_or_passed"][1] < 8
     assert speeds["radius_or_passed"][0] < 3.0 and speeds["radius_or_passed"][1] > 10
+
+
+def test_two_way_ends_put_leaving_and_arriving_robots_on_opposite_halves():
+    """Each dead end of the complex map: the leaving point on the right of a robot heading
+    out of it, the arriving point on the right of one heading in, a quarter of the corridor
+    width (25 m tiles, corridors half a tile: 3.125 m) off the centre line."""
+    world = Map.complex()
+    leaving, arriving = world.two_way_ends()
+    ends = world.dead_ends()
+    assert leaving.shape == arriving.shape == ends.shape
+    q = world.tiles.width_m / 4
+    assert q == pytest.approx(3.125)
+    np.testing.assert_allclose(np.linalg.norm(leaving - ends, axis=1), q)
+    np.testing.assert_allclose(np.linalg.norm(arriving - ends, axis=1), q)
+    np.testing.assert_allclose(leaving + arriving, 2 * ends, atol=1e-12)  # opposite halves
+    for i, end in enumerate(ends):
+        # the corridor runs from the dead end toward its one free neighbour direction
+        into = None
+        for d in ([0, 1], [1, 0], [0, -1], [-1, 0]):
+            d = np.asarray(d, float)
+            if world.segment_clear(end[None], (end + 12.5 * d)[None], 0.5)[0]:
+                into = -d  # heading into the dead end comes from there
+        assert into is not None
+        right_in = np.array([into[1], -into[0]])
+        np.testing.assert_allclose(arriving[i] - end, q * right_in, atol=1e-12)
+        np.testing.assert_allclose(leaving[i] - end, -q * right_in, atol=1e-12)
+    assert not world.collides_circle(np.vstack([leaving, arriving]), 2.0).any()
+    # for border entries they are the entries
+    j = Map.junction()
+    for a, b in zip(j.two_way_ends(), j.entries(), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_dead_end_layout_spawns_on_the_leaving_half_and_ends_on_the_arriving_half():
+    s = load_scenario("complex").replace(robots__count=30)
+    leaving, arriving = s.map.two_way_ends()
+    runner = ScenarioRunner(s)
+    for p in runner.pending:
+        a = np.flatnonzero((leaving == p.start).all(axis=1))
+        b = np.flatnonzero((arriving == p.goal).all(axis=1))
+        assert len(a) == 1 and len(b) == 1 and a[0] != b[0]
+    centre = ScenarioRunner(s.replace(robots__two_way=False))
+    ends = s.map.dead_ends()
+    for p in centre.pending:
+        assert (ends == p.start).all(axis=1).any() and (ends == p.goal).all(axis=1).any()
+
+
+def test_two_way_ends_keep_the_obstacle_factors_reach_from_the_walls():
+    """Complex map corridors are 12.5 m wide: a quarter width (3.125 m) off the centre line
+    unless the wall clearance says less (half-width 6.25 m minus the clearance); on the
+    centre line when the corridor is too narrow for two halves."""
+    world = Map.complex()
+    ends = world.dead_ends()
+    for clearance, offset in ((0.0, 3.125), (3.0, 3.125), (4.0, 2.25), (6.25, 0.0), (9.0, 0.0)):
+        leaving, arriving = world.two_way_ends(clearance)
+        np.testing.assert_allclose(np.linalg.norm(leaving - ends, axis=1), offset)
+        np.testing.assert_allclose(np.linalg.norm(arriving - ends, axis=1), offset)
+    # the scenarios' clearance: radius + obstacle_distance from the edge, else from the centre
+    solo = load_scenario("complex_solo")  # r = 2 m, d_o = 2 m from the edge
+    assert solo.wall_clearance() == 4.0
+    starts, _ = solo.spawn_candidates()
+    np.testing.assert_allclose(np.linalg.norm(starts - ends, axis=1), 2.25)
+    centre = solo.replace(planning__obstacle_from="centre")
+    assert centre.wall_clearance() == 2.0
+    assert load_scenario("complex").wall_clearance() == 3.0  # r = 1 m
