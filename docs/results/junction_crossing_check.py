@@ -6,6 +6,10 @@ how many are in it on average (the first 150 s), and the wall time. A slow, crow
 crossing is what turns into the gridlock of the 1,200-robot runs.
 
     python docs/results/junction_crossing_check.py [--robots 300] [--duration 150] [--seeds 0 1]
+
+or the same two measures from a run's results folder, up to ``--until`` seconds:
+
+    python docs/results/junction_crossing_check.py --from-run DIR [--until 200]
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from __future__ import annotations
 import argparse
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -46,14 +51,38 @@ def crossing(runner: ScenarioRunner, half: float = 8.0) -> tuple[float, float]:
     return float(np.nanmean(speed[inside])), float(inside.sum(axis=1).mean())
 
 
+def crossing_from_file(run: str, until: float, half: float = 8.0) -> tuple[float, float]:
+    """:func:`crossing` from ``run``'s ``trajectories.csv`` (rows ``t, robot, x, y, vx, vy``),
+    over the timesteps up to ``until`` s."""
+    rows = []
+    with open(Path(run) / "trajectories.csv") as f:
+        next(f)
+        for line in f:
+            if float(line[: line.index(",")]) > until:
+                break
+            rows.append(line)
+    a = np.loadtxt(rows, delimiter=",", ndmin=2)
+    inside = (np.abs(a[:, 2]) < half) & (np.abs(a[:, 3]) < half)
+    speed = np.hypot(a[:, 4], a[:, 5])
+    steps = len(np.unique(a[:, 0]))
+    return float(speed[inside].mean()), float(inside.sum() / steps)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, default=300)
     ap.add_argument("--duration", type=float, default=150.0)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--only", nargs="*", help="variant names (default: all)")
+    ap.add_argument("--from-run", help="a run's results folder instead of new runs")
+    ap.add_argument("--until", type=float, default=200.0, help="with --from-run: up to (s)")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
+    if args.from_run:
+        speed, occupancy = crossing_from_file(args.from_run, args.until)
+        print(f"{args.from_run}: t <= {args.until:g} s: crossing speed {speed:.2f} m/s, "
+              f"{occupancy:.1f} robots in the crossing on average")
+        return
     print("| variant | seed | arrived / spawned | queued | crossing speed m/s | "
           "robots in crossing | wall s |")
     print("|---|---|---|---|---|---|---|")
