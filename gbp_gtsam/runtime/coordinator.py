@@ -25,6 +25,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -467,6 +468,20 @@ class NetworkedSimulator(CoordinatedSimulator):
             self.failure = exc
             raise
         self.step_seconds.append(time.perf_counter() - t)
+        return out
+
+    def result_metrics(self) -> dict[str, Any]:
+        """The run's ``runtime`` block (:func:`~gbp_gtsam.runtime.scenario.runtime_block`)
+        and, if the runtime stopped the run, ``outcome = "failed"`` and its ``error``."""
+        from gbp_gtsam.runtime.scenario import runtime_block
+
+        out: dict[str, Any] = {}
+        if self.failure is not None:  # the runner stopped as for a diverged run
+            out.update(outcome="failed", error=str(self.failure))
+        if self.runtime is not None:
+            out["runtime"] = runtime_block(
+                self.runtime.opt, self.runtime.stats(), self.expected_blocks, self.failure
+            )
         return out
 
     def close(self) -> None:

@@ -59,55 +59,16 @@ def run_scenario_on(
         return sim
 
     t0 = time.perf_counter()
-    try:
+    try:  # the simulator adds its outcome and runtime block (World.result_metrics)
         metrics = run_module.run_scenario(scenario, out, simulator=factory, **kwargs)
         report = _report(runtime, made, time.perf_counter() - t0)
     finally:
         for sim in made:
             if hasattr(sim, "close"):
                 sim.close()
-    failure = next((s.failure for s in made if getattr(s, "failure", None) is not None), None)
-    if failure is not None:  # the runner stopped as for a diverged run: say what happened
-        metrics["outcome"], metrics["error"] = "failed", str(failure)
-    if "block" in report:
-        metrics["runtime"] = report["block"]
-    if failure is not None or "block" in report:
-        metrics["summary"] = _summary(metrics, run_module)
     if out is not None:
         Path(out, "runtime.json").write_text(json.dumps(report, indent=1))
-        if "block" in report or failure is not None:
-            _amend_results(Path(out), metrics)
     return metrics
-
-
-def _summary(m: dict[str, Any], run_module) -> str:
-    text = run_module.run_summary(m)
-    block = m.get("runtime")
-    if block and block["flagged"]:
-        text += "; FLAGGED by the runtime: " + ", ".join(block["flags"])
-    return text
-
-
-def _amend_results(out: Path, metrics: dict[str, Any]) -> None:
-    """Add the runtime's outcome, error, summary and ``runtime`` block to the written
-    ``metrics.json`` (and the completion marker), each file replaced atomically; the
-    marker is removed first and rewritten last, so the folder is never half updated."""
-    from gbp_gtsam.scenarios.run import MARKER, atomic_text
-
-    path = out / "metrics.json"
-    if not path.exists():
-        return
-    marker = out / MARKER
-    mark = json.loads(marker.read_text()) if marker.exists() else None
-    marker.unlink(missing_ok=True)
-    m = json.loads(path.read_text())
-    for k in ("outcome", "error", "summary", "runtime"):
-        if k in metrics:
-            m[k] = metrics[k]
-    atomic_text(path, json.dumps(m, indent=2, allow_nan=False))
-    if mark is not None:
-        mark.update(outcome=metrics["outcome"], summary=metrics.get("summary"))
-        atomic_text(marker, json.dumps(mark, indent=1))
 
 
 def runtime_block(

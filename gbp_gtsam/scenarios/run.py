@@ -520,6 +520,7 @@ def run_scenario(
     metrics = _run_metrics(runner, rec, status, wall)
     flow = flow_of(runner)
     metrics["flow"] = flow.summary()
+    metrics.update(runner.sim.result_metrics())
     metrics["summary"] = run_summary(metrics)
     if out is not None:
         write_results(
@@ -639,10 +640,14 @@ def run_summary(m: dict[str, Any]) -> str:
         "diverged": "DIVERGED",
         "interrupted": "INTERRUPTED",
     }.get(m["outcome"], m["outcome"])
-    return (
+    text = (
         f"{m['scenario']}: {head}, {m['steps']} steps ({m['simulated_s']:g} s simulated, "
         f"{m['wall_time_s']:.0f} s wall); " + ", ".join(parts)
     )
+    block = m.get("runtime")
+    if block and block.get("flagged"):
+        text += "; FLAGGED by the runtime: " + ", ".join(block["flags"])
+    return text
 
 
 def robot_status(runner: ScenarioRunner) -> list[dict[str, Any]]:

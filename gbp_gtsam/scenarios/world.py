@@ -45,6 +45,13 @@ class World:
         """Advance by one timestep and :meth:`record` it."""
         raise NotImplementedError
 
+    def result_metrics(self) -> dict[str, Any]:
+        """What this world adds to a finished run's metrics (``metrics.json``), before the
+        summary line is made and the results are written once: nothing here; a runtime
+        adds its ``runtime`` block, and ``outcome = "failed"`` with its ``error`` when it
+        stopped the run."""
+        return {}
+
     def record(self) -> None:
         """Append the robots' current states to :attr:`trajectory` (the runner records the
         initial state before the first step; every :meth:`step` records its end)."""

@@ -108,3 +108,28 @@ def test_build_world_uses_the_given_simulator_factory_and_refuses_it_for_orca():
     np.testing.assert_array_equal(ours.positions, plain.positions)
     with pytest.raises(ValueError, match="orca"):
         ScenarioRunner(sc.replace(mode="orca"), simulator=factory)
+
+
+def test_a_worlds_result_metrics_are_in_the_one_write_of_the_results(tmp_path):
+    """What a simulator adds to the metrics (a runtime's block, a failure) is merged before
+    the summary line and the single write of metrics.json and the completion marker."""
+    import json
+
+    class Reporting(Simulator):
+        def result_metrics(self):
+            return {"outcome": "failed", "error": "robot 3 fell silent",
+                    "runtime": {"flagged": True, "flags": ["worker_restarted"]}}
+
+    sc = load_scenario("circle").replace(robots__count=3, duration=1.0)
+    m = run_scenario(sc, tmp_path, progress=False, plots=False, gif=False,
+                     simulator=lambda config, field=None, bounds=None: Reporting(
+                         config, field, bounds=bounds))
+    written = json.loads((tmp_path / "metrics.json").read_text())
+    marker = json.loads((tmp_path / "run_complete.json").read_text())
+    assert written["outcome"] == m["outcome"] == marker["outcome"] == "failed"
+    assert written["error"] == "robot 3 fell silent"
+    assert written["runtime"]["flags"] == ["worker_restarted"]
+    assert written["summary"].endswith("FLAGGED by the runtime: worker_restarted")
+    assert marker["summary"] == written["summary"]
+    plain = run_scenario(sc, None, progress=False, plots=False)
+    assert plain["outcome"] == "completed" and "runtime" not in plain
