@@ -32,6 +32,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from gbp_gtsam.scenarios.planners.offset import right_of
+
 Array = np.ndarray
 
 #: Sides a tile character opens on (N, E, S, W).
@@ -822,8 +824,7 @@ class Map:
         if self.tiles is None or not len(nodes):
             return np.zeros((0, 2)), np.zeros((0, 2))
         q = self.tiles.width_m / 4 if offset is None else offset
-        d = self._outward(nodes)
-        right = np.stack([d[:, 1], -d[:, 0]], axis=1)
+        right = right_of(self._outward(nodes))
         points = self._centerlines.nodes[nodes]
         return points - q * right, points + q * right
 

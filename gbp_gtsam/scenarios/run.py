@@ -47,7 +47,7 @@ from gbp_gtsam.scenarios.guard import FLAGS, RunDivergedError
 from gbp_gtsam.scenarios.metrics import compute_run_metrics
 from gbp_gtsam.scenarios.params import section_of
 from gbp_gtsam.scenarios.planner_config import PlannerConfig
-from gbp_gtsam.scenarios.planners.offset import offset_path
+from gbp_gtsam.scenarios.planners.offset import offset_path, right_of
 from gbp_gtsam.scenarios.simulator import Simulator
 from gbp_gtsam.scenarios.world import World
 
@@ -116,11 +116,6 @@ class RunRecord:
 
 #: ``factory(config, field, bounds=...)`` → a :class:`Simulator` (or subclass) for a GBP run
 SimulatorFactory = Callable[..., Simulator]
-
-
-def _right(d: Array) -> Array:
-    """The right normal ``(d_y, -d_x)`` of direction ``d`` ``(2,)``."""
-    return np.array([d[1], -d[0]])
 
 
 def build_world(
@@ -200,27 +195,22 @@ class ScenarioRunner:
         due = (np.arange(r.count) / rate) if rate > 0 else np.zeros(r.count)
         if r.layout in ("circle", "explicit"):
             return [_Pending(starts[i], goals[i], float(due[i])) for i in range(r.count)]
+        # lane spread (junction layout: rows of the entries): right of a robot heading out of
+        # entry k is across[k]; heading in, -across[k]
+        across = right_of(s.map.entry_directions()) if r.lane_spread > 0 else None
         out = []
         for i in range(r.count):  # a random entry, and a different one as the goal
             a = int(self.rng.integers(len(starts)))
             b = int(self.rng.integers(len(goals) - 1))
             b += b >= a
             p = _Pending(starts[a], goals[b], float(due[i]))
-            if r.lane_spread > 0:  # drawn only then: a run without spread keeps its draws
-                p = self._spread(p, float(self.rng.uniform(-0.5, 0.5)) * r.lane_spread)
+            if across is not None:  # drawn only then: a run without spread keeps its draws
+                # o m right of travel on both lanes (the route is offset when it is planned)
+                o = float(self.rng.uniform(-0.5, 0.5)) * r.lane_spread
+                p = _Pending(p.start - o * across[a], p.goal + o * across[b], p.due, o,
+                             p.start, p.goal)
             out.append(p)
         return out
-
-    def _spread(self, p: _Pending, offset: float) -> _Pending:
-        """``p`` placed ``offset`` m right of its lanes' centres: the start across the inbound
-        lane, the goal across the outbound lane (the route is offset when it is planned)."""
-        inbound, outbound = self.scenario.map.entries()
-        out_dir = self.scenario.map.entry_directions()  # (k, 2) unit, pointing out of the map
-        a = int(np.flatnonzero((inbound == p.start).all(axis=1))[0])
-        b = int(np.flatnonzero((outbound == p.goal).all(axis=1))[0])
-        start = p.start + offset * _right(-out_dir[a])  # heading in
-        goal = p.goal + offset * _right(out_dir[b])  # heading out
-        return _Pending(start, goal, p.due, offset, p.start, p.goal)
 
     def _free(self, point: Array, radius: float) -> bool:
         for rob in self.sim.robots:

@@ -29,6 +29,7 @@ import numpy as np
 from scipy import sparse
 
 from gbp_gtsam.scenarios.planners.base import NoPathFound, as_point
+from gbp_gtsam.scenarios.planners.offset import right_of
 
 if TYPE_CHECKING:
     from gbp_gtsam.scenarios.maps import Map
@@ -36,11 +37,6 @@ if TYPE_CHECKING:
 
 def _cross2(u: np.ndarray, v: np.ndarray) -> float:
     return float(u[0] * v[1] - u[1] * v[0])
-
-
-def _right(d: np.ndarray) -> np.ndarray:
-    """Unit vector to the right of direction ``d`` (2,)."""
-    return np.array([d[1], -d[0]])
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,7 +86,7 @@ class LaneGraph:
                 d = cl.nodes[b] - cl.nodes[a]
                 d = d / np.linalg.norm(d)
                 lane[(int(a), int(b))] = len(pos)
-                pos.append((cl.nodes[a] + cl.nodes[b]) / 2 + off * _right(d))
+                pos.append((cl.nodes[a] + cl.nodes[b]) / 2 + off * right_of(d))
                 terminal.append(False)
 
         def unit(a: int, b: int) -> np.ndarray:
@@ -109,9 +105,9 @@ class LaneGraph:
                 d_in = unit(u, v)
                 i_in, i_out = lane[(u, v)], lane[(v, u)]
                 edges.append((i_in, t))
-                geometry.append(np.array([pos[i_in], c + off * _right(d_in), c]))
+                geometry.append(np.array([pos[i_in], c + off * right_of(d_in), c]))
                 edges.append((t, i_out))
-                geometry.append(np.array([c, c + off * _right(-d_in), pos[i_out]]))
+                geometry.append(np.array([c, c + off * right_of(-d_in), pos[i_out]]))
                 continue
             for u in nbrs:
                 d_in = unit(u, v)
@@ -123,8 +119,8 @@ class LaneGraph:
                     if abs(_cross2(d_in, d_out)) < 1e-9:  # straight on
                         pts = [pos[i_in], pos[i_out]]
                     else:  # turn through the corner where the two offset lines meet
-                        a0 = c + off * _right(d_in)
-                        b0 = c + off * _right(d_out)
+                        a0 = c + off * right_of(d_in)
+                        b0 = c + off * right_of(d_out)
                         s = np.linalg.solve(np.column_stack([d_in, -d_out]), b0 - a0)
                         pts = [pos[i_in], a0 + s[0] * d_in, pos[i_out]]
                     edges.append((i_in, i_out))

@@ -18,6 +18,13 @@ Array = np.ndarray
 _MIN_MITRE = 1e-6
 
 
+def right_of(d: Array) -> Array:
+    """The right normals ``(d_y, -d_x)`` of directions ``d`` ``(..., 2)`` (unit for unit
+    ``d``): the side right-hand traffic keeps to when heading along ``d``."""
+    d = np.asarray(d, dtype=float)
+    return np.stack([d[..., 1], -d[..., 0]], axis=-1)
+
+
 def offset_path(path: Array, offset: float) -> Array:
     """The polyline ``path`` ``(m, 2)`` (m) moved ``offset`` m to the right of travel.
 
@@ -36,8 +43,7 @@ def offset_path(path: Array, offset: float) -> Array:
     if np.any(length <= 0.0):
         k = int(np.flatnonzero(length <= 0.0)[0])
         raise ValueError(f"offset_path: segment {k} has zero length at {p[k].tolist()}")
-    d = d / length[:, None]
-    n = np.stack([d[:, 1], -d[:, 0]], axis=1)
+    n = right_of(d / length[:, None])
     cos = np.einsum("ij,ij->i", n[:-1], n[1:])
     if np.any(1.0 + cos < _MIN_MITRE):
         k = int(np.flatnonzero(1.0 + cos < _MIN_MITRE)[0]) + 1
