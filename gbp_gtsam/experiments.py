@@ -184,8 +184,13 @@ def _isnan(v: Any) -> bool:
     return isinstance(v, float) and math.isnan(v)
 
 
+def _is_ok(record: Mapping[str, Any]) -> bool:
+    """A case that ran and was not flagged, with its result."""
+    return record.get("status") == "ok" and record.get("result") is not None
+
+
 def _ok(records: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
-    return [r for r in records if r.get("status") == "ok" and r.get("result") is not None]
+    return [r for r in records if _is_ok(r)]
 
 
 def _mean_std(values: Sequence[float]) -> tuple[float, float]:
@@ -202,13 +207,11 @@ def _over_runs(values: Sequence[float]) -> tuple[float, float, float]:
     (Student's t with ``n - 1`` degrees of freedom) of per-run values; NaN where undefined."""
     from scipy.stats import t as student_t
 
-    v = np.array([x for x in values if x is not None and not math.isnan(x)], float)
-    if not len(v):
-        return math.nan, math.nan, math.nan
-    if len(v) < 2:
-        return float(v.mean()), math.nan, math.nan
-    sd = float(v.std(ddof=1))
-    return float(v.mean()), sd, float(student_t.ppf(0.975, len(v) - 1) * sd / math.sqrt(len(v)))
+    mean, sd = _mean_std(values)
+    n = sum(x is not None and not math.isnan(x) for x in values)
+    if n < 2:
+        return mean, sd, math.nan
+    return mean, sd, float(student_t.ppf(0.975, n - 1) * sd / math.sqrt(n))
 
 
 def _seeds(n: int, paper: Sequence[int] | None = None) -> list[int]:
@@ -346,7 +349,7 @@ def table1_rows(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
             str(p.get("mode", "")).upper(),
             PLANNER_LABEL.get(p.get("planner", ""), p.get("planner", "")),
         )
-        if r.get("status") == "ok" and r.get("result") is not None:
+        if _is_ok(r):
             groups.setdefault(key, []).append(r["result"])
         elif r.get("status") == "flagged":
             flagged[key] = flagged.get(key, 0) + 1
