@@ -232,7 +232,9 @@ class Scenario:
 
     def _check(self) -> None:
         r = self.robots
-        check_combinations(r.radius, r.v_target, self.planning.horizon)
+        check_combinations(
+            r.radius, r.v_target, self.planning.horizon, arrive_variable=r.arrive_variable
+        )
         if r.layout == "explicit":
             if len(r.starts) == 0 or len(r.starts) != len(r.goals):
                 raise ScenarioError(

@@ -21,8 +21,11 @@ The stepping uses the ``pyrvo`` bindings of the RVO2 C++ library (optional extra
    has passed it (its projection on the current segment lies beyond the segment's end):
    the same two rules as the GBP tracking factor's ``radius_or_passed``, applied to
    the robot's position (ORCA has no horizon state);
-4. a robot within its radius of its goal has arrived (as the GBP simulator's default
-   ``arrive_tol``); with ``despawn`` it leaves, else it stays at its goal as an agent.
+4. a robot has arrived when it is within ``robots.arrive_tol`` of its goal (its radius when
+   left out), as in the GBP simulator; where the GBP rule reads a planned variable
+   (``robots.arrive_variable`` = k), ORCA reads its own prediction of that moment: its
+   position plus its velocity times variable k's time ahead (``arrive_lead``). With
+   ``despawn`` it leaves, else it stays at its goal as an agent.
 
 Obstacles are the map's exact geometry as RVO2 polygons: every obstacle box
 (:attr:`Map.obstacle_boxes`: tile walls merged, plus extra boxes) and polygon
@@ -48,6 +51,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gbp_gtsam.scenarios.guard import Guard
+from gbp_gtsam.scenarios.robots import horizon_timesteps
 from gbp_gtsam.scenarios.world import World
 
 if TYPE_CHECKING:
@@ -90,6 +94,8 @@ class OrcaConfig:
         waypoint_threshold: a waypoint counts as reached within this (m).
         perturbation: largest random perturbation of the preferred velocity (m/s).
         arrive_tol: arrival distance to the goal (m); None: the robot radius.
+        arrive_lead: arrival is read at the position predicted this far ahead (s) at
+            the current velocity (0: the current position).
         on_arrival: ``"despawn"`` or ``"stop"``.
         guard_speed_factor: the guard flags a robot faster than this many times v_target.
         guard_margin: the guard flags a robot this far outside the map (m).
@@ -108,6 +114,7 @@ class OrcaConfig:
     waypoint_threshold: float = 1.0
     perturbation: float = 1e-4
     arrive_tol: float | None = None
+    arrive_lead: float = 0.0
     on_arrival: str = "despawn"
     guard_speed_factor: float = 3.0
     guard_margin: float = 10.0
@@ -140,6 +147,8 @@ class OrcaConfig:
             raise ValueError(f"OrcaConfig.perturbation = {self.perturbation!r}: expected >= 0")
         if self.arrive_tol is not None and not self.arrive_tol > 0:
             raise ValueError(f"OrcaConfig.arrive_tol = {self.arrive_tol!r}: expected > 0")
+        if not (math.isfinite(self.arrive_lead) and self.arrive_lead >= 0):
+            raise ValueError(f"OrcaConfig.arrive_lead = {self.arrive_lead!r}: expected >= 0")
 
 
 def orca_config(scenario: Scenario, **changes: Any) -> OrcaConfig:
@@ -168,11 +177,19 @@ def orca_config(scenario: Scenario, **changes: Any) -> OrcaConfig:
         v_target=r.v_target,
         dt=p.dt,
         waypoint_threshold=scenario.tracking.waypoint_threshold,
+        arrive_tol=r.arrive_tol,
+        arrive_lead=_arrive_lead(r.radius, r.v_target, p.horizon, r.arrive_variable),
         on_arrival="despawn" if r.despawn else "stop",
         guard_speed_factor=p.guard_speed_factor,
         seed=scenario.seed,
     )
     return dataclasses.replace(base, **changes)
+
+
+def _arrive_lead(radius: float, v_target: float, horizon: float, k: int) -> float:
+    """How far ahead (s) the GBP horizon's variable ``k`` lies (0 for the current state)."""
+    t0, steps = horizon_timesteps(radius, v_target, horizon)
+    return float(t0 * steps[k])
 
 
 def _ccw(vertices: Array) -> Array:
@@ -382,7 +399,8 @@ class OrcaSimulator(World):
             )
         for rob in self.robots:
             tol = rob.radius if c.arrive_tol is None else c.arrive_tol
-            if not rob.arrived and float(np.linalg.norm(rob.goal - rob.state[:2])) < tol:
+            ahead = rob.state[:2] + c.arrive_lead * rob.state[2:]
+            if not rob.arrived and float(np.linalg.norm(rob.goal - ahead)) < tol:
                 rob.arrived = True
                 rob.arrived_at = round(t_new, 9)
             if rob.arrived and c.on_arrival == "despawn":

@@ -303,6 +303,13 @@ class RobotsSpec(_Spec):
         optional=True,
         kind=float,
     )
+    arrive_variable: int = param(
+        0,
+        "which of the robot's planned variables must come within arrive_tol of its goal: "
+        "0 its current state; k > 0 the mean of horizon variable k (magics' collaborative "
+        "complex runs: 5, with arrive_tol = 10 m); at most K - 1, the horizon state",
+        lo=0,
+    )
     two_way: bool = param(
         True,
         "dead-ends layout: a robot spawns on the half of a dead end's corridor leading out "
@@ -514,18 +521,31 @@ def time_unit(radius: float, v_target: float) -> float:
     return radius / (2.0 * v_target)
 
 
-def check_combinations(radius: float, v_target: float, horizon: float, where: str = "") -> None:
-    """What single values cannot show: the horizon must hold one time unit ``r / (2 v)``.
+def check_combinations(
+    radius: float, v_target: float, horizon: float, where: str = "", arrive_variable: int = 0
+) -> None:
+    """What single values cannot show: the horizon must hold one time unit ``r / (2 v)``,
+    and ``robots.arrive_variable`` must name one of the ``K`` planned variables.
 
     Raises:
-        ScenarioError: naming ``planning.horizon``, its value and the accepted range.
+        ScenarioError: naming the key, its value and the accepted range.
     """
+    from gbp_gtsam.scenarios.robots import horizon_steps
+
     t0 = time_unit(radius, v_target)
-    if math.floor(horizon / t0 + 1e-9) < 1:
+    H = math.floor(horizon / t0 + 1e-9)
+    if H < 1:
         raise ScenarioError(
             f"{where}planning.horizon = {horizon!r}: expected >= one time unit "
             f"robots.radius / (2 robots.v_target) = {radius:g} / (2 · {v_target:g}) = "
             f"{t0:g} s"
+        )
+    K = int(horizon_steps(H).size)
+    if arrive_variable > K - 1:
+        raise ScenarioError(
+            f"{where}robots.arrive_variable = {arrive_variable!r}: expected 0 to {K - 1} "
+            f"(this horizon has K = {K} variables: planning.horizon = {horizon:g} s in "
+            f"steps of {t0:g} s)"
         )
 
 

@@ -46,7 +46,7 @@ GBPPLANNER_CIRCLE: dict[str, Any] = {
 #: section -> the names the planner reads from it (None: every field)
 PLANNER_FIELDS: dict[str, tuple[str, ...] | None] = {
     "": ("seed", "mode", "solver", "record_gap"),
-    "robots": ("radius", "v_target", "despawn", "arrive_tol"),
+    "robots": ("radius", "v_target", "despawn", "arrive_tol", "arrive_variable"),
     "planning": None,
     "tracking": None,
 }
@@ -69,7 +69,12 @@ class _Methods:
                 where = f"{f.metadata['section']}." if f.metadata["section"] else ""
                 value = check_value(f, getattr(self, f.name), where)
                 object.__setattr__(self, f.name, value)
-            check_combinations(self.radius, self.v_target, self.horizon)  # type: ignore[attr-defined]
+            check_combinations(
+                self.radius,  # type: ignore[attr-defined]
+                self.v_target,  # type: ignore[attr-defined]
+                self.horizon,  # type: ignore[attr-defined]
+                arrive_variable=self.arrive_variable,  # type: ignore[attr-defined]
+            )
         except ScenarioError as exc:
             raise ScenarioError(f"PlannerConfig: {exc}") from None
 

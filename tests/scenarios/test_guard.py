@@ -77,6 +77,7 @@ def test_new_robots_solve_their_own_chain_before_planning():
     sc = load_scenario("complex").replace(
         mode="pt", planner="rrtstar", robots__count=16, seed=0, duration=60.0,
         robots__two_way=False,  # dead ends as they were: spawn and goal at the centre
+        robots__arrive_tol=None, robots__arrive_variable=0,  # arrival at the goal itself
     )
     v = sc.robots.v_target
     refs = dict(horizon_leash=0.0, motion="first_step", **LOOP_2026_12)
