@@ -3,10 +3,11 @@
 A scenario file has top-level keys (:class:`~gbp_gtsam.scenarios.params.RunSpec`:
 ``name``, ``description``, ``seed``, ``duration``, ``mode``, ``planner``, ``solver``,
 ``record_gap``; ``mode = "orca"`` runs the ORCA baseline, :mod:`~gbp_gtsam.scenarios.orca`)
-and four tables: ``[map]`` (the geometry of
+and five tables: ``[map]`` (the geometry of
 :meth:`~gbp_gtsam.scenarios.maps.Map.from_dict` plus :class:`MapSpec`), ``[robots]``
 (:class:`RobotsSpec`), ``[planning]`` (:class:`PlanningSpec`, GBP and the loop) and
-``[tracking]`` (:class:`TrackingSpec`). Each parameter has one name and one default (the
+``[tracking]`` (:class:`TrackingSpec`), ``[rrtstar]`` (:class:`RRTStarSpec`, the RRT*
+planner). Each parameter has one name and one default (the
 paper's, section IV-B), defined once in :mod:`gbp_gtsam.scenarios.params`.
 
 Every error names the file, the key, the value and what was expected, and is raised
@@ -40,6 +41,7 @@ from gbp_gtsam.scenarios.params import (
     MapSpec,
     PlanningSpec,
     RobotsSpec,
+    RRTStarSpec,
     RunSpec,
     ScenarioError,
     TrackingSpec,
@@ -56,6 +58,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "ScenarioWarning",
+    "RRTStarSpec",
     "TrackingSpec",
     "load_scenario",
     "shipped_scenarios",
@@ -72,7 +75,7 @@ class ScenarioWarning(UserWarning):
     """A scenario that runs but not as it reads (e.g. robots due after the duration)."""
 
 
-_TABLES = ("map", "robots", "planning", "tracking")
+_TABLES = ("map", "robots", "planning", "tracking", "rrtstar")
 _RUN_KEYS = tuple(f.name for f in dataclasses.fields(RunSpec))
 
 
@@ -89,6 +92,7 @@ class Scenario:
     robots: RobotsSpec = field(default_factory=RobotsSpec)
     planning: PlanningSpec = field(default_factory=PlanningSpec)
     tracking: TrackingSpec = field(default_factory=TrackingSpec)
+    rrtstar: RRTStarSpec = field(default_factory=RRTStarSpec)
     map_spec: MapSpec = field(default_factory=MapSpec)
     source: str = "<scenario>"
 
@@ -153,12 +157,13 @@ class Scenario:
     def replace(self, **changes: Any) -> Scenario:
         """A validated copy with top-level keys or ``SECTION__KEY`` values changed.
 
-        ``SECTION`` is ``map``, ``robots``, ``planning`` or ``tracking``; ``map__KEY``
+        ``SECTION`` is ``map``, ``robots``, ``planning``, ``tracking`` or ``rrtstar``;
+        ``map__KEY``
         changes :class:`MapSpec` keys (not the geometry). Example:
         ``scenario.replace(mode="pt", robots__count=5, planning__comms_failure=0.3)``.
         """
         attrs = {"": "run", "map": "map_spec", "robots": "robots", "planning": "planning",
-                 "tracking": "tracking"}
+                 "tracking": "tracking", "rrtstar": "rrtstar"}
         tables: dict[str, dict[str, Any]] = {s: {} for s in attrs}
         try:
             for key, value in changes.items():
@@ -380,6 +385,12 @@ class Scenario:
             except ValueError as exc:  # e.g. the structured planner on a map without tiles
                 raise ScenarioError(f"planner = {self.planner!r}: {exc}") from None
 
+    def planning_clearance(self) -> float:
+        """How far (m) a global path keeps from the obstacles: the robot's radius, plus
+        ``rrtstar.margin`` with RRT*."""
+        extra = self.rrtstar.margin if self.planner == "rrtstar" else 0.0
+        return self.robots.radius + extra
+
     def _check_connected(self, pairs: list[tuple[np.ndarray, np.ndarray]]) -> None:
         """RRT*: each goal must lie in its start's free region at the robot's clearance."""
         if not self.has_obstacles():
@@ -388,7 +399,8 @@ class Scenario:
 
         res = self.map_spec.resolution
         occupied, extent = self.map.occupancy(res)
-        free = ndimage.distance_transform_edt(~occupied) * res > self.robots.radius
+        clearance = self.planning_clearance()
+        free = ndimage.distance_transform_edt(~occupied) * res > clearance
         labels, _ = ndimage.label(free)
         h, w = occupied.shape
 
@@ -402,8 +414,8 @@ class Scenario:
             if ls and lg and ls != lg:
                 raise ScenarioError(
                     f"planner = 'rrtstar': goal ({g[0]:.2f}, {g[1]:.2f}) is unreachable from "
-                    f"start ({s[0]:.2f}, {s[1]:.2f}) for a robot of radius "
-                    f"{self.robots.radius:g} m (no free corridor joins them at "
+                    f"start ({s[0]:.2f}, {s[1]:.2f}) at a clearance of {clearance:g} m "
+                    f"(robots.radius + rrtstar.margin; no free corridor joins them at "
                     f"map.resolution = {res:g} m)"
                 )
 
@@ -422,6 +434,7 @@ class Scenario:
             "robots": plain(self.robots),
             "planning": plain(self.planning),
             "tracking": plain(self.tracking),
+            "rrtstar": plain(self.rrtstar),
         }
 
 

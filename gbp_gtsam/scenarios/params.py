@@ -493,6 +493,56 @@ class TrackingSpec(_Spec):
     )
 
 
+@dataclass(frozen=True)
+class RRTStarSpec(_Spec):
+    """The RRT* global planner (``[rrtstar]``, read with ``planner = "rrtstar"``;
+    :class:`~gbp_gtsam.scenarios.planners.RRTStar`)."""
+
+    SECTION = "rrtstar"
+    iterations: int = param(3000, "iteration budget of one path", lo=1, hi=10_000_000)
+    step: float | None = param(
+        None,
+        "steering step, and cap of the neighbour radius (magics: 5 m); left out: 4 % of the "
+        "map's diagonal",
+        unit="m",
+        lo=0.0,
+        open_lo=True,
+        optional=True,
+        kind=float,
+    )
+    smooth: bool = param(True, "shortcut the tree's path (new edges checked as the tree's)")
+    first_solution: bool = param(
+        False, "stop at the first goal connection (magics) instead of improving the tree"
+    )
+    check_spacing: float | None = param(
+        None,
+        "check edges only at their ends and at points this far apart (magics: its nodes, "
+        "5 m apart); left out: every point of every edge",
+        unit="m",
+        lo=0.0,
+        open_lo=True,
+        optional=True,
+        kind=float,
+    )
+    margin: float = param(
+        0.0,
+        "planning clearance beyond the robot's radius (magics: 1 m, a collision radius of "
+        "3 m for its robots of 2 m)",
+        unit="m",
+        lo=0.0,
+    )
+
+    def options(self) -> dict[str, Any]:
+        """The :class:`RRTStar` fields these values set."""
+        return {
+            "max_iterations": self.iterations,
+            "step": self.step,
+            "smooth": self.smooth,
+            "first_solution": self.first_solution,
+            "check_spacing": self.check_spacing,
+        }
+
+
 #: section name (as in the file and ``--set``; "" = top level) -> its spec class
 SECTIONS: dict[str, type] = {
     "": RunSpec,
@@ -500,6 +550,7 @@ SECTIONS: dict[str, type] = {
     "robots": RobotsSpec,
     "planning": PlanningSpec,
     "tracking": TrackingSpec,
+    "rrtstar": RRTStarSpec,
 }
 
 

@@ -180,7 +180,8 @@ class ScenarioRunner:
         if scenario.mode != "local" and scenario.planner != "straight":
             from gbp_gtsam.scenarios.planners import get_planner
 
-            self.planner = get_planner(scenario.planner)
+            options = scenario.rrtstar.options() if scenario.planner == "rrtstar" else {}
+            self.planner = get_planner(scenario.planner, **options)
         self.pending: list[_Pending] = self._schedule_spawns()
         self.paths: dict[int, Array] = {}
         self.meta: dict[int, dict[str, Any]] = {}
@@ -272,7 +273,8 @@ class ScenarioRunner:
             return None if self.scenario.mode == "local" else np.stack([p.start, p.goal])
         world = self.scenario.map
         if p.lane_start is None or self.scenario.planner != "sp":
-            return self.planner.plan(p.start, p.goal, world, self.rng, radius)
+            clearance = radius + self.scenario.planning_clearance() - self.scenario.robots.radius
+            return self.planner.plan(p.start, p.goal, world, self.rng, clearance)
         route = self.planner.plan(p.lane_start, p.lane_goal, world, self.rng, radius)
         path = offset_path(route, p.offset)
         path[0], path[-1] = p.start, p.goal  # the same points, without the rounding

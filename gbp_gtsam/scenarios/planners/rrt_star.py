@@ -14,6 +14,11 @@ Neighbour queries use a ``cKDTree`` rebuilt whenever the nodes added since the l
 exceed a quarter of the tree (those few are searched by brute force), so a few thousand
 iterations take well under a second on corridor maps.
 
+Two options give a planner like magics' (the paper's simulator): ``first_solution`` stops
+at the first goal connection, and ``check_spacing`` checks an edge only at points that far
+apart (magics' RRT* checks its nodes, its smoothing points a step apart), so an edge can
+pass a wall's corner closer than the clearance between those points.
+
 Determinism: randomness comes only from the ``Generator``; with ``max_seconds=None`` (the
 default) the same seed gives the same path. A time budget makes the result depend on speed.
 """
@@ -39,18 +44,42 @@ def path_length(path: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
 
 
-def shortcut(path: np.ndarray, world: Map, clearance: float) -> np.ndarray:
+def edges_clear(
+    world: Map, a: np.ndarray, b: np.ndarray, clearance: float, spacing: float | None = None
+) -> np.ndarray:
+    """Whether each edge ``a_i b_i`` (``(n, 2)`` m) is clear at ``clearance``: every point
+    (``spacing`` None, :meth:`Map.segment_clear`), or only its ends and the points
+    ``spacing`` m apart between them. Returns ``(n,)`` bool."""
+    if spacing is None:
+        return world.segment_clear(a, b, clearance)
+    a, b = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float))
+    if len(a) == 0:
+        return np.zeros(0, bool)
+    length = np.linalg.norm(b - a, axis=1)
+    per = np.maximum(np.ceil(length / spacing), 1.0)  # each edge's number of pieces
+    # edge i is checked at fractions j / per_i, j = 0..per_i (padded by repeating its end)
+    frac = np.minimum(np.arange(int(per.max()) + 1)[None, :] / per[:, None], 1.0)
+    pts = a[:, None, :] + frac[:, :, None] * (b - a)[:, None, :]
+    d = world.obstacle_distance(pts.reshape(-1, 2)).reshape(len(a), -1)
+    return np.all(d >= max(clearance, 1e-12), axis=1)
+
+
+def shortcut(
+    path: np.ndarray, world: Map, clearance: float, spacing: float | None = None
+) -> np.ndarray:
     """Greedy shortcut smoothing: from each kept vertex jump to the farthest visible one.
 
-    Every new edge passes :meth:`Map.segment_clear` at ``clearance``; by the triangle
-    inequality the result is never longer than ``path`` ``(n, 2)``.
+    Every new edge passes :func:`edges_clear` at ``clearance`` (``spacing``: see there); by
+    the triangle inequality the result is never longer than ``path`` ``(n, 2)``.
     """
     out = [0]
     i = 0
     n = len(path)
     while i < n - 1:
         rest = path[i + 1 :]
-        ok = world.segment_clear(np.repeat(path[i : i + 1], len(rest), axis=0), rest, clearance)
+        ok = edges_clear(
+            world, np.repeat(path[i : i + 1], len(rest), axis=0), rest, clearance, spacing
+        )
         ok[0] = True  # the original edge, already known to be clear
         i = i + 1 + int(np.flatnonzero(ok)[-1])
         out.append(i)
@@ -95,6 +124,10 @@ class RRTStar:
         gamma: neighbour-radius constant (m); None: the theoretical lower bound
             ``2 (1 + 1/d)^(1/d) (area / π)^(1/d)`` with d = 2 and the bounds' area, times 1.1.
         smooth: apply :func:`shortcut` to the final path.
+        first_solution: stop at the first goal connection (magics) instead of improving
+            the tree until the budget ends.
+        check_spacing: check edges only at their ends and at points this far apart (m;
+            magics: its nodes); None: every point of every edge.
     """
 
     max_iterations: int | None = 3000
@@ -103,6 +136,16 @@ class RRTStar:
     goal_bias: float = 0.05
     gamma: float | None = None
     smooth: bool = True
+    first_solution: bool = False
+    check_spacing: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.check_spacing is not None and not (
+            math.isfinite(self.check_spacing) and self.check_spacing > 0
+        ):
+            raise ValueError(
+                f"RRTStar.check_spacing = {self.check_spacing!r}: expected a number > 0 or None"
+            )
 
     def plan(
         self,
@@ -149,7 +192,8 @@ class RRTStar:
             c = float(world.clearance(p)[0])
             if c < clearance:
                 raise NoPathFound(start, goal, budget, f"{name} clearance {c:.3f} < {clearance}")
-        if bool(world.segment_clear(start[None], goal[None], clearance)[0]):
+        spacing = self.check_spacing
+        if bool(edges_clear(world, start[None], goal[None], clearance, spacing)[0]):
             path = np.stack([start, goal])
             cost = path_length(path)
             return RRTStarResult(
@@ -181,22 +225,24 @@ class RRTStar:
                         start, goal, budget, f"no free space found at clearance {clearance}"
                     )
                 target = free
-            k = tree.extend(target, world, clearance, step, gamma)
+            k = tree.extend(target, world, clearance, step, gamma, spacing)
             if k is None:
                 continue
             x_new = tree.nodes[k]
-            if np.hypot(*(goal - x_new)) <= step and world.segment_clear(
-                x_new[None], goal[None], clearance
+            if np.hypot(*(goal - x_new)) <= step and edges_clear(
+                world, x_new[None], goal[None], clearance, spacing
             )[0]:
                 goal_links.append(k)
                 if first_solution < 0:
                     first_solution = it
+                if self.first_solution:
+                    break
             tree.reindex()
 
         if not goal_links:
             raise NoPathFound(start, goal, budget, f"{tree.n} tree nodes, none reaching the goal")
         raw = tree.best_path(np.array(goal_links), goal)
-        path = shortcut(raw, world, clearance) if self.smooth else raw
+        path = shortcut(raw, world, clearance, spacing) if self.smooth else raw
         n = tree.n
         return RRTStarResult(
             path=path,
@@ -270,7 +316,13 @@ class _Tree:
         return int(i)
 
     def extend(
-        self, target: np.ndarray, world: Map, clearance: float, step: float, gamma: float
+        self,
+        target: np.ndarray,
+        world: Map,
+        clearance: float,
+        step: float,
+        gamma: float,
+        spacing: float | None = None,
     ) -> int | None:
         """Steer from the nearest node toward ``target`` by at most ``step``, connect the
         new node to its cheapest clear neighbour and rewire through it; its index, or None
@@ -294,7 +346,7 @@ class _Tree:
         if len(cand) == 0:
             return None
         ends = np.repeat(x_new[None], len(cand), axis=0)
-        clear = world.segment_clear(self.nodes[cand], ends, clearance)
+        clear = edges_clear(world, self.nodes[cand], ends, clearance, spacing)
         if not clear.any():
             return None
         via = np.where(clear, self.cost[cand] + d_cand, np.inf)
