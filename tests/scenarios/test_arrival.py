@@ -96,5 +96,7 @@ def test_orca_reads_the_same_rule_at_its_predicted_position():
     assert c.arrive_lead == pytest.approx(0.5, abs=1e-12)
     solo = orca_config(load_scenario("complex_solo"))
     assert (solo.arrive_tol, solo.arrive_lead) == (None, 0.0)
+    # the junction's exit distance reaches ORCA too (before, ORCA used its radius there)
+    assert orca_config(load_scenario("junction")).arrive_tol == 4.0
     with pytest.raises(ValueError, match="arrive_lead = -1"):
         type(c)(radius=1.0, agent_radius=1.0, v_target=1.0, arrive_lead=-1.0)
