@@ -247,7 +247,7 @@ class ScenarioRunner:
             if not ok:
                 still.append(p)
                 continue
-            path = self._route(p, r)
+            path = self._route(p)
             rid = self.sim.spawn(p.start, p.goal, path=path)
             self.paths[rid] = np.stack([p.start, p.goal]) if path is None else np.asarray(path)
             self.meta[rid] = {
@@ -265,17 +265,17 @@ class ScenarioRunner:
             waiting += 1
         self.queue_log.append((round(self.sim.time, 9), waiting))
 
-    def _route(self, p: _Pending, radius: float) -> Array | None:
+    def _route(self, p: _Pending) -> Array | None:
         """The global path of ``p`` (None in local mode without a planner). A robot placed
         across its lane (``robots.lane_spread``) follows the lane route offset by its place
         with the structured planner; other planners plan from its start to its goal."""
         if self.planner is None:
             return None if self.scenario.mode == "local" else np.stack([p.start, p.goal])
         world = self.scenario.map
+        clearance = self.scenario.planning_clearance()  # the radius (+ RRT*'s margin)
         if p.lane_start is None or self.scenario.planner != "sp":
-            clearance = radius + self.scenario.planning_clearance() - self.scenario.robots.radius
             return self.planner.plan(p.start, p.goal, world, self.rng, clearance)
-        route = self.planner.plan(p.lane_start, p.lane_goal, world, self.rng, radius)
+        route = self.planner.plan(p.lane_start, p.lane_goal, world, self.rng, clearance)
         path = offset_path(route, p.offset)
         path[0], path[-1] = p.start, p.goal  # the same points, without the rounding
         return path
