@@ -5,7 +5,9 @@ has 11.9 per run?
 magics' RRT* stops at its first solution, checks its nodes only (a step of 5 m) with a
 collision radius of 3 m for robots of 2 m, and its smoothing checks points a step apart
 (reference notes; its `rrt` config). Here: ``[rrtstar]`` first_solution, step 5,
-check_spacing 5, margin 1 (variant "magics"), and each option alone. Cases are Table I's
+check_spacing 5, margin 1 (variant "magics"), each option alone, and the factor
+strengths of magics' published config (σ_i = σ_o = 0.01, safety multiplier 4) where they
+differ from the paper's text. Cases are Table I's
 (`experiment table1 --full`: 100 robots of radius 2 m, 300 s, the paper's seeds); records
 go to OUT (resumable: a second start skips the finished runs).
 
@@ -33,6 +35,18 @@ VARIANTS = {
     },
     "first_solution": {"rrtstar__first_solution": True},
     "node_checks": {"rrtstar__step": 5.0, "rrtstar__check_spacing": 5.0},
+    # magics' "Collaborative GP" config file, where it differs from the paper's text
+    # (σ_i = σ_o = 1e-3 for the complex runs): σ_i = σ_o = 0.01, safety multiplier 4
+    "sigma_0.01": {"planning__sigma_inter_robot": 0.01, "planning__sigma_obstacle": 0.01},
+    "magics_config": {
+        "rrtstar__first_solution": True,
+        "rrtstar__step": 5.0,
+        "rrtstar__check_spacing": 5.0,
+        "rrtstar__margin": 1.0,
+        "planning__sigma_inter_robot": 0.01,
+        "planning__sigma_obstacle": 0.01,
+        "planning__safety_multiplier": 4.0,
+    },
 }
 
 
