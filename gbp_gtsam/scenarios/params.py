@@ -215,6 +215,11 @@ def _validate(obj: Any, where: str) -> None:
             object.__setattr__(obj, f.name, value)  # coerced (e.g. an int given for a float)
 
 
+def optional_length(doc: str) -> Any:
+    """A length parameter (m) that may be left out (None): a number > 0 otherwise."""
+    return param(None, doc, unit="m", lo=0.0, open_lo=True, optional=True, kind=float)
+
+
 class _Spec:
     """Validates its fields on construction with the one validator."""
 
@@ -294,14 +299,8 @@ class RobotsSpec(_Spec):
     )
     spawn_rate: float = param(0.0, "robots per second (0: all at t = 0)", unit="1/s", lo=0.0)
     despawn: bool = param(True, "a robot leaves the simulation at its goal (false: it stays)")
-    arrive_tol: float | None = param(
-        None,
-        "a robot within this distance of its goal has arrived (left out: its radius)",
-        unit="m",
-        lo=0.0,
-        open_lo=True,
-        optional=True,
-        kind=float,
+    arrive_tol: float | None = optional_length(
+        "a robot within this distance of its goal has arrived (left out: its radius)"
     )
     arrive_variable: int = param(
         0,
@@ -500,29 +499,17 @@ class RRTStarSpec(_Spec):
 
     SECTION = "rrtstar"
     iterations: int = param(3000, "iteration budget of one path", lo=1, hi=10_000_000)
-    step: float | None = param(
-        None,
+    step: float | None = optional_length(
         "steering step, and cap of the neighbour radius (magics: 5 m); left out: 4 % of the "
-        "map's diagonal",
-        unit="m",
-        lo=0.0,
-        open_lo=True,
-        optional=True,
-        kind=float,
+        "map's diagonal"
     )
     smooth: bool = param(True, "shortcut the tree's path (new edges checked as the tree's)")
     first_solution: bool = param(
         False, "stop at the first goal connection (magics) instead of improving the tree"
     )
-    check_spacing: float | None = param(
-        None,
+    check_spacing: float | None = optional_length(
         "check edges only at their ends and at points this far apart (magics: its nodes, "
-        "5 m apart); left out: every point of every edge",
-        unit="m",
-        lo=0.0,
-        open_lo=True,
-        optional=True,
-        kind=float,
+        "5 m apart); left out: every point of every edge"
     )
     margin: float = param(
         0.0,
