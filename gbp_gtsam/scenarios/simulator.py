@@ -279,7 +279,7 @@ class Simulator(World):
         self.guard.check(self.time + cfg.dt, [r.rid for r in robots], state, means, cfg.v_target)
         tol = np.array([r.radius for r in robots]) if cfg.arrive_tol is None else cfg.arrive_tol
         k = cfg.arrive_variable  # 0: the robot's state; else its planned variable k
-        where = state if k == 0 else np.stack([r.mean[k] for r in robots])
+        where = state if k == 0 else means[:, k]
         arrived = at_goal(where, np.stack([r.goal for r in robots]), tol)
         keep = []
         for i, r in enumerate(robots):
