@@ -362,7 +362,7 @@ class Scenario:
             )
 
     def _check_reachable(self, starts: np.ndarray, goals: np.ndarray) -> None:
-        from gbp_gtsam.scenarios.planners import NoPathFound, get_planner
+        from gbp_gtsam.scenarios.planners import NoPathFound
 
         pairs = (
             [(s, g) for s, g in zip(starts, goals, strict=True)]
@@ -372,11 +372,12 @@ class Scenario:
         if self.planner == "rrtstar":
             self._check_connected(pairs)
             return  # RRT* itself samples per robot at run time (its budget decides)
-        planner = get_planner(self.planner)
+        planner = self.global_planner()
         rng = np.random.default_rng(self.seed)
+        clearance = self.planning_clearance()
         for s, g in pairs:
             try:
-                planner.plan(s, g, self.map, rng, self.robots.radius)
+                planner.plan(s, g, self.map, rng, clearance)
             except NoPathFound as exc:
                 raise ScenarioError(
                     f"planner = {self.planner!r}: goal ({g[0]:.2f}, {g[1]:.2f}) "
@@ -384,6 +385,14 @@ class Scenario:
                 ) from None
             except ValueError as exc:  # e.g. the structured planner on a map without tiles
                 raise ScenarioError(f"planner = {self.planner!r}: {exc}") from None
+
+    def global_planner(self) -> Any:
+        """The global planner ``planner`` names, with the ``[rrtstar]`` options for RRT*
+        (a :class:`~gbp_gtsam.scenarios.planners.GlobalPlanner`)."""
+        from gbp_gtsam.scenarios.planners import get_planner
+
+        options = self.rrtstar.options() if self.planner == "rrtstar" else {}
+        return get_planner(self.planner, **options)
 
     def planning_clearance(self) -> float:
         """How far (m) a global path keeps from the obstacles: the robot's radius, plus

@@ -178,10 +178,7 @@ class ScenarioRunner:
         self.error: str | None = None
         self.planner = None
         if scenario.mode != "local" and scenario.planner != "straight":
-            from gbp_gtsam.scenarios.planners import get_planner
-
-            options = scenario.rrtstar.options() if scenario.planner == "rrtstar" else {}
-            self.planner = get_planner(scenario.planner, **options)
+            self.planner = scenario.global_planner()
         self.pending: list[_Pending] = self._schedule_spawns()
         self.paths: dict[int, Array] = {}
         self.meta: dict[int, dict[str, Any]] = {}
