@@ -16,20 +16,15 @@ def lone(**kw):
 
 
 def run_until_arrived(sim, k, tol, steps=400):
-    """Step ``sim`` until its robot arrives; before each move check the rule from the
-    robot's own planned means (the variable ``k`` the step will read). Returns the step
-    of arrival and the robot's state then."""
+    """Step ``sim`` until its robot arrives; after each step check the rule from the
+    robot's own state (k = 0) or from the plan the step moved it by (its ``mean``, which
+    the move leaves as planned). Returns the step of arrival and the robot's state then."""
     rob = sim.robots[0]
     for step in range(steps):
-        sim.plan()
-        expect = np.linalg.norm(rob.mean[k, :2] - rob.goal) < tol if k else None
-        sim._advance()
-        sim.time += sim.cfg.dt
-        sim.step_index += 1
-        if k:  # arrival on exactly the step where variable k is within tol
-            assert rob.arrived == expect, step
-        else:
-            assert rob.arrived == (np.linalg.norm(rob.state[:2] - rob.goal) < tol), step
+        sim.step()
+        where = rob.state[:2] if k == 0 else rob.mean[k, :2]
+        # arrival on exactly the first step where the named point is within tol
+        assert rob.arrived == (np.linalg.norm(where - rob.goal) < tol), step
         if rob.arrived:
             return step, rob.state.copy()
     raise AssertionError("never arrived")
