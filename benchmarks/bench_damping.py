@@ -26,9 +26,9 @@ import warnings
 
 import numpy as np
 
-from gbp_gtsam.scenarios.config import load_scenario
-from gbp_gtsam.scenarios.guard import RobotStateWarning
-from gbp_gtsam.scenarios.run import run_scenario
+from gbp_gtsam.scenarios.config.scenario import load_scenario
+from gbp_gtsam.scenarios.runs.runner import run_scenario
+from gbp_gtsam.scenarios.simulation.guard import RobotStateWarning
 
 #: (label, planner settings)
 SETTINGS = [
@@ -69,7 +69,7 @@ def scenarios(quick: bool):
 
 def frozen_states(quick: bool):
     """(label, simulator) planner states with robots in contact (see scenarios/frozen.py)."""
-    from gbp_gtsam.scenarios.run import ScenarioRunner
+    from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 
     def state(name, steps, **kw):
         runner = ScenarioRunner(load_scenario(name).replace(**kw), tracking_jacobian="exact")
@@ -122,7 +122,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="smaller robot counts, fewer steps")
     args = ap.parse_args()
-    from gbp_gtsam.scenarios.frozen import run_frozen
+    from gbp_gtsam.scenarios.studies.frozen import run_frozen
 
     print("frozen states: largest |GBP - joint LM optimum| of any horizon position (m) after")
     print(f"n iterations (T_I = T_E = n, from zero messages), n = {FROZEN_AT}")

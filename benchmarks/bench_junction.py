@@ -29,8 +29,8 @@ import time
 
 import numpy as np
 
-from gbp_gtsam.scenarios.config import load_scenario
-from gbp_gtsam.scenarios.run import ScenarioRunner
+from gbp_gtsam.scenarios.config.scenario import load_scenario
+from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 
 #: the scenario and its changes (``--scenario``, ``--set``); the junction by default
 _SCENARIO: dict = {"name": "junction", "changes": {}}

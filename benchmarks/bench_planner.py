@@ -21,8 +21,8 @@ import math
 import resource
 import time
 
-from gbp_gtsam.scenarios.circle import circle_simulator
-from gbp_gtsam.scenarios.simulator import PlannerConfig
+from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig
+from tests.support.circle import circle_simulator
 
 #: gbpplanner (C++, unmodified at cc686fe, Release -O3, OpenMP, OMP_WAIT_POLICY=PASSIVE) on
 #: this circle, ms per timestep over the first 100 timesteps, whole process timed, measured

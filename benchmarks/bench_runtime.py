@@ -29,11 +29,11 @@ import time
 import numpy as np
 
 from gbp_gtsam.runtime import wire
-from gbp_gtsam.runtime.coordinator import NetworkedSimulator
 from gbp_gtsam.runtime.local import PerRobotSimulator
+from gbp_gtsam.runtime.network import NetworkedSimulator
 from gbp_gtsam.runtime.options import RuntimeOptions
-from gbp_gtsam.scenarios.config import load_scenario
-from gbp_gtsam.scenarios.run import ScenarioRunner
+from gbp_gtsam.scenarios.config.scenario import load_scenario
+from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 
 
 def _runner(n: int, cls=None, **kw) -> ScenarioRunner:

@@ -9,8 +9,8 @@ times (CPU, ``time.process_time``). Run it against two checkouts to compare:
 import time
 import warnings
 
-from gbp_gtsam.scenarios.config import load_scenario
-from gbp_gtsam.scenarios.run import ScenarioRunner
+from gbp_gtsam.scenarios.config.scenario import load_scenario
+from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 
 warnings.simplefilter("ignore")
 sc = load_scenario("junction").replace(

@@ -1,6 +1,6 @@
 """Size and speed of the browser viewer on a synthetic large run (default 1,200 × 7,000).
 
-Builds :func:`gbp_gtsam.viewer.synthetic.synthetic_record` (every robot present at every
+Builds :func:`tests.support.synthetic.synthetic_record` (every robot present at every
 timestep: the worst case for size), then times building the view data and writing
 ``view.html`` + ``view_data.json``, and reports the file sizes against the raw size of what
 they hold (float64 positions and velocities every timestep, horizon means and link pairs at
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from gbp_gtsam.viewer import ViewOptions, build_view_data, write_view
-from gbp_gtsam.viewer.synthetic import synthetic_metrics, synthetic_record
+from tests.support.synthetic import synthetic_metrics, synthetic_record
 
 
 def _blob_bytes(b) -> int:
@@ -91,7 +91,7 @@ def main() -> None:
     print(f"write both files   : {t_write:6.2f} s")
     print(f"peak RSS           : {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3:.0f} MB")
     if args.browser:
-        from gbp_gtsam.viewer.chromium import Chromium
+        from tests.support.chromium import Chromium
 
         with Chromium(width=1280, height=800, timeout=300) as b:
             t = time.perf_counter()
@@ -126,9 +126,9 @@ def _render_and_play(b, out: Path) -> None:
 def bench_run(folder: Path, check_times: list[float]) -> None:
     """A real run's page: sizes, build time, and in the browser load, render, play and the
     page's state against the run's files at ``check_times``."""
-    from gbp_gtsam.viewer.chromium import Chromium
     from gbp_gtsam.viewer.command import view_folder
     from gbp_gtsam.viewer.expected import expected_state, trajectory_rows
+    from tests.support.chromium import Chromium
 
     t = time.perf_counter()
     html = view_folder(folder, open_browser=False)

@@ -10,6 +10,7 @@ The public surface, re-exported in this one place:
   ``gbp_gtsam.graph_viz``.
 """
 
+from gbp_gtsam import _moved
 from gbp_gtsam.factors import (
     DistanceField,
     DynamicsFactor,
@@ -36,6 +37,8 @@ from gbp_gtsam.solvers import (
 )
 
 __version__ = "0.1.0"
+
+_moved.install()  # old module paths (before the application was cut into stages) still import
 
 __all__ = [
     "Comparison",

@@ -164,7 +164,7 @@ def _add_view_and_experiment(sub: Any) -> None:
     )
     view.add_argument("folder", help="a results folder (what gbp-gtsam run --out wrote)")
     view.add_argument("--no-open", action="store_true", help="write the page, do not open it")
-    from gbp_gtsam.experiments import EXPERIMENTS
+    from gbp_gtsam.scenarios.studies.experiments import EXPERIMENTS
 
     exp = sub.add_parser(
         "experiment",
@@ -203,7 +203,7 @@ def _add_view_and_experiment(sub: Any) -> None:
 def _experiment(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from pathlib import Path
 
-    from gbp_gtsam.experiments import run_experiment
+    from gbp_gtsam.scenarios.studies.experiments import run_experiment
 
     for key in ("seeds", "robots", "workers"):
         value = getattr(args, key)
@@ -250,9 +250,9 @@ def _experiment(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
 def _list() -> int:
     from importlib import resources
 
-    from gbp_gtsam.scenarios.config import load_scenario, shipped_scenarios
+    from gbp_gtsam.scenarios.config.scenario import load_scenario, shipped_scenarios
 
-    data = resources.files("gbp_gtsam.scenarios") / "data"
+    data = resources.files("gbp_gtsam.scenarios.config") / "data"
     rows = [("name", "robots", "mode", "planner", "map", "duration", "file")]
     for name in shipped_scenarios():
         s = load_scenario(name, check=False)
@@ -282,7 +282,7 @@ def _overrides(items: Sequence[str]) -> dict:
     import dataclasses
     import tomllib
 
-    from gbp_gtsam.scenarios.params import SECTIONS, ScenarioError, unknown_key
+    from gbp_gtsam.scenarios.config.params import SECTIONS, ScenarioError, unknown_key
 
     out: dict = {}
     for item in items:
@@ -345,7 +345,7 @@ def _view(args: argparse.Namespace) -> int:
 def _scenario_of(args: argparse.Namespace) -> Any:
     """The scenario ``gbp-gtsam run`` asks for, with its options, presets and ``--set``
     changes applied and validated (its warnings printed), or :data:`EXIT_BAD_INPUT`."""
-    from gbp_gtsam.scenarios.config import ScenarioError, ScenarioWarning, load_scenario
+    from gbp_gtsam.scenarios.config.scenario import ScenarioError, ScenarioWarning, load_scenario
 
     changes: dict = {}
     for key, target in (
@@ -366,7 +366,7 @@ def _scenario_of(args: argparse.Namespace) -> Any:
 
     try:
         if args.preset:
-            from gbp_gtsam.scenarios.presets import preset_changes
+            from gbp_gtsam.scenarios.config.presets import preset_changes
 
             changes.update(preset_changes(args.preset))
         changes.update(_overrides(args.set))
@@ -388,9 +388,9 @@ def _run(args: argparse.Namespace, scenario: Any) -> int:
     exit code says how it went."""
     from pathlib import Path
 
-    from gbp_gtsam.scenarios.maps import ThinWallError
-    from gbp_gtsam.scenarios.planners import NoPathFound
-    from gbp_gtsam.scenarios.run import OutputError, prepare_output, run_scenario
+    from gbp_gtsam.scenarios.runs.runner import OutputError, prepare_output, run_scenario
+    from gbp_gtsam.scenarios.world.maps import ThinWallError
+    from gbp_gtsam.scenarios.world.planners import NoPathFound
 
     if args.runtime != "in-process":  # robots as nodes (docs/runtime.md)
         from gbp_gtsam.runtime.scenario import runner_for

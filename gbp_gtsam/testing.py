@@ -318,18 +318,19 @@ def assert_planner_reaches_joint_optimum(
 ):
     """Assert that GBP at ``sim``'s current state reaches the joint optimum.
 
-    ``sim`` is a :class:`~gbp_gtsam.scenarios.simulator.Simulator` (not changed); GBP runs
+    ``sim`` is a :class:`~gbp_gtsam.scenarios.simulation.simulator.Simulator` (not changed); GBP
+    runs
     ``iterations`` internal + external passes from zero messages with ``settings``
     (planner fields; default: every message damped, ``damping = 0.5``), and its horizon
     positions must be
     within ``tol`` m of the joint LM optimum of the same graph
-    (:func:`~gbp_gtsam.scenarios.frozen.run_frozen`). Returns the
-    :class:`~gbp_gtsam.scenarios.frozen.FrozenRun`.
+    (:func:`~gbp_gtsam.scenarios.studies.frozen.run_frozen`). Returns the
+    :class:`~gbp_gtsam.scenarios.studies.frozen.FrozenRun`.
 
     Raises:
         AssertionError: naming the gap after the last iteration and its trend.
     """
-    from gbp_gtsam.scenarios.frozen import run_frozen
+    from gbp_gtsam.scenarios.studies.frozen import run_frozen
 
     settings = settings or {"damping": 0.5}
     run = run_frozen(sim, iterations, **settings)

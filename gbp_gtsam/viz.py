@@ -93,7 +93,7 @@ def plot_run(world, rec, path: str | Path, title: str = "", status=None) -> None
     """PNG of a run: map, every robot's global path (dashed), trajectory (solid), start (dot)
     and goal (cross), with a legend; one distinct colour per robot.
 
-    ``rec`` is a :class:`~gbp_gtsam.scenarios.run.RunRecord`; ``status`` (optional) is
+    ``rec`` is a :class:`~gbp_gtsam.scenarios.runs.runner.RunRecord`; ``status`` (optional) is
     ``metrics.json``'s ``robot_status``: robots that did not arrive get a hollow square at
     their last position, flagged robots a red ring, and the legend counts them.
     """

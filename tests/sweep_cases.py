@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gbp_gtsam.sweep import Case
+from gbp_gtsam.scenarios.studies.sweep import Case
 
 
 def draw(case: Case) -> dict:

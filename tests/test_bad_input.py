@@ -26,10 +26,9 @@ from gbp_gtsam.cli import (
     EXIT_OK,
     main,
 )
-from gbp_gtsam.scenarios.config import load_scenario
-from gbp_gtsam.scenarios.maps import Map, ThinWallError
-from gbp_gtsam.scenarios.metrics import compute_run_metrics
-from gbp_gtsam.scenarios.run import (
+from gbp_gtsam.scenarios.config.scenario import load_scenario
+from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics
+from gbp_gtsam.scenarios.runs.runner import (
     MARKER,
     OutputError,
     RunRecord,
@@ -38,7 +37,8 @@ from gbp_gtsam.scenarios.run import (
     run_scenario,
     stall_warnings,
 )
-from gbp_gtsam.scenarios.simulator import PlannerConfig
+from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig
+from gbp_gtsam.scenarios.world.maps import Map, ThinWallError
 
 #: Two robots 5 m from their goals at 2 m/s: both arrive at about 3 s.
 NEAR = """\
@@ -82,7 +82,7 @@ def _run(tmp_path: Path, out: Path, *extra: str, **near) -> int:
 
 
 def test_out_naming_an_existing_file_is_refused_before_the_run(tmp_path, capsys, monkeypatch):
-    from gbp_gtsam.scenarios import run as runmod
+    from gbp_gtsam.scenarios.runs import runner as runmod
 
     ran = []
     monkeypatch.setattr(runmod.ScenarioRunner, "run", lambda *a, **k: ran.append(1))
@@ -139,7 +139,7 @@ def test_an_interrupted_write_leaves_no_marker(tmp_path, monkeypatch, capsys):
 
 
 def test_ctrl_c_keeps_the_run_so_far_marked_interrupted(tmp_path, monkeypatch, capsys):
-    from gbp_gtsam.scenarios.simulator import Simulator
+    from gbp_gtsam.scenarios.simulation.simulator import Simulator
 
     step = Simulator.step
 
@@ -161,7 +161,7 @@ def test_ctrl_c_keeps_the_run_so_far_marked_interrupted(tmp_path, monkeypatch, c
 
 def test_library_runs_let_the_interrupt_through(tmp_path, monkeypatch):
     """Only the CLI keeps an interrupted run; a sweep's worker must not record half a case."""
-    from gbp_gtsam.scenarios.simulator import Simulator
+    from gbp_gtsam.scenarios.simulation.simulator import Simulator
 
     def interrupted(self):
         raise KeyboardInterrupt
@@ -196,7 +196,7 @@ def test_sigint_of_a_cli_run_saves_it_and_exits_130(tmp_path):
 
 SWEEP_SCRIPT = """
 import sys, time
-from gbp_gtsam.sweep import Case, run_sweep
+from gbp_gtsam.scenarios.studies.sweep import Case, run_sweep
 
 def slow(case):
     time.sleep(120)
@@ -436,7 +436,7 @@ def test_scheduler_needs_the_dask_executor(capsys):
 
 def test_an_unreachable_dask_scheduler_is_a_quick_clear_error(tmp_path, monkeypatch, capsys):
     pytest.importorskip("distributed")
-    from gbp_gtsam import sweep
+    from gbp_gtsam.scenarios.studies import sweep
 
     monkeypatch.setattr(sweep, "SCHEDULER_TIMEOUT", 1.0)
     t0 = time.perf_counter()

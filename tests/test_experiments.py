@@ -9,8 +9,9 @@ import math
 
 import pytest
 
-from gbp_gtsam import cli, experiments
-from gbp_gtsam.experiments import (
+from gbp_gtsam import cli
+from gbp_gtsam.scenarios.studies import experiments
+from gbp_gtsam.scenarios.studies.experiments import (
     EXPERIMENTS,
     PAPER_TABLE1,
     CommsFailure,
@@ -20,7 +21,7 @@ from gbp_gtsam.experiments import (
     table1_markdown,
     table1_rows,
 )
-from gbp_gtsam.sweep import Case
+from gbp_gtsam.scenarios.studies.sweep import Case
 
 TINY = {
     "table1": dataclasses.replace(

@@ -18,7 +18,7 @@ from gbp_gtsam.graph_viz import (  # noqa: E402
     plot_covariance_ellipses,
     to_dot,
 )
-from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator  # noqa: E402
+from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig, Simulator  # noqa: E402
 from gbp_gtsam.solvers import GBPConfig, solve_gbp, solve_lm  # noqa: E402
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import sweep_cases
 
-from gbp_gtsam.sweep import (
+from gbp_gtsam.scenarios.studies.sweep import (
     Case,
     _Progress,
     case_id,

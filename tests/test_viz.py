@@ -5,8 +5,8 @@ import pytest
 from PIL import Image
 
 from gbp_gtsam import viz
-from gbp_gtsam.scenarios.config import load_scenario
-from gbp_gtsam.scenarios.run import ScenarioRunner
+from gbp_gtsam.scenarios.config.scenario import load_scenario
+from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 
 
 @pytest.fixture(scope="module")

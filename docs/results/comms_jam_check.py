@@ -19,8 +19,8 @@ import warnings
 
 import numpy as np
 
-from gbp_gtsam.experiments import run_case
-from gbp_gtsam.sweep import Case, run_sweep
+from gbp_gtsam.scenarios.studies.experiments import run_case
+from gbp_gtsam.scenarios.studies.sweep import Case, run_sweep
 
 
 def cases(sigmas: list[float], seeds: list[int], gamma: float, robots: int) -> list[Case]:

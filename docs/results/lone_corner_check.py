@@ -18,8 +18,8 @@ import warnings
 
 import numpy as np
 
-from gbp_gtsam.scenarios.config import load_scenario
-from gbp_gtsam.scenarios.run import build_world
+from gbp_gtsam.scenarios.config.scenario import load_scenario
+from gbp_gtsam.scenarios.runs.runner import build_world
 
 PATH = np.array(
     [

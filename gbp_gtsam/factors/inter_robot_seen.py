@@ -2,7 +2,7 @@
 mean as last received over the radio link (the planner's kind for a link that may be down).
 
 A planner owns one directed copy of the inter-robot factor per linked pair and horizon step
-(see :mod:`gbp_gtsam.scenarios.team_engine`); this kind is that copy. While its link is up
+(see :mod:`gbp_gtsam.scenarios.planning.batched`); this kind is that copy. While its link is up
 it is :class:`~gbp_gtsam.factors.InterRobotFactor` itself; while the link is down it sees
 the other robot where it last heard of it (``seen``), not at its current mean.
 """

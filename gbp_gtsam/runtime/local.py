@@ -2,7 +2,7 @@
 every runtime, and :class:`PerRobotSimulator`, whose robots exchange their messages in
 memory (no transport, no faults).
 
-A runtime is a :class:`~gbp_gtsam.scenarios.simulator.Simulator` whose distributed solve
+A runtime is a :class:`~gbp_gtsam.scenarios.simulation.simulator.Simulator` whose distributed solve
 (the ``solve_timestep`` hook) is replaced: the Simulator stays the *world* (spawns,
 who is in range, radios, motion, arrival, recording), and each robot plans on its own
 (:class:`~gbp_gtsam.runtime.robot.RobotPlanner`) from what the world tells it at the
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gbp_gtsam.runtime.robot import Neighbour, RobotPlanner, check_supported
-from gbp_gtsam.scenarios.simulator import Links, Simulator
+from gbp_gtsam.scenarios.simulation.simulator import Links, Simulator
 
 Array = np.ndarray
 

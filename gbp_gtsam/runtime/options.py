@@ -92,7 +92,7 @@ class RuntimeOptions:
             * ``None`` (the default): **exact** synchronous timesteps. The robot waits for
               every expected block of the pass; nothing missing is ever replaced by a
               stale copy. Only when ``hard_limit`` s pass does the run fail, with
-              :class:`~gbp_gtsam.runtime.coordinator.RoundTimeoutError` (robot, timestep,
+              :class:`~gbp_gtsam.runtime.network.RoundTimeoutError` (robot, timestep,
               pass, missing senders); what was computed before that timestep is kept.
             * a number of s: **deadline** mode, for lossy links (injected faults) or robots
               that cannot wait. After ``round_timeout`` s the robot proceeds with what it
@@ -105,7 +105,7 @@ class RuntimeOptions:
             ``step_timeout``.
         step_timeout: s the coordinator waits for a timestep's replies. A robot whose
             worker process is alive and that does not reply by then fails the run
-            (:class:`~gbp_gtsam.runtime.coordinator.NoReplyError`), in either mode.
+            (:class:`~gbp_gtsam.runtime.network.NoReplyError`), in either mode.
         start_timeout: s to wait for the worker processes to join.
         faults: transport faults injected per link.
         launch: start the worker processes here (False: they are started elsewhere,
@@ -113,7 +113,7 @@ class RuntimeOptions:
         restart: deadline mode: restart a worker process that died (its robots follow
             their last plans for that timestep, their neighbours proceed stale; counted
             in ``restarts``). In exact mode a dead worker fails the run
-            (:class:`~gbp_gtsam.runtime.coordinator.NoReplyError`): the timestep it was
+            (:class:`~gbp_gtsam.runtime.network.NoReplyError`): the timestep it was
             in cannot be exact.
     """
 

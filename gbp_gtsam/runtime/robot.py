@@ -1,7 +1,7 @@
 """One robot's share of the distributed planner: its horizon graph, its factors, its
 copies of the inter-robot factors, and the messages it exchanges with its neighbours.
 
-The arithmetic is the batched :class:`~gbp_gtsam.scenarios.simulator.Simulator`'s, per
+The arithmetic is the batched :class:`~gbp_gtsam.scenarios.simulation.simulator.Simulator`'s, per
 robot (the semantics of docs/gbp.md and docs/scenarios.md):
 
 * ``K`` variables ``[x, y, vx, vy]``; two pose anchors (messages = potentials), ``K-1``
@@ -34,8 +34,8 @@ from gbp_gtsam.factors import (
     ObstacleFactor,
 )
 from gbp_gtsam.gaussian import PIVOT_TOL, chol_solve
-from gbp_gtsam.scenarios.planner_config import PlannerConfig
-from gbp_gtsam.scenarios.robots import horizon_timesteps, step_dts
+from gbp_gtsam.scenarios.planning.config import PlannerConfig
+from gbp_gtsam.scenarios.planning.robots import horizon_timesteps, step_dts
 from gbp_gtsam.solvers.schedule import schedule
 
 Array = np.ndarray

@@ -1,8 +1,8 @@
 """Scenario runs on the networked runtime: ``gbp-gtsam run SCENARIO --runtime zenoh``.
 
-The run is the in-process one (:func:`gbp_gtsam.scenarios.run.run_scenario`: spawns,
+The run is the in-process one (:func:`gbp_gtsam.scenarios.runs.runner.run_scenario`: spawns,
 metrics, trajectories, plots, viewer) with its Simulator replaced by a
-:class:`~gbp_gtsam.runtime.coordinator.NetworkedSimulator` (or, ``runtime="per-robot"``,
+:class:`~gbp_gtsam.runtime.network.NetworkedSimulator` (or, ``runtime="per-robot"``,
 the in-memory :class:`~gbp_gtsam.runtime.local.PerRobotSimulator`). The results folder
 also gets ``runtime.json``: the per-robot message counters and the timing, and
 ``metrics.json`` a ``runtime`` block (:func:`runtime_block`: exact or deadline mode, the
@@ -10,7 +10,7 @@ block counts, round timeouts, flags). A run the runtime could not answer exactly
 with ``outcome = "failed"`` and the error in ``metrics.json``'s ``error``.
 
 The runtime's simulator reaches the run through ``run_scenario``'s ``simulator`` factory
-(:func:`gbp_gtsam.scenarios.run.build_world`).
+(:func:`gbp_gtsam.scenarios.runs.runner.build_world`).
 """
 
 from __future__ import annotations
@@ -37,11 +37,11 @@ def run_scenario_on(
     options: RuntimeOptions | None = None,
     **kwargs: Any,
 ) -> dict[str, Any]:
-    """:func:`~gbp_gtsam.scenarios.run.run_scenario` with the robots on ``runtime``
+    """:func:`~gbp_gtsam.scenarios.runs.runner.run_scenario` with the robots on ``runtime``
     ("zenoh" or "per-robot"); returns its metrics dict. ``kwargs``: run_scenario's."""
-    from gbp_gtsam.runtime.coordinator import NetworkedSimulator
     from gbp_gtsam.runtime.local import PerRobotSimulator
-    from gbp_gtsam.scenarios import run as run_module
+    from gbp_gtsam.runtime.network import NetworkedSimulator
+    from gbp_gtsam.scenarios.runs import runner as run_module
 
     if runtime not in RUNTIMES[1:]:
         raise ValueError(f"runtime must be one of {', '.join(RUNTIMES[1:])}, got {runtime!r}")

@@ -1,7 +1,6 @@
 """Multi-robot planning scenarios: maps, global planners, the planner, metrics, runs."""
 
-from gbp_gtsam.scenarios.maps import Centerlines, Map, Tiles
-from gbp_gtsam.scenarios.metrics import (
+from gbp_gtsam.scenarios.runs.metrics import (
     RunMetrics,
     compute_run_metrics,
     distance_to_lines,
@@ -13,7 +12,8 @@ from gbp_gtsam.scenarios.metrics import (
     ppd_sqrt_mean_segment,
     wall_crossings,
 )
-from gbp_gtsam.scenarios.planners import (
+from gbp_gtsam.scenarios.world.maps import Centerlines, Map, Tiles
+from gbp_gtsam.scenarios.world.planners import (
     GlobalPlanner,
     LaneGraph,
     LanePlanner,

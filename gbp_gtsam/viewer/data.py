@@ -1,6 +1,7 @@
 """The viewer's data: built from a run, written as ``view_data.json``, read back in Python.
 
-:func:`build_view_data` turns a :class:`~gbp_gtsam.scenarios.run.RunRecord` (plus the map and
+:func:`build_view_data` turns a :class:`~gbp_gtsam.scenarios.runs.runner.RunRecord` (plus the map
+and
 the run's ``metrics.json``) into one JSON-friendly dict (format in ``docs/viewer.md``); its
 large arrays are :mod:`~gbp_gtsam.viewer.encoding` blobs. :func:`load_view_data` decodes a
 ``view_data.json`` into numpy arrays (:class:`ViewData`), e.g. in a notebook.
@@ -29,8 +30,8 @@ import numpy as np
 from gbp_gtsam.viewer.encoding import decode, encode
 
 if TYPE_CHECKING:
-    from gbp_gtsam.scenarios.maps import Map
-    from gbp_gtsam.scenarios.run import RunRecord
+    from gbp_gtsam.scenarios.runs.runner import RunRecord
+    from gbp_gtsam.scenarios.world.maps import Map
 
 Array = np.ndarray
 FORMAT = "gbp_gtsam.view"
@@ -120,7 +121,7 @@ def map_geometry(world: Map | None, radius: float = 0.0, planner: str = "") -> d
         return None
     lanes: list = []
     if planner in ("sp", "lanes") and world.tiles is not None:
-        from gbp_gtsam.scenarios.planners import LanePlanner
+        from gbp_gtsam.scenarios.world.planners import LanePlanner
 
         try:
             graph = LanePlanner().graph(world, radius)
@@ -148,14 +149,14 @@ def collision_intervals(
 
     Events come from ``metrics`` (``inter_robot_events`` ``(t, a, b)``,
     ``environment_events`` ``(t, robot)``, as
-    :func:`~gbp_gtsam.scenarios.metrics.compute_run_metrics` writes them) or, when absent,
+    :func:`~gbp_gtsam.scenarios.runs.metrics.compute_run_metrics` writes them) or, when absent,
     are computed here with the same functions. Each interval lasts from the rising edge to the
     last sample still in contact.
 
     Returns:
         ``{"inter_robot": [[t0, t1, a, b], ...], "environment": [[t0, t1, robot], ...]}``.
     """
-    from gbp_gtsam.scenarios import metrics as mt
+    from gbp_gtsam.scenarios.runs import metrics as mt
 
     ir = metrics.get("inter_robot_events")
     if ir is None:
@@ -357,7 +358,7 @@ def _frames(
 
 def _world_of(metrics: Mapping[str, Any]) -> Map | None:
     """The map of a run, re-loaded from its scenario file or shipped name (None if gone)."""
-    from gbp_gtsam.scenarios.config import ScenarioError, load_scenario, shipped_scenarios
+    from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario, shipped_scenarios
 
     cfg = metrics.get("config") or metrics.get("scenario_config") or {}
     for ref in (cfg.get("source"), metrics.get("source"), cfg.get("name")):
@@ -380,7 +381,7 @@ def record_from_folder(folder: str | Path) -> tuple[RunRecord, dict[str, Any]]:
         FileNotFoundError: naming the missing file.
         ValueError: a malformed file, naming it.
     """
-    from gbp_gtsam.scenarios.run import RunRecord
+    from gbp_gtsam.scenarios.runs.runner import RunRecord
 
     folder = Path(folder)
     need = [folder / n for n in ("trajectories.csv", "paths.json", "metrics.json")]

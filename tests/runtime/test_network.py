@@ -10,8 +10,8 @@ pytest.importorskip("zenoh")
 from runtime_helpers import lockstep, max_mean_gap, runner  # noqa: E402
 
 from gbp_gtsam.runtime import wire  # noqa: E402
-from gbp_gtsam.runtime.coordinator import NetworkedSimulator  # noqa: E402
 from gbp_gtsam.runtime.local import PerRobotSimulator  # noqa: E402
+from gbp_gtsam.runtime.network import NetworkedSimulator  # noqa: E402
 from gbp_gtsam.runtime.options import Faults, LinkFaults, RuntimeOptions  # noqa: E402
 
 
@@ -128,7 +128,7 @@ def test_soak_50_robots_1000_timesteps(no_leaks):
     goes on."""
     import os
 
-    from gbp_gtsam.scenarios.simulator import PlannerConfig
+    from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig
 
     steps = int(os.environ.get("GBP_SOAK_STEPS", "1000"))
     cfg = PlannerConfig.gbpplanner_circle(
@@ -160,7 +160,7 @@ def test_soak_50_robots_1000_timesteps(no_leaks):
 def test_workers_started_by_hand_join_the_coordinator(no_leaks, monkeypatch):
     """``launch=False`` (robots on other machines): the coordinator prints the worker
     commands and waits; workers started from them (here: on loopback) join and plan."""
-    from gbp_gtsam.runtime import coordinator
+    from gbp_gtsam.runtime import network as coordinator
 
     started = []
     printed = coordinator.ZenohRuntime.instructions
@@ -209,7 +209,7 @@ def test_stalled_neighbour_without_faults_fails_the_run_naming_it(no_leaks):
     replaced by its stale message; past the hard limit the run stops with a
     RoundTimeoutError naming robot, timestep, pass and missing senders, and the
     ScenarioRunner keeps every timestep before it."""
-    from gbp_gtsam.runtime.coordinator import RoundTimeoutError
+    from gbp_gtsam.runtime.network import RoundTimeoutError
 
     c = networked("circle", 8, nodes_per_process=4, hard_limit=1.5, step_timeout=30.0)
     pid = None
@@ -289,7 +289,7 @@ def test_loss_counts_add_up_in_metrics_json(tmp_path, no_leaks):
     import json
 
     from gbp_gtsam.runtime.scenario import run_scenario_on
-    from gbp_gtsam.scenarios.config import load_scenario
+    from gbp_gtsam.scenarios.config.scenario import load_scenario
 
     sc = load_scenario("circle").replace(robots__count=8)
     opt = RuntimeOptions(nodes_per_process=4, round_timeout=0.1,
@@ -323,7 +323,7 @@ def test_failed_run_is_written_as_failed_with_its_error(tmp_path, no_leaks, monk
     import threading
 
     from gbp_gtsam.runtime.scenario import run_scenario_on
-    from gbp_gtsam.scenarios.config import load_scenario
+    from gbp_gtsam.scenarios.config.scenario import load_scenario
 
     plan = NetworkedSimulator._plan_robots
 

@@ -8,7 +8,7 @@ from runtime_helpers import lockstep, max_mean_gap, runner
 from gbp_gtsam.gaussian import chol_solve
 from gbp_gtsam.runtime.local import PerRobotSimulator
 from gbp_gtsam.runtime.robot import solve
-from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
+from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig, Simulator
 
 
 def test_circle_8_robots_equals_batched_engine():

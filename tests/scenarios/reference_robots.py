@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from gbp_gtsam.gaussian import RANK_TOL, chol_solve
-from gbp_gtsam.scenarios.simulator import Links, Simulator
+from gbp_gtsam.scenarios.simulation.simulator import Links, Simulator
 from gbp_gtsam.solvers.schedule import schedule
 
 NOISE = 1e-12

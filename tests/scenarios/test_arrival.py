@@ -5,8 +5,8 @@
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.config import ScenarioError, load_scenario
-from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
+from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario
+from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig, Simulator
 
 
 def lone(**kw):
@@ -67,7 +67,7 @@ def test_scenario_refuses_an_arrival_variable_beyond_its_horizon():
 def test_complex_robots_leave_before_their_goal():
     """The collaborative complex scenario finishes a robot as magics does: 10 m from the
     goal, read at variable 5; every arrival happens short of the goal."""
-    from gbp_gtsam.scenarios.run import ScenarioRunner
+    from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 
     sc = load_scenario("complex").replace(robots__count=3, duration=60.0, mode="wt")
     runner = ScenarioRunner(sc, None, None)
@@ -84,7 +84,7 @@ def test_orca_reads_the_same_rule_at_its_predicted_position():
     """ORCA has no planned variables: it reads variable k's moment from its constant
     velocity, k's time ahead. Complex: r = 1 m, v = 7 m/s, so t0 = 1/14 s; variable 5 is
     step 7 (steps 0, 1, 2, 3, 5, 7, ...), i.e. 0.5 s ahead."""
-    from gbp_gtsam.scenarios.orca import orca_config
+    from gbp_gtsam.scenarios.simulation.orca import orca_config
 
     c = orca_config(load_scenario("complex"))
     assert c.arrive_tol == 10.0

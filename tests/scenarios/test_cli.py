@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gbp_gtsam.cli import EXIT_NOT_ARRIVED, main
-from gbp_gtsam.scenarios.metrics import inter_robot_collisions
+from gbp_gtsam.scenarios.runs.metrics import inter_robot_collisions
 
 
 def test_cli_writes_four_files(tmp_path):

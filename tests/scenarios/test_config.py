@@ -8,7 +8,7 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.config import (
+from gbp_gtsam.scenarios.config.scenario import (
     PlanningSpec,
     RobotsSpec,
     Scenario,
@@ -17,11 +17,11 @@ from gbp_gtsam.scenarios.config import (
     load_scenario,
     shipped_scenarios,
 )
-from gbp_gtsam.scenarios.planner_config import PlannerConfig
+from gbp_gtsam.scenarios.planning.config import PlannerConfig
 
 
 def _data(name: str) -> dict:
-    text = (resources.files("gbp_gtsam.scenarios") / "data" / f"{name}.toml").read_text("utf-8")
+    text = (resources.files("gbp_gtsam.scenarios.config") / "data" / f"{name}.toml").read_text("utf-8")
     return tomllib.loads(text)
 
 

@@ -22,14 +22,7 @@ import numpy as np
 import pytest
 
 from gbp_gtsam.cli import _overrides, main
-from gbp_gtsam.scenarios.config import (
-    FIELD_BYTES_PER_PIXEL,
-    Scenario,
-    ScenarioError,
-    ScenarioWarning,
-    load_scenario,
-)
-from gbp_gtsam.scenarios.params import (
+from gbp_gtsam.scenarios.config.params import (
     SECTIONS,
     SIGMA_MAX,
     SIGMA_MIN,
@@ -39,9 +32,16 @@ from gbp_gtsam.scenarios.params import (
     parameter_table,
     section_of,
 )
-from gbp_gtsam.scenarios.planner_config import PlannerConfig
-from gbp_gtsam.scenarios.robots import horizon_timesteps
-from gbp_gtsam.scenarios.run import ScenarioRunner
+from gbp_gtsam.scenarios.config.scenario import (
+    FIELD_BYTES_PER_PIXEL,
+    Scenario,
+    ScenarioError,
+    ScenarioWarning,
+    load_scenario,
+)
+from gbp_gtsam.scenarios.planning.config import PlannerConfig
+from gbp_gtsam.scenarios.planning.robots import horizon_timesteps
+from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 
 BAD = Path(__file__).resolve().parents[1] / "data" / "bad_scenarios"
 CORPUS = sorted(BAD.glob("*.toml"))
@@ -180,7 +180,7 @@ def test_every_planner_parameter_is_settable_from_a_file_and_set(name, tmp_path)
     by_set = _overrides([f"{section + '.' if section else ''}{name}={_toml(value)}"])
     got = getattr(PlannerConfig.from_scenario(base.replace(**by_set)), name)
     assert got == value and got != f.default
-    text = (resources.files("gbp_gtsam.scenarios") / "data" / "junction.toml").read_text("utf-8")
+    text = (resources.files("gbp_gtsam.scenarios.config") / "data" / "junction.toml").read_text("utf-8")
     line = f"{name} = {_toml(value)}"
     if re.search(rf"^{name} = ", text, flags=re.M):  # the file sets it: change it there
         text = re.sub(rf"^{name} = .*$", line, text, count=1, flags=re.M)
@@ -285,7 +285,7 @@ def test_rrtstar_check_lets_a_gap_through():
 
 
 def test_rrtstar_running_out_of_budget_is_a_clean_error(tmp_path, capsys, monkeypatch):
-    from gbp_gtsam.scenarios.planners import NoPathFound, RRTStar
+    from gbp_gtsam.scenarios.world.planners import NoPathFound, RRTStar
 
     def fail(self, start, goal, *args, **kwargs):
         raise NoPathFound(start, goal, "3000 iterations")
@@ -322,5 +322,5 @@ def test_the_docs_parameter_tables_are_the_metadata():
         table = text.split(begin, 1)[1].split("\n<!-- end -->", 1)[0]
         assert table.strip() == parameter_table(section), (
             f"docs/scenarios.md's {label} table is stale: paste "
-            f"gbp_gtsam.scenarios.params.parameter_table({section!r})"
+            f"gbp_gtsam.scenarios.config.params.parameter_table({section!r})"
         )

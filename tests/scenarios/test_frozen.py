@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.config import load_scenario
-from gbp_gtsam.scenarios.frozen import frozen_copy, run_frozen
-from gbp_gtsam.scenarios.run import ScenarioRunner
-from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
+from gbp_gtsam.scenarios.config.scenario import load_scenario
+from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig, Simulator
+from gbp_gtsam.scenarios.studies.frozen import frozen_copy, run_frozen
 from gbp_gtsam.testing import assert_planner_reaches_joint_optimum
 
 

@@ -13,10 +13,10 @@ import warnings
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.config import load_scenario
-from gbp_gtsam.scenarios.guard import Guard, RobotStateWarning
-from gbp_gtsam.scenarios.metrics import wall_crossings
-from gbp_gtsam.scenarios.run import ScenarioRunner, run_scenario
+from gbp_gtsam.scenarios.config.scenario import load_scenario
+from gbp_gtsam.scenarios.runs.metrics import wall_crossings
+from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, run_scenario
+from gbp_gtsam.scenarios.simulation.guard import Guard, RobotStateWarning
 
 #: The loop these regressions were found in (before the references' loop choices became
 #: the defaults): robots start at their target speed, the horizon arrives exactly on its
@@ -177,7 +177,7 @@ def test_flagged_run_is_reported_in_metrics_and_the_cli_exit_code(tmp_path):
 
 
 def test_gbp_divergence_stops_the_run_and_keeps_what_was_simulated(monkeypatch):
-    from gbp_gtsam.scenarios import simulator as simmod
+    from gbp_gtsam.scenarios.simulation import simulator as simmod
     from gbp_gtsam.solvers.engine import GBPDivergenceError
 
     sc = load_scenario("junction").replace(robots__count=3, duration=5.0)

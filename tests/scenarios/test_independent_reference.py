@@ -2,7 +2,8 @@
 
 ``independent_planner.py`` shares no code with ``gbp_gtsam`` (see its docstring for every
 rule it implements). First its own pieces are checked against closed forms, then the
-:class:`~gbp_gtsam.scenarios.simulator.Simulator` is run beside it on a crossing team with
+:class:`~gbp_gtsam.scenarios.simulation.simulator.Simulator` is run beside it on a crossing team
+with
 links coming and going, robots spawning mid-run and radios off, comparing every robot's
 state, horizon state and horizon means at every timestep.
 
@@ -31,8 +32,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.robots import horizon_timesteps
-from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
+from gbp_gtsam.scenarios.planning.robots import horizon_timesteps
+from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig, Simulator
 from gbp_gtsam.solvers.schedule import schedule
 
 from . import independent_planner as ref_mod

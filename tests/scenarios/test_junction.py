@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.config import ScenarioError, load_scenario
-from gbp_gtsam.scenarios.flow import flow_of
-from gbp_gtsam.scenarios.maps import Map
-from gbp_gtsam.scenarios.planners import LanePlanner
-from gbp_gtsam.scenarios.run import ScenarioRunner
+from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario
+from gbp_gtsam.scenarios.runs.flow import flow_of
+from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+from gbp_gtsam.scenarios.world.maps import Map
+from gbp_gtsam.scenarios.world.planners import LanePlanner
 
-DATA = Path(__file__).resolve().parents[2] / "gbp_gtsam" / "scenarios" / "data"
+DATA = Path(__file__).resolve().parents[2] / "gbp_gtsam" / "scenarios" / "config" / "data"
 
 
 def _arrived(runner: ScenarioRunner) -> int:

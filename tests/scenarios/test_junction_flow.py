@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from gbp_gtsam.experiments import EXPERIMENTS, JunctionFlow
-from gbp_gtsam.scenarios.flow import Flow, write_flow
+from gbp_gtsam.scenarios.runs.flow import Flow, write_flow
+from gbp_gtsam.scenarios.studies.experiments import EXPERIMENTS, JunctionFlow
 
 
 def _flow(**kw) -> Flow:

@@ -12,10 +12,10 @@ import itertools
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.config import ScenarioError, load_scenario
-from gbp_gtsam.scenarios.maps import Map
-from gbp_gtsam.scenarios.planners.offset import offset_path
-from gbp_gtsam.scenarios.run import ScenarioRunner
+from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario
+from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+from gbp_gtsam.scenarios.world.maps import Map
+from gbp_gtsam.scenarios.world.planners.offset import offset_path
 
 
 def _right(d: np.ndarray) -> np.ndarray:

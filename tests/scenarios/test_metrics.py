@@ -9,8 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.maps import Map
-from gbp_gtsam.scenarios.metrics import (
+from gbp_gtsam.scenarios.runs.metrics import (
     RunMetrics,
     compute_run_metrics,
     distance_to_lines,
@@ -24,6 +23,7 @@ from gbp_gtsam.scenarios.metrics import (
     resample,
     squared_jerk,
 )
+from gbp_gtsam.scenarios.world.maps import Map
 
 
 def _head_on(T: int = 201, back_and_forth: bool = False) -> tuple[np.ndarray, np.ndarray]:

@@ -10,12 +10,12 @@ import pytest
 
 pytest.importorskip("pyrvo")
 
-from gbp_gtsam.experiments import table1_markdown, table1_rows  # noqa: E402
-from gbp_gtsam.scenarios.config import ScenarioError, load_scenario  # noqa: E402
-from gbp_gtsam.scenarios.maps import Map  # noqa: E402
-from gbp_gtsam.scenarios.metrics import compute_run_metrics, path_deviations  # noqa: E402
-from gbp_gtsam.scenarios.orca import OrcaConfig, map_obstacles, orca_config  # noqa: E402
-from gbp_gtsam.scenarios.run import ScenarioRunner, run_scenario  # noqa: E402
+from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario  # noqa: E402
+from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics, path_deviations  # noqa: E402
+from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, run_scenario  # noqa: E402
+from gbp_gtsam.scenarios.simulation.orca import OrcaConfig, map_obstacles, orca_config  # noqa: E402
+from gbp_gtsam.scenarios.studies.experiments import table1_markdown, table1_rows  # noqa: E402
+from gbp_gtsam.scenarios.world.maps import Map  # noqa: E402
 
 
 def _run(scenario, **orca):

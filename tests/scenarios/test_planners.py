@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.sparse.csgraph import dijkstra
 
-from gbp_gtsam.scenarios.maps import Map
-from gbp_gtsam.scenarios.planners import (
+from gbp_gtsam.scenarios.world.maps import Map
+from gbp_gtsam.scenarios.world.planners import (
     GlobalPlanner,
     LaneGraph,
     LanePlanner,

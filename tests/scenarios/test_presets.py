@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.config import load_scenario
-from gbp_gtsam.scenarios.presets import PRESETS, apply_preset, preset_changes
-from gbp_gtsam.scenarios.run import ScenarioRunner, planner_config
-from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
+from gbp_gtsam.scenarios.config.presets import PRESETS, apply_preset, preset_changes
+from gbp_gtsam.scenarios.config.scenario import load_scenario
+from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, planner_config
+from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig, Simulator
 from gbp_gtsam.solvers.engine import GBPEngine
 
 

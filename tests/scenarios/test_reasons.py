@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.config import ScenarioWarning, load_scenario
-from gbp_gtsam.scenarios.guard import RobotStateWarning
-from gbp_gtsam.scenarios.planner_config import PlannerConfig
-from gbp_gtsam.scenarios.run import REASONS, RunRecord, not_arrived_reasons, run_scenario
+from gbp_gtsam.scenarios.config.scenario import ScenarioWarning, load_scenario
+from gbp_gtsam.scenarios.planning.config import PlannerConfig
+from gbp_gtsam.scenarios.runs.runner import REASONS, RunRecord, not_arrived_reasons, run_scenario
+from gbp_gtsam.scenarios.simulation.guard import RobotStateWarning
 
 SCENARIO = """\
 name = "reasons"

@@ -1,7 +1,12 @@
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.robots import horizon_steps, horizon_timesteps, interpolate, step_dts
+from gbp_gtsam.scenarios.planning.robots import (
+    horizon_steps,
+    horizon_timesteps,
+    interpolate,
+    step_dts,
+)
 
 
 def test_steps_h25():

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.config import ScenarioError, load_scenario
-from gbp_gtsam.scenarios.maps import Map
-from gbp_gtsam.scenarios.planners import RRTStar
-from gbp_gtsam.scenarios.planners.rrt_star import edges_clear
+from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario
+from gbp_gtsam.scenarios.world.maps import Map
+from gbp_gtsam.scenarios.world.planners import RRTStar
+from gbp_gtsam.scenarios.world.planners.rrt_star import edges_clear
 
 BOX = Map.open((-20, 20, -20, 20), boxes=[(-2, 2, -2, 2)])  # a 4 m square at the centre
 
@@ -63,7 +63,7 @@ def test_the_scenario_section_reaches_the_planner_and_its_clearance():
     )
     assert sc.planning_clearance() == 3.0
     assert sc.to_dict()["rrtstar"]["margin"] == 1.0
-    from gbp_gtsam.scenarios.run import ScenarioRunner
+    from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 
     runner = ScenarioRunner(sc, None, None)
     assert (runner.planner.step, runner.planner.first_solution) == (5.0, True)

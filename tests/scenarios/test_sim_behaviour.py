@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator, solve_joint
+from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig, Simulator, solve_joint
 
 
 def head_on(**kw):

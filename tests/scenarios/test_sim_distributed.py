@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
-from gbp_gtsam.scenarios.team_engine import TeamEngine
+from gbp_gtsam.scenarios.planning.batched import TeamEngine
+from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig, Simulator
 
 from .reference_robots import ReferenceSimulator
 

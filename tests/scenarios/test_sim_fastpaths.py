@@ -63,7 +63,7 @@ def test_fused_rank1_step_equals_generic_update(monkeypatch, damping):
     """The engine's fused rank-1 update gives the generic path's numbers (with radios
     failing, so stale incoming messages and views are exercised too; undamped and with
     the inter-robot messages damped)."""
-    from gbp_gtsam.scenarios.simulator import PlannerConfig, Simulator
+    from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig, Simulator
     from gbp_gtsam.solvers.engine.updates import fused_rank1
 
     def crowd():

@@ -4,11 +4,11 @@ the run's simulator factory (``build_world``), each against a closed form or a b
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.config import load_scenario
-from gbp_gtsam.scenarios.links import PAIR_CODE, draw_radios, find_links
-from gbp_gtsam.scenarios.motion import advance_horizons, at_goal, plan_increment
-from gbp_gtsam.scenarios.run import ScenarioRunner, build_world, run_scenario
-from gbp_gtsam.scenarios.simulator import Simulator
+from gbp_gtsam.scenarios.config.scenario import load_scenario
+from gbp_gtsam.scenarios.planning.links import PAIR_CODE, draw_radios, find_links
+from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, build_world, run_scenario
+from gbp_gtsam.scenarios.simulation.motion import advance_horizons, at_goal, plan_increment
+from gbp_gtsam.scenarios.simulation.simulator import Simulator
 
 
 def _brute_pairs(pos, r):

@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support.chromium import Chromium, find_chromium
 
 from gbp_gtsam.cli import main
-from gbp_gtsam.scenarios.metrics import distance_to_path
+from gbp_gtsam.scenarios.runs.metrics import distance_to_path
 from gbp_gtsam.viewer import build_view_data, write_view
-from gbp_gtsam.viewer.chromium import Chromium, find_chromium
 from gbp_gtsam.viewer.expected import expected_state, trajectory_rows
 
 pytestmark = pytest.mark.skipif(
@@ -165,7 +165,7 @@ def test_hash_time_play_hover_click_and_zoom(run_dir, browser):
 
 
 def test_collisions_and_flags_are_drawn(browser, tmp_path):
-    from gbp_gtsam.scenarios.run import RunRecord
+    from gbp_gtsam.scenarios.runs.runner import RunRecord
 
     # robot 1 drives through robot 0: in contact at samples 3-5 (distance < 2 m)
     xs = [8.0, 6.0, 4.0, 1.5, 0.5, 1.5, 4.0, 6.0, 8.0, 10.0]
@@ -196,7 +196,7 @@ def test_collisions_and_flags_are_drawn(browser, tmp_path):
 
 
 def test_a_run_without_timesteps_says_so(browser, tmp_path):
-    from gbp_gtsam.scenarios.run import RunRecord
+    from gbp_gtsam.scenarios.runs.runner import RunRecord
 
     z = np.zeros((0, 0, 2))
     rec = RunRecord(times=np.zeros(0), positions=z, velocities=z, radii=np.zeros(0), paths=[],
@@ -219,7 +219,7 @@ def test_no_request_leaves_the_page(run_dir, browser):
 @pytest.mark.slow
 def test_large_run_loads_and_plays(browser, tmp_path):
     """1,200 robots × 7,000 timesteps (synthetic, every robot always present)."""
-    from gbp_gtsam.viewer.synthetic import synthetic_metrics, synthetic_record
+    from support.synthetic import synthetic_metrics, synthetic_record
 
     rec = synthetic_record(1200, 7000)
     metrics = synthetic_metrics(rec, flagged=range(0, 1200, 100))

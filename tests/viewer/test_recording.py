@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
+from support.circle import circle_simulator
 
-from gbp_gtsam.scenarios.circle import circle_simulator
-from gbp_gtsam.scenarios.recording import link_snapshot
-from gbp_gtsam.scenarios.simulator import PlannerConfig
+from gbp_gtsam.scenarios.simulation.recording import link_snapshot
+from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig
 
 
 def _run(gamma: float, steps: int = 50, handshake: bool = False):

@@ -1,0 +1,8 @@
+"""The world over time: robots on a clock, the GBP planner's timestep loop (spawn, links,
+solve, motion, record), the guard that flags non-physical robots, and the ORCA baseline."""
+
+from gbp_gtsam.scenarios.simulation.guard import Guard, RobotStateWarning, RunDivergedError
+from gbp_gtsam.scenarios.simulation.simulator import Simulator
+from gbp_gtsam.scenarios.simulation.team import World
+
+__all__ = ["Guard", "RobotStateWarning", "RunDivergedError", "Simulator", "World"]
