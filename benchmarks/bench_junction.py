@@ -97,8 +97,7 @@ def compare(robots: int, duration: float, mode: str) -> tuple[float, float, int]
     runners = [ScenarioRunner(sc), ScenarioRunner(sc)]
     spent = [0.0, 0.0]
     for r in runners:
-        r._spawn_due()
-        r.sim.record()
+        r.start()
     n = int(np.ceil(duration / runners[0].config.dt - 1e-9))
     try:
         for _ in range(n):
@@ -111,7 +110,7 @@ def compare(robots: int, duration: float, mode: str) -> tuple[float, float, int]
                 r.sim.time += r.config.dt
                 r.sim.step_index += 1
                 r.sim.record()
-                r._spawn_due()
+                r.spawn_due()
             if runners[0].done():
                 break
     finally:
@@ -138,7 +137,7 @@ def run(
     clock = _Clock()
     clock.wrap(sim, "plan", "plan")
     clock.wrap(sim, "step", "step")
-    clock.wrap(runner, "_spawn_due", "spawn")
+    clock.wrap(runner, "spawn_due", "spawn")
     rows: list[tuple] = []
     acc = {"alive": 0, "copies": 0, "n": 0}
     last = dict(clock.spent)

@@ -41,7 +41,7 @@ def _runner(n: int, cls=None, **kw) -> ScenarioRunner:
     r = ScenarioRunner(sc)
     if cls is not None:
         r.sim = cls(r.config, r.field, bounds=tuple(sc.map.bounds), **kw)
-    r._spawn_due()
+    r.spawn_due()
     return r
 
 

@@ -17,13 +17,12 @@ sc = load_scenario("junction").replace(
     mode="pt", robots__count=1200, robots__spawn_rate=1000.0, duration=700
 )
 r = ScenarioRunner(sc)
-r._spawn_due()  # every robot is due: one spawns per free start, the rest queue
+r.spawn_due()  # every robot is due: one spawns per free start, the rest queue
 for _ in range(400):
-    r.sim.step()
-    r._spawn_due()
+    r.step()
 alive, queued = len(r.sim.robots), len(r.pending)
 t = time.process_time()
 for _ in range(20):
-    r._spawn_due()
+    r.spawn_due()
 ms = 1e3 * (time.process_time() - t) / 20
 print(f"alive {alive}, queued {queued}: spawn pass {ms:.2f} ms CPU")

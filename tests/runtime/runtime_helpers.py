@@ -23,11 +23,10 @@ def lockstep(runners, steps, check):
     """Step ``runners`` together (spawning as the scenario says); ``check(runners, i)``
     after every timestep."""
     for r in runners:
-        r._spawn_due()
+        r.spawn_due()
     for i in range(steps):
         for r in runners:
-            r.sim.step()
-            r._spawn_due()
+            r.step()
         check(runners, i)
 
 

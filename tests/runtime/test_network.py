@@ -101,7 +101,7 @@ def test_killed_worker_is_restarted_and_its_robots_rejoin(no_leaks):
     try:
         rt = c.sim.start()
         no_leaks.extend(rt.launcher.pids())
-        c._spawn_due()
+        c.spawn_due()
         for _ in range(3):
             c.sim.step()
         rt.launcher.kill(1)  # robots 3, 4, 5
@@ -216,7 +216,7 @@ def test_stalled_neighbour_without_faults_fails_the_run_naming_it(no_leaks):
     try:
         rt = c.sim.start()
         no_leaks.extend(rt.launcher.pids())
-        c._spawn_due()
+        c.spawn_due()
         c.sim.step()  # timestep 0 exact
         kept = [list(r.mean.ravel()) for r in c.sim.robots]
         pid = rt.launcher.procs[1].pid  # robots 4..7
@@ -263,7 +263,7 @@ def test_stalled_neighbour_in_deadline_mode_without_faults_is_flagged(no_leaks):
     try:
         rt = c.sim.start()
         no_leaks.extend(rt.launcher.pids())
-        c._spawn_due()
+        c.spawn_due()
         c.sim.step()
         pid = rt.launcher.procs[1].pid
         _stall(pid)

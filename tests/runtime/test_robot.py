@@ -29,7 +29,7 @@ def test_circle_gap_is_the_batched_engines_own_sensitivity():
     a, b = runner("circle", 8), runner("circle", 8)
     c = runner("circle", 8, PerRobotSimulator)
     for r in (a, b, c):
-        r._spawn_due()
+        r.spawn_due()
     b.sim.robots[0].state = b.sim.robots[0].state + 1e-11
     self_gap, ours = [], []
     for _ in range(32):

@@ -19,9 +19,11 @@ from gbp_gtsam.scenarios.config.scenario import (
 )
 from gbp_gtsam.scenarios.planning.config import PlannerConfig
 
+DATA = resources.files("gbp_gtsam.scenarios.config") / "data"
+
 
 def _data(name: str) -> dict:
-    text = (resources.files("gbp_gtsam.scenarios.config") / "data" / f"{name}.toml").read_text("utf-8")
+    text = (DATA / f"{name}.toml").read_text("utf-8")
     return tomllib.loads(text)
 
 

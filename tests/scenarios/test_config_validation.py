@@ -43,6 +43,8 @@ from gbp_gtsam.scenarios.planning.config import PlannerConfig
 from gbp_gtsam.scenarios.planning.robots import horizon_timesteps
 from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 
+DATA = resources.files("gbp_gtsam.scenarios.config") / "data"
+
 BAD = Path(__file__).resolve().parents[1] / "data" / "bad_scenarios"
 CORPUS = sorted(BAD.glob("*.toml"))
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "scenarios.md"
@@ -180,7 +182,7 @@ def test_every_planner_parameter_is_settable_from_a_file_and_set(name, tmp_path)
     by_set = _overrides([f"{section + '.' if section else ''}{name}={_toml(value)}"])
     got = getattr(PlannerConfig.from_scenario(base.replace(**by_set)), name)
     assert got == value and got != f.default
-    text = (resources.files("gbp_gtsam.scenarios.config") / "data" / "junction.toml").read_text("utf-8")
+    text = (DATA / "junction.toml").read_text("utf-8")
     line = f"{name} = {_toml(value)}"
     if re.search(rf"^{name} = ", text, flags=re.M):  # the file sets it: change it there
         text = re.sub(rf"^{name} = .*$", line, text, count=1, flags=re.M)

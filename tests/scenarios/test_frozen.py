@@ -31,11 +31,9 @@ def _circle():
 
 def _state(name, steps, **kw):
     runner = ScenarioRunner(load_scenario(name).replace(**kw), tracking_jacobian="exact")
-    runner._spawn_due()
-    runner.sim.record()
+    runner.start()
     for _ in range(steps):
-        runner.sim.step()
-        runner._spawn_due()
+        runner.step()
     return runner.sim
 
 

@@ -36,14 +36,12 @@ def _drive(scenario, steps, **planner):
     """Run ``steps`` timesteps; the largest speed of any robot's state and of any horizon
     variable (m/s), and the runner."""
     run = ScenarioRunner(scenario, **planner)
-    run._spawn_due()
-    run.sim.record()
+    run.start()
     state = plan = 0.0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RobotStateWarning)
         for _ in range(steps):
-            run.sim.step()
-            run._spawn_due()
+            run.step()
             for r in run.sim.robots:
                 state = max(state, float(np.hypot(*r.state[2:])))
                 plan = max(plan, float(np.hypot(r.mean[:, 2], r.mean[:, 3]).max()))

@@ -91,7 +91,7 @@ def test_spread_robots_follow_their_lane_route_offset_by_their_place():
         b = int(np.flatnonzero((outbound == p.lane_goal).all(axis=1))[0])
         np.testing.assert_allclose(p.start, inbound[a] + p.offset * _right(-out_dir[a]))
         np.testing.assert_allclose(p.goal, outbound[b] + p.offset * _right(out_dir[b]))
-        path = runner._route(p)
+        path = runner.route(p)
         centre = runner.planner.plan(p.lane_start, p.lane_goal, s.map, runner.rng, 1.0)
         np.testing.assert_array_equal(path[0], p.start)
         np.testing.assert_array_equal(path[-1], p.goal)
@@ -136,7 +136,7 @@ def test_spread_with_the_straight_planner_plans_between_the_placed_points():
     )
     runner = ScenarioRunner(s)
     p = runner.pending[0]
-    np.testing.assert_array_equal(runner._route(p), np.stack([p.start, p.goal]))
+    np.testing.assert_array_equal(runner.route(p), np.stack([p.start, p.goal]))
 
 
 @pytest.mark.parametrize(

@@ -112,7 +112,7 @@ def test_tracking_delay_keeps_a_new_robots_tracking_off():
     sc = load_scenario("junction_solo").replace(mode="pt")
     for delay in (0, 25):
         run = ScenarioRunner(sc, tracking_delay=delay)
-        run._spawn_due()
+        run.spawn_due()
         passes = _updates_per_pass(run.sim, steps=3)
         internal = [s for s in passes if "inter_robot" not in s]
         with_tracking = sum("tracking" in s for s in internal)

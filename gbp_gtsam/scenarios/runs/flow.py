@@ -2,8 +2,8 @@
 
 A run with ``spawn_rate`` λ > 0 makes robot ``i`` *due* at ``i / λ`` seconds. It *spawns* at
 the first timestep at or after that at which its start point is free (no robot's bounding
-circle within 0.5 m of its own, see :meth:`ScenarioRunner._spawn_due
-<gbp_gtsam.scenarios.runs.runner.ScenarioRunner._spawn_due>`); until then it waits in the spawn
+circle within 0.5 m of its own, see :meth:`ScenarioRunner.spawn_due
+<gbp_gtsam.scenarios.runs.runner.ScenarioRunner.spawn_due>`); until then it waits in the spawn
 queue. It *arrives* when its centre comes within its radius of its goal (with ``despawn`` it
 then leaves). From these three times per robot and the queue length per timestep:
 

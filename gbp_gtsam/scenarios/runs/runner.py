@@ -73,7 +73,9 @@ def with_planner(scenario: Scenario, **planner: Any) -> Scenario:
 
 
 @dataclass
-class _Pending:
+class PendingSpawn:
+    """A robot of the scenario not spawned yet: where, when, and its place across its lane."""
+
     start: Array  # m, where the robot spawns (its lane place, when spread)
     goal: Array  # m
     due: float  # s
@@ -179,20 +181,20 @@ class ScenarioRunner:
         self.planner = None
         if scenario.mode != "local" and scenario.planner != "straight":
             self.planner = scenario.global_planner()
-        self.pending: list[_Pending] = self._schedule_spawns()
+        self.pending: list[PendingSpawn] = self._schedule_spawns()
         self.paths: dict[int, Array] = {}
         self.meta: dict[int, dict[str, Any]] = {}
         #: per spawn pass ``(t s, robots due but still waiting for a free start)``
         self.queue_log: list[tuple[float, int]] = []
 
     # -- spawning -----------------------------------------------------------------------
-    def _schedule_spawns(self) -> list[_Pending]:
+    def _schedule_spawns(self) -> list[PendingSpawn]:
         s, r = self.scenario, self.scenario.robots
         starts, goals = s.spawn_candidates()
         rate = r.spawn_rate
         due = (np.arange(r.count) / rate) if rate > 0 else np.zeros(r.count)
         if r.layout in ("circle", "explicit"):
-            return [_Pending(starts[i], goals[i], float(due[i])) for i in range(r.count)]
+            return [PendingSpawn(starts[i], goals[i], float(due[i])) for i in range(r.count)]
         # lane spread (junction layout: rows of the entries): right of a robot heading out of
         # entry k is across[k]; heading in, -across[k]
         across = right_of(s.map.entry_directions()) if r.lane_spread > 0 else None
@@ -201,11 +203,11 @@ class ScenarioRunner:
             a = int(self.rng.integers(len(starts)))
             b = int(self.rng.integers(len(goals) - 1))
             b += b >= a
-            p = _Pending(starts[a], goals[b], float(due[i]))
+            p = PendingSpawn(starts[a], goals[b], float(due[i]))
             if across is not None:  # drawn only then: a run without spread keeps its draws
                 # o m right of travel on both lanes (the route is offset when it is planned)
                 o = float(self.rng.uniform(-0.5, 0.5)) * r.lane_spread
-                p = _Pending(p.start - o * across[a], p.goal + o * across[b], p.due, o,
+                p = PendingSpawn(p.start - o * across[a], p.goal + o * across[b], p.due, o,
                              p.start, p.goal)
             out.append(p)
         return out
@@ -216,7 +218,7 @@ class ScenarioRunner:
                 return False
         return True
 
-    def _spawn_due(self) -> None:
+    def spawn_due(self) -> None:
         """Spawn every pending robot that is due and whose start is free (queue order).
 
         The queue's rule: a robot due at ``t`` spawns at the first timestep from ``t`` on at
@@ -225,7 +227,7 @@ class ScenarioRunner:
         order, a robot at a free start does not wait for one at a blocked start. The number
         still waiting after the pass is appended to :attr:`queue_log`.
         """
-        still: list[_Pending] = []
+        still: list[PendingSpawn] = []
         taken: list[Array] = []
         r = self.scenario.robots.radius
         now = self.sim.time + 1e-9
@@ -244,7 +246,7 @@ class ScenarioRunner:
             if not ok:
                 still.append(p)
                 continue
-            path = self._route(p)
+            path = self.route(p)
             rid = self.sim.spawn(p.start, p.goal, path=path)
             self.paths[rid] = np.stack([p.start, p.goal]) if path is None else np.asarray(path)
             self.meta[rid] = {
@@ -262,7 +264,7 @@ class ScenarioRunner:
             waiting += 1
         self.queue_log.append((round(self.sim.time, 9), waiting))
 
-    def _route(self, p: _Pending) -> Array | None:
+    def route(self, p: PendingSpawn) -> Array | None:
         """The global path of ``p`` (None in local mode without a planner). A robot placed
         across its lane (``robots.lane_spread``) follows the lane route offset by its place
         with the structured planner; other planners plan from its start to its goal."""
@@ -279,7 +281,22 @@ class ScenarioRunner:
 
     # -- running ------------------------------------------------------------------------
     def done(self) -> bool:
+        """Every robot has spawned and arrived."""
         return not self.pending and all(rob.arrived for rob in self.sim.robots)
+
+    def start(self) -> None:
+        """Spawn the robots due now and, before the first timestep, record the initial
+        state (what :meth:`run` does first; calling it again only spawns)."""
+        self.spawn_due()
+        if not self.sim.trajectory:
+            self.sim.record()
+
+    def step(self) -> None:
+        """One timestep: the simulation plans, moves and records, then the robots that
+        became due spawn. Raises :class:`RunDivergedError` when GBP diverged (the robots are
+        flagged; :meth:`run` ends the run there with outcome ``"diverged"``)."""
+        self.sim.step()
+        self.spawn_due()
 
     def run(
         self,
@@ -300,17 +317,14 @@ class ScenarioRunner:
         sim = self.sim
         kept = (0, 0, 0)
         try:
-            self._spawn_due()
-            if not sim.trajectory:
-                sim.record()
+            self.start()
             kept = (len(sim.trajectory), len(sim.horizons), len(sim.links))
             for i in range(n):
                 try:
-                    sim.step()
+                    self.step()
                 except RunDivergedError as exc:
                     self.outcome, self.error = "diverged", str(exc)
                     break
-                self._spawn_due()
                 kept = (len(sim.trajectory), len(sim.horizons), len(sim.links))
                 if progress is not None:
                     progress(i + 1, n)

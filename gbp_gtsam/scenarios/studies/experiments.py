@@ -142,11 +142,9 @@ def _frozen_case(scenario: Any, spec: Mapping[str, Any]) -> dict[str, Any]:
     from gbp_gtsam.scenarios.studies.frozen import run_frozen
 
     runner = ScenarioRunner(scenario)
-    runner._spawn_due()
-    runner.sim.record()
+    runner.start()
     for _ in range(int(spec["state_steps"])):
-        runner.sim.step()
-        runner._spawn_due()
+        runner.step()
     sim = runner.sim
     pos = np.stack([r.state[:2] for r in sim.robots])
     near = np.linalg.norm(pos[:, None] - pos[None], axis=2) < sim.cfg.r_comms
