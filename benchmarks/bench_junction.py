@@ -98,7 +98,7 @@ def compare(robots: int, duration: float, mode: str) -> tuple[float, float, int]
     spent = [0.0, 0.0]
     for r in runners:
         r.start()
-    n = int(np.ceil(duration / runners[0].config.dt - 1e-9))
+    n = int(np.ceil(duration / runners[0].config.planning.dt - 1e-9))
     try:
         for _ in range(n):
             for j, r in enumerate(runners):
@@ -107,7 +107,7 @@ def compare(robots: int, duration: float, mode: str) -> tuple[float, float, int]
                 r.sim.plan()
                 spent[j] += time.process_time() - t
                 r.sim._advance()
-                r.sim.time += r.config.dt
+                r.sim.time += r.config.planning.dt
                 r.sim.step_index += 1
                 r.sim.record()
                 r.spawn_due()

@@ -54,7 +54,7 @@ def main() -> None:
         internal_iterations=10, external_iterations=10, seed=2,
     )
     for n in args.robots:
-        sim = circle_simulator(n, cfg, radius=gbpplanner_circle_radius(n, cfg.radius))
+        sim = circle_simulator(n, cfg, radius=gbpplanner_circle_radius(n, cfg.robots.radius))
         factors = 0
         active = 0
         t = time.perf_counter()

@@ -33,7 +33,7 @@ def animate(sim, path: str | Path, max_frames: int = 60, fps: int = 10) -> None:
     idx = np.unique(np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).astype(int))
     allp = np.concatenate([f[2].reshape(-1, 2) for f in frames])
     lo, hi = allp.min(0) - 2, allp.max(0) + 2
-    radius = sim.cfg.radius
+    radius = sim.cfg.robots.radius
     fig, ax = plt.subplots(figsize=(4, 4), dpi=60)
 
     def draw(i: int) -> None:

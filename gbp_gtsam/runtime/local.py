@@ -51,7 +51,7 @@ class CoordinatedSimulator(Simulator):
         """Per robot (slot order) its command for this timestep."""
         robots = self.robots
         nb: dict[int, list[Neighbour]] = {r.rid: [] for r in robots}
-        mult = self.cfg.safety_multiplier
+        mult = self.cfg.planning.safety_multiplier
         for a, b, up in zip(links.a, links.b, links.up, strict=True):
             ra, rb = robots[int(a)], robots[int(b)]
             ds = float(self.inter.safety_distance(ra.radius, rb.radius, mult))

@@ -502,9 +502,8 @@ class NetworkedSimulator(CoordinatedSimulator):
 
 
 def _external(cfg) -> Array:
-    from gbp_gtsam.solvers.schedule import schedule
-
-    return schedule(cfg.schedule, cfg.internal_iterations, cfg.external_iterations)[1]
+    """Per iteration of a timestep, whether it runs an external pass."""
+    return cfg.planning.passes()[1]
 
 
 __all__ = [

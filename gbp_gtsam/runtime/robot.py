@@ -36,7 +36,6 @@ from gbp_gtsam.factors import (
 from gbp_gtsam.gaussian import PIVOT_TOL, chol_solve
 from gbp_gtsam.scenarios.planning.config import PlannerConfig
 from gbp_gtsam.scenarios.planning.robots import horizon_timesteps, step_dts
-from gbp_gtsam.solvers.schedule import schedule
 
 Array = np.ndarray
 
@@ -149,33 +148,32 @@ class RobotPlanner:
     ) -> None:
         check_supported(cfg)
         self.cfg, self.rid, self.radius = cfg, int(rid), float(radius)
-        t0, steps = horizon_timesteps(cfg.radius, cfg.v_target, cfg.horizon)
+        t0, steps = horizon_timesteps(cfg.robots.radius, cfg.robots.v_target, cfg.planning.horizon)
         self.K = K = int(steps.size)
         self.dts = step_dts(t0, steps)
-        self.internal, self.external = schedule(
-            cfg.schedule, cfg.internal_iterations, cfg.external_iterations
-        )
-        self.inter = InterRobotFactor(sigma=cfg.sigma_inter_robot)
+        self.internal, self.external = cfg.planning.passes()
+        self.inter = InterRobotFactor(sigma=cfg.planning.sigma_inter_robot)
         self.obstacle = (
             ObstacleFactor(
                 field,
-                d_o=cfg.obstacle_distance,
-                sigma=cfg.sigma_obstacle,
-                offset=cfg.radius if cfg.obstacle_from == "edge" else 0.0,
+                d_o=cfg.planning.obstacle_distance,
+                sigma=cfg.planning.sigma_obstacle,
+                offset=cfg.robots.radius if cfg.planning.obstacle_from == "edge" else 0.0,
             )
             if field is not None and K > 2
             else None
         )
         self.tracking = None
-        if cfg.mode == "pt" and K > 2:
+        if cfg.run.mode == "pt" and K > 2:
             if path is None:
                 raise ValueError(f"robot {rid}: mode 'pt' needs a global path")
             self.tracking = cfg.tracking_factor([np.asarray(path, dtype=float)])
         zero = np.zeros((K - 1, 4))
-        dyn = DynamicsFactor(sigma=cfg.sigma_dynamics).linearize((zero, zero), {"dt": self.dts})
+        dynamics = DynamicsFactor(sigma=cfg.planning.sigma_dynamics)
+        dyn = dynamics.linearize((zero, zero), {"dt": self.dts})
         self.dyn_P = np.asarray(dyn.lam)  # (K-1, 8, 8), linear: fixed
         self.dyn_q = np.zeros((K - 1, 8))
-        self.lam_p = 1.0 / cfg.sigma_pose**2
+        self.lam_p = 1.0 / cfg.planning.sigma_pose**2
         self.mean = np.zeros((K, 4))
         self.segments = np.zeros(K, dtype=np.int64)
         self.iterations = 0
@@ -232,7 +230,7 @@ class RobotPlanner:
             self.links[rid].d_safe = float(n.d_safe)
         self._beliefs()
         if self.fresh:
-            if self.cfg.warm_start:
+            if self.cfg.planning.warm_start:
                 for _ in range(self.K - 1):  # the anchored chain is a tree: exact
                     self._dynamics()
                     self._beliefs()
@@ -270,7 +268,7 @@ class RobotPlanner:
             ln.inc_lam = blk[:, :16].reshape(-1, 4, 4).copy()
             ln.inc_eta = blk[:, 16:20].copy()
             ln.seen = blk[:, 20:24].copy()
-        if self.cfg.external_updates == "all":
+        if self.cfg.planning.external_updates == "all":
             self._own()
         self._inter()
         self._beliefs()
@@ -289,7 +287,7 @@ class RobotPlanner:
     def _own(self) -> None:
         """Dynamics, obstacle and tracking messages from the same beliefs."""
         K = self.K
-        young = self.iterations < self.cfg.tracking_delay
+        young = self.iterations < self.cfg.tracking.tracking_delay
         if self.tracking is not None:  # the batched planner counts passes in mode pt only
             self.iterations += 1
         dyn = self._dynamics_messages()
@@ -329,7 +327,7 @@ class RobotPlanner:
 
     def _inter(self) -> None:
         """Every inter-robot copy (one batch) sends to its own variable."""
-        freeze = self.cfg.down_link == "freeze"
+        freeze = self.cfg.planning.down_link == "freeze"
         rids = [r for r, ln in self.links.items() if not (freeze and not ln.up)]
         if not rids or self.K < 2:
             return
@@ -374,7 +372,7 @@ class RobotPlanner:
             eta[1:] += ln.msg_eta
         self.bel_lam, self.bel_eta = lam, eta
         r = eta - np.einsum("kij,kj->ki", lam, self.mean)
-        X, deficient = solve(lam, r[:, :, None], "hold", self.cfg.rank_tolerance)
+        X, deficient = solve(lam, r[:, :, None], "hold", self.cfg.planning.rank_tolerance)
         step = np.where(deficient[:, None], 0.0, X[:, :, 0])
         self.mean = self.mean + step
 
@@ -382,15 +380,17 @@ class RobotPlanner:
 def check_supported(cfg: PlannerConfig) -> None:
     """Raise ValueError for planner options the per-robot runtime does not implement."""
     damp = [
-        (n, getattr(cfg, n))
+        (n, getattr(cfg.planning, n))
         for n in ("damping", "inter_robot_damping", "obstacle_damping")
-        if getattr(cfg, n) not in (None, 0.0)
+        if getattr(cfg.planning, n) not in (None, 0.0)
     ]
     if damp:
         raise ValueError(
             "the networked runtime implements undamped messages only; got "
-            + ", ".join(f"PlannerConfig.{n}={v}" for n, v in damp)
+            + ", ".join(f"PlannerConfig.planning.{n}={v}" for n, v in damp)
             + " (expected 0)"
         )
-    if cfg.solver != "gbp":
-        raise ValueError(f"the networked runtime runs GBP; got PlannerConfig.solver={cfg.solver!r}")
+    if cfg.run.solver != "gbp":
+        raise ValueError(
+            f"the networked runtime runs GBP; got PlannerConfig.run.solver={cfg.run.solver!r}"
+        )

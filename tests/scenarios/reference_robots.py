@@ -99,7 +99,7 @@ class ReferenceSimulator(Simulator):
                     f["seen"] = rob[rb].mean[k].copy()
                     me.factors[("ir", rb, k)] = f
         # new anchors, then beliefs and means from messages
-        lam_p = 1.0 / self.cfg.sigma_pose**2
+        lam_p = 1.0 / self.cfg.planning.sigma_pose**2
         for r in self.robots:
             me = self.ref[r.rid]
             me.factors[("pose", 0)]["msg"][0] = (np.eye(4) * lam_p, lam_p * r.state)
@@ -116,7 +116,8 @@ class ReferenceSimulator(Simulator):
                 self._beliefs(me)
             self.robots[[r.rid for r in self.robots].index(rid)].mean = me.mean.copy()
         c = self.cfg
-        internal, external = schedule(c.schedule, c.internal_iterations, c.external_iterations)
+        p = c.planning
+        internal, external = schedule(p.schedule, p.internal_iterations, p.external_iterations)
         for run_i, run_e in zip(internal, external, strict=True):
             if run_i:
                 self._iterate(wanted, external=False)
@@ -192,7 +193,8 @@ class ReferenceSimulator(Simulator):
             elif fid[0] == "ir":
                 ra = next(r for r in self.robots if r.rid == me.rid)
                 rb = next(r for r in self.robots if r.rid == fid[1])
-                ds = self.inter.safety_distance(ra.radius, rb.radius, self.cfg.safety_multiplier)
+                mult = self.cfg.planning.safety_multiplier
+                ds = self.inter.safety_distance(ra.radius, rb.radius, mult)
                 params = {"d_safe": np.array([float(ds)])}
             else:
                 params = {}

@@ -53,7 +53,8 @@ def test_defaults_are_the_papers(source):
     if source == "specs":
         r, p, t = RobotsSpec(), PlanningSpec(), TrackingSpec()
     else:
-        r = p = t = PlannerConfig()
+        c = PlannerConfig()
+        r, p, t = c.robots, c.planning, c.tracking
     assert (r.radius, r.v_target) == (2.0, 5.0)
     assert (p.horizon, p.r_comms, p.comms_failure) == (5.0, 20.0, 0.0)
     assert (p.internal_iterations, p.external_iterations) == (10, 10)

@@ -39,7 +39,7 @@ from gbp_gtsam.scenarios.config.scenario import (
     ScenarioWarning,
     load_scenario,
 )
-from gbp_gtsam.scenarios.planning.config import PlannerConfig
+from gbp_gtsam.scenarios.planning.config import KEYWORDS, PlannerConfig
 from gbp_gtsam.scenarios.planning.robots import horizon_timesteps
 from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 
@@ -170,17 +170,20 @@ def _other_value(f: dataclasses.Field):
     return 0.5 if d is None or d == 0 else d * 1.5
 
 
-@pytest.mark.parametrize("name", [f.name for f in dataclasses.fields(PlannerConfig)])
+@pytest.mark.parametrize("name", sorted(KEYWORDS))
 def test_every_planner_parameter_is_settable_from_a_file_and_set(name, tmp_path):
     """Each field the planner reads: written in a file's section, and given as --set, it
-    reaches the PlannerConfig the run uses."""
-    f = _field(PlannerConfig, name)
-    section = f.metadata["section"]
-    assert section == section_of(name)
+    reaches the PlannerConfig the run uses (in the section it belongs to)."""
+    section = section_of(name)
+    attr = KEYWORDS[name]
+    assert attr == (section or "run")
+    f = _field(SECTIONS[section], name)
+    if f.metadata.get("items") is not None:
+        pytest.skip("a list of tables: tests/scenarios/test_user_factors.py")
     value = _other_value(f)
     base = load_scenario("junction").replace(robots__count=2)
     by_set = _overrides([f"{section + '.' if section else ''}{name}={_toml(value)}"])
-    got = getattr(PlannerConfig.from_scenario(base.replace(**by_set)), name)
+    got = PlannerConfig.from_scenario(base.replace(**by_set)).value(name)
     assert got == value and got != f.default
     text = (DATA / "junction.toml").read_text("utf-8")
     line = f"{name} = {_toml(value)}"
@@ -194,7 +197,7 @@ def test_every_planner_parameter_is_settable_from_a_file_and_set(name, tmp_path)
         text += f"\n[{section}]\n{line}\n"
     path = tmp_path / "one.toml"
     path.write_text(text, encoding="utf-8")
-    assert getattr(PlannerConfig.from_scenario(load_scenario(path)), name) == value
+    assert getattr(getattr(PlannerConfig.from_scenario(load_scenario(path)), attr), name) == value
 
 
 def _toml(v) -> str:
@@ -218,12 +221,22 @@ def test_the_runner_uses_the_scenario_with_python_overrides():
 
 
 def test_planner_config_is_the_sections_fields():
-    """PlannerConfig declares nothing of its own: name, default and metadata of every field
-    are its section's."""
-    for f in dataclasses.fields(PlannerConfig):
-        g = _field(SECTIONS[f.metadata["section"]], f.name)
-        assert f.default == g.default and f.type == g.type
-        assert {k: v for k, v in f.metadata.items() if k != "section"} == dict(g.metadata)
+    """PlannerConfig declares nothing of its own: it is the scenario's sections, and every
+    keyword it takes is a field of the section it lands in (same name, default, metadata)."""
+    assert [(f.name, f.type) for f in dataclasses.fields(PlannerConfig)] == [
+        ("run", "RunSpec"),
+        ("robots", "RobotsSpec"),
+        ("planning", "PlanningSpec"),
+        ("tracking", "TrackingSpec"),
+    ]
+    cfg = PlannerConfig()
+    for name, attr in KEYWORDS.items():
+        spec = getattr(cfg, attr)
+        assert SECTIONS[spec.SECTION] is type(spec)
+        assert cfg.value(name) == _field(type(spec), name).default
+    planning = {f.name for f in dataclasses.fields(SECTIONS["planning"])}
+    assert planning <= set(KEYWORDS) and {"radius", "mode", "r_switch"} <= set(KEYWORDS)
+    assert "count" not in KEYWORDS and "duration" not in KEYWORDS  # not the planner's
 
 
 # -- combinations ------------------------------------------------------------------------

@@ -51,7 +51,7 @@ def test_reference_defaults_are_the_planners():
     the reference's horizon grid and schedule are the planner's."""
     pc = PlannerConfig.gbpplanner_circle()
     for f in dataclasses.fields(RefConfig):
-        assert getattr(pc, f.name) == f.default, f.name
+        assert pc.value(f.name) == f.default, f.name
     for radius, v, T in ((1.0, 2.0, 10.0), (1.0, 2.0, 4.0), (2.0, 1.5, 7.3), (0.3, 2.0, 0.2)):
         t0, steps = ref_mod.horizon_grid(radius, v, T)
         t0p, stepsp = horizon_timesteps(radius, v, T)

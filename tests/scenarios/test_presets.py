@@ -17,8 +17,7 @@ def test_presets_reach_the_planner_config(name):
     sc = apply_preset(load_scenario("circle"), name)
     cfg = planner_config(sc)
     for key, value in PRESETS[name].items():
-        field = {"inter_robot_damping": "inter_robot_damping"}.get(key, key)
-        assert getattr(cfg, field) == value, key
+        assert cfg.value(key) == value, key
 
 
 def test_unknown_preset_names_the_known_ones():

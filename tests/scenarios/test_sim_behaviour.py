@@ -19,7 +19,7 @@ def test_head_on_pass_without_collision():
         sim.step()
         a, b = (r.state[:2] for r in sim.robots)
         closest = min(closest, float(np.linalg.norm(a - b)))
-    assert closest > 2 * sim.cfg.radius
+    assert closest > 2 * sim.cfg.robots.radius
     assert all(r.arrived for r in sim.robots)
 
 

@@ -30,7 +30,7 @@ def circle_simulator(
     goals antipodal."""
     if n < 1:
         raise ValueError(f"need at least one robot, got {n}")
-    R = circle_radius(n, config.radius) if radius is None else radius
+    R = circle_radius(n, config.robots.radius) if radius is None else radius
     sim = simulator(config, field)
     th = 2 * np.pi * np.arange(n) / n
     for t in th:

@@ -43,7 +43,7 @@ def test_links_without_failures_are_the_pairs_within_r_comms_at_plan_time():
     for i in range(1, len(sim.links)):
         snap = sim.links[i][1]
         # the plan of the step that ended at times[i] saw the positions of times[i - 1]
-        expected = _near(pos[i - 1], sim.cfg.r_comms)
+        expected = _near(pos[i - 1], sim.cfg.planning.r_comms)
         assert set(map(tuple, snap.pairs.tolist())) == expected, i
         assert snap.up.all() and snap.radio_off.size == 0
         assert np.all(snap.pairs[:, 0] < snap.pairs[:, 1])
@@ -63,7 +63,7 @@ def test_links_with_failures_keep_existing_factors_and_need_a_handshake(handshak
         off = set(snap.radio_off.tolist())
         offs.append(len(off))
         pairs = [tuple(p) for p in snap.pairs.tolist()]
-        near = _near(pos[i - 1], sim.cfg.r_comms)
+        near = _near(pos[i - 1], sim.cfg.planning.r_comms)
         both_on = {p for p in near if p[0] not in off and p[1] not in off}
         assert set(pairs) == (near & (prev | both_on) if handshake else near), i
         up = [a not in off and b not in off for a, b in pairs]

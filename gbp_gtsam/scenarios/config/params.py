@@ -32,12 +32,9 @@ from typing import Any
 import numpy as np
 
 from gbp_gtsam.gaussian import RANK_TOL
-from gbp_gtsam.solvers.schedule import SCHEDULES
-
-
-class ScenarioError(ValueError):
-    """A bad parameter or scenario; the message names file, key, value and expectation."""
-
+from gbp_gtsam.scenarios.config.errors import ScenarioError
+from gbp_gtsam.scenarios.config.factors import PlanningFactor
+from gbp_gtsam.solvers.schedule import SCHEDULES, schedule
 
 #: Old names (PlannerConfig's, or a key that moved to another section) -> the one name now.
 RENAMED: dict[str, str] = {
@@ -81,11 +78,14 @@ def param(
     choices: tuple[str, ...] | None = None,
     optional: bool = False,
     kind: type | None = None,
+    items: type | None = None,
 ) -> Any:
     """A dataclass field carrying its documentation, unit and accepted values.
 
     ``optional``: ``None`` (the default, i.e. the key left out) is accepted besides values
     of ``kind`` (``float`` unless given). ``lo``/``hi`` bound numbers (``open_*``: strictly).
+    ``items``: a list field's entries are of this type, each coerced by its ``coerce(value,
+    where)`` (e.g. :class:`~gbp_gtsam.scenarios.config.factors.PlanningFactor`).
     """
     return field(
         default=default,
@@ -99,6 +99,7 @@ def param(
             "choices": choices,
             "optional": optional,
             "kind": kind or type(default),
+            "items": items,
         },
     )
 
@@ -109,6 +110,8 @@ def accepted(f: dataclasses.Field) -> str:
     kind = m["kind"]
     if m["choices"]:
         return "one of " + ", ".join(m["choices"])
+    if m.get("items") is PlanningFactor:
+        return "a list of tables {kind, on, options, params} (docs/adding-a-factor.md)"
     if kind is bool:
         return "true or false"
     if kind is str:
@@ -165,6 +168,8 @@ def check_value(f: dataclasses.Field, value: Any, where: str = "") -> Any:
     elif kind is tuple:
         if not isinstance(value, list | tuple):
             raise _fail(name, value, f)
+        if m.get("items") is not None:
+            return tuple(m["items"].coerce(v, f"{name}[{i}]") for i, v in enumerate(value))
         return _as_points(value, name)
     if m["choices"] and value not in m["choices"]:
         raise _fail(name, value, f)
@@ -445,6 +450,17 @@ class PlanningSpec(_Spec):
     guard_margin: float = param(
         10.0, "the guard flags a robot this far outside the map's bounds", unit="m", lo=0.0
     )
+    factors: tuple[PlanningFactor, ...] = param(
+        (),
+        "factor kinds of your own on every robot's horizon graph ([[planning.factors]]: kind "
+        "= \"module:Class\", on = all | interior | last | steps | pairs, options, params)",
+        items=PlanningFactor,
+    )
+
+    def passes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per iteration of a timestep, whether it runs an internal and an external pass
+        (``schedule`` over ``internal_iterations`` and ``external_iterations``)."""
+        return schedule(self.schedule, self.internal_iterations, self.external_iterations)
 
 
 @dataclass(frozen=True)

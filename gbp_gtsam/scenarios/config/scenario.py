@@ -432,10 +432,15 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """Plain data (JSON-friendly): every section's values, the map as its name."""
         def plain(spec: Any) -> dict[str, Any]:
-            return {
-                k: (list(map(list, v)) if isinstance(v, tuple) else v)
-                for k, v in dataclasses.asdict(spec).items()
-            }
+            out: dict[str, Any] = {}
+            for f in dataclasses.fields(spec):
+                v = getattr(spec, f.name)
+                if f.name == "factors":  # a user's factor kinds, as the file writes them
+                    if v:  # (left out when there are none: the planner's own factors only)
+                        out[f.name] = [factor.to_dict() for factor in v]
+                    continue
+                out[f.name] = list(map(list, v)) if isinstance(v, tuple) else v
+            return out
 
         return {
             **plain(self.run),

@@ -31,7 +31,6 @@ from gbp_gtsam.scenarios.planning.links import Links
 from gbp_gtsam.scenarios.planning.robots import Robot
 from gbp_gtsam.solvers.engine import EngineOptions, GBPEngine, noise_levels
 from gbp_gtsam.solvers.graph import FactorGroup, Variables
-from gbp_gtsam.solvers.schedule import schedule
 
 Array = np.ndarray
 
@@ -62,9 +61,9 @@ class TeamEngine:
         self._engine_rng = np.random.default_rng(0)  # unused: the planner's engine has no dropout
         self._dyn_block = self._dynamics_block()
         self._options = EngineOptions(
-            damping=config.damping,
+            damping=config.planning.damping,
             relinearize="always",
-            rank_tolerance=config.rank_tolerance,
+            rank_tolerance=config.planning.rank_tolerance,
         )
 
     def solve(self, robots: Sequence[Robot], links: Links) -> Array:
@@ -77,7 +76,7 @@ class TeamEngine:
     def segments(self) -> Array | None:
         """The tracking factors' segments ``(N, K-2)`` the last solve ended with (mode
         ``pt``), or None."""
-        if self.cfg.mode != "pt" or self.engine is None or self.K <= 2:
+        if self.cfg.run.mode != "pt" or self.engine is None or self.K <= 2:
             return None
         seg = self.engine.group_params("tracking")["segment"]
         return np.asarray(seg).reshape(len(self.robots), self.K - 2)
@@ -134,7 +133,7 @@ class TeamEngine:
             else:
                 eng = self._new_engine(means, targets, inter)
                 self._carry_robots(eng, rid)
-                if self.cfg.warm_start:
+                if self.cfg.planning.warm_start:
                     self._warm_start(eng, rid)
                 gi = eng.groups[-1]
                 gi.sent[:] = False  # new copies hold no message yet and start silent
@@ -187,7 +186,7 @@ class TeamEngine:
         send[:, 0] = alive
         radii = np.array([r.radius for r in self.robots])
         d_safe = self.kinds.inter.safety_distance(
-            radii[table.a[slots]], radii[table.b[slots]], self.cfg.safety_multiplier
+            radii[table.a[slots]], radii[table.b[slots]], self.cfg.planning.safety_multiplier
         )
         return {
             "rows": rows,
@@ -257,7 +256,7 @@ class TeamEngine:
             params=d["params"],
             send=d["send"],
             echo=d["echo"],
-            damping=self.cfg.inter_robot_damping,
+            damping=self.cfg.planning.inter_robot_damping,
         )
 
     def _chain_groups(self, n: int, targets: Array) -> list[FactorGroup]:
@@ -298,10 +297,10 @@ class TeamEngine:
                     (base + np.arange(1, K - 1)).reshape(-1, 1),
                     kind=self.kinds.obstacle,
                     params={},
-                    damping=self.cfg.obstacle_damping,
+                    damping=self.cfg.planning.obstacle_damping,
                 )
             )
-        if self.cfg.mode == "pt" and K > 2:
+        if self.cfg.run.mode == "pt" and K > 2:
             tracking = self.cfg.tracking_factor([r.path for r in self.robots])
             self.tracking = tracking
             groups.append(
@@ -468,7 +467,7 @@ class TeamEngine:
         needs no input: it is the potential)."""
         cl = eng.classes[0]
         pg = eng.groups[0]
-        lam_p = 1.0 / self.cfg.sigma_pose**2
+        lam_p = 1.0 / self.cfg.planning.sigma_pose**2
         lam = np.zeros((4, 4, pg.g.size))
         lam[np.arange(4), np.arange(4)] = lam_p
         eng.load_potentials(0, lam, lam_p * eng.group_params(0)["target"].T)
@@ -514,20 +513,18 @@ class TeamEngine:
         reach2[~np.repeat(links.code >= 0, self.K - 1)] = -1.0  # free slots: never near
         near = NearCopies(len(self.robots), self.K, links.a, links.b, reach2, ~links.up, seen)
         cfg = self.cfg
-        internal, external = schedule(
-            cfg.schedule, cfg.internal_iterations, cfg.external_iterations
-        )
+        internal, external = cfg.planning.passes()
         # internal passes: the pose anchors' messages are their (fixed) potentials, set
         # by the carry-over, so they have nothing to recompute; gbpplanner's external
         # passes update the robots' own factors too (external_updates = "all")
         pose_off = {0: np.zeros(eng.groups[0].g.size, bool)}
-        every = self.cfg.external_updates == "all"
+        every = self.cfg.planning.external_updates == "all"
         none_int = (
             pose_off if every else {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
         )
         none_ext = {**pose_off, ir: np.zeros(P, bool)}
         delayed = self._tracking_delayed(eng)
-        freeze = down if self.cfg.down_link == "freeze" and any_down else None
+        freeze = down if self.cfg.planning.down_link == "freeze" and any_down else None
         last_ext = int(np.flatnonzero(external)[-1]) if np.any(external) else -1
         for it, (run_i, run_e) in enumerate(zip(internal, external, strict=True)):
             if run_i:
@@ -588,11 +585,11 @@ class TeamEngine:
         (``{}`` when none is), and counting the pass for every robot (its ``passes``
         attribute: :meth:`_solve_gbp` adds them to the robots' ``iterations`` at the
         end of the timestep)."""
-        if self.cfg.mode != "pt" or self.K <= 2:
+        if self.cfg.run.mode != "pt" or self.K <= 2:
             return _NoDelay()
         ti = eng.group_index("tracking")
         age = np.array([r.iterations for r in self.robots], dtype=np.int64)
-        delay = self.cfg.tracking_delay
+        delay = self.cfg.tracking.tracking_delay
         per = self.K - 2
         youngest = int(age.min(initial=delay))
 

@@ -42,7 +42,7 @@ def joint_graph(
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
     tracking = None
-    if config.mode == "pt" and K > 2 and robots:
+    if config.run.mode == "pt" and K > 2 and robots:
         # the exact Jacobian: LM needs the derivative of h (GBP with the paper's
         # Jacobian, eq. 5, has a fixed point that is not an optimum of this cost)
         tracking = config.tracking_factor(
@@ -71,9 +71,9 @@ def joint_graph(
                 )
     if len(robots) > 1:
         pos = np.stack([r.state[:2] for r in robots])
-        for i, j in cKDTree(pos).query_pairs(config.r_comms):
+        for i, j in cKDTree(pos).query_pairs(config.planning.r_comms):
             ds = kinds.inter.safety_distance(
-                robots[i].radius, robots[j].radius, config.safety_multiplier
+                robots[i].radius, robots[j].radius, config.planning.safety_multiplier
             )
             for k in range(1, K):
                 graph.add(

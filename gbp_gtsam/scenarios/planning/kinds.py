@@ -39,20 +39,20 @@ class PlanningKinds:
     ) -> PlanningKinds:
         """The kinds with ``config``'s noise levels and distances; the obstacle factor
         reads ``field`` (none without one)."""
-        inter = InterRobotFactor(sigma=config.sigma_inter_robot)
+        inter = InterRobotFactor(sigma=config.planning.sigma_inter_robot)
         obstacle = (
             ObstacleFactor(
                 field,
-                d_o=config.obstacle_distance,
-                sigma=config.sigma_obstacle,
-                offset=config.radius if config.obstacle_from == "edge" else 0.0,
+                d_o=config.planning.obstacle_distance,
+                sigma=config.planning.sigma_obstacle,
+                offset=config.robots.radius if config.planning.obstacle_from == "edge" else 0.0,
             )
             if field is not None
             else None
         )
         return cls(
-            PoseFactor(sigma=config.sigma_pose),
-            DynamicsFactor(sigma=config.sigma_dynamics),
+            PoseFactor(sigma=config.planning.sigma_pose),
+            DynamicsFactor(sigma=config.planning.sigma_dynamics),
             inter,
             SeenInterRobot(inter),
             obstacle,

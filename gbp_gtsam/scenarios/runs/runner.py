@@ -311,7 +311,7 @@ class ScenarioRunner:
         simulated up to the last complete timestep is kept and :attr:`outcome` is
         ``"interrupted"`` (default: the interrupt propagates, e.g. to a sweep).
         """
-        n = math.ceil(self.scenario.duration / self.config.dt)
+        n = math.ceil(self.scenario.duration / self.scenario.planning.dt)
         if steps is not None:
             n = min(n, steps)
         sim = self.sim
@@ -743,9 +743,9 @@ def not_arrived_reasons(
             left = float(np.linalg.norm(goal - last))
             if t_last - times[present[0]] < window - 1e-9:
                 reason = "en_route"
-            elif np.linalg.norm(goal - pos[k0, i]) - left >= 0.05 * config.v_target * window:
+            elif np.linalg.norm(goal - pos[k0, i]) - left >= 0.05 * config.robots.v_target * window:
                 reason = "en_route"
-            elif left <= config.tolerance + 2 * config.safety_multiplier * float(rec.radii[i]):
+            elif left <= config.tolerance + 2 * config.planning.safety_multiplier * float(rec.radii[i]):
                 reason = "stuck_near_goal"
             else:
                 reason = "stalled"
@@ -753,7 +753,7 @@ def not_arrived_reasons(
             {
                 "reason": reason or "en_route",
                 "remaining_m": remaining,
-                "remaining_s": None if remaining is None else remaining / config.v_target,
+                "remaining_s": None if remaining is None else remaining / config.robots.v_target,
             }
         )
     return out
@@ -816,18 +816,18 @@ def stall_warnings(
             and not np.isnan(first[i, 0])
             and not np.isnan(last[i, 0])
             and np.linalg.norm(goals[i] - first[i]) - np.linalg.norm(goals[i] - last[i])
-            < 0.05 * config.v_target * window
+            < 0.05 * config.robots.v_target * window
         ]
         for x, i in enumerate(stuck):
             for j in stuck[x + 1 :]:
                 d = last[j] - last[i]
-                near = np.linalg.norm(d) < 1.5 * config.safety_multiplier * (radii[i] + radii[j])
+                near = np.linalg.norm(d) < 1.5 * config.planning.safety_multiplier * (radii[i] + radii[j])
                 facing = d @ (goals[i] - last[i]) > 0 and -d @ (goals[j] - last[j]) > 0
                 if near and facing:
                     for k in (i, j):
                         if "deadlocked" not in out[k]:
                             out[k].append("deadlocked")
-    if config.mode == "local":
+    if config.run.mode == "local":
         return out
     for i in range(N):
         path = np.asarray(rec.paths[i], float).reshape(-1, 2)
@@ -839,7 +839,7 @@ def stall_warnings(
         for t in present[back]:
             others = np.delete(pos[t], i, axis=0)
             gap = np.linalg.norm(others - pos[t, i], axis=1)
-            if not np.any(gap < 3 * config.safety_multiplier * radii[i]):
+            if not np.any(gap < 3 * config.planning.safety_multiplier * radii[i]):
                 out[i].append("driven_backwards")
                 break
     return out

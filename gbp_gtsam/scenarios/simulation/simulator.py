@@ -35,7 +35,6 @@ from gbp_gtsam.scenarios.planning.links import Links, draw_radios, find_links
 from gbp_gtsam.scenarios.planning.robots import (
     Robot,
     check_path,
-    horizon_timesteps,
     initial_horizon,
     initial_on_path,
     interpolate,
@@ -71,13 +70,14 @@ class Simulator(World):
         if bounds is None and field is not None:
             bounds = tuple(float(v) for v in field.extent)
         # the guard flags robots whose state is not physical (simulation/guard.py)
-        super().__init__(Guard(config.guard_speed_factor, bounds, config.guard_margin))
+        p = config.planning
+        super().__init__(Guard(p.guard_speed_factor, bounds, p.guard_margin))
         self.cfg = config
         self.field = field
-        self.t0, self.steps = horizon_timesteps(config.radius, config.v_target, config.horizon)
+        self.t0, self.steps = config.timesteps()
         self.K = int(self.steps.size)
         self.dts = step_dts(self.t0, self.steps)
-        self.rng = np.random.default_rng(config.seed)
+        self.rng = np.random.default_rng(config.run.seed)
         self.robots: list[Robot] = []
         self.finished: list[Robot] = []
         self._next_rid = 0
@@ -120,7 +120,7 @@ class Simulator(World):
             ValueError: non-finite input, a malformed path, or bounding circles
                 overlapping another robot.
         """
-        r = self.cfg.radius if radius is None else float(radius)
+        r = self.cfg.robots.radius if radius is None else float(radius)
         start = np.asarray(start, dtype=float).reshape(-1)
         goal = np.asarray(goal, dtype=float).reshape(-1)
         if start.shape != (2,) or goal.shape != (2,):
@@ -136,13 +136,13 @@ class Simulator(World):
                     f"robot spawned at {start.tolist()} overlaps robot {other.rid} at "
                     f"{other.state[:2].tolist()} (distance {d:.3g} m < {r + other.radius:.3g} m)"
                 )
-        if self.cfg.mode == "local":
+        if self.cfg.run.mode == "local":
             current, horizon = initial_horizon(
                 start,
                 goal,
-                self.cfg.v_target,
-                self.cfg.horizon,
-                start_velocity=not self.cfg.start_at_rest,
+                self.cfg.robots.v_target,
+                self.cfg.planning.horizon,
+                start_velocity=not self.cfg.planning.start_at_rest,
             )
             rob = Robot(
                 self._next_rid,
@@ -157,10 +157,10 @@ class Simulator(World):
             path = check_path(np.stack([start, goal]) if path is None else path, start, goal)
             current, horizon, means, waypoint, seg = initial_on_path(
                 path,
-                self.cfg.v_target,
-                self.cfg.horizon,
+                self.cfg.robots.v_target,
+                self.cfg.planning.horizon,
                 self.steps,
-                start_velocity=not self.cfg.start_at_rest,
+                start_velocity=not self.cfg.planning.start_at_rest,
             )
             rob = Robot(
                 self._next_rid,
@@ -183,7 +183,7 @@ class Simulator(World):
         """Advance the simulation by ``dt``: :meth:`plan`, move the robots, record."""
         self.plan()
         self._advance()
-        self.time += self.cfg.dt
+        self.time += self.cfg.planning.dt
         self.step_index += 1
         self.record()
 
@@ -192,16 +192,16 @@ class Simulator(World):
         needs both radios on when ``link_handshake`` is set; see :func:`find_links`)."""
         rid = np.array([r.rid for r in self.robots], dtype=np.int64)
         pos = np.stack([r.state[:2] for r in self.robots]) if self.robots else np.zeros((0, 2))
-        existing = self._pair_codes if self.cfg.link_handshake else None
-        links = find_links(pos, rid, self.cfg.r_comms, self.radio, existing)
+        existing = self._pair_codes if self.cfg.planning.link_handshake else None
+        links = find_links(pos, rid, self.cfg.planning.r_comms, self.radio, existing)
         self._pair_codes = links.code  # (empty below two robots)
         return links
 
     def radios(self, n: int) -> Array:
         """This timestep's radios ``(n,)`` (True = on), drawn with the communication failure
         rate γ from the simulator's generator (see :func:`draw_radios`)."""
-        cfg = self.cfg
-        return draw_radios(self.rng, n, cfg.comms_failure, cfg.comms_failure_model)
+        p = self.cfg.planning
+        return draw_radios(self.rng, n, p.comms_failure, p.comms_failure_model)
 
     def plan(self) -> None:
         """This timestep's solve (radios, links, GBP or LM); sets every robot's ``mean``."""
@@ -213,16 +213,16 @@ class Simulator(World):
         self._snapshot = link_snapshot(rid, links.a, links.b, links.up, self.radio)
         if not N:
             return
-        if cfg.solver == "gbp":
+        if cfg.run.solver == "gbp":
             means = self._solve_guarded(links)
         else:
             graph, values = self.joint_graph()
             means = self.means_from_values(solve_joint(graph, values))
-        seg = self.team.segments() if cfg.solver == "gbp" else None
+        seg = self.team.segments() if cfg.run.solver == "gbp" else None
         if seg is not None:  # the segments GBP ended the timestep with (the joint graph uses them)
             for r, row in zip(self.robots, seg, strict=True):
                 r.segments[1 : self.K - 1] = row
-        if cfg.record_gap:
+        if cfg.run.record_gap:
             graph, values = self.joint_graph(means)
             ref = self.means_from_values(solve_joint(graph, values))
             diff = np.abs(ref - means)
@@ -263,7 +263,8 @@ class Simulator(World):
         if not robots:
             return
         means = np.stack([r.mean for r in robots])
-        increment = plan_increment(means, self.t0 * self.steps, cfg.dt, cfg.motion)
+        p = cfg.planning
+        increment = plan_increment(means, self.t0 * self.steps, p.dt, p.motion)
         state = np.stack([r.state for r in robots]) + increment
         hor = np.stack([r.horizon[:2] for r in robots])
         target = np.stack([r.goal if r.path is None else r.path[r.waypoint] for r in robots])
@@ -271,15 +272,18 @@ class Simulator(World):
             hor,
             target,
             state,
-            v_target=cfg.v_target,
-            dt=cfg.dt,
-            horizon_speed=cfg.horizon_speed,
-            leash=cfg.horizon_leash,
-            horizon_s=cfg.horizon,
+            v_target=cfg.robots.v_target,
+            dt=cfg.planning.dt,
+            horizon_speed=cfg.planning.horizon_speed,
+            leash=cfg.planning.horizon_leash,
+            horizon_s=cfg.planning.horizon,
         )
-        self.guard.check(self.time + cfg.dt, [r.rid for r in robots], state, means, cfg.v_target)
-        tol = np.array([r.radius for r in robots]) if cfg.arrive_tol is None else cfg.arrive_tol
-        k = cfg.arrive_variable  # 0: the robot's state; else its planned variable k
+        rids = [r.rid for r in robots]
+        self.guard.check(self.time + p.dt, rids, state, means, cfg.robots.v_target)
+        tol = cfg.robots.arrive_tol
+        if tol is None:
+            tol = np.array([r.radius for r in robots])
+        k = cfg.robots.arrive_variable  # 0: the robot's state; else its planned variable k
         where = state if k == 0 else means[:, k]
         arrived = at_goal(where, np.stack([r.goal for r in robots]), tol)
         keep = []
@@ -287,12 +291,13 @@ class Simulator(World):
             r.state = state[i]
             r.horizon = new_hor[i]
             if r.path is not None and r.waypoint < len(r.path) - 1:
-                if np.linalg.norm(r.path[r.waypoint] - r.horizon[:2]) < cfg.waypoint_threshold:
+                gap = np.linalg.norm(r.path[r.waypoint] - r.horizon[:2])
+                if gap < cfg.tracking.waypoint_threshold:
                     r.waypoint += 1
             if not r.arrived and arrived[i]:
                 r.arrived = True
-                r.arrived_at = round(self.time + cfg.dt, 9)
-            if r.arrived and cfg.despawn:
+                r.arrived_at = round(self.time + cfg.planning.dt, 9)
+            if r.arrived and cfg.robots.despawn:
                 self.finished.append(r)
             else:
                 keep.append(r)

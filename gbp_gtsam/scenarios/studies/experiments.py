@@ -147,7 +147,7 @@ def _frozen_case(scenario: Any, spec: Mapping[str, Any]) -> dict[str, Any]:
         runner.step()
     sim = runner.sim
     pos = np.stack([r.state[:2] for r in sim.robots])
-    near = np.linalg.norm(pos[:, None] - pos[None], axis=2) < sim.cfg.r_comms
+    near = np.linalg.norm(pos[:, None] - pos[None], axis=2) < sim.cfg.planning.r_comms
     run = run_frozen(sim, int(spec["iterations"]), **dict(spec.get("settings") or {}))
     return {
         "robots": len(sim.robots),
