@@ -34,7 +34,6 @@ MOVED: dict[str, str] = {
     "gbp_gtsam.scenarios.planners.rrt_star": "gbp_gtsam.scenarios.world.planners.rrt_star",
     "gbp_gtsam.scenarios.planners.straight": "gbp_gtsam.scenarios.world.planners.straight",
     "gbp_gtsam.scenarios.planner_config": "gbp_gtsam.scenarios.planning.config",
-    "gbp_gtsam.scenarios.kinds": "gbp_gtsam.scenarios.planning.kinds",
     "gbp_gtsam.scenarios.robots": "gbp_gtsam.scenarios.planning.robots",
     "gbp_gtsam.scenarios.links": "gbp_gtsam.scenarios.planning.links",
     "gbp_gtsam.scenarios.team_engine": "gbp_gtsam.scenarios.planning.batched",

@@ -51,10 +51,12 @@ class CoordinatedSimulator(Simulator):
         """Per robot (slot order) its command for this timestep."""
         robots = self.robots
         nb: dict[int, list[Neighbour]] = {r.rid: [] for r in robots}
-        mult = self.cfg.planning.safety_multiplier
-        for a, b, up in zip(links.a, links.b, links.up, strict=True):
+        term = self.model.pairs[0]  # the inter-robot factor (check_supported)
+        radii = np.array([r.radius for r in robots])
+        reach = term.pair_params(radii[links.a], radii[links.b])[str(term.reach)]
+        for a, b, up, d_safe in zip(links.a, links.b, links.up, reach, strict=True):
             ra, rb = robots[int(a)], robots[int(b)]
-            ds = float(self.inter.safety_distance(ra.radius, rb.radius, mult))
+            ds = float(d_safe)
             # a copy created while its link is down first looks where the other robot is
             # (the batched planner's rule); a kept copy ignores it
             seen = None if up else np.array(rb.mean[1:], dtype=float)

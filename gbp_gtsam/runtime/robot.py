@@ -23,19 +23,17 @@ the batched engine. Units: m, s, m/s.
 
 from __future__ import annotations
 
+import functools
+import operator
 from dataclasses import dataclass
 
 import numpy as np
 
-from gbp_gtsam.factors import (
-    DistanceField,
-    DynamicsFactor,
-    InterRobotFactor,
-    ObstacleFactor,
-)
+from gbp_gtsam.factors import DistanceField, FactorKind
 from gbp_gtsam.gaussian import PIVOT_TOL, chol_solve
 from gbp_gtsam.scenarios.planning.config import PlannerConfig
-from gbp_gtsam.scenarios.planning.robots import horizon_timesteps, step_dts
+from gbp_gtsam.scenarios.planning.horizon import UNARY, HorizonModel, HorizonTerm, variables
+from gbp_gtsam.scenarios.planning.robots import step_dts
 
 Array = np.ndarray
 
@@ -130,7 +128,13 @@ def schur_to(P: Array, q: Array, inc_lam: Array, inc_eta: Array, s: int) -> tupl
 
 
 class RobotPlanner:
-    """One robot's planner state and passes (no transport: see :mod:`.node`).
+    """One robot's planner state and passes (no transport: see :mod:`.local`).
+
+    Its graph is the configuration's
+    :class:`~gbp_gtsam.scenarios.planning.horizon.HorizonModel`: the anchored chain, its own
+    terms (obstacle, tracking, a user's unary or steps factors) and its copies of the
+    inter-robot factor toward its neighbours (a user's ``pairs`` factors are refused, see
+    :func:`check_supported`).
 
     Args:
         cfg: the planner's parameters (``damping`` must be 0).
@@ -148,34 +152,32 @@ class RobotPlanner:
     ) -> None:
         check_supported(cfg)
         self.cfg, self.rid, self.radius = cfg, int(rid), float(radius)
-        t0, steps = horizon_timesteps(cfg.robots.radius, cfg.robots.v_target, cfg.planning.horizon)
+        self.path = None if path is None else np.asarray(path, dtype=float)
+        t0, steps = cfg.timesteps()
         self.K = K = int(steps.size)
         self.dts = step_dts(t0, steps)
         self.internal, self.external = cfg.planning.passes()
-        self.inter = InterRobotFactor(sigma=cfg.planning.sigma_inter_robot)
-        self.obstacle = (
-            ObstacleFactor(
-                field,
-                d_o=cfg.planning.obstacle_distance,
-                sigma=cfg.planning.sigma_obstacle,
-                offset=cfg.robots.radius if cfg.planning.obstacle_from == "edge" else 0.0,
-            )
-            if field is not None and K > 2
-            else None
-        )
-        self.tracking = None
-        if cfg.run.mode == "pt" and K > 2:
-            if path is None:
-                raise ValueError(f"robot {rid}: mode 'pt' needs a global path")
-            self.tracking = cfg.tracking_factor([np.asarray(path, dtype=float)])
+        self.model = HorizonModel.from_config(cfg, field)
+        # the inter-robot factor: the only pairs term (check_supported), its reach param
+        # (d_safe) given per neighbour by the coordinator
+        self.pair_term = self.model.pairs[0]
+        self.inter = self.pair_term.kind
+        self.segments = np.zeros(K, dtype=np.int64)
+        self.own: list[tuple[HorizonTerm, FactorKind, Array]] = []
+        for term in self.model.own:
+            ks = variables(term.on, K)
+            if not ks.size:
+                continue
+            try:
+                self.own.append((term, term.bind([self]), ks))
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"robot {rid}: term {term.name!r}: {exc}") from None
         zero = np.zeros((K - 1, 4))
-        dynamics = DynamicsFactor(sigma=cfg.planning.sigma_dynamics)
-        dyn = dynamics.linearize((zero, zero), {"dt": self.dts})
+        dyn = self.model.dynamics.linearize((zero, zero), {"dt": self.dts})
         self.dyn_P = np.asarray(dyn.lam)  # (K-1, 8, 8), linear: fixed
         self.dyn_q = np.zeros((K - 1, 8))
         self.lam_p = 1.0 / cfg.planning.sigma_pose**2
         self.mean = np.zeros((K, 4))
-        self.segments = np.zeros(K, dtype=np.int64)
         self.iterations = 0
         self.links: dict[int, _Link] = {}
         self.fresh = True
@@ -185,15 +187,14 @@ class RobotPlanner:
     def reset(self) -> None:
         """Forget every message (a new or restarted robot)."""
         K = self.K
-        self.dyn = [
-            np.zeros((K - 1, 4, 4)),
-            np.zeros((K - 1, 4)),
-            np.zeros((K - 1, 4, 4)),
-            np.zeros((K - 1, 4)),
-        ]  # to k, to k+1
-        u = max(K - 2, 0)
-        self.obs = (np.zeros((u, 4, 4)), np.zeros((u, 4)))
-        self.trk = (np.zeros((u, 4, 4)), np.zeros((u, 4)))
+        self.dyn = _zero_step_messages(K - 1)  # to k, to k+1
+        #: per own term, its messages: unary (lam, eta) on its variables; steps the four
+        #: of the dynamics' layout (to k, to k+1)
+        self.msgs: list[list[Array]] = [
+            _zero_step_messages(ks.size) if not term.unary
+            else [np.zeros((ks.size, 4, 4)), np.zeros((ks.size, 4))]
+            for term, _, ks in self.own
+        ]
         self.links = {}
         self.targets = np.zeros((2, 4))
         self.bel_lam = np.zeros((K, 4, 4))
@@ -285,31 +286,32 @@ class RobotPlanner:
 
     # -- factor updates ------------------------------------------------------------------
     def _own(self) -> None:
-        """Dynamics, obstacle and tracking messages from the same beliefs."""
-        K = self.K
-        young = self.iterations < self.cfg.tracking.tracking_delay
-        if self.tracking is not None:  # the batched planner counts passes in mode pt only
+        """The dynamics and the own terms' messages from the same beliefs (a delayed term
+        stays off while the robot is younger than its delay)."""
+        iterations = self.iterations
+        if self.model.delayed:  # the batched planner counts passes with a delayed term only
             self.iterations += 1
         dyn = self._dynamics_messages()
-        if self.obstacle is not None:
-            x = self.mean[1 : K - 1]
-            lin = self.obstacle.linearize([x], {})
+        for j, (term, kind, ks) in enumerate(self.own):
+            if term.delay is not None and iterations < term.delay:
+                continue  # (its messages stay what they were: zero for a new robot)
+            params = term.instance_params([self], ks)
+            if term.unary:
+                xs = [self.mean[ks]]
+            else:
+                xs = [self.mean[ks], self.mean[ks + 1]]
+            state = kind.advance(xs, params)
+            if state is not None:
+                params = {**params, **state}
+                term.keep([self], params)
+            lin = kind.linearize(xs, params)
             act = np.asarray(lin.active, bool)
-            self.obs = (
-                np.where(act[:, None, None], lin.lam, 0.0),
-                np.where(act[:, None], lin.eta, 0.0),
-            )
-        if self.tracking is not None and not young:
-            x = self.mean[1 : K - 1]
-            params = {"path": np.zeros(K - 2, np.int64), "segment": self.segments[1 : K - 1]}
-            params = self.tracking.advance([x], params)
-            self.segments[1 : K - 1] = params["segment"]
-            lin = self.tracking.linearize([x], params)
-            act = np.asarray(lin.active, bool)
-            self.trk = (
-                np.where(act[:, None, None], lin.lam, 0.0),
-                np.where(act[:, None], lin.eta, 0.0),
-            )
+            lam = np.where(act[:, None, None], lin.lam, 0.0)
+            eta = np.where(act[:, None], lin.eta, 0.0)
+            if term.unary:
+                self.msgs[j] = [lam, eta]
+            else:
+                self.msgs[j] = self._step_messages(lam, eta, self.msgs[j], ks)
         self.dyn = dyn
 
     def _dynamics(self) -> None:
@@ -318,11 +320,16 @@ class RobotPlanner:
     def _dynamics_messages(self) -> list[Array]:
         if self.K < 2:
             return self.dyn
-        l0, e0, l1, e1 = self.dyn
-        inc0 = (self.bel_lam[:-1] - l0, self.bel_eta[:-1] - e0)  # from variable k
-        inc1 = (self.bel_lam[1:] - l1, self.bel_eta[1:] - e1)  # from variable k+1
-        n0 = schur_to(self.dyn_P, self.dyn_q, *inc1, s=0)
-        n1 = schur_to(self.dyn_P, self.dyn_q, *inc0, s=1)
+        return self._step_messages(self.dyn_P, self.dyn_q, self.dyn, np.arange(self.K - 1))
+
+    def _step_messages(self, P: Array, q: Array, msgs: list[Array], ks: Array) -> list[Array]:
+        """Messages of binary factors on ``(k, k+1)`` for ``ks`` (potentials ``P``
+        ``(B, 8, 8)``, ``q`` ``(B, 8)``) from the beliefs minus their own last ``msgs``."""
+        l0, e0, l1, e1 = msgs
+        inc0 = (self.bel_lam[ks] - l0, self.bel_eta[ks] - e0)  # from variable k
+        inc1 = (self.bel_lam[ks + 1] - l1, self.bel_eta[ks + 1] - e1)  # from variable k+1
+        n0 = schur_to(P, q, *inc1, s=0)
+        n1 = schur_to(P, q, *inc0, s=1)
         return [n0[0], n0[1], n1[0], n1[1]]
 
     def _inter(self) -> None:
@@ -336,7 +343,7 @@ class RobotPlanner:
         xa = np.tile(self.mean[1:], (len(lk), 1))
         xb = np.concatenate([ln.seen for ln in lk])
         ds = np.repeat([ln.d_safe for ln in lk], m)
-        lin = self.inter.linearize([xa, xb], {"d_safe": ds})
+        lin = self.inter.linearize([xa, xb], {str(self.pair_term.reach): ds})
         act = np.asarray(lin.active, bool)
         lam = np.zeros((act.size, 4, 4))
         eta = np.zeros((act.size, 4))
@@ -364,9 +371,18 @@ class RobotPlanner:
             eta[:-1] += self.dyn[1]
             lam[1:] += self.dyn[2]
             eta[1:] += self.dyn[3]
-        if K > 2:
-            lam[1:-1] += self.obs[0] + self.trk[0]
-            eta[1:-1] += self.obs[1] + self.trk[1]
+        for on in UNARY:  # the unary terms of a placement summed first, then added
+            msgs = [m for (t, _, _), m in zip(self.own, self.msgs, strict=True) if t.on == on]
+            if msgs:
+                idx = variables(on, K)
+                lam[idx] += functools.reduce(operator.add, [m[0] for m in msgs])
+                eta[idx] += functools.reduce(operator.add, [m[1] for m in msgs])
+        for (term, _, ks), m in zip(self.own, self.msgs, strict=True):
+            if not term.unary:  # steps: to k, to k+1
+                lam[ks] += m[0]
+                eta[ks] += m[1]
+                lam[ks + 1] += m[2]
+                eta[ks + 1] += m[3]
         for ln in self.links.values():
             lam[1:] += ln.msg_lam
             eta[1:] += ln.msg_eta
@@ -375,6 +391,11 @@ class RobotPlanner:
         X, deficient = solve(lam, r[:, :, None], "hold", self.cfg.planning.rank_tolerance)
         step = np.where(deficient[:, None], 0.0, X[:, :, 0])
         self.mean = self.mean + step
+
+
+def _zero_step_messages(n: int) -> list[Array]:
+    """Zero messages of ``n`` binary step factors: to k ``(n, 4, 4)``, ``(n, 4)``, to k+1."""
+    return [np.zeros((n, 4, 4)), np.zeros((n, 4)), np.zeros((n, 4, 4)), np.zeros((n, 4))]
 
 
 def check_supported(cfg: PlannerConfig) -> None:
@@ -393,4 +414,11 @@ def check_supported(cfg: PlannerConfig) -> None:
     if cfg.run.solver != "gbp":
         raise ValueError(
             f"the networked runtime runs GBP; got PlannerConfig.run.solver={cfg.run.solver!r}"
+        )
+    pairs = [f for f in cfg.planning.factors if f.on == "pairs"]
+    if pairs:
+        raise ValueError(
+            f"planning.factors: {', '.join(repr(f.name) for f in pairs)} (on = 'pairs'): the "
+            "per-robot runtimes carry only the inter-robot factor over their radio links; "
+            "run robot-pair factors in-process (the batched planner, or solver = 'lm')"
         )

@@ -52,7 +52,7 @@ class RefRobot:
             self.factors[("pose", k)] = self._f([(rid, k)])
         for k in range(K - 1):
             self.factors[("dyn", k)] = self._f([(rid, k), (rid, k + 1)])
-        if sim.obstacle is not None:
+        if sim.model.term("obstacle") is not None:
             for k in range(1, K - 1):
                 self.factors[("obs", k)] = self._f([(rid, k)])
 
@@ -179,8 +179,14 @@ class ReferenceSimulator(Simulator):
                     f["inc"][s] = (me.bel_lam[k] - m[0], me.bel_eta[k] - m[1])
 
     def _update_factor(self, me: RefRobot, fid: tuple, f: dict) -> None:
-        kind = {"pose": self.pose, "dyn": self.dynamics, "obs": self.obstacle,
-                "ir": self.inter}[fid[0]]
+        model = self.model
+        obstacle, inter = model.term("obstacle"), model.term("inter_robot")
+        kind = {
+            "pose": model.anchor,
+            "dyn": model.dynamics,
+            "obs": obstacle.kind if obstacle is not None else None,
+            "ir": inter.kind,
+        }[fid[0]]
         if f["pot"] is None or not kind.linear:
             xs = []
             for rid, k in f["vars"]:
@@ -194,7 +200,7 @@ class ReferenceSimulator(Simulator):
                 ra = next(r for r in self.robots if r.rid == me.rid)
                 rb = next(r for r in self.robots if r.rid == fid[1])
                 mult = self.cfg.planning.safety_multiplier
-                ds = self.inter.safety_distance(ra.radius, rb.radius, mult)
+                ds = inter.kind.safety_distance(ra.radius, rb.radius, mult)
                 params = {"d_safe": np.array([float(ds)])}
             else:
                 params = {}

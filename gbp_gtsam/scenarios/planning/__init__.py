@@ -4,15 +4,16 @@ engine and the centralised joint LM graph)."""
 
 from gbp_gtsam.scenarios.planning.batched import TeamEngine
 from gbp_gtsam.scenarios.planning.config import PlannerConfig
+from gbp_gtsam.scenarios.planning.horizon import HorizonModel, HorizonTerm
 from gbp_gtsam.scenarios.planning.joint import joint_graph, means_from_values, solve_joint
-from gbp_gtsam.scenarios.planning.kinds import PlanningKinds
 from gbp_gtsam.scenarios.planning.links import Links, draw_radios, find_links
 from gbp_gtsam.scenarios.planning.robots import Robot, horizon_timesteps
 
 __all__ = [
     "Links",
     "PlannerConfig",
-    "PlanningKinds",
+    "HorizonModel",
+    "HorizonTerm",
     "Robot",
     "TeamEngine",
     "draw_radios",

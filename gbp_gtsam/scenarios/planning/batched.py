@@ -1,38 +1,51 @@
 """The batched GBP engine of a team's horizon graphs, kept and edited across timesteps.
 
 The planner's solve (scenario → robots → links → **engine** → means → motion → record).
-Every robot owns ``K`` horizon variables and its internal factors (two pose anchors,
-``K-1`` dynamics factors, optionally ``K-2`` obstacle and tracking factors). For every pair
-of robots within ``r_comms`` and every ``k = 1..K-1``, each robot owns a *directed copy*
-of the inter-robot factor ``(own_k, other_k)`` that only sends to its own variable; the
-message it receives from ``other_k`` is the other robot's belief minus the message of the
-twin copy, so the batch is exactly BP on the joint graph (one factor per pair per k). A
-link whose radios are not both on keeps its stale incoming message and its stale view of
-the other robot's mean (the linearisation point, :class:`~gbp_gtsam.factors.SeenInterRobot`).
+Every robot owns ``K`` horizon variables and the groups its
+:class:`~gbp_gtsam.scenarios.planning.horizon.HorizonModel` declares: the chain (two pose
+anchors, ``K-1`` dynamics factors) and its own terms (obstacle, tracking, a user's). For
+every pair of robots within ``r_comms``, every ``pairs`` term and every ``k = 1..K-1``,
+each robot owns a *directed copy* of the term's factor ``(own_k, other_k)`` that only
+sends to its own variable; the message it receives from ``other_k`` is the other robot's
+belief minus the message of the twin copy, so the batch is exactly BP on the joint graph
+(one factor per pair per k). A link whose radios are not both on keeps its stale incoming
+message and its stale view of the other robot's mean (the linearisation point,
+:class:`~gbp_gtsam.scenarios.planning.copies.SeenCopy`).
 
 All robots' factors run in one :class:`~gbp_gtsam.solvers.GBPEngine`, kept while the
-robots are the same: each timestep the anchors move and the inter-robot copies of pairs
-that came or went are redefined in their slots (a slot table with spare free slots); a
-spawn or despawn builds a new engine and carries surviving factors' messages over by
-factor identity. :meth:`TeamEngine.solve` runs one timestep's schedule (internal and
-external passes) on it.
+robots are the same: each timestep the anchors move and the copies of pairs that came or
+went are redefined in their slots (:mod:`~gbp_gtsam.scenarios.planning.slots`); a spawn or
+despawn builds a new engine and carries surviving factors' messages over by factor
+identity. :meth:`TeamEngine.solve` runs one timestep's schedule (internal and external
+passes) on it. Groups are laid out as: anchors, dynamics, the own terms, the ``pairs``
+terms (each in the model's order).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
-from gbp_gtsam.factors import TrackingFactor
+from gbp_gtsam.factors import FactorKind
 from gbp_gtsam.scenarios.planning.config import PlannerConfig
-from gbp_gtsam.scenarios.planning.kinds import PlanningKinds
+from gbp_gtsam.scenarios.planning.horizon import HorizonModel, HorizonTerm, variables
 from gbp_gtsam.scenarios.planning.links import Links
 from gbp_gtsam.scenarios.planning.robots import Robot
+from gbp_gtsam.scenarios.planning.slots import (
+    NearCopies,
+    copy_layout,
+    fit_slots,
+    fresh_slots,
+)
 from gbp_gtsam.solvers.engine import EngineOptions, GBPEngine, noise_levels
+from gbp_gtsam.solvers.engine.state import GroupState
 from gbp_gtsam.solvers.graph import FactorGroup, Variables
 
 Array = np.ndarray
+#: a snapshot of what every live up copy of a pairs group heard at the last external pass
+Heard = dict[str, Any]
 
 
 class TeamEngine:
@@ -40,24 +53,28 @@ class TeamEngine:
 
     Args:
         config: the planner's parameters.
-        kinds: the factor kinds (:class:`PlanningKinds`).
+        model: the robots' horizon graph (:class:`HorizonModel`).
         dts: ``(K-1,)`` s, the gaps between the horizon variables.
 
     Attributes:
         engine: the current :class:`GBPEngine` (None before the first solve).
-        tracking: the tracking factor of the current engine (mode ``pt``), or None.
+        kinds: per own term's name, the kind its group was built with (the tracking
+            factor holds the robots' paths).
     """
 
-    def __init__(self, config: PlannerConfig, kinds: PlanningKinds, dts: Array) -> None:
+    def __init__(self, config: PlannerConfig, model: HorizonModel, dts: Array) -> None:
         self.cfg = config
-        self.kinds = kinds
+        self.model = model
         self.dts = dts
         self.K = int(dts.size) + 1
         self.robots: Sequence[Robot] = []  # the robots of the current solve, slot order
         self.engine: GBPEngine | None = None
-        self.tracking: TrackingFactor | None = None
-        self._carry: dict | None = None
-        self._heard: dict | None = None  # receptions left for later (see _solve_gbp)
+        self.kinds: dict[str, FactorKind] = {}
+        n_own = len(model.own)
+        self._own_g = list(range(2, 2 + n_own))  # group indices of the own terms
+        self._pair_g = list(range(2 + n_own, 2 + n_own + len(model.pairs)))
+        self._carry: dict[str, Any] | None = None
+        self._heard: dict[int, Heard] = {}  # receptions left for later (see _solve_gbp)
         self._engine_rng = np.random.default_rng(0)  # unused: the planner's engine has no dropout
         self._dyn_block = self._dynamics_block()
         self._options = EngineOptions(
@@ -69,17 +86,20 @@ class TeamEngine:
     def solve(self, robots: Sequence[Robot], links: Links) -> Array:
         """One timestep's GBP for ``robots`` (slot order, their ``mean`` the start) linked
         by ``links``; returns the means ``(N, K, 4)``. New robots' ``mean`` is set to their
-        warm start (see :meth:`_warm_start`); every robot's ``iterations`` is counted."""
+        warm start (see :meth:`_warm_start`); every robot's ``iterations`` is counted, and
+        what the terms carry between timesteps (the tracking segments) is kept in them."""
         self.robots = robots
-        return self._solve_gbp(links)
+        means = self._solve_gbp(links)
+        eng = self.engine
+        assert eng is not None
+        for g, term in zip(self._own_g, self.model.own, strict=True):
+            term.keep(robots, eng.group_params(g))
+        return means
 
-    def segments(self) -> Array | None:
-        """The tracking factors' segments ``(N, K-2)`` the last solve ended with (mode
-        ``pt``), or None."""
-        if self.cfg.run.mode != "pt" or self.engine is None or self.K <= 2:
-            return None
-        seg = self.engine.group_params("tracking")["segment"]
-        return np.asarray(seg).reshape(len(self.robots), self.K - 2)
+    @property
+    def tracking(self) -> FactorKind | None:
+        """The kind of the ``tracking`` term's group in the current engine, or None."""
+        return self.kinds.get("tracking")
 
     def _dynamics_block(self) -> tuple[Array, Array, list[Array]]:
         """One robot's dynamics potentials ``(8, 8, K-1)`` (and their noise levels): the
@@ -88,7 +108,7 @@ class TeamEngine:
         if K < 2:
             return np.zeros((8, 8, 0)), np.zeros((8, 0)), [np.zeros(0), np.zeros(0)]
         zero = np.zeros((K - 1, 4))
-        lin = self.kinds.dynamics.linearize((zero, zero), {"dt": self.dts})
+        lin = self.model.dynamics.linearize((zero, zero), {"dt": self.dts})
         lam = np.ascontiguousarray(np.moveaxis(lin.lam, 0, -1))
         eta = np.zeros((8, K - 1))  # J x0 - e(x0) = 0 for e = J x
         noise = noise_levels(lam, (4, 4))
@@ -101,15 +121,15 @@ class TeamEngine:
             1, np.tile(lam, (1, 1, N)), np.tile(eta, (1, N)), [np.tile(x, N) for x in noise]
         )
 
+    # -- the engine of a timestep ---------------------------------------------------------
     def _build(self, links: Links) -> tuple[GBPEngine, Links]:
         """The engine for the current robots and links, messages carried over, and the
-        links as laid out in its inter-robot group (see :meth:`_slots`).
+        links as laid out in its slot table (:mod:`~gbp_gtsam.scenarios.planning.slots`).
 
         While the robots are the same (no spawn, no despawn) the previous engine is
-        kept: its anchors move, and the inter-robot copies of pairs that came or went
-        are redefined in place (every other copy keeps its messages where they are).
-        Otherwise a new engine is built and every surviving factor's messages are
-        copied over.
+        kept: its anchors move, and the copies of pairs that came or went are redefined
+        in place (every other copy keeps its messages where they are). Otherwise a new
+        engine is built and every surviving factor's messages are copied over.
         """
         K, N = self.K, len(self.robots)
         rid = np.array([r.rid for r in self.robots], dtype=np.int64)
@@ -120,143 +140,98 @@ class TeamEngine:
         ).reshape(2 * N, 4)
         old = self._carry
         same = old is not None and np.array_equal(old["rid"], rid)
-        table = self._refit(old["engine"], links, means) if same else None
+        table = self._refit(old["engine"], links, means) if old is not None and same else None
         if table is not None:
+            assert old is not None
             eng = old["engine"]
         else:
-            table = self._slots(links)
-            inter = self._inter_group(table, means)
-            if same:  # the same robots: only the inter-robot group is rebuilt
+            table = fresh_slots(links)
+            pairs = [self._pair_group(j, table, means) for j in range(len(self._pair_g))]
+            if old is not None and same:  # the same robots: only the pairs groups are rebuilt
                 eng = old["engine"]
-                old_gs, arrays = eng.replace_group(len(eng.groups) - 1, inter)
-                self._carry_links(eng, table, old_gs, arrays[0], old["table"].code)
+                for g, group in zip(self._pair_g, pairs, strict=True):
+                    old_gs, arrays = eng.replace_group(g, group)
+                    self._carry_links(eng, g, table, old_gs, arrays[0], old["table"].code)
             else:
-                eng = self._new_engine(means, targets, inter)
+                eng = self._new_engine(means, targets, pairs)
                 self._carry_robots(eng, rid)
                 if self.cfg.planning.warm_start:
                     self._warm_start(eng, rid)
-                gi = eng.groups[-1]
-                gi.sent[:] = False  # new copies hold no message yet and start silent
-                gi.active[:] = False
+                for g in self._pair_g:
+                    gi = eng.groups[g]
+                    gi.sent[:] = False  # new copies hold no message yet and start silent
+                    gi.active[:] = False
                 if old is not None:
                     o = old["engine"]
                     arrays = (o.classes[0].msg, o.classes[0].inc)
-                    self._carry_links(eng, table, o.groups[-1], arrays, old["table"].code)
+                    for g in self._pair_g:
+                        self._carry_links(eng, g, table, o.groups[g], arrays, old["table"].code)
         edited = None
         if same:
             eng.set_means(np.arange(N * K), means)
             eng.set_group_params("pose", target=targets)
-            edited = [0, len(eng.groups) - 1]  # the anchors' and the inter-robot messages
+            edited = [0, *self._pair_g]  # the anchors' and the copies' messages
         # a copy whose link is down sees the other robot where it last heard of it
-        eng.set_group_params("inter_robot", stale=np.repeat(~table.up, K - 1))
+        for g in self._pair_g:
+            eng.set_group_params(g, stale=np.repeat(~table.up, K - 1))
         self._reset_anchors(eng)
         eng.refresh_beliefs(means=False, groups=edited)
         self._carry = {"engine": eng, "rid": rid, "table": table}
         return eng, table
 
-    def _slots(self, links: Links) -> Links:
-        """A fresh slot table for ``links``: one slot per ordered pair, then spare free
-        slots (code -1, link up, its own twin) for pairs that come later."""
-        P = links.a.size
-        spare = P // 8 + 8
-        free = np.arange(P, P + spare)
-        z = np.zeros(spare, dtype=np.int64)
-        return Links(
-            np.concatenate([links.a, z]),
-            np.concatenate([links.b, z]),
-            np.concatenate([links.code, z - 1]),
-            np.concatenate([links.twin, free]),
-            np.concatenate([links.up, np.ones(spare, bool)]),
-        )
-
-    def _slot_rows(self, table: Links, slots: Array, means: Array) -> dict:
-        """The inter-robot copies of ``slots`` of ``table``: their rows and definitions
-        (a free slot's copies send nothing and echo themselves)."""
-        K = self.K
-        m = K - 1
-        ks = np.arange(1, K)
-        alive = np.repeat(table.code[slots] >= 0, m)
-        rows = (slots[:, None] * m + ks - 1).ravel()
-        var = np.stack(
-            [table.a[slots, None] * K + ks, table.b[slots, None] * K + ks], axis=-1
-        ).reshape(-1, 2)
-        twin_rows = (table.twin[slots, None] * m + ks - 1).ravel()
-        echo = np.stack([rows * 2, np.where(alive, twin_rows * 2, rows * 2 + 1)], axis=-1)
-        send = np.zeros((rows.size, 2), dtype=bool)
-        send[:, 0] = alive
+    def _slot_rows(self, j: int, table: Links, slots: Array, means: Array) -> dict[str, Any]:
+        """The copies of pairs term ``j`` in ``slots`` of ``table``: their rows and
+        definitions (a free slot's copies send nothing and echo themselves)."""
+        m = self.K - 1
+        d = copy_layout(table, slots, self.K)
         radii = np.array([r.radius for r in self.robots])
-        d_safe = self.kinds.inter.safety_distance(
-            radii[table.a[slots]], radii[table.b[slots]], self.cfg.planning.safety_multiplier
-        )
-        return {
-            "rows": rows,
-            "var": var,
-            "send": send,
-            "echo": echo,
-            "params": {
-                "d_safe": np.repeat(d_safe, m),
-                "stale": np.zeros(rows.size, dtype=bool),
-                "seen": np.take(means, var[:, 1], 0),
-            },
+        own = self.model.pairs[j].pair_params(radii[table.a[slots]], radii[table.b[slots]])
+        d["params"] = {
+            **{k: np.repeat(v, m, axis=0) for k, v in own.items()},
+            "stale": np.zeros(d["rows"].size, dtype=bool),
+            "seen": np.take(means, d["var"][:, 1], 0),
         }
+        return d
 
     def _refit(self, eng: GBPEngine, links: Links, means: Array) -> Links | None:
-        """Fit ``links`` into the kept engine's slots: pairs that stay keep theirs, pairs
-        that went free theirs, new pairs take free ones. Returns the new table, or None
-        when the free slots do not suffice (or far outnumber the pairs: time to compact)."""
-        old = self._carry["table"]
-        n_slots = old.code.size
-        alive = old.code >= 0
-        order = np.argsort(old.code)
-        sc = old.code[order]
-        pos = np.minimum(np.searchsorted(sc, links.code), n_slots - 1)
-        found = sc[pos] == links.code if n_slots else np.zeros(links.code.size, bool)
-        slot = np.where(found, order[pos], -1) if n_slots else np.full(links.code.size, -1)
-        gone = alive.copy()
-        gone[slot[found]] = False  # alive slots of pairs that are no longer linked
-        free = np.flatnonzero(~alive | gone)
-        new = np.flatnonzero(~found)
-        if new.size > free.size or free.size - new.size > max(64, links.a.size):
+        """Fit ``links`` into the kept engine's slots (:func:`fit_slots`) and redefine the
+        copies of the slots that changed. Returns the new table, or None when the free
+        slots do not suffice (or far outnumber the pairs: time to compact)."""
+        assert self._carry is not None
+        fit = fit_slots(self._carry["table"], links)
+        if fit is None:
             return None
-        slot[new] = free[: new.size]
-        code = np.full(n_slots, -1, dtype=np.int64)
-        code[slot] = links.code
-        a, b = old.a.copy(), old.b.copy()
-        a[slot], b[slot] = links.a, links.b
-        twin = np.arange(n_slots)
-        twin[slot] = slot[links.twin]
-        up = np.ones(n_slots, dtype=bool)
-        up[slot] = links.up
-        table = Links(a, b, code, twin, up)
-        gi = eng.groups[-1]
+        table = fit.table
         # a kept copy whose link is now down uses what it heard last (formed now where
         # that was left for later at the last external pass)
         m = self.K - 1
-        stale = slot[np.flatnonzero(found & ~links.up)]
-        if stale.size:
-            rows = (stale[:, None] * m + np.arange(m)).ravel()
-            cl = eng.classes[0]
-            self._keep_received(eng, gi, cl.msg, cl.inc, rows, rows)
-        redo = np.concatenate([np.flatnonzero(gone), slot[new]])
+        stale = fit.slot[np.flatnonzero(fit.found & ~links.up)]
+        cl = eng.classes[0]
+        for g in self._pair_g:
+            if stale.size:
+                rows = (stale[:, None] * m + np.arange(m)).ravel()
+                self._keep_received(eng, g, eng.groups[g], cl.msg, cl.inc, rows, rows)
+        redo = fit.redo()
         if redo.size:
-            d = self._slot_rows(table, redo, means)
-            ir = len(eng.groups) - 1
-            eng.set_group_rows(ir, d["rows"], d["var"], d["send"], d["echo"], d["params"])
+            for j, g in enumerate(self._pair_g):
+                d = self._slot_rows(j, table, redo, means)
+                eng.set_group_rows(g, d["rows"], d["var"], d["send"], d["echo"], d["params"])
         return table
 
-    def _inter_group(self, table: Links, means: Array) -> FactorGroup:
-        """The inter-robot copies of a slot table (pair-major: copy ``p * (K-1) + k - 1``
-        of slot ``p``)."""
-        d = self._slot_rows(table, np.arange(table.code.size), means)
+    def _pair_group(self, j: int, table: Links, means: Array) -> FactorGroup:
+        """The copies of pairs term ``j`` over a slot table (pair-major: copy
+        ``p * (K-1) + k - 1`` of slot ``p``)."""
+        term = self.model.pairs[j]
+        d = self._slot_rows(j, table, np.arange(table.code.size), means)
         return FactorGroup(
-            "inter_robot",
+            term.name,
             (4, 4),
             d["var"],
-            kind=self.kinds.seen,
+            kind=term.copy(term.bind(self.robots)),
             params=d["params"],
             send=d["send"],
             echo=d["echo"],
-            damping=self.cfg.planning.inter_robot_damping,
+            damping=term.damping,
         )
 
     def _chain_groups(self, n: int, targets: Array) -> list[FactorGroup]:
@@ -270,53 +245,49 @@ class TeamEngine:
                 "pose",
                 (4,),
                 (base + np.array([0, K - 1])).reshape(-1, 1),
-                kind=self.kinds.pose,
+                kind=self.model.anchor,
                 params={"target": targets},
             ),
             FactorGroup(
                 "dynamics",
                 (4, 4),
                 np.stack([base + np.arange(K - 1), base + np.arange(1, K)], axis=-1).reshape(-1, 2),
-                kind=self.kinds.dynamics,
+                kind=self.model.dynamics,
                 params={"dt": np.tile(self.dts, n)},
             ),
         ]
 
-    def _new_engine(self, means: Array, targets: Array, inter: FactorGroup) -> GBPEngine:
-        """A fresh engine: variables, the robots' own groups, then ``inter`` (last)."""
+    def _own_group(self, term: HorizonTerm) -> FactorGroup:
+        """The instances of a robot's own term for every robot (robot-major)."""
+        K, N = self.K, len(self.robots)
+        ks = variables(term.on, K)
+        base = np.arange(N)[:, None] * K
+        if term.unary:
+            var, dims = (base + ks).reshape(-1, 1), (4,)
+        else:  # steps: (k, k + 1)
+            var, dims = np.stack([base + ks, base + ks + 1], axis=-1).reshape(-1, 2), (4, 4)
+        kind = term.bind(self.robots)
+        self.kinds[term.name] = kind
+        return FactorGroup(
+            term.name,
+            dims,
+            var,
+            kind=kind,
+            params=term.instance_params(self.robots, ks),
+            damping=term.damping,
+        )
+
+    def _new_engine(self, means: Array, targets: Array, pairs: list[FactorGroup]) -> GBPEngine:
+        """A fresh engine: variables, the robots' own groups, then the ``pairs`` groups."""
         K, N = self.K, len(self.robots)
         V = N * K
-        variables = Variables(np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), means)
-        base = np.arange(N)[:, None] * K
+        variables_ = Variables(
+            np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), means
+        )
         groups = self._chain_groups(N, targets)
-        if self.kinds.obstacle is not None:
-            groups.append(
-                FactorGroup(
-                    "obstacle",
-                    (4,),
-                    (base + np.arange(1, K - 1)).reshape(-1, 1),
-                    kind=self.kinds.obstacle,
-                    params={},
-                    damping=self.cfg.planning.obstacle_damping,
-                )
-            )
-        if self.cfg.run.mode == "pt" and K > 2:
-            tracking = self.cfg.tracking_factor([r.path for r in self.robots])
-            self.tracking = tracking
-            groups.append(
-                FactorGroup(
-                    "tracking",
-                    (4,),
-                    (base + np.arange(1, K - 1)).reshape(-1, 1),
-                    kind=tracking,
-                    params={
-                        "path": np.repeat(np.arange(N), K - 2),
-                        "segment": np.concatenate([r.segments[1 : K - 1] for r in self.robots]),
-                    },
-                )
-            )
-        groups.append(inter)
-        eng = GBPEngine(variables, groups, self._options, rng=self._engine_rng)
+        groups.extend(self._own_group(term) for term in self.model.own)
+        groups.extend(pairs)
+        eng = GBPEngine(variables_, groups, self._options, rng=self._engine_rng)
         self._load_linear(eng, N)
         return eng
 
@@ -326,9 +297,8 @@ class TeamEngine:
         if self._carry is None:
             return
         o = self._carry["engine"]
-        ir = len(eng.groups) - 1
         _, new_slot, old_slot = np.intersect1d(rid, self._carry["rid"], return_indices=True)
-        for g in range(1, ir):  # the groups between the anchors and the inter-robot copies
+        for g in (1, *self._own_g):  # the groups between the anchors and the copies
             per = eng.groups[g].g.size // max(len(rid), 1)
             j = np.arange(per)
             nr = (new_slot[:, None] * per + j).ravel()
@@ -383,16 +353,17 @@ class TeamEngine:
     def _carry_links(
         self,
         eng: GBPEngine,
+        g: int,
         links: Links,
-        ogi: object,
+        ogi: GroupState,
         arrays: tuple[Array, Array],
         old_code: Array,
     ) -> None:
-        """Copy the surviving inter-robot copies' state from the previous group ``ogi``
-        (its class arrays ``(msg, inc)``): messages of copies that hold one, incoming
-        messages of copies whose link is now down (an up copy receives before it sends),
-        the stale views, and which copies are silent (all new copies are)."""
-        gi = eng.groups[-1]
+        """Copy the surviving copies' state of pairs group ``g`` from the previous group
+        ``ogi`` (its class arrays ``(msg, inc)``): messages of copies that hold one,
+        incoming messages of copies whose link is now down (an up copy receives before it
+        sends), the stale views, and which copies are silent (all new copies are)."""
+        gi = eng.groups[g]
         gi.sent[:] = False
         gi.active[:] = False
         msg, inc = arrays
@@ -405,32 +376,41 @@ class TeamEngine:
         orow = (or_pair[:, None] * m + j).ravel()
         # slot 1 never sends, and a copy that has not sent holds a zero message
         held = ogi.sent[orow]
-        eng.set_messages(-1, 0, nr[held], np.take(msg, ogi.off[0] + orow[held], axis=1))
+        eng.set_messages(g, 0, nr[held], np.take(msg, ogi.off[0] + orow[held], axis=1))
         stale = ~np.repeat(links.up, m)[nr]
         if stale.any():
-            self._keep_received(eng, ogi, msg, inc, orow[stale], nr[stale])
+            self._keep_received(eng, g, ogi, msg, inc, orow[stale], nr[stale])
         gi.sent[nr] = ogi.sent[orow]
         gi.active[nr] = ogi.active[orow]
         gi.silent[nr] = ogi.silent[orow]
 
     def _keep_received(
-        self, eng: GBPEngine, ogi: object, msg: Array, inc: Array, old: Array, new: Array
+        self,
+        eng: GBPEngine,
+        g: int,
+        ogi: GroupState,
+        msg: Array,
+        inc: Array,
+        old: Array,
+        new: Array,
     ) -> None:
-        """Copies ``new`` of the engine's inter-robot group keep what copies ``old`` of
-        ``ogi`` last received (see :meth:`_received`): a down link uses it stale."""
-        x, seen = self._received(ogi, msg, inc, old)
-        eng.set_incoming("inter_robot", 1, new, x)
-        eng.set_group_params("inter_robot", new, seen=seen)
+        """Copies ``new`` of pairs group ``g`` keep what copies ``old`` of ``ogi`` last
+        received (see :meth:`_received`): a down link uses it stale."""
+        x, seen = self._received(g, ogi, msg, inc, old)
+        eng.set_incoming(g, 1, new, x)
+        eng.set_group_params(g, new, seen=seen)
 
-    def _received(self, ogi: object, msg: Array, inc: Array, rows: Array) -> tuple[Array, Array]:
-        """What copies ``rows`` of the previous inter-robot group ``ogi`` last received:
-        incoming messages ``(T + d, n)`` and views of the other robot ``(n, 4)``, those
-        left for later at the last external pass (see ``_solve_gbp``) formed now from
+    def _received(
+        self, g: int, ogi: GroupState, msg: Array, inc: Array, rows: Array
+    ) -> tuple[Array, Array]:
+        """What copies ``rows`` of the previous pairs group ``ogi`` (group ``g``) last
+        received: incoming messages ``(T + d, n)`` and views of the other robot ``(n, 4)``,
+        those left for later at the last external pass (see ``_solve_gbp``) formed now from
         its snapshot (the twin's message has not changed since: only internal passes
         followed)."""
         x = np.take(inc, ogi.off[1] + rows, axis=1)
         seen = np.take(ogi.params["seen"], rows, axis=0)
-        heard = self._heard
+        heard = self._heard.get(g)
         if heard is not None and heard["group"] is ogi:
             late = np.flatnonzero(heard["lazy"][rows])
             if late.size:
@@ -445,22 +425,28 @@ class TeamEngine:
                 seen[up] = np.take(heard["mean"], ogi.g.var[rows[up], 1], axis=1).T
         return x, seen
 
-    @property
-    def inter_robot_copies(self) -> int:
-        """How many inter-robot factor copies the current engine holds (one per ordered
-        pair of linked robots per horizon step; free slots not counted)."""
+    def copies(self, name: str = "inter_robot") -> int:
+        """How many copies of the pairs term ``name`` the current engine holds (one per
+        ordered pair of linked robots per horizon step; free slots not counted)."""
         if self.engine is None:
             return 0
-        return int(self.engine.groups[-1].g.send[:, 0].sum())
+        return int(self.engine.group(name).g.send[:, 0].sum())
 
-    def received(self) -> tuple[Array, Array]:
-        """Per inter-robot copy of the current engine, what it last received: incoming
-        messages ``(T + d, n)`` (packed precision rows, then information rows) and its
-        view of the other robot ``(n, 4)``. A copy's link uses these while it is down."""
+    @property
+    def inter_robot_copies(self) -> int:
+        """:meth:`copies` of the inter-robot factor."""
+        return self.copies("inter_robot")
+
+    def received(self, name: str = "inter_robot") -> tuple[Array, Array]:
+        """Per copy of the pairs term ``name`` in the current engine, what it last received:
+        incoming messages ``(T + d, n)`` (packed precision rows, then information rows) and
+        its view of the other robot ``(n, 4)``. A copy's link uses these while it is down."""
         eng = self.engine
-        gi = eng.groups[-1]
+        assert eng is not None
+        g = eng.group_index(name)
+        gi = eng.groups[g]
         cl = eng.classes[0]
-        return self._received(gi, cl.msg, cl.inc, np.arange(gi.g.size))
+        return self._received(g, gi, cl.msg, cl.inc, np.arange(gi.g.size))
 
     def _reset_anchors(self, eng: GBPEngine) -> None:
         """Pose anchors' potentials and messages at their new targets (a unary message
@@ -482,10 +468,11 @@ class TeamEngine:
     def _solve_gbp(self, links: Links) -> Array:
         """Run the schedule on the batched engine; returns means ``(N, K, 4)``.
 
-        In an external pass only the *candidate* inter-robot copies update: those
-        whose robots are within ``d_safe`` (checked here straight from the positions,
-        with a hair of margin; the kind's own skip test then decides exactly) and
-        those that still hold a non-zero message (which a skipped factor clears).
+        In an external pass only the *candidate* copies of a pairs group update: for a
+        term with a reach (the inter-robot factor's ``d_safe``), those whose robots are
+        within it (checked here straight from the positions, with a hair of margin; the
+        kind's own skip test then decides exactly) and those that still hold a non-zero
+        message (which a skipped factor clears); for any other term every live copy.
         Every other copy is skipped and already sends zero, so it has nothing to do
         until the timestep's last external iteration, where every up link receives
         (its incoming message and its view of the other robot are brought up to date:
@@ -495,35 +482,33 @@ class TeamEngine:
         """
         eng, links = self._build(links)  # links: as laid out in the engine's slots
         self.engine = eng
-        ir = len(eng.groups) - 1
-        gi = eng.groups[ir]
-        P = gi.g.size
+        K = self.K
         cl = eng.classes[0]
-        down = ~np.repeat(links.up, self.K - 1)
+        P = eng.groups[self._pair_g[0]].g.size if self._pair_g else 0
+        down = ~np.repeat(links.up, K - 1)
         any_down = bool(down.any())
         refresh_map = None
         if any_down:
             refresh = np.ones(cl.target.size, dtype=bool)
-            refresh[gi.off[1] + np.flatnonzero(down)] = False
+            for g in self._pair_g:
+                refresh[eng.groups[g].off[1] + np.flatnonzero(down)] = False
             refresh_map = {0: refresh}
-        seen = eng.group_params(ir)["seen"]
-        twin = gi.g.echo[:, 1] // 2  # the copy whose message forms a copy's incoming one
-        self._heard = None  # (set at the last external pass)
-        reach2 = (eng.group_params(ir)["d_safe"] * (1.0 + 1e-9)) ** 2
-        reach2[~np.repeat(links.code >= 0, self.K - 1)] = -1.0  # free slots: never near
-        near = NearCopies(len(self.robots), self.K, links.a, links.b, reach2, ~links.up, seen)
-        cfg = self.cfg
-        internal, external = cfg.planning.passes()
+        near = self._near(eng, links)
+        self._heard = {}  # (set at the last external pass)
+        internal, external = self.cfg.planning.passes()
         # internal passes: the pose anchors' messages are their (fixed) potentials, set
         # by the carry-over, so they have nothing to recompute; gbpplanner's external
         # passes update the robots' own factors too (external_updates = "all")
         pose_off = {0: np.zeros(eng.groups[0].g.size, bool)}
         every = self.cfg.planning.external_updates == "all"
+        first_pair = 2 + len(self._own_g)
         none_int = (
-            pose_off if every else {g: np.zeros(eng.groups[g].g.size, bool) for g in range(ir)}
+            pose_off
+            if every
+            else {g: np.zeros(eng.groups[g].g.size, bool) for g in range(first_pair)}
         )
-        none_ext = {**pose_off, ir: np.zeros(P, bool)}
-        delayed = self._tracking_delayed(eng)
+        none_ext = {**pose_off, **{g: np.zeros(P, bool) for g in self._pair_g}}
+        delayed = self._delayed(eng)
         freeze = down if self.cfg.planning.down_link == "freeze" and any_down else None
         last_ext = int(np.flatnonzero(external)[-1]) if np.any(external) else -1
         for it, (run_i, run_e) in enumerate(zip(internal, external, strict=True)):
@@ -531,20 +516,18 @@ class TeamEngine:
                 eng.iterate(update={**none_ext, **delayed()}, means=False)
             if not run_e:
                 continue
-            mean = cl.mean
+            mean = cl.mean  # (read here: the means of the internal passes are solved now)
             own = {**none_int, **delayed()} if every else none_int
             if P == 0:
-                eng.iterate(update={**own, ir: gi.sent.copy()}, receive_all=True)
+                sent = {g: eng.groups[g].sent.copy() for g in self._pair_g}
+                eng.iterate(update={**own, **sent}, receive_all=True)
                 continue
-            cand = gi.sent.copy()
-            cand[near.within(mean)] = True
-            if freeze is not None:  # gbpplanner: a factor across a down link does not update
-                cand &= ~freeze
+            cand = self._candidates(eng, mean, near, freeze)
             last = it == last_ext
             if last:
-                self._heard = self._last_receptions(eng, cand, down, twin, refresh_map)
+                self._last_receptions(eng, cand, down, refresh_map)
             eng.iterate(
-                update={**own, ir: cand},
+                update={**own, **cand},
                 refresh=refresh_map,
                 receive_all=last,
                 means=False,
@@ -553,102 +536,104 @@ class TeamEngine:
         if delayed.passes:
             for r in self.robots:
                 r.iterations += delayed.passes
-        return cl.mean.T.reshape(len(self.robots), self.K, 4).copy()
+        return cl.mean.T.reshape(len(self.robots), K, 4).copy()
+
+    def _near(self, eng: GBPEngine, links: Links) -> dict[int, NearCopies]:
+        """Per pairs group of a term with a reach, its copies' proximity test."""
+        out = {}
+        for g, term in zip(self._pair_g, self.model.pairs, strict=True):
+            if term.reach is None:
+                continue
+            params = eng.group_params(g)
+            reach2 = (params[term.reach] * (1.0 + 1e-9)) ** 2
+            reach2[~np.repeat(links.code >= 0, self.K - 1)] = -1.0  # free slots: never near
+            out[g] = NearCopies(
+                len(self.robots), self.K, links.a, links.b, reach2, ~links.up, params["seen"]
+            )
+        return out
+
+    def _candidates(
+        self, eng: GBPEngine, mean: Array, near: dict[int, NearCopies], freeze: Array | None
+    ) -> dict[int, Array]:
+        """Per pairs group, the copies that update in this external pass at means ``mean``
+        ``(4, V)`` (see :meth:`_solve_gbp`)."""
+        out = {}
+        for g in self._pair_g:
+            gi = eng.groups[g]
+            if g in near:
+                cand = gi.sent.copy()
+                cand[near[g].within(mean)] = True
+            else:
+                cand = gi.g.send[:, 0].copy()  # every live copy
+            if freeze is not None:  # gbpplanner: a factor across a down link does not update
+                cand &= ~freeze
+            out[g] = cand
+        return out
 
     def _last_receptions(
-        self, eng: GBPEngine, cand: Array, down: Array, twin: Array, refresh_map: dict | None
-    ) -> dict:
+        self, eng: GBPEngine, cand: dict[int, Array], down: Array, refresh_map: dict | None
+    ) -> None:
         """Before the timestep's last external pass, in which every up link receives: a
         non-candidate copy's reception is used only if its link goes down, so it is left
-        for then (:meth:`_received`) from a snapshot of the beliefs and means returned
-        here, except where the twin is about to send (its message changes in this pass):
-        those receive now."""
-        ir = len(eng.groups) - 1
-        gi = eng.groups[ir]
+        for then (:meth:`_received`) from a snapshot of the beliefs and means kept here,
+        except where the twin is about to send (its message changes in this pass): those
+        receive now."""
         cl = eng.classes[0]
-        lazy = ~cand & ~down & gi.g.send[:, 0]  # (free slots hear nothing)
-        eager = lazy & cand[twin]
-        if eager.any():
-            eng.refresh_incoming(ir, np.flatnonzero(eager), refresh_map)
-            lazy &= ~eager
-        return {
-            "group": gi,
-            "bel": cl.bel.copy(),
-            "mean": cl.mean.copy(),
-            "lazy": lazy,
-            "up": ~down & gi.g.send[:, 0],  # the live copies that heard
-        }
+        bel, mean = cl.bel.copy(), cl.mean.copy()
+        for g in self._pair_g:
+            gi = eng.groups[g]
+            twin = gi.g.echo[:, 1] // 2  # the copy whose message forms a copy's incoming one
+            lazy = ~cand[g] & ~down & gi.g.send[:, 0]  # (free slots hear nothing)
+            eager = lazy & cand[g][twin]
+            if eager.any():
+                eng.refresh_incoming(g, np.flatnonzero(eager), refresh_map)
+                lazy &= ~eager
+            self._heard[g] = {
+                "group": gi,
+                "bel": bel,
+                "mean": mean,
+                "lazy": lazy,
+                "up": ~down & gi.g.send[:, 0],  # the live copies that heard
+            }
 
-    def _tracking_delayed(self, eng: GBPEngine):
-        """A callable giving, before each internal pass, the tracking group's update mask
-        with the rows of robots younger than ``tracking_delay`` internal iterations off
-        (``{}`` when none is), and counting the pass for every robot (its ``passes``
-        attribute: :meth:`_solve_gbp` adds them to the robots' ``iterations`` at the
-        end of the timestep)."""
-        if self.cfg.run.mode != "pt" or self.K <= 2:
-            return _NoDelay()
-        ti = eng.group_index("tracking")
+    def _delayed(self, eng: GBPEngine) -> _Delay:
+        """Before each internal pass, the update masks of the delayed terms' groups with
+        the rows of robots younger than their ``delay`` (internal iterations) off, and the
+        pass counted for every robot (:attr:`_Delay.passes`: :meth:`_solve_gbp` adds them
+        to the robots' ``iterations`` at the end of the timestep)."""
+        terms = [
+            (g, t.delay, len(variables(t.on, self.K)))
+            for g, t in zip(self._own_g, self.model.own, strict=True)
+            if t.delay is not None
+        ]
+        if not terms:
+            return _Delay(lambda passes: {}, count=False)
         age = np.array([r.iterations for r in self.robots], dtype=np.int64)
-        delay = self.cfg.tracking.tracking_delay
-        per = self.K - 2
-        youngest = int(age.min(initial=delay))
 
-        def mask() -> dict:
-            passes = mask.passes  # type: ignore[attr-defined]
-            mask.passes = passes + 1  # type: ignore[attr-defined]
-            if youngest + passes >= delay:  # (no robot is young any more)
-                return {}
-            young = age + passes < delay
-            if not young.any():
-                return {}
-            return {ti: np.repeat(~young, per)}
+        def masks(passes: int) -> dict[int, Array]:
+            out = {}
+            for g, delay, per in terms:
+                youngest = int(age.min(initial=delay))
+                if youngest + passes >= delay:  # (no robot is young any more)
+                    continue
+                young = age + passes < delay
+                if young.any():
+                    out[g] = np.repeat(~young, per)
+            return out
 
-        mask.passes = 0  # type: ignore[attr-defined]
-        return mask
+        return _Delay(masks, count=True)
 
 
-class _NoDelay:
-    """No tracking factors to delay: an empty mask, no passes counted."""
+class _Delay:
+    """The delayed terms' masks before each internal pass, counting the passes."""
 
-    passes = 0
+    def __init__(self, masks: Callable[[int], dict[int, Array]], count: bool) -> None:
+        self._masks = masks
+        self._count = count
+        self.passes = 0
 
-    def __call__(self) -> dict:
-        return {}
-
-
-class NearCopies:
-    """The inter-robot copies within reach (``d_safe`` with a hair of margin) at given means.
-
-    Copies are stored pair-major (copy ``p * m + k - 1`` pairs variable ``k`` of robots
-    ``la[p]`` and ``lb[p]``), so the test gathers whole robot rows (``np.take`` along
-    the robot axis is ~5x faster than a gather per copy). A down link's other end is
-    where it was last heard of (``seen``), fixed for the timestep.
-    """
-
-    def __init__(
-        self, N: int, K: int, la: Array, lb: Array, reach2: Array, down: Array, seen: Array
-    ) -> None:
-        self.N, self.K, self.la, self.lb = N, K, la, lb
-        m = K - 1
-        self.reach2 = reach2.reshape(la.size, m)
-        self.down = np.flatnonzero(down)  # pairs whose link is down
-        self.seen_xy = seen.reshape(la.size, m, 4)[self.down, :, :2].transpose(2, 0, 1).copy()
-
-    def within(self, mean: Array) -> Array:
-        """Indices of the copies within reach at ``mean`` ``(4, V)``."""
-        X = mean[0].reshape(self.N, self.K)[:, 1:]
-        Y = mean[1].reshape(self.N, self.K)[:, 1:]
-        dx = np.take(X, self.la, 0)
-        dy = np.take(Y, self.la, 0)
-        if self.down.size:  # the other end where it was heard of (rows of a down pair)
-            bx, by = np.take(X, self.lb, 0), np.take(Y, self.lb, 0)
-            bx[self.down], by[self.down] = self.seen_xy[0], self.seen_xy[1]
-            dx -= bx
-            dy -= by
-        else:
-            dx -= np.take(X, self.lb, 0)
-            dy -= np.take(Y, self.lb, 0)
-        dx *= dx
-        dy *= dy
-        dx += dy
-        return np.flatnonzero(dx < self.reach2)
+    def __call__(self) -> dict[int, Array]:
+        out = self._masks(self.passes)
+        if self._count:
+            self.passes += 1
+        return out

@@ -21,16 +21,16 @@ from collections.abc import Sequence
 import gtsam
 import numpy as np
 
-from gbp_gtsam.factors import DistanceField, TrackingFactor
+from gbp_gtsam.factors import DistanceField, FactorKind
 from gbp_gtsam.scenarios.planning.batched import TeamEngine
 from gbp_gtsam.scenarios.planning.config import PlannerConfig
+from gbp_gtsam.scenarios.planning.horizon import HorizonModel
 from gbp_gtsam.scenarios.planning.joint import (
     joint_graph,
     means_from_values,
     solve_joint,
     variable_key,
 )
-from gbp_gtsam.scenarios.planning.kinds import PlanningKinds
 from gbp_gtsam.scenarios.planning.links import Links, draw_radios, find_links
 from gbp_gtsam.scenarios.planning.robots import (
     Robot,
@@ -84,13 +84,11 @@ class Simulator(World):
         self._pair_codes = np.zeros(0, dtype=np.int64)  # ordered pairs with a factor
         self.radio = np.ones(0, dtype=bool)
         self._snapshot = EMPTY  # the last plan's links and radios (recording.py)
-        self.kinds = PlanningKinds.from_config(config, field)
-        self.pose = self.kinds.pose
-        self.dynamics = self.kinds.dynamics
-        self.inter = self.kinds.inter
-        self.obstacle = self.kinds.obstacle
+        #: the robots' horizon graph (anchors, dynamics, the terms: obstacle, tracking,
+        #: inter-robot and the configuration's own factors)
+        self.model = HorizonModel.from_config(config, field)
         #: the batched GBP engine of the robots (kept across timesteps)
-        self.team = TeamEngine(config, self.kinds, self.dts)
+        self.team = TeamEngine(config, self.model, self.dts)
 
     @property
     def engine(self) -> GBPEngine | None:
@@ -98,7 +96,7 @@ class Simulator(World):
         return self.team.engine
 
     @property
-    def tracking(self) -> TrackingFactor | None:
+    def tracking(self) -> FactorKind | None:
         """The tracking factor of the last GBP solve (mode ``pt``), or None."""
         return self.team.tracking
 
@@ -218,10 +216,6 @@ class Simulator(World):
         else:
             graph, values = self.joint_graph()
             means = self.means_from_values(solve_joint(graph, values))
-        seg = self.team.segments() if cfg.run.solver == "gbp" else None
-        if seg is not None:  # the segments GBP ended the timestep with (the joint graph uses them)
-            for r, row in zip(self.robots, seg, strict=True):
-                r.segments[1 : self.K - 1] = row
         if cfg.run.record_gap:
             graph, values = self.joint_graph(means)
             ref = self.means_from_values(solve_joint(graph, values))
@@ -343,7 +337,7 @@ class Simulator(World):
         :func:`~gbp_gtsam.scenarios.planning.joint.joint_graph`);
         ``means`` ``(N, K, 4)`` (default: the robots' current estimates) are the initial
         values."""
-        return joint_graph(self.robots, self.cfg, self.kinds, self.dts, means)
+        return joint_graph(self.robots, self.cfg, self.model, self.dts, means)
 
     def means_from_values(self, values: gtsam.Values) -> Array:
         """The robots' horizon means ``(N, K, 4)`` read from ``values``."""

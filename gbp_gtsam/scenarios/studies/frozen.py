@@ -19,12 +19,12 @@ paper's eq. 5 (not a derivative) GBP's fixed point is not an optimum of any cost
 from __future__ import annotations
 
 import copy
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from gbp_gtsam.scenarios.planning.batched import TeamEngine
+from gbp_gtsam.scenarios.planning.horizon import HorizonModel
 from gbp_gtsam.scenarios.planning.joint import solve_joint
 from gbp_gtsam.scenarios.simulation.simulator import Simulator
 
@@ -87,8 +87,11 @@ def frozen_copy(sim: Simulator, **config: object) -> Simulator:
     s = copy.deepcopy(sim, memo={id(sim.team): None})
     changes = {"internal_iterations": 1, "external_iterations": 1, "comms_failure": 0.0,
                "record_gap": False, **config}
-    s.cfg = dataclasses.replace(s.cfg, **changes)
-    s.team = TeamEngine(s.cfg, s.kinds, s.dts)  # no messages: the next solve starts afresh
+    s.cfg = s.cfg.replace(**changes)
+    # the model anew (the tracking factor's settings may have changed), the same kinds
+    # otherwise: the sigmas and distances the simulator built its factors from are fixed
+    s.model = HorizonModel.from_config(s.cfg, s.field)
+    s.team = TeamEngine(s.cfg, s.model, s.dts)  # no messages: the next solve starts afresh
     return s
 
 
@@ -110,11 +113,7 @@ def run_frozen(sim: Simulator, iterations: int, **config: object) -> FrozenRun:
         for r, mu in zip(s.robots, means, strict=True):
             r.mean = mu  # as plan() does: the next pass starts from these means
         history.append(means)
-    means = history[-1]
-    seg = s.team.segments()
-    if seg is not None:  # as plan() does: the joint graph uses GBP's segments
-        for r, row in zip(s.robots, seg, strict=True):
-            r.segments[1 : s.K - 1] = row
+    means = history[-1]  # (the robots keep the segments GBP ended with: the joint graph's)
     graph, values = s.joint_graph(means)
     optimum = s.means_from_values(solve_joint(graph, values))
     stack = np.stack(history)  # (n, N, K, 4)
