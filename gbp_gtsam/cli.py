@@ -389,7 +389,7 @@ def _run(args: argparse.Namespace, scenario: Any) -> int:
     from pathlib import Path
 
     from gbp_gtsam.scenarios.runs.runner import OutputError, prepare_output, run_scenario
-    from gbp_gtsam.scenarios.world.maps import ThinWallError
+    from gbp_gtsam.scenarios.world import ThinWallError
     from gbp_gtsam.scenarios.world.planners import NoPathFound
 
     if args.runtime != "in-process":  # robots as nodes (docs/runtime.md)

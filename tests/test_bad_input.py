@@ -38,7 +38,7 @@ from gbp_gtsam.scenarios.runs.runner import (
     stall_warnings,
 )
 from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig
-from gbp_gtsam.scenarios.world.maps import Map, ThinWallError
+from gbp_gtsam.scenarios.world import Map, ThinWallError
 
 #: Two robots 5 m from their goals at 2 m/s: both arrive at about 3 s.
 NEAR = """\

@@ -12,7 +12,7 @@ from gbp_gtsam.scenarios.runs.metrics import (
     ppd_sqrt_mean_segment,
     wall_crossings,
 )
-from gbp_gtsam.scenarios.world.maps import Centerlines, Map, Tiles
+from gbp_gtsam.scenarios.world import Centerlines, Map, Tiles
 from gbp_gtsam.scenarios.world.planners import (
     GlobalPlanner,
     LaneGraph,

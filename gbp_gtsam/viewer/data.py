@@ -31,7 +31,7 @@ from gbp_gtsam.viewer.encoding import decode, encode
 
 if TYPE_CHECKING:
     from gbp_gtsam.scenarios.runs.runner import RunRecord
-    from gbp_gtsam.scenarios.world.maps import Map
+    from gbp_gtsam.scenarios.world import Map
 
 Array = np.ndarray
 FORMAT = "gbp_gtsam.view"

@@ -14,7 +14,7 @@ import pytest
 
 from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario
 from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
-from gbp_gtsam.scenarios.world.maps import Map
+from gbp_gtsam.scenarios.world import Map
 from gbp_gtsam.scenarios.world.planners.offset import offset_path
 
 

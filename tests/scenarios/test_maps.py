@@ -7,7 +7,7 @@ import pytest
 from scipy import ndimage
 
 import gbp_gtsam.factors
-from gbp_gtsam.scenarios.world.maps import Map
+from gbp_gtsam.scenarios.world import Map
 
 
 def _box_sdf(p: np.ndarray, box: tuple[float, float, float, float]) -> np.ndarray:

@@ -23,7 +23,7 @@ from gbp_gtsam.scenarios.runs.metrics import (
     resample,
     squared_jerk,
 )
-from gbp_gtsam.scenarios.world.maps import Map
+from gbp_gtsam.scenarios.world import Map
 
 
 def _head_on(T: int = 201, back_and_forth: bool = False) -> tuple[np.ndarray, np.ndarray]:

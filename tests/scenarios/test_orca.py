@@ -15,7 +15,7 @@ from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics, path_deviation
 from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, run_scenario  # noqa: E402
 from gbp_gtsam.scenarios.simulation.orca import OrcaConfig, map_obstacles, orca_config  # noqa: E402
 from gbp_gtsam.scenarios.studies.experiments import table1_markdown, table1_rows  # noqa: E402
-from gbp_gtsam.scenarios.world.maps import Map  # noqa: E402
+from gbp_gtsam.scenarios.world import Map  # noqa: E402
 
 
 def _run(scenario, **orca):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.sparse.csgraph import dijkstra
 
-from gbp_gtsam.scenarios.world.maps import Map
+from gbp_gtsam.scenarios.world import Map
 from gbp_gtsam.scenarios.world.planners import (
     GlobalPlanner,
     LaneGraph,

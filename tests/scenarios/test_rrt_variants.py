@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario
-from gbp_gtsam.scenarios.world.maps import Map
+from gbp_gtsam.scenarios.world import Map
 from gbp_gtsam.scenarios.world.planners import RRTStar
 from gbp_gtsam.scenarios.world.planners.rrt_star import edges_clear
 

@@ -8,7 +8,7 @@ name and one default (the paper's, section IV-B, where the paper gives one) and 
 * :class:`RunSpec`: the scenario file's top-level keys (seed, duration, mode, planner,
   solver, ...);
 * :class:`MapSpec`: how the map is rasterised (``[map]`` beside the geometry that
-  :meth:`~gbp_gtsam.scenarios.world.maps.Map.from_dict` reads);
+  :meth:`~gbp_gtsam.scenarios.world.Map.from_dict` reads);
 * :class:`RobotsSpec`: who spawns where and when, their size and speed (``[robots]``);
 * :class:`PlanningSpec`: GBP and the timestep loop (``[planning]``);
 * :class:`TrackingSpec`: how the global path is followed, WT and PT (``[tracking]``).

@@ -5,7 +5,7 @@ A scenario file has top-level keys (:class:`~gbp_gtsam.scenarios.config.params.R
 ``record_gap``; ``mode = "orca"`` runs the ORCA baseline,
 :mod:`~gbp_gtsam.scenarios.simulation.orca`)
 and five tables: ``[map]`` (the geometry of
-:meth:`~gbp_gtsam.scenarios.world.maps.Map.from_dict` plus :class:`MapSpec`), ``[robots]``
+:meth:`~gbp_gtsam.scenarios.world.Map.from_dict` plus :class:`MapSpec`), ``[robots]``
 (:class:`RobotsSpec`), ``[planning]`` (:class:`PlanningSpec`, GBP and the loop) and
 ``[tracking]`` (:class:`TrackingSpec`), ``[rrtstar]`` (:class:`RRTStarSpec`, the RRT*
 planner). Each parameter has one name and one default (the
@@ -49,7 +49,7 @@ from gbp_gtsam.scenarios.config.params import (
     check_combinations,
     unknown_key,
 )
-from gbp_gtsam.scenarios.world.maps import Map
+from gbp_gtsam.scenarios.world import Map
 
 __all__ = [
     "MapSpec",
@@ -297,7 +297,7 @@ class Scenario:
                 )
         self._check_field_size()
         if self.has_obstacles():
-            from gbp_gtsam.scenarios.world.maps import ThinWallError
+            from gbp_gtsam.scenarios.world import ThinWallError
 
             try:  # a wall thinner than the field's pixels would be driven through
                 self.map.check_resolution(self.map_spec.resolution)

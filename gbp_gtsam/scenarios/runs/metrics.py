@@ -39,10 +39,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from gbp_gtsam.scenarios.world.maps import point_segment_distance
+from gbp_gtsam.scenarios.world import point_segment_distance
 
 if TYPE_CHECKING:
-    from gbp_gtsam.scenarios.world.maps import Map
+    from gbp_gtsam.scenarios.world import Map
 
 
 def _check_run(positions: np.ndarray, radii: np.ndarray | None = None) -> np.ndarray:

@@ -763,7 +763,7 @@ def _along(points: Array, path: Array) -> Array:
     """Signed arc length (m) along polyline ``path`` ``(m, 2)`` of the closest point to each
     of ``points`` ``(n, 2)``: ``(n,)``; before the start (or past the end) it extends the
     first (last) segment, so moving backwards from the start is negative."""
-    from gbp_gtsam.scenarios.world.maps import point_segment_distance
+    from gbp_gtsam.scenarios.world import point_segment_distance
 
     a, b = path[:-1], path[1:]
     seg = b - a

@@ -56,7 +56,7 @@ from gbp_gtsam.scenarios.simulation.team import World
 
 if TYPE_CHECKING:
     from gbp_gtsam.scenarios.config.scenario import Scenario
-    from gbp_gtsam.scenarios.world.maps import Map
+    from gbp_gtsam.scenarios.world import Map
 
 Array = np.ndarray
 

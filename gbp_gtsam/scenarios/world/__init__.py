@@ -1,7 +1,24 @@
 """The world the robots move in: map geometry (tiles, boxes, polygons), its occupancy and
-distance field, exact colliders, corridor centre lines, and the global planners."""
+distance field, exact colliders, corridor centre lines, and the global planners.
 
-from gbp_gtsam.scenarios.world.maps import Centerlines, Map, ThinWallError, Tiles
+Modules: :mod:`~.geometry` (distance primitives), :mod:`~.tiles` (corridor tiles and their
+centre lines), :mod:`~.map` (:class:`Map`), :mod:`~.raster` (images, occupancy, the thin-wall
+check), :mod:`~.parse` (reading a map from plain data), :mod:`~.planners` (global planners).
+This package is also what the old path ``gbp_gtsam.scenarios.maps`` reads.
+"""
+
+# the old gbp_gtsam.scenarios.maps.Array (np.ndarray), kept importable from there
+from gbp_gtsam.scenarios.world.geometry import Array as Array
+from gbp_gtsam.scenarios.world.geometry import (
+    box_depth,
+    box_distance,
+    point_segment_distance,
+    points_in_polygon,
+    polygon_distance,
+    segment_box_distance,
+    segment_segment_distance,
+)
+from gbp_gtsam.scenarios.world.map import Map
 from gbp_gtsam.scenarios.world.planners import (
     PLANNERS,
     GlobalPlanner,
@@ -13,7 +30,11 @@ from gbp_gtsam.scenarios.world.planners import (
     StraightLine,
     get_planner,
     lane_graph,
+    path_length,
+    shortcut,
 )
+from gbp_gtsam.scenarios.world.raster import ThinWallError
+from gbp_gtsam.scenarios.world.tiles import SIDE_VECTORS, TILE_OPENINGS, Centerlines, Tiles
 
 
 def __getattr__(name: str) -> object:
@@ -35,6 +56,8 @@ def __getattr__(name: str) -> object:
 
 __all__ = [
     "PLANNERS",
+    "SIDE_VECTORS",
+    "TILE_OPENINGS",
     "Centerlines",
     "GlobalPlanner",
     "LaneGraph",
@@ -46,6 +69,15 @@ __all__ = [
     "StraightLine",
     "ThinWallError",
     "Tiles",
+    "box_depth",
+    "box_distance",
     "get_planner",
     "lane_graph",
+    "path_length",
+    "point_segment_distance",
+    "points_in_polygon",
+    "polygon_distance",
+    "segment_box_distance",
+    "segment_segment_distance",
+    "shortcut",
 ]

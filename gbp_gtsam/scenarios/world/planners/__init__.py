@@ -41,9 +41,10 @@ def get_planner(name: str, **options: Any) -> GlobalPlanner:
     if key not in PLANNERS:
         raise ValueError(f"unknown planner {name!r}; expected one of {', '.join(PLANNERS)}")
     try:
-        return PLANNERS[key](**options)
+        planner: GlobalPlanner = PLANNERS[key](**options)
     except TypeError as e:
         raise ValueError(f"planner {name!r}: bad options {options!r}: {e}") from None
+    return planner
 
 
 __all__ = [

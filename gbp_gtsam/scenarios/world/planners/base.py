@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 
 if TYPE_CHECKING:
-    from gbp_gtsam.scenarios.world.maps import Map
+    from gbp_gtsam.scenarios.world.map import Map
 
 
 class NoPathFound(ValueError):

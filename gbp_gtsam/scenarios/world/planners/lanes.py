@@ -32,7 +32,7 @@ from gbp_gtsam.scenarios.world.planners.base import NoPathFound, as_point
 from gbp_gtsam.scenarios.world.planners.offset import right_of
 
 if TYPE_CHECKING:
-    from gbp_gtsam.scenarios.world.maps import Map
+    from gbp_gtsam.scenarios.world.map import Map
 
 
 def _cross2(u: np.ndarray, v: np.ndarray) -> float:
@@ -91,7 +91,8 @@ class LaneGraph:
 
         def unit(a: int, b: int) -> np.ndarray:
             d = cl.nodes[b] - cl.nodes[a]
-            return d / np.linalg.norm(d)
+            u: np.ndarray = d / np.linalg.norm(d)
+            return u
 
         edges: list[tuple[int, int]] = []
         geometry: list[np.ndarray] = []

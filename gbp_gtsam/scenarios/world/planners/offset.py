@@ -51,4 +51,5 @@ def offset_path(path: Array, offset: float) -> Array:
     shift = np.empty_like(p)
     shift[0], shift[-1] = n[0], n[-1]
     shift[1:-1] = (n[:-1] + n[1:]) / (1.0 + cos)[:, None]
-    return p + offset * shift
+    moved: Array = p + offset * shift
+    return moved

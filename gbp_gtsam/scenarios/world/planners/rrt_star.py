@@ -1,4 +1,4 @@
-"""RRT* (Karaman & Frazzoli 2011) on a :class:`~gbp_gtsam.scenarios.world.maps.Map`.
+"""RRT* (Karaman & Frazzoli 2011) on a :class:`~gbp_gtsam.scenarios.world.map.Map`.
 
 Per iteration: sample (the goal with probability ``goal_bias``, else uniform in the map
 bounds, rejecting samples closer than the clearance to obstacles), steer from the nearest
@@ -36,7 +36,7 @@ from scipy.spatial import cKDTree
 from gbp_gtsam.scenarios.world.planners.base import NoPathFound, as_point
 
 if TYPE_CHECKING:
-    from gbp_gtsam.scenarios.world.maps import Map
+    from gbp_gtsam.scenarios.world.map import Map
 
 
 def path_length(path: np.ndarray) -> float:
@@ -61,7 +61,8 @@ def edges_clear(
     frac = np.minimum(np.arange(int(per.max()) + 1)[None, :] / per[:, None], 1.0)
     pts = a[:, None, :] + frac[:, :, None] * (b - a)[:, None, :]
     d = world.obstacle_distance(pts.reshape(-1, 2)).reshape(len(a), -1)
-    return np.all(d >= max(clearance, 1e-12), axis=1)
+    clear: np.ndarray = np.all(d >= max(clearance, 1e-12), axis=1)
+    return clear
 
 
 def shortcut(
@@ -200,45 +201,8 @@ class RRTStar:
                 path, path, cost, cost, start[None], np.array([-1]), np.zeros(1), 0, 0
             )
 
-        xmin, xmax, ymin, ymax = world.bounds
-        lo = np.array([xmin, ymin])
-        hi = np.array([xmax, ymax])
-        step, gamma = self._step_and_gamma(world)
         tree = _Tree(start)
-        goal_links: list[int] = []  # nodes with a clear edge to the goal within `step`
-        first_solution = -1
-        pool: list[np.ndarray] = []  # free samples not used yet
-        t_start = time.perf_counter()
-        it = 0
-        while True:
-            if self.max_iterations is not None and it >= self.max_iterations:
-                break
-            if self.max_seconds is not None and time.perf_counter() - t_start > self.max_seconds:
-                break
-            it += 1
-            if rng.random() < self.goal_bias:
-                target = goal
-            else:
-                free = _free_sample(pool, rng, world, lo, hi, clearance)
-                if free is None:
-                    raise NoPathFound(
-                        start, goal, budget, f"no free space found at clearance {clearance}"
-                    )
-                target = free
-            k = tree.extend(target, world, clearance, step, gamma, spacing)
-            if k is None:
-                continue
-            x_new = tree.nodes[k]
-            if np.hypot(*(goal - x_new)) <= step and edges_clear(
-                world, x_new[None], goal[None], clearance, spacing
-            )[0]:
-                goal_links.append(k)
-                if first_solution < 0:
-                    first_solution = it
-                if self.first_solution:
-                    break
-            tree.reindex()
-
+        goal_links, first_solution, it = self._grow(tree, goal, world, rng, clearance, budget)
         if not goal_links:
             raise NoPathFound(start, goal, budget, f"{tree.n} tree nodes, none reaching the goal")
         raw = tree.best_path(np.array(goal_links), goal)
@@ -255,6 +219,62 @@ class RRTStar:
             iterations=it,
             first_solution=first_solution,
         )
+
+    def _grow(
+        self,
+        tree: _Tree,
+        goal: np.ndarray,
+        world: Map,
+        rng: np.random.Generator,
+        clearance: float,
+        budget: str,
+    ) -> tuple[list[int], int, int]:
+        """Run the iterations on ``tree`` until the budget ends (or, with
+        :attr:`first_solution`, the goal is first reached).
+
+        Returns:
+            the nodes with a clear edge to the goal within ``step``, the iteration of the
+            first of them (-1: none) and the iterations run.
+        """
+        spacing = self.check_spacing
+        xmin, xmax, ymin, ymax = world.bounds
+        lo = np.array([xmin, ymin])
+        hi = np.array([xmax, ymax])
+        step, gamma = self._step_and_gamma(world)
+        goal_links: list[int] = []  # nodes with a clear edge to the goal within `step`
+        first_solution = -1
+        pool: list[np.ndarray] = []  # free samples not used yet
+        t_start = time.perf_counter()
+        it = 0
+        while True:
+            if self.max_iterations is not None and it >= self.max_iterations:
+                break
+            if self.max_seconds is not None and time.perf_counter() - t_start > self.max_seconds:
+                break
+            it += 1
+            if rng.random() < self.goal_bias:
+                target = goal
+            else:
+                free = _free_sample(pool, rng, world, lo, hi, clearance)
+                if free is None:
+                    raise NoPathFound(  # (the tree's root is the start)
+                        tree.nodes[0], goal, budget, f"no free space found at clearance {clearance}"
+                    )
+                target = free
+            k = tree.extend(target, world, clearance, step, gamma, spacing)
+            if k is None:
+                continue
+            x_new = tree.nodes[k]
+            if np.hypot(*(goal - x_new)) <= step and edges_clear(
+                world, x_new[None], goal[None], clearance, spacing
+            )[0]:
+                goal_links.append(k)
+                if first_solution < 0:
+                    first_solution = it
+                if self.first_solution:
+                    break
+            tree.reindex()
+        return goal_links, first_solution, it
 
 
 def _free_sample(

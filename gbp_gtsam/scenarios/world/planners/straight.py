@@ -10,7 +10,7 @@ import numpy as np
 from gbp_gtsam.scenarios.world.planners.base import as_point
 
 if TYPE_CHECKING:
-    from gbp_gtsam.scenarios.world.maps import Map
+    from gbp_gtsam.scenarios.world.map import Map
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,188 @@
+"""Reading a :class:`~gbp_gtsam.scenarios.world.map.Map` from its sources, validated.
+
+One function per kind of source; today: plain data (a parsed TOML table or a dict,
+:func:`map_from_dict`, which :meth:`Map.from_dict` calls), whose ``tiles`` table is read by
+:func:`tiles_from_dict`. Every error is a ``ValueError`` naming the source, the key, the bad
+value and what was expected; the checkers of single values (a number, a point, a box) are
+shared by every source.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+from gbp_gtsam.scenarios.world.map import Map
+from gbp_gtsam.scenarios.world.tiles import OPPOSITE_SIDE, SIDE_STEPS, TILE_OPENINGS, Tiles
+
+#: the keys of a map's table
+MAP_KEYS = ("name", "tiles", "bounds", "polygons", "boxes", "walled")
+#: the keys of its ``tiles`` table
+TILES_KEYS = ("grid", "tile_size", "corridor_width", "center")
+
+
+def _bad(source: str, key: str, value: Any, expected: str) -> ValueError:
+    return ValueError(f"{source}: key '{key}': expected {expected}, got {value!r}")
+
+
+def _check_keys(source: str, where: str, d: Mapping[str, Any], allowed: Iterable[str]) -> None:
+    allowed = tuple(allowed)
+    for k in d:
+        if k not in allowed:
+            raise ValueError(
+                f"{source}: unknown key '{where}{k}' (expected one of {', '.join(allowed)})"
+            )
+
+
+def _number(source: str, key: str, v: Any, *, positive: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise _bad(source, key, v, "a finite number" + (" > 0" if positive else ""))
+    if positive and v <= 0:
+        raise _bad(source, key, v, "a number > 0")
+    return float(v)
+
+
+def _point(source: str, key: str, v: Any) -> tuple[float, float]:
+    if not isinstance(v, (list, tuple)) or len(v) != 2:
+        raise _bad(source, key, v, "a point [x, y] in metres")
+    return (_number(source, key, v[0]), _number(source, key, v[1]))
+
+
+def _box(source: str, key: str, v: Any) -> tuple[float, float, float, float]:
+    if not isinstance(v, (list, tuple)) or len(v) != 4:
+        raise _bad(source, key, v, "[xmin, xmax, ymin, ymax] in metres")
+    x0, x1, y0, y1 = (_number(source, key, x) for x in v)
+    if not (x0 < x1 and y0 < y1):
+        raise _bad(source, key, v, "[xmin, xmax, ymin, ymax] with xmin < xmax and ymin < ymax")
+    return (x0, x1, y0, y1)
+
+
+def _check_grid(source: str, grid: Any) -> None:
+    """``tiles.grid``: a non-empty list of equally long rows of tile characters."""
+    if (
+        not isinstance(grid, (list, tuple))
+        or not grid
+        or not all(isinstance(r, str) for r in grid)
+    ):
+        raise _bad(source, "tiles.grid", grid, "a non-empty list of strings (rows, north first)")
+    widths = {len(r) for r in grid}
+    if len(widths) != 1 or 0 in widths:
+        raise _bad(source, "tiles.grid", grid, "rows of equal, non-zero length")
+    for r, row in enumerate(grid):
+        for c, ch in enumerate(row):
+            if ch not in TILE_OPENINGS:
+                raise _bad(
+                    source,
+                    f"tiles.grid[{r}][{c}]",
+                    ch,
+                    f"a tile character, one of {''.join(TILE_OPENINGS)!r}",
+                )
+
+
+def _check_corridors(source: str, grid: Any, tiles: Tiles) -> None:
+    """At least one corridor tile, and every opening met by its neighbour's (inside the grid);
+    ``grid`` is the value read (named in the messages)."""
+    rows, cols = tiles.shape
+    if not any(tiles.openings(r, c) for r in range(rows) for c in range(cols)):
+        raise _bad(source, "tiles.grid", grid, "at least one corridor tile")
+    for r in range(rows):
+        for c in range(cols):
+            for side in tiles.openings(r, c):
+                dr, dc = SIDE_STEPS[side]
+                rr, cc = r + dr, c + dc
+                back = OPPOSITE_SIDE[side]
+                if 0 <= rr < rows and 0 <= cc < cols and back not in tiles.openings(rr, cc):
+                    raise ValueError(
+                        f"{source}: key 'tiles.grid': tile {grid[r][c]!r} at row {r}, column {c}"
+                        f" opens {side} but its neighbour {grid[rr][cc]!r} at row {rr}, column"
+                        f" {cc} does not open {back}"
+                    )
+
+
+def tiles_from_dict(d: Any, source: str = "<map>") -> Tiles:
+    """Read and validate a map's ``tiles`` table (keys :data:`TILES_KEYS`; see
+    :meth:`Map.from_dict`).
+
+    Raises:
+        ValueError: naming ``source``, the key, the bad value and what was expected.
+    """
+    if not isinstance(d, Mapping):
+        raise _bad(source, "tiles", d, "a table with grid, tile_size, corridor_width")
+    _check_keys(source, "tiles.", d, TILES_KEYS)
+    for k in ("grid", "tile_size", "corridor_width"):
+        if k not in d:
+            raise ValueError(f"{source}: missing key 'tiles.{k}'")
+    grid = d["grid"]
+    _check_grid(source, grid)
+    size = _number(source, "tiles.tile_size", d["tile_size"], positive=True)
+    width = _number(source, "tiles.corridor_width", d["corridor_width"], positive=True)
+    if not width < 1:
+        raise _bad(source, "tiles.corridor_width", d["corridor_width"], "a fraction in (0, 1)")
+    center = _point(source, "tiles.center", d.get("center", (0.0, 0.0)))
+    tiles = Tiles(tuple(grid), size, width, center)
+    _check_corridors(source, grid, tiles)
+    return tiles
+
+
+def _polygons(source: str, d: Mapping[str, Any]) -> tuple[tuple[tuple[float, float], ...], ...]:
+    polys_in = d.get("polygons", [])
+    if not isinstance(polys_in, (list, tuple)):
+        raise _bad(source, "polygons", polys_in, "a list of polygons (lists of [x, y])")
+    polygons = []
+    for i, poly in enumerate(polys_in):
+        key = f"polygons[{i}]"
+        if not isinstance(poly, (list, tuple)) or len(poly) < 3:
+            raise _bad(source, key, poly, "a list of at least 3 vertices [x, y]")
+        polygons.append(tuple(_point(source, key, v) for v in poly))
+    return tuple(polygons)
+
+
+def _boxes(source: str, d: Mapping[str, Any]) -> tuple[tuple[float, float, float, float], ...]:
+    boxes_in = d.get("boxes", [])
+    if not isinstance(boxes_in, (list, tuple)):
+        raise _bad(source, "boxes", boxes_in, "a list of [xmin, xmax, ymin, ymax]")
+    return tuple(_box(source, f"boxes[{i}]", b) for i, b in enumerate(boxes_in))
+
+
+def map_from_dict(d: Mapping[str, Any], source: str = "<map>") -> Map:
+    """Build and validate a map from plain data (keys :data:`MAP_KEYS`; see
+    :meth:`Map.from_dict`).
+
+    Raises:
+        ValueError: naming ``source``, the key, the bad value and what was expected.
+    """
+    if not isinstance(d, Mapping):
+        raise ValueError(f"{source}: expected a table (dict) describing a map, got {d!r}")
+    _check_keys(source, "", d, MAP_KEYS)
+    name = d.get("name", source)
+    if not isinstance(name, str):
+        raise _bad(source, "name", name, "a string")
+    tiles = tiles_from_dict(d["tiles"], source) if "tiles" in d else None
+    if tiles is not None:
+        if "bounds" in d:
+            raise ValueError(
+                f"{source}: key 'bounds' is not allowed with 'tiles' (the grid sets the bounds)"
+            )
+        if "walled" in d and d["walled"] is not True:
+            raise _bad(source, "walled", d["walled"], "true (tile maps are always walled)")
+        bounds = tiles.bounds
+        walled = True
+    else:
+        if "bounds" not in d:
+            raise ValueError(f"{source}: missing key 'bounds' (needed without 'tiles')")
+        bounds = _box(source, "bounds", d["bounds"])
+        walled = d.get("walled", False)
+        if not isinstance(walled, bool):
+            raise _bad(source, "walled", walled, "true or false")
+    polygons = _polygons(source, d)
+    boxes = _boxes(source, d)
+    x0, x1, y0, y1 = bounds
+    return Map(
+        name=name,
+        bounds=(float(x0), float(x1), float(y0), float(y1)),
+        tiles=tiles,
+        polygons=polygons,
+        boxes=boxes,
+        walled=walled,
+    )
