@@ -389,8 +389,7 @@ def _run(args: argparse.Namespace, scenario: Any) -> int:
     from pathlib import Path
 
     from gbp_gtsam.scenarios.runs.runner import OutputError, prepare_output, run_scenario
-    from gbp_gtsam.scenarios.world import ThinWallError
-    from gbp_gtsam.scenarios.world.planners import NoPathFound
+    from gbp_gtsam.scenarios.world import NoPathFound, ThinWallError
 
     if args.runtime != "in-process":  # robots as nodes (docs/runtime.md)
         from gbp_gtsam.runtime.scenario import runner_for

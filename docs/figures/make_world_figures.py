@@ -17,8 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from gbp_gtsam.scenarios.world import Map  # noqa: E402
-from gbp_gtsam.scenarios.world.planners import LanePlanner, RRTStar, lane_graph  # noqa: E402
+from gbp_gtsam.scenarios.world import LanePlanner, Map, RRTStar, lane_graph  # noqa: E402
 
 OUT = Path(__file__).resolve().parent
 

@@ -12,15 +12,17 @@ from gbp_gtsam.scenarios.runs.metrics import (
     ppd_sqrt_mean_segment,
     wall_crossings,
 )
-from gbp_gtsam.scenarios.world import Centerlines, Map, Tiles
-from gbp_gtsam.scenarios.world.planners import (
+from gbp_gtsam.scenarios.world import (
+    Centerlines,
     GlobalPlanner,
     LaneGraph,
     LanePlanner,
+    Map,
     NoPathFound,
     RRTStar,
     RRTStarResult,
     StraightLine,
+    Tiles,
     get_planner,
     lane_graph,
 )

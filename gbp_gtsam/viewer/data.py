@@ -121,7 +121,7 @@ def map_geometry(world: Map | None, radius: float = 0.0, planner: str = "") -> d
         return None
     lanes: list = []
     if planner in ("sp", "lanes") and world.tiles is not None:
-        from gbp_gtsam.scenarios.world.planners import LanePlanner
+        from gbp_gtsam.scenarios.world import LanePlanner
 
         try:
             graph = LanePlanner().graph(world, radius)

@@ -287,7 +287,7 @@ def test_rrtstar_check_lets_a_gap_through():
 
 
 def test_rrtstar_running_out_of_budget_is_a_clean_error(tmp_path, capsys, monkeypatch):
-    from gbp_gtsam.scenarios.world.planners import NoPathFound, RRTStar
+    from gbp_gtsam.scenarios.world import NoPathFound, RRTStar
 
     def fail(self, start, goal, *args, **kwargs):
         raise NoPathFound(start, goal, "3000 iterations")

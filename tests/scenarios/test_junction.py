@@ -1,4 +1,5 @@
-"""The junction as a two-way crossing: entries, the spawn queue, and robots flowing through.
+"""The junction as a two-way crossing: spawning at the entries, the spawn queue, and robots
+flowing through (the map's entries and lane routes alone: tests/scenarios/world/).
 
 Closed forms: the 100 m junction with a 16 m corridor has its border entries on the centre
 lines 42 m from the centre (half a corridor width inside the border) and its lanes a quarter
@@ -17,7 +18,6 @@ from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario
 from gbp_gtsam.scenarios.runs.flow import flow_of
 from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 from gbp_gtsam.scenarios.world import Map
-from gbp_gtsam.scenarios.world.planners import LanePlanner
 
 DATA = Path(__file__).resolve().parents[2] / "gbp_gtsam" / "scenarios" / "config" / "data"
 
@@ -25,45 +25,6 @@ DATA = Path(__file__).resolve().parents[2] / "gbp_gtsam" / "scenarios" / "config
 def _arrived(runner: ScenarioRunner) -> int:
     sim = runner.sim
     return sum(r.arrived for r in (*sim.finished, *sim.robots))
-
-
-def test_entries_are_the_lanes_abreast_of_the_border_entries():
-    inbound, outbound = Map.junction().entries()
-    # N, E, S, W (the order of the border entries); right-hand traffic
-    np.testing.assert_allclose(inbound, [[-4, 42], [42, 4], [4, -42], [-42, -4]], atol=1e-12)
-    np.testing.assert_allclose(outbound, [[4, 42], [42, -4], [-4, -42], [-42, 4]], atol=1e-12)
-    ends = Map.junction().dead_ends()
-    np.testing.assert_allclose(np.linalg.norm(inbound - ends, axis=1), 4.0)
-    np.testing.assert_allclose(np.linalg.norm(outbound - inbound, axis=1), 8.0)
-    # dead-end tiles (the complex map has no corridor into its border) are not entries
-    assert Map.complex().entries()[0].shape == (0, 2)
-    assert Map.open((0, 1, 0, 1)).entries()[1].shape == (0, 2)
-
-
-def test_routes_enter_on_the_inbound_lane_and_leave_on_the_outbound_lane():
-    world = Map.junction()
-    inbound, outbound = world.entries()
-    centre_out = world.dead_ends() / 42.0  # unit vectors out of the map, per side
-    planner = LanePlanner()
-    rng = np.random.default_rng(0)
-    for a, b in itertools.permutations(range(4), 2):
-        path = planner.plan(inbound[a], outbound[b], world, rng, 1.0)
-        np.testing.assert_array_equal(path[0], inbound[a])
-        np.testing.assert_array_equal(path[-1], outbound[b])
-        first = (path[1] - path[0]) / np.linalg.norm(path[1] - path[0])
-        last = (path[-1] - path[-2]) / np.linalg.norm(path[-1] - path[-2])
-        np.testing.assert_allclose(first, -centre_out[a], atol=1e-12)  # straight in
-        np.testing.assert_allclose(last, centre_out[b], atol=1e-12)  # straight out
-        assert world.segment_clear(path[:-1], path[1:], 1.0).all()
-        # every segment keeps to the right of its direction of travel: the lane is 4 m to
-        # the right of the corridor centre line it runs along
-        for p, q in itertools.pairwise(path):
-            d = (q - p) / np.linalg.norm(q - p)
-            right = np.array([d[1], -d[0]])
-            mid = (p + q) / 2
-            along_x = abs(d[0]) > 0.5  # an east-west corridor: centre line y = 0
-            offset = mid[1] if along_x else mid[0]
-            assert offset * (right[1] if along_x else right[0]) == pytest.approx(4.0)
 
 
 def test_junction_layout_spawns_inbound_and_leaves_by_another_side():
@@ -216,37 +177,6 @@ def test_path_tracking_keeps_the_crossing_moving():
     assert speeds["radius_or_passed"][0] < 3.0 and speeds["radius_or_passed"][1] > 10
 
 
-def test_two_way_ends_put_leaving_and_arriving_robots_on_opposite_halves():
-    """Each dead end of the complex map: the leaving point on the right of a robot heading
-    out of it, the arriving point on the right of one heading in, a quarter of the corridor
-    width (25 m tiles, corridors half a tile: 3.125 m) off the centre line."""
-    world = Map.complex()
-    leaving, arriving = world.two_way_ends()
-    ends = world.dead_ends()
-    assert leaving.shape == arriving.shape == ends.shape
-    q = world.tiles.width_m / 4
-    assert q == pytest.approx(3.125)
-    np.testing.assert_allclose(np.linalg.norm(leaving - ends, axis=1), q)
-    np.testing.assert_allclose(np.linalg.norm(arriving - ends, axis=1), q)
-    np.testing.assert_allclose(leaving + arriving, 2 * ends, atol=1e-12)  # opposite halves
-    for i, end in enumerate(ends):
-        # the corridor runs from the dead end toward its one free neighbour direction
-        into = None
-        for d in ([0, 1], [1, 0], [0, -1], [-1, 0]):
-            d = np.asarray(d, float)
-            if world.segment_clear(end[None], (end + 12.5 * d)[None], 0.5)[0]:
-                into = -d  # heading into the dead end comes from there
-        assert into is not None
-        right_in = np.array([into[1], -into[0]])
-        np.testing.assert_allclose(arriving[i] - end, q * right_in, atol=1e-12)
-        np.testing.assert_allclose(leaving[i] - end, -q * right_in, atol=1e-12)
-    assert not world.collides_circle(np.vstack([leaving, arriving]), 2.0).any()
-    # for border entries they are the entries
-    j = Map.junction()
-    for a, b in zip(j.two_way_ends(), j.entries(), strict=True):
-        np.testing.assert_array_equal(a, b)
-
-
 def test_dead_end_layout_spawns_on_the_leaving_half_and_ends_on_the_arriving_half():
     s = load_scenario("complex").replace(robots__count=30)
     leaving, arriving = s.map.two_way_ends()
@@ -264,13 +194,9 @@ def test_dead_end_layout_spawns_on_the_leaving_half_and_ends_on_the_arriving_hal
 def test_two_way_ends_keep_the_obstacle_factors_reach_from_the_walls():
     """Complex map corridors are 12.5 m wide: a quarter width (3.125 m) off the centre line
     unless the wall clearance says less (half-width 6.25 m minus the clearance); on the
-    centre line when the corridor is too narrow for two halves."""
-    world = Map.complex()
-    ends = world.dead_ends()
-    for clearance, offset in ((0.0, 3.125), (3.0, 3.125), (4.0, 2.25), (6.25, 0.0), (9.0, 0.0)):
-        leaving, arriving = world.two_way_ends(clearance)
-        np.testing.assert_allclose(np.linalg.norm(leaving - ends, axis=1), offset)
-        np.testing.assert_allclose(np.linalg.norm(arriving - ends, axis=1), offset)
+    centre line when the corridor is too narrow for two halves: here the scenarios' wall
+    clearance (the map's own two_way_ends(clearance): tests/scenarios/world/test_map.py)."""
+    ends = Map.complex().dead_ends()
     # the scenarios' clearance: radius + obstacle_distance from the edge, else from the centre
     solo = load_scenario("complex_solo")  # r = 2 m, d_o = 2 m from the edge
     assert solo.wall_clearance() == 4.0

@@ -363,7 +363,7 @@ class Scenario:
             )
 
     def _check_reachable(self, starts: np.ndarray, goals: np.ndarray) -> None:
-        from gbp_gtsam.scenarios.world.planners import NoPathFound
+        from gbp_gtsam.scenarios.world import NoPathFound
 
         pairs = (
             [(s, g) for s, g in zip(starts, goals, strict=True)]
@@ -390,7 +390,7 @@ class Scenario:
     def global_planner(self) -> Any:
         """The global planner ``planner`` names, with the ``[rrtstar]`` options for RRT*
         (a :class:`~gbp_gtsam.scenarios.world.planners.GlobalPlanner`)."""
-        from gbp_gtsam.scenarios.world.planners import get_planner
+        from gbp_gtsam.scenarios.world import get_planner
 
         options = self.rrtstar.options() if self.planner == "rrtstar" else {}
         return get_planner(self.planner, **options)

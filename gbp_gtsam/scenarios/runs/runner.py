@@ -47,7 +47,7 @@ from gbp_gtsam.scenarios.simulation.guard import FLAGS, RunDivergedError
 from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics
 from gbp_gtsam.scenarios.config.params import section_of
 from gbp_gtsam.scenarios.planning.config import PlannerConfig
-from gbp_gtsam.scenarios.world.planners.offset import offset_path, right_of
+from gbp_gtsam.scenarios.world import offset_path, right_of
 from gbp_gtsam.scenarios.simulation.simulator import Simulator
 from gbp_gtsam.scenarios.simulation.team import World
 

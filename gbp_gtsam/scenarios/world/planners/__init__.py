@@ -11,9 +11,11 @@ from typing import Any
 
 from gbp_gtsam.scenarios.world.planners.base import GlobalPlanner, NoPathFound
 from gbp_gtsam.scenarios.world.planners.lanes import LaneGraph, LanePlanner, lane_graph
+from gbp_gtsam.scenarios.world.planners.offset import offset_path, right_of
 from gbp_gtsam.scenarios.world.planners.rrt_star import (
     RRTStar,
     RRTStarResult,
+    edges_clear,
     path_length,
     shortcut,
 )
@@ -56,8 +58,11 @@ __all__ = [
     "RRTStar",
     "RRTStarResult",
     "StraightLine",
+    "edges_clear",
     "get_planner",
     "lane_graph",
+    "offset_path",
     "path_length",
+    "right_of",
     "shortcut",
 ]

@@ -1,12 +1,13 @@
-"""Maps: exact colliders against closed forms and dense sampling, images, parsing."""
+"""Map: exact colliders against closed forms and dense sampling, the corridor structure."""
 
 from __future__ import annotations
+
+import pickle
 
 import numpy as np
 import pytest
 from scipy import ndimage
 
-import gbp_gtsam.factors
 from gbp_gtsam.scenarios.world import Map
 
 
@@ -72,6 +73,18 @@ def test_junction_clearance_matches_closed_form(rng):
     np.testing.assert_allclose(world.clearance(p), expected, atol=1e-9)
     assert world.clearance([0.0, 0.0])[0] == pytest.approx(np.hypot(w, w))
     assert world.clearance([0.0, 55.0])[0] == pytest.approx(-5.0)  # out of bounds is obstacle
+    # the obstacle distance is the clearance's positive part
+    np.testing.assert_allclose(world.obstacle_distance(p), np.maximum(expected, 0), atol=1e-9)
+
+
+def test_clearance_is_chunked_transparently(rng):
+    world = Map.complex()
+    p = rng.uniform(-130, 130, size=(10_000, 2))  # more than one chunk
+    whole = world.clearance(p)
+    np.testing.assert_array_equal(whole[:3000], world.clearance(p[:3000]))
+    np.testing.assert_array_equal(whole[-3000:], world.clearance(p[-3000:]))
+    with pytest.raises(ValueError, match="shape \\(n, 2\\)"):
+        world.clearance(np.zeros((3, 3)))
 
 
 def test_corridor_width_is_a_parameter():
@@ -131,43 +144,24 @@ def test_segment_clear_handles_axis_parallel_and_degenerate_segments():
     np.testing.assert_array_equal(world.segment_clear(a, b, 0.9), [0, 0, 1, 0, 1])
 
 
-@pytest.mark.parametrize(
-    "world",
-    [
-        Map.complex(),
-        Map.junction(),
-        Map.open((-10, 10, -5, 5), polygons=[[(-3, -3), (4, -1), (0, 4)]]),
-    ],
-    ids=["complex", "junction", "open"],
-)
-def test_occupancy_agrees_with_clearance_sign_at_pixel_centres(world):
-    occ, extent = world.occupancy(0.5)
-    assert extent == world.bounds
-    xs, ys = world.pixel_centers(0.5)
-    assert occ.shape == (len(ys), len(xs))
-    gx, gy = np.meshgrid(xs, ys)
-    c = world.clearance(np.column_stack([gx.ravel(), gy.ravel()])).reshape(occ.shape)
-    np.testing.assert_array_equal(occ, c <= 0)
-
-
-@pytest.mark.parametrize("world", [Map.complex(), Map.open((-10, 10, -5, 5), walled=True)])
-def test_occupancy_has_square_pixels_at_any_resolution(world):
-    occ, (x0, x1, y0, y1) = world.occupancy(0.3)
-    h, w = occ.shape
-    assert (x1 - x0) / w == pytest.approx(0.3) and (y1 - y0) / h == pytest.approx(0.3)
-    bx0, bx1, by0, by1 = world.bounds
-    assert x0 <= bx0 and x1 >= bx1 and y0 <= by0 and y1 >= by1
-    assert (x1 - x0) - (bx1 - bx0) < 0.3 and (y1 - y0) - (by1 - by0) < 0.3
-    xs, ys = world.pixel_centers(0.3)
-    gx, gy = np.meshgrid(xs, ys)
-    c = world.clearance(np.column_stack([gx.ravel(), gy.ravel()])).reshape(occ.shape)
-    np.testing.assert_array_equal(occ, c <= 0)
-
-
-def test_occupancy_row_zero_is_north():
-    world = Map.open((0, 10, 0, 10), boxes=[(0, 10, 8, 10)])  # a wall along the top
-    occ, _ = world.occupancy(1.0)
-    assert occ[:2].all() and not occ[2:].any()
+def test_obstacle_and_free_boxes_of_the_junction():
+    world = Map.junction()
+    # the four corner blocks, merged from the tiles' cells (sorted), then no extra boxes
+    np.testing.assert_allclose(
+        world.obstacle_boxes,
+        [[-50, -8, -50, -8], [-50, -8, 8, 50], [8, 50, -50, -8], [8, 50, 8, 50]],
+    )
+    # the corridors: the east-west band and the south and north arms
+    assert world.free_boxes is not None
+    np.testing.assert_allclose(
+        world.free_boxes, [[-50, 50, -8, 8], [-8, 8, -50, -8], [-8, 8, 8, 50]]
+    )
+    extra = Map.from_tiles(["┼"], 100.0, 0.16, boxes=[(20, 30, -8, 8)])
+    np.testing.assert_array_equal(extra.obstacle_boxes[-1], [20, 30, -8, 8])
+    assert len(extra.free_boxes) == 3  # extra boxes are not carved out of the corridors
+    assert Map.open((0, 1, 0, 1)).free_boxes is None
+    tri = Map.open((0, 1, 0, 1), polygons=[[(0, 0), (1, 0), (0, 1)]])
+    np.testing.assert_array_equal(tri.polygon_arrays[0], [[0, 0], [1, 0], [0, 1]])
 
 
 def test_complex_is_a_connected_building_with_dead_ends():
@@ -182,6 +176,7 @@ def test_complex_is_a_connected_building_with_dead_ends():
     assert n == 1  # one free region: every dead end reaches every other
     kinds = {world.tiles.grid[r][c] for r in range(7) for c in range(10)}
     assert {"┼", "├", "┤", "┬", "┴", "┌", "┐", "└", "┘", "─", "│"} <= kinds
+    assert world.tiles.grid == Map.COMPLEX_GRID
 
 
 def test_junction_dead_ends_are_the_four_entries():
@@ -189,70 +184,88 @@ def test_junction_dead_ends_are_the_four_entries():
     expected = {(0.0, 42.0), (42.0, 0.0), (0.0, -42.0), (-42.0, 0.0)}
     assert {tuple(np.round(e, 9)) for e in ends} == expected
     assert len(Map.open((0, 1, 0, 1)).dead_ends()) == 0
+    c = Map.open((0, 1, 0, 1)).centerlines()
+    assert c.nodes.shape == (0, 2) and c.terminals.shape == (0,)
 
 
-def test_maps_are_hashable_values():
+def test_maps_are_hashable_picklable_values():
     assert Map.complex() == Map.complex() and hash(Map.complex()) == hash(Map.complex())
     assert Map.junction() != Map.junction(corridor_width=0.2)
+    world = Map.complex()
+    world.clearance([[0.0, 0.0]])  # fill the caches: they travel with the pickle
+    world.dead_ends()
+    back = pickle.loads(pickle.dumps(world))
+    assert back == world and hash(back) == hash(world)
+    p = np.random.default_rng(0).uniform(-125, 125, size=(500, 2))
+    np.testing.assert_array_equal(back.clearance(p), world.clearance(p))
+    np.testing.assert_array_equal(back.dead_ends(), world.dead_ends())
 
 
-def test_from_dict_roundtrip():
-    d = {
-        "name": "test",
-        "tiles": {"grid": ["╶┐", " ╵"], "tile_size": 10, "corridor_width": 0.4},
-        "polygons": [[[0, 0], [1, 0], [0, 1]]],
-    }
-    world = Map.from_dict(d, source="t.toml")
-    assert world.walled and world.bounds == (-10.0, 10.0, -10.0, 10.0)
-    assert len(world.dead_ends()) == 2
+def test_entries_are_the_lanes_abreast_of_the_border_entries():
+    """The 100 m junction with a 16 m corridor has its border entries on the centre lines
+    42 m from the centre (half a corridor width inside the border) and its lanes a quarter
+    of the corridor width (4 m) off the centre lines, on the right of the direction of
+    travel."""
+    inbound, outbound = Map.junction().entries()
+    # N, E, S, W (the order of the border entries); right-hand traffic
+    np.testing.assert_allclose(inbound, [[-4, 42], [42, 4], [4, -42], [-42, -4]], atol=1e-12)
+    np.testing.assert_allclose(outbound, [[4, 42], [42, -4], [-4, -42], [-42, 4]], atol=1e-12)
+    ends = Map.junction().dead_ends()
+    np.testing.assert_allclose(np.linalg.norm(inbound - ends, axis=1), 4.0)
+    np.testing.assert_allclose(np.linalg.norm(outbound - inbound, axis=1), 8.0)
+    # dead-end tiles (the complex map has no corridor into its border) are not entries
+    assert Map.complex().entries()[0].shape == (0, 2)
+    assert Map.open((0, 1, 0, 1)).entries()[1].shape == (0, 2)
 
 
-def _tiles(grid=("┼",), size=5, width=0.2, **extra):
-    t = {"grid": list(grid), "tile_size": size, "corridor_width": width, **extra}
-    return {"tiles": {k: v for k, v in t.items() if v is not None}}
-
-
-UNIT = [0, 1, 0, 1]
-
-
-@pytest.mark.parametrize(
-    ("d", "fragments"),
-    [
-        ({"bounds": UNIT, "colour": "red"}, ["'colour'", "expected one of"]),
-        (_tiles(size=-1), ["tiles.tile_size", "-1"]),
-        (_tiles(width=1.5), ["tiles.corridor_width", "1.5", "(0, 1)"]),
-        (_tiles(grid=["┼x"]), ["tiles.grid[0][1]", "'x'"]),
-        (_tiles(grid=["┼", "┼┼"]), ["tiles.grid", "equal"]),
-        (_tiles(grid=["─ "]), ["tiles.grid", "opens E", "row 0, column 1"]),
-        (_tiles(width=None), ["tiles.corridor_width", "missing"]),
-        (_tiles(size_m=3), ["tiles.size_m"]),
-        ({**_tiles(), "bounds": UNIT}, ["'bounds'", "not allowed"]),
-        ({"polygons": []}, ["missing key 'bounds'"]),
-        ({"bounds": [0, 1, 2]}, ["'bounds'", "[xmin, xmax, ymin, ymax]"]),
-        ({"bounds": [1, 0, 0, 1]}, ["'bounds'", "xmin < xmax"]),
-        ({"bounds": UNIT, "polygons": [[[0, 0], [1, 1]]]}, ["polygons[0]", "at least 3"]),
-        ({"bounds": UNIT, "polygons": [[[0, 0], [1, 1], [0, "a"]]]}, ["polygons[0]", "'a'"]),
-        ({"bounds": UNIT, "boxes": [[0, 1, 0, True]]}, ["boxes[0]", "True"]),
-        ({"bounds": UNIT, "walled": "yes"}, ["'walled'", "'yes'"]),
-    ],
-)
-def test_malformed_dicts_get_clear_errors(d, fragments):
-    with pytest.raises(ValueError) as e:
-        Map.from_dict(d, source="bad.toml")
-    msg = str(e.value)
-    assert msg.startswith("bad.toml:")
-    for f in fragments:
-        assert f in msg, msg
-
-
-def test_distance_field_uses_the_occupancy():
-    if not hasattr(gbp_gtsam.factors, "DistanceField"):
-        pytest.skip("gbp_gtsam.factors.DistanceField not available in this branch")
+def test_entry_directions_point_out_of_the_map():
     world = Map.junction()
-    field = world.distance_field(0.5)
-    p = np.array([[-30.0, 0.0], [-30.0, 4.0], [30.0, 30.0]])
-    d = field.distance(p)
-    np.testing.assert_allclose(d[:2], world.clearance(p[:2]), atol=1.0)
-    assert d[2] < 0
-    g = field.gradient(p[1:2])
-    assert g.shape == (1, 2) and g[0, 1] < 0  # away from the wall at y = 8
+    d = world.entry_directions()
+    np.testing.assert_allclose(d, world.dead_ends() / 42.0, atol=1e-12)  # N, E, S, W
+    assert Map.complex().entry_directions().shape == (0, 2)
+    assert Map.open((0, 1, 0, 1)).entry_directions().shape == (0, 2)
+
+
+def test_two_way_ends_put_leaving_and_arriving_robots_on_opposite_halves():
+    """Each dead end of the complex map: the leaving point on the right of a robot heading
+    out of it, the arriving point on the right of one heading in, a quarter of the corridor
+    width (25 m tiles, corridors half a tile: 3.125 m) off the centre line."""
+    world = Map.complex()
+    leaving, arriving = world.two_way_ends()
+    ends = world.dead_ends()
+    assert leaving.shape == arriving.shape == ends.shape
+    q = world.tiles.width_m / 4
+    assert q == pytest.approx(3.125)
+    np.testing.assert_allclose(np.linalg.norm(leaving - ends, axis=1), q)
+    np.testing.assert_allclose(np.linalg.norm(arriving - ends, axis=1), q)
+    np.testing.assert_allclose(leaving + arriving, 2 * ends, atol=1e-12)  # opposite halves
+    for i, end in enumerate(ends):
+        # the corridor runs from the dead end toward its one free neighbour direction
+        into = None
+        for d in ([0, 1], [1, 0], [0, -1], [-1, 0]):
+            d = np.asarray(d, float)
+            if world.segment_clear(end[None], (end + 12.5 * d)[None], 0.5)[0]:
+                into = -d  # heading into the dead end comes from there
+        assert into is not None
+        right_in = np.array([into[1], -into[0]])
+        np.testing.assert_allclose(arriving[i] - end, q * right_in, atol=1e-12)
+        np.testing.assert_allclose(leaving[i] - end, -q * right_in, atol=1e-12)
+    assert not world.collides_circle(np.vstack([leaving, arriving]), 2.0).any()
+    # for border entries they are the entries
+    j = Map.junction()
+    for a, b in zip(j.two_way_ends(), j.entries(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    for part in Map.open((0, 1, 0, 1)).two_way_ends(1.0):
+        assert part.shape == (0, 2)
+
+
+def test_two_way_ends_keep_a_clearance_from_the_walls():
+    """Complex map corridors are 12.5 m wide: a quarter width (3.125 m) off the centre line
+    unless the wall clearance says less (half-width 6.25 m minus the clearance); on the
+    centre line when the corridor is too narrow for two halves."""
+    world = Map.complex()
+    ends = world.dead_ends()
+    for clearance, offset in ((0.0, 3.125), (3.0, 3.125), (4.0, 2.25), (6.25, 0.0), (9.0, 0.0)):
+        leaving, arriving = world.two_way_ends(clearance)
+        np.testing.assert_allclose(np.linalg.norm(leaving - ends, axis=1), offset)
+        np.testing.assert_allclose(np.linalg.norm(arriving - ends, axis=1), offset)
