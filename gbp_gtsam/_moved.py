@@ -27,6 +27,8 @@ MOVED: dict[str, str] = {
     "gbp_gtsam.scenarios.params": "gbp_gtsam.scenarios.config.params",
     "gbp_gtsam.scenarios.presets": "gbp_gtsam.scenarios.config.presets",
     "gbp_gtsam.scenarios.maps": "gbp_gtsam.scenarios.world",
+    # maps.py lived in the world package from the cut into stages until its split
+    "gbp_gtsam.scenarios.world.maps": "gbp_gtsam.scenarios.world",
     "gbp_gtsam.scenarios.planners": "gbp_gtsam.scenarios.world.planners",
     "gbp_gtsam.scenarios.planners.base": "gbp_gtsam.scenarios.world.planners.base",
     "gbp_gtsam.scenarios.planners.lanes": "gbp_gtsam.scenarios.world.planners.lanes",

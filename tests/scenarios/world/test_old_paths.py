@@ -1,5 +1,6 @@
-"""The old module path ``gbp_gtsam.scenarios.maps`` still gives every public name the old
-``maps.py`` had (the same objects as the world stage's), with a DeprecationWarning."""
+"""The old module paths ``gbp_gtsam.scenarios.maps`` and ``gbp_gtsam.scenarios.world.maps``
+still give every public name the old ``maps.py`` had (the same objects as the world stage's),
+with a DeprecationWarning."""
 
 from __future__ import annotations
 
@@ -29,10 +30,11 @@ OLD_NAMES = (
 )
 
 
+@pytest.mark.parametrize("path", ["gbp_gtsam.scenarios.maps", "gbp_gtsam.scenarios.world.maps"])
 @pytest.mark.parametrize("name", OLD_NAMES)
-def test_old_maps_path_gives_the_world_stages_objects(name):
-    old = importlib.import_module("gbp_gtsam.scenarios.maps")
-    with pytest.warns(DeprecationWarning, match="gbp_gtsam.scenarios.maps moved to"):
+def test_old_maps_paths_give_the_world_stages_objects(path, name):
+    old = importlib.import_module(path)
+    with pytest.warns(DeprecationWarning, match=f"{path} moved to gbp_gtsam.scenarios.world"):
         obj = getattr(old, name)
     assert obj is getattr(world, name)
 
