@@ -31,7 +31,7 @@ from gbp_gtsam.viewer.encoding import decode, encode
 
 if TYPE_CHECKING:
     from gbp_gtsam.scenarios.runs.runner import RunRecord
-    from gbp_gtsam.scenarios.world.maps import Map
+    from gbp_gtsam.scenarios.world import Map
 
 Array = np.ndarray
 FORMAT = "gbp_gtsam.view"
@@ -121,7 +121,7 @@ def map_geometry(world: Map | None, radius: float = 0.0, planner: str = "") -> d
         return None
     lanes: list = []
     if planner in ("sp", "lanes") and world.tiles is not None:
-        from gbp_gtsam.scenarios.world.planners import LanePlanner
+        from gbp_gtsam.scenarios.world import LanePlanner
 
         try:
             graph = LanePlanner().graph(world, radius)

@@ -11,9 +11,11 @@ from typing import Any
 
 from gbp_gtsam.scenarios.world.planners.base import GlobalPlanner, NoPathFound
 from gbp_gtsam.scenarios.world.planners.lanes import LaneGraph, LanePlanner, lane_graph
+from gbp_gtsam.scenarios.world.planners.offset import offset_path, right_of
 from gbp_gtsam.scenarios.world.planners.rrt_star import (
     RRTStar,
     RRTStarResult,
+    edges_clear,
     path_length,
     shortcut,
 )
@@ -41,9 +43,10 @@ def get_planner(name: str, **options: Any) -> GlobalPlanner:
     if key not in PLANNERS:
         raise ValueError(f"unknown planner {name!r}; expected one of {', '.join(PLANNERS)}")
     try:
-        return PLANNERS[key](**options)
+        planner: GlobalPlanner = PLANNERS[key](**options)
     except TypeError as e:
         raise ValueError(f"planner {name!r}: bad options {options!r}: {e}") from None
+    return planner
 
 
 __all__ = [
@@ -55,8 +58,11 @@ __all__ = [
     "RRTStar",
     "RRTStarResult",
     "StraightLine",
+    "edges_clear",
     "get_planner",
     "lane_graph",
+    "offset_path",
     "path_length",
+    "right_of",
     "shortcut",
 ]
