@@ -436,9 +436,9 @@ def test_scheduler_needs_the_dask_executor(capsys):
 
 def test_an_unreachable_dask_scheduler_is_a_quick_clear_error(tmp_path, monkeypatch, capsys):
     pytest.importorskip("distributed")
-    from gbp_gtsam.scenarios.studies import sweep
+    from gbp_gtsam.scenarios.studies.sweep import executors
 
-    monkeypatch.setattr(sweep, "SCHEDULER_TIMEOUT", 1.0)
+    monkeypatch.setattr(executors, "SCHEDULER_TIMEOUT", 1.0)
     t0 = time.perf_counter()
     code = main(["experiment", "table1", "--executor", "dask", "--scheduler",
                  "tcp://127.0.0.1:9", "--out", str(tmp_path), "--no-progress"])

@@ -1,4 +1,5 @@
-"""Tiny case functions for tests/test_sweep.py (importable by spawned worker processes)."""
+"""Tiny case functions for the sweep tests (importable by spawned worker processes), and the
+cases they run."""
 
 from __future__ import annotations
 
@@ -49,3 +50,15 @@ def flaky(case: Case) -> dict:
 
 def not_a_dict(case: Case) -> list:
     return [case.seed]
+
+
+def make_cases(n: int = 4, **params) -> list[Case]:
+    # the first case is slow: in parallel executors the others finish before it
+    return [
+        Case(f"c{i}", {"scenario": "junction", "sleep": 0.6 if i == 0 else 0.01, **params}, 100 + i)
+        for i in range(n)
+    ]
+
+
+def results_of(records: list[dict]) -> list[dict]:
+    return [r["result"] for r in records]

@@ -1,0 +1,1 @@
+"""Tests of gbp_gtsam.scenarios.studies (experiments, cases, statistics, frozen states)."""
