@@ -21,7 +21,7 @@ from typing import Any
 
 #: old module path -> new module path
 MOVED: dict[str, str] = {
-    "gbp_gtsam.experiments": "gbp_gtsam.scenarios.studies.experiments",
+    "gbp_gtsam.experiments": "gbp_gtsam.scenarios.studies",
     "gbp_gtsam.sweep": "gbp_gtsam.scenarios.studies.sweep",
     "gbp_gtsam.runtime.coordinator": "gbp_gtsam.runtime.network",
     "gbp_gtsam.scenarios.params": "gbp_gtsam.scenarios.config.params",

@@ -22,8 +22,7 @@ import warnings
 
 import numpy as np
 
-from gbp_gtsam.scenarios.studies.experiments import run_case
-from gbp_gtsam.scenarios.studies.sweep import Case, run_sweep
+from gbp_gtsam.scenarios.studies import Case, run_case, run_sweep
 
 VARIANTS = {
     "ours": {},

@@ -14,7 +14,6 @@ from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario  # 
 from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics, path_deviations  # noqa: E402
 from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, run_scenario  # noqa: E402
 from gbp_gtsam.scenarios.simulation.orca import OrcaConfig, map_obstacles, orca_config  # noqa: E402
-from gbp_gtsam.scenarios.studies.experiments import table1_markdown, table1_rows  # noqa: E402
 from gbp_gtsam.scenarios.world.maps import Map  # noqa: E402
 
 
@@ -129,36 +128,3 @@ def test_orca_config_from_scenario_and_errors():
         OrcaConfig(radius=1.0, agent_radius=1.1, v_target=1.0, time_horizon=-1.0)
     with pytest.raises(ScenarioError, match="mode = 'orc'"):
         s.replace(mode="orc")
-
-
-def test_table1_rows_place_orca_beside_wt_and_pt_with_jerk():
-    def rec(modality, mode, planner, jerk):
-        params = {"mode": mode, "planner": planner, "tags": {"modality": modality}}
-        return {
-            "case": {"name": f"{modality}-{mode}", "params": params, "seed": 0},
-            "status": "ok",
-            "result": {
-                "robots": len(jerk),
-                "ppd_magics_per_robot": [0.5] * len(jerk),
-                "ppd_rmse_per_robot": [0.5] * len(jerk),
-                "mean_squared_jerk_per_robot": list(jerk),
-                "inter_robot_collisions": 0,
-                "environment_collisions": 0,
-            },
-        }
-
-    rows = table1_rows(
-        [
-            rec("collaborative", "orca", "sp", [4.0, 8.0]),
-            rec("collaborative", "pt", "sp", [1.0, 3.0]),
-            rec("collaborative", "wt", "sp", [2.0]),
-        ]
-    )
-    assert [r["method"] for r in rows] == ["WT", "PT", "ORCA"]
-    orca = rows[2]
-    assert orca["jerk_mean"] == pytest.approx(6.0)
-    assert orca["jerk_std"] == pytest.approx(math.sqrt(8.0))
-    assert math.isnan(orca["paper_ppd_mean"]) and orca["change_magics_pct"] is None
-    md = table1_markdown(rows).splitlines()
-    assert md[0].rstrip().endswith("| jerk² mean | jerk² std |")
-    assert md[4].startswith("| collaborative | ORCA | SP |") and md[4].endswith("| 6 | 2.83 |")

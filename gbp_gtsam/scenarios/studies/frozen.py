@@ -114,6 +114,7 @@ def run_frozen(sim: Simulator, iterations: int, **config: object) -> FrozenRun:
     seg = s.team.segments()
     if seg is not None:  # as plan() does: the joint graph uses GBP's segments
         for r, row in zip(s.robots, seg, strict=True):
+            assert r.segments is not None  # the engine tracks segments: so do its robots
             r.segments[1 : s.K - 1] = row
     graph, values = s.joint_graph(means)
     optimum = s.means_from_values(solve_joint(graph, values))

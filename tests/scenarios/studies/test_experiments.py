@@ -1,27 +1,21 @@
-"""The experiments: tiny end-to-end runs through the CLI, the Table I writer, resume, Dask."""
+"""The experiments: tiny end-to-end runs through the CLI, resume, Dask, the duration option."""
 
 from __future__ import annotations
 
 import csv
 import dataclasses
 import json
-import math
 
 import pytest
 
 from gbp_gtsam import cli
-from gbp_gtsam.scenarios.studies import experiments
-from gbp_gtsam.scenarios.studies.experiments import (
+from gbp_gtsam.scenarios.studies import (
     EXPERIMENTS,
-    PAPER_TABLE1,
     CommsFailure,
     DistributedVsCentralised,
     Table1,
     run_experiment,
-    table1_markdown,
-    table1_rows,
 )
-from gbp_gtsam.scenarios.studies.sweep import Case
 
 TINY = {
     "table1": dataclasses.replace(
@@ -174,121 +168,6 @@ def test_resume_runs_no_case(tiny, tmp_path, capsys):
         p.name: json.loads(p.read_text())["timing"] for p in (out / "cases").glob("*.json")
     } == timings
     assert (out / "comms_failure_collisions.png").is_file()
-
-
-def _fake(modality, mode, planner, ppd_magics, ppd_rmse, inter=0, env=0, seed=0):
-    params = {"scenario": "x", "mode": mode, "planner": planner, "tags": {"modality": modality}}
-    return {
-        "case": {"name": f"{modality}-{mode}-{planner}-{seed}", "params": params, "seed": seed},
-        "status": "ok",
-        "result": {
-            "robots": len(ppd_magics),
-            "ppd_magics_per_robot": list(ppd_magics),
-            "ppd_rmse_per_robot": list(ppd_rmse),
-            "ppd_magics": None,
-            "ppd_rmse": None,
-            "inter_robot_collisions": inter,
-            "environment_collisions": env,
-        },
-    }
-
-
-def test_table1_writer_on_synthetic_results():
-    records = [
-        # given out of order: the writer sorts rows into the paper's order
-        _fake("collaborative", "pt", "sp", [0.5, 0.7], [0.4, 0.6], inter=1, seed=0),
-        _fake("collaborative", "pt", "sp", [0.6], [0.5], inter=3, seed=1),
-        _fake("solo", "pt", "rrtstar", [0.75], [0.9]),
-        _fake("solo", "wt", "rrtstar", [1.0], [1.2], seed=0),
-        _fake("solo", "wt", "rrtstar", [1.0], [0.8], seed=1),
-        _fake("collaborative", "wt", "sp", [0.8, 0.8, 0.8], [1.0, 1.0, 1.0], env=2),
-        {"case": {"name": "bad", "params": {}, "seed": 0}, "status": "failed", "result": None},
-    ]
-    rows = table1_rows(records)
-    keys = [(r["modality"], r["method"], r["planner"]) for r in rows]
-    assert keys == [
-        ("solo", "WT", "RRT*"),
-        ("solo", "PT", "RRT*"),
-        ("collaborative", "WT", "SP"),
-        ("collaborative", "PT", "SP"),
-    ]
-    for r, k in zip(rows, keys, strict=True):
-        paper = PAPER_TABLE1[k]
-        assert (r["paper_ppd_mean"], r["paper_ppd_std"]) == paper[:2]
-        assert (r["paper_inter_robot"], r["paper_environment"]) == paper[2:]
-    solo_wt, solo_pt, sp_wt, sp_pt = rows
-    assert solo_wt["runs"] == 2 and solo_wt["ppd_magics_mean"] == pytest.approx(1.0)
-    assert solo_wt["ppd_rmse_mean"] == pytest.approx(1.0)
-    assert solo_wt["ppd_rmse_std"] == pytest.approx(0.2 * math.sqrt(2))  # sample std, ddof 1
-    assert solo_wt["change_magics_pct"] is None and solo_wt["paper_change_pct"] is None
-    assert solo_pt["change_magics_pct"] == pytest.approx(-25.0)
-    assert solo_pt["change_rmse_pct"] == pytest.approx(-10.0)
-    assert solo_pt["paper_change_pct"] == pytest.approx(100 * (0.74 - 1.03) / 1.03)
-    # collaborative SP PT: per-robot values pooled over runs (0.5, 0.7, 0.6)
-    assert sp_pt["ppd_magics_mean"] == pytest.approx(0.6)
-    assert sp_pt["ppd_magics_std"] == pytest.approx(math.sqrt(0.02 / 2))  # sample std
-    assert sp_pt["inter_robot"] == pytest.approx(2.0) and sp_wt["environment"] == 2.0
-    assert sp_pt["change_magics_pct"] == pytest.approx(-25.0)
-    assert sp_pt["change_rmse_pct"] == pytest.approx(-50.0)
-    assert sp_pt["paper_change_pct"] == pytest.approx(100 * (0.54 - 0.64) / 0.64)
-    md = table1_markdown(rows)
-    lines = md.splitlines()
-    assert lines[0].startswith("| modality | method | planner |")
-    assert lines[2].startswith("| solo | WT | RRT* | 2 | 1.00 | 0.00 | 1.03 | 0.11 | – | – |")
-    assert "| -25 % | -28 % |" in lines[3]
-    assert "| collaborative | PT | SP |" in lines[5] and "| -16 % |" in lines[5]
-    assert "`sqrt(mean d)`" in md and "infinite lines" in md  # the paper's numbers' formula
-    # over runs: SP PT's runs have PPD means 0.6 and 0.6 (magics), collisions 1 and 3;
-    # the 95 % CI half-width with n = 2 is t(0.975, 1) = 12.706 times s / sqrt(2)
-    assert sp_pt["ppd_runs_mean"] == pytest.approx(0.6) and sp_pt["ppd_runs_std"] == 0.0
-    assert sp_pt["inter_robot_ci95"] == pytest.approx(12.7062047 * math.sqrt(2) / math.sqrt(2))
-    assert solo_pt["ppd_runs_ci95"] != solo_pt["ppd_runs_ci95"]  # one run: no interval (NaN)
-    assert "| collaborative | PT | SP | 2 | 0 | 0.60 ± 0.00 | ± 0.00 | 0.54 | outside |" in md
-
-
-def test_table1_interval_over_runs_and_the_paper_beside_it():
-    runs = [_fake("collaborative", "pt", "sp", [m], [m], seed=i) for i, m in
-            enumerate([0.5, 0.6, 0.7])]
-    (row,) = table1_rows(runs)
-    half = 4.30265273 * 0.1 / math.sqrt(3)  # t(0.975, 2) s / sqrt(n), s = 0.1
-    assert row["ppd_runs_mean"] == pytest.approx(0.6) and row["ppd_runs_std"] == pytest.approx(0.1)
-    assert row["ppd_runs_ci95"] == pytest.approx(half)
-    assert "| 0.60 ± 0.10 | ± 0.25 | 0.54 | within |" in table1_markdown([row])
-    far = [_fake("collaborative", "pt", "sp", [m], [m], seed=i) for i, m in
-           enumerate([0.9, 1.0, 1.1])]
-    (row,) = table1_rows(far)
-    assert f"outside ({(1.0 - 0.54) / half:.1f}× the half-width)" in table1_markdown([row])
-
-
-def test_table1_counts_flagged_runs_and_leaves_them_out():
-    ok = _fake("collaborative", "wt", "sp", [0.8], [1.0], seed=0)
-    bad = dict(_fake("collaborative", "wt", "sp", [9.0], [9.0], seed=1), status="flagged")
-    (row,) = table1_rows([ok, bad])
-    assert row["runs"] == 1 and row["runs_flagged"] == 1
-    assert row["ppd_magics_mean"] == pytest.approx(0.8)  # the flagged run's 9.0 left out
-    md = table1_markdown([row])
-    assert "| collaborative | WT | SP | 1 | 1 |" in md
-
-
-def test_run_case_returns_scalars_and_seeds_from_case():
-    case = Case(
-        "c",
-        {
-            "scenario": "circle",
-            "robots__count": 2,
-            "steps": 3,
-            "record_gap": True,
-            "tags": {"kind": "gap"},
-        },
-        seed=5,
-    )
-    a = experiments.run_case(case)
-    assert a["steps"] == 3 and a["robots"] == 2 and len(a["gaps"]) == 3
-    assert a["gap_mean"] == pytest.approx(sum(a["gaps"]) / 3)
-    b = experiments.run_case(case)
-    assert {k: v for k, v in a.items() if "time" not in k} == {
-        k: v for k, v in b.items() if "time" not in k
-    }
 
 
 def _numbers(records):

@@ -1,0 +1,141 @@
+"""What one experiment case runs and returns: :func:`run_case`, the case function of every
+experiment's sweep (top level, so any worker can import it).
+
+Case params (all plain data):
+
+* ``scenario``: a shipped scenario name or a path to a TOML file;
+* run options ``solver`` (``"gbp"`` | ``"lm"``), ``steps`` (int or None), ``record_gap``;
+* ``frozen``: run a frozen-state case instead (:func:`run_frozen_case`);
+* ``tags``: labels for the reports only (modality, axis, ...), never passed on;
+* every other key is an override for :meth:`Scenario.replace
+  <gbp_gtsam.scenarios.config.scenario.Scenario.replace>` (``mode``, ``planner``, ``duration``,
+  ``robots__count``, ``planning__comms_failure``, ...). The scenario's seed is ``case.seed``.
+
+:func:`run_case` is the one place that reads a run's metrics; the reports read only what it
+returns (stored in the case records).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from gbp_gtsam.scenarios.config.scenario import Scenario, load_scenario
+from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, run_scenario
+from gbp_gtsam.scenarios.simulation.simulator import Simulator
+from gbp_gtsam.scenarios.studies.frozen import run_frozen
+from gbp_gtsam.scenarios.studies.sweep.case import Case
+
+#: Case params that are run options, not scenario overrides.
+RUN_KEYS = ("scenario", "solver", "steps", "record_gap", "tags", "frozen")
+
+#: Scalar metrics a case returns (plus the per-robot PPD lists and the gaps, for reports).
+SCALAR_METRICS = (
+    "robots",
+    "robots_arrived",
+    "robots_not_spawned",
+    "steps",
+    "simulated_s",
+    "wall_time_s",
+    "inter_robot_collisions",
+    "environment_collisions",
+    "wall_crossings",
+    "max_speed",
+    "robots_flagged",
+    "ppd_rmse",
+    "ppd_magics",
+    "ppd_rmse_mean",
+    "ppd_rmse_std",
+    "ppd_magics_mean",
+    "ppd_magics_std",
+    "makespan",
+    "mean_squared_jerk_mean",
+    "mean_squared_jerk_std",
+    "gap_max",
+)
+
+
+def run_case(case: Case) -> dict[str, Any]:
+    """Run one experiment case (top level, so any worker can import it).
+
+    Loads ``case.params["scenario"]``, applies the overrides (see the module docstring),
+    seeds the scenario from ``case.seed``, runs
+    :func:`~gbp_gtsam.scenarios.runs.runner.run_scenario`
+    without plots or progress and returns the scalar metrics, the per-robot PPD values
+    (``ppd_rmse_per_robot``, ``ppd_magics_per_robot``) and, if recorded, ``gaps`` (per
+    timestep) with their ``gap_mean``.
+    """
+    p = dict(case.params)
+    overrides = {k: v for k, v in p.items() if k not in RUN_KEYS}
+    scenario = load_scenario(p["scenario"]).replace(seed=case.seed, **overrides)
+    if p.get("frozen"):
+        return run_frozen_case(scenario, p["frozen"])
+    m = run_scenario(
+        scenario,
+        None,
+        solver=p.get("solver", "gbp"),
+        steps=p.get("steps"),
+        record_gap=bool(p.get("record_gap", False)),
+        progress=False,
+        plots=False,
+    )
+    out = {k: m.get(k) for k in SCALAR_METRICS}
+    if m["outcome"] != "completed" or m["robots_flagged"]:
+        # ran, but a robot's state was not physical: recorded, never averaged in
+        out["flagged"] = {
+            "outcome": m["outcome"],
+            "robots": [s["rid"] for s in m["robot_status"] if set(s["flags"]) - {"not_arrived"}],
+            "flags": m["flags"],
+            "error": m["error"],
+        }
+    steps = max(int(m.get("steps") or 0), 1)
+    out["wall_time_per_step_s"] = m["wall_time_s"] / steps
+    if m.get("flow") is not None:
+        out["flow"] = m["flow"]
+    if m.get("reasons") is not None:  # why robots did not arrive (docs/scenarios.md)
+        out["reasons"] = {k: n for k, n in m["reasons"].items() if n}
+    out["ppd_rmse_per_robot"] = list(m.get("ppd_rmse_per_robot") or [])
+    out["ppd_magics_per_robot"] = list(m.get("ppd_magics_per_robot") or [])
+    out["mean_squared_jerk_per_robot"] = list(m.get("mean_squared_jerk_per_robot") or [])
+    gaps = m.get("gaps")
+    if gaps:
+        out["gaps"] = [float(g) for g in gaps]
+        out["gaps_velocity"] = [float(g) for g in m.get("gaps_velocity") or []]
+        out["gap_mean"] = float(np.mean(gaps))
+        out["gap_velocity_mean"] = float(np.mean(out["gaps_velocity"] or [math.nan]))
+        out["gap_final"] = float(gaps[-1])
+    return out
+
+
+def run_frozen_case(scenario: Scenario, spec: Mapping[str, Any]) -> dict[str, Any]:
+    """A frozen-state case: run ``spec["state_steps"]`` timesteps, then GBP at that state
+    for ``spec["iterations"]`` with ``spec["settings"]`` against the joint optimum
+    (:func:`~gbp_gtsam.scenarios.studies.frozen.run_frozen`).
+
+    Returns the robots, the robot pairs within comms range, the state's time, the position
+    and velocity gap after every iteration and the final position gap.
+    """
+    runner = ScenarioRunner(scenario)
+    runner.start()
+    for _ in range(int(spec["state_steps"])):
+        runner.step()
+    sim = runner.sim
+    if not isinstance(sim, Simulator):
+        raise TypeError(
+            f"a frozen-state case needs the GBP planner (mode {scenario.mode!r} runs "
+            f"{type(sim).__name__})"
+        )
+    pos = np.stack([r.state[:2] for r in sim.robots])
+    near = np.linalg.norm(pos[:, None] - pos[None], axis=2) < sim.cfg.r_comms
+    run = run_frozen(sim, int(spec["iterations"]), **dict(spec.get("settings") or {}))
+    return {
+        "robots": len(sim.robots),
+        "linked_pairs": int((near.sum() - len(sim.robots)) // 2),
+        "time_s": round(sim.time, 9),
+        "position_gap": [float(g) for g in run.position_gap],
+        "velocity_gap": [float(g) for g in run.velocity_gap],
+        "final_gap": run.final_gap,
+    }

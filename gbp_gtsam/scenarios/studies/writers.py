@@ -1,0 +1,58 @@
+"""What the experiments' report writers share: the records that count, CSV files, Markdown
+table cells and a headless pyplot."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+
+def is_nan(v: Any) -> bool:
+    """Whether ``v`` is a float NaN."""
+    return isinstance(v, float) and math.isnan(v)
+
+
+def is_ok(record: Mapping[str, Any]) -> bool:
+    """A case that ran and was not flagged, with its result."""
+    return record.get("status") == "ok" and record.get("result") is not None
+
+
+def ok_records(records: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """The records that :func:`is_ok` (those the reports average)."""
+    return [r for r in records if is_ok(r)]
+
+
+def write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> Path:
+    """Write ``rows`` to ``path`` as CSV: every key of any row is a column (first seen
+    first), missing cells and NaN are empty. Returns ``path``."""
+    cols: dict[str, None] = {}
+    for r in rows:
+        cols.update(dict.fromkeys(r))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(cols), restval="", lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if is_nan(v) else v) for k, v in r.items()})
+    path.write_text(buf.getvalue(), encoding="utf-8")
+    return path
+
+
+def cell(v: Any, fmt: str = "{:.2f}") -> str:
+    """A Markdown table cell: ``v`` formatted with ``fmt``, "–" for None or NaN."""
+    if v is None or is_nan(v):
+        return "–"
+    return fmt.format(v)
+
+
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on the headless Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
