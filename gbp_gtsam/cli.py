@@ -120,6 +120,15 @@ def _add_run(sub: Any) -> None:
     )
     run.add_argument("--duration", type=float, help="simulated seconds; default: the scenario's")
     run.add_argument(
+        "--import-path",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="put DIR on the Python path (first) before the scenario is read, so that "
+        "[[planning.factors]] kind = \"module:Class\" can name a module of yours there; a "
+        "scenario file never adds its own folder (docs/adding-a-factor.md)",
+    )
+    run.add_argument(
         "--steps",
         type=int,
         help="at most this many timesteps (a cap: the run still ends at the duration, or "
@@ -345,6 +354,8 @@ def _view(args: argparse.Namespace) -> int:
 def _scenario_of(args: argparse.Namespace) -> Any:
     """The scenario ``gbp-gtsam run`` asks for, with its options, presets and ``--set``
     changes applied and validated (its warnings printed), or :data:`EXIT_BAD_INPUT`."""
+    import os
+
     from gbp_gtsam.scenarios.config.scenario import ScenarioError, ScenarioWarning, load_scenario
 
     changes: dict = {}
@@ -364,6 +375,11 @@ def _scenario_of(args: argparse.Namespace) -> Any:
         changes["record_gap"] = True
     import warnings
 
+    bad = next((d for d in args.import_path if not os.path.isdir(d)), None)
+    if bad is not None:
+        print(f"gbp-gtsam: error: --import-path {bad}: not a folder", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    _import_paths(args.import_path)
     try:
         if args.preset:
             from gbp_gtsam.scenarios.config.presets import preset_changes
@@ -381,6 +397,21 @@ def _scenario_of(args: argparse.Namespace) -> Any:
     for w in {str(w.message): w for w in caught if w.category is ScenarioWarning}:
         print(f"gbp-gtsam: warning: {w}", file=sys.stderr)
     return scenario
+
+
+def _import_paths(dirs: Sequence[str]) -> None:
+    """``--import-path``: each folder first on ``sys.path`` (and on ``PYTHONPATH``, for the
+    robot processes of ``--runtime`` back ends), in the order given."""
+    import os
+    from pathlib import Path
+
+    for d in reversed(dirs):
+        sys.path.insert(0, str(Path(d).resolve()))
+    if dirs:
+        given = os.environ.get("PYTHONPATH", "")
+        os.environ["PYTHONPATH"] = os.pathsep.join(
+            [str(Path(d).resolve()) for d in dirs] + ([given] if given else [])
+        )
 
 
 def _run(args: argparse.Namespace, scenario: Any) -> int:

@@ -179,7 +179,7 @@ def test_every_planner_parameter_is_settable_from_a_file_and_set(name, tmp_path)
     assert attr == (section or "run")
     f = _field(SECTIONS[section], name)
     if f.metadata.get("items") is not None:
-        pytest.skip("a list of tables: tests/scenarios/test_user_factors.py")
+        pytest.skip("a list of tables: tests/scenarios/config/test_factors.py")
     value = _other_value(f)
     base = load_scenario("junction").replace(robots__count=2)
     by_set = _overrides([f"{section + '.' if section else ''}{name}={_toml(value)}"])

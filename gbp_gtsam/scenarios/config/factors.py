@@ -170,6 +170,22 @@ class PlanningFactor:
             "params": {k: _plain(v) for k, v in self.params.items()},
         }
 
+    @staticmethod
+    def check_all(factors: tuple[PlanningFactor, ...], where: str) -> None:
+        """The factors of one planner together: distinct names (each is a factor group).
+
+        Raises:
+            ScenarioError: naming the second use of a name.
+        """
+        seen: dict[str, int] = {}
+        for i, f in enumerate(factors):
+            if f.name in seen:
+                raise ScenarioError(
+                    f"{where}[{i}].name = {f.name!r}: {where}[{seen[f.name]}] has this name; "
+                    'give each factor a distinct name (name = "...")'
+                )
+            seen[f.name] = i
+
     # -- from a scenario file ---------------------------------------------------------------
     @classmethod
     def coerce(cls, value: Any, where: str) -> PlanningFactor:

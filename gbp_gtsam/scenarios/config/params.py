@@ -169,7 +169,9 @@ def check_value(f: dataclasses.Field, value: Any, where: str = "") -> Any:
         if not isinstance(value, list | tuple):
             raise _fail(name, value, f)
         if m.get("items") is not None:
-            return tuple(m["items"].coerce(v, f"{name}[{i}]") for i, v in enumerate(value))
+            items = tuple(m["items"].coerce(v, f"{name}[{i}]") for i, v in enumerate(value))
+            m["items"].check_all(items, name)
+            return items
         return _as_points(value, name)
     if m["choices"] and value not in m["choices"]:
         raise _fail(name, value, f)
