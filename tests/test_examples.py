@@ -43,3 +43,19 @@ def test_new_factor_template_example(tmp_path, capsys, jacobian):
     assert (tmp_path / "graph.dot").read_text().count("landmark-range") == 36
     for name in ("graph.png", "ellipses.png"):
         assert (tmp_path / name).stat().st_size > 1000
+
+
+def test_planner_factor_example(capsys):
+    """examples/planner_factor: the user's speed cap from its scenario file and from Python
+    (the same run), slower robots than without it, and the damped distributed planner at
+    the joint optimum of the graph with the cap in it."""
+    spec = importlib.util.spec_from_file_location(
+        "run_speed_limit", EXAMPLES / "planner_factor" / "run_speed_limit.py"
+    )
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    got = example.main(["--duration", "10", "--robots", "10"])
+    out = capsys.readouterr().out
+    assert "max speed without the cap" in out and "from the joint LM optimum" in out
+    assert got["max_speed_capped"] < got["max_speed_free"] - 2.0  # 3.98 against 7.29 m/s
+    assert got["frozen_gap"] < 1e-8
