@@ -67,8 +67,17 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _choices(name: str) -> list[str]:
+    """The accepted values of run key ``name``, from its declaration (``RunSpec``)."""
+    from gbp_gtsam.scenarios.config.params import RunSpec
+
+    return list(RunSpec.__dataclass_fields__[name].metadata["choices"])
+
+
 def _add_run(sub: Any) -> None:
-    """The ``run`` subcommand's options."""
+    """The ``run`` subcommand's options (choices read from the parameters' declarations)."""
+    from gbp_gtsam.scenarios.config.presets import PRESETS
+
     run = sub.add_parser(
         "run",
         help="run a scenario and write its results",
@@ -80,12 +89,12 @@ def _add_run(sub: Any) -> None:
     )
     run.add_argument("scenario", help="shipped scenario name or path to a .toml file")
     run.add_argument(
-        "--mode", choices=["wt", "pt", "local", "orca"], help="how global paths are followed "
+        "--mode", choices=_choices("mode"), help="how global paths are followed "
         "(waypoint tracking, path tracking, none, or the ORCA baseline without GBP); default: "
         "the scenario's"
     )
     run.add_argument(
-        "--planner", choices=["rrtstar", "sp", "straight"],
+        "--planner", choices=_choices("planner"),
         help="global planner; default: the scenario's",
     )
     run.add_argument("--robots", type=int, help="number of robots; default: the scenario's")
@@ -97,7 +106,7 @@ def _add_run(sub: Any) -> None:
     run.add_argument("--gamma", type=float, dest="comms_failure", help=argparse.SUPPRESS)
     run.add_argument(
         "--solver",
-        choices=["gbp", "lm"],
+        choices=_choices("solver"),
         default=None,
         help="distributed GBP, or the centralised LM reference in the loop (default: the "
         "scenario's solver, gbp)",
@@ -114,7 +123,7 @@ def _add_run(sub: Any) -> None:
     )
     run.add_argument(
         "--preset",
-        choices=["paper", "magics", "gbpplanner"],
+        choices=list(PRESETS),
         help="the planner loop of a reference implementation (applied before --set); "
         "see docs/reproducing.md",
     )
