@@ -455,7 +455,8 @@ class PlanningSpec(_Spec):
     factors: tuple[PlanningFactor, ...] = param(
         (),
         "factor kinds of your own on every robot's horizon graph ([[planning.factors]]: kind "
-        "= \"module:Class\", on = all | interior | last | steps | pairs, options, params)",
+        "= \"module:Class\", on = all | interior | last | steps | pairs, options, params); "
+        "naming a module runs its code: only modules already importable are loaded",
         items=PlanningFactor,
     )
 
