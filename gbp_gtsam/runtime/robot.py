@@ -32,8 +32,9 @@ import numpy as np
 from gbp_gtsam.factors import DistanceField, FactorKind
 from gbp_gtsam.gaussian import PIVOT_TOL, chol_solve
 from gbp_gtsam.scenarios.planning.config import PlannerConfig
-from gbp_gtsam.scenarios.planning.horizon import UNARY, HorizonModel, HorizonTerm, variables
+from gbp_gtsam.scenarios.planning.horizon import UNARY, HorizonTerm, variables
 from gbp_gtsam.scenarios.planning.robots import step_dts
+from gbp_gtsam.scenarios.planning.terms import horizon_model
 
 Array = np.ndarray
 
@@ -157,7 +158,7 @@ class RobotPlanner:
         self.K = K = int(steps.size)
         self.dts = step_dts(t0, steps)
         self.internal, self.external = cfg.planning.passes()
-        self.model = HorizonModel.from_config(cfg, field)
+        self.model = horizon_model(cfg, field)
         # the inter-robot factor: the only pairs term (check_supported), its reach param
         # (d_safe) given per neighbour by the coordinator
         self.pair_term = self.model.pairs[0]

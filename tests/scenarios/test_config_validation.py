@@ -39,8 +39,8 @@ from gbp_gtsam.scenarios.config.scenario import (
     ScenarioWarning,
     load_scenario,
 )
+from gbp_gtsam.scenarios.config.timesteps import horizon_timesteps
 from gbp_gtsam.scenarios.planning.config import KEYWORDS, PlannerConfig
-from gbp_gtsam.scenarios.planning.robots import horizon_timesteps
 from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 
 DATA = resources.files("gbp_gtsam.scenarios.config") / "data"

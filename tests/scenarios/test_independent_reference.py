@@ -32,7 +32,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.planning.robots import horizon_timesteps
+from gbp_gtsam.scenarios.config.timesteps import horizon_timesteps
 from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig, Simulator
 from gbp_gtsam.solvers.schedule import schedule
 

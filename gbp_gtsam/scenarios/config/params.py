@@ -34,6 +34,7 @@ import numpy as np
 from gbp_gtsam.gaussian import RANK_TOL
 from gbp_gtsam.scenarios.config.errors import ScenarioError
 from gbp_gtsam.scenarios.config.factors import PlanningFactor
+from gbp_gtsam.scenarios.config.timesteps import horizon_steps, time_unit
 from gbp_gtsam.solvers.schedule import SCHEDULES, schedule
 
 #: Old names (PlannerConfig's, or a key that moved to another section) -> the one name now.
@@ -574,11 +575,6 @@ def section_of(name: str) -> str:
     raise unknown_key("", name, known)
 
 
-def time_unit(radius: float, v_target: float) -> float:
-    """``t0 = r / (2 v)`` seconds (the horizon's unit; ``robots.time_unit``'s formula)."""
-    return radius / (2.0 * v_target)
-
-
 def check_combinations(
     radius: float, v_target: float, horizon: float, where: str = "", arrive_variable: int = 0
 ) -> None:
@@ -588,8 +584,6 @@ def check_combinations(
     Raises:
         ScenarioError: naming the key, its value and the accepted range.
     """
-    from gbp_gtsam.scenarios.planning.robots import horizon_steps
-
     t0 = time_unit(radius, v_target)
     H = math.floor(horizon / t0 + 1e-9)
     if H < 1:

@@ -153,7 +153,7 @@ class PlannerConfig:
     def timesteps(self) -> tuple[float, np.ndarray]:
         """The horizon's time unit ``t0`` (s) and its variables' steps ``(K,)`` (ints of
         ``t0``): :func:`~gbp_gtsam.scenarios.planning.robots.horizon_timesteps`."""
-        from gbp_gtsam.scenarios.planning.robots import horizon_timesteps
+        from gbp_gtsam.scenarios.config.timesteps import horizon_timesteps
 
         r = self.robots
         return horizon_timesteps(r.radius, r.v_target, self.planning.horizon)

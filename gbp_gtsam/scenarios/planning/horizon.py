@@ -14,9 +14,9 @@ horizon's timesteps. Its factor graph is
 The batched planner (:mod:`~gbp_gtsam.scenarios.planning.batched`), the centralised joint
 graph (:mod:`~gbp_gtsam.scenarios.planning.joint`) and the per-robot runtime
 (:mod:`gbp_gtsam.runtime.robot`) build their graphs from a model and name none of its
-factors; the model of a configuration is :meth:`HorizonModel.from_config`: the paper's
-terms (:mod:`~gbp_gtsam.scenarios.planning.terms`) and the user's own
-(``planning.factors``).
+factors; the model of a configuration is
+:func:`~gbp_gtsam.scenarios.planning.terms.horizon_model`: the paper's terms
+(:mod:`~gbp_gtsam.scenarios.planning.terms`) and the user's own (``planning.factors``).
 """
 
 from __future__ import annotations
@@ -27,9 +27,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from gbp_gtsam.factors import DistanceField, DynamicsFactor, FactorKind, PoseFactor
+from gbp_gtsam.factors import DynamicsFactor, FactorKind, PoseFactor
 from gbp_gtsam.scenarios.config.factors import PLACEMENTS, PlanningFactor
-from gbp_gtsam.scenarios.planning.config import PlannerConfig
+from gbp_gtsam.scenarios.planning.copies import SeenCopy
 
 Array = np.ndarray
 
@@ -104,8 +104,6 @@ class HorizonTerm:
     def copy(self, kind: FactorKind) -> FactorKind:
         """``pairs``: the kind of a robot's directed copy of ``kind`` (default:
         :class:`~gbp_gtsam.scenarios.planning.copies.SeenCopy`)."""
-        from gbp_gtsam.scenarios.planning.copies import SeenCopy
-
         return SeenCopy(kind)
 
     def instance_params(self, robots: Sequence[HorizonRobot], ks: Array) -> dict[str, Array]:
@@ -157,22 +155,6 @@ class HorizonModel:
                 raise ValueError(f"term {t.name!r}: unknown placement {t.on!r}")
             if t.reach is not None and t.on != "pairs":
                 raise ValueError(f"term {t.name!r}: reach applies to 'pairs' terms only")
-
-    @classmethod
-    def from_config(
-        cls, config: PlannerConfig, field: DistanceField | None = None
-    ) -> HorizonModel:
-        """The model of ``config``: the paper's anchors, dynamics and terms (obstacle with
-        ``field``, tracking in mode ``pt``, inter-robot) and ``planning.factors``."""
-        from gbp_gtsam.scenarios.planning.terms import paper_terms
-
-        p = config.planning
-        user = tuple(HorizonTerm.of(f) for f in p.factors)
-        return cls(
-            PoseFactor(sigma=p.sigma_pose),
-            DynamicsFactor(sigma=p.sigma_dynamics),
-            (*paper_terms(config, field), *user),
-        )
 
     @property
     def own(self) -> tuple[HorizonTerm, ...]:

@@ -22,15 +22,17 @@ import numpy as np
 
 from gbp_gtsam.factors import (
     DistanceField,
+    DynamicsFactor,
     FactorKind,
     InterRobotFactor,
     ObstacleFactor,
+    PoseFactor,
     SeenInterRobot,
     TrackingFactor,
 )
 from gbp_gtsam.scenarios.config.params import TrackingSpec
 from gbp_gtsam.scenarios.planning.config import PlannerConfig, tracking_factor
-from gbp_gtsam.scenarios.planning.horizon import HorizonRobot, HorizonTerm
+from gbp_gtsam.scenarios.planning.horizon import HorizonModel, HorizonRobot, HorizonTerm
 
 Array = np.ndarray
 
@@ -118,3 +120,15 @@ def paper_terms(config: PlannerConfig, field: DistanceField | None) -> tuple[Hor
         )
     )
     return tuple(terms)
+
+
+def horizon_model(config: PlannerConfig, field: DistanceField | None = None) -> HorizonModel:
+    """The horizon model of ``config``: the paper's anchors, dynamics and terms (obstacle
+    with ``field``, tracking in mode ``pt``, inter-robot) and then ``planning.factors``."""
+    p = config.planning
+    user = tuple(HorizonTerm.of(f) for f in p.factors)
+    return HorizonModel(
+        PoseFactor(sigma=p.sigma_pose),
+        DynamicsFactor(sigma=p.sigma_dynamics),
+        (*paper_terms(config, field), *user),
+    )

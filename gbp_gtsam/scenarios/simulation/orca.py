@@ -50,7 +50,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gbp_gtsam.scenarios.planning.robots import horizon_timesteps
+from gbp_gtsam.scenarios.config.timesteps import horizon_timesteps
 from gbp_gtsam.scenarios.simulation.guard import Guard
 from gbp_gtsam.scenarios.simulation.team import World
 

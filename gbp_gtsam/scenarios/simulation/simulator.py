@@ -24,7 +24,6 @@ import numpy as np
 from gbp_gtsam.factors import DistanceField, FactorKind
 from gbp_gtsam.scenarios.planning.batched import TeamEngine
 from gbp_gtsam.scenarios.planning.config import PlannerConfig
-from gbp_gtsam.scenarios.planning.horizon import HorizonModel
 from gbp_gtsam.scenarios.planning.joint import (
     joint_graph,
     means_from_values,
@@ -40,6 +39,7 @@ from gbp_gtsam.scenarios.planning.robots import (
     interpolate,
     step_dts,
 )
+from gbp_gtsam.scenarios.planning.terms import horizon_model
 from gbp_gtsam.scenarios.simulation.guard import Guard, RunDivergedError
 from gbp_gtsam.scenarios.simulation.motion import advance_horizons, at_goal, plan_increment
 from gbp_gtsam.scenarios.simulation.recording import EMPTY, link_snapshot
@@ -86,7 +86,7 @@ class Simulator(World):
         self._snapshot = EMPTY  # the last plan's links and radios (recording.py)
         #: the robots' horizon graph (anchors, dynamics, the terms: obstacle, tracking,
         #: inter-robot and the configuration's own factors)
-        self.model = HorizonModel.from_config(config, field)
+        self.model = horizon_model(config, field)
         #: the batched GBP engine of the robots (kept across timesteps)
         self.team = TeamEngine(config, self.model, self.dts)
 

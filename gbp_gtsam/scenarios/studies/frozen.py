@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from gbp_gtsam.scenarios.planning.batched import TeamEngine
-from gbp_gtsam.scenarios.planning.horizon import HorizonModel
 from gbp_gtsam.scenarios.planning.joint import solve_joint
+from gbp_gtsam.scenarios.planning.terms import horizon_model
 from gbp_gtsam.scenarios.simulation.simulator import Simulator
 
 Array = np.ndarray
@@ -90,7 +90,7 @@ def frozen_copy(sim: Simulator, **config: object) -> Simulator:
     s.cfg = s.cfg.replace(**changes)
     # the model anew (the tracking factor's settings may have changed), the same kinds
     # otherwise: the sigmas and distances the simulator built its factors from are fixed
-    s.model = HorizonModel.from_config(s.cfg, s.field)
+    s.model = horizon_model(s.cfg, s.field)
     s.team = TeamEngine(s.cfg, s.model, s.dts)  # no messages: the next solve starts afresh
     return s
 

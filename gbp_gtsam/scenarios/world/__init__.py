@@ -43,10 +43,11 @@ from gbp_gtsam.scenarios.world.tiles import SIDE_VECTORS, TILE_OPENINGS, Centerl
 def __getattr__(name: str) -> object:
     """``World`` (the old ``gbp_gtsam.scenarios.world.World``) moved to the simulation stage."""
     if name == "World":
+        import importlib
         import warnings
 
-        from gbp_gtsam.scenarios.simulation import team
-
+        # (by name: the world stage sits below the simulation stage and imports nothing of it)
+        team = importlib.import_module("gbp_gtsam.scenarios.simulation.team")
         warnings.warn(
             "gbp_gtsam.scenarios.world.World moved to gbp_gtsam.scenarios.simulation.team "
             "(the old path works until gbp_gtsam 0.3)",

@@ -192,3 +192,10 @@ def merge_cells(solid: Array, xs: Array, ys: Array) -> Array:
         for run in runs:
             open_runs.setdefault(run, i)
     return np.array(sorted(boxes), float).reshape(-1, 4)
+
+
+def right_of(d: Array) -> Array:
+    """The right normals ``(d_y, -d_x)`` of directions ``d`` ``(..., 2)`` (unit for unit
+    ``d``): the side right-hand traffic keeps to when heading along ``d``."""
+    d = np.asarray(d, dtype=float)
+    return np.stack([d[..., 1], -d[..., 0]], axis=-1)

@@ -37,6 +37,7 @@ from gbp_gtsam.scenarios.world.geometry import (
     segment_box_distance,
     segment_segment_distance,
 )
+from gbp_gtsam.scenarios.world.parse import map_fields
 from gbp_gtsam.scenarios.world.tiles import Centerlines, Tiles
 
 if TYPE_CHECKING:
@@ -150,9 +151,7 @@ class Map:
         Raises:
             ValueError: naming ``source``, the key, the bad value and what was expected.
         """
-        from gbp_gtsam.scenarios.world.parse import map_from_dict  # (it imports this module)
-
-        return map_from_dict(d, source)
+        return cls(**map_fields(d, source))
 
     # ---- derived geometry (cached) ------------------------------------------------------
 
@@ -460,3 +459,8 @@ class Map:
         """Unit vectors ``(k, 2)`` along each border entry's corridor, pointing out of the map
         (rows as in :meth:`entries`); empty for maps without border entries."""
         return self._centerlines.outward(self._centerlines.entries)
+
+
+def map_from_dict(d: Mapping[str, Any], source: str = "<map>") -> Map:
+    """:meth:`Map.from_dict` as a function."""
+    return Map.from_dict(d, source)

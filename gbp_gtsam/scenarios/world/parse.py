@@ -1,10 +1,10 @@
 """Reading a :class:`~gbp_gtsam.scenarios.world.map.Map` from its sources, validated.
 
 One function per kind of source; today: plain data (a parsed TOML table or a dict,
-:func:`map_from_dict`, which :meth:`Map.from_dict` calls), whose ``tiles`` table is read by
-:func:`tiles_from_dict`. Every error is a ``ValueError`` naming the source, the key, the bad
-value and what was expected; the checkers of single values (a number, a point, a box) are
-shared by every source.
+:func:`map_fields`, from which :meth:`Map.from_dict` builds the map), whose ``tiles`` table
+is read by :func:`tiles_from_dict`. Every error is a ``ValueError`` naming the source, the
+key, the bad value and what was expected; the checkers of single values (a number, a point,
+a box) are shared by every source.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-from gbp_gtsam.scenarios.world.map import Map
 from gbp_gtsam.scenarios.world.tiles import OPPOSITE_SIDE, SIDE_STEPS, TILE_OPENINGS, Tiles
 
 #: the keys of a map's table
@@ -145,9 +144,9 @@ def _boxes(source: str, d: Mapping[str, Any]) -> tuple[tuple[float, float, float
     return tuple(_box(source, f"boxes[{i}]", b) for i, b in enumerate(boxes_in))
 
 
-def map_from_dict(d: Mapping[str, Any], source: str = "<map>") -> Map:
-    """Build and validate a map from plain data (keys :data:`MAP_KEYS`; see
-    :meth:`Map.from_dict`).
+def map_fields(d: Mapping[str, Any], source: str = "<map>") -> dict[str, Any]:
+    """The validated constructor arguments of a map from plain data (keys
+    :data:`MAP_KEYS`; :meth:`Map.from_dict` builds the map from them).
 
     Raises:
         ValueError: naming ``source``, the key, the bad value and what was expected.
@@ -178,11 +177,11 @@ def map_from_dict(d: Mapping[str, Any], source: str = "<map>") -> Map:
     polygons = _polygons(source, d)
     boxes = _boxes(source, d)
     x0, x1, y0, y1 = bounds
-    return Map(
-        name=name,
-        bounds=(float(x0), float(x1), float(y0), float(y1)),
-        tiles=tiles,
-        polygons=polygons,
-        boxes=boxes,
-        walled=walled,
-    )
+    return {
+        "name": name,
+        "bounds": (float(x0), float(x1), float(y0), float(y1)),
+        "tiles": tiles,
+        "polygons": polygons,
+        "boxes": boxes,
+        "walled": walled,
+    }

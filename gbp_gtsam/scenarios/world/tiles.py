@@ -15,8 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gbp_gtsam.scenarios.world.geometry import Array
-from gbp_gtsam.scenarios.world.planners.offset import right_of
+from gbp_gtsam.scenarios.world.geometry import Array, right_of
 
 #: Sides a tile character opens on (N, E, S, W).
 TILE_OPENINGS: dict[str, str] = {

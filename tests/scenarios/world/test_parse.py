@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from gbp_gtsam.scenarios.world import Map, Tiles
-from gbp_gtsam.scenarios.world.parse import MAP_KEYS, TILES_KEYS, map_from_dict, tiles_from_dict
+from gbp_gtsam.scenarios.world.map import map_from_dict
+from gbp_gtsam.scenarios.world.parse import MAP_KEYS, TILES_KEYS, tiles_from_dict
 
 
 def test_from_dict_roundtrip():

@@ -12,17 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from gbp_gtsam.scenarios.world.geometry import right_of
+
 Array = np.ndarray
 
 #: a corner sharper than this (cosine of the turn, -1 = reversal) has no finite mitre
 _MIN_MITRE = 1e-6
-
-
-def right_of(d: Array) -> Array:
-    """The right normals ``(d_y, -d_x)`` of directions ``d`` ``(..., 2)`` (unit for unit
-    ``d``): the side right-hand traffic keeps to when heading along ``d``."""
-    d = np.asarray(d, dtype=float)
-    return np.stack([d[..., 1], -d[..., 0]], axis=-1)
 
 
 def offset_path(path: Array, offset: float) -> Array:
