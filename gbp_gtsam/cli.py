@@ -137,6 +137,14 @@ def _add_run(sub: Any) -> None:
         "[[planning.factors]] kind = \"module:Class\" can name a module of yours there; a "
         "scenario file never adds its own folder (docs/adding-a-factor.md)",
     )
+    _add_run_outputs(run)
+    from gbp_gtsam.runtime.scenario import add_arguments as _runtime_arguments
+
+    _runtime_arguments(run)
+
+
+def _add_run_outputs(run: Any) -> None:
+    """The ``run`` subcommand's options of how long it runs and what it writes."""
     run.add_argument(
         "--steps",
         type=int,
@@ -166,9 +174,6 @@ def _add_run(sub: Any) -> None:
         help=f"do not fail (exit {EXIT_FLAGGED}) when the guard flagged robots (non-physical "
         "speed, off the map, non-finite state)",
     )
-    from gbp_gtsam.runtime.scenario import add_arguments as _runtime_arguments
-
-    _runtime_arguments(run)
 
 
 def _add_view_and_experiment(sub: Any) -> None:

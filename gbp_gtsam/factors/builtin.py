@@ -25,6 +25,9 @@ GTSAM factor                               kind                              res
 =========================================  ================================  ==========
 """
 
+# long module: every GTSAM built-in this module translates shares one translate() and its noise
+# and robust-model checks; one kind per factor type, each short.
+
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence

@@ -25,6 +25,9 @@ Conventions
 * :meth:`FactorKind.information` returns the noise precision ``(B, m, m)``.
 """
 
+# long module: FactorKind is the library's one contract for a factor (shapes, spaces, numeric
+# Jacobians, robust weights, the CustomFactor bridge); its helpers are used only by it.
+
 from __future__ import annotations
 
 import threading

@@ -18,6 +18,9 @@ carry no information. After solving, :func:`solve_lm` therefore checks the
 undamped system at the optimum and raises a ``ValueError`` naming the key.
 """
 
+# long module: one LM loop with its two back ends and their shared stop rules; split, the Python
+# and GTSAM loops would each need the damping, history and stop-rule helpers they share.
+
 from __future__ import annotations
 
 import math

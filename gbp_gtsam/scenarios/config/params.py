@@ -21,6 +21,9 @@ checks what single values cannot (the horizon against the time unit ``r / (2 v)`
 :func:`parameter_table` renders the metadata as the Markdown table of docs/scenarios.md.
 """
 
+# long module: every parameter is declared here once, with its metadata, beside the one
+# validator that reads it: the declarations are the file's length.
+
 from __future__ import annotations
 
 import dataclasses

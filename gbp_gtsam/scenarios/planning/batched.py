@@ -21,6 +21,10 @@ passes) on it. Groups are laid out as: anchors, dynamics, the own terms, the ``p
 terms (each in the model's order).
 """
 
+# long module: TeamEngine is one class: the slot table of directed copies, the carry-over of
+# messages on spawn/despawn and the timestep's passes edit the same engine state (its pieces
+# without that state live in slots.py and copies.py).
+
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence

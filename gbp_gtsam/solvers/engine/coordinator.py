@@ -6,6 +6,9 @@ an iteration by handing each updating group to its update path
 (:mod:`~gbp_gtsam.solvers.engine.beliefs`).
 """
 
+# long module: GBPEngine's public API (the methods drivers call to read and edit its state) is
+# one class; each iteration step already lives in its own module.
+
 from __future__ import annotations
 
 import types
