@@ -24,12 +24,23 @@ near-π cases use series or a separate formula (no division by ``sin θ`` near 0
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any, Generic, TypeAlias, TypeVar, cast
 
 import gtsam
 import numpy as np
+import numpy.typing as npt
 
-Array = np.ndarray
+#: A batch of elements, tangent vectors, angles or matrices.
+Array: TypeAlias = npt.NDArray[np.float64]
+#: Indices into a batch.
+IntArray: TypeAlias = npt.NDArray[np.intp]
+#: One element as :meth:`LieGroup.from_gtsam` gives it (a ``Rot2`` is a scalar angle).
+Element: TypeAlias = "Array | np.float64"
+#: The GTSAM types of the groups' elements.
+GtsamElement: TypeAlias = "gtsam.Rot2 | gtsam.Pose2 | gtsam.Rot3 | gtsam.Pose3"
+#: The GTSAM type of one element of a group (``gtsam.Pose2``, …).
+G = TypeVar("G", bound=GtsamElement)
 
 #: below this angle (rad) the closed forms are replaced by their Taylor series
 _SMALL = 1e-4
@@ -54,7 +65,7 @@ def skew(w: Array) -> Array:
     return out
 
 
-def _small(theta: Array) -> tuple[Array, Array]:
+def _small(theta: Array) -> tuple[IntArray, Array]:
     """Indices where ``|θ| < _SMALL`` and a copy of ``θ`` with 1 there (safe to divide)."""
     small = np.flatnonzero(np.abs(theta) < _SMALL)
     safe = theta.copy() if small.size else theta
@@ -63,7 +74,9 @@ def _small(theta: Array) -> tuple[Array, Array]:
     return small, safe
 
 
-def _series(theta: Array, closed, series) -> Array:
+def _series(
+    theta: Array, closed: Callable[[Array], Array], series: Callable[[Array], Array]
+) -> Array:
     """``closed(θ)`` where ``|θ| >= _SMALL``, ``series(θ)`` below (no 0/0). The few small
     angles are patched by index (``np.where`` on a mask is slow on large batches)."""
     small, safe = _small(theta)
@@ -79,8 +92,9 @@ def half_cot(theta: Array) -> Array:
     return _series(theta, lambda t: 0.5 * t / np.tan(0.5 * t), lambda t: 1.0 - t * t / 12.0)
 
 
-class LieGroup:
-    """A batched Lie group (see the module docstring for the representations)."""
+class LieGroup(Generic[G]):
+    """A batched Lie group (see the module docstring for the representations); ``G`` is
+    the GTSAM type of one element."""
 
     name: str = ""
     #: tangent dimension
@@ -89,17 +103,18 @@ class LieGroup:
     shape: tuple[int, ...] = ()
 
     # -- GTSAM interchange -------------------------------------------------------------
-    def from_gtsam(self, obj: object) -> Array:
+    def from_gtsam(self, obj: G) -> Element:
         """One GTSAM object → one element ``shape``."""
         raise NotImplementedError
 
-    def to_gtsam(self, x: Array) -> object:
+    def to_gtsam(self, x: Array) -> G:
         """One element ``shape`` → the GTSAM object."""
         raise NotImplementedError
 
-    def at(self, values: gtsam.Values, key: int) -> object:
+    def at(self, values: gtsam.Values, key: int) -> G:
         """``values.at<Type>(key)``."""
-        return getattr(values, "at" + self.name)(int(key))
+        # the accessor is looked up by name, so mypy cannot see that it returns a G
+        return cast(G, getattr(values, "at" + self.name)(int(key)))
 
     def read(self, values: gtsam.Values, keys: Sequence[int]) -> Array:
         """Elements of ``keys`` in ``values``, stacked ``(n, *shape)``."""
@@ -111,7 +126,8 @@ class LieGroup:
     def insert(self, values: gtsam.Values, keys: Sequence[int], x: Array) -> None:
         """Insert ``x`` ``(n, *shape)`` into ``values`` under ``keys``."""
         for k, xi in zip(keys, x, strict=True):
-            values.insert(int(k), self.to_gtsam(xi))
+            obj: GtsamElement = self.to_gtsam(xi)
+            values.insert(int(k), obj)
 
     # -- group operations --------------------------------------------------------------
     def identity(self, n: int) -> Array:
@@ -155,56 +171,56 @@ class LieGroup:
         return f"lie.{self.name}"
 
 
-class _Rot2(LieGroup):
+class _Rot2(LieGroup[gtsam.Rot2]):
     name, dim, shape = "Rot2", 1, ()
 
-    def from_gtsam(self, obj):
+    def from_gtsam(self, obj: gtsam.Rot2) -> np.float64:
         return np.float64(obj.theta())
 
-    def to_gtsam(self, x):
+    def to_gtsam(self, x: Array) -> gtsam.Rot2:
         return gtsam.Rot2(float(x))
 
-    def identity(self, n):
+    def identity(self, n: int) -> Array:
         return np.zeros(n)
 
-    def compose(self, a, b):
+    def compose(self, a: Array, b: Array) -> Array:
         return wrap(a + b)
 
-    def inverse(self, a):
+    def inverse(self, a: Array) -> Array:
         return wrap(-a)
 
-    def between(self, a, b):
+    def between(self, a: Array, b: Array) -> Array:
         return wrap(b - a)
 
-    def expmap(self, v):
+    def expmap(self, v: Array) -> Array:
         return wrap(v[:, 0])
 
-    def logmap(self, x):
+    def logmap(self, x: Array) -> Array:
         return wrap(x)[:, None]
 
-    def adjoint(self, x):
+    def adjoint(self, x: Array) -> Array:
         return np.ones((x.shape[0], 1, 1))
 
-    def dlog(self, v):
+    def dlog(self, v: Array) -> Array:
         return np.ones((v.shape[0], 1, 1))
 
 
-class _Pose2(LieGroup):
+class _Pose2(LieGroup[gtsam.Pose2]):
     name, dim, shape = "Pose2", 3, (3,)
 
-    def from_gtsam(self, obj):
+    def from_gtsam(self, obj: gtsam.Pose2) -> Array:
         return np.array([obj.x(), obj.y(), obj.theta()])
 
-    def to_gtsam(self, x):
+    def to_gtsam(self, x: Array) -> gtsam.Pose2:
         return gtsam.Pose2(float(x[0]), float(x[1]), float(x[2]))
 
-    def read(self, values, keys):
+    def read(self, values: gtsam.Values, keys: Sequence[int]) -> Array:
         return np.array([self.from_gtsam(values.atPose2(int(k))) for k in keys]).reshape(-1, 3)
 
-    def identity(self, n):
+    def identity(self, n: int) -> Array:
         return np.zeros((n, 3))
 
-    def compose(self, a, b):
+    def compose(self, a: Array, b: Array) -> Array:
         c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
         out = np.empty(np.broadcast_shapes(a.shape, b.shape))
         out[:, 0] = a[:, 0] + c * b[:, 0] - s * b[:, 1]
@@ -212,7 +228,7 @@ class _Pose2(LieGroup):
         out[:, 2] = wrap(a[:, 2] + b[:, 2])
         return out
 
-    def inverse(self, a):
+    def inverse(self, a: Array) -> Array:
         c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
         out = np.empty_like(a)
         out[:, 0] = -(c * a[:, 0] + s * a[:, 1])
@@ -220,7 +236,7 @@ class _Pose2(LieGroup):
         out[:, 2] = wrap(-a[:, 2])
         return out
 
-    def between(self, a, b):
+    def between(self, a: Array, b: Array) -> Array:
         c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
         dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
         out = np.empty(np.broadcast_shapes(a.shape, b.shape))
@@ -229,7 +245,7 @@ class _Pose2(LieGroup):
         out[:, 2] = wrap(b[:, 2] - a[:, 2])
         return out
 
-    def expmap(self, v):
+    def expmap(self, v: Array) -> Array:
         th = v[:, 2]
         a = _series(th, lambda t: np.sin(t) / t, lambda t: 1.0 - t * t / 6.0)
         b = _series(th, lambda t: (1.0 - np.cos(t)) / t, lambda t: t / 2.0 - t**3 / 24.0)
@@ -239,7 +255,7 @@ class _Pose2(LieGroup):
         out[:, 2] = wrap(th)
         return out
 
-    def logmap(self, x):
+    def logmap(self, x: Array) -> Array:
         th = wrap(x[:, 2])
         # V⁻¹ = [[a, b], [-b, a]] with a = (θ/2) cot(θ/2), b = θ/2
         a = half_cot(th)
@@ -250,7 +266,7 @@ class _Pose2(LieGroup):
         out[:, 2] = th
         return out
 
-    def adjoint(self, x):
+    def adjoint(self, x: Array) -> Array:
         c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
         out = np.zeros((x.shape[0], 3, 3))
         out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = c, -s, x[:, 1]
@@ -258,7 +274,7 @@ class _Pose2(LieGroup):
         out[:, 2, 2] = 1.0
         return out
 
-    def dlog(self, v):
+    def dlog(self, v: Array) -> Array:
         a, b, p, q = self.dlog_rows(v[:, 0], v[:, 1], v[:, 2])
         out = np.zeros((v.shape[0], 3, 3))
         out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = a, -b, p
@@ -348,37 +364,37 @@ def _so3_dlog(w: Array) -> Array:
     return np.eye(3) + 0.5 * W + D[:, None, None] * (W @ W)
 
 
-class _Rot3(LieGroup):
+class _Rot3(LieGroup[gtsam.Rot3]):
     name, dim, shape = "Rot3", 3, (3, 3)
 
-    def from_gtsam(self, obj):
+    def from_gtsam(self, obj: gtsam.Rot3) -> Array:
         return np.asarray(obj.matrix(), dtype=float)
 
-    def to_gtsam(self, x):
+    def to_gtsam(self, x: Array) -> gtsam.Rot3:
         return gtsam.Rot3(np.asarray(x, dtype=float))
 
-    def identity(self, n):
+    def identity(self, n: int) -> Array:
         return np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
 
-    def compose(self, a, b):
+    def compose(self, a: Array, b: Array) -> Array:
         return a @ b
 
-    def inverse(self, a):
+    def inverse(self, a: Array) -> Array:
         return np.swapaxes(a, 1, 2).copy()
 
-    def between(self, a, b):
+    def between(self, a: Array, b: Array) -> Array:
         return np.swapaxes(a, 1, 2) @ b
 
-    def expmap(self, v):
+    def expmap(self, v: Array) -> Array:
         return _so3_exp(v)
 
-    def logmap(self, x):
+    def logmap(self, x: Array) -> Array:
         return _so3_log(x)
 
-    def adjoint(self, x):
+    def adjoint(self, x: Array) -> Array:
         return np.array(x, dtype=float)
 
-    def dlog(self, v):
+    def dlog(self, v: Array) -> Array:
         return _so3_dlog(v)
 
 
@@ -398,7 +414,10 @@ def _se3_q(w: Array, v: Array) -> Array:
     W, V = skew(w), skew(v)
     WV, VW = W @ V, V @ W
     WVW = WV @ W
-    e = lambda x: x[:, None, None]  # noqa: E731
+
+    def e(x: Array) -> Array:
+        return x[:, None, None]
+
     return (
         -0.5 * V
         + e(c1) * (WV + VW - WVW)
@@ -407,22 +426,22 @@ def _se3_q(w: Array, v: Array) -> Array:
     )
 
 
-class _Pose3(LieGroup):
+class _Pose3(LieGroup[gtsam.Pose3]):
     name, dim, shape = "Pose3", 6, (4, 4)
 
-    def from_gtsam(self, obj):
+    def from_gtsam(self, obj: gtsam.Pose3) -> Array:
         return np.asarray(obj.matrix(), dtype=float)
 
-    def to_gtsam(self, x):
+    def to_gtsam(self, x: Array) -> gtsam.Pose3:
         return gtsam.Pose3(np.asarray(x, dtype=float))
 
-    def identity(self, n):
+    def identity(self, n: int) -> Array:
         return np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
 
-    def compose(self, a, b):
+    def compose(self, a: Array, b: Array) -> Array:
         return a @ b
 
-    def inverse(self, a):
+    def inverse(self, a: Array) -> Array:
         out = np.zeros_like(a)
         Rt = np.swapaxes(a[:, :3, :3], 1, 2)
         out[:, :3, :3] = Rt
@@ -430,7 +449,7 @@ class _Pose3(LieGroup):
         out[:, 3, 3] = 1.0
         return out
 
-    def between(self, a, b):
+    def between(self, a: Array, b: Array) -> Array:
         out = np.zeros(np.broadcast_shapes(a.shape, b.shape))
         Rt = np.swapaxes(a[:, :3, :3], 1, 2)
         out[:, :3, :3] = Rt @ b[:, :3, :3]
@@ -438,7 +457,7 @@ class _Pose3(LieGroup):
         out[:, 3, 3] = 1.0
         return out
 
-    def expmap(self, xi):
+    def expmap(self, xi: Array) -> Array:
         w, v = xi[:, :3], xi[:, 3:]
         th = np.linalg.norm(w, axis=1)
         A, B, C = _so3_coeffs(th)
@@ -451,7 +470,7 @@ class _Pose3(LieGroup):
         out[:, 3, 3] = 1.0
         return out
 
-    def logmap(self, x):
+    def logmap(self, x: Array) -> Array:
         w = _so3_log(x[:, :3, :3])
         th = np.linalg.norm(w, axis=1)
         D = _series(
@@ -463,7 +482,7 @@ class _Pose3(LieGroup):
         Vinv = np.eye(3) - 0.5 * W + D[:, None, None] * (W @ W)
         return np.concatenate([w, np.einsum("nij,nj->ni", Vinv, x[:, :3, 3])], axis=1)
 
-    def adjoint(self, x):
+    def adjoint(self, x: Array) -> Array:
         R, t = x[:, :3, :3], x[:, :3, 3]
         out = np.zeros((x.shape[0], 6, 6))
         out[:, :3, :3] = R
@@ -471,7 +490,7 @@ class _Pose3(LieGroup):
         out[:, 3:, :3] = skew(t) @ R
         return out
 
-    def dlog(self, xi):
+    def dlog(self, xi: Array) -> Array:
         w, v = xi[:, :3], xi[:, 3:]
         Jw = _so3_dlog(w)
         out = np.zeros((xi.shape[0], 6, 6))
@@ -487,7 +506,7 @@ Rot3 = _Rot3()
 Pose3 = _Pose3()
 
 #: The batched groups by GTSAM type name.
-GROUPS: dict[str, LieGroup] = {g.name: g for g in (Rot2, Pose2, Rot3, Pose3)}
+GROUPS: dict[str, LieGroup[Any]] = {g.name: g for g in (Rot2, Pose2, Rot3, Pose3)}
 
 #: The space name of vector-valued variables (``Values.insert(key, np.ndarray)``).
 VECTOR = "vector"

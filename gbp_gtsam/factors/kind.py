@@ -126,7 +126,7 @@ def read_slot(values: gtsam.Values, key: int, space: str, dim: int) -> Array:
             )
         return v.reshape(1, dim)
     group = lie.GROUPS[space]
-    return group.from_gtsam(group.at(values, key))[None]
+    return np.asarray(group.from_gtsam(group.at(values, key)))[None]  # (a Rot2 is a scalar)
 
 
 def _slot_step(x: Array, space: str, rel_step: float) -> Array:
