@@ -9,10 +9,26 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
+from typing import Protocol, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
-Array = np.ndarray
+#: A batch of matrices, vectors or rows (float64).
+Array: TypeAlias = npt.NDArray[np.float64]
+#: A batch of flags.
+BoolArray: TypeAlias = npt.NDArray[np.bool_]
+#: Indices.
+IntArray: TypeAlias = npt.NDArray[np.int64]
+#: Rows of a batch of matrices: ``M[i][j]`` is one ``(B,)`` row.
+Rows: TypeAlias = "Array | Sequence[Sequence[Array]]"
+
+
+class Entries(Protocol):
+    """Entries ``P[i, j]`` of a batch of matrices, one ``(B,)`` row each: a ``(D, D, B)``
+    array or a rank-1 :class:`_Outer`."""
+
+    def __getitem__(self, ij: tuple[int, int], /) -> Array: ...
 
 #: Relative pivot floor: a pivot below ``PIVOT_TOL * M_jj`` carries no new information.
 PIVOT_TOL = 1e-12
@@ -27,7 +43,7 @@ def chol_solve(
     tol: float = PIVOT_TOL,
     singular: str = "marginalise",
     rank_tol: float = 0.0,
-) -> tuple[Array, Array]:
+) -> tuple[Array, BoolArray]:
     """Solve ``A X = Y`` for a batch of symmetric positive semi-definite ``A``.
 
     Args:
@@ -53,8 +69,14 @@ def chol_solve(
 
 
 def _chol_rows_solve(
-    A, n: int, B: int, Y: list, tol: float, singular: str, rank_tol: float = 0.0
-) -> tuple[Array, Array]:
+    A: Rows,
+    n: int,
+    B: int,
+    Y: list[Array],
+    tol: float,
+    singular: str,
+    rank_tol: float = 0.0,
+) -> tuple[Array, BoolArray]:
     """:func:`chol_solve` on matrix entries ``A[i][j]`` (``(B,)`` rows: an ``(n, n, B)``
     array, or nested lists of a packed one's rows) and right-hand-side rows ``Y[i]``
     (``(k, B)`` or ``(B,)``, consumed)."""
@@ -65,8 +87,8 @@ def _chol_rows_solve(
         for j in range(1, n):
             scale = np.maximum(scale, np.abs(A[j][j]))
         scale = rank_tol * scale
-    L = [[None] * n for _ in range(n)]  # lower factor, rows of (B,)
-    inv = [None] * n  # 1 / L_jj (0 for held directions)
+    L: list[list[Array]] = [[] for _ in range(n)]  # lower factor, rows of (B,): L[i][j], j < i
+    inv: list[Array] = []  # 1 / L_jj (0 for held directions)
     for j in range(n):
         d0 = A[j][j]
         s = d0.copy()
@@ -85,20 +107,20 @@ def _chol_rows_solve(
         r = 1.0 / np.sqrt(s)
         if singular == "hold" and bad.any():
             r = np.where(bad, 0.0, r)
-        inv[j] = r
+        inv.append(r)
         for i in range(j + 1, n):
             t = A[i][j].copy()
             for q in range(j):
                 t -= L[i][q] * L[j][q]
             t *= r
-            L[i][j] = t
-    X = [None] * n
+            L[i].append(t)  # L[i][j]
+    X: list[Array] = []
     for i in range(n):
         t = Y[i].copy()
         for q in range(i):
             t -= L[i][q] * X[q]
         t *= inv[i]
-        X[i] = t
+        X.append(t)
     for i in range(n - 1, -1, -1):
         t = X[i]
         for q in range(i + 1, n):
@@ -107,7 +129,7 @@ def _chol_rows_solve(
     return np.stack(X), deficient
 
 
-def chol_inverse(A: Array, tol: float = PIVOT_TOL) -> tuple[Array, Array]:
+def chol_inverse(A: Array, tol: float = PIVOT_TOL) -> tuple[Array, BoolArray]:
     """Batched inverse ``(n, n, B)`` of SPD matrices ``A`` ``(n, n, B)``."""
     n, _, B = A.shape
     eye = np.broadcast_to(np.eye(n)[:, :, None], (n, n, B))
@@ -116,11 +138,12 @@ def chol_inverse(A: Array, tol: float = PIVOT_TOL) -> tuple[Array, Array]:
 
 def matvec(lam: Array, x: Array) -> Array:
     """Batched ``lam @ x``: ``(n, m, B) x (m, B) -> (n, B)``."""
-    return (lam * x[None, :, :]).sum(1)
+    out: Array = (lam * x[None, :, :]).sum(1)
+    return out
 
 
 def schur_message(
-    lam: Array, eta: Array, keep: Array, tol: float = PIVOT_TOL
+    lam: Array, eta: Array, keep: IntArray | Sequence[int], tol: float = PIVOT_TOL
 ) -> tuple[Array, Array]:
     """Marginalise a batch of Gaussians onto the ``keep`` dimensions (Schur complement).
 
@@ -152,7 +175,7 @@ def schur_message(
 
 
 @functools.cache
-def tri_index(n: int) -> tuple[Array, Array, Array]:
+def tri_index(n: int) -> tuple[IntArray, IntArray, IntArray]:
     """Packed upper-triangle layout of symmetric ``(n, n)`` matrices.
 
     Returns ``(iu, ju, full)``: row and column of each packed entry (row-major
@@ -202,7 +225,7 @@ def schur_rows(
     B = P.shape[2]
     L, inv = _chol_rows(P, r0, dr, C, tol)
     # forward substitution: W = L^-1 P_rs (dr x ds), y = L^-1 (q_r + c)
-    W = [[None] * (ds + 1) for _ in range(dr)]
+    W: list[list[Array]] = [[] for _ in range(dr)]  # W[i][col]
     for i in range(dr):
         for col in range(ds + 1):
             src = P[r0 + i, s0 + col] if col < ds else q[r0 + i] + c[i]
@@ -214,7 +237,7 @@ def schur_rows(
                 t *= inv[i]
             else:
                 t = src * inv[0]
-            W[i][col] = t
+            W[i].append(t)
     T = ds * (ds + 1) // 2
     lam = np.empty((T, B)) if out_lam is None else out_lam
     eta = np.empty((ds, B))
@@ -235,33 +258,33 @@ def schur_rows(
 
 
 def _chol_rows(
-    P: Array | None,
+    P: Entries,
     r0: int,
     dr: int,
     C: Array,
     tol: float,
-    v: Array | None = None,
     order: Sequence[int] | None = None,
     support: Sequence[int] | None = None,
-) -> tuple[list, list]:
+) -> tuple[list[list[Array]], list[Array]]:
     """Rows of the Cholesky factor of ``M = P[r, r] + C`` (``C`` packed), as
     ``chol_solve``'s ``"marginalise"``: ``L[i][j]`` (``i > j``) and ``1 / L_jj``.
-    ``P=None``: the rank-1 ``P = v vᵀ``, its entries formed on the fly. ``order``: the
-    slot's coordinates in pivot order (default ``0 .. dr-1``; ``L`` is indexed by pivot);
-    ``support``: coordinates outside it have zero ``P`` entries (none are formed)."""
+    ``P``: an array or the rank-1 :class:`_Outer` (``P = v vᵀ``, its entries formed on
+    the fly). ``order``: the slot's coordinates in pivot order (default ``0 .. dr-1``;
+    ``L`` is indexed by pivot); ``support``: coordinates outside it have zero ``P``
+    entries (none are formed)."""
     fr = tri_index(dr)[2]
-    if P is None:
-        P = _Outer(v)
     order = list(range(dr)) if order is None else list(order)
     on = None if support is None else {int(i) for i in support}
 
     def entry(i: int, j: int) -> Array:  # M[i, j] for slot coordinates i, j (a new array)
         if on is not None and not (i in on and j in on):
-            return C[fr[i, j]].copy()
-        return P[r0 + i, r0 + j] + C[fr[i, j]]
+            out: Array = C[fr[i, j]].copy()
+        else:
+            out = P[r0 + i, r0 + j] + C[fr[i, j]]
+        return out
 
-    L = [[None] * dr for _ in range(dr)]
-    inv = [None] * dr
+    L: list[list[Array]] = [[] for _ in range(dr)]  # L[i][j], j < i
+    inv: list[Array] = []
     for j in range(dr):
         oj = order[j]
         d0 = entry(oj, oj)
@@ -279,30 +302,33 @@ def _chol_rows(
             s = np.where(good, s, np.where(d0 > 0, np.maximum(floor, 1e-300), 1.0))
         np.sqrt(s, out=s)
         r = np.divide(1.0, s, out=s)
-        inv[j] = r
+        inv.append(r)
         for i in range(j + 1, dr):
             t = entry(order[i], oj)
             for k in range(j):
                 t -= L[i][k] * L[j][k]
             t *= r
-            L[i][j] = t
+            L[i].append(t)  # L[i][j]
     return L, inv
 
 
-def _forward(L: list, inv: list, src: list, first: int = 0) -> list:
-    """Rows of ``L⁻¹ src`` (``src``: ``(B,)`` rows) by forward substitution, for a
-    right-hand side that is zero before row ``first`` (those rows are not formed: None)."""
-    out: list = [None] * len(src)
+def _forward(
+    L: list[list[Array]], inv: list[Array], src: list[Array], first: int = 0
+) -> list[Array]:
+    """Rows ``first ..`` of ``L⁻¹ src`` (``src``: ``(B,)`` rows) by forward substitution,
+    for a right-hand side that is zero before row ``first`` (those rows are zero and not
+    formed: ``out[i - first]`` is row ``i``)."""
+    out: list[Array] = []
     for i in range(first, len(src)):
         if i > first:
-            t = L[i][first] * out[first]
+            t = L[i][first] * out[0]
             for k in range(first + 1, i):
-                t += L[i][k] * out[k]
+                t += L[i][k] * out[k - first]
             np.subtract(src[i], t, out=t)
             t *= inv[i]
         else:
             t = src[i] * inv[i]
-        out[i] = t
+        out.append(t)
     return out
 
 
@@ -312,8 +338,9 @@ class _Outer:
     def __init__(self, v: Array) -> None:
         self.v = v
 
-    def __getitem__(self, ij: tuple[int, int]) -> Array:
-        return self.v[ij[0]] * self.v[ij[1]]
+    def __getitem__(self, ij: tuple[int, int], /) -> Array:
+        out: Array = self.v[ij[0]] * self.v[ij[1]]
+        return out
 
 
 def schur_rows_rank1(
@@ -337,9 +364,8 @@ def schur_rows_rank1(
     ``P=None``: its entries are formed from ``v`` (``v_i v_j``, the same numbers).
     """
     B = v.shape[1]
-    L, inv = _chol_rows(P, r0, dr, C, tol, v)
-    if P is None:
-        P = _Outer(v)
+    entries: Entries = _Outer(v) if P is None else P
+    L, inv = _chol_rows(entries, r0, dr, C, tol)
     w = _forward(L, inv, [v[r0 + i] for i in range(dr)])
     y = _forward(L, inv, [q[r0 + i] + c[i] for i in range(dr)])
     u = w[0] * w[0]
@@ -355,7 +381,7 @@ def schur_rows_rank1(
         ua = u * v[s0 + a]
         for b in range(a, ds):
             np.multiply(ua, v[s0 + b], out=lam[k])
-            np.subtract(P[s0 + a, s0 + b], lam[k], out=lam[k])
+            np.subtract(entries[s0 + a, s0 + b], lam[k], out=lam[k])
             k += 1
         np.multiply(z, v[s0 + a], out=eta[a])
         np.subtract(q[s0 + a], eta[a], out=eta[a])
@@ -389,17 +415,17 @@ def schur_rows_rank1_support(
     sup_r = [int(i) for i in support_r]
     order = [i for i in range(dr) if i not in sup_r] + sup_r
     n_free = dr - len(sup_r)
-    L, inv = _chol_rows(None, r0, dr, C, tol, v, order=order, support=sup_r)
+    L, inv = _chol_rows(_Outer(v), r0, dr, C, tol, order=order, support=sup_r)
     # forward substitution in the permuted order: w = L⁻¹ v_r (zero on the free
     # coordinates, which come first: not formed), y = L⁻¹ (q_r + c)
     y = _forward(L, inv, [q[r0 + oi] + c[oi] for oi in order])
-    w = _forward(L, inv, [v[r0 + oi] for oi in order], n_free)
+    w = _forward(L, inv, [v[r0 + oi] for oi in order], n_free)  # w[i - n_free]: row i
     if n_free < dr:
-        u = w[n_free] * w[n_free]
-        z = w[n_free] * y[n_free]
+        u = w[0] * w[0]
+        z = w[0] * y[n_free]
         for i in range(n_free + 1, dr):
-            u += w[i] * w[i]
-            z += w[i] * y[i]
+            u += w[i - n_free] * w[i - n_free]
+            z += w[i - n_free] * y[i]
     else:
         u = z = np.zeros(B)
     T = ds * (ds + 1) // 2
@@ -424,7 +450,7 @@ def schur_rows_rank1_support(
 
 def newton_step_packed(
     lam: Array, eta: Array, mean: Array, tol: float = PIVOT_TOL, rank_tol: float = RANK_TOL
-) -> tuple[Array, Array]:
+) -> tuple[Array, BoolArray]:
     """The Newton step ``Λ⁻¹ (η − Λ μ)`` of a batch of beliefs in packed form.
 
     ``lam`` ``(T, B)`` packed precisions (:func:`tri_index` order), ``eta`` and
