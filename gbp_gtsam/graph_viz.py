@@ -10,25 +10,41 @@
 
 A variable's 2-D position: a ``Point2``/vector's first two entries, a ``Pose2``'s or
 ``Pose3``'s translation (x, y). Other variables are placed on a circle.
+
+The drawings are pyplot figures on the user's own backend (to show or save); importing
+this module does not touch the backend.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, TypeAlias
 
 import gtsam
 import matplotlib
+import numpy as np
+import numpy.typing as npt
+from matplotlib.patches import Ellipse
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Ellipse  # noqa: E402
+from gbp_gtsam import lie
+from gbp_gtsam.factors.kind import kind_of
 
-from gbp_gtsam import lie  # noqa: E402
-from gbp_gtsam.factors.kind import kind_of  # noqa: E402
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
-Array = np.ndarray
+Array: TypeAlias = npt.NDArray[np.float64]
+
+
+class Marginals(Protocol):
+    """A solve's result as :func:`plot_covariance_ellipses` reads it
+    (:class:`~gbp_gtsam.solvers.SolveResult`)."""
+
+    @property
+    def values(self) -> gtsam.Values: ...
+
+    def marginal_covariance(self, key: int) -> npt.NDArray[Any]: ...
 
 
 def _key(k: int) -> str:
@@ -44,7 +60,7 @@ def factor_label(factor: object) -> str:
 def positions(values: gtsam.Values, keys: Sequence[int] | None = None) -> dict[int, Array]:
     """2-D position ``(2,)`` per key that has one (see the module docstring)."""
     keys = [int(k) for k in (values.keys() if keys is None else keys)]
-    out = {}
+    out: dict[int, Array] = {}
     for k, space in zip(keys, lie.space_names(values, keys), strict=True):
         if space == lie.VECTOR:
             x = np.asarray(values.atVector(k), dtype=float)
@@ -111,18 +127,21 @@ def to_dot(
 def draw_graph(
     graph: gtsam.NonlinearFactorGraph,
     values: gtsam.Values | None = None,
-    ax=None,
+    ax: Axes | None = None,
     *,
     labels: bool = True,
-):
+) -> Axes:
     """Draw ``graph`` with matplotlib: variables (circles) at their 2-D positions,
     factors (squares, coloured by type) at the centroid of their variables with a line
-    to each; unary factors sit next to their variable. Returns the axes."""
+    to each; unary factors sit next to their variable. Returns the axes (``ax``, or
+    those of a new pyplot figure)."""
     if ax is None:
+        import matplotlib.pyplot as plt
+
         _, ax = plt.subplots(figsize=(6, 6))
     pos = _layout(graph, values)
     kinds: dict[str, int] = {}
-    colours = plt.cm.tab10.colors
+    colours = matplotlib.color_sequences["tab10"]
     span = max(np.ptp(np.array(list(pos.values())), axis=0).max(), 1e-9) if pos else 1.0
     for i in range(graph.size()):
         f = graph.at(i)
@@ -144,7 +163,7 @@ def draw_graph(
     ax.plot(xy[:, 0], xy[:, 1], "o", mfc="white", mec="k", ms=7, zorder=3)
     if labels and len(pos) <= 60:
         for k, p in pos.items():
-            ax.annotate(_key(k), p, fontsize=6, ha="center", va="center", zorder=4)
+            ax.annotate(_key(k), (p[0], p[1]), fontsize=6, ha="center", va="center", zorder=4)
     ax.set_aspect("equal")
     ax.legend(fontsize=7, loc="best")
     return ax
@@ -154,36 +173,38 @@ def _position_covariance(values: gtsam.Values, key: int, cov: Array) -> Array | 
     """The ``(2, 2)`` covariance of a variable's 2-D position in world axes."""
     space = lie.space_names(values, [key])[0]
     cov = np.asarray(cov, dtype=float)
+    out: Array | None = None
     if space == lie.VECTOR:
-        return cov[:2, :2] if cov.shape[0] >= 2 else None
-    if space == "Pose2":  # tangent (x, y) is in the pose's frame: rotate into the world
+        out = cov[:2, :2] if cov.shape[0] >= 2 else None
+    elif space == "Pose2":  # tangent (x, y) is in the pose's frame: rotate into the world
         th = values.atPose2(key).theta()
         R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
-        return R @ cov[:2, :2] @ R.T
-    if space == "Pose3":  # tangent (ω, v): v in the pose's frame
+        out = R @ cov[:2, :2] @ R.T
+    elif space == "Pose3":  # tangent (ω, v): v in the pose's frame
         R = values.atPose3(key).rotation().matrix()
-        return (R @ cov[3:, 3:] @ R.T)[:2, :2]
-    return None
+        out = (R @ cov[3:, 3:] @ R.T)[:2, :2]
+    return out
 
 
-def ellipse(mean: Array, cov: Array, n_sigma: float = 2.0, **kwargs) -> Ellipse:
+def ellipse(mean: Array, cov: Array, n_sigma: float = 2.0, **kwargs: Any) -> Ellipse:
     """The ``n_sigma`` ellipse of a 2-D Gaussian as a matplotlib patch."""
     w, V = np.linalg.eigh(0.5 * (cov + cov.T))
     w = np.maximum(w, 0.0)
     angle = np.degrees(np.arctan2(V[1, 1], V[0, 1]))
     return Ellipse(
-        mean, 2 * n_sigma * np.sqrt(w[1]), 2 * n_sigma * np.sqrt(w[0]), angle=angle, **kwargs
+        (float(mean[0]), float(mean[1])),
+        2 * n_sigma * np.sqrt(w[1]), 2 * n_sigma * np.sqrt(w[0]), angle=angle, **kwargs
     )
 
 
 def plot_covariance_ellipses(
-    results: Mapping[str, object],
+    results: Mapping[str, Marginals],
     keys: Sequence[int] | None = None,
     path: str | Path | None = None,
     *,
     graph: gtsam.NonlinearFactorGraph | None = None,
     n_sigma: float = 2.0,
-):
+) -> Figure:
     """Side by side, one panel per solve: means and ``n_sigma`` ellipses of the marginal
     covariances of the 2-D positions of ``keys`` (default: every key with a position).
 
@@ -194,8 +215,10 @@ def plot_covariance_ellipses(
         path: save the figure there (PNG) when given.
 
     Returns:
-        The matplotlib figure.
+        The matplotlib figure (a new pyplot figure).
     """
+    import matplotlib.pyplot as plt
+
     n = len(results)
     fig, axes = plt.subplots(1, n, figsize=(5 * n, 5), sharex=True, sharey=True, squeeze=False)
     for ax, (label, res) in zip(axes[0], results.items(), strict=True):

@@ -1,21 +1,123 @@
-"""Plots and animations of planner runs (matplotlib, Agg; GIF through Pillow)."""
+"""Plots and animations of planner runs (matplotlib, Agg; GIF through Pillow).
+
+Every figure here is drawn on its own Agg canvas (:func:`figure`), not through pyplot:
+importing or calling this module leaves the user's matplotlib backend and pyplot's list of
+figures as they were, and works headless whatever the backend.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, TypeAlias
 
 import matplotlib
+import numpy as np
+import numpy.typing as npt
+from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.collections import EllipseCollection, PathCollection
+    from matplotlib.text import Text
+    from matplotlib.transforms import BboxBase
+    from PIL.Image import Image as PILImage
+
+#: Positions, colours, times (float64).
+FloatArray: TypeAlias = npt.NDArray[np.float64]
+#: One recorded horizon snapshot: ``(t, robot ids, (n, K, 2) horizon means)``.
+Horizon: TypeAlias = "tuple[float, npt.ArrayLike, npt.ArrayLike]"
 
 
-def plot_trajectories(traj: np.ndarray, path: str | Path) -> None:
+class World(Protocol):
+    """What the plots read of a map (:class:`~gbp_gtsam.scenarios.world.map.Map`)."""
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]: ...
+
+    def occupancy(
+        self, resolution: float
+    ) -> tuple[npt.NDArray[Any], tuple[float, float, float, float]]: ...
+
+
+class Record(Protocol):
+    """What the plots read of a run
+    (:class:`~gbp_gtsam.scenarios.runs.runner.RunRecord`)."""
+
+    @property
+    def times(self) -> npt.ArrayLike: ...
+
+    @property
+    def positions(self) -> FloatArray: ...
+
+    @property
+    def paths(self) -> Sequence[FloatArray]: ...
+
+    @property
+    def goals(self) -> npt.ArrayLike: ...
+
+    @property
+    def horizons(self) -> Sequence[Horizon]: ...
+
+
+class _Robots(Protocol):
+    @property
+    def radius(self) -> float: ...
+
+
+class _Config(Protocol):
+    @property
+    def robots(self) -> _Robots: ...
+
+
+class Animated(Protocol):
+    """What :func:`animate` reads of a simulator
+    (:class:`~gbp_gtsam.scenarios.simulation.simulator.Simulator`): its configuration's
+    robot radius and its horizons ``(t, robot ids, (n, K, 2) means)``."""
+
+    @property
+    def cfg(self) -> _Config: ...
+
+    @property
+    def horizons(self) -> Sequence[tuple[float, Any, FloatArray]]: ...
+
+
+class _AggCanvas(Protocol):
+    """The Agg canvas's blitting and pixel access as used here (untyped in matplotlib)."""
+
+    def draw(self) -> None: ...
+
+    def get_width_height(self) -> tuple[int, int]: ...
+
+    def copy_from_bbox(self, bbox: BboxBase, /) -> object: ...
+
+    def restore_region(self, region: object, /) -> None: ...
+
+    def buffer_rgba(self) -> memoryview: ...
+
+
+def figure(**kwargs: Any) -> Figure:
+    """A :class:`~matplotlib.figure.Figure` (``kwargs``: its ``figsize``, ``dpi``, …) on
+    its own Agg canvas: headless, not registered with pyplot (nothing to close), the
+    user's backend untouched. ``figure(...).subplots(...)`` is ``plt.subplots(...)``."""
+    fig = Figure(**kwargs)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _axes(**kwargs: Any) -> tuple[Figure, Axes]:
+    """A :func:`figure` and its one axes."""
+    fig = figure(**kwargs)
+    ax: Axes = fig.subplots()
+    return fig, ax
+
+
+def plot_trajectories(traj: FloatArray, path: str | Path) -> None:
     """PNG of every robot's path; ``traj`` rows ``t, robot, x, y, vx, vy``."""
-    fig, ax = plt.subplots(figsize=(6, 6))
+    fig, ax = _axes(figsize=(6, 6))
     for rid in np.unique(traj[:, 1]):
         rows = traj[traj[:, 1] == rid]
         ax.plot(rows[:, 2], rows[:, 3], lw=0.8)
@@ -24,17 +126,16 @@ def plot_trajectories(traj: np.ndarray, path: str | Path) -> None:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
-def animate(sim, path: str | Path, max_frames: int = 60, fps: int = 10) -> None:
+def animate(sim: Animated, path: str | Path, max_frames: int = 60, fps: int = 10) -> None:
     """GIF: robots as circles, their horizon variables as dots (frames subsampled)."""
     frames = sim.horizons
     idx = np.unique(np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).astype(int))
     allp = np.concatenate([f[2].reshape(-1, 2) for f in frames])
     lo, hi = allp.min(0) - 2, allp.max(0) + 2
     radius = sim.cfg.robots.radius
-    fig, ax = plt.subplots(figsize=(4, 4), dpi=60)
+    fig, ax = _axes(figsize=(4, 4), dpi=60)
 
     def draw(i: int) -> None:
         ax.clear()
@@ -44,15 +145,14 @@ def animate(sim, path: str | Path, max_frames: int = 60, fps: int = 10) -> None:
         ax.set_aspect("equal")
         ax.set_title(f"t = {t:.1f} s", fontsize=8)
         for h in hz:
-            ax.add_patch(plt.Circle(h[0], radius, fill=False, lw=0.8))
+            ax.add_patch(Circle(h[0], radius, fill=False, lw=0.8))
             ax.plot(h[1:, 0], h[1:, 1], ".", ms=1.5)
 
     anim = FuncAnimation(fig, draw, frames=len(idx))
     anim.save(str(path), writer=PillowWriter(fps=fps))
-    plt.close(fig)
 
 
-def _draw_map(ax, world, resolution: float | None = None) -> None:
+def _draw_map(ax: Axes, world: World, resolution: float | None = None) -> None:
     """The map's obstacles (grey) under everything else."""
     xmin, xmax, ymin, ymax = world.bounds
     span = max(xmax - xmin, ymax - ymin)
@@ -74,13 +174,13 @@ def _draw_map(ax, world, resolution: float | None = None) -> None:
     ax.set_aspect("equal")
 
 
-def robot_colours(n: int) -> np.ndarray:
+def robot_colours(n: int) -> FloatArray:
     """``(n, 4)`` RGBA colours, all different: tab10/tab20 for few robots, else hues spaced
     by the golden ratio with three saturation/value levels (neighbouring ids contrast)."""
     if n <= 10:
-        return plt.cm.tab10(np.arange(n))
+        return np.asarray(matplotlib.colormaps["tab10"](np.arange(n)), dtype=np.float64)
     if n <= 20:
-        return plt.cm.tab20(np.arange(n))
+        return np.asarray(matplotlib.colormaps["tab20"](np.arange(n)), dtype=np.float64)
     j = np.arange(n)
     h = (j * 0.6180339887498949) % 1.0
     s = np.array([0.85, 0.55, 0.95])[j % 3]
@@ -89,7 +189,13 @@ def robot_colours(n: int) -> np.ndarray:
     return np.concatenate([rgb, np.ones((n, 1))], axis=1)
 
 
-def plot_run(world, rec, path: str | Path, title: str = "", status=None) -> None:
+def plot_run(
+    world: World,
+    rec: Record,
+    path: str | Path,
+    title: str = "",
+    status: Sequence[Mapping[str, Any]] | None = None,
+) -> None:
     """PNG of a run: map, every robot's global path (dashed), trajectory (solid), start (dot)
     and goal (cross), with a legend; one distinct colour per robot.
 
@@ -99,7 +205,7 @@ def plot_run(world, rec, path: str | Path, title: str = "", status=None) -> None
     """
     from matplotlib.lines import Line2D
 
-    fig, ax = plt.subplots(figsize=(8, 8 * _aspect(world)))
+    fig, ax = _axes(figsize=(8, 8 * _aspect(world)))
     _draw_map(ax, world)
     n = rec.positions.shape[1]
     colours = robot_colours(n)
@@ -164,17 +270,16 @@ def plot_run(world, rec, path: str | Path, title: str = "", status=None) -> None
         ax.set_title(title, fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
-def _aspect(world) -> float:
+def _aspect(world: World) -> float:
     xmin, xmax, ymin, ymax = world.bounds
     return float(np.clip((ymax - ymin) / max(xmax - xmin, 1e-9), 0.4, 1.5))
 
 
 def animate_run(
-    world,
-    rec,
+    world: World,
+    rec: Record,
     path: str | Path,
     radius: float,
     max_frames: int = 80,
@@ -201,10 +306,11 @@ def animate_run(
     colours = robot_colours(max(n_all, 1))
     fig, ax = _gif_background(world, rec, title)
     robots, dots, stamp = _gif_artists(ax)
-    canvas = fig.canvas
+    assert isinstance(fig.canvas, FigureCanvasAgg)  # figure() gave it one
+    canvas: _AggCanvas = fig.canvas
     canvas.draw()
     background = canvas.copy_from_bbox(fig.bbox)
-    images = []
+    images: list[PILImage] = []
     palette = _gif_palette(_rgb(canvas), colours)
     for k, e in enumerate(idx):
         t, rids, hz = frames[int(e)]
@@ -215,9 +321,10 @@ def animate_run(
         robots.set_widths(np.full(len(rids), 2 * radius))
         robots.set_heights(np.full(len(rids), 2 * radius))
         robots.set_angles(np.zeros(len(rids)))
-        robots.set_edgecolors(c)
+        robots.set_edgecolor(c)
         dots.set_offsets(hz[:, 1:].reshape(-1, 2))
-        dots.set_facecolors(np.repeat(c, max(hz.shape[1] - 1, 0), axis=0))
+        # (matplotlib's stubs do not list the (n, 4) RGBA array it takes)
+        dots.set_facecolor(np.repeat(c, max(hz.shape[1] - 1, 0), axis=0))  # type: ignore[arg-type]
         count = len(rids)
         stamp.set_text(f"t = {float(t):.1f} s   {count} robot{'s' if count != 1 else ''} present")
         canvas.restore_region(background)
@@ -227,7 +334,6 @@ def animate_run(
         images.append(rgb.quantize(palette=palette, dither=Image.Dither.NONE))
         if progress is not None:
             progress(k + 1, len(idx))
-    plt.close(fig)
     images[0].save(
         str(path),
         save_all=True,
@@ -238,10 +344,10 @@ def animate_run(
     )
 
 
-def _gif_background(world, rec, title: str):
+def _gif_background(world: World, rec: Record, title: str) -> tuple[Figure, Axes]:
     """The static part of every GIF frame: map, global paths, axes and title; ``(fig, ax)``."""
     n_all = rec.positions.shape[1]
-    fig, ax = plt.subplots(figsize=(5.5, 5.5 * _aspect(world)), dpi=90)
+    fig, ax = _axes(figsize=(5.5, 5.5 * _aspect(world)), dpi=90)
     _draw_map(ax, world)
     segs = [np.asarray(gp) for gp in rec.paths if len(gp)]
     if segs:
@@ -257,7 +363,7 @@ def _gif_background(world, rec, title: str):
     return fig, ax
 
 
-def _gif_artists(ax):
+def _gif_artists(ax: Axes) -> tuple[EllipseCollection, PathCollection, Text]:
     """The artists redrawn in each frame, empty: robot circles, horizon dots, time stamp."""
     from matplotlib.collections import EllipseCollection
 
@@ -288,7 +394,9 @@ def _gif_artists(ax):
     return robots, dots, stamp
 
 
-def _frame_centres(rec, times: np.ndarray, t: float, rids: np.ndarray, hz: np.ndarray):
+def _frame_centres(
+    rec: Record, times: FloatArray, t: float, rids: npt.NDArray[np.int_], hz: FloatArray
+) -> FloatArray:
     """``(n, 2)`` robot centres at frame time ``t``: the recorded true positions where the
     frame falls on a recorded timestep, else the horizons' first means (beliefs)."""
     n_all = rec.positions.shape[1]
@@ -302,19 +410,22 @@ def _frame_centres(rec, times: np.ndarray, t: float, rids: np.ndarray, hz: np.nd
     return centres
 
 
-def _rgb(canvas):
+def _rgb(canvas: _AggCanvas) -> PILImage:
     """The Agg canvas as a PIL RGB image."""
     from PIL import Image
 
-    return Image.frombuffer("RGBA", canvas.get_width_height(), canvas.buffer_rgba()).convert("RGB")
+    rgba = np.asarray(canvas.buffer_rgba())  # (a view: PIL's stubs do not take a memoryview)
+    return Image.frombuffer("RGBA", canvas.get_width_height(), rgba).convert("RGB")
 
 
-def _gif_palette(background, colours: np.ndarray):
+def _gif_palette(background: PILImage, colours: FloatArray) -> PILImage:
     """A 256-colour palette image: 128 colours of the static background, then the robots'
     colours (up to 128, evenly sampled), so every frame maps onto the same palette."""
     from PIL import Image
 
-    bg = background.quantize(colors=128, method=Image.Quantize.MEDIANCUT).getpalette()[: 128 * 3]
+    quantized = background.quantize(colors=128, method=Image.Quantize.MEDIANCUT).getpalette()
+    assert quantized is not None  # (a quantised image has a palette)
+    bg = quantized[: 128 * 3]
     bg += [255] * (128 * 3 - len(bg))
     rgb = np.unique(np.round(np.asarray(colours)[:, :3] * 255).astype(int), axis=0)
     if len(rgb) > 128:

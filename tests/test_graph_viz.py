@@ -1,7 +1,10 @@
-"""Graph pictures: DOT text, matplotlib drawing, covariance ellipses."""
+"""Graph pictures: DOT text, matplotlib drawing, covariance ellipses; the user's
+matplotlib backend left alone."""
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -82,3 +85,38 @@ def test_covariance_ellipses_gbp_and_lm_side_by_side(tmp_path):
         widths = sorted([(p.width, p.height) for p in ax.patches], key=lambda x: x[0])
         assert any(np.allclose(sorted(x), sorted(4 * w), rtol=1e-6) for x in widths)
     assert (tmp_path / "e.png").stat().st_size > 1000
+
+
+_KEEPS_BACKEND = """
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("svg")  # the user's choice, not Agg
+sys.path.insert(0, sys.argv[2])
+from gbp_graphs import vector_chain
+
+from gbp_gtsam.graph_viz import draw_graph, plot_covariance_ellipses
+from gbp_gtsam.solvers import GBPConfig, solve_gbp, solve_lm
+
+assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
+out = Path(sys.argv[1])
+g, v = vector_chain(5, tree=True)
+gbp = solve_gbp(g, v, GBPConfig(max_iterations=50))
+plot_covariance_ellipses({"GBP": gbp, "LM": solve_lm(g, v)}, path=out / "e.png", graph=g)
+draw_graph(g, v).figure.savefig(out / "graph.png")
+assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
+"""
+
+
+def test_graph_viz_keeps_the_users_backend_and_still_writes_its_files(tmp_path):
+    """Importing :mod:`gbp_gtsam.graph_viz` leaves the user's backend as it was (here
+    ``svg``, set before the import); its figures still save as PNG."""
+    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
+    helpers = str(Path(__file__).parent / "solvers")
+    proc = subprocess.run([sys.executable, "-c", _KEEPS_BACKEND, str(tmp_path), helpers],
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    for name in ("e.png", "graph.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

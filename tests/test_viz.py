@@ -1,4 +1,9 @@
-"""Plots and GIFs of runs: the PNG's legend and colours, the GIF's frames, title and stamp."""
+"""Plots and GIFs of runs: the PNG's legend and colours, the GIF's frames, title and stamp;
+the user's matplotlib backend left alone."""
+
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -18,11 +23,11 @@ def junction():
 
 @pytest.fixture
 def figures(monkeypatch):
-    """The figures the functions close (captured for inspection)."""
-    closed = []
-    real = viz.plt.close
-    monkeypatch.setattr(viz.plt, "close", lambda fig=None: (closed.append(fig), real(fig)))
-    return closed
+    """The figures the functions draw (captured for inspection)."""
+    made = []
+    real = viz.figure
+    monkeypatch.setattr(viz, "figure", lambda **kw: made.append(real(**kw)) or made[-1])
+    return made
 
 
 @pytest.mark.parametrize("n", [1, 7, 20, 40, 1200])
@@ -71,3 +76,51 @@ def test_gif_frames_title_stamp_axes_and_progress(junction, figures, tmp_path):
     last = np.asarray(gif.convert("RGB"))
     assert (first != last).any(axis=2).sum() > 100
     assert len(np.unique(last.reshape(-1, 3), axis=0)) > 5
+
+
+_KEEPS_BACKEND = """
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import matplotlib
+
+matplotlib.use("svg")  # the user's choice, not Agg
+import matplotlib.pyplot as plt
+import numpy as np
+
+from gbp_gtsam import viz
+from gbp_gtsam.scenarios.config.scenario import load_scenario
+
+assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
+out = Path(sys.argv[1])
+world = load_scenario("junction").map
+t = np.arange(5) * 0.5
+pos = np.stack([np.c_[-10 + 4 * t, 0 * t], np.c_[0 * t, -10 + 4 * t]], axis=1)  # (T, 2, 2)
+rec = SimpleNamespace(
+    times=t,
+    positions=pos,
+    paths=[np.array([[-10.0, 0.0], [10.0, 0.0]]), np.array([[0.0, -10.0], [0.0, 10.0]])],
+    goals=np.array([[10.0, 0.0], [0.0, 10.0]]),
+    horizons=[(ti, [0, 1], pos[i][:, None, :] + np.arange(4)[None, :, None]) for i, ti in
+              enumerate(t)],
+)
+viz.plot_run(world, rec, out / "run.png", title="svg backend")
+viz.animate_run(world, rec, out / "run.gif", radius=1.0, max_frames=3)
+viz.plot_trajectories(np.array([[0, 0, 0, 0, 0, 0], [1, 0, 1, 1, 0, 0]], float), out / "t.png")
+assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
+assert plt.get_fignums() == []  # nothing left open in pyplot
+"""
+
+
+def test_viz_keeps_the_users_backend_and_still_writes_its_files(tmp_path):
+    """Importing and calling :mod:`gbp_gtsam.viz` leaves the user's backend as it was
+    (here ``svg``, set before the import) and writes PNG and GIF files all the same."""
+    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
+    proc = subprocess.run([sys.executable, "-c", _KEEPS_BACKEND, str(tmp_path)], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert Image.open(tmp_path / "run.png").format == "PNG"
+    assert Image.open(tmp_path / "t.png").format == "PNG"
+    gif = Image.open(tmp_path / "run.gif")
+    assert gif.format == "GIF" and gif.n_frames == 3

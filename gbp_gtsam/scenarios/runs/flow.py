@@ -226,10 +226,11 @@ def write_flow(out: Path, flow: Flow, plot: bool = True, title: str = "") -> dic
         fmt=["%.3f", "%.3f", "%d", "%d", "%.4f", "%.4f", "%d", "%.3f", "%.0f"],
     )
     if plot:
-        from gbp_gtsam.viz import plt  # Agg
+        from gbp_gtsam.viz import figure  # headless (Agg canvas), the backend untouched
 
         mid = (s["t0"] + s["t1"]) / 2
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+        fig = figure(figsize=(8, 5.5))
+        a1, a2 = fig.subplots(2, 1, sharex=True)
         a1.step(mid, s["in_per_s"], where="mid", label="in (spawned)")
         a1.step(mid, s["out_per_s"], where="mid", label="out (arrived)")
         if flow.rate > 0:
@@ -259,7 +260,6 @@ def write_flow(out: Path, flow: Flow, plot: bool = True, title: str = "") -> dic
         fig.tight_layout()
         paths["flow_png"] = out / "flow.png"
         fig.savefig(paths["flow_png"], dpi=100)
-        plt.close(fig)
     return paths
 
 
