@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import gtsam
 import numpy as np
@@ -29,6 +30,10 @@ from gbp_gtsam.factors.kind import FactorKind, numeric_jacobians
 from gbp_gtsam.solvers.gbp import GBPConfig, solve_gbp
 from gbp_gtsam.solvers.graph import key_name
 from gbp_gtsam.solvers.result import SolveResult
+
+if TYPE_CHECKING:  # (the application, imported by the planner helper when it runs)
+    from gbp_gtsam.scenarios.simulation.simulator import Simulator
+    from gbp_gtsam.scenarios.studies.frozen import FrozenRun
 
 Array = np.ndarray
 
@@ -293,8 +298,9 @@ def assert_gbp_matches_lm(
             if not math.isfinite(gap):
                 break
     if not worst <= atol:
+        where = "no variable" if worst_key is None else key_name(worst_key)
         raise AssertionError(
-            f"GBP mean of {key_name(worst_key)} differs from LM by {worst:.3g} > {atol:g} "
+            f"GBP mean of {where} differs from LM by {worst:.3g} > {atol:g} "
             f"after {res.iterations} iterations (converged={res.converged})"
         )
     if covariance_rtol is not None:
@@ -311,11 +317,11 @@ def assert_gbp_matches_lm(
 
 
 def assert_planner_reaches_joint_optimum(
-    sim: object,
+    sim: Simulator,
     iterations: int = 200,
     tol: float = 1e-8,
     **settings: object,
-):
+) -> FrozenRun:
     """Assert that GBP at ``sim``'s current state reaches the joint optimum.
 
     ``sim`` is a :class:`~gbp_gtsam.scenarios.simulation.simulator.Simulator` (not changed); GBP

@@ -23,7 +23,10 @@ from typing import Any
 import numpy as np
 
 Array = np.ndarray
-_DTYPES = {"int32": np.dtype("<i4"), "uint8": np.dtype("u1")}
+_DTYPES: dict[str, np.dtype[np.integer[Any]]] = {
+    "int32": np.dtype("<i4"),
+    "uint8": np.dtype("u1"),
+}
 
 
 def encode(
@@ -80,4 +83,5 @@ def decode(blob: dict[str, Any]) -> Array:
     for _ in range(int(blob.get("delta", 0))):
         a = np.cumsum(a, axis=0, dtype=dt)
     scale = blob.get("scale")
-    return a / float(scale) if scale else a
+    out: Array = a / float(scale) if scale else a
+    return out

@@ -35,6 +35,8 @@ def expected_state(folder: str | Path, t: float, rows: np.ndarray | None = None)
     present = set(now[:, 1].astype(int).tolist())
     v = load_view_data(folder)
     f = int(np.searchsorted(v.frame_index, i, side="right") - 1)
+    if v.links is None:
+        raise ValueError(f"{folder}: its view data has no links (not recorded)")
     pairs, up, off = v.links[f]
     both = np.array([a in present and b in present for a, b in pairs.tolist()], dtype=bool)
     ids, _ = v.horizons[f]

@@ -48,7 +48,7 @@ def render_html(data: dict[str, Any] | str, title: str = "gbp_gtsam run") -> str
 
 
 def write_view(
-    out: str | Path, data: dict[str, Any], *, json_name: str = "view_data.json"
+    out: str | Path, data: dict[str, Any], *, json_name: str | None = "view_data.json"
 ) -> tuple[Path, Path | None]:
     """Write ``view.html`` (and ``view_data.json`` unless ``json_name`` is None) into ``out``.
 
