@@ -1,6 +1,7 @@
 """Scenario configuration: the validated parameter sections, the :class:`Scenario` read from
 TOML, the reference planners' presets and the shipped scenario files (``data/*.toml``)."""
 
+from gbp_gtsam.scenarios.config.errors import ScenarioError
 from gbp_gtsam.scenarios.config.params import (
     SECTIONS,
     MapSpec,
@@ -8,7 +9,6 @@ from gbp_gtsam.scenarios.config.params import (
     RobotsSpec,
     RRTStarSpec,
     RunSpec,
-    ScenarioError,
     TrackingSpec,
     parameter_table,
     section_of,

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from gbp_gtsam.gaussian import RANK_TOL
-from gbp_gtsam.scenarios.config.errors import ScenarioError
+from gbp_gtsam.scenarios.config.errors import ScenarioError as ScenarioError  # (re-exported)
 from gbp_gtsam.scenarios.config.factors import PlanningFactor
 from gbp_gtsam.solvers.schedule import SCHEDULES, schedule
 
@@ -104,7 +104,7 @@ def param(
     )
 
 
-def accepted(f: dataclasses.Field) -> str:
+def accepted(f: dataclasses.Field[Any]) -> str:
     """What field ``f`` accepts, in words (``"a number in (0, 1]"``, ``"one of a, b"``)."""
     m = f.metadata
     kind = m["kind"]
@@ -132,12 +132,12 @@ def accepted(f: dataclasses.Field) -> str:
     return what
 
 
-def _fail(name: str, value: Any, f: dataclasses.Field) -> ScenarioError:
+def _fail(name: str, value: Any, f: dataclasses.Field[Any]) -> ScenarioError:
     unit = f" {f.metadata['unit']}" if f.metadata["unit"] else ""
     return ScenarioError(f"{name} = {value!r}: expected {accepted(f)}{unit}")
 
 
-def check_value(f: dataclasses.Field, value: Any, where: str = "") -> Any:
+def check_value(f: dataclasses.Field[Any], value: Any, where: str = "") -> Any:
     """Validate one value against field ``f``'s metadata; returns the coerced value.
 
     Raises:
@@ -329,8 +329,12 @@ class RobotsSpec(_Spec):
         unit="m",
         lo=0.0,
     )
-    starts: tuple = param((), "explicit layout: start points [[x, y], ...]", unit="m")
-    goals: tuple = param((), "explicit layout: goal points [[x, y], ...]", unit="m")
+    starts: tuple[tuple[float, float], ...] = param(
+        (), "explicit layout: start points [[x, y], ...]", unit="m"
+    )
+    goals: tuple[tuple[float, float], ...] = param(
+        (), "explicit layout: goal points [[x, y], ...]", unit="m"
+    )
 
 
 @dataclass(frozen=True)

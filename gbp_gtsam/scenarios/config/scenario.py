@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from gbp_gtsam.scenarios.config.errors import ScenarioError
 from gbp_gtsam.scenarios.config.params import (
     SECTIONS,
     MapSpec,
@@ -43,7 +44,6 @@ from gbp_gtsam.scenarios.config.params import (
     RobotsSpec,
     RRTStarSpec,
     RunSpec,
-    ScenarioError,
     TrackingSpec,
     build,
     check_combinations,
