@@ -28,8 +28,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import sparse
 
+from gbp_gtsam.scenarios.world.geometry import right_of
 from gbp_gtsam.scenarios.world.planners.base import NoPathFound, as_point
-from gbp_gtsam.scenarios.world.planners.offset import right_of
 
 if TYPE_CHECKING:
     from gbp_gtsam.scenarios.world.map import Map

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gbp_gtsam.scenarios.world.geometry import right_of
+from gbp_gtsam.scenarios.world.geometry import right_of as right_of  # (re-exported: its old home)
 
 Array = np.ndarray
 
