@@ -3,6 +3,17 @@ solve, motion, record), the guard that flags non-physical robots, and the ORCA b
 
 from gbp_gtsam.scenarios.simulation.guard import Guard, RobotStateWarning, RunDivergedError
 from gbp_gtsam.scenarios.simulation.simulator import Simulator
+from gbp_gtsam.scenarios.simulation.solvers import SOLVERS, BatchedGBP, JointLM, TimestepSolver
 from gbp_gtsam.scenarios.simulation.team import World
 
-__all__ = ["Guard", "RobotStateWarning", "RunDivergedError", "Simulator", "World"]
+__all__ = [
+    "SOLVERS",
+    "BatchedGBP",
+    "Guard",
+    "JointLM",
+    "RobotStateWarning",
+    "RunDivergedError",
+    "Simulator",
+    "TimestepSolver",
+    "World",
+]

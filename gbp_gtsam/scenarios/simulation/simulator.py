@@ -6,7 +6,8 @@ engine → means → motion → record.
 robots spawn into it (:meth:`Simulator.spawn`); each :meth:`Simulator.step` draws the radios
 and links (:mod:`gbp_gtsam.scenarios.planning.links`), plans every robot's horizon on the batched
 engine (:mod:`gbp_gtsam.scenarios.planning.batched`, or the centralised joint graph of
-:mod:`gbp_gtsam.scenarios.planning.joint` with ``solver = "lm"``), moves the robots along
+:mod:`gbp_gtsam.scenarios.planning.joint` with ``solver = "lm"``: a
+:class:`~gbp_gtsam.scenarios.simulation.solvers.TimestepSolver`), moves the robots along
 their plans (:mod:`gbp_gtsam.scenarios.simulation.motion`), and records the timestep.
 
 The distributed solve is one method, :meth:`Simulator.solve_timestep`: the per-robot
@@ -43,6 +44,7 @@ from gbp_gtsam.scenarios.planning.terms import horizon_model
 from gbp_gtsam.scenarios.simulation.guard import Guard, RunDivergedError
 from gbp_gtsam.scenarios.simulation.motion import advance_horizons, at_goal, plan_increment
 from gbp_gtsam.scenarios.simulation.recording import EMPTY, link_snapshot
+from gbp_gtsam.scenarios.simulation.solvers import SOLVERS, TimestepSolver
 from gbp_gtsam.scenarios.simulation.team import World
 from gbp_gtsam.solvers.engine import GBPDivergenceError, GBPEngine
 
@@ -59,6 +61,8 @@ class Simulator(World):
         field: optional :class:`DistanceField` of the obstacles.
         bounds: ``(xmin, xmax, ymin, ymax)`` m of the map, for the guard (default: the
             field's extent).
+        solver: how a timestep is solved (default: ``SOLVERS[config.run.solver]``, see
+            :mod:`~gbp_gtsam.scenarios.simulation.solvers`).
     """
 
     def __init__(
@@ -66,6 +70,7 @@ class Simulator(World):
         config: PlannerConfig,
         field: DistanceField | None = None,
         bounds: tuple[float, float, float, float] | None = None,
+        solver: TimestepSolver | None = None,
     ) -> None:
         if bounds is None and field is not None:
             bounds = tuple(float(v) for v in field.extent)
@@ -89,6 +94,8 @@ class Simulator(World):
         self.model = horizon_model(config, field)
         #: the batched GBP engine of the robots (kept across timesteps)
         self.team = TeamEngine(config, self.model, self.dts)
+        #: what solves a timestep (simulation/solvers.py)
+        self.solver: TimestepSolver = solver if solver is not None else SOLVERS[config.run.solver]()
 
     @property
     def engine(self) -> GBPEngine | None:
@@ -211,11 +218,7 @@ class Simulator(World):
         self._snapshot = link_snapshot(rid, links.a, links.b, links.up, self.radio)
         if not N:
             return
-        if cfg.run.solver == "gbp":
-            means = self._solve_guarded(links)
-        else:
-            graph, values = self.joint_graph()
-            means = self.means_from_values(solve_joint(graph, values))
+        means = self._solve_guarded(links)
         if cfg.run.record_gap:
             graph, values = self.joint_graph(means)
             ref = self.means_from_values(solve_joint(graph, values))
@@ -243,11 +246,11 @@ class Simulator(World):
             ) from exc
 
     def solve_timestep(self, links: Links) -> Array:
-        """The distributed solve of one timestep: the robots' means ``(N, K, 4)``.
+        """The solve of one timestep: the robots' means ``(N, K, 4)``, by :attr:`solver`.
 
-        The batched engine here (:class:`TeamEngine`); a runtime that plans each robot on
-        its own overrides this and keeps the rest of the world."""
-        return self.team.solve(self.robots, links)
+        A runtime that plans each robot on its own overrides this and keeps the rest of the
+        world."""
+        return self.solver.solve(self, links)
 
     def _advance(self) -> None:
         """Move every robot along its plan and its horizon toward its waypoint; check the
