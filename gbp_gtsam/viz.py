@@ -32,7 +32,7 @@ FloatArray: TypeAlias = npt.NDArray[np.float64]
 Horizon: TypeAlias = "tuple[float, npt.ArrayLike, npt.ArrayLike]"
 
 
-class World(Protocol):
+class MapLike(Protocol):
     """What the plots read of a map (:class:`~gbp_gtsam.scenarios.world.map.Map`)."""
 
     @property
@@ -152,7 +152,7 @@ def animate(sim: Animated, path: str | Path, max_frames: int = 60, fps: int = 10
     anim.save(str(path), writer=PillowWriter(fps=fps))
 
 
-def _draw_map(ax: Axes, world: World, resolution: float | None = None) -> None:
+def _draw_map(ax: Axes, world: MapLike, resolution: float | None = None) -> None:
     """The map's obstacles (grey) under everything else."""
     xmin, xmax, ymin, ymax = world.bounds
     span = max(xmax - xmin, ymax - ymin)
@@ -190,7 +190,7 @@ def robot_colours(n: int) -> FloatArray:
 
 
 def plot_run(
-    world: World,
+    world: MapLike,
     rec: Record,
     path: str | Path,
     title: str = "",
@@ -272,13 +272,13 @@ def plot_run(
     fig.savefig(path, dpi=110)
 
 
-def _aspect(world: World) -> float:
+def _aspect(world: MapLike) -> float:
     xmin, xmax, ymin, ymax = world.bounds
     return float(np.clip((ymax - ymin) / max(xmax - xmin, 1e-9), 0.4, 1.5))
 
 
 def animate_run(
-    world: World,
+    world: MapLike,
     rec: Record,
     path: str | Path,
     radius: float,
@@ -344,7 +344,7 @@ def animate_run(
     )
 
 
-def _gif_background(world: World, rec: Record, title: str) -> tuple[Figure, Axes]:
+def _gif_background(world: MapLike, rec: Record, title: str) -> tuple[Figure, Axes]:
     """The static part of every GIF frame: map, global paths, axes and title; ``(fig, ax)``."""
     n_all = rec.positions.shape[1]
     fig, ax = _axes(figsize=(5.5, 5.5 * _aspect(world)), dpi=90)

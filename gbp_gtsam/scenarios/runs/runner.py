@@ -41,15 +41,15 @@ import numpy as np
 
 from gbp_gtsam.factors import DistanceField
 from gbp_gtsam.provenance import versions
-from gbp_gtsam.scenarios.config.scenario import Scenario
-from gbp_gtsam.scenarios.runs.flow import Flow, flow_of, write_flow
-from gbp_gtsam.scenarios.simulation.guard import FLAGS, RunDivergedError
-from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics
 from gbp_gtsam.scenarios.config.params import section_of
+from gbp_gtsam.scenarios.config.scenario import Scenario
 from gbp_gtsam.scenarios.planning.config import PlannerConfig
-from gbp_gtsam.scenarios.world import offset_path, right_of
+from gbp_gtsam.scenarios.runs.flow import Flow, flow_of, write_flow
+from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics
+from gbp_gtsam.scenarios.simulation.guard import FLAGS, RunDivergedError
 from gbp_gtsam.scenarios.simulation.simulator import Simulator
 from gbp_gtsam.scenarios.simulation.team import World
+from gbp_gtsam.scenarios.world import offset_path, right_of
 
 Array = np.ndarray
 

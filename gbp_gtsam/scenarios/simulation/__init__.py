@@ -4,7 +4,7 @@ solve, motion, record), the guard that flags non-physical robots, and the ORCA b
 from gbp_gtsam.scenarios.simulation.guard import Guard, RobotStateWarning, RunDivergedError
 from gbp_gtsam.scenarios.simulation.simulator import Simulator
 from gbp_gtsam.scenarios.simulation.solvers import SOLVERS, BatchedGBP, JointLM, TimestepSolver
-from gbp_gtsam.scenarios.simulation.team import World
+from gbp_gtsam.scenarios.simulation.team import Team
 
 __all__ = [
     "SOLVERS",
@@ -14,6 +14,15 @@ __all__ = [
     "RobotStateWarning",
     "RunDivergedError",
     "Simulator",
+    "Team",
     "TimestepSolver",
-    "World",
 ]
+
+
+def __getattr__(name: str) -> object:
+    """``World``, :class:`Team`'s old name (with a DeprecationWarning, until 0.3)."""
+    if name == "World":
+        from gbp_gtsam.scenarios.simulation import team
+
+        return team.__getattr__("World")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

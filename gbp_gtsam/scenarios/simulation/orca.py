@@ -52,7 +52,7 @@ import numpy as np
 
 from gbp_gtsam.scenarios.config.timesteps import horizon_timesteps
 from gbp_gtsam.scenarios.simulation.guard import Guard
-from gbp_gtsam.scenarios.simulation.team import World
+from gbp_gtsam.scenarios.simulation.team import Team
 
 if TYPE_CHECKING:
     from gbp_gtsam.scenarios.config.scenario import Scenario
@@ -238,8 +238,8 @@ class OrcaRobot:
     arrived_at: float | None = None
 
 
-class OrcaSimulator(World):
-    """ORCA for a team of robots: a :class:`~gbp_gtsam.scenarios.simulation.team.World` that
+class OrcaSimulator(Team):
+    """ORCA for a team of robots: a :class:`~gbp_gtsam.scenarios.simulation.team.Team` that
     :class:`ScenarioRunner` drives like the GBP simulator (``spawn``, ``step``).
 
     Args:

@@ -2,7 +2,7 @@
 engine → means → motion → record.
 
 :class:`Simulator` is the world of a GBP run (a
-:class:`~gbp_gtsam.scenarios.simulation.team.World`):
+:class:`~gbp_gtsam.scenarios.simulation.team.Team`):
 robots spawn into it (:meth:`Simulator.spawn`); each :meth:`Simulator.step` draws the radios
 and links (:mod:`gbp_gtsam.scenarios.planning.links`), plans every robot's horizon on the batched
 engine (:mod:`gbp_gtsam.scenarios.planning.batched`, or the centralised joint graph of
@@ -45,7 +45,7 @@ from gbp_gtsam.scenarios.simulation.guard import Guard, RunDivergedError
 from gbp_gtsam.scenarios.simulation.motion import advance_horizons, at_goal, plan_increment
 from gbp_gtsam.scenarios.simulation.recording import EMPTY, link_snapshot
 from gbp_gtsam.scenarios.simulation.solvers import SOLVERS, TimestepSolver
-from gbp_gtsam.scenarios.simulation.team import World
+from gbp_gtsam.scenarios.simulation.team import Team
 from gbp_gtsam.solvers.engine import GBPDivergenceError, GBPEngine
 
 Array = np.ndarray
@@ -53,7 +53,7 @@ Array = np.ndarray
 __all__ = ["Links", "PlannerConfig", "Simulator", "solve_joint"]
 
 
-class Simulator(World):
+class Simulator(Team):
     """Distributed GBP planning for a team of robots (see the module docstring).
 
     Args:

@@ -2,20 +2,22 @@
 guard and the recorded trajectory.
 
 :class:`~gbp_gtsam.scenarios.simulation.simulator.Simulator` (GBP) and
-:class:`~gbp_gtsam.scenarios.simulation.orca.OrcaSimulator` (the ORCA baseline) are Worlds; the
-scenario runner (:class:`~gbp_gtsam.scenarios.runs.runner.ScenarioRunner`) spawns robots into one,
-calls :meth:`World.step` and reads what it recorded.
+:class:`~gbp_gtsam.scenarios.simulation.orca.OrcaSimulator` (the ORCA baseline) are
+:class:`Team` s; the scenario runner (:class:`~gbp_gtsam.scenarios.runs.runner.ScenarioRunner`)
+spawns robots into one, calls :meth:`Team.step` and reads what it recorded. (``Team`` was
+called ``World``; "world" now means the map and its geometry only, the ``world`` stage.)
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from typing import Any
 
 from gbp_gtsam.scenarios.simulation.guard import Guard
 
 
-class World:
+class Team:
     """A team of robots on a clock (subclasses implement ``spawn`` and :meth:`step`).
 
     Attributes:
@@ -69,3 +71,16 @@ class World:
                 progress(n + 1, steps)
             if all(r.arrived for r in self.robots):
                 break
+
+
+def __getattr__(name: str) -> object:
+    """``World``, the class's old name, until gbp_gtsam 0.3 (a DeprecationWarning)."""
+    if name == "World":
+        warnings.warn(
+            "gbp_gtsam.scenarios.simulation.team.World is now Team (World means the map: "
+            "the old name works until gbp_gtsam 0.3)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return Team
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

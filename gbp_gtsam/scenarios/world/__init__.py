@@ -49,12 +49,12 @@ def __getattr__(name: str) -> object:
         # (by name: the world stage sits below the simulation stage and imports nothing of it)
         team = importlib.import_module("gbp_gtsam.scenarios.simulation.team")
         warnings.warn(
-            "gbp_gtsam.scenarios.world.World moved to gbp_gtsam.scenarios.simulation.team "
+            "gbp_gtsam.scenarios.world.World moved to gbp_gtsam.scenarios.simulation.team.Team "
             "(the old path works until gbp_gtsam 0.3)",
             DeprecationWarning,
             stacklevel=2,
         )
-        return team.World
+        return team.Team
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
