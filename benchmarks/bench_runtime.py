@@ -74,8 +74,8 @@ def bench(n: int, steps: int, per: int) -> dict:
     K = net.sim.K
     size = len(wire.encode(wire.MSG, 0, 0, 1, 0, 0, {"block": np.zeros((K - 1, 24))}))
     sent = sum(r["sent"] for r in stats["robots"].values())
-    solve = float(np.sum(net.sim.step_seconds))
-    lat = np.asarray(net.sim.step_seconds) * 1e3
+    solve = float(np.sum(net.sim.solver.step_seconds))
+    lat = np.asarray(net.sim.solver.step_seconds) * 1e3
     return {
         "robots": n,
         "workers": rt.n_workers,

@@ -1,21 +1,25 @@
 """The per-robot planner in one process: the coordinator's side of a timestep shared by
-every runtime, and :class:`PerRobotSimulator`, whose robots exchange their messages in
-memory (no transport, no faults).
+every runtime (:class:`CoordinatedGBP`), and :class:`PerRobotGBP`, whose robots exchange
+their messages in memory (no transport, no faults).
 
-A runtime is a :class:`~gbp_gtsam.scenarios.simulation.simulator.Simulator` whose distributed solve
-(the ``solve_timestep`` hook) is replaced: the Simulator stays the *world* (spawns,
-who is in range, radios, motion, arrival, recording), and each robot plans on its own
-(:class:`~gbp_gtsam.runtime.robot.RobotPlanner`) from what the world tells it at the
+A runtime is a :class:`~gbp_gtsam.scenarios.simulation.solvers.TimestepSolver` of a
+:class:`~gbp_gtsam.scenarios.simulation.simulator.Simulator`: the Simulator stays the team
+(spawns, who is in range, radios, motion, arrival, recording), and each robot plans on its
+own (:class:`~gbp_gtsam.runtime.robot.RobotPlanner`) from what the team tells it at the
 start of a timestep (:class:`RobotCommand`: its state, horizon state and neighbours).
+:func:`per_robot_simulator` is a Simulator solved this way.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from gbp_gtsam.factors import DistanceField
 from gbp_gtsam.runtime.robot import Neighbour, RobotPlanner, check_supported
+from gbp_gtsam.scenarios.planning.config import PlannerConfig
 from gbp_gtsam.scenarios.simulation.simulator import Links, Simulator
 
 Array = np.ndarray
@@ -38,63 +42,21 @@ class RobotCommand:
     init: dict | None = None
 
 
-class CoordinatedSimulator(Simulator):
-    """A Simulator whose robots plan on their own; subclasses implement :meth:`_plan_robots`."""
+class CoordinatedGBP:
+    """GBP with every robot planning on its own: the coordinator's side of a timestep
+    (commands out, plans back); subclasses implement :meth:`plan_robots`."""
 
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
-        check_supported(self.cfg)
+    def __init__(self) -> None:
         #: robot ids whose planner holds state (not new to the runtime)
         self.started: set[int] = set()
 
-    def _commands(self, links: Links) -> list[RobotCommand]:
-        """Per robot (slot order) its command for this timestep."""
-        robots = self.robots
-        nb: dict[int, list[Neighbour]] = {r.rid: [] for r in robots}
-        term = self.model.pairs[0]  # the inter-robot factor (check_supported)
-        radii = np.array([r.radius for r in robots])
-        reach = term.pair_params(radii[links.a], radii[links.b])[str(term.reach)]
-        for a, b, up, d_safe in zip(links.a, links.b, links.up, reach, strict=True):
-            ra, rb = robots[int(a)], robots[int(b)]
-            ds = float(d_safe)
-            # a copy created while its link is down first looks where the other robot is
-            # (the batched planner's rule); a kept copy ignores it
-            seen = None if up else np.array(rb.mean[1:], dtype=float)
-            nb[ra.rid].append(Neighbour(rb.rid, bool(up), ds, seen))
-        out = []
-        for r in robots:
-            init = None
-            if r.rid not in self.started:
-                init = {
-                    "mean": np.array(r.mean, dtype=float),
-                    "segments": (
-                        np.zeros(self.K, np.int64)
-                        if r.segments is None
-                        else np.array(r.segments, dtype=np.int64)
-                    ),
-                    "iterations": int(r.iterations),
-                    "radius": float(r.radius),
-                }
-                if r.path is not None:
-                    init["path"] = np.array(r.path, dtype=float)
-            out.append(
-                RobotCommand(
-                    r.rid,
-                    self.step_index,
-                    np.array(r.state, dtype=float),
-                    np.array(r.horizon, dtype=float),
-                    tuple(nb[r.rid]),
-                    init,
-                )
-            )
-        return out
-
-    def solve_timestep(self, links: Links) -> Array:
-        cmds = self._commands(links)
+    def solve(self, team: Simulator, links: Links) -> Array:
+        check_supported(team.cfg)
+        cmds = commands(team, links, self.started)
         gone = self.started - {c.rid for c in cmds}
-        results = self._plan_robots(cmds, gone)
+        results = self.plan_robots(team, cmds, gone)
         means = []
-        for r, c in zip(self.robots, cmds, strict=True):
+        for r, c in zip(team.robots, cmds, strict=True):
             res = results.get(c.rid)
             if res is None:  # the robot did not answer: it follows its last plan
                 means.append(np.array(r.mean, dtype=float))
@@ -107,31 +69,81 @@ class CoordinatedSimulator(Simulator):
             r.iterations = int(iterations)
             self.started.add(c.rid)
         self.started -= gone
-        return np.stack(means) if means else np.zeros((0, self.K, 4))
+        return np.stack(means) if means else np.zeros((0, team.K, 4))
 
-    def _plan_robots(
-        self, cmds: list[RobotCommand], gone: set[int]
+    def plan_robots(
+        self, team: Simulator, cmds: list[RobotCommand], gone: set[int]
     ) -> dict[int, tuple[Array, Array, int]]:
         """Run the timestep of every robot of ``cmds`` (forget the robots ``gone``);
         per robot id its means ``(K, 4)``, segments ``(K,)`` and iteration count."""
         raise NotImplementedError
 
+    def result_metrics(self) -> dict[str, Any]:
+        """What the runtime adds to a run's metrics (nothing here)."""
+        return {}
 
-class PerRobotSimulator(CoordinatedSimulator):
+    def close(self) -> None:
+        """Release what the runtime holds (nothing here)."""
+
+
+def commands(team: Simulator, links: Links, started: set[int]) -> list[RobotCommand]:
+    """Per robot of ``team`` (slot order) its command for this timestep; robots not in
+    ``started`` get their ``init``."""
+    robots = team.robots
+    nb: dict[int, list[Neighbour]] = {r.rid: [] for r in robots}
+    term = team.model.pairs[0]  # the inter-robot factor (check_supported)
+    radii = np.array([r.radius for r in robots])
+    reach = term.pair_params(radii[links.a], radii[links.b])[str(term.reach)]
+    for a, b, up, d_safe in zip(links.a, links.b, links.up, reach, strict=True):
+        ra, rb = robots[int(a)], robots[int(b)]
+        # a copy created while its link is down first looks where the other robot is
+        # (the batched planner's rule); a kept copy ignores it
+        seen = None if up else np.array(rb.mean[1:], dtype=float)
+        nb[ra.rid].append(Neighbour(rb.rid, bool(up), float(d_safe), seen))
+    out = []
+    for r in robots:
+        init = None
+        if r.rid not in started:
+            init = {
+                "mean": np.array(r.mean, dtype=float),
+                "segments": (
+                    np.zeros(team.K, np.int64)
+                    if r.segments is None
+                    else np.array(r.segments, dtype=np.int64)
+                ),
+                "iterations": int(r.iterations),
+                "radius": float(r.radius),
+            }
+            if r.path is not None:
+                init["path"] = np.array(r.path, dtype=float)
+        out.append(
+            RobotCommand(
+                r.rid,
+                team.step_index,
+                np.array(r.state, dtype=float),
+                np.array(r.horizon, dtype=float),
+                tuple(nb[r.rid]),
+                init,
+            )
+        )
+    return out
+
+
+class PerRobotGBP(CoordinatedGBP):
     """Per-robot planners exchanging their messages in memory, all in lockstep."""
 
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
+    def __init__(self) -> None:
+        super().__init__()
         self.planners: dict[int, RobotPlanner] = {}
 
-    def _plan_robots(self, cmds, gone):
+    def plan_robots(self, team, cmds, gone):
         for rid in gone:
             self.planners.pop(rid, None)
         for c in cmds:
             p = self.planners.get(c.rid)
             if p is None or c.init is not None:
                 p = self.planners[c.rid] = RobotPlanner(
-                    self.cfg, c.rid, c.init["radius"], self.field, c.init.get("path")
+                    team.cfg, c.rid, c.init["radius"], team.field, c.init.get("path")
                 )
             init = c.init or {}
             p.begin(
@@ -155,3 +167,18 @@ class PerRobotSimulator(CoordinatedSimulator):
                         {src: out[src][p.rid] for src, ln in p.links.items() if ln.up}
                     )
         return {p.rid: (p.mean.copy(), p.segments.copy(), p.iterations) for p in ps}
+
+
+def per_robot_simulator(
+    config: PlannerConfig,
+    field: DistanceField | None = None,
+    bounds: tuple[float, float, float, float] | None = None,
+) -> Simulator:
+    """A :class:`Simulator` whose robots plan on their own, in memory (:class:`PerRobotGBP`);
+    raises ValueError for options the per-robot planner does not implement."""
+    check_supported(config)
+    return Simulator(config, field, bounds, solver=PerRobotGBP())
+
+
+#: the 0.1 name of :func:`per_robot_simulator` (it was a Simulator subclass)
+PerRobotSimulator = per_robot_simulator

@@ -1,8 +1,9 @@
 """The coordinator and the launcher of the networked runtime.
 
-:class:`NetworkedSimulator` is the world (a :class:`~gbp_gtsam.scenarios.simulation.simulator.
-Simulator`: spawns, ranges, radios, motion, recording) whose robots plan in worker
-processes (:mod:`.worker`) and talk to each other over Zenoh. Time is stepped
+:class:`ZenohGBP` solves a timestep of a team (a
+:class:`~gbp_gtsam.scenarios.simulation.simulator.Simulator`: spawns, ranges, radios, motion,
+recording; :func:`networked_simulator`) with its robots planning in worker processes
+(:mod:`.worker`) and talking to each other over Zenoh. Time is stepped
 synchronously: each timestep the coordinator sends every robot its STEP command, the
 robots run the timestep's schedule among themselves, and the coordinator waits for every
 robot's REPLY before it moves the robots (docs/runtime.md: what changes with free-running
@@ -29,11 +30,15 @@ from typing import Any
 
 import numpy as np
 
+from gbp_gtsam.factors import DistanceField
 from gbp_gtsam.runtime import wire
-from gbp_gtsam.runtime.local import CoordinatedSimulator, RobotCommand
+from gbp_gtsam.runtime.local import CoordinatedGBP, RobotCommand
 from gbp_gtsam.runtime.options import RuntimeOptions
+from gbp_gtsam.runtime.robot import check_supported
 from gbp_gtsam.runtime.worker import COUNTERS, key_prefix, zenoh_config
+from gbp_gtsam.scenarios.planning.config import PlannerConfig
 from gbp_gtsam.scenarios.simulation.guard import RunDivergedError
+from gbp_gtsam.scenarios.simulation.simulator import Simulator
 
 Array = np.ndarray
 
@@ -156,7 +161,7 @@ class ZenohRuntime:
         options: endpoints, deadlines and faults.
     """
 
-    def __init__(self, sim: CoordinatedSimulator, capacity: int, options: RuntimeOptions) -> None:
+    def __init__(self, sim: Simulator, capacity: int, options: RuntimeOptions) -> None:
         import zenoh
 
         self.opt = options
@@ -306,7 +311,7 @@ class ZenohRuntime:
             if c.rid >= self.capacity:
                 raise ValueError(
                     f"robot id {c.rid} is beyond the runtime's capacity of {self.capacity} "
-                    "robots (NetworkedSimulator(capacity=...))"
+                    "robots (ZenohGBP(capacity=...))"
                 )
             self._to_robot(c.rid, wire.STEP, c.step, _step_fields(c))
         step = cmds[0].step if cmds else 0
@@ -432,16 +437,16 @@ def _step_fields(c: RobotCommand) -> dict[str, Array]:
     return f
 
 
-class NetworkedSimulator(CoordinatedSimulator):
-    """The Simulator with every robot planning in a worker process over Zenoh.
+class ZenohGBP(CoordinatedGBP):
+    """Every robot planning in a worker process over Zenoh (a timestep solver).
 
-    Args (beyond the Simulator's): ``capacity``: how many robots the run may spawn
-    (robot ids ``0 .. capacity-1``); ``options``: :class:`RuntimeOptions`. The runtime
-    starts at the first timestep; :meth:`close` (or ``with``) stops it.
+    Args: ``capacity``: how many robots the run may spawn (robot ids
+    ``0 .. capacity-1``); ``options``: :class:`RuntimeOptions`. The runtime starts at the
+    first timestep (or :meth:`start`); :meth:`close` stops it.
     """
 
-    def __init__(self, *args, capacity: int, options: RuntimeOptions | None = None, **kw):
-        super().__init__(*args, **kw)
+    def __init__(self, capacity: int, options: RuntimeOptions | None = None) -> None:
+        super().__init__()
         self.capacity = int(capacity)
         self.options = options or RuntimeOptions()
         self.runtime: ZenohRuntime | None = None
@@ -452,15 +457,16 @@ class NetworkedSimulator(CoordinatedSimulator):
         #: the error that stopped the run (:class:`RuntimeFailedError`), if one did
         self.failure: RuntimeFailedError | None = None
 
-    def start(self) -> ZenohRuntime:
+    def start(self, team: Simulator) -> ZenohRuntime:
+        """The runtime of ``team``'s robots (started on the first call)."""
         if self.runtime is None:
-            self.runtime = ZenohRuntime(self, self.capacity, self.options)
+            self.runtime = ZenohRuntime(team, self.capacity, self.options)
         return self.runtime
 
-    def _plan_robots(self, cmds, gone):
-        rt = self.start()
+    def plan_robots(self, team, cmds, gone):
+        rt = self.start(team)
         t = time.perf_counter()
-        T_E = int(np.count_nonzero(_external(self.cfg)))
+        T_E = int(np.count_nonzero(_external(team.cfg)))
         self.expected_blocks += T_E * sum(sum(n.up for n in c.neighbours) for c in cmds)
         try:
             out = rt.step(cmds, gone)
@@ -488,17 +494,29 @@ class NetworkedSimulator(CoordinatedSimulator):
         if self.runtime is not None:
             self.runtime.close()
 
-    def __enter__(self) -> NetworkedSimulator:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
     def __del__(self) -> None:  # a forgotten close must not leave processes behind
         try:
             self.close()
         except Exception:  # noqa: BLE001
             pass
+
+
+def networked_simulator(
+    config: PlannerConfig,
+    field: DistanceField | None = None,
+    bounds: tuple[float, float, float, float] | None = None,
+    *,
+    capacity: int,
+    options: RuntimeOptions | None = None,
+) -> Simulator:
+    """A :class:`Simulator` whose robots plan in worker processes over Zenoh
+    (:class:`ZenohGBP`); close it (or use ``with``) to stop the workers."""
+    check_supported(config)
+    return Simulator(config, field, bounds, solver=ZenohGBP(capacity, options))
+
+
+#: the 0.1 name of :func:`networked_simulator` (it was a Simulator subclass)
+NetworkedSimulator = networked_simulator
 
 
 def _external(cfg) -> Array:
@@ -508,5 +526,5 @@ def _external(cfg) -> Array:
 
 __all__ = [
     "COUNTERS", "Launcher", "NetworkedSimulator", "NoReplyError", "RoundTimeoutError",
-    "RuntimeFailedError", "ZenohRuntime", "free_endpoint",
+    "RuntimeFailedError", "ZenohGBP", "ZenohRuntime", "free_endpoint", "networked_simulator",
 ]

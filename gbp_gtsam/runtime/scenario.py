@@ -122,11 +122,12 @@ def runtime_block(
 def _report(runtime: str, sims: list, wall: float) -> dict[str, Any]:
     out: dict[str, Any] = {"runtime": runtime, "wall_s": wall}
     for sim in sims:
-        rt = getattr(sim, "runtime", None)
+        solver = sim.solver
+        rt = getattr(solver, "runtime", None)
         if rt is None:
             continue
         s = rt.stats()
-        secs = np.asarray(sim.step_seconds)
+        secs = np.asarray(solver.step_seconds)
         out.update(
             {
                 "nodes_per_process": rt.opt.nodes_per_process,
@@ -134,11 +135,11 @@ def _report(runtime: str, sims: list, wall: float) -> dict[str, Any]:
                 "endpoint": rt.endpoint,
                 "timesteps": int(secs.size),
                 "ms_per_timestep": float(secs.mean() * 1e3) if secs.size else None,
-                "expected_blocks": int(sim.expected_blocks),
+                "expected_blocks": int(solver.expected_blocks),
                 "counters": {str(k): v for k, v in sorted(s["robots"].items())},
                 "dropped": {"workers": s["workers"], "coordinator": s["coordinator"]},
                 "restarts": s["restarts"],
-                "block": runtime_block(rt.opt, s, sim.expected_blocks, sim.failure),
+                "block": runtime_block(rt.opt, s, solver.expected_blocks, solver.failure),
             }
         )
     return out

@@ -11,7 +11,7 @@ from runtime_helpers import lockstep, max_mean_gap, runner  # noqa: E402
 
 from gbp_gtsam.runtime import wire  # noqa: E402
 from gbp_gtsam.runtime.local import PerRobotSimulator  # noqa: E402
-from gbp_gtsam.runtime.network import NetworkedSimulator  # noqa: E402
+from gbp_gtsam.runtime.network import NetworkedSimulator, ZenohGBP  # noqa: E402
 from gbp_gtsam.runtime.options import Faults, LinkFaults, RuntimeOptions  # noqa: E402
 
 
@@ -30,7 +30,7 @@ def test_no_faults_equals_in_process_and_drops_foreign_datagrams(no_leaks):
     c = networked("circle", 8, nodes_per_process=3)  # 3 processes
     gaps_batched, gaps_local = [], []
     try:
-        rt = c.sim.start()
+        rt = c.sim.solver.start(c.sim)
         no_leaks.extend(rt.launcher.pids())
         # foreign or malformed datagrams on robots' keys: counted and dropped
         p = rt.prefix
@@ -58,7 +58,7 @@ def test_no_faults_equals_in_process_and_drops_foreign_datagrams(no_leaks):
     assert max(gaps_local) == 0.0  # the same arithmetic, float64 bits on the wire
     assert max(gaps_batched) < 1e-9
     t = totals(stats)
-    assert t["sent"] == c.sim.expected_blocks > 0
+    assert t["sent"] == c.sim.solver.expected_blocks > 0
     assert t["received"] == t["fresh"] == t["sent"]
     assert t["lost"] == t["missed"] == t["late"] == 0
     assert all(r["steps"] == 5 for r in stats["robots"].values())
@@ -74,16 +74,16 @@ def test_loss_delay_reordering_complete_and_counts_add_up(no_leaks):
     )
     c = networked("circle", 8, nodes_per_process=4, round_timeout=0.1, faults=faults)
     try:
-        no_leaks.extend(c.sim.start().launcher.pids())
+        no_leaks.extend(c.sim.solver.start(c.sim).launcher.pids())
         c.run(6)
-        stats = c.sim.runtime.stats()
+        stats = c.sim.solver.runtime.stats()
     finally:
         c.sim.close()
     assert c.outcome == "completed" and c.sim.step_index == 6
     R = stats["robots"]
     assert all(r["steps"] == 6 for r in R.values())
     t = totals(stats)
-    assert t["sent"] == c.sim.expected_blocks
+    assert t["sent"] == c.sim.solver.expected_blocks
     assert t["sent"] - t["lost"] == t["received"]  # every block not lost arrived
     for r in R.values():  # and each was used, superseded, expired or is still waiting
         assert (
@@ -99,14 +99,14 @@ def test_loss_delay_reordering_complete_and_counts_add_up(no_leaks):
 def test_killed_worker_is_restarted_and_its_robots_rejoin(no_leaks):
     c = networked("circle", 6, nodes_per_process=3, round_timeout=0.3)
     try:
-        rt = c.sim.start()
+        rt = c.sim.solver.start(c.sim)
         no_leaks.extend(rt.launcher.pids())
         c.spawn_due()
         for _ in range(3):
             c.sim.step()
         rt.launcher.kill(1)  # robots 3, 4, 5
         c.sim.step()  # they do not answer: they follow their last plans
-        assert rt.restarts == 1 and not ({3, 4, 5} & c.sim.started)
+        assert rt.restarts == 1 and not ({3, 4, 5} & c.sim.solver.started)
         no_leaks.extend(rt.launcher.pids())
         before = {r.rid: r.mean.copy() for r in c.sim.robots}
         for _ in range(3):
@@ -114,7 +114,7 @@ def test_killed_worker_is_restarted_and_its_robots_rejoin(no_leaks):
         stats = rt.stats()
     finally:
         c.sim.close()
-    assert {3, 4, 5} <= c.sim.started  # answering again, re-initialised
+    assert {3, 4, 5} <= c.sim.solver.started  # answering again, re-initialised
     assert all(not np.array_equal(before[r.rid], r.mean) for r in c.sim.robots)
     assert stats["robots"][4]["steps"] == 3  # the new process's counters
     assert stats["robots"][0]["steps"] == 7
@@ -142,16 +142,16 @@ def test_soak_50_robots_1000_timesteps(no_leaks):
         p = 60.0 * np.array([np.cos(t), np.sin(t)])
         sim.spawn(p, -p)
     try:
-        no_leaks.extend(sim.start().launcher.pids())
+        no_leaks.extend(sim.solver.start(sim).launcher.pids())
         for _ in range(steps):
             sim.step()
-        stats = sim.runtime.stats()
+        stats = sim.solver.runtime.stats()
     finally:
         sim.close()
     t = totals(stats)
-    assert t["sent"] == sim.expected_blocks > 0
+    assert t["sent"] == sim.solver.expected_blocks > 0
     assert t["received"] == t["fresh"] == t["sent"] and t["missed"] == t["timeouts"] == 0
-    secs = np.asarray(sim.step_seconds)
+    secs = np.asarray(sim.solver.step_seconds)
     n = max(steps // 10, 1)
     assert np.median(secs[-n:]) < 2.0 * np.median(secs[:n]) + 0.05
 
@@ -177,7 +177,7 @@ def test_workers_started_by_hand_join_the_coordinator(no_leaks, monkeypatch):
     a = runner("circle", 4, PerRobotSimulator)
     c = networked("circle", 4, nodes_per_process=2, launch=False)
     try:
-        c.sim.start()
+        c.sim.solver.start(c.sim)
         no_leaks.extend(started[0].pids())
         lockstep([a, c], 3, lambda rs, i: None)
     finally:
@@ -214,7 +214,7 @@ def test_stalled_neighbour_without_faults_fails_the_run_naming_it(no_leaks):
     c = networked("circle", 8, nodes_per_process=4, hard_limit=1.5, step_timeout=30.0)
     pid = None
     try:
-        rt = c.sim.start()
+        rt = c.sim.solver.start(c.sim)
         no_leaks.extend(rt.launcher.pids())
         c.spawn_due()
         c.sim.step()  # timestep 0 exact
@@ -222,7 +222,7 @@ def test_stalled_neighbour_without_faults_fails_the_run_naming_it(no_leaks):
         pid = rt.launcher.procs[1].pid  # robots 4..7
         _stall(pid)
         c.run(3)  # the runner stops at the failing timestep, as for a diverged run
-        err = c.sim.failure
+        err = c.sim.solver.failure
         assert isinstance(err, RoundTimeoutError)
         assert c.outcome == "diverged" and c.error == str(err)  # (run_scenario_on: "failed")
         assert err.step == 1 and err.rid in range(4) and err.waited >= 1.5
@@ -230,7 +230,7 @@ def test_stalled_neighbour_without_faults_fails_the_run_naming_it(no_leaks):
         assert f"robot {err.rid}, timestep 1, external pass {err.pass_}" in str(err)
         assert str(list(err.missing)) in str(err)
         # nothing of the failed timestep was applied: timestep 0 is what is kept
-        assert c.sim.step_index == 1 and len(c.sim.step_seconds) == 1
+        assert c.sim.step_index == 1 and len(c.sim.solver.step_seconds) == 1
         assert [list(r.mean.ravel()) for r in c.sim.robots] == kept
     finally:
         if pid is not None:
@@ -261,7 +261,7 @@ def test_stalled_neighbour_in_deadline_mode_without_faults_is_flagged(no_leaks):
     c = networked("circle", 8, nodes_per_process=4, round_timeout=0.1)
     pid = None
     try:
-        rt = c.sim.start()
+        rt = c.sim.solver.start(c.sim)
         no_leaks.extend(rt.launcher.pids())
         c.spawn_due()
         c.sim.step()
@@ -276,8 +276,8 @@ def test_stalled_neighbour_in_deadline_mode_without_faults_is_flagged(no_leaks):
         c.sim.close()
     t = totals(stats)
     assert t["timeouts"] > 0 and t["missed"] > 0
-    assert t["fresh"] + t["late"] + t["missed"] == t["sent"] == c.sim.expected_blocks
-    block = runtime_block(opt, stats, c.sim.expected_blocks, None)
+    assert t["fresh"] + t["late"] + t["missed"] == t["sent"] == c.sim.solver.expected_blocks
+    block = runtime_block(opt, stats, c.sim.solver.expected_blocks, None)
     assert block["flagged"] and block["flags"] == ["round_timeout_without_faults"]
     assert block["round_timeouts"] == t["timeouts"] and block["mode"] == "deadline"
     assert sum(r["round_timeouts"] for r in block["per_robot"].values()) == t["timeouts"]
@@ -325,17 +325,17 @@ def test_failed_run_is_written_as_failed_with_its_error(tmp_path, no_leaks, monk
     from gbp_gtsam.runtime.scenario import run_scenario_on
     from gbp_gtsam.scenarios.config.scenario import load_scenario
 
-    plan = NetworkedSimulator._plan_robots
+    plan = ZenohGBP.plan_robots
 
-    def stalling(self, cmds, gone):
-        if self.step_index == 1:  # timestep 1: worker 1 stops, resumes after the failure
+    def stalling(self, team, cmds, gone):
+        if team.step_index == 1:  # timestep 1: worker 1 stops, resumes after the failure
             pid = self.runtime.launcher.procs[1].pid
             no_leaks.extend(self.runtime.launcher.pids())
             _stall(pid)
             threading.Timer(4.0, _resume, (pid,)).start()
-        return plan(self, cmds, gone)
+        return plan(self, team, cmds, gone)
 
-    monkeypatch.setattr(NetworkedSimulator, "_plan_robots", stalling)
+    monkeypatch.setattr(ZenohGBP, "plan_robots", stalling)
     sc = load_scenario("circle").replace(robots__count=8)
     opt = RuntimeOptions(nodes_per_process=4, hard_limit=1.5, step_timeout=30.0)
     out = tmp_path / "run"

@@ -18,6 +18,7 @@ the rest of the world.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import gtsam
 import numpy as np
@@ -314,6 +315,21 @@ class Simulator(Team):
                 )
             )
             self.links.append((t, self._snapshot))
+
+    # -- the solver's share of a run -----------------------------------------------------
+    def result_metrics(self) -> dict[str, Any]:
+        """What the solver adds to a finished run's metrics (a runtime's block)."""
+        return self.solver.result_metrics()
+
+    def close(self) -> None:
+        """Stop what the solver runs (a runtime's worker processes)."""
+        self.solver.close()
+
+    def __enter__(self) -> Simulator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     # -- what the engine holds ---------------------------------------------------------
     @property

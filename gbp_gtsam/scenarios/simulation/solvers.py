@@ -11,15 +11,15 @@ their horizon variables (m, m/s). A :class:`TimestepSolver` answers it:
   the joint graph of all robots (:mod:`~gbp_gtsam.scenarios.planning.joint`).
 
 :data:`SOLVERS` lists them under the names ``run.solver`` accepts. The per-robot runtimes
-(:mod:`gbp_gtsam.runtime`) still enter as Simulators overriding
-:meth:`~gbp_gtsam.scenarios.simulation.simulator.Simulator.solve_timestep`.
+are solvers too (:mod:`gbp_gtsam.runtime`: ``PerRobotGBP`` in memory, ``ZenohGBP`` over
+Zenoh), each robot planning on its own.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -40,9 +40,27 @@ class TimestepSolver(Protocol):
         ``links``; may raise :class:`~gbp_gtsam.solvers.engine.GBPDivergenceError`."""
         ...
 
+    def result_metrics(self) -> dict[str, Any]:
+        """What the solver adds to a finished run's metrics (e.g. a runtime's block)."""
+        ...
+
+    def close(self) -> None:
+        """Release what the solver holds (worker processes, sessions)."""
+        ...
+
+
+class _InProcess:
+    """A solver that holds nothing beyond the team: adds nothing to the metrics."""
+
+    def result_metrics(self) -> dict[str, Any]:
+        return {}
+
+    def close(self) -> None:
+        pass
+
 
 @dataclass(frozen=True)
-class BatchedGBP:
+class BatchedGBP(_InProcess):
     """Distributed GBP on the team's batched engine (``team.team``, kept across timesteps)."""
 
     def solve(self, team: Simulator, links: Links) -> Array:
@@ -50,7 +68,7 @@ class BatchedGBP:
 
 
 @dataclass(frozen=True)
-class JointLM:
+class JointLM(_InProcess):
     """The centralised reference in the loop: LM on the joint graph of every robot, from
     their current means."""
 
