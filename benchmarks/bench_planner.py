@@ -7,7 +7,7 @@ m (WORLD_SZ = 100 m: 25 m up to ~70 robots, 35.6 m for 100, 356 m for 1,000), so
 is the C++ planner's own problem. Wall and CPU time (``time.process_time``: the machine may
 be shared) per timestep, and the peak resident memory of the process.
 With ``--baseline-steps N`` the same circle also runs N timesteps through the test
-suite's per-robot reference (``tests/scenarios/reference_robots.py``: one object per
+suite's per-robot reference (``tests/scenarios/planning/reference_robots.py``: one object per
 robot exchanging explicit messages, the same arithmetic), and the CPU time of those
 first N timesteps is compared with the batched run's.
 Usage: ``PYTHONPATH=. python benchmarks/bench_planner.py [--robots 20 50 100] [--steps 100]
@@ -100,7 +100,7 @@ def _baseline(n: int, cfg: PlannerConfig, steps: int, step_cpu: list[float]) -> 
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-    from scenarios.reference_robots import ReferenceSimulator
+    from scenarios.planning.reference_robots import ReferenceSimulator
 
     ref = circle_simulator(n, cfg, simulator=ReferenceSimulator)
     c = time.process_time()

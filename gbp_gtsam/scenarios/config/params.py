@@ -244,7 +244,7 @@ class _Spec:
 #: Every factor's σ lies in [SIGMA_MIN, SIGMA_MAX]: its precision 1/σ² and σ² stay finite
 #: with room for the products of message passing (σ_d = 1e-300 made the potentials
 #: non-finite, 1e200 overflowed; every σ at 1e-20 and 1e20 runs, tests/scenarios/
-#: test_config_validation.py). Strengths that run but make robots non-physical (σ_d >= 3 in
+#: config/test_params.py). Strengths that run but make robots non-physical (σ_d >= 3 in
 #: the junction) are the guard's to flag.
 SIGMA_MIN, SIGMA_MAX = 1e-20, 1e20
 

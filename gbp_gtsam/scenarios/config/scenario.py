@@ -68,7 +68,7 @@ __all__ = [
 #: Bytes of memory per distance-field pixel while it is built (occupancy, signed distance,
 #: padding and scipy's temporaries): the peak measured with tracemalloc is 42 B/pixel on the
 #: junction, complex and circle_obstacles maps at 0.25 and 0.1 m (2026-12-18), rounded up;
-#: tests/scenarios/test_config_validation.py re-measures it.
+#: tests/scenarios/config/test_params.py re-measures it.
 FIELD_BYTES_PER_PIXEL = 48
 
 

@@ -19,7 +19,7 @@ from gbp_gtsam.scenarios.runs.flow import flow_of
 from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 from gbp_gtsam.scenarios.world import Map
 
-DATA = Path(__file__).resolve().parents[2] / "gbp_gtsam" / "scenarios" / "config" / "data"
+DATA = Path(__file__).resolve().parents[3] / "gbp_gtsam" / "scenarios" / "config" / "data"
 
 
 def _arrived(runner: ScenarioRunner) -> int:

@@ -45,9 +45,9 @@ from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
 
 DATA = resources.files("gbp_gtsam.scenarios.config") / "data"
 
-BAD = Path(__file__).resolve().parents[1] / "data" / "bad_scenarios"
+BAD = Path(__file__).resolve().parents[2] / "data" / "bad_scenarios"
 CORPUS = sorted(BAD.glob("*.toml"))
-DOCS = Path(__file__).resolve().parents[2] / "docs" / "scenarios.md"
+DOCS = Path(__file__).resolve().parents[3] / "docs" / "scenarios.md"
 
 
 def _expect(path: Path) -> str:
