@@ -27,7 +27,7 @@ import warnings
 import numpy as np
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import run_scenario
+from gbp_gtsam.scenarios.runs import run_scenario
 from gbp_gtsam.scenarios.simulation.guard import RobotStateWarning
 
 #: (label, planner settings)
@@ -69,7 +69,7 @@ def scenarios(quick: bool):
 
 def frozen_states(quick: bool):
     """(label, simulator) planner states with robots in contact (see scenarios/frozen.py)."""
-    from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+    from gbp_gtsam.scenarios.runs import ScenarioRunner
 
     def state(name, steps, **kw):
         runner = ScenarioRunner(load_scenario(name).replace(**kw), tracking_jacobian="exact")

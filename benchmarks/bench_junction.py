@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+from gbp_gtsam.scenarios.runs import ScenarioRunner
 
 #: the scenario and its changes (``--scenario``, ``--set``); the junction by default
 _SCENARIO: dict = {"name": "junction", "changes": {}}

@@ -33,7 +33,7 @@ from gbp_gtsam.runtime.local import PerRobotSimulator
 from gbp_gtsam.runtime.network import NetworkedSimulator
 from gbp_gtsam.runtime.options import RuntimeOptions
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+from gbp_gtsam.scenarios.runs import ScenarioRunner
 
 
 def _runner(n: int, cls=None, **kw) -> ScenarioRunner:

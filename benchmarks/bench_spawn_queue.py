@@ -10,7 +10,7 @@ import time
 import warnings
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+from gbp_gtsam.scenarios.runs import ScenarioRunner
 
 warnings.simplefilter("ignore")
 sc = load_scenario("junction").replace(

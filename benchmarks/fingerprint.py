@@ -42,7 +42,7 @@ import numpy as np  # noqa: E402
 
 from gbp_gtsam.scenarios.config.presets import apply_preset  # noqa: E402
 from gbp_gtsam.scenarios.config.scenario import load_scenario  # noqa: E402
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, run_scenario  # noqa: E402
+from gbp_gtsam.scenarios.runs import ScenarioRunner, run_scenario  # noqa: E402
 
 #: (label, scenario, scenario overrides, steps, preset, runner options); runner option
 #: ``runtime="per-robot"`` runs the robots on the in-memory per-robot runtime

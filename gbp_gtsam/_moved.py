@@ -2,7 +2,7 @@
 minor version with a ``DeprecationWarning``.
 
 ``import gbp_gtsam.scenarios.run`` (an old path) gives a stand-in module whose attributes are
-those of the new module (``gbp_gtsam.scenarios.runs.runner``); reading one warns, naming the
+those of the new module (``gbp_gtsam.scenarios.runs``); reading one warns, naming the
 new path. Classes and functions are the new module's own objects, so ``isinstance`` checks
 and pickles are unaffected. :data:`MOVED` is the one table of old and new paths; the finder
 is installed when :mod:`gbp_gtsam` is imported. (``gbp_gtsam.scenarios.world`` is now the map
@@ -45,7 +45,7 @@ MOVED: dict[str, str] = {
     "gbp_gtsam.scenarios.guard": "gbp_gtsam.scenarios.simulation.guard",
     "gbp_gtsam.scenarios.recording": "gbp_gtsam.scenarios.simulation.recording",
     "gbp_gtsam.scenarios.orca": "gbp_gtsam.scenarios.simulation.orca",
-    "gbp_gtsam.scenarios.run": "gbp_gtsam.scenarios.runs.runner",
+    "gbp_gtsam.scenarios.run": "gbp_gtsam.scenarios.runs",
     "gbp_gtsam.scenarios.metrics": "gbp_gtsam.scenarios.runs.metrics",
     "gbp_gtsam.scenarios.flow": "gbp_gtsam.scenarios.runs.flow",
     "gbp_gtsam.scenarios.frozen": "gbp_gtsam.scenarios.studies.frozen",

@@ -388,7 +388,7 @@ def _run(args: argparse.Namespace, scenario: Any) -> int:
     exit code says how it went."""
     from pathlib import Path
 
-    from gbp_gtsam.scenarios.runs.runner import OutputError, prepare_output, run_scenario
+    from gbp_gtsam.scenarios.runs import OutputError, prepare_output, run_scenario
     from gbp_gtsam.scenarios.world import NoPathFound, ThinWallError
 
     if args.runtime != "in-process":  # robots as nodes (docs/runtime.md)

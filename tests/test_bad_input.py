@@ -28,7 +28,7 @@ from gbp_gtsam.cli import (
 )
 from gbp_gtsam.scenarios.config.scenario import load_scenario
 from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics
-from gbp_gtsam.scenarios.runs.runner import (
+from gbp_gtsam.scenarios.runs import (
     MARKER,
     OutputError,
     RunRecord,

@@ -6,7 +6,7 @@ from PIL import Image
 
 from gbp_gtsam import viz
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+from gbp_gtsam.scenarios.runs import ScenarioRunner
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, robot_status
+from gbp_gtsam.scenarios.runs import ScenarioRunner, robot_status
 
 #: name -> (mode, Scenario.replace changes)
 VARIANTS = {

@@ -19,7 +19,7 @@ import warnings
 import numpy as np
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import build_world
+from gbp_gtsam.scenarios.runs import build_world
 
 PATH = np.array(
     [

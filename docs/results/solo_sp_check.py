@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import run_scenario
+from gbp_gtsam.scenarios.runs import run_scenario
 
 warnings.simplefilter("ignore")
 for mode in ("wt", "pt"):

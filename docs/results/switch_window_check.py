@@ -21,7 +21,7 @@ import numpy as np
 
 from gbp_gtsam.factors.tracking import TrackingFactor
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, robot_status
+from gbp_gtsam.scenarios.runs import ScenarioRunner, robot_status
 
 sys.path.insert(0, str(Path(__file__).parent))
 from junction_crossing_check import crossing  # noqa: E402

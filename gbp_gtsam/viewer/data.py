@@ -1,6 +1,6 @@
 """The viewer's data: built from a run, written as ``view_data.json``, read back in Python.
 
-:func:`build_view_data` turns a :class:`~gbp_gtsam.scenarios.runs.runner.RunRecord` (plus the map
+:func:`build_view_data` turns a :class:`~gbp_gtsam.scenarios.runs.record.RunRecord` (plus the map
 and
 the run's ``metrics.json``) into one JSON-friendly dict (format in ``docs/viewer.md``); its
 large arrays are :mod:`~gbp_gtsam.viewer.encoding` blobs. :func:`load_view_data` decodes a
@@ -30,7 +30,7 @@ import numpy as np
 from gbp_gtsam.viewer.encoding import decode, encode
 
 if TYPE_CHECKING:
-    from gbp_gtsam.scenarios.runs.runner import RunRecord
+    from gbp_gtsam.scenarios.runs.record import RunRecord
     from gbp_gtsam.scenarios.world import Map
 
 Array = np.ndarray
@@ -381,7 +381,7 @@ def record_from_folder(folder: str | Path) -> tuple[RunRecord, dict[str, Any]]:
         FileNotFoundError: naming the missing file.
         ValueError: a malformed file, naming it.
     """
-    from gbp_gtsam.scenarios.runs.runner import RunRecord
+    from gbp_gtsam.scenarios.runs.record import RunRecord
 
     folder = Path(folder)
     need = [folder / n for n in ("trajectories.csv", "paths.json", "metrics.json")]

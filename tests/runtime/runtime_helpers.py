@@ -3,7 +3,7 @@
 import numpy as np
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+from gbp_gtsam.scenarios.runs import ScenarioRunner
 
 
 def runner(name, robots, sim_cls=None, tracking_jacobian=None, **sim_kw):

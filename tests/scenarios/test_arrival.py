@@ -67,7 +67,7 @@ def test_scenario_refuses_an_arrival_variable_beyond_its_horizon():
 def test_complex_robots_leave_before_their_goal():
     """The collaborative complex scenario finishes a robot as magics does: 10 m from the
     goal, read at variable 5; every arrival happens short of the goal."""
-    from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+    from gbp_gtsam.scenarios.runs import ScenarioRunner
 
     sc = load_scenario("complex").replace(robots__count=3, duration=60.0, mode="wt")
     runner = ScenarioRunner(sc, None, None)

@@ -41,7 +41,7 @@ from gbp_gtsam.scenarios.config.scenario import (
 )
 from gbp_gtsam.scenarios.planning.config import KEYWORDS, PlannerConfig
 from gbp_gtsam.scenarios.planning.robots import horizon_timesteps
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+from gbp_gtsam.scenarios.runs import ScenarioRunner
 
 DATA = resources.files("gbp_gtsam.scenarios.config") / "data"
 

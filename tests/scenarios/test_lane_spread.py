@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+from gbp_gtsam.scenarios.runs import ScenarioRunner
 from gbp_gtsam.scenarios.world import offset_path
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from gbp_gtsam.scenarios.config.presets import PRESETS, apply_preset, preset_changes
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, planner_config
+from gbp_gtsam.scenarios.runs import ScenarioRunner, planner_config
 from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig, Simulator
 from gbp_gtsam.solvers.engine import GBPEngine
 

@@ -15,7 +15,7 @@ import pytest
 
 from gbp_gtsam.scenarios.config.scenario import ScenarioWarning, load_scenario
 from gbp_gtsam.scenarios.planning.config import PlannerConfig
-from gbp_gtsam.scenarios.runs.runner import REASONS, RunRecord, not_arrived_reasons, run_scenario
+from gbp_gtsam.scenarios.runs import REASONS, RunRecord, not_arrived_reasons, run_scenario
 from gbp_gtsam.scenarios.simulation.guard import RobotStateWarning
 
 SCENARIO = """\

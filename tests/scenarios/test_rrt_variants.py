@@ -16,7 +16,7 @@ def test_the_scenario_section_reaches_the_planner_and_its_clearance():
     )
     assert sc.planning_clearance() == 3.0
     assert sc.to_dict()["rrtstar"]["margin"] == 1.0
-    from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+    from gbp_gtsam.scenarios.runs import ScenarioRunner
 
     runner = ScenarioRunner(sc, None, None)
     assert (runner.planner.step, runner.planner.first_solution) == (5.0, True)

@@ -10,7 +10,7 @@ import pytest
 
 from gbp_gtsam.cli import EXIT_NOT_ARRIVED, main
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, run_scenario
+from gbp_gtsam.scenarios.runs import ScenarioRunner, run_scenario
 
 
 def test_cli_run_writes_every_result_file(tmp_path, capsys):

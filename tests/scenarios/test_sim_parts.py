@@ -6,7 +6,7 @@ import pytest
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
 from gbp_gtsam.scenarios.planning.links import PAIR_CODE, draw_radios, find_links
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, build_world, run_scenario
+from gbp_gtsam.scenarios.runs import ScenarioRunner, build_world, run_scenario
 from gbp_gtsam.scenarios.simulation.motion import advance_horizons, at_goal, plan_increment
 from gbp_gtsam.scenarios.simulation.simulator import Simulator
 

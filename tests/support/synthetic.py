@@ -57,7 +57,7 @@ def synthetic_record(
     ``K`` times ``horizon_s / (K - 1)`` s apart from now on; links join robots within
     ``r_comms``, and a radio is off with probability ``gamma`` per timestep.
     """
-    from gbp_gtsam.scenarios.runs.runner import RunRecord
+    from gbp_gtsam.scenarios.runs import RunRecord
 
     rng = np.random.default_rng(seed)
     N, T = int(robots), int(steps) + 1

@@ -165,7 +165,7 @@ def test_hash_time_play_hover_click_and_zoom(run_dir, browser):
 
 
 def test_collisions_and_flags_are_drawn(browser, tmp_path):
-    from gbp_gtsam.scenarios.runs.runner import RunRecord
+    from gbp_gtsam.scenarios.runs import RunRecord
 
     # robot 1 drives through robot 0: in contact at samples 3-5 (distance < 2 m)
     xs = [8.0, 6.0, 4.0, 1.5, 0.5, 1.5, 4.0, 6.0, 8.0, 10.0]
@@ -196,7 +196,7 @@ def test_collisions_and_flags_are_drawn(browser, tmp_path):
 
 
 def test_a_run_without_timesteps_says_so(browser, tmp_path):
-    from gbp_gtsam.scenarios.runs.runner import RunRecord
+    from gbp_gtsam.scenarios.runs import RunRecord
 
     z = np.zeros((0, 0, 2))
     rec = RunRecord(times=np.zeros(0), positions=z, velocities=z, radii=np.zeros(0), paths=[],

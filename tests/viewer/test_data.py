@@ -8,7 +8,7 @@ import pytest
 
 from gbp_gtsam.cli import main
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import RunRecord, ScenarioRunner
+from gbp_gtsam.scenarios.runs import RunRecord, ScenarioRunner
 from gbp_gtsam.scenarios.world import Map
 from gbp_gtsam.viewer import (
     ViewOptions,

@@ -26,11 +26,14 @@ experiment (:class:`gbp_gtsam.scenarios.studies.experiments.JunctionFlow`).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from gbp_gtsam.scenarios.runs.spawning import SpawnLog
 
 if TYPE_CHECKING:
     from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
@@ -188,27 +191,41 @@ def _count(times: Array, edges: Array) -> Array:
 
 
 def flow_of(runner: ScenarioRunner, bin: float = 5.0) -> Flow:
-    """The :class:`Flow` of a (finished or running) :class:`ScenarioRunner`."""
+    """The :class:`Flow` of a (finished or running) :class:`ScenarioRunner`: its spawn log,
+    its robots' arrival times and its clock."""
     sim = runner.sim
+    return flow_from_spawns(runner.spawns, arrival_times(sim), rate=float(
+        runner.scenario.robots.spawn_rate), end=float(sim.time), bin=bin)
+
+
+def arrival_times(sim: Any) -> dict[int, float]:
+    """By robot id, when each robot of the simulator ``sim`` (alive or finished) that has
+    arrived did (s)."""
     robots = {r.rid: r for r in (*sim.finished, *sim.robots)}
-    ids = sorted(runner.meta)
-    due = [runner.meta[i]["due"] for i in ids] + [p.due for p in runner.pending]
-    spawned = [runner.meta[i]["spawned_at"] for i in ids] + [math.nan] * len(runner.pending)
-    arrived = []
-    for i in ids:
-        r = robots.get(i)
-        arrived.append(r.arrived_at if r is not None and r.arrived else math.nan)
-    arrived += [math.nan] * len(runner.pending)
-    qt = np.array([t for t, _ in runner.queue_log], float)
-    q = np.array([n for _, n in runner.queue_log], float)
+    return {rid: math.nan if r.arrived_at is None else float(r.arrived_at)
+            for rid, r in robots.items() if r.arrived}
+
+
+def flow_from_spawns(
+    spawns: SpawnLog, arrived: Mapping[int, float], rate: float, end: float, bin: float = 5.0
+) -> Flow:
+    """The :class:`Flow` of a spawn log: every robot's due and spawn time, its arrival time
+    from ``arrived`` (by robot id; NaN if absent) and the queue after every pass."""
+    ids = sorted(spawns.spawned)
+    pending = spawns.pending
+    due = [spawns.spawned[i].due for i in ids] + [p.due for p in pending]
+    spawned = [spawns.spawned[i].spawned_at for i in ids] + [math.nan] * len(pending)
+    came = [arrived.get(i, math.nan) for i in ids] + [math.nan] * len(pending)
+    qt = np.array([t for t, _ in spawns.queue], float)
+    q = np.array([n for _, n in spawns.queue], float)
     return Flow(
-        rate=float(runner.scenario.robots.spawn_rate),
+        rate=rate,
         due=np.array(due, float),
         spawned=np.array(spawned, float),
-        arrived=np.array(arrived, float),
+        arrived=np.array(came, float),
         queue_times=qt,
         queue=q,
-        end=float(sim.time),
+        end=end,
         bin=bin,
     )
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+from gbp_gtsam.scenarios.runs import ScenarioRunner
 from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig, Simulator
 from gbp_gtsam.scenarios.studies.frozen import frozen_copy, run_frozen
 from gbp_gtsam.testing import assert_planner_reaches_joint_optimum
