@@ -23,8 +23,8 @@ matplotlib.use("Agg")
 
 from gbp_gtsam import viz  # noqa: E402
 from gbp_gtsam.scenarios.config.scenario import load_scenario  # noqa: E402
-from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics  # noqa: E402
 from gbp_gtsam.scenarios.runs import ScenarioRunner  # noqa: E402
+from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics  # noqa: E402
 from gbp_gtsam.viewer import write_run_view  # noqa: E402
 
 

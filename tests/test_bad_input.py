@@ -27,7 +27,6 @@ from gbp_gtsam.cli import (
     main,
 )
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics
 from gbp_gtsam.scenarios.runs import (
     MARKER,
     OutputError,
@@ -37,6 +36,7 @@ from gbp_gtsam.scenarios.runs import (
     run_scenario,
     stall_warnings,
 )
+from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics
 from gbp_gtsam.scenarios.simulation.simulator import PlannerConfig
 from gbp_gtsam.scenarios.world import Map, ThinWallError
 

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.metrics import wall_crossings
 from gbp_gtsam.scenarios.runs import ScenarioRunner, run_scenario
+from gbp_gtsam.scenarios.runs.metrics import wall_crossings
 from gbp_gtsam.scenarios.simulation.guard import Guard, RobotStateWarning
 
 #: The loop these regressions were found in (before the references' loop choices became

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario
-from gbp_gtsam.scenarios.runs.flow import flow_of
 from gbp_gtsam.scenarios.runs import ScenarioRunner
+from gbp_gtsam.scenarios.runs.flow import flow_of
 from gbp_gtsam.scenarios.world import Map
 
 DATA = Path(__file__).resolve().parents[2] / "gbp_gtsam" / "scenarios" / "config" / "data"

@@ -11,8 +11,8 @@ import pytest
 pytest.importorskip("pyrvo")
 
 from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario  # noqa: E402
-from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics, path_deviations  # noqa: E402
 from gbp_gtsam.scenarios.runs import ScenarioRunner, run_scenario  # noqa: E402
+from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics, path_deviations  # noqa: E402
 from gbp_gtsam.scenarios.simulation.orca import OrcaConfig, map_obstacles, orca_config  # noqa: E402
 from gbp_gtsam.scenarios.world import Map  # noqa: E402
 
