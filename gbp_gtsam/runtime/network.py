@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from gbp_gtsam.runtime import wire
+from gbp_gtsam.runtime.accounting import runtime_block
 from gbp_gtsam.runtime.local import CoordinatedSimulator, RobotCommand
 from gbp_gtsam.runtime.options import RuntimeOptions
 from gbp_gtsam.runtime.worker import COUNTERS, key_prefix, zenoh_config
@@ -471,10 +472,8 @@ class NetworkedSimulator(CoordinatedSimulator):
         return out
 
     def result_metrics(self) -> dict[str, Any]:
-        """The run's ``runtime`` block (:func:`~gbp_gtsam.runtime.scenario.runtime_block`)
+        """The run's ``runtime`` block (:func:`~gbp_gtsam.runtime.accounting.runtime_block`)
         and, if the runtime stopped the run, ``outcome = "failed"`` and its ``error``."""
-        from gbp_gtsam.runtime.scenario import runtime_block
-
         out: dict[str, Any] = {}
         if self.failure is not None:  # the runner stopped as for a diverged run
             out.update(outcome="failed", error=str(self.failure))

@@ -5,9 +5,10 @@ metrics, trajectories, plots, viewer) with its Simulator replaced by a
 :class:`~gbp_gtsam.runtime.network.NetworkedSimulator` (or, ``runtime="per-robot"``,
 the in-memory :class:`~gbp_gtsam.runtime.local.PerRobotSimulator`). The results folder
 also gets ``runtime.json``: the per-robot message counters and the timing, and
-``metrics.json`` a ``runtime`` block (:func:`runtime_block`: exact or deadline mode, the
-block counts, round timeouts, flags). A run the runtime could not answer exactly stops
-with ``outcome = "failed"`` and the error in ``metrics.json``'s ``error``.
+``metrics.json`` a ``runtime`` block (:func:`~gbp_gtsam.runtime.accounting.runtime_block`:
+exact or deadline mode, the block counts, round timeouts, flags). A run the runtime could
+not answer exactly stops with ``outcome = "failed"`` and the error in ``metrics.json``'s
+``error``.
 
 The runtime's simulator reaches the run through ``run_scenario``'s ``simulator`` factory
 (:func:`gbp_gtsam.scenarios.runs.runner.build_world`).
@@ -24,9 +25,12 @@ from typing import Any
 
 import numpy as np
 
+from gbp_gtsam.runtime.accounting import runtime_block
 from gbp_gtsam.runtime.options import Faults, RuntimeOptions
 
 RUNTIMES = ("in-process", "zenoh", "per-robot")
+
+__all__ = ["RUNTIMES", "add_arguments", "run_scenario_on", "runner_for", "runtime_block"]
 
 
 def run_scenario_on(
@@ -69,54 +73,6 @@ def run_scenario_on(
     if out is not None:
         Path(out, "runtime.json").write_text(json.dumps(report, indent=1))
     return metrics
-
-
-def runtime_block(
-    opt: RuntimeOptions, stats: dict, expected_blocks: int, failure: BaseException | None
-) -> dict[str, Any]:
-    """``metrics.json``'s ``runtime`` block: the mode, the robot-to-robot block counts
-    (totals and per robot), the round timeouts, and ``flags`` (``flagged``: the run's
-    numbers are not the exact synchronous ones although no fault was injected, or the
-    counts are incomplete):
-
-    * ``round_timeout_without_faults``: a pass went on without a neighbour's block while
-      no fault was injected (deadline mode);
-    * ``worker_restarted``: a worker process died and was restarted (its robots followed
-      their last plans for a timestep);
-    * ``counters_incomplete``: a worker did not report its counters;
-    * ``failed``: the run stopped with an error (``metrics.json``'s ``error``).
-    """
-    robots = stats["robots"]
-    names = ("sent", "lost", "received", "fresh", "late", "missed", "superseded", "expired",
-             "pending", "timeouts")
-    totals = {k: sum(r.get(k, 0) for r in robots.values()) for k in names}
-    faults = opt.faults.any
-    flags = []
-    if totals["timeouts"] and not faults:
-        flags.append("round_timeout_without_faults")
-    if stats["restarts"]:
-        flags.append("worker_restarted")
-    if stats["missing_workers"]:
-        flags.append("counters_incomplete")
-    if failure is not None:
-        flags.append("failed")
-    return {
-        "mode": "exact" if opt.exact else "deadline",
-        "round_timeout_s": opt.round_timeout,
-        "hard_limit_s": opt.hard_limit if opt.exact else None,
-        "faults_injected": faults,
-        "expected_blocks": int(expected_blocks),
-        "blocks": {k: totals[k] for k in names if k != "timeouts"},
-        "round_timeouts": totals["timeouts"],
-        "restarts": stats["restarts"],
-        "per_robot": {
-            str(rid): {"fresh": r["fresh"], "late": r["late"], "missed": r["missed"],
-                       "round_timeouts": r["timeouts"]}
-            for rid, r in sorted(robots.items())
-        },
-        "flagged": bool(flags),
-        "flags": flags,
-    }
 
 
 def _report(runtime: str, sims: list, wall: float) -> dict[str, Any]:
