@@ -100,19 +100,19 @@ def measure(scenario, steps: int, planner: dict) -> dict:
         cpu = time.process_time() - t0
         gap = run_scenario(scenario, None, steps=steps, progress=False, plots=False,
                            record_gap=True, planner=planner)
-    gp = np.asarray(gap["gaps"] or [np.nan])
-    gv = np.asarray(gap["gaps_velocity"] or [np.nan])
+    gp = np.asarray(gap.gaps or [np.nan])
+    gv = np.asarray(gap.gaps_velocity or [np.nan])
     return {
         "gap_mean": float(gp.mean()),
         "gap_median": float(np.median(gp)),
         "gap_max": float(gp.max()),
         "gap_vel_mean": float(gv.mean()),
-        "ppd": plain["ppd_magics_mean"],
-        "collisions": (plain["inter_robot_collisions"], plain["environment_collisions"]),
-        "max_speed": plain["max_speed"],
-        "flagged": plain["robots_flagged"],
-        "ms": 1000 * cpu / max(plain["steps"], 1),
-        "steps": plain["steps"],
+        "ppd": plain.ppd_magics_mean,
+        "collisions": (plain.inter_robot_collisions, plain.environment_collisions),
+        "max_speed": plain.max_speed,
+        "flagged": plain.robots_flagged,
+        "ms": 1000 * cpu / max(plain.steps, 1),
+        "steps": plain.steps,
     }
 
 

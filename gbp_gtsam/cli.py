@@ -12,7 +12,10 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from gbp_gtsam.scenarios.runs import RunReport
 
 #: Exit codes (also in ``gbp-gtsam run --help`` and docs/guide.md).
 EXIT_OK = 0  #: ran; every robot arrived
@@ -398,7 +401,7 @@ def _run(args: argparse.Namespace, scenario: Any) -> int:
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     try:
         prepare_output(out)
-        m = run_scenario(
+        report = run_scenario(
             scenario,
             out,
             steps=args.steps,
@@ -423,56 +426,36 @@ def _run(args: argparse.Namespace, scenario: Any) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERRUPTED
-    print(json.dumps({k: m.get(k) for k in _RUN_KEYS}, default=float))
+    print(json.dumps(report.view("line"), default=float))  # (RunReport fields in "line")
     print(f"results in {out}/", file=sys.stderr)
-    print(m["summary"], file=sys.stderr)
-    return _exit_code(m, args.accept_flagged)
+    print(report.summary, file=sys.stderr)
+    return _exit_code(report, args.accept_flagged)
 
 
-#: the metrics ``gbp-gtsam run`` prints as one JSON line
-_RUN_KEYS = (
-    "scenario",
-    "mode",
-    "planner",
-    "robots",
-    "robots_arrived",
-    "robots_not_arrived",
-    "robots_not_spawned",
-    "outcome",
-    "steps",
-    "inter_robot_collisions",
-    "environment_collisions",
-    "ppd_rmse",
-    "ppd_magics",
-    "makespan",
-    "gap_max",
-)
-
-
-def _exit_code(m: dict, accept_flagged: bool) -> int:
-    """A finished run's exit code from its metrics (flagged robots reported)."""
-    if m["outcome"] == "interrupted":
+def _exit_code(r: RunReport, accept_flagged: bool) -> int:
+    """A finished run's exit code from its report (flagged robots reported)."""
+    if r.outcome == "interrupted":
         return EXIT_INTERRUPTED
-    if m["outcome"] == "failed":  # the networked runtime could not answer (docs/runtime.md)
-        print(f"gbp-gtsam: the run stopped: {m['error']}", file=sys.stderr)
+    if r.outcome == "failed":  # the networked runtime could not answer (docs/runtime.md)
+        print(f"gbp-gtsam: the run stopped: {r.error}", file=sys.stderr)
         return EXIT_FLAGGED
-    if m.get("runtime", {}).get("flagged"):
+    if (r.runtime or {}).get("flagged"):
         print(
             "gbp-gtsam: the runtime flagged the run (not the exact synchronous answer): "
-            + ", ".join(m["runtime"]["flags"]),
+            + ", ".join((r.runtime or {})["flags"]),
             file=sys.stderr,
         )
         if not accept_flagged:
             return EXIT_FLAGGED
-    if m["outcome"] == "diverged" or m["robots_flagged"]:
+    if r.outcome == "diverged" or r.robots_flagged:
         print(
-            f"gbp-gtsam: {m['robots_flagged']} robot(s) flagged by the guard "
-            f"({', '.join(f'{n} {k}' for k, n in m['flags'].items() if n)})"
-            + (f"; the run stopped: {m['error']}" if m["outcome"] == "diverged" else ""),
+            f"gbp-gtsam: {r.robots_flagged} robot(s) flagged by the guard "
+            f"({', '.join(f'{n} {k}' for k, n in r.flags.items() if n)})"
+            + (f"; the run stopped: {r.error}" if r.outcome == "diverged" else ""),
             file=sys.stderr,
         )
         if not accept_flagged:
             return EXIT_FLAGGED
-    if not m["all_arrived"]:
+    if not r.all_arrived:
         return EXIT_NOT_ARRIVED
     return EXIT_OK

@@ -99,7 +99,7 @@ def main() -> None:
             runner.run()
             wall = time.perf_counter() - t0
             status = robot_status(runner)
-            arrived = sum(s["arrived"] for s in status)
+            arrived = sum(s.arrived for s in status)
             speed, occupancy = crossing(runner)
             print(f"| {name} | {seed} | {arrived} / {len(status)} | {len(runner.pending)} | "
                   f"{speed:.2f} | {occupancy:.1f} | {wall:.0f} |", flush=True)

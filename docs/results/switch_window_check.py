@@ -64,7 +64,7 @@ def main() -> None:
                 runner.run()
                 status = robot_status(runner)
                 speed, occupancy = crossing(runner)
-                arrived = sum(s["arrived"] for s in status)
+                arrived = sum(s.arrived for s in status)
                 print(f"| {early:g} | {seed} | {arrived} / {len(status)} | {speed:.2f} | "
                       f"{occupancy:.1f} |", flush=True)
         finally:

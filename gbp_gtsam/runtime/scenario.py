@@ -21,12 +21,15 @@ import json
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gbp_gtsam.runtime.accounting import runtime_block
 from gbp_gtsam.runtime.options import Faults, RuntimeOptions
+
+if TYPE_CHECKING:
+    from gbp_gtsam.scenarios.runs.report import RunReport
 
 RUNTIMES = ("in-process", "zenoh", "per-robot")
 
@@ -40,9 +43,9 @@ def run_scenario_on(
     *,
     options: RuntimeOptions | None = None,
     **kwargs: Any,
-) -> dict[str, Any]:
+) -> RunReport:
     """:func:`~gbp_gtsam.scenarios.runs.runner.run_scenario` with the robots on ``runtime``
-    ("zenoh" or "per-robot"); returns its metrics dict. ``kwargs``: run_scenario's."""
+    ("zenoh" or "per-robot"); returns its report. ``kwargs``: run_scenario's."""
     from gbp_gtsam.runtime.local import PerRobotSimulator
     from gbp_gtsam.runtime.network import NetworkedSimulator
     from gbp_gtsam.scenarios.runs import runner as run_module
@@ -64,15 +67,15 @@ def run_scenario_on(
 
     t0 = time.perf_counter()
     try:  # the simulator adds its outcome and runtime block (World.result_metrics)
-        metrics = run_module.run_scenario(scenario, out, simulator=factory, **kwargs)
-        report = _report(runtime, made, time.perf_counter() - t0)
+        report = run_module.run_scenario(scenario, out, simulator=factory, **kwargs)
+        timing = _report(runtime, made, time.perf_counter() - t0)
     finally:
         for sim in made:
             if hasattr(sim, "close"):
                 sim.close()
     if out is not None:
-        Path(out, "runtime.json").write_text(json.dumps(report, indent=1))
-    return metrics
+        Path(out, "runtime.json").write_text(json.dumps(timing, indent=1))
+    return report
 
 
 def _report(runtime: str, sims: list, wall: float) -> dict[str, Any]:

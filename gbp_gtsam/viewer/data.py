@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gbp_gtsam.scenarios.runs.report import report_view
 from gbp_gtsam.viewer.encoding import decode, encode
 
 if TYPE_CHECKING:
@@ -36,19 +37,8 @@ if TYPE_CHECKING:
 Array = np.ndarray
 FORMAT = "gbp_gtsam.view"
 VERSION = 1
-#: metrics.json keys copied into ``meta.summary``
-SUMMARY_KEYS = (
-    "robots",
-    "robots_arrived",
-    "robots_not_spawned",
-    "steps",
-    "simulated_s",
-    "inter_robot_collisions",
-    "environment_collisions",
-    "ppd_rmse",
-    "makespan",
-    "wall_time_s",
-)
+#: metrics.json keys copied into ``meta.summary``: the RunReport fields of its "summary" view
+SUMMARY_KEYS = report_view("summary")
 
 
 @dataclass(frozen=True)

@@ -300,7 +300,7 @@ def test_loss_counts_add_up_in_metrics_json(tmp_path, no_leaks):
     written = json.loads((out / "metrics.json").read_text())
     rt = json.loads((out / "runtime.json").read_text())
     b = written["runtime"]
-    assert b == m["runtime"] and written["outcome"] == "completed"
+    assert b == m.runtime and written["outcome"] == "completed"
     assert b["mode"] == "deadline" and b["faults_injected"] and not b["flagged"]
     n = b["blocks"]
     assert n["sent"] == b["expected_blocks"] == rt["expected_blocks"] > 0
@@ -343,11 +343,11 @@ def test_failed_run_is_written_as_failed_with_its_error(tmp_path, no_leaks, monk
                         progress=False)
     written = json.loads((out / "metrics.json").read_text())
     marker = json.loads((out / "run_complete.json").read_text())
-    assert m["outcome"] == written["outcome"] == marker["outcome"] == "failed"
-    assert written["error"].startswith("robot ") and "timestep 1, external pass" in m["error"]
+    assert m.outcome == written["outcome"] == marker["outcome"] == "failed"
+    assert written["error"].startswith("robot ") and "timestep 1, external pass" in m.error
     assert written["steps"] == 1  # timestep 0 kept
     b = written["runtime"]
     assert b["mode"] == "exact" and b["flagged"] and "failed" in b["flags"]
     assert b["round_timeouts"] > 0 and marker["summary"] == written["summary"]
     assert "FLAGGED by the runtime" in written["summary"]
-    _remove_logs(m["error"])
+    _remove_logs(m.error)

@@ -96,7 +96,7 @@ def test_run_writes_the_same_outputs_with_orca_config_and_jerk(tmp_path):
     assert saved["config"]["mode"] == "orca"
     assert saved["orca"]["agent_radius"] == pytest.approx(1.1)
     assert saved["mean_squared_jerk_mean"] >= 0.0
-    assert m["inter_robot_collisions"] == 0 and m["environment_collisions"] == 0
+    assert m.inter_robot_collisions == 0 and m.environment_collisions == 0
 
 
 def test_map_obstacles_orientation():

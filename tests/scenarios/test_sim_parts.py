@@ -100,7 +100,7 @@ def test_build_world_uses_the_given_simulator_factory_and_refuses_it_for_orca():
     config, field, world = build_world(sc, factory)
     assert isinstance(world, Counting) and field is None
     m = run_scenario(sc, None, progress=False, plots=False, simulator=factory)
-    assert made == list(range(m["steps"])) and m["steps"] == 10
+    assert made == list(range(m.steps)) and m.steps == 10
     made.clear()
     ours = ScenarioRunner(sc, simulator=factory).run()
     plain = ScenarioRunner(sc).run()
@@ -126,10 +126,10 @@ def test_a_worlds_result_metrics_are_in_the_one_write_of_the_results(tmp_path):
                          config, field, bounds=bounds))
     written = json.loads((tmp_path / "metrics.json").read_text())
     marker = json.loads((tmp_path / "run_complete.json").read_text())
-    assert written["outcome"] == m["outcome"] == marker["outcome"] == "failed"
+    assert written["outcome"] == m.outcome == marker["outcome"] == "failed"
     assert written["error"] == "robot 3 fell silent"
     assert written["runtime"]["flags"] == ["worker_restarted"]
     assert written["summary"].endswith("FLAGGED by the runtime: worker_restarted")
     assert marker["summary"] == written["summary"]
     plain = run_scenario(sc, None, progress=False, plots=False)
-    assert plain["outcome"] == "completed" and "runtime" not in plain
+    assert plain.outcome == "completed" and plain.runtime is None

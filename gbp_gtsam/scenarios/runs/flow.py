@@ -36,7 +36,7 @@ import numpy as np
 from gbp_gtsam.scenarios.runs.spawning import SpawnLog
 
 if TYPE_CHECKING:
-    from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+    from gbp_gtsam.scenarios.runs.diagnosis import RunState
 
 Array = np.ndarray
 
@@ -190,7 +190,7 @@ def _count(times: Array, edges: Array) -> Array:
     return counts.astype(int)
 
 
-def flow_of(runner: ScenarioRunner, bin: float = 5.0) -> Flow:
+def flow_of(runner: RunState, bin: float = 5.0) -> Flow:
     """The :class:`Flow` of a (finished or running) :class:`ScenarioRunner`: its spawn log,
     its robots' arrival times and its clock."""
     sim = runner.sim

@@ -28,11 +28,10 @@ from gbp_gtsam.factors import DistanceField
 from gbp_gtsam.scenarios.config.params import section_of
 from gbp_gtsam.scenarios.config.scenario import Scenario
 from gbp_gtsam.scenarios.planning.config import PlannerConfig
-from gbp_gtsam.scenarios.runs.diagnosis import robot_status
 from gbp_gtsam.scenarios.runs.flow import flow_of
 from gbp_gtsam.scenarios.runs.progress import progress_bar
 from gbp_gtsam.scenarios.runs.record import RunRecord, record_of
-from gbp_gtsam.scenarios.runs.report import run_metrics, run_summary
+from gbp_gtsam.scenarios.runs.report import RunReport, run_report
 from gbp_gtsam.scenarios.runs.results import prepare_output, write_results
 from gbp_gtsam.scenarios.runs.spawning import PendingSpawn, SpawnLog, spawn_pass, spawn_schedule
 from gbp_gtsam.scenarios.simulation.guard import RunDivergedError
@@ -255,13 +254,13 @@ def run_scenario(
     planner: dict[str, Any] | None = None,
     keep_interrupted: bool = False,
     simulator: SimulatorFactory | None = None,
-) -> dict[str, Any]:
-    """Run ``scenario``; write results into ``out`` (if given); return the metrics dict.
+) -> RunReport:
+    """Run ``scenario``; write results into ``out`` (if given); return its report.
 
     ``solver``, ``record_gap`` (None: the scenario's) and ``planner``
-    (:class:`PlannerConfig` fields) override the scenario's values; ``metrics["config"]``
-    holds the values the run used. ``steps``: at most this many timesteps (the duration
-    still applies). ``out`` is checked for writability before the run
+    (:class:`PlannerConfig` fields) override the scenario's values; ``report.config`` holds
+    the values the run used. ``steps``: at most this many timesteps (the duration still
+    applies). ``out`` is checked for writability before the run
     (:class:`OutputError`). ``keep_interrupted`` (the CLI): a Ctrl-C during the run stops it
     and the results so far are written with ``outcome = "interrupted"``; otherwise the
     ``KeyboardInterrupt`` propagates. ``simulator``: what the robots run on (see
@@ -275,15 +274,10 @@ def run_scenario(
     )
     scenario = runner.scenario
     rec = runner.run(steps, progress_bar(progress, f"{scenario.name} "), keep_interrupted)
-    wall = time.perf_counter() - t0
-    status = robot_status(runner)
-    metrics = run_metrics(runner, rec, status, wall)
-    flow = flow_of(runner)
-    metrics["flow"] = flow.summary()
-    metrics.update(runner.sim.result_metrics())
-    metrics["summary"] = run_summary(metrics)
+    report = run_report(runner, rec, time.perf_counter() - t0)
     if out is not None:
         write_results(
-            Path(out), scenario, rec, metrics, plots=plots, gif=gif, progress=progress, flow=flow
+            Path(out), scenario, rec, report, plots=plots, gif=gif, progress=progress,
+            flow=flow_of(runner),
         )
-    return metrics
+    return report

@@ -11,8 +11,8 @@ Case params (all plain data):
   <gbp_gtsam.scenarios.config.scenario.Scenario.replace>` (``mode``, ``planner``, ``duration``,
   ``robots__count``, ``planning__comms_failure``, ...). The scenario's seed is ``case.seed``.
 
-:func:`run_case` is the one place that reads a run's metrics; the reports read only what it
-returns (stored in the case records).
+:func:`run_case` (through :func:`case_result`) is the one place that reads a run's report; the
+studies' reports read only what it returns (stored in the case records).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from gbp_gtsam.scenarios.config.scenario import Scenario, load_scenario
+from gbp_gtsam.scenarios.runs.report import RunReport, report_view
 from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, run_scenario
 from gbp_gtsam.scenarios.simulation.simulator import Simulator
 from gbp_gtsam.scenarios.studies.frozen import run_frozen
@@ -32,30 +33,9 @@ from gbp_gtsam.scenarios.studies.sweep.case import Case
 #: Case params that are run options, not scenario overrides.
 RUN_KEYS = ("scenario", "solver", "steps", "record_gap", "tags", "frozen")
 
-#: Scalar metrics a case returns (plus the per-robot PPD lists and the gaps, for reports).
-SCALAR_METRICS = (
-    "robots",
-    "robots_arrived",
-    "robots_not_spawned",
-    "steps",
-    "simulated_s",
-    "wall_time_s",
-    "inter_robot_collisions",
-    "environment_collisions",
-    "wall_crossings",
-    "max_speed",
-    "robots_flagged",
-    "ppd_rmse",
-    "ppd_magics",
-    "ppd_rmse_mean",
-    "ppd_rmse_std",
-    "ppd_magics_mean",
-    "ppd_magics_std",
-    "makespan",
-    "mean_squared_jerk_mean",
-    "mean_squared_jerk_std",
-    "gap_max",
-)
+#: Scalar metrics a case returns (plus the per-robot PPD lists and the gaps, for reports):
+#: the RunReport fields of its "case" view, declared with the fields
+SCALAR_METRICS = report_view("case")
 
 
 def run_case(case: Case) -> dict[str, Any]:
@@ -73,7 +53,7 @@ def run_case(case: Case) -> dict[str, Any]:
     scenario = load_scenario(p["scenario"]).replace(seed=case.seed, **overrides)
     if p.get("frozen"):
         return run_frozen_case(scenario, p["frozen"])
-    m = run_scenario(
+    report = run_scenario(
         scenario,
         None,
         solver=p.get("solver", "gbp"),
@@ -82,28 +62,35 @@ def run_case(case: Case) -> dict[str, Any]:
         progress=False,
         plots=False,
     )
-    out = {k: m.get(k) for k in SCALAR_METRICS}
-    if m["outcome"] != "completed" or m["robots_flagged"]:
+    return case_result(report)
+
+
+def case_result(r: RunReport) -> dict[str, Any]:
+    """What a case keeps of a run's report (plain data, stored in the case records): the
+    scalars of the ``case`` view, why it was flagged, the time per step, the flow, the
+    reasons robots did not arrive, the per-robot PPD and jerk and the gaps if recorded."""
+    out: dict[str, Any] = r.view("case")
+    if r.outcome != "completed" or r.robots_flagged:
         # ran, but a robot's state was not physical: recorded, never averaged in
         out["flagged"] = {
-            "outcome": m["outcome"],
-            "robots": [s["rid"] for s in m["robot_status"] if set(s["flags"]) - {"not_arrived"}],
-            "flags": m["flags"],
-            "error": m["error"],
+            "outcome": r.outcome,
+            "robots": [s.rid for s in r.robot_status if set(s.flags) - {"not_arrived"}],
+            "flags": r.flags,
+            "error": r.error,
         }
-    steps = max(int(m.get("steps") or 0), 1)
-    out["wall_time_per_step_s"] = m["wall_time_s"] / steps
-    if m.get("flow") is not None:
-        out["flow"] = m["flow"]
-    if m.get("reasons") is not None:  # why robots did not arrive (docs/scenarios.md)
-        out["reasons"] = {k: n for k, n in m["reasons"].items() if n}
-    out["ppd_rmse_per_robot"] = list(m.get("ppd_rmse_per_robot") or [])
-    out["ppd_magics_per_robot"] = list(m.get("ppd_magics_per_robot") or [])
-    out["mean_squared_jerk_per_robot"] = list(m.get("mean_squared_jerk_per_robot") or [])
-    gaps = m.get("gaps")
+    steps = max(int(r.steps or 0), 1)
+    out["wall_time_per_step_s"] = r.wall_time_s / steps
+    if r.flow is not None:
+        out["flow"] = r.flow
+    if r.reasons is not None:  # why robots did not arrive (docs/scenarios.md)
+        out["reasons"] = {k: n for k, n in r.reasons.items() if n}
+    out["ppd_rmse_per_robot"] = list(r.ppd_rmse_per_robot or [])
+    out["ppd_magics_per_robot"] = list(r.ppd_magics_per_robot or [])
+    out["mean_squared_jerk_per_robot"] = list(r.mean_squared_jerk_per_robot or [])
+    gaps = r.gaps
     if gaps:
         out["gaps"] = [float(g) for g in gaps]
-        out["gaps_velocity"] = [float(g) for g in m.get("gaps_velocity") or []]
+        out["gaps_velocity"] = [float(g) for g in r.gaps_velocity or []]
         out["gap_mean"] = float(np.mean(gaps))
         out["gap_velocity_mean"] = float(np.mean(out["gaps_velocity"] or [math.nan]))
         out["gap_final"] = float(gaps[-1])

@@ -120,8 +120,8 @@ def test_the_obstacle_factor_counts_its_distance_from_the_robots_edge():
     centre = run_scenario(sc, None, progress=False, plots=False,
                           planner={"obstacle_from": "centre"})
     edge = run_scenario(sc, None, progress=False, plots=False)
-    assert centre["environment_collisions"] > 0
-    assert edge["environment_collisions"] == 0 and edge["robots_arrived"] == 1
+    assert centre.environment_collisions > 0
+    assert edge.environment_collisions == 0 and edge.robots_arrived == 1
 
 
 # -- the guard ----------------------------------------------------------------------------
@@ -159,10 +159,10 @@ def test_flagged_run_is_reported_in_metrics_and_the_cli_exit_code(tmp_path):
     sc = load_scenario("junction").replace(robots__count=4, duration=3.0)
     with pytest.warns(RobotStateWarning):
         m = run_scenario(sc, None, progress=False, plots=False, planner={"guard_speed_factor": 0.5})
-    assert m["robots_flagged"] == 4 and m["flags"]["diverged"] == 4
-    assert m["max_speed"] == max(s["max_speed"] for s in m["robot_status"])
-    assert all("diverged" in s["flags"] for s in m["robot_status"])
-    assert len(m["guard"]["events"]) == 4
+    assert m.robots_flagged == 4 and m.flags["diverged"] == 4
+    assert m.max_speed == max(s.max_speed for s in m.robot_status)
+    assert all("diverged" in s.flags for s in m.robot_status)
+    assert len(m.guard["events"]) == 4
     out = tmp_path / "run"
     args = ["run", "junction", "--robots", "3", "--duration", "2", "--no-gif", "--no-progress"]
     strict = ["--set", "planning.guard_speed_factor=0.5"]
@@ -189,9 +189,9 @@ def test_gbp_divergence_stops_the_run_and_keeps_what_was_simulated(monkeypatch):
     monkeypatch.setattr(simmod.Simulator, "solve_timestep", failing)
     with pytest.warns(RobotStateWarning, match="not finite"):
         m = run_scenario(sc, None, progress=False, plots=False)
-    assert m["outcome"] == "diverged" and "t = 0.7" in m["error"]
-    assert m["steps"] == 7  # the seven finished timesteps are kept
-    assert m["flags"]["non_finite"] == 1
+    assert m.outcome == "diverged" and "t = 0.7" in m.error
+    assert m.steps == 7  # the seven finished timesteps are kept
+    assert m.flags["non_finite"] == 1
 
 
 def test_wall_crossings_counts_a_jump_through_a_wall():
@@ -238,10 +238,10 @@ def _check_physical(name, overrides, steps, seed, planner=None, factor=2.0):
     sc = load_scenario(name).replace(seed=seed, **overrides)
     m = run_scenario(sc, None, steps=steps, progress=False, plots=False, planner=planner)
     v = sc.robots.v_target
-    assert m["outcome"] == "completed"
-    assert m["robots_flagged"] == 0, m["guard"]["events"]
-    assert m["max_speed"] <= factor * v, (m["max_speed"], v)
-    assert m["wall_crossings"] == 0, m["wall_crossing_events"]
+    assert m.outcome == "completed"
+    assert m.robots_flagged == 0, m.guard["events"]
+    assert m.max_speed <= factor * v, (m.max_speed, v)
+    assert m.wall_crossings == 0, m.wall_crossing_events
     return m
 
 

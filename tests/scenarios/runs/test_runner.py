@@ -80,10 +80,10 @@ def test_path_tracking_reduces_path_deviation():
     wt = run_scenario(base.replace(mode="wt"), progress=False)
     pt = run_scenario(base.replace(mode="pt"), progress=False)
     for m in (wt, pt):
-        assert m["robots_arrived"] == 1
-        assert m["inter_robot_collisions"] == 0 and m["environment_collisions"] == 0
-    assert pt["ppd_rmse"] < 0.8 * wt["ppd_rmse"]
-    assert pt["ppd_magics"] < wt["ppd_magics"]
+        assert m.robots_arrived == 1
+        assert m.inter_robot_collisions == 0 and m.environment_collisions == 0
+    assert pt.ppd_rmse < 0.8 * wt.ppd_rmse
+    assert pt.ppd_magics < wt.ppd_magics
 
 
 def test_spawns_wait_until_the_entry_is_free():
@@ -98,7 +98,7 @@ def test_spawns_wait_until_the_entry_is_free():
             d = np.linalg.norm(p[:, None] - p[None], axis=2)[np.triu_indices(len(p), 1)]
             assert d.min() > 2 * s.robots.radius
     assert len(rec.paths) + len(runner.pending) == 8
-    delays = [m["spawned_at"] - m["due"] for m in runner.meta.values()]
+    delays = [s.spawned_at - s.due for s in runner.spawns.spawned.values()]
     assert min(delays) >= -1e-9
     assert max(delays) > 0.05  # the rate outran the four entries: some robots waited
 
@@ -117,13 +117,13 @@ def test_runs_are_deterministic_per_seed():
 def test_local_mode_circle_swaps_without_collisions():
     s = load_scenario("circle").replace(robots__count=4, robots__circle_radius=8.0, duration=30.0)
     m = run_scenario(s, progress=False)
-    assert m["robots_arrived"] == 4
-    assert m["inter_robot_collisions"] == 0
+    assert m.robots_arrived == 4
+    assert m.inter_robot_collisions == 0
 
 
 @pytest.mark.slow
 def test_complex_collaborative_structured_planner_is_collision_free():
     s = load_scenario("complex").replace(robots__count=6, duration=60.0)
     m = run_scenario(s, progress=False)
-    assert m["environment_collisions"] == 0
-    assert m["inter_robot_collisions"] == 0
+    assert m.environment_collisions == 0
+    assert m.inter_robot_collisions == 0

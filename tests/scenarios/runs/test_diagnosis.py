@@ -15,7 +15,13 @@ import pytest
 
 from gbp_gtsam.scenarios.config.scenario import ScenarioWarning, load_scenario
 from gbp_gtsam.scenarios.planning.config import PlannerConfig
-from gbp_gtsam.scenarios.runs import REASONS, RunRecord, not_arrived_reasons, run_scenario
+from gbp_gtsam.scenarios.runs import (
+    REASONS,
+    RobotStatus,
+    RunRecord,
+    not_arrived_reasons,
+    run_scenario,
+)
 from gbp_gtsam.scenarios.simulation.guard import RobotStateWarning
 
 SCENARIO = """\
@@ -55,24 +61,24 @@ def _run(tmp_path: Path, starts, goals, duration: float, rate: float = 0.0,
         warnings.simplefilter("ignore", ScenarioWarning)  # robots due after the end
         sc = load_scenario(path)
     m = run_scenario(sc, None, progress=False, plots=False, planner=planner or None)
-    assert set(m["reasons"]) == {*REASONS, "queued", "not_due"}
-    counted = sum(m["reasons"][k] for k in REASONS)
-    assert counted == m["robots_not_arrived"]  # every robot that did not arrive has one
-    assert m["reasons"]["queued"] + m["reasons"]["not_due"] == m["robots_not_spawned"]
+    assert set(m.reasons) == {*REASONS, "queued", "not_due"}
+    counted = sum(m.reasons[k] for k in REASONS)
+    assert counted == m.robots_not_arrived  # every robot that did not arrive has one
+    assert m.reasons["queued"] + m.reasons["not_due"] == m.robots_not_spawned
     return m
 
 
 def test_a_robot_cut_off_by_the_duration_is_en_route_with_its_remaining_path(tmp_path):
     # robot 1 has 19 m to go at 2 m/s from rest: not in 6 s
     m = _run(tmp_path, [[0.0, 0.0], [0.0, 10.0]], [[5.0, 0.0], [19.0, 10.0]], 6.0)
-    ok, late = m["robot_status"]
-    assert ok["arrived"] and ok["reason"] is None and ok["remaining_m"] is None
-    assert late["reason"] == "en_route"
-    assert m["reasons"]["en_route"] == 1
-    x_end = 19.0 - late["remaining_m"]
+    ok, late = m.robot_status
+    assert ok.arrived and ok.reason is None and ok.remaining_m is None
+    assert late.reason == "en_route"
+    assert m.reasons["en_route"] == 1
+    x_end = 19.0 - late.remaining_m
     assert 8.0 < x_end < 12.0  # about 5.5 s at up to 2 m/s
-    assert late["remaining_s"] == pytest.approx(late["remaining_m"] / 2.0)
-    assert "1 did not (1 en route)" in m["summary"]
+    assert late.remaining_s == pytest.approx(late.remaining_m / 2.0)
+    assert "1 did not (1 en route)" in m.summary
 
 
 def test_robots_that_never_spawned_are_queued_or_not_yet_due(tmp_path):
@@ -80,10 +86,10 @@ def test_robots_that_never_spawned_are_queued_or_not_yet_due(tmp_path):
     # 2.5 m of the start (queued robot 1), robot 2 is due at 1 s, after the end
     start, goal = [[0.0, 0.0]] * 3, [[10.0, 0.0]] * 3
     m = _run(tmp_path, start, goal, 0.5, rate=2.0)
-    assert m["robots"] == 1 and m["robots_not_spawned"] == 2
-    assert (m["reasons"]["queued"], m["reasons"]["not_due"]) == (1, 1)
-    assert m["robot_status"][0]["reason"] == "en_route"
-    assert "2 never spawned (1 queued, 1 not yet due)" in m["summary"]
+    assert m.robots == 1 and m.robots_not_spawned == 2
+    assert (m.reasons["queued"], m.reasons["not_due"]) == (1, 1)
+    assert m.robot_status[0].reason == "en_route"
+    assert "2 never spawned (1 queued, 1 not yet due)" in m.summary
 
 
 def test_a_robot_whose_goal_is_taken_is_stuck_near_goal(tmp_path):
@@ -91,20 +97,20 @@ def test_a_robot_whose_goal_is_taken_is_stuck_near_goal(tmp_path):
     # come within its 1 m tolerance of the goal without overlapping d_safe = 2.2 m
     m = _run(tmp_path, [[-5.0, 0.0], [6.0, 0.5]], [[5.5, 0.0], [6.0, 0.0]], 15.0,
              despawn=False)
-    blocked, parked = m["robot_status"]
-    assert parked["arrived"]
-    assert blocked["reason"] == "stuck_near_goal" and m["reasons"]["stuck_near_goal"] == 1
-    assert blocked["remaining_m"] < 1.0 + 2 * 2.2 * 1.0
+    blocked, parked = m.robot_status
+    assert parked.arrived
+    assert blocked.reason == "stuck_near_goal" and m.reasons["stuck_near_goal"] == 1
+    assert blocked.remaining_m < 1.0 + 2 * 2.2 * 1.0
 
 
 def test_a_robot_held_far_from_its_goal_is_stalled(tmp_path):
     # a wall across the straight line, the goal 10 m behind it: it never gets closer
     m = _run(tmp_path, [[-5.0, 0.0]], [[12.0, 0.0]], 15.0,
              boxes="boxes = [[0.0, 2.0, -3.0, 3.0]]")
-    (r,) = m["robot_status"]
-    assert r["reason"] == "stalled" and m["reasons"]["stalled"] == 1
-    assert r["remaining_m"] > 10.0
-    assert "1 stalled" in m["summary"]
+    (r,) = m.robot_status
+    assert r.reason == "stalled" and m.reasons["stalled"] == 1
+    assert r.remaining_m > 10.0
+    assert "1 stalled" in m.summary
 
 
 def test_a_flagged_robot_gives_the_guards_reason(tmp_path):
@@ -112,9 +118,14 @@ def test_a_flagged_robot_gives_the_guards_reason(tmp_path):
     with pytest.warns(RobotStateWarning):
         m = _run(tmp_path, [[0.0, 0.0], [0.0, 10.0]], [[5.0, 0.0], [19.0, 10.0]], 6.0,
                  guard_speed_factor=0.5)
-    ok, late = m["robot_status"]
-    assert "diverged" in ok["flags"] and ok["reason"] is None
-    assert late["reason"] == "diverged" and m["reasons"]["diverged"] == 1
+    ok, late = m.robot_status
+    assert "diverged" in ok.flags and ok.reason is None
+    assert late.reason == "diverged" and m.reasons["diverged"] == 1
+
+
+def _not_arrived(flags, warnings) -> RobotStatus:
+    return RobotStatus(robot=0, rid=0, arrived=False, arrival_time=None, max_speed=None,
+                       flags=flags, warnings=warnings)
 
 
 def _record(tracks: np.ndarray, goals, paths) -> RunRecord:
@@ -151,7 +162,7 @@ def test_flags_and_warnings_come_first_in_their_order():
         ([], ["driven_backwards"], "driven_backwards"),
     ]
     for flags, warned, want in cases:
-        status = [{"arrived": False, "flags": [*flags, "not_arrived"], "warnings": warned}] * N
+        status = [_not_arrived([*flags, "not_arrived"], warned)] * N
         got = not_arrived_reasons(rec, status, cfg)
         assert [g["reason"] for g in got] == [want] * N, (flags, warned)
         assert all(g["remaining_m"] == pytest.approx(20.0) for g in got)
@@ -159,7 +170,7 @@ def test_flags_and_warnings_come_first_in_their_order():
     # near the goal instead: 3 m from it (within tolerance 1 + 2 · 2.2 · 1 m)
     near = tracks.copy()
     near[:, :, 0] = 17.0
-    status = [{"arrived": False, "flags": ["not_arrived"], "warnings": []}] * N
+    status = [_not_arrived(["not_arrived"], [])] * N
     got = not_arrived_reasons(_record(near, goals, paths), status, cfg)
     assert [g["reason"] for g in got] == ["stuck_near_goal"] * N
     # moving at 1 m/s toward the goal: en route; present for under 10 s: en route too
