@@ -95,10 +95,10 @@ def measure(scenario, steps: int, planner: dict) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RobotStateWarning)
         t0 = time.process_time()
-        plain = run_scenario(scenario, None, steps=steps, progress=False, plots=False,
+        plain = run_scenario(scenario, None, steps=steps, progress=False,
                              planner=planner)
         cpu = time.process_time() - t0
-        gap = run_scenario(scenario, None, steps=steps, progress=False, plots=False,
+        gap = run_scenario(scenario, None, steps=steps, progress=False,
                            record_gap=True, planner=planner)
     gp = np.asarray(gap.gaps or [np.nan])
     gv = np.asarray(gap.gaps_velocity or [np.nan])

@@ -146,7 +146,6 @@ def metrics_fingerprint(name, overrides, steps, preset, options) -> str:
             out,
             steps=steps,
             progress=False,
-            plots=False,
             solver=opts.pop("solver", None),
             record_gap=opts.pop("record_gap", None),
             simulator=opts.pop("simulator", None),

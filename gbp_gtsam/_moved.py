@@ -51,6 +51,14 @@ MOVED: dict[str, str] = {
     "gbp_gtsam.scenarios.frozen": "gbp_gtsam.scenarios.studies.frozen",
 }
 
+#: (old module path, name) -> the module the name is read from instead of the old path's
+#: new module (a name whose behaviour now comes from a composer above the new module)
+MOVED_NAMES: dict[tuple[str, str], str] = {
+    # the run with its plots and viewer: the runs stage no longer draws them
+    ("gbp_gtsam.scenarios.run", "run_scenario"): "gbp_gtsam.app",
+    ("gbp_gtsam.scenarios.flow", "write_flow"): "gbp_gtsam.app",
+}
+
 
 class _MovedModule(types.ModuleType):
     """The stand-in at an old path: every attribute read is the new module's, with a warning."""
@@ -62,7 +70,7 @@ class _MovedModule(types.ModuleType):
     def __getattr__(self, name: str) -> Any:
         if name.startswith("__"):
             raise AttributeError(name)
-        new = self.__dict__["_new"]
+        new = MOVED_NAMES.get((self.__name__, name), self.__dict__["_new"])
         warnings.warn(
             f"{self.__name__} moved to {new} (the old path works until gbp_gtsam 0.3)",
             DeprecationWarning,

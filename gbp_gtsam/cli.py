@@ -391,7 +391,8 @@ def _run(args: argparse.Namespace, scenario: Any) -> int:
     exit code says how it went."""
     from pathlib import Path
 
-    from gbp_gtsam.scenarios.runs import OutputError, prepare_output, run_scenario
+    from gbp_gtsam.app import run_scenario
+    from gbp_gtsam.scenarios.runs import OutputError, prepare_output
     from gbp_gtsam.scenarios.world import NoPathFound, ThinWallError
 
     if args.runtime != "in-process":  # robots as nodes (docs/runtime.md)

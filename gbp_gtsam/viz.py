@@ -324,3 +324,47 @@ def _gif_palette(background, colours: np.ndarray):
     pal = Image.new("P", (1, 1))
     pal.putpalette(bg + extra[: 128 * 3])
     return pal
+
+
+def plot_flow(flow, path: str | Path, title: str = "") -> None:
+    """PNG of a run's in- and outflow per bin against the requested rate, its steady window,
+    and the spawn queue and the robots in the run over time (``flow``: a
+    :class:`~gbp_gtsam.scenarios.runs.flow.Flow`; ``flow.png`` of a results folder)."""
+    import math
+
+    s = flow.series()
+    mid = (s["t0"] + s["t1"]) / 2
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    a1.step(mid, s["in_per_s"], where="mid", label="in (spawned)")
+    a1.step(mid, s["out_per_s"], where="mid", label="out (arrived)")
+    if flow.rate > 0:
+        a1.axhline(flow.rate, color="k", lw=0.8, ls="--", label=f"requested {flow.rate:g}/s")
+    t_a, t_b = flow.window()
+    if math.isfinite(t_a):
+        lag = flow.lag()
+        a1.axvspan(t_a, t_b, color="0.9", zorder=0, label="steady window (in)")
+        a1.axvspan(t_a + lag, min(t_b + lag, flow.end), color="0.8", alpha=0.5, zorder=0,
+                   label=f"shifted by the lag {lag:.1f} s (out)")
+    a1.set_ylabel(f"robots/s ({flow.bin:g} s bins)")
+    a1.legend(fontsize=8, loc="upper right")
+    a1.grid(alpha=0.3)
+    a2.plot(flow.queue_times, flow.queue, lw=1, label="waiting to spawn")
+    a2.step(s["t1"], s["present"], where="post", lw=1, label="in the run")
+    a2.set_xlabel("t [s]")
+    a2.set_ylabel("robots")
+    a2.legend(fontsize=8, loc="upper right")
+    a2.grid(alpha=0.3)
+    sm = flow.summary()
+    fig.suptitle(
+        (title + ": " if title else "")
+        + f"in {_rate_text(sm['in_rate'])}/s, out {_rate_text(sm['out_rate'])}/s (steady window); "
+        f"{sm['spawned']}/{sm['robots']} spawned, {sm['arrived']} arrived",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _rate_text(x: float | None) -> str:
+    return "–" if x is None else f"{x:.2f}"

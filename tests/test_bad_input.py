@@ -169,8 +169,8 @@ def test_library_runs_let_the_interrupt_through(tmp_path, monkeypatch):
     monkeypatch.setattr(Simulator, "step", interrupted)
     sc = load_scenario(_near(tmp_path))
     with pytest.raises(KeyboardInterrupt):
-        run_scenario(sc, None, progress=False, plots=False)
-    m = run_scenario(sc, None, progress=False, plots=False, keep_interrupted=True)
+        run_scenario(sc, None, progress=False)
+    m = run_scenario(sc, None, progress=False, keep_interrupted=True)
     assert m.outcome == "interrupted" and m.steps == 0
 
 
@@ -354,8 +354,7 @@ def test_a_robot_driven_backwards_along_its_path_is_reported():
 
 @pytest.mark.slow
 def test_real_head_on_pair_and_straight_path_through_a_wall():
-    m = run_scenario(load_scenario("circle").replace(robots__count=2), None, progress=False,
-                     plots=False)
+    m = run_scenario(load_scenario("circle").replace(robots__count=2), None, progress=False)
     assert m.robots_deadlocked == 2 and m.robots_arrived == 0
     assert [s.reason for s in m.robot_status] == ["deadlocked"] * 2
     assert m.reasons["deadlocked"] == 2 and "2 deadlocked" in m.summary
@@ -365,10 +364,10 @@ def test_real_head_on_pair_and_straight_path_through_a_wall():
     sc = load_scenario("junction_solo").replace(mode="pt", planner="straight", seed=1,
                                                 duration=20.0)
     before = sc.replace(robots__layout="dead-ends", robots__two_way=False, robots__arrive_tol=1.0)
-    m = run_scenario(before, None, progress=False, plots=False)
+    m = run_scenario(before, None, progress=False)
     assert m.robots_driven_backwards == 1 and "driven backwards" in m.summary
     assert m.robot_status[0].reason == "driven_backwards"
-    m = run_scenario(sc, None, progress=False, plots=False)
+    m = run_scenario(sc, None, progress=False)
     assert m.robot_status[0].reason == "stalled" and "1 stalled" in m.summary
 
 
@@ -394,9 +393,9 @@ def test_a_wall_thinner_than_the_map_resolution_is_refused(tmp_path, capsys):
 
 def test_steps_is_a_cap_not_a_duration(tmp_path):
     sc = load_scenario(_near(tmp_path, duration=1.0, goal_x=19.0))
-    m = run_scenario(sc, None, steps=100, progress=False, plots=False)
+    m = run_scenario(sc, None, steps=100, progress=False)
     assert m.steps == 10 and m.simulated_s == 1.0  # the duration still ends it
-    m = run_scenario(sc, None, steps=4, progress=False, plots=False)
+    m = run_scenario(sc, None, steps=4, progress=False)
     assert m.steps == 4
 
 

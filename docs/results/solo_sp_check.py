@@ -16,7 +16,7 @@ for mode in ("wt", "pt"):
     vals = []
     for seed in (0, 31, 227, 252, 805):
         sc = load_scenario("complex_solo").replace(mode=mode, planner="sp", seed=seed)
-        m = run_scenario(sc, None, progress=False, plots=False)
+        m = run_scenario(sc, None, progress=False)
         vals.append(m.ppd_magics)
     mean = round(float(np.mean(vals)), 3)
     print(mode, "solo SP PPD (magics) per seed", np.round(vals, 3), "mean", mean)

@@ -1,6 +1,6 @@
 """Scenario runs on the networked runtime: ``gbp-gtsam run SCENARIO --runtime zenoh``.
 
-The run is the in-process one (:func:`gbp_gtsam.scenarios.runs.runner.run_scenario`: spawns,
+The run is the in-process one (:func:`gbp_gtsam.app.run_scenario`: spawns,
 metrics, trajectories, plots, viewer) with its Simulator replaced by a
 :class:`~gbp_gtsam.runtime.network.NetworkedSimulator` (or, ``runtime="per-robot"``,
 the in-memory :class:`~gbp_gtsam.runtime.local.PerRobotSimulator`). The results folder
@@ -44,11 +44,11 @@ def run_scenario_on(
     options: RuntimeOptions | None = None,
     **kwargs: Any,
 ) -> RunReport:
-    """:func:`~gbp_gtsam.scenarios.runs.runner.run_scenario` with the robots on ``runtime``
-    ("zenoh" or "per-robot"); returns its report. ``kwargs``: run_scenario's."""
+    """:func:`gbp_gtsam.app.run_scenario` (the run with its pictures) with the robots on
+    ``runtime`` ("zenoh" or "per-robot"); returns its report. ``kwargs``: that function's."""
+    from gbp_gtsam import app
     from gbp_gtsam.runtime.local import PerRobotSimulator
     from gbp_gtsam.runtime.network import NetworkedSimulator
-    from gbp_gtsam.scenarios.runs import runner as run_module
 
     if runtime not in RUNTIMES[1:]:
         raise ValueError(f"runtime must be one of {', '.join(RUNTIMES[1:])}, got {runtime!r}")
@@ -67,7 +67,7 @@ def run_scenario_on(
 
     t0 = time.perf_counter()
     try:  # the simulator adds its outcome and runtime block (World.result_metrics)
-        report = run_module.run_scenario(scenario, out, simulator=factory, **kwargs)
+        report = app.run_scenario(scenario, out, simulator=factory, **kwargs)
         timing = _report(runtime, made, time.perf_counter() - t0)
     finally:
         for sim in made:

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gbp_gtsam.scenarios.runs.report import report_view
+from gbp_gtsam.scenarios.runs.results import read_results
 from gbp_gtsam.viewer.encoding import decode, encode
 
 if TYPE_CHECKING:
@@ -363,54 +364,15 @@ def _world_of(metrics: Mapping[str, Any]) -> Map | None:
 
 
 def record_from_folder(folder: str | Path) -> tuple[RunRecord, dict[str, Any]]:
-    """A :class:`RunRecord` (no horizons, no links) and ``metrics.json`` of a results folder.
-
-    Reads ``trajectories.csv``, ``paths.json`` and ``metrics.json`` (what every run writes).
+    """A :class:`RunRecord` (no horizons, no links) and ``metrics.json`` of a results folder
+    (:func:`gbp_gtsam.scenarios.runs.results.read_results`, where the folder's format is).
 
     Raises:
         FileNotFoundError: naming the missing file.
         ValueError: a malformed file, naming it.
     """
-    from gbp_gtsam.scenarios.runs.record import RunRecord
-
-    folder = Path(folder)
-    need = [folder / n for n in ("trajectories.csv", "paths.json", "metrics.json")]
-    for p in need:
-        if not p.is_file():
-            raise FileNotFoundError(f"{p}: missing (is {folder} a gbp-gtsam results folder?)")
-    try:
-        metrics = json.loads(need[2].read_text())
-        paths = json.loads(need[1].read_text())
-        rows = np.loadtxt(need[0], delimiter=",", skiprows=1, ndmin=2)
-    except (ValueError, OSError) as exc:
-        raise ValueError(f"{folder}: cannot read the run's files: {exc}") from exc
-    if rows.size and rows.shape[1] != 6:
-        raise ValueError(f"{need[0]}: expected columns t,robot,x,y,vx,vy, got {rows.shape[1]}")
-    rows = rows.reshape(-1, 6)
-    N = max(len(paths), int(rows[:, 1].max()) + 1 if len(rows) else 0)
-    times = np.unique(np.round(rows[:, 0], 9)) if len(rows) else np.zeros(0)
-    pos = np.full((len(times), N, 2), np.nan)
-    vel = np.full((len(times), N, 2), np.nan)
-    if len(rows):
-        ti = np.searchsorted(times, np.round(rows[:, 0], 9))
-        ri = rows[:, 1].astype(int)
-        pos[ti, ri] = rows[:, 2:4]
-        vel[ti, ri] = rows[:, 4:6]
-    cfg = metrics.get("config") or metrics.get("scenario_config") or {}
-    radius = float((cfg.get("robots") or {}).get("radius", 1.0))
-    by = {int(p["robot"]): p for p in paths}
-    empty = np.zeros((0, 2))
-    rec = RunRecord(
-        times=times,
-        positions=pos,
-        velocities=vel,
-        radii=np.full(N, radius),
-        paths=[np.asarray(by[j]["path"], float) if j in by else empty for j in range(N)],
-        starts=np.array([by[j]["start"] if j in by else [np.nan] * 2 for j in range(N)]),
-        goals=np.array([by[j]["goal"] if j in by else [np.nan] * 2 for j in range(N)]),
-        spawn_times=np.array([by[j]["spawned_at"] if j in by else np.nan for j in range(N)]),
-    )
-    return rec, metrics
+    results = read_results(folder)
+    return results.record, results.metrics
 
 
 def run_meta(metrics: Mapping[str, Any]) -> dict[str, Any]:

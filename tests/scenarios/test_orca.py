@@ -10,8 +10,9 @@ import pytest
 
 pytest.importorskip("pyrvo")
 
+from gbp_gtsam import app  # noqa: E402
 from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario  # noqa: E402
-from gbp_gtsam.scenarios.runs import ScenarioRunner, run_scenario  # noqa: E402
+from gbp_gtsam.scenarios.runs import ScenarioRunner  # noqa: E402
 from gbp_gtsam.scenarios.runs.metrics import compute_run_metrics, path_deviations  # noqa: E402
 from gbp_gtsam.scenarios.simulation.orca import OrcaConfig, map_obstacles, orca_config  # noqa: E402
 from gbp_gtsam.scenarios.world import Map  # noqa: E402
@@ -88,7 +89,7 @@ def test_same_seed_same_trajectory_other_seed_other():
 
 def test_run_writes_the_same_outputs_with_orca_config_and_jerk(tmp_path):
     s = load_scenario("junction_solo").replace(mode="orca")
-    m = run_scenario(s, tmp_path, progress=False, gif=False)
+    m = app.run_scenario(s, tmp_path, progress=False, gif=False)  # with its pictures
     for f in ("metrics.json", "trajectories.csv", "paths.json", "trajectories.png", "view.html"):
         assert (tmp_path / f).is_file(), f
     saved = json.loads((tmp_path / "metrics.json").read_text())

@@ -99,7 +99,7 @@ def test_build_world_uses_the_given_simulator_factory_and_refuses_it_for_orca():
 
     config, field, world = build_world(sc, factory)
     assert isinstance(world, Counting) and field is None
-    m = run_scenario(sc, None, progress=False, plots=False, simulator=factory)
+    m = run_scenario(sc, None, progress=False, simulator=factory)
     assert made == list(range(m.steps)) and m.steps == 10
     made.clear()
     ours = ScenarioRunner(sc, simulator=factory).run()
@@ -121,7 +121,7 @@ def test_a_worlds_result_metrics_are_in_the_one_write_of_the_results(tmp_path):
                     "runtime": {"flagged": True, "flags": ["worker_restarted"]}}
 
     sc = load_scenario("circle").replace(robots__count=3, duration=1.0)
-    m = run_scenario(sc, tmp_path, progress=False, plots=False, gif=False,
+    m = run_scenario(sc, tmp_path, progress=False,
                      simulator=lambda config, field=None, bounds=None: Reporting(
                          config, field, bounds=bounds))
     written = json.loads((tmp_path / "metrics.json").read_text())
@@ -131,5 +131,5 @@ def test_a_worlds_result_metrics_are_in_the_one_write_of_the_results(tmp_path):
     assert written["runtime"]["flags"] == ["worker_restarted"]
     assert written["summary"].endswith("FLAGGED by the runtime: worker_restarted")
     assert marker["summary"] == written["summary"]
-    plain = run_scenario(sc, None, progress=False, plots=False)
+    plain = run_scenario(sc, None, progress=False)
     assert plain.outcome == "completed" and plain.runtime is None

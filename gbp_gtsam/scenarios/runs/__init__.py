@@ -22,16 +22,20 @@ from gbp_gtsam.scenarios.runs.diagnosis import (
     robot_status,
     stall_warnings,
 )
-from gbp_gtsam.scenarios.runs.flow import Flow, flow_of, write_flow
+from gbp_gtsam.scenarios.runs.flow import Flow, flow_of, write_flow_table
 from gbp_gtsam.scenarios.runs.progress import progress_bar
 from gbp_gtsam.scenarios.runs.record import RunRecord
 from gbp_gtsam.scenarios.runs.report import UNITS, RunReport, report_view, run_summary
 from gbp_gtsam.scenarios.runs.results import (
     MARKER,
     RESULT_FILES,
+    ArtifactWriter,
+    FinishedRun,
     OutputError,
+    RunResults,
     atomic_text,
     prepare_output,
+    read_results,
     write_results,
 )
 from gbp_gtsam.scenarios.runs.runner import (
@@ -49,12 +53,15 @@ __all__ = [
     "REASONS",
     "RESULT_FILES",
     "UNITS",
+    "ArtifactWriter",
+    "FinishedRun",
     "Flow",
     "OutputError",
     "PendingSpawn",
     "RobotStatus",
     "RunReport",
     "RunRecord",
+    "RunResults",
     "ScenarioRunner",
     "SimulatorFactory",
     "SpawnLog",
@@ -66,12 +73,13 @@ __all__ = [
     "planner_config",
     "prepare_output",
     "progress_bar",
+    "read_results",
     "report_view",
     "robot_status",
     "run_scenario",
     "run_summary",
     "stall_warnings",
     "with_planner",
-    "write_flow",
+    "write_flow_table",
     "write_results",
 ]

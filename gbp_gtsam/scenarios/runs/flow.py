@@ -230,55 +230,17 @@ def flow_from_spawns(
     )
 
 
-def write_flow(out: Path, flow: Flow, plot: bool = True, title: str = "") -> dict[str, Path]:
-    """``flow.csv`` (per bin, see :meth:`Flow.series`) and ``flow.png`` into ``out``."""
+def write_flow_table(out: Path, flow: Flow) -> Path:
+    """``flow.csv`` (per bin, see :meth:`Flow.series`) into ``out``; returns its path. (Its
+    plot, ``flow.png``, is :func:`gbp_gtsam.viz.plot_flow`.)"""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     s = flow.series()
     cols = list(s)
     table = np.column_stack([s[c] for c in cols])
-    paths = {"flow_csv": out / "flow.csv"}
+    path = out / "flow.csv"
     np.savetxt(
-        paths["flow_csv"], table, delimiter=",", header=",".join(cols), comments="",
+        path, table, delimiter=",", header=",".join(cols), comments="",
         fmt=["%.3f", "%.3f", "%d", "%d", "%.4f", "%.4f", "%d", "%.3f", "%.0f"],
     )
-    if plot:
-        from gbp_gtsam.viz import plt  # Agg
-
-        mid = (s["t0"] + s["t1"]) / 2
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
-        a1.step(mid, s["in_per_s"], where="mid", label="in (spawned)")
-        a1.step(mid, s["out_per_s"], where="mid", label="out (arrived)")
-        if flow.rate > 0:
-            a1.axhline(flow.rate, color="k", lw=0.8, ls="--", label=f"requested {flow.rate:g}/s")
-        t_a, t_b = flow.window()
-        if math.isfinite(t_a):
-            lag = flow.lag()
-            a1.axvspan(t_a, t_b, color="0.9", zorder=0, label="steady window (in)")
-            a1.axvspan(t_a + lag, min(t_b + lag, flow.end), color="0.8", alpha=0.5, zorder=0,
-                       label=f"shifted by the lag {lag:.1f} s (out)")
-        a1.set_ylabel(f"robots/s ({flow.bin:g} s bins)")
-        a1.legend(fontsize=8, loc="upper right")
-        a1.grid(alpha=0.3)
-        a2.plot(flow.queue_times, flow.queue, lw=1, label="waiting to spawn")
-        a2.step(s["t1"], s["present"], where="post", lw=1, label="in the run")
-        a2.set_xlabel("t [s]")
-        a2.set_ylabel("robots")
-        a2.legend(fontsize=8, loc="upper right")
-        a2.grid(alpha=0.3)
-        sm = flow.summary()
-        fig.suptitle(
-            (title + ": " if title else "")
-            + f"in {_fmt(sm['in_rate'])}/s, out {_fmt(sm['out_rate'])}/s (steady window); "
-            f"{sm['spawned']}/{sm['robots']} spawned, {sm['arrived']} arrived",
-            fontsize=9,
-        )
-        fig.tight_layout()
-        paths["flow_png"] = out / "flow.png"
-        fig.savefig(paths["flow_png"], dpi=100)
-        plt.close(fig)
-    return paths
-
-
-def _fmt(x: float | None) -> str:
-    return "–" if x is None else f"{x:.2f}"
+    return path

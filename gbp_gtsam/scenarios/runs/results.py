@@ -12,6 +12,13 @@ A run writes into its folder ``out``:
 * ``run_complete.json`` (:data:`MARKER`): written last, once every other file is in place
   (its absence means the folder is not one complete set of results).
 
+This module writes and reads the data files (``metrics.json``, ``trajectories.csv``,
+``paths.json``, ``flow.csv``) and the marker; the pictures (PNG, GIF, viewer page) are
+drawn by *artifact writers* the caller passes in (:data:`ArtifactWriter`; the
+application's composer :mod:`gbp_gtsam.app` passes the plots and the viewer), so that the
+runs stage imports neither :mod:`gbp_gtsam.viz` nor :mod:`gbp_gtsam.viewer`.
+:func:`read_results` reads a folder back (e.g. in a notebook).
+
 The folder is checked for writability before anything runs (:func:`prepare_output`).
 Files are written into a staging folder inside ``out`` and renamed into place; result
 files of an earlier run that this run does not rewrite (e.g. ``run.gif`` of a ``--no-gif``
@@ -25,15 +32,17 @@ import os
 import shutil
 import tempfile
 import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from gbp_gtsam.scenarios.config.scenario import Scenario
-from gbp_gtsam.scenarios.runs.flow import Flow, write_flow
-from gbp_gtsam.scenarios.runs.progress import progress_bar
+from gbp_gtsam.scenarios.runs.flow import Flow, write_flow_table
 from gbp_gtsam.scenarios.runs.record import RunRecord
-from gbp_gtsam.scenarios.runs.report import RunReport, jsonable, round9, run_title
+from gbp_gtsam.scenarios.runs.report import RunReport, round9
 
 
 class OutputError(OSError):
@@ -56,6 +65,42 @@ RESULT_FILES = (
 #: Written last, once every result file is in place: the folder holds one complete run.
 MARKER = "run_complete.json"
 _STAGE_PREFIX = ".partial-"
+
+
+@dataclass(frozen=True)
+class FinishedRun:
+    """What the artifact writers draw from: the scenario as run, its record, its report and
+    its flow (None if not measured)."""
+
+    scenario: Scenario
+    record: RunRecord
+    report: RunReport
+    flow: Flow | None = None
+
+
+#: ``writer(folder, run)`` writes its files (e.g. ``trajectories.png``) into ``folder``; its
+#: names must be in :data:`RESULT_FILES` (stale ones are removed by a rerun)
+ArtifactWriter = Callable[[Path, FinishedRun], None]
+
+
+@dataclass(frozen=True)
+class RunResults:
+    """A results folder read back (:func:`read_results`).
+
+    Attributes:
+        record: the trajectories, paths, starts, goals and spawn times (no horizons, links
+            or gaps: a folder does not keep them); ``radii`` from the config's radius.
+        metrics: ``metrics.json`` as parsed (whatever version wrote it).
+        report: the same as a :class:`RunReport` (fields an older file lacks are None).
+        complete: whether the folder holds one complete set of results (:data:`MARKER`).
+        marker: the marker's contents (None if absent).
+    """
+
+    record: RunRecord
+    metrics: dict[str, Any]
+    report: RunReport
+    complete: bool
+    marker: dict[str, Any] | None
 
 def prepare_output(out: str | Path) -> Path:
     """Create the results folder ``out`` if needed and check it is writable (before a run).
@@ -91,13 +136,12 @@ def write_results(
     scenario: Scenario,
     rec: RunRecord,
     report: RunReport,
-    plots: bool,
-    gif: bool,
-    progress: bool = False,
+    *,
     flow: Flow | None = None,
+    artifacts: Sequence[ArtifactWriter] = (),
 ) -> list[str]:
-    """``metrics.json``, ``trajectories.csv``, ``paths.json``, PNG, GIF and viewer into ``out``
-    (and ``flow.csv``/``flow.png`` of ``flow``, if given).
+    """``metrics.json``, ``trajectories.csv``, ``paths.json`` (and ``flow.csv`` of ``flow``,
+    if given) into ``out``, then what every writer of ``artifacts`` writes.
 
     Everything is written into a staging folder inside ``out`` first, then renamed into
     place; result files of an earlier run that are not rewritten are removed; the marker
@@ -107,9 +151,12 @@ def write_results(
     (out / MARKER).unlink(missing_ok=True)  # from here on the folder is not complete
     stage = Path(tempfile.mkdtemp(dir=out, prefix=_STAGE_PREFIX))
     try:
-        _write_files(stage, scenario, rec, report, plots, gif, progress)
+        _write_data(stage, rec, report)
         if flow is not None:
-            write_flow(stage, flow, plot=plots, title=scenario.name)
+            write_flow_table(stage, flow)
+        run = FinishedRun(scenario, rec, report, flow)
+        for write in artifacts:
+            write(stage, run)
         written = sorted(p.name for p in stage.iterdir() if p.is_file())
         for name in RESULT_FILES:
             if name not in written:
@@ -141,15 +188,8 @@ def atomic_text(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def _write_files(
-    out: Path,
-    scenario: Scenario,
-    rec: RunRecord,
-    report: RunReport,
-    plots: bool,
-    gif: bool,
-    progress: bool,
-) -> None:
+def _write_data(out: Path, rec: RunRecord, report: RunReport) -> None:
+    """``metrics.json``, ``trajectories.csv`` and ``paths.json`` into ``out``."""
     (out / "metrics.json").write_text(report.to_json())
     rows = []
     for j in range(rec.positions.shape[1]):
@@ -178,25 +218,57 @@ def _write_files(
         for j in range(len(rec.paths))
     ]
     (out / "paths.json").write_text(json.dumps(paths, indent=1))
-    if plots:
-        from gbp_gtsam import viz
 
-        viz.plot_run(
-            scenario.map,
-            rec,
-            out / "trajectories.png",
-            title=run_title(report),
-            status=[x.to_dict() for x in report.robot_status],
-        )
-        if gif and rec.horizons:
-            viz.animate_run(
-                scenario.map,
-                rec,
-                out / "run.gif",
-                radius=scenario.robots.radius,
-                title=f"{scenario.name}: {scenario.mode.upper()}, {scenario.planner}",
-                progress=progress_bar(progress, "run.gif "),
-            )
-        from gbp_gtsam.viewer import write_run_view
 
-        write_run_view(out, scenario, rec, jsonable(report.to_dict()))
+def read_results(folder: str | Path) -> RunResults:
+    """A results folder read back: its record (from ``trajectories.csv`` and ``paths.json``),
+    its ``metrics.json`` (as parsed and as a :class:`RunReport`) and its marker.
+
+    Raises:
+        FileNotFoundError: naming the missing file.
+        ValueError: a malformed file, naming it.
+    """
+    folder = Path(folder)
+    need = [folder / n for n in ("trajectories.csv", "paths.json", "metrics.json")]
+    for p in need:
+        if not p.is_file():
+            raise FileNotFoundError(f"{p}: missing (is {folder} a gbp-gtsam results folder?)")
+    try:
+        metrics = json.loads(need[2].read_text())
+        paths = json.loads(need[1].read_text())
+        rows = np.loadtxt(need[0], delimiter=",", skiprows=1, ndmin=2)
+    except (ValueError, OSError) as exc:
+        raise ValueError(f"{folder}: cannot read the run's files: {exc}") from exc
+    if rows.size and rows.shape[1] != 6:
+        raise ValueError(f"{need[0]}: expected columns t,robot,x,y,vx,vy, got {rows.shape[1]}")
+    cfg = metrics.get("config") or metrics.get("scenario_config") or {}
+    radius = float((cfg.get("robots") or {}).get("radius", 1.0))
+    rec = _record_from_rows(rows.reshape(-1, 6), paths, radius)
+    marker_path = folder / MARKER
+    marker = json.loads(marker_path.read_text()) if marker_path.is_file() else None
+    return RunResults(rec, metrics, RunReport.from_json(metrics), marker is not None, marker)
+
+
+def _record_from_rows(rows: np.ndarray, paths: list[dict[str, Any]], radius: float) -> RunRecord:
+    """The record of ``trajectories.csv``'s rows and ``paths.json``'s entries."""
+    N = max(len(paths), int(rows[:, 1].max()) + 1 if len(rows) else 0)
+    times = np.unique(np.round(rows[:, 0], 9)) if len(rows) else np.zeros(0)
+    pos = np.full((len(times), N, 2), np.nan)
+    vel = np.full((len(times), N, 2), np.nan)
+    if len(rows):
+        ti = np.searchsorted(times, np.round(rows[:, 0], 9))
+        ri = rows[:, 1].astype(int)
+        pos[ti, ri] = rows[:, 2:4]
+        vel[ti, ri] = rows[:, 4:6]
+    by = {int(p["robot"]): p for p in paths}
+    empty = np.zeros((0, 2))
+    return RunRecord(
+        times=times,
+        positions=pos,
+        velocities=vel,
+        radii=np.full(N, radius),
+        paths=[np.asarray(by[j]["path"], float) if j in by else empty for j in range(N)],
+        starts=np.array([by[j]["start"] if j in by else [np.nan] * 2 for j in range(N)]),
+        goals=np.array([by[j]["goal"] if j in by else [np.nan] * 2 for j in range(N)]),
+        spawn_times=np.array([by[j]["spawned_at"] if j in by else np.nan for j in range(N)]),
+    )

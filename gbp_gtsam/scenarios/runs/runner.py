@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +32,7 @@ from gbp_gtsam.scenarios.runs.flow import flow_of
 from gbp_gtsam.scenarios.runs.progress import progress_bar
 from gbp_gtsam.scenarios.runs.record import RunRecord, record_of
 from gbp_gtsam.scenarios.runs.report import RunReport, run_report
-from gbp_gtsam.scenarios.runs.results import prepare_output, write_results
+from gbp_gtsam.scenarios.runs.results import ArtifactWriter, prepare_output, write_results
 from gbp_gtsam.scenarios.runs.spawning import PendingSpawn, SpawnLog, spawn_pass, spawn_schedule
 from gbp_gtsam.scenarios.simulation.guard import RunDivergedError
 from gbp_gtsam.scenarios.simulation.simulator import Simulator
@@ -249,11 +249,10 @@ def run_scenario(
     steps: int | None = None,
     record_gap: bool | None = None,
     progress: bool = True,
-    plots: bool = True,
-    gif: bool = True,
     planner: dict[str, Any] | None = None,
     keep_interrupted: bool = False,
     simulator: SimulatorFactory | None = None,
+    artifacts: Sequence[ArtifactWriter] = (),
 ) -> RunReport:
     """Run ``scenario``; write results into ``out`` (if given); return its report.
 
@@ -264,7 +263,9 @@ def run_scenario(
     (:class:`OutputError`). ``keep_interrupted`` (the CLI): a Ctrl-C during the run stops it
     and the results so far are written with ``outcome = "interrupted"``; otherwise the
     ``KeyboardInterrupt`` propagates. ``simulator``: what the robots run on (see
-    :func:`build_world`).
+    :func:`build_world`). ``artifacts``: writers of the pictures in ``out`` beside the data
+    (:func:`~gbp_gtsam.scenarios.runs.results.write_results`; :func:`gbp_gtsam.app.run_scenario`
+    passes the plots and the viewer).
     """
     if out is not None:
         prepare_output(out)
@@ -276,8 +277,5 @@ def run_scenario(
     rec = runner.run(steps, progress_bar(progress, f"{scenario.name} "), keep_interrupted)
     report = run_report(runner, rec, time.perf_counter() - t0)
     if out is not None:
-        write_results(
-            Path(out), scenario, rec, report, plots=plots, gif=gif, progress=progress,
-            flow=flow_of(runner),
-        )
+        write_results(Path(out), scenario, rec, report, flow=flow_of(runner), artifacts=artifacts)
     return report

@@ -60,7 +60,6 @@ def run_case(case: Case) -> dict[str, Any]:
         steps=p.get("steps"),
         record_gap=bool(p.get("record_gap", False)),
         progress=False,
-        plots=False,
     )
     return case_result(report)
 

@@ -60,7 +60,7 @@ def _run(tmp_path: Path, starts, goals, duration: float, rate: float = 0.0,
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ScenarioWarning)  # robots due after the end
         sc = load_scenario(path)
-    m = run_scenario(sc, None, progress=False, plots=False, planner=planner or None)
+    m = run_scenario(sc, None, progress=False, planner=planner or None)
     assert set(m.reasons) == {*REASONS, "queued", "not_due"}
     counted = sum(m.reasons[k] for k in REASONS)
     assert counted == m.robots_not_arrived  # every robot that did not arrive has one

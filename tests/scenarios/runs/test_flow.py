@@ -10,7 +10,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gbp_gtsam.scenarios.runs.flow import Flow, write_flow
+from gbp_gtsam.app import write_flow
+from gbp_gtsam.scenarios.runs.flow import Flow
 
 
 def _flow(**kw) -> Flow:

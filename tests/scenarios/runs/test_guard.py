@@ -117,9 +117,9 @@ def test_the_obstacle_factor_counts_its_distance_from_the_robots_edge():
     robot's *centre* only woke once the robot touched the wall (3 environment collisions
     on seed 0's RRT* path, which keeps 2.07 m from the walls); from its edge, none."""
     sc = load_scenario("complex_solo").replace(mode="wt", seed=0, robots__two_way=False)
-    centre = run_scenario(sc, None, progress=False, plots=False,
+    centre = run_scenario(sc, None, progress=False,
                           planner={"obstacle_from": "centre"})
-    edge = run_scenario(sc, None, progress=False, plots=False)
+    edge = run_scenario(sc, None, progress=False)
     assert centre.environment_collisions > 0
     assert edge.environment_collisions == 0 and edge.robots_arrived == 1
 
@@ -158,7 +158,7 @@ def test_flagged_run_is_reported_in_metrics_and_the_cli_exit_code(tmp_path):
 
     sc = load_scenario("junction").replace(robots__count=4, duration=3.0)
     with pytest.warns(RobotStateWarning):
-        m = run_scenario(sc, None, progress=False, plots=False, planner={"guard_speed_factor": 0.5})
+        m = run_scenario(sc, None, progress=False, planner={"guard_speed_factor": 0.5})
     assert m.robots_flagged == 4 and m.flags["diverged"] == 4
     assert m.max_speed == max(s.max_speed for s in m.robot_status)
     assert all("diverged" in s.flags for s in m.robot_status)
@@ -188,7 +188,7 @@ def test_gbp_divergence_stops_the_run_and_keeps_what_was_simulated(monkeypatch):
 
     monkeypatch.setattr(simmod.Simulator, "solve_timestep", failing)
     with pytest.warns(RobotStateWarning, match="not finite"):
-        m = run_scenario(sc, None, progress=False, plots=False)
+        m = run_scenario(sc, None, progress=False)
     assert m.outcome == "diverged" and "t = 0.7" in m.error
     assert m.steps == 7  # the seven finished timesteps are kept
     assert m.flags["non_finite"] == 1
@@ -236,7 +236,7 @@ CHECKS = [
 
 def _check_physical(name, overrides, steps, seed, planner=None, factor=2.0):
     sc = load_scenario(name).replace(seed=seed, **overrides)
-    m = run_scenario(sc, None, steps=steps, progress=False, plots=False, planner=planner)
+    m = run_scenario(sc, None, steps=steps, progress=False, planner=planner)
     v = sc.robots.v_target
     assert m.outcome == "completed"
     assert m.robots_flagged == 0, m.guard["events"]
