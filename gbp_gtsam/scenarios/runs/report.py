@@ -127,7 +127,7 @@ class RunReport:
     wall_time_s: float = metric("s", "wall-clock time of the run", case=6, summary=10)
     versions: dict[str, str] = metric("text", "package versions")
     config: dict[str, Any] = metric(
-        "block", "the scenario as run, by section (units in docs/scenarios.md)")
+        "as in the scenario file", "the scenario as run, by section (docs/scenarios.md)")
     orca: dict[str, Any] | None = metric("block", "the ORCA baseline's settings (mode orca)",
                                          omit_none=True)
     inter_robot_collisions: int = metric("contacts", "rising-edge robot-robot contacts",
