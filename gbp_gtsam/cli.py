@@ -52,7 +52,7 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpF
     def _get_help_string(self, action: argparse.Action) -> str:
         if action.default in (None, False, [], argparse.SUPPRESS):
             return action.help or ""
-        return super()._get_help_string(action)
+        return super()._get_help_string(action) or ""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -276,7 +276,7 @@ def _list() -> int:
     return 0
 
 
-def _overrides(items: Sequence[str]) -> dict:
+def _overrides(items: Sequence[str]) -> dict[str, Any]:
     """``--set section.key=value`` items as :meth:`Scenario.replace` keywords.
 
     The key is checked here (unknown or renamed keys name the new name); the value by the
@@ -285,9 +285,10 @@ def _overrides(items: Sequence[str]) -> dict:
     import dataclasses
     import tomllib
 
-    from gbp_gtsam.scenarios.config.params import SECTIONS, ScenarioError, unknown_key
+    from gbp_gtsam.scenarios.config.errors import ScenarioError
+    from gbp_gtsam.scenarios.config.params import SECTIONS, unknown_key
 
-    out: dict = {}
+    out: dict[str, Any] = {}
     for item in items:
         key, sep, raw = item.partition("=")
         key = key.strip()
@@ -350,7 +351,7 @@ def _scenario_of(args: argparse.Namespace) -> Any:
     changes applied and validated (its warnings printed), or :data:`EXIT_BAD_INPUT`."""
     from gbp_gtsam.scenarios.config.scenario import ScenarioError, ScenarioWarning, load_scenario
 
-    changes: dict = {}
+    changes: dict[str, Any] = {}
     for key, target in (
         ("mode", "mode"),
         ("planner", "planner"),
@@ -391,7 +392,7 @@ def _run(args: argparse.Namespace, scenario: Any) -> int:
     exit code says how it went."""
     from pathlib import Path
 
-    from gbp_gtsam.app import run_scenario
+    from gbp_gtsam.app import run_scenario as run_in_process
     from gbp_gtsam.scenarios.runs import OutputError, prepare_output
     from gbp_gtsam.scenarios.world import NoPathFound, ThinWallError
 
@@ -399,6 +400,8 @@ def _run(args: argparse.Namespace, scenario: Any) -> int:
         from gbp_gtsam.runtime.scenario import runner_for
 
         run_scenario = runner_for(args)
+    else:
+        run_scenario = run_in_process
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     try:
         prepare_output(out)

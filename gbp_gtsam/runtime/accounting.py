@@ -13,7 +13,7 @@ from gbp_gtsam.runtime.options import RuntimeOptions
 
 
 def runtime_block(
-    opt: RuntimeOptions, stats: dict, expected_blocks: int, failure: BaseException | None
+    opt: RuntimeOptions, stats: dict[str, Any], expected_blocks: int, failure: BaseException | None
 ) -> dict[str, Any]:
     """``metrics.json``'s ``runtime`` block: the mode, the robot-to-robot block counts
     (totals and per robot), the round timeouts, and ``flags`` (``flagged``: the run's

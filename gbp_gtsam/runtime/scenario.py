@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -29,6 +29,9 @@ from gbp_gtsam.runtime.accounting import runtime_block
 from gbp_gtsam.runtime.options import Faults, RuntimeOptions
 
 if TYPE_CHECKING:
+    from gbp_gtsam.factors import DistanceField
+    from gbp_gtsam.scenarios.config.scenario import Scenario
+    from gbp_gtsam.scenarios.planning.config import PlannerConfig
     from gbp_gtsam.scenarios.runs.report import RunReport
 
 RUNTIMES = ("in-process", "zenoh", "per-robot")
@@ -38,7 +41,7 @@ __all__ = ["RUNTIMES", "add_arguments", "run_scenario_on", "runner_for", "runtim
 
 def run_scenario_on(
     runtime: str,
-    scenario,
+    scenario: Scenario,
     out: str | Path | None = None,
     *,
     options: RuntimeOptions | None = None,
@@ -47,15 +50,20 @@ def run_scenario_on(
     """:func:`gbp_gtsam.app.run_scenario` (the run with its pictures) with the robots on
     ``runtime`` ("zenoh" or "per-robot"); returns its report. ``kwargs``: that function's."""
     from gbp_gtsam import app
-    from gbp_gtsam.runtime.local import PerRobotSimulator
+    from gbp_gtsam.runtime.local import CoordinatedSimulator, PerRobotSimulator
     from gbp_gtsam.runtime.network import NetworkedSimulator
 
     if runtime not in RUNTIMES[1:]:
         raise ValueError(f"runtime must be one of {', '.join(RUNTIMES[1:])}, got {runtime!r}")
-    made: list = []
+    made: list[CoordinatedSimulator] = []
     capacity = scenario.robots.count
 
-    def factory(config, field=None, bounds=None):
+    def factory(
+        config: PlannerConfig,
+        field: DistanceField | None = None,
+        bounds: tuple[float, float, float, float] | None = None,
+    ) -> CoordinatedSimulator:
+        sim: CoordinatedSimulator
         if runtime == "zenoh":
             sim = NetworkedSimulator(
                 config, field, bounds=bounds, capacity=capacity, options=options
@@ -78,7 +86,7 @@ def run_scenario_on(
     return report
 
 
-def _report(runtime: str, sims: list, wall: float) -> dict[str, Any]:
+def _report(runtime: str, sims: Sequence[Any], wall: float) -> dict[str, Any]:
     out: dict[str, Any] = {"runtime": runtime, "wall_s": wall}
     for sim in sims:
         rt = getattr(sim, "runtime", None)
@@ -130,7 +138,7 @@ def add_arguments(run: argparse.ArgumentParser) -> None:
                      "timesteps without --faults, 0.5 s with; docs/runtime.md)")
 
 
-def runner_for(args: argparse.Namespace) -> Callable[..., dict[str, Any]]:
+def runner_for(args: argparse.Namespace) -> Callable[..., RunReport]:
     """A ``run_scenario``-like callable for the parsed ``run`` arguments."""
     if args.nodes_per_process < 1:
         raise SystemExit(f"gbp-gtsam: error: --nodes-per-process must be >= 1, got "
@@ -154,7 +162,7 @@ def runner_for(args: argparse.Namespace) -> Callable[..., dict[str, Any]]:
     except ValueError as exc:
         raise SystemExit(f"gbp-gtsam: error: {exc}") from None
 
-    def run(scenario, out=None, **kwargs):
+    def run(scenario: Scenario, out: str | Path | None = None, **kwargs: Any) -> RunReport:
         return run_scenario_on(args.runtime, scenario, out, options=options, **kwargs)
 
     return run

@@ -106,11 +106,11 @@ def spans(present: Array) -> Array:
     return out.astype(np.int64)
 
 
-def map_geometry(world: Map | None, radius: float = 0.0, planner: str = "") -> dict | None:
+def map_geometry(world: Map | None, radius: float = 0.0, planner: str = "") -> dict[str, Any] | None:
     """Bounds, obstacle boxes and polygons of ``world``; lanes when ``planner`` is ``sp``."""
     if world is None:
         return None
-    lanes: list = []
+    lanes: list[Any] = []
     if planner in ("sp", "lanes") and world.tiles is not None:
         from gbp_gtsam.scenarios.world import LanePlanner
 
@@ -135,7 +135,7 @@ def collision_intervals(
     times: Array,
     metrics: Mapping[str, Any],
     world: Map | None,
-) -> dict[str, list]:
+) -> dict[str, list[Any]]:
     """Contact intervals of the run's collision events.
 
     Events come from ``metrics`` (``inter_robot_events`` ``(t, a, b)``,
@@ -198,7 +198,7 @@ def frame_stride(counts: Array, K: int, max_points: int) -> int:
     return s
 
 
-def _entry_times(horizons: Sequence) -> Array:
+def _entry_times(horizons: Sequence[Any]) -> Array:
     t = getattr(horizons, "times", None)
     if t is not None:
         return np.asarray(t, float)
@@ -405,7 +405,7 @@ def view_data_from_folder(
     folder = Path(folder)
     vd = folder / "view_data.json"
     if vd.is_file():
-        data = json.loads(vd.read_text())
+        data: dict[str, Any] = json.loads(vd.read_text())
         check_format(data, str(vd))
         return data
     rec, metrics = record_from_folder(folder)
@@ -447,19 +447,19 @@ class ViewData:
         links: per frame ``(pairs (P, 2), up (P,), radio_off (R,))``, or None (not recorded).
     """
 
-    meta: dict
+    meta: dict[str, Any]
     times: Array
     radii: Array
     positions: Array
     velocities: Array
     paths: list[Array]
-    map: dict | None
-    collisions: dict
-    status: list
+    map: dict[str, Any] | None
+    collisions: dict[str, Any]
+    status: list[Any]
     stride: int = 1
     frame_index: Array = field(default_factory=lambda: np.zeros(0, int))
-    horizons: list = field(default_factory=list)
-    links: list | None = None
+    horizons: list[Any] = field(default_factory=list)
+    links: list[Any] | None = None
 
 
 def _split(values: Array, counts: Array, axis: int = 0) -> list[Array]:

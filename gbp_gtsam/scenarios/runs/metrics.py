@@ -169,7 +169,7 @@ def distance_to_lines(points: np.ndarray, path: np.ndarray) -> np.ndarray:
     keep = np.linalg.norm(b - a, axis=1) > 0
     a, b = a[keep], b[keep]
     if not len(a):
-        return np.linalg.norm(pts - path[0], axis=1)
+        return np.asarray(np.linalg.norm(pts - path[0], axis=1))
     u = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
     out = np.empty(len(pts))
     for i in range(0, len(pts), 4096):
@@ -206,7 +206,7 @@ def resample(track: np.ndarray, times: np.ndarray, period: float) -> np.ndarray:
     ok = present[k] & (exact | present[k1])
     p1 = np.where(exact[:, None], track[k], track[k1])
     out = track[k] + frac[:, None] * (p1 - track[k])
-    return out[ok]
+    return np.asarray(out[ok])
 
 
 def squared_jerk(track: np.ndarray, times: np.ndarray) -> np.ndarray:
@@ -231,7 +231,7 @@ def squared_jerk(track: np.ndarray, times: np.ndarray) -> np.ndarray:
     d2 = (d1[1:] - d1[:-1]) / (t[2:] - t[:-2])[:, None]
     d3 = (d2[1:] - d2[:-1]) / (t[3:] - t[:-3])[:, None]
     j = 6.0 * d3[win]
-    return j[:, 0] ** 2 + j[:, 1] ** 2
+    return np.asarray(j[:, 0] ** 2 + j[:, 1] ** 2)
 
 
 def mean_squared_jerk(track: np.ndarray, times: np.ndarray) -> float:

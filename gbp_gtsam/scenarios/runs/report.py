@@ -203,7 +203,7 @@ class RunReport:
         """The report a ``metrics.json`` holds (its text or its parsed dict); fields it
         lacks (a file of an older version) are None."""
         d = json.loads(data) if isinstance(data, str) else dict(data)
-        kw = {f.name: d.get(f.name) for f in fields(cls)}
+        kw: dict[str, Any] = {f.name: d.get(f.name) for f in fields(cls)}
         kw["robot_status"] = [RobotStatus.from_dict(s) for s in d.get("robot_status") or []]
         return cls(**kw)
 
@@ -263,16 +263,17 @@ def run_report(runner: RunState, rec: RunRecord, wall: float) -> RunReport:
         arrival_times=[x.arrival_time if x.arrived else None for x in status],
     )
     diagnose(status, rec, PlannerConfig.from_scenario(scenario))
-    report = RunReport(
+    values: dict[str, Any] = {
         **_counts(runner, rec, status),
         **_what_ran(runner, status, wall),
         **m.to_dict(),
         **_gaps(rec),
-        units=UNITS,
-        flow=flow_of(runner).summary(),
-        runtime=None,
-        summary="",
-    )
+        "units": UNITS,
+        "flow": flow_of(runner).summary(),
+        "runtime": None,
+        "summary": "",
+    }
+    report = RunReport(**values)
     report = dataclasses.replace(report, **runner.sim.result_metrics())
     return dataclasses.replace(report, summary=run_summary(report))
 

@@ -84,13 +84,13 @@ def build_world(
             )
         from gbp_gtsam.scenarios.simulation.orca import OrcaSimulator, orca_config
 
-        config = orca_config(scenario)
-        return config, None, OrcaSimulator(config, world)
+        orca = orca_config(scenario)
+        return orca, None, OrcaSimulator(orca, world)
     config = planner_config(scenario)
     field = (
         world.distance_field(scenario.map_spec.resolution) if scenario.has_obstacles() else None
     )
-    factory = Simulator if simulator is None else simulator
+    factory: SimulatorFactory = Simulator if simulator is None else simulator
     return config, field, factory(config, field, bounds=tuple(world.bounds))
 
 
@@ -165,7 +165,8 @@ class ScenarioRunner:
         world = self.scenario.map
         clearance = self.scenario.planning_clearance()  # the radius (+ RRT*'s margin)
         if p.lane_start is None or self.scenario.planner != "sp":
-            return self.planner.plan(p.start, p.goal, world, self.rng, clearance)
+            planned: Array = self.planner.plan(p.start, p.goal, world, self.rng, clearance)
+            return planned
         route = self.planner.plan(p.lane_start, p.lane_goal, world, self.rng, clearance)
         path = offset_path(route, p.offset)
         path[0], path[-1] = p.start, p.goal  # the same points, without the rounding
@@ -195,7 +196,7 @@ class ScenarioRunner:
         steps: int | None = None,
         progress: Callable[[int, int], None] | None = None,
         keep_interrupted: bool = False,
-    ):
+    ) -> RunRecord:
         """Run until the scenario's duration, every robot has arrived, or ``steps`` timesteps
         (a cap: at most ``min(steps, ceil(duration / dt))``).
 
