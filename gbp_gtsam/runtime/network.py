@@ -24,6 +24,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -103,7 +104,7 @@ class Launcher:
 
     def __init__(self, spec: Path, connect: str, listen: str, logs: Path) -> None:
         self.spec, self.connect, self.listen, self.logs = spec, connect, listen, logs
-        self.procs: dict[int, subprocess.Popen] = {}
+        self.procs: dict[int, subprocess.Popen[bytes]] = {}
         self.starts: dict[int, int] = {}
 
     def start(self, wid: int) -> None:
@@ -169,7 +170,7 @@ class ZenohRuntime:
         self.prefix = key_prefix(self.run)
         self.dir = Path(tempfile.mkdtemp(prefix="gbpz-"))
         self.endpoint = free_endpoint(options.listen)
-        self.received: queue.Queue = queue.Queue()
+        self.received: queue.Queue[bytes] = queue.Queue()
         self.dropped: dict[str, int] = dict.fromkeys(wire.REASONS, 0)
         self.replies = 0
         self.restarts = 0
@@ -184,13 +185,13 @@ class ZenohRuntime:
         }
         self.spec = self.dir / "run.pkl"
         self.spec.write_bytes(pickle.dumps(spec))
-        self.session = zenoh.open(
+        self.session: Any = zenoh.open(
             zenoh_config([self.endpoint], list(options.connect), options.multicast)
         )
-        self.sub = self.session.declare_subscriber(
+        self.sub: Any = self.session.declare_subscriber(
             f"{self.prefix}/coord", lambda s: self.received.put(s.payload.to_bytes())
         )
-        self.pubs: dict[str, object] = {}
+        self.pubs: dict[str, Any] = {}
         self.launcher = None
         self.closed = False
         self.failed = False
@@ -233,7 +234,9 @@ class ZenohRuntime:
             )
         pub.put(data)
 
-    def _to_robot(self, rid: int, kind: int, step: int, fields=None) -> None:
+    def _to_robot(
+        self, rid: int, kind: int, step: int, fields: dict[str, Array] | None = None
+    ) -> None:
         self._put(f"{self.prefix}/r/{rid}/c", wire.encode(kind, self.run, wire.COORD, rid, step,
                                                           0, fields))
 
@@ -257,7 +260,7 @@ class ZenohRuntime:
         return rid // self.opt.nodes_per_process
 
     # -- start, mesh ---------------------------------------------------------------------
-    def _join(self, workers) -> None:
+    def _join(self, workers: Iterable[int]) -> None:
         """Wait for ``workers``' HELLO, then for every worker to hear every other."""
         want = set(workers)
         end = time.monotonic() + self.opt.start_timeout
@@ -290,7 +293,7 @@ class ZenohRuntime:
                     f"other worker within {self.opt.start_timeout} s (logs in {self.dir})"
                 )
 
-    def _check_alive(self, workers) -> None:
+    def _check_alive(self, workers: Iterable[int]) -> None:
         if self.launcher is None:
             return
         dead = [w for w in workers if not self.launcher.alive(w)]
@@ -298,7 +301,9 @@ class ZenohRuntime:
             raise RuntimeError_(f"worker processes {dead} exited (logs in {self.dir})")
 
     # -- a timestep --------------------------------------------------------------------
-    def step(self, cmds: list[RobotCommand], gone: set[int]) -> dict[int, tuple]:
+    def step(
+        self, cmds: list[RobotCommand], gone: set[int]
+    ) -> dict[int, tuple[Array, Array, int]]:
         """Send the commands, wait for the replies; per answering robot
         ``(mean (K, 4), segments (K,), iterations)``."""
         for rid in gone:
@@ -312,7 +317,7 @@ class ZenohRuntime:
             self._to_robot(c.rid, wire.STEP, c.step, _step_fields(c))
         step = cmds[0].step if cmds else 0
         waiting = {c.rid for c in cmds}
-        out: dict[int, tuple] = {}
+        out: dict[int, tuple[Array, Array, int]] = {}
         end = time.monotonic() + self.opt.step_timeout
         dead: set[int] = set()
         while waiting and time.monotonic() < end:
@@ -358,7 +363,7 @@ class ZenohRuntime:
             self._join(sorted(dead))
         return out
 
-    def stats(self) -> dict:
+    def stats(self) -> dict[str, Any]:
         """Per robot id its counters (:data:`~gbp_gtsam.runtime.worker.COUNTERS`), per
         worker its dropped datagrams by reason, and the coordinator's."""
         time.sleep(self.opt.faults.max_delay + 0.2)  # let delayed blocks land
@@ -422,7 +427,7 @@ def _step_fields(c: RobotCommand) -> dict[str, Array]:
     seen = [i for i, n in enumerate(nbs) if n.seen is not None]
     if seen:
         f["nb_seen_idx"] = np.array(seen, dtype=np.int64)
-        f["nb_seen"] = np.stack([nbs[i].seen for i in seen])
+        f["nb_seen"] = np.stack([np.asarray(nbs[i].seen) for i in seen])
     if c.init is not None:
         f["init_mean"] = c.init["mean"]
         f["init_segments"] = c.init["segments"]
@@ -441,7 +446,9 @@ class NetworkedSimulator(CoordinatedSimulator):
     starts at the first timestep; :meth:`close` (or ``with``) stops it.
     """
 
-    def __init__(self, *args, capacity: int, options: RuntimeOptions | None = None, **kw):
+    def __init__(
+        self, *args: Any, capacity: int, options: RuntimeOptions | None = None, **kw: Any
+    ) -> None:
         super().__init__(*args, **kw)
         self.capacity = int(capacity)
         self.options = options or RuntimeOptions()
@@ -458,7 +465,9 @@ class NetworkedSimulator(CoordinatedSimulator):
             self.runtime = ZenohRuntime(self, self.capacity, self.options)
         return self.runtime
 
-    def _plan_robots(self, cmds, gone):
+    def _plan_robots(
+        self, cmds: list[RobotCommand], gone: set[int]
+    ) -> dict[int, tuple[Array, Array, int]]:
         rt = self.start()
         t = time.perf_counter()
         T_E = int(np.count_nonzero(_external(self.cfg)))
@@ -490,7 +499,7 @@ class NetworkedSimulator(CoordinatedSimulator):
     def __enter__(self) -> NetworkedSimulator:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def __del__(self) -> None:  # a forgotten close must not leave processes behind
@@ -500,9 +509,9 @@ class NetworkedSimulator(CoordinatedSimulator):
             pass
 
 
-def _external(cfg) -> Array:
+def _external(cfg: Any) -> Array:
     """Per iteration of a timestep, whether it runs an external pass."""
-    return cfg.planning.passes()[1]
+    return np.asarray(cfg.planning.passes()[1])
 
 
 __all__ = [

@@ -27,6 +27,7 @@ import pickle
 import sys
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -58,7 +59,7 @@ def key_prefix(run: int) -> str:
     return f"gbpz/{run:08x}"
 
 
-def zenoh_config(listen: list[str], connect: list[str], multicast: bool):
+def zenoh_config(listen: list[str], connect: list[str], multicast: bool) -> Any:
     """A peer-mode Zenoh configuration."""
     import zenoh
 
@@ -73,7 +74,7 @@ def zenoh_config(listen: list[str], connect: list[str], multicast: bool):
 class Inbox:
     """The blocks that arrived for one robot, by sender and stamp ``(step, pass)``."""
 
-    def __init__(self, counts: Counter) -> None:
+    def __init__(self, counts: Counter[str]) -> None:
         self.pending: dict[int, dict[tuple[int, int], Array]] = {}
         self.last: dict[int, tuple[int, int]] = {}
         self.counts = counts
@@ -152,7 +153,7 @@ class Inbox:
 class Worker:
     """The robots of one worker process and their transport."""
 
-    def __init__(self, session, spec: dict, wid: int) -> None:
+    def __init__(self, session: Any, spec: dict[str, Any], wid: int) -> None:
         self.session = session
         self.cfg = spec["config"]
         self.field = spec["field"]
@@ -165,12 +166,12 @@ class Worker:
         self.prefix = key_prefix(self.run)
         per = self.opt.nodes_per_process
         self.rids = range(wid * per, (wid + 1) * per)
-        self.counts = {rid: Counter() for rid in self.rids}
-        self.dropped: Counter = Counter()  # datagrams dropped by reason
+        self.counts: dict[int, Counter[str]] = {rid: Counter() for rid in self.rids}
+        self.dropped: Counter[str] = Counter()  # datagrams dropped by reason
         self.inboxes = {rid: Inbox(self.counts[rid]) for rid in self.rids}
         self.planners: dict[int, RobotPlanner] = {}
-        self.tasks: dict[int, asyncio.Task] = {}
-        self.pubs: dict[str, object] = {}
+        self.tasks: dict[int, asyncio.Task[None]] = {}
+        self.pubs: dict[str, Any] = {}
         #: per directed link its fault generator: which blocks are lost or held back does
         #: not depend on how the process interleaves its robots
         self.rngs: dict[tuple[int, int], np.random.Generator] = {}
@@ -178,11 +179,11 @@ class Worker:
         self.mesh_epoch = -1
         self.heard: dict[int, int] = {}
         self.meshing = False
-        self.subs = []
+        self.subs: list[Any] = []
 
     # -- transport ---------------------------------------------------------------------
     def start(self, loop: asyncio.AbstractEventLoop) -> None:
-        def cb(sample) -> None:
+        def cb(sample: Any) -> None:
             data = sample.payload.to_bytes()
             loop.call_soon_threadsafe(self.on_data, str(sample.key_expr), data)
 
@@ -201,7 +202,8 @@ class Worker:
         pub.put(data)
 
     def to_coord(
-        self, kind: int, src: int, step: int = 0, fields=None, pass_: int = 0
+        self, kind: int, src: int, step: int = 0, fields: dict[str, Array] | None = None,
+        pass_: int = 0,
     ) -> None:
         self.put(
             f"{self.prefix}/coord",
@@ -390,7 +392,7 @@ class Worker:
         )
 
 
-def _report(task: asyncio.Task) -> None:
+def _report(task: asyncio.Task[None]) -> None:
     """A robot's timestep that raised: print it (the coordinator sees no reply)."""
     if not task.cancelled() and task.exception() is not None:
         import traceback
@@ -404,7 +406,7 @@ async def amain(spec_path: str, wid: int, connect: list[str], listen: list[str])
 
     spec = pickle.loads(Path(spec_path).read_bytes())
     opt: RuntimeOptions = spec["options"]
-    session = zenoh.open(zenoh_config(listen, connect, opt.multicast))
+    session: Any = zenoh.open(zenoh_config(listen, connect, opt.multicast))
     try:
         worker = Worker(session, spec, wid)
         worker.start(asyncio.get_running_loop())

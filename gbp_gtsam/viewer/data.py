@@ -106,7 +106,9 @@ def spans(present: Array) -> Array:
     return out.astype(np.int64)
 
 
-def map_geometry(world: Map | None, radius: float = 0.0, planner: str = "") -> dict[str, Any] | None:
+def map_geometry(
+    world: Map | None, radius: float = 0.0, planner: str = ""
+) -> dict[str, Any] | None:
     """Bounds, obstacle boxes and polygons of ``world``; lanes when ``planner`` is ``sp``."""
     if world is None:
         return None
