@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gbp_gtsam.scenarios.runs.report import report_view
+from gbp_gtsam.scenarios.runs.report import RunReport, jsonable, report_view
 from gbp_gtsam.scenarios.runs.results import read_results
 from gbp_gtsam.viewer.encoding import decode, encode
 
@@ -210,7 +210,7 @@ def _entry_times(horizons: Sequence[Any]) -> Array:
 def build_view_data(
     rec: RunRecord,
     world: Map | None = None,
-    metrics: Mapping[str, Any] | None = None,
+    metrics: Mapping[str, Any] | RunReport | None = None,
     *,
     planner: str = "",
     meta: Mapping[str, Any] | None = None,
@@ -221,7 +221,8 @@ def build_view_data(
     Args:
         rec: the run (positions ``(T, N, 2)`` m with NaN where absent, horizons, links).
         world: its map (None: no obstacles drawn, no environment contacts computed).
-        metrics: the run's ``metrics.json`` dict (collisions, ``robot_status``); may be empty.
+        metrics: the run's report, or its ``metrics.json`` as a dict (of any version:
+            collisions, ``robot_status``); may be empty.
         planner: the global planner's name (``"sp"`` draws the lanes).
         meta: extra labels (scenario name, mode, ...) shown by the viewer.
         options: what to store.
@@ -229,6 +230,8 @@ def build_view_data(
     Raises:
         ValueError: inconsistent shapes, or a robot id in the horizons beyond the robot count.
     """
+    if isinstance(metrics, RunReport):
+        metrics = jsonable(metrics.to_dict())  # what metrics.json holds
     metrics = dict(metrics or {})
     times = np.asarray(rec.times, float)
     pos = np.asarray(rec.positions, float)

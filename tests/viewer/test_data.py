@@ -168,3 +168,17 @@ def test_cli_view_bad_folder(tmp_path, capsys):
     (tmp_path / "view_data.json").write_text('{"format": "other"}')
     assert main(["view", str(tmp_path), "--no-open"]) == 2
     assert "not gbp_gtsam view data" in capsys.readouterr().err
+
+
+def test_view_data_of_a_report_is_that_of_its_metrics_json():
+    from gbp_gtsam.scenarios.runs import run_scenario
+    from gbp_gtsam.scenarios.runs.report import jsonable
+
+    sc = load_scenario("circle").replace(robots__count=3)
+    runner = ScenarioRunner(sc)
+    rec = runner.run(steps=5)
+    report = run_scenario(sc, None, steps=5, progress=False)
+    a = build_view_data(rec, sc.map, report, planner=sc.planner)
+    b = build_view_data(rec, sc.map, jsonable(report.to_dict()), planner=sc.planner)
+    assert json.dumps(a) == json.dumps(b)
+    assert a["meta"]["summary"]["robots"] == 3
