@@ -56,6 +56,7 @@ MOVED: dict[str, str] = {
 MOVED_NAMES: dict[tuple[str, str], str] = {
     # the run with its plots and viewer: the runs stage no longer draws them
     ("gbp_gtsam.scenarios.run", "run_scenario"): "gbp_gtsam.app",
+    ("gbp_gtsam.scenarios.run", "write_results"): "gbp_gtsam.app",
     ("gbp_gtsam.scenarios.flow", "write_flow"): "gbp_gtsam.app",
 }
 

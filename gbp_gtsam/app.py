@@ -11,18 +11,22 @@ passes them in as the results folder's artifact writers
 * :func:`write_flow_plot`: ``flow.png``.
 
 :func:`run_scenario` is the run with them (what ``gbp-gtsam run`` calls, and what the old
-path ``gbp_gtsam.scenarios.run.run_scenario`` gives).
+path ``gbp_gtsam.scenarios.run.run_scenario`` gives); :func:`write_results` and
+:func:`write_flow` are the old paths' writers with their pictures.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from gbp_gtsam.scenarios.config.scenario import Scenario
+from gbp_gtsam.scenarios.runs import results
 from gbp_gtsam.scenarios.runs import runner as runs
 from gbp_gtsam.scenarios.runs.flow import Flow, write_flow_table
 from gbp_gtsam.scenarios.runs.progress import progress_bar
+from gbp_gtsam.scenarios.runs.record import RunRecord
 from gbp_gtsam.scenarios.runs.report import RunReport, jsonable, run_title
 from gbp_gtsam.scenarios.runs.results import ArtifactWriter, FinishedRun
 
@@ -113,3 +117,24 @@ def write_flow(
         paths["flow_png"] = out / "flow.png"
         viz.plot_flow(flow, paths["flow_png"], title=title)
     return paths
+
+
+def write_results(
+    out: str | Path,
+    scenario: Scenario,
+    rec: RunRecord,
+    report: RunReport | Mapping[str, Any],
+    plots: bool = True,
+    gif: bool = True,
+    progress: bool = False,
+    flow: Flow | None = None,
+) -> list[str]:
+    """The results folder of a finished run with its pictures (``plots``, ``gif``); what
+    the old path ``gbp_gtsam.scenarios.run.write_results`` gives (``report`` may be the
+    metrics dict of 0.1). Returns the names of the files written."""
+    if not isinstance(report, RunReport):
+        report = RunReport.from_json(report)
+    return results.write_results(
+        Path(out), scenario, rec, report, flow=flow,
+        artifacts=artifact_writers(plots, gif, progress),
+    )

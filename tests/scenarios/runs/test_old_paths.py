@@ -20,7 +20,7 @@ RUN_NAMES = [
     "MARKER", "OutputError", "REASONS", "RESULT_FILES", "RunRecord", "ScenarioRunner",
     "SimulatorFactory", "UNITS", "atomic_text", "build_world", "not_arrived_reasons",
     "planner_config", "prepare_output", "progress_bar", "robot_status", "run_summary",
-    "stall_warnings", "with_planner", "write_results",
+    "stall_warnings", "with_planner",
 ]
 
 
@@ -33,6 +33,22 @@ def test_old_run_path_gives_the_new_objects_with_a_warning():
     # the run with its pictures, as run_scenario was (plots and gif by default)
     with pytest.warns(DeprecationWarning, match="moved to gbp_gtsam.app"):
         assert old.run_scenario is app.run_scenario
+    with pytest.warns(DeprecationWarning, match="moved to gbp_gtsam.app"):
+        assert old.write_results is app.write_results
+
+
+def test_the_old_write_results_takes_the_metrics_dict_and_draws_the_pictures(tmp_path):
+    from gbp_gtsam.scenarios.config.scenario import load_scenario
+    from gbp_gtsam.scenarios.runs.report import jsonable
+
+    sc = load_scenario("circle").replace(robots__count=2)
+    runner = runs.ScenarioRunner(sc)
+    rec = runner.run(steps=3)
+    report = runs.run_scenario(sc, tmp_path / "new", steps=3, progress=False)
+    written = app.write_results(tmp_path / "old", sc, rec, jsonable(report.to_dict()),
+                                plots=True, gif=False, flow=runs.flow_of(runner))
+    assert {"metrics.json", "trajectories.png", "view.html", "flow.png"} <= set(written)
+    assert (tmp_path / "old" / "metrics.json").read_text() == report.to_json()
 
 
 def test_old_flow_and_metrics_paths_give_the_new_objects_with_a_warning():
