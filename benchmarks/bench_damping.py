@@ -27,7 +27,7 @@ import warnings
 import numpy as np
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import run_scenario
+from gbp_gtsam.scenarios.runs import run_scenario
 from gbp_gtsam.scenarios.simulation.guard import RobotStateWarning
 
 #: (label, planner settings)
@@ -69,7 +69,7 @@ def scenarios(quick: bool):
 
 def frozen_states(quick: bool):
     """(label, simulator) planner states with robots in contact (see scenarios/frozen.py)."""
-    from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+    from gbp_gtsam.scenarios.runs import ScenarioRunner
 
     def state(name, steps, **kw):
         runner = ScenarioRunner(load_scenario(name).replace(**kw), tracking_jacobian="exact")
@@ -95,24 +95,24 @@ def measure(scenario, steps: int, planner: dict) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RobotStateWarning)
         t0 = time.process_time()
-        plain = run_scenario(scenario, None, steps=steps, progress=False, plots=False,
+        plain = run_scenario(scenario, None, steps=steps, progress=False,
                              planner=planner)
         cpu = time.process_time() - t0
-        gap = run_scenario(scenario, None, steps=steps, progress=False, plots=False,
+        gap = run_scenario(scenario, None, steps=steps, progress=False,
                            record_gap=True, planner=planner)
-    gp = np.asarray(gap["gaps"] or [np.nan])
-    gv = np.asarray(gap["gaps_velocity"] or [np.nan])
+    gp = np.asarray(gap.gaps or [np.nan])
+    gv = np.asarray(gap.gaps_velocity or [np.nan])
     return {
         "gap_mean": float(gp.mean()),
         "gap_median": float(np.median(gp)),
         "gap_max": float(gp.max()),
         "gap_vel_mean": float(gv.mean()),
-        "ppd": plain["ppd_magics_mean"],
-        "collisions": (plain["inter_robot_collisions"], plain["environment_collisions"]),
-        "max_speed": plain["max_speed"],
-        "flagged": plain["robots_flagged"],
-        "ms": 1000 * cpu / max(plain["steps"], 1),
-        "steps": plain["steps"],
+        "ppd": plain.ppd_magics_mean,
+        "collisions": (plain.inter_robot_collisions, plain.environment_collisions),
+        "max_speed": plain.max_speed,
+        "flagged": plain.robots_flagged,
+        "ms": 1000 * cpu / max(plain.steps, 1),
+        "steps": plain.steps,
     }
 
 

@@ -2,7 +2,7 @@
 minor version with a ``DeprecationWarning``.
 
 ``import gbp_gtsam.scenarios.run`` (an old path) gives a stand-in module whose attributes are
-those of the new module (``gbp_gtsam.scenarios.runs.runner``); reading one warns, naming the
+those of the new module (``gbp_gtsam.scenarios.runs``); reading one warns, naming the
 new path. Classes and functions are the new module's own objects, so ``isinstance`` checks
 and pickles are unaffected. :data:`MOVED` is the one table of old and new paths; the finder
 is installed when :mod:`gbp_gtsam` is imported. (``gbp_gtsam.scenarios.world`` is now the map
@@ -45,10 +45,19 @@ MOVED: dict[str, str] = {
     "gbp_gtsam.scenarios.guard": "gbp_gtsam.scenarios.simulation.guard",
     "gbp_gtsam.scenarios.recording": "gbp_gtsam.scenarios.simulation.recording",
     "gbp_gtsam.scenarios.orca": "gbp_gtsam.scenarios.simulation.orca",
-    "gbp_gtsam.scenarios.run": "gbp_gtsam.scenarios.runs.runner",
+    "gbp_gtsam.scenarios.run": "gbp_gtsam.scenarios.runs",
     "gbp_gtsam.scenarios.metrics": "gbp_gtsam.scenarios.runs.metrics",
     "gbp_gtsam.scenarios.flow": "gbp_gtsam.scenarios.runs.flow",
     "gbp_gtsam.scenarios.frozen": "gbp_gtsam.scenarios.studies.frozen",
+}
+
+#: (old module path, name) -> the module the name is read from instead of the old path's
+#: new module (a name whose behaviour now comes from a composer above the new module)
+MOVED_NAMES: dict[tuple[str, str], str] = {
+    # the run with its plots and viewer: the runs stage no longer draws them
+    ("gbp_gtsam.scenarios.run", "run_scenario"): "gbp_gtsam.app",
+    ("gbp_gtsam.scenarios.run", "write_results"): "gbp_gtsam.app",
+    ("gbp_gtsam.scenarios.flow", "write_flow"): "gbp_gtsam.app",
 }
 
 
@@ -62,7 +71,7 @@ class _MovedModule(types.ModuleType):
     def __getattr__(self, name: str) -> Any:
         if name.startswith("__"):
             raise AttributeError(name)
-        new = self.__dict__["_new"]
+        new = MOVED_NAMES.get((self.__name__, name), self.__dict__["_new"])
         warnings.warn(
             f"{self.__name__} moved to {new} (the old path works until gbp_gtsam 0.3)",
             DeprecationWarning,

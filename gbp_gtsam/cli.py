@@ -12,7 +12,10 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from gbp_gtsam.scenarios.runs import RunReport
 
 #: Exit codes (also in ``gbp-gtsam run --help`` and docs/guide.md).
 EXIT_OK = 0  #: ran; every robot arrived
@@ -49,7 +52,7 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpF
     def _get_help_string(self, action: argparse.Action) -> str:
         if action.default in (None, False, [], argparse.SUPPRESS):
             return action.help or ""
-        return super()._get_help_string(action)
+        return super()._get_help_string(action) or ""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -296,7 +299,7 @@ def _list() -> int:
     return 0
 
 
-def _overrides(items: Sequence[str]) -> dict:
+def _overrides(items: Sequence[str]) -> dict[str, Any]:
     """``--set section.key=value`` items as :meth:`Scenario.replace` keywords.
 
     The key is checked here (unknown or renamed keys name the new name); the value by the
@@ -305,9 +308,10 @@ def _overrides(items: Sequence[str]) -> dict:
     import dataclasses
     import tomllib
 
-    from gbp_gtsam.scenarios.config.params import SECTIONS, ScenarioError, unknown_key
+    from gbp_gtsam.scenarios.config.errors import ScenarioError
+    from gbp_gtsam.scenarios.config.params import SECTIONS, unknown_key
 
-    out: dict = {}
+    out: dict[str, Any] = {}
     for item in items:
         key, sep, raw = item.partition("=")
         key = key.strip()
@@ -372,7 +376,7 @@ def _scenario_of(args: argparse.Namespace) -> Any:
 
     from gbp_gtsam.scenarios.config.scenario import ScenarioError, ScenarioWarning, load_scenario
 
-    changes: dict = {}
+    changes: dict[str, Any] = {}
     for key, target in (
         ("mode", "mode"),
         ("planner", "planner"),
@@ -433,17 +437,20 @@ def _run(args: argparse.Namespace, scenario: Any) -> int:
     exit code says how it went."""
     from pathlib import Path
 
-    from gbp_gtsam.scenarios.runs.runner import OutputError, prepare_output, run_scenario
+    from gbp_gtsam.app import run_scenario as run_in_process
+    from gbp_gtsam.scenarios.runs import OutputError, prepare_output
     from gbp_gtsam.scenarios.world import NoPathFound, ThinWallError
 
     if args.runtime != "in-process":  # robots as nodes (docs/runtime.md)
         from gbp_gtsam.runtime.scenario import runner_for
 
         run_scenario = runner_for(args)
+    else:
+        run_scenario = run_in_process
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     try:
         prepare_output(out)
-        m = run_scenario(
+        report = run_scenario(
             scenario,
             out,
             steps=args.steps,
@@ -468,56 +475,36 @@ def _run(args: argparse.Namespace, scenario: Any) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERRUPTED
-    print(json.dumps({k: m.get(k) for k in _RUN_KEYS}, default=float))
+    print(json.dumps(report.view("line"), default=float))  # (RunReport fields in "line")
     print(f"results in {out}/", file=sys.stderr)
-    print(m["summary"], file=sys.stderr)
-    return _exit_code(m, args.accept_flagged)
+    print(report.summary, file=sys.stderr)
+    return _exit_code(report, args.accept_flagged)
 
 
-#: the metrics ``gbp-gtsam run`` prints as one JSON line
-_RUN_KEYS = (
-    "scenario",
-    "mode",
-    "planner",
-    "robots",
-    "robots_arrived",
-    "robots_not_arrived",
-    "robots_not_spawned",
-    "outcome",
-    "steps",
-    "inter_robot_collisions",
-    "environment_collisions",
-    "ppd_rmse",
-    "ppd_magics",
-    "makespan",
-    "gap_max",
-)
-
-
-def _exit_code(m: dict, accept_flagged: bool) -> int:
-    """A finished run's exit code from its metrics (flagged robots reported)."""
-    if m["outcome"] == "interrupted":
+def _exit_code(r: RunReport, accept_flagged: bool) -> int:
+    """A finished run's exit code from its report (flagged robots reported)."""
+    if r.outcome == "interrupted":
         return EXIT_INTERRUPTED
-    if m["outcome"] == "failed":  # the networked runtime could not answer (docs/runtime.md)
-        print(f"gbp-gtsam: the run stopped: {m['error']}", file=sys.stderr)
+    if r.outcome == "failed":  # the networked runtime could not answer (docs/runtime.md)
+        print(f"gbp-gtsam: the run stopped: {r.error}", file=sys.stderr)
         return EXIT_FLAGGED
-    if m.get("runtime", {}).get("flagged"):
+    if (r.runtime or {}).get("flagged"):
         print(
             "gbp-gtsam: the runtime flagged the run (not the exact synchronous answer): "
-            + ", ".join(m["runtime"]["flags"]),
+            + ", ".join((r.runtime or {})["flags"]),
             file=sys.stderr,
         )
         if not accept_flagged:
             return EXIT_FLAGGED
-    if m["outcome"] == "diverged" or m["robots_flagged"]:
+    if r.outcome == "diverged" or r.robots_flagged:
         print(
-            f"gbp-gtsam: {m['robots_flagged']} robot(s) flagged by the guard "
-            f"({', '.join(f'{n} {k}' for k, n in m['flags'].items() if n)})"
-            + (f"; the run stopped: {m['error']}" if m["outcome"] == "diverged" else ""),
+            f"gbp-gtsam: {r.robots_flagged} robot(s) flagged by the guard "
+            f"({', '.join(f'{n} {k}' for k, n in r.flags.items() if n)})"
+            + (f"; the run stopped: {r.error}" if r.outcome == "diverged" else ""),
             file=sys.stderr,
         )
         if not accept_flagged:
             return EXIT_FLAGGED
-    if not m["all_arrived"]:
+    if not r.all_arrived:
         return EXIT_NOT_ARRIVED
     return EXIT_OK

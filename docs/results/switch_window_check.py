@@ -21,7 +21,7 @@ import numpy as np
 
 from gbp_gtsam.factors.tracking import TrackingFactor
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs.runner import ScenarioRunner, robot_status
+from gbp_gtsam.scenarios.runs import ScenarioRunner, robot_status
 
 sys.path.insert(0, str(Path(__file__).parent))
 from junction_crossing_check import crossing  # noqa: E402
@@ -64,7 +64,7 @@ def main() -> None:
                 runner.run()
                 status = robot_status(runner)
                 speed, occupancy = crossing(runner)
-                arrived = sum(s["arrived"] for s in status)
+                arrived = sum(s.arrived for s in status)
                 print(f"| {early:g} | {seed} | {arrived} / {len(status)} | {speed:.2f} | "
                       f"{occupancy:.1f} |", flush=True)
         finally:

@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser.add_argument("--damping", type=float, default=0.5, help="their message damping")
     args = parser.parse_args(argv)
     size = {"duration": args.duration, "robots__count": args.robots}
-    quiet = {"progress": False, "plots": False, "gif": False}
+    quiet = {"progress": False}
 
     # 1. the factor from Python, and (at the file's σ) from the scenario file: the same run
     cap = PlanningFactor(SpeedLimitFactor(sigma=args.sigma), on="interior", params={"v_max": V_MAX})
@@ -57,14 +57,14 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     if args.sigma == FILE_SIGMA:
         from_file = load_scenario(HERE / "junction_speed_limit.toml").replace(**size)
         again = run_scenario(from_file, **quiet)
-        assert again["max_speed"] == capped["max_speed"], "the file and Python runs differ"
-        assert again["config"]["planning"]["factors"][0]["kind"] == "my_factors:SpeedLimitFactor"
+        assert again.max_speed == capped.max_speed, "the file and Python runs differ"
+        assert again.config["planning"]["factors"][0]["kind"] == "my_factors:SpeedLimitFactor"
 
     # 2. its effect: the fastest robot with and without the cap
     free = run_scenario(plain, **quiet)
-    print(f"max speed without the cap: {free['max_speed']:.2f} m/s")
+    print(f"max speed without the cap: {free.max_speed:.2f} m/s")
     print(f"max speed with v_max = {V_MAX:g} m/s, sigma = {args.sigma:g} m/s: "
-          f"{capped['max_speed']:.2f} m/s")
+          f"{capped.max_speed:.2f} m/s")
 
     # 3. the distributed planner against the joint optimum with the cap in it (with the
     # tracking factor's exact Jacobian: under the paper's eq. 5 GBP's fixed point is not an
@@ -80,8 +80,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         f"{args.iterations} iterations"
     )
     return {
-        "max_speed_free": free["max_speed"],
-        "max_speed_capped": capped["max_speed"],
+        "max_speed_free": float(free.max_speed),
+        "max_speed_capped": float(capped.max_speed),
         "frozen_gap": frozen.final_gap,
     }
 

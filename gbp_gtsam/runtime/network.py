@@ -25,6 +25,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ import numpy as np
 
 from gbp_gtsam.factors import DistanceField
 from gbp_gtsam.runtime import wire
+from gbp_gtsam.runtime.accounting import runtime_block
 from gbp_gtsam.runtime.local import CoordinatedGBP, RobotCommand
 from gbp_gtsam.runtime.options import RuntimeOptions
 from gbp_gtsam.runtime.robot import check_supported
@@ -107,7 +109,7 @@ class Launcher:
 
     def __init__(self, spec: Path, connect: str, listen: str, logs: Path) -> None:
         self.spec, self.connect, self.listen, self.logs = spec, connect, listen, logs
-        self.procs: dict[int, subprocess.Popen] = {}
+        self.procs: dict[int, subprocess.Popen[bytes]] = {}
         self.starts: dict[int, int] = {}
 
     def start(self, wid: int) -> None:
@@ -173,7 +175,7 @@ class ZenohRuntime:
         self.prefix = key_prefix(self.run)
         self.dir = Path(tempfile.mkdtemp(prefix="gbpz-"))
         self.endpoint = free_endpoint(options.listen)
-        self.received: queue.Queue = queue.Queue()
+        self.received: queue.Queue[bytes] = queue.Queue()
         self.dropped: dict[str, int] = dict.fromkeys(wire.REASONS, 0)
         self.replies = 0
         self.restarts = 0
@@ -188,13 +190,13 @@ class ZenohRuntime:
         }
         self.spec = self.dir / "run.pkl"
         self.spec.write_bytes(pickle.dumps(spec))
-        self.session = zenoh.open(
+        self.session: Any = zenoh.open(
             zenoh_config([self.endpoint], list(options.connect), options.multicast)
         )
-        self.sub = self.session.declare_subscriber(
+        self.sub: Any = self.session.declare_subscriber(
             f"{self.prefix}/coord", lambda s: self.received.put(s.payload.to_bytes())
         )
-        self.pubs: dict[str, object] = {}
+        self.pubs: dict[str, Any] = {}
         self.launcher = None
         self.closed = False
         self.failed = False
@@ -237,7 +239,9 @@ class ZenohRuntime:
             )
         pub.put(data)
 
-    def _to_robot(self, rid: int, kind: int, step: int, fields=None) -> None:
+    def _to_robot(
+        self, rid: int, kind: int, step: int, fields: dict[str, Array] | None = None
+    ) -> None:
         self._put(f"{self.prefix}/r/{rid}/c", wire.encode(kind, self.run, wire.COORD, rid, step,
                                                           0, fields))
 
@@ -261,7 +265,7 @@ class ZenohRuntime:
         return rid // self.opt.nodes_per_process
 
     # -- start, mesh ---------------------------------------------------------------------
-    def _join(self, workers) -> None:
+    def _join(self, workers: Iterable[int]) -> None:
         """Wait for ``workers``' HELLO, then for every worker to hear every other."""
         want = set(workers)
         end = time.monotonic() + self.opt.start_timeout
@@ -294,7 +298,7 @@ class ZenohRuntime:
                     f"other worker within {self.opt.start_timeout} s (logs in {self.dir})"
                 )
 
-    def _check_alive(self, workers) -> None:
+    def _check_alive(self, workers: Iterable[int]) -> None:
         if self.launcher is None:
             return
         dead = [w for w in workers if not self.launcher.alive(w)]
@@ -302,7 +306,9 @@ class ZenohRuntime:
             raise RuntimeError_(f"worker processes {dead} exited (logs in {self.dir})")
 
     # -- a timestep --------------------------------------------------------------------
-    def step(self, cmds: list[RobotCommand], gone: set[int]) -> dict[int, tuple]:
+    def step(
+        self, cmds: list[RobotCommand], gone: set[int]
+    ) -> dict[int, tuple[Array, Array, int]]:
         """Send the commands, wait for the replies; per answering robot
         ``(mean (K, 4), segments (K,), iterations)``."""
         for rid in gone:
@@ -316,7 +322,7 @@ class ZenohRuntime:
             self._to_robot(c.rid, wire.STEP, c.step, _step_fields(c))
         step = cmds[0].step if cmds else 0
         waiting = {c.rid for c in cmds}
-        out: dict[int, tuple] = {}
+        out: dict[int, tuple[Array, Array, int]] = {}
         end = time.monotonic() + self.opt.step_timeout
         dead: set[int] = set()
         while waiting and time.monotonic() < end:
@@ -362,7 +368,7 @@ class ZenohRuntime:
             self._join(sorted(dead))
         return out
 
-    def stats(self) -> dict:
+    def stats(self) -> dict[str, Any]:
         """Per robot id its counters (:data:`~gbp_gtsam.runtime.worker.COUNTERS`), per
         worker its dropped datagrams by reason, and the coordinator's."""
         time.sleep(self.opt.faults.max_delay + 0.2)  # let delayed blocks land
@@ -426,7 +432,7 @@ def _step_fields(c: RobotCommand) -> dict[str, Array]:
     seen = [i for i, n in enumerate(nbs) if n.seen is not None]
     if seen:
         f["nb_seen_idx"] = np.array(seen, dtype=np.int64)
-        f["nb_seen"] = np.stack([nbs[i].seen for i in seen])
+        f["nb_seen"] = np.stack([np.asarray(nbs[i].seen) for i in seen])
     if c.init is not None:
         f["init_mean"] = c.init["mean"]
         f["init_segments"] = c.init["segments"]
@@ -463,7 +469,9 @@ class ZenohGBP(CoordinatedGBP):
             self.runtime = ZenohRuntime(team, self.capacity, self.options)
         return self.runtime
 
-    def plan_robots(self, team, cmds, gone):
+    def plan_robots(
+        self, team: Simulator, cmds: list[RobotCommand], gone: set[int]
+    ) -> dict[int, tuple[Array, Array, int]]:
         rt = self.start(team)
         t = time.perf_counter()
         T_E = int(np.count_nonzero(_external(team.cfg)))
@@ -477,10 +485,8 @@ class ZenohGBP(CoordinatedGBP):
         return out
 
     def result_metrics(self) -> dict[str, Any]:
-        """The run's ``runtime`` block (:func:`~gbp_gtsam.runtime.scenario.runtime_block`)
+        """The run's ``runtime`` block (:func:`~gbp_gtsam.runtime.accounting.runtime_block`)
         and, if the runtime stopped the run, ``outcome = "failed"`` and its ``error``."""
-        from gbp_gtsam.runtime.scenario import runtime_block
-
         out: dict[str, Any] = {}
         if self.failure is not None:  # the runner stopped as for a diverged run
             out.update(outcome="failed", error=str(self.failure))
@@ -519,9 +525,9 @@ def networked_simulator(
 NetworkedSimulator = networked_simulator
 
 
-def _external(cfg) -> Array:
+def _external(cfg: Any) -> Array:
     """Per iteration of a timestep, whether it runs an external pass."""
-    return cfg.planning.passes()[1]
+    return np.asarray(cfg.planning.passes()[1])
 
 
 __all__ = [

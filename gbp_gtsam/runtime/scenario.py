@@ -1,13 +1,14 @@
 """Scenario runs on the networked runtime: ``gbp-gtsam run SCENARIO --runtime zenoh``.
 
-The run is the in-process one (:func:`gbp_gtsam.scenarios.runs.runner.run_scenario`: spawns,
+The run is the in-process one (:func:`gbp_gtsam.app.run_scenario`: spawns,
 metrics, trajectories, plots, viewer) with its Simulator replaced by a
 :class:`~gbp_gtsam.runtime.network.NetworkedSimulator` (or, ``runtime="per-robot"``,
 the in-memory :class:`~gbp_gtsam.runtime.local.PerRobotSimulator`). The results folder
 also gets ``runtime.json``: the per-robot message counters and the timing, and
-``metrics.json`` a ``runtime`` block (:func:`runtime_block`: exact or deadline mode, the
-block counts, round timeouts, flags). A run the runtime could not answer exactly stops
-with ``outcome = "failed"`` and the error in ``metrics.json``'s ``error``.
+``metrics.json`` a ``runtime`` block (:func:`~gbp_gtsam.runtime.accounting.runtime_block`:
+exact or deadline mode, the block counts, round timeouts, flags). A run the runtime could
+not answer exactly stops with ``outcome = "failed"`` and the error in ``metrics.json``'s
+``error``.
 
 The runtime's simulator reaches the run through ``run_scenario``'s ``simulator`` factory
 (:func:`gbp_gtsam.scenarios.runs.runner.build_world`).
@@ -18,37 +19,51 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gbp_gtsam.runtime.accounting import runtime_block
 from gbp_gtsam.runtime.options import Faults, RuntimeOptions
 
+if TYPE_CHECKING:
+    from gbp_gtsam.factors import DistanceField
+    from gbp_gtsam.scenarios.config.scenario import Scenario
+    from gbp_gtsam.scenarios.planning.config import PlannerConfig
+    from gbp_gtsam.scenarios.runs.report import RunReport
+
 RUNTIMES = ("in-process", "zenoh", "per-robot")
+
+__all__ = ["RUNTIMES", "add_arguments", "run_scenario_on", "runner_for", "runtime_block"]
 
 
 def run_scenario_on(
     runtime: str,
-    scenario,
+    scenario: Scenario,
     out: str | Path | None = None,
     *,
     options: RuntimeOptions | None = None,
     **kwargs: Any,
-) -> dict[str, Any]:
-    """:func:`~gbp_gtsam.scenarios.runs.runner.run_scenario` with the robots on ``runtime``
-    ("zenoh" or "per-robot"); returns its metrics dict. ``kwargs``: run_scenario's."""
-    from gbp_gtsam.runtime.local import PerRobotSimulator
+) -> RunReport:
+    """:func:`gbp_gtsam.app.run_scenario` (the run with its pictures) with the robots on
+    ``runtime`` ("zenoh" or "per-robot"); returns its report. ``kwargs``: that function's."""
+    from gbp_gtsam import app
+    from gbp_gtsam.runtime.local import CoordinatedSimulator, PerRobotSimulator
     from gbp_gtsam.runtime.network import NetworkedSimulator
-    from gbp_gtsam.scenarios.runs import runner as run_module
 
     if runtime not in RUNTIMES[1:]:
         raise ValueError(f"runtime must be one of {', '.join(RUNTIMES[1:])}, got {runtime!r}")
-    made: list = []
+    made: list[CoordinatedSimulator] = []
     capacity = scenario.robots.count
 
-    def factory(config, field=None, bounds=None):
+    def factory(
+        config: PlannerConfig,
+        field: DistanceField | None = None,
+        bounds: tuple[float, float, float, float] | None = None,
+    ) -> CoordinatedSimulator:
+        sim: CoordinatedSimulator
         if runtime == "zenoh":
             sim = NetworkedSimulator(
                 config, field, bounds=bounds, capacity=capacity, options=options
@@ -60,66 +75,18 @@ def run_scenario_on(
 
     t0 = time.perf_counter()
     try:  # the simulator adds its outcome and runtime block (World.result_metrics)
-        metrics = run_module.run_scenario(scenario, out, simulator=factory, **kwargs)
-        report = _report(runtime, made, time.perf_counter() - t0)
+        report = app.run_scenario(scenario, out, simulator=factory, **kwargs)
+        timing = _report(runtime, made, time.perf_counter() - t0)
     finally:
         for sim in made:
             if hasattr(sim, "close"):
                 sim.close()
     if out is not None:
-        Path(out, "runtime.json").write_text(json.dumps(report, indent=1))
-    return metrics
+        Path(out, "runtime.json").write_text(json.dumps(timing, indent=1))
+    return report
 
 
-def runtime_block(
-    opt: RuntimeOptions, stats: dict, expected_blocks: int, failure: BaseException | None
-) -> dict[str, Any]:
-    """``metrics.json``'s ``runtime`` block: the mode, the robot-to-robot block counts
-    (totals and per robot), the round timeouts, and ``flags`` (``flagged``: the run's
-    numbers are not the exact synchronous ones although no fault was injected, or the
-    counts are incomplete):
-
-    * ``round_timeout_without_faults``: a pass went on without a neighbour's block while
-      no fault was injected (deadline mode);
-    * ``worker_restarted``: a worker process died and was restarted (its robots followed
-      their last plans for a timestep);
-    * ``counters_incomplete``: a worker did not report its counters;
-    * ``failed``: the run stopped with an error (``metrics.json``'s ``error``).
-    """
-    robots = stats["robots"]
-    names = ("sent", "lost", "received", "fresh", "late", "missed", "superseded", "expired",
-             "pending", "timeouts")
-    totals = {k: sum(r.get(k, 0) for r in robots.values()) for k in names}
-    faults = opt.faults.any
-    flags = []
-    if totals["timeouts"] and not faults:
-        flags.append("round_timeout_without_faults")
-    if stats["restarts"]:
-        flags.append("worker_restarted")
-    if stats["missing_workers"]:
-        flags.append("counters_incomplete")
-    if failure is not None:
-        flags.append("failed")
-    return {
-        "mode": "exact" if opt.exact else "deadline",
-        "round_timeout_s": opt.round_timeout,
-        "hard_limit_s": opt.hard_limit if opt.exact else None,
-        "faults_injected": faults,
-        "expected_blocks": int(expected_blocks),
-        "blocks": {k: totals[k] for k in names if k != "timeouts"},
-        "round_timeouts": totals["timeouts"],
-        "restarts": stats["restarts"],
-        "per_robot": {
-            str(rid): {"fresh": r["fresh"], "late": r["late"], "missed": r["missed"],
-                       "round_timeouts": r["timeouts"]}
-            for rid, r in sorted(robots.items())
-        },
-        "flagged": bool(flags),
-        "flags": flags,
-    }
-
-
-def _report(runtime: str, sims: list, wall: float) -> dict[str, Any]:
+def _report(runtime: str, sims: Sequence[Any], wall: float) -> dict[str, Any]:
     out: dict[str, Any] = {"runtime": runtime, "wall_s": wall}
     for sim in sims:
         solver = sim.solver
@@ -172,7 +139,7 @@ def add_arguments(run: argparse.ArgumentParser) -> None:
                      "timesteps without --faults, 0.5 s with; docs/runtime.md)")
 
 
-def runner_for(args: argparse.Namespace) -> Callable[..., dict[str, Any]]:
+def runner_for(args: argparse.Namespace) -> Callable[..., RunReport]:
     """A ``run_scenario``-like callable for the parsed ``run`` arguments."""
     if args.nodes_per_process < 1:
         raise SystemExit(f"gbp-gtsam: error: --nodes-per-process must be >= 1, got "
@@ -196,7 +163,7 @@ def runner_for(args: argparse.Namespace) -> Callable[..., dict[str, Any]]:
     except ValueError as exc:
         raise SystemExit(f"gbp-gtsam: error: {exc}") from None
 
-    def run(scenario, out=None, **kwargs):
+    def run(scenario: Scenario, out: str | Path | None = None, **kwargs: Any) -> RunReport:
         return run_scenario_on(args.runtime, scenario, out, options=options, **kwargs)
 
     return run

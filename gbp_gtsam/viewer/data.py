@@ -1,6 +1,6 @@
 """The viewer's data: built from a run, written as ``view_data.json``, read back in Python.
 
-:func:`build_view_data` turns a :class:`~gbp_gtsam.scenarios.runs.runner.RunRecord` (plus the map
+:func:`build_view_data` turns a :class:`~gbp_gtsam.scenarios.runs.record.RunRecord` (plus the map
 and
 the run's ``metrics.json``) into one JSON-friendly dict (format in ``docs/viewer.md``); its
 large arrays are :mod:`~gbp_gtsam.viewer.encoding` blobs. :func:`load_view_data` decodes a
@@ -27,28 +27,19 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gbp_gtsam.scenarios.runs.report import RunReport, jsonable, report_view
+from gbp_gtsam.scenarios.runs.results import read_results
 from gbp_gtsam.viewer.encoding import decode, encode
 
 if TYPE_CHECKING:
-    from gbp_gtsam.scenarios.runs.runner import RunRecord
+    from gbp_gtsam.scenarios.runs.record import RunRecord
     from gbp_gtsam.scenarios.world import Map
 
 Array = np.ndarray
 FORMAT = "gbp_gtsam.view"
 VERSION = 1
-#: metrics.json keys copied into ``meta.summary``
-SUMMARY_KEYS = (
-    "robots",
-    "robots_arrived",
-    "robots_not_spawned",
-    "steps",
-    "simulated_s",
-    "inter_robot_collisions",
-    "environment_collisions",
-    "ppd_rmse",
-    "makespan",
-    "wall_time_s",
-)
+#: metrics.json keys copied into ``meta.summary``: the RunReport fields of its "summary" view
+SUMMARY_KEYS = report_view("summary")
 
 
 @dataclass(frozen=True)
@@ -115,11 +106,13 @@ def spans(present: Array) -> Array:
     return out.astype(np.int64)
 
 
-def map_geometry(world: Map | None, radius: float = 0.0, planner: str = "") -> dict | None:
+def map_geometry(
+    world: Map | None, radius: float = 0.0, planner: str = ""
+) -> dict[str, Any] | None:
     """Bounds, obstacle boxes and polygons of ``world``; lanes when ``planner`` is ``sp``."""
     if world is None:
         return None
-    lanes: list = []
+    lanes: list[Any] = []
     if planner in ("sp", "lanes") and world.tiles is not None:
         from gbp_gtsam.scenarios.world import LanePlanner
 
@@ -144,7 +137,7 @@ def collision_intervals(
     times: Array,
     metrics: Mapping[str, Any],
     world: Map | None,
-) -> dict[str, list]:
+) -> dict[str, list[Any]]:
     """Contact intervals of the run's collision events.
 
     Events come from ``metrics`` (``inter_robot_events`` ``(t, a, b)``,
@@ -207,7 +200,7 @@ def frame_stride(counts: Array, K: int, max_points: int) -> int:
     return s
 
 
-def _entry_times(horizons: Sequence) -> Array:
+def _entry_times(horizons: Sequence[Any]) -> Array:
     t = getattr(horizons, "times", None)
     if t is not None:
         return np.asarray(t, float)
@@ -217,7 +210,7 @@ def _entry_times(horizons: Sequence) -> Array:
 def build_view_data(
     rec: RunRecord,
     world: Map | None = None,
-    metrics: Mapping[str, Any] | None = None,
+    metrics: Mapping[str, Any] | RunReport | None = None,
     *,
     planner: str = "",
     meta: Mapping[str, Any] | None = None,
@@ -228,7 +221,8 @@ def build_view_data(
     Args:
         rec: the run (positions ``(T, N, 2)`` m with NaN where absent, horizons, links).
         world: its map (None: no obstacles drawn, no environment contacts computed).
-        metrics: the run's ``metrics.json`` dict (collisions, ``robot_status``); may be empty.
+        metrics: the run's report, or its ``metrics.json`` as a dict (of any version:
+            collisions, ``robot_status``); may be empty.
         planner: the global planner's name (``"sp"`` draws the lanes).
         meta: extra labels (scenario name, mode, ...) shown by the viewer.
         options: what to store.
@@ -236,6 +230,8 @@ def build_view_data(
     Raises:
         ValueError: inconsistent shapes, or a robot id in the horizons beyond the robot count.
     """
+    if isinstance(metrics, RunReport):
+        metrics = jsonable(metrics.to_dict())  # what metrics.json holds
     metrics = dict(metrics or {})
     times = np.asarray(rec.times, float)
     pos = np.asarray(rec.positions, float)
@@ -373,54 +369,15 @@ def _world_of(metrics: Mapping[str, Any]) -> Map | None:
 
 
 def record_from_folder(folder: str | Path) -> tuple[RunRecord, dict[str, Any]]:
-    """A :class:`RunRecord` (no horizons, no links) and ``metrics.json`` of a results folder.
-
-    Reads ``trajectories.csv``, ``paths.json`` and ``metrics.json`` (what every run writes).
+    """A :class:`RunRecord` (no horizons, no links) and ``metrics.json`` of a results folder
+    (:func:`gbp_gtsam.scenarios.runs.results.read_results`, where the folder's format is).
 
     Raises:
         FileNotFoundError: naming the missing file.
         ValueError: a malformed file, naming it.
     """
-    from gbp_gtsam.scenarios.runs.runner import RunRecord
-
-    folder = Path(folder)
-    need = [folder / n for n in ("trajectories.csv", "paths.json", "metrics.json")]
-    for p in need:
-        if not p.is_file():
-            raise FileNotFoundError(f"{p}: missing (is {folder} a gbp-gtsam results folder?)")
-    try:
-        metrics = json.loads(need[2].read_text())
-        paths = json.loads(need[1].read_text())
-        rows = np.loadtxt(need[0], delimiter=",", skiprows=1, ndmin=2)
-    except (ValueError, OSError) as exc:
-        raise ValueError(f"{folder}: cannot read the run's files: {exc}") from exc
-    if rows.size and rows.shape[1] != 6:
-        raise ValueError(f"{need[0]}: expected columns t,robot,x,y,vx,vy, got {rows.shape[1]}")
-    rows = rows.reshape(-1, 6)
-    N = max(len(paths), int(rows[:, 1].max()) + 1 if len(rows) else 0)
-    times = np.unique(np.round(rows[:, 0], 9)) if len(rows) else np.zeros(0)
-    pos = np.full((len(times), N, 2), np.nan)
-    vel = np.full((len(times), N, 2), np.nan)
-    if len(rows):
-        ti = np.searchsorted(times, np.round(rows[:, 0], 9))
-        ri = rows[:, 1].astype(int)
-        pos[ti, ri] = rows[:, 2:4]
-        vel[ti, ri] = rows[:, 4:6]
-    cfg = metrics.get("config") or metrics.get("scenario_config") or {}
-    radius = float((cfg.get("robots") or {}).get("radius", 1.0))
-    by = {int(p["robot"]): p for p in paths}
-    empty = np.zeros((0, 2))
-    rec = RunRecord(
-        times=times,
-        positions=pos,
-        velocities=vel,
-        radii=np.full(N, radius),
-        paths=[np.asarray(by[j]["path"], float) if j in by else empty for j in range(N)],
-        starts=np.array([by[j]["start"] if j in by else [np.nan] * 2 for j in range(N)]),
-        goals=np.array([by[j]["goal"] if j in by else [np.nan] * 2 for j in range(N)]),
-        spawn_times=np.array([by[j]["spawned_at"] if j in by else np.nan for j in range(N)]),
-    )
-    return rec, metrics
+    results = read_results(folder)
+    return results.record, results.metrics
 
 
 def run_meta(metrics: Mapping[str, Any]) -> dict[str, Any]:
@@ -453,7 +410,7 @@ def view_data_from_folder(
     folder = Path(folder)
     vd = folder / "view_data.json"
     if vd.is_file():
-        data = json.loads(vd.read_text())
+        data: dict[str, Any] = json.loads(vd.read_text())
         check_format(data, str(vd))
         return data
     rec, metrics = record_from_folder(folder)
@@ -495,19 +452,19 @@ class ViewData:
         links: per frame ``(pairs (P, 2), up (P,), radio_off (R,))``, or None (not recorded).
     """
 
-    meta: dict
+    meta: dict[str, Any]
     times: Array
     radii: Array
     positions: Array
     velocities: Array
     paths: list[Array]
-    map: dict | None
-    collisions: dict
-    status: list
+    map: dict[str, Any] | None
+    collisions: dict[str, Any]
+    status: list[Any]
     stride: int = 1
     frame_index: Array = field(default_factory=lambda: np.zeros(0, int))
-    horizons: list = field(default_factory=list)
-    links: list | None = None
+    horizons: list[Any] = field(default_factory=list)
+    links: list[Any] | None = None
 
 
 def _split(values: Array, counts: Array, axis: int = 0) -> list[Array]:

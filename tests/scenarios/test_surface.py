@@ -26,15 +26,15 @@ def test_the_entry_points_are_on_the_package_surface():
         assert hasattr(scenarios, name), name
     sc = load_scenario("junction").replace(robots__count=2, duration=1.0)
     assert isinstance(sc, Scenario)
-    metrics = run_scenario(sc, progress=False, plots=False, gif=False)
-    assert metrics["robots"] == 2
+    report = run_scenario(sc, progress=False)
+    assert report.robots == 2
 
 
 @pytest.mark.parametrize(
     ("old", "name", "new"),
     [
-        ("gbp_gtsam.scenarios.run", "run_scenario", "gbp_gtsam.scenarios.runs.runner"),
-        ("gbp_gtsam.scenarios.run", "ScenarioRunner", "gbp_gtsam.scenarios.runs.runner"),
+        ("gbp_gtsam.scenarios.run", "run_scenario", "gbp_gtsam.app"),
+        ("gbp_gtsam.scenarios.run", "ScenarioRunner", "gbp_gtsam.scenarios.runs"),
         ("gbp_gtsam.experiments", "EXPERIMENTS", "gbp_gtsam.scenarios.studies"),
         ("gbp_gtsam.scenarios.maps", "Map", "gbp_gtsam.scenarios.world"),
     ],

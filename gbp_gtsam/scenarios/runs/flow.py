@@ -26,14 +26,17 @@ experiment (:class:`gbp_gtsam.scenarios.studies.experiments.JunctionFlow`).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gbp_gtsam.scenarios.runs.spawning import SpawnLog
+
 if TYPE_CHECKING:
-    from gbp_gtsam.scenarios.runs.runner import ScenarioRunner
+    from gbp_gtsam.scenarios.runs.diagnosis import RunState
 
 Array = np.ndarray
 
@@ -187,81 +190,57 @@ def _count(times: Array, edges: Array) -> Array:
     return counts.astype(int)
 
 
-def flow_of(runner: ScenarioRunner, bin: float = 5.0) -> Flow:
-    """The :class:`Flow` of a (finished or running) :class:`ScenarioRunner`."""
+def flow_of(runner: RunState, bin: float = 5.0) -> Flow:
+    """The :class:`Flow` of a (finished or running) :class:`ScenarioRunner`: its spawn log,
+    its robots' arrival times and its clock."""
     sim = runner.sim
+    return flow_from_spawns(runner.spawns, arrival_times(sim), rate=float(
+        runner.scenario.robots.spawn_rate), end=float(sim.time), bin=bin)
+
+
+def arrival_times(sim: Any) -> dict[int, float]:
+    """By robot id, when each robot of the simulator ``sim`` (alive or finished) that has
+    arrived did (s)."""
     robots = {r.rid: r for r in (*sim.finished, *sim.robots)}
-    ids = sorted(runner.meta)
-    due = [runner.meta[i]["due"] for i in ids] + [p.due for p in runner.pending]
-    spawned = [runner.meta[i]["spawned_at"] for i in ids] + [math.nan] * len(runner.pending)
-    arrived = []
-    for i in ids:
-        r = robots.get(i)
-        arrived.append(r.arrived_at if r is not None and r.arrived else math.nan)
-    arrived += [math.nan] * len(runner.pending)
-    qt = np.array([t for t, _ in runner.queue_log], float)
-    q = np.array([n for _, n in runner.queue_log], float)
+    return {rid: math.nan if r.arrived_at is None else float(r.arrived_at)
+            for rid, r in robots.items() if r.arrived}
+
+
+def flow_from_spawns(
+    spawns: SpawnLog, arrived: Mapping[int, float], rate: float, end: float, bin: float = 5.0
+) -> Flow:
+    """The :class:`Flow` of a spawn log: every robot's due and spawn time, its arrival time
+    from ``arrived`` (by robot id; NaN if absent) and the queue after every pass."""
+    ids = sorted(spawns.spawned)
+    pending = spawns.pending
+    due = [spawns.spawned[i].due for i in ids] + [p.due for p in pending]
+    spawned = [spawns.spawned[i].spawned_at for i in ids] + [math.nan] * len(pending)
+    came = [arrived.get(i, math.nan) for i in ids] + [math.nan] * len(pending)
+    qt = np.array([t for t, _ in spawns.queue], float)
+    q = np.array([n for _, n in spawns.queue], float)
     return Flow(
-        rate=float(runner.scenario.robots.spawn_rate),
+        rate=rate,
         due=np.array(due, float),
         spawned=np.array(spawned, float),
-        arrived=np.array(arrived, float),
+        arrived=np.array(came, float),
         queue_times=qt,
         queue=q,
-        end=float(sim.time),
+        end=end,
         bin=bin,
     )
 
 
-def write_flow(out: Path, flow: Flow, plot: bool = True, title: str = "") -> dict[str, Path]:
-    """``flow.csv`` (per bin, see :meth:`Flow.series`) and ``flow.png`` into ``out``."""
+def write_flow_table(out: Path, flow: Flow) -> Path:
+    """``flow.csv`` (per bin, see :meth:`Flow.series`) into ``out``; returns its path. (Its
+    plot, ``flow.png``, is :func:`gbp_gtsam.viz.plot_flow`.)"""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     s = flow.series()
     cols = list(s)
     table = np.column_stack([s[c] for c in cols])
-    paths = {"flow_csv": out / "flow.csv"}
+    path = out / "flow.csv"
     np.savetxt(
-        paths["flow_csv"], table, delimiter=",", header=",".join(cols), comments="",
+        path, table, delimiter=",", header=",".join(cols), comments="",
         fmt=["%.3f", "%.3f", "%d", "%d", "%.4f", "%.4f", "%d", "%.3f", "%.0f"],
     )
-    if plot:
-        from gbp_gtsam.viz import figure  # headless (Agg canvas), the backend untouched
-
-        mid = (s["t0"] + s["t1"]) / 2
-        fig = figure(figsize=(8, 5.5))
-        a1, a2 = fig.subplots(2, 1, sharex=True)
-        a1.step(mid, s["in_per_s"], where="mid", label="in (spawned)")
-        a1.step(mid, s["out_per_s"], where="mid", label="out (arrived)")
-        if flow.rate > 0:
-            a1.axhline(flow.rate, color="k", lw=0.8, ls="--", label=f"requested {flow.rate:g}/s")
-        t_a, t_b = flow.window()
-        if math.isfinite(t_a):
-            lag = flow.lag()
-            a1.axvspan(t_a, t_b, color="0.9", zorder=0, label="steady window (in)")
-            a1.axvspan(t_a + lag, min(t_b + lag, flow.end), color="0.8", alpha=0.5, zorder=0,
-                       label=f"shifted by the lag {lag:.1f} s (out)")
-        a1.set_ylabel(f"robots/s ({flow.bin:g} s bins)")
-        a1.legend(fontsize=8, loc="upper right")
-        a1.grid(alpha=0.3)
-        a2.plot(flow.queue_times, flow.queue, lw=1, label="waiting to spawn")
-        a2.step(s["t1"], s["present"], where="post", lw=1, label="in the run")
-        a2.set_xlabel("t [s]")
-        a2.set_ylabel("robots")
-        a2.legend(fontsize=8, loc="upper right")
-        a2.grid(alpha=0.3)
-        sm = flow.summary()
-        fig.suptitle(
-            (title + ": " if title else "")
-            + f"in {_fmt(sm['in_rate'])}/s, out {_fmt(sm['out_rate'])}/s (steady window); "
-            f"{sm['spawned']}/{sm['robots']} spawned, {sm['arrived']} arrived",
-            fontsize=9,
-        )
-        fig.tight_layout()
-        paths["flow_png"] = out / "flow.png"
-        fig.savefig(paths["flow_png"], dpi=100)
-    return paths
-
-
-def _fmt(x: float | None) -> str:
-    return "–" if x is None else f"{x:.2f}"
+    return path

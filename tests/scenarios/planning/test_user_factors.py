@@ -110,12 +110,12 @@ def test_the_batched_planner_reaches_the_joint_optimum_with_the_users_factor(on,
 
 def test_a_unary_factor_changes_the_run_and_shows_in_its_config(tmp_path):
     cap = PlanningFactor(SpeedLimitFactor(sigma=0.05), on="interior", params={"v_max": 3.0})
-    quiet = {"progress": False, "plots": False, "gif": False}
+    quiet = {"progress": False}
     free = run_scenario(_scenario(), **quiet)
     capped = run_scenario(_scenario(cap), tmp_path, **quiet)
-    assert capped["max_speed"] < free["max_speed"] - 1.0
-    assert capped["config"]["planning"]["factors"] == [cap.to_dict()]
-    assert "factors" not in free["config"]["planning"]  # (default runs' metrics unchanged)
+    assert capped.max_speed < free.max_speed - 1.0
+    assert capped.config["planning"]["factors"] == [cap.to_dict()]
+    assert "factors" not in free.config["planning"]  # (default runs' metrics unchanged)
     written = (tmp_path / "metrics.json").read_text("utf-8")
     assert '"kind": "my_factors:SpeedLimitFactor"' in written
 
@@ -154,7 +154,7 @@ def test_the_per_robot_runtime_refuses_pair_factors_by_name():
 def test_the_joint_lm_solver_in_the_loop_uses_the_users_factor():
     """solver = 'lm' (the centralised reference in the loop) plans with the cap too."""
     cap = PlanningFactor(SpeedLimitFactor(sigma=0.05), on="interior", params={"v_max": 3.0})
-    quiet = {"progress": False, "plots": False, "gif": False, "steps": 60}
+    quiet = {"progress": False, "steps": 60}
     free = run_scenario(_scenario(), solver="lm", **quiet)
     capped = run_scenario(_scenario(cap), solver="lm", **quiet)
-    assert capped["max_speed"] < free["max_speed"] - 1.0
+    assert capped.max_speed < free.max_speed - 1.0
