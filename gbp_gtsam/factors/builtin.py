@@ -567,9 +567,17 @@ def _noise(noise: gtsam.noiseModel.Base) -> tuple[Array, tuple[str, float] | Non
     if not isinstance(noise, gtsam.noiseModel.Gaussian) or noise.isConstrained():
         return None
     R = np.asarray(noise.R(), dtype=float)
-    if np.any(np.tril(R, -1)):  # an upper-triangular factor of the same information
+    m = R.shape[0]
+    lower = _LOWER.get(m)
+    if lower is None:
+        lower = _LOWER.setdefault(m, np.tril_indices(m, -1))
+    if R[lower].any():  # an upper-triangular factor of the same information
         R = np.linalg.cholesky(R.T @ R).T
     return R, robust
+
+
+#: per size m, the indices of the strictly lower triangle of an (m, m) matrix
+_LOWER: dict[int, tuple[Array, Array]] = {}
 
 
 def _read_group(name: str) -> Callable[[Any], Array]:

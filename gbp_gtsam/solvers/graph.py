@@ -69,13 +69,19 @@ class Variables:
                 raise ValueError(f"graph key {key_name(k)} has no initial value in `initial`")
         all_dims = initial.dims()
         spaces = lie.space_names(initial, keys)
+        fixed = {}  # fixed-size Point2/Point3 (load2D's, readG2o's landmarks): vectors
+        for i, (k, space) in enumerate(zip(keys, spaces, strict=True)):
+            if space == lie.OTHER:
+                point = fixed_point(initial, k, int(all_dims[k]))
+                if point is not None:
+                    spaces[i], fixed[k] = lie.VECTOR, point
         dims, vector, start = [], [], []
         origins = gtsam.Values()
         for k, space in zip(keys, spaces, strict=True):
             d = int(all_dims[k])
             is_vec = space == lie.VECTOR
             if is_vec:
-                v = np.asarray(initial.atVector(k), dtype=float)
+                v = fixed[k] if k in fixed else np.asarray(initial.atVector(k), dtype=float)
                 if not np.all(np.isfinite(v)):
                     raise ValueError(f"initial value of {key_name(k)} is not finite: {v}")
                 start.append(v.copy())
@@ -96,6 +102,19 @@ class Variables:
             origins,
             np.asarray(spaces, dtype=object),
         )
+
+
+def fixed_point(values: gtsam.Values, key: int, dim: int) -> Array | None:
+    """The value of ``key`` as a ``(dim,)`` array if it is stored as a fixed-size
+    ``Point2``/``Point3`` (``gtsam.load2D`` and ``readG2o`` store landmarks so;
+    ``atVector`` refuses them), else None."""
+    reader = {2: values.atPoint2, 3: values.atPoint3}.get(dim)
+    if reader is None:
+        return None
+    try:
+        return np.array(reader(key), dtype=float).reshape(dim)
+    except RuntimeError:
+        return None
 
 
 def _subset(values: gtsam.Values, keys: list[int]) -> gtsam.Values:
