@@ -566,6 +566,15 @@ class GBPEngine:
         :func:`~gbp_gtsam.solvers.engine.linearize.linearize_rows`)."""
         linearize_rows(self, gs, rows)
 
+    def relinearize(self, groups: list[int] | None = None) -> None:
+        """Linearize every factor of the nonlinear groups (default: all groups; else the
+        indices ``groups``) at the current means now, whatever the policy (linear groups
+        keep their potentials once they have them)."""
+        for gi in range(len(self.groups)) if groups is None else groups:
+            gs = self.groups[gi]
+            if gs.g.size and not (gs.g.linear and gs.linearized.all()):
+                self._linearize(gs, np.arange(gs.g.size))
+
     def load_potentials(
         self,
         group: GroupRef,
@@ -609,6 +618,7 @@ class GBPEngine:
         receive_all: bool = True,
         means: bool = True,
         keep_incoming: bool = True,
+        recentre: bool = True,
     ) -> float | None:
         """Run one GBP iteration; returns the largest change of any mean.
 
@@ -635,6 +645,10 @@ class GBPEngine:
                 receptions): for a caller that never reads a received message in a
                 later iteration (every update receives first, and its last iteration
                 keeps them), e.g. a planner's inter-robot copies within a timestep.
+            recentre: move the manifold origins to the means first (default). False
+                keeps every chart where it is, so that potentials that are not
+                relinearized stay an exact linear model in fixed coordinates (a linear
+                solve inside an outer Gauss–Newton loop, :mod:`~gbp_gtsam.solvers.outer`).
         """
         # Which update path runs when (per group, in order; see updates/__init__.py):
         # * updates/fused_rank1.py: a nonlinear binary scalar-residual kind on vectors
@@ -648,7 +662,8 @@ class GBPEngine:
         #   dense binary Schur complement, or the n-ary joint.
         # Then beliefs and means (beliefs.py).
         self.iteration += 1
-        self.recentre()
+        if recentre:
+            self.recentre()
         self.last_update = {}
         for gi, gs in enumerate(self.groups):
             upd = self._update_mask(gi, gs, update)
