@@ -1,0 +1,416 @@
+"""GBP as the linear solver of a damped Gauss–Newton (Levenberg–Marquardt) outer loop.
+
+One outer iteration at the estimate ``x_k``:
+
+1. every nonlinear factor is linearized at ``x_k`` (manifold charts at ``x_k``);
+2. each variable gets a unary damping potential ``λ·D`` centred at ``x_k`` (``D`` the
+   diagonal of its Hessian block, ``Σ_f diag Λ_f[s, s]``, clamped; Marquardt's scaling);
+3. GBP solves the damped linear Gaussian system, its messages warm-started from the last
+   solve; the charts do not move during it (``iterate(recentre=False)``), so the
+   potentials are an exact linear model and a fixed point is its exact solution;
+4. the graph error at ``x_k ⊕ δ`` decides: a decrease is accepted (``λ`` shrinks, the
+   charts move to ``x_{k+1}`` and the messages are shifted into them), an increase
+   rejected (``λ`` grows, the same linear model is solved on from the current messages).
+
+Every step is local (a factor's messages, a variable's belief and its damping, which it
+computes from its own factors' potentials); the accept test is one global sum of the
+factor errors per outer iteration, as :func:`~gbp_gtsam.solvers.solve_gbp` sums the
+error after each iteration. A fixed point of the damped system with ``δ = 0`` is a
+stationary point of the cost whatever ``λ`` is: ``(H + λD) δ = −g`` gives ``g = 0``.
+The damping makes every belief full rank from the first iteration (a variable no factor
+has informed yet still has its damping), which is what lets messages start on graphs
+where plain GBP cannot (a factor on many variables passes nothing until all but one
+are known).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+import scipy.sparse as sp
+
+from gbp_gtsam.factors.kind import FactorKind, Params
+from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngine
+from gbp_gtsam.solvers.graph import FactorGroup, Variables, analyse
+from gbp_gtsam.solvers.identifiability import check_identifiable
+from gbp_gtsam.solvers.jacobian_check import check_jacobians
+from gbp_gtsam.solvers.multigrid import Hierarchy, assemble, inject, means_vector
+from gbp_gtsam.solvers.result import IterationRecord, SolveResult
+from gbp_gtsam.solvers.rotation_init import initialised_values
+
+Array = np.ndarray
+
+#: label prefix of the damping groups (one per tangent dimension)
+DAMPING_LABEL = "lm-damping"
+#: the precisions have settled when no belief precision changed by more than this
+#: (relative) in an iteration: before, means are too far off for a residual to mean much
+#: (a multigrid correction of them diverges, measured on w100)
+PRECISION_SETTLED = 1e-3
+
+
+@dataclass(frozen=True)
+class GBPLMConfig:
+    """Options of :func:`solve_gbp_lm`. Errors are GTSAM's ``Σ ½ |e|²_Σ``.
+
+    Attributes:
+        max_iterations: GBP iterations (message passes) to run at most, in all.
+        max_linearizations: outer iterations (linearizations) at most.
+        inner_iterations: GBP iterations per linear solve at most (then the step is
+            tried as it is).
+        inner_tolerance: a linear solve stops when no mean moved by more than this
+            fraction of the step's largest component in an iteration ...
+        tolerance: ... or by this (tangent units): also the step size below which the
+            outer loop has converged.
+        relative_tolerance: converged when an accepted step lowers the error by at most
+            this fraction of it (and its largest component is below ``tolerance``).
+        lambda_initial: initial damping λ (relative to the Hessian diagonal ``D``).
+        lambda_factor: λ is divided by this after an accepted step, multiplied after a
+            rejected one.
+        lambda_min: λ is never lowered below this.
+        lambda_max: give up (no decrease found) once λ would exceed this.
+        min_diagonal: lower clamp of ``D`` (a direction no factor informs is damped by
+            ``λ·min_diagonal``).
+        damping: message damping α in [0, 1) of the inner GBP iterations.
+        seed: seed of the engine's generator.
+        check_information: refuse variables no factor can inform before iterating
+            (:mod:`~gbp_gtsam.solvers.identifiability`).
+        check_jacobians: compare user-written factors' Jacobians with finite differences
+            first (:mod:`~gbp_gtsam.solvers.jacobian_check`; warns).
+    """
+
+    max_iterations: int = 5000
+    max_linearizations: int = 100
+    inner_iterations: int = 200
+    inner_tolerance: float = 1e-1
+    tolerance: float = 1e-9
+    relative_tolerance: float = 1e-12
+    lambda_initial: float = 1e-2
+    lambda_factor: float = 10.0
+    lambda_min: float = 1e-8
+    lambda_max: float = 1e8
+    min_diagonal: float = 1e-6
+    damping: float = 0.0
+    seed: int = 0
+    multigrid: str | None = "exact"
+    multigrid_every: int = 2
+    initialise: bool = True
+    init_iterations: int = 2000
+    check_information: bool = True
+    check_jacobians: bool = True
+    verbose: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("max_iterations", "max_linearizations", "inner_iterations"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name}={v!r}; expected an integer >= 1")
+        for name in ("inner_tolerance", "tolerance", "relative_tolerance", "min_diagonal"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name}={v!r}; expected a finite number >= 0")
+        if not self.lambda_factor > 1.0:
+            raise ValueError(f"lambda_factor={self.lambda_factor}; expected > 1")
+        if not 0.0 < self.lambda_min <= self.lambda_initial <= self.lambda_max:
+            raise ValueError(
+                "need 0 < lambda_min <= lambda_initial <= lambda_max, got "
+                f"{self.lambda_min}, {self.lambda_initial}, {self.lambda_max}"
+            )
+        if not 0.0 <= self.damping < 1.0:
+            raise ValueError(f"damping={self.damping}; expected 0 <= damping < 1")
+
+
+@dataclass(frozen=True)
+class _DampingKind(FactorKind):
+    """The LM damping of the variables of one tangent dimension: a unary potential whose
+    numbers the outer loop loads (``load_potentials``); not part of the cost."""
+
+    d: int
+    name = DAMPING_LABEL
+    linear = True
+
+    @property
+    def dims(self) -> tuple[int, ...]:
+        return (self.d,)
+
+    @property
+    def residual_dim(self) -> int:
+        return self.d
+
+    def errors(self, xs: object, params: Params) -> Array:
+        """Zero: the damping is the solver's, not a term of the graph's error."""
+        return np.zeros(np.shape(xs[0])[0])  # type: ignore[index]
+
+
+@dataclass
+class _Outer:
+    """The outer loop's state: the engine, the damping groups, λ, the estimate."""
+
+    engine: GBPEngine
+    damping_groups: list[int]  # engine group index per class
+    model_groups: list[int]  # every other group
+    lam: float
+    error: float
+    anchor: list[Array] = field(default_factory=list)  # per class (d, V_c): x_k (vectors)
+    diag: list[Array] = field(default_factory=list)  # per class (d, V_c): D
+    hierarchy: Hierarchy | None = None
+    A: sp.csr_matrix | None = None  # the current linear model (damping included) ...
+    b: Array = field(default_factory=lambda: np.zeros(0))  # ... A δ = b
+    scale: Array = field(default_factory=lambda: np.zeros(0))  # 1 / sqrt(diag A)
+    gradient: float = math.inf  # scaled |b - A x_k| at the current linearization
+    previous_gradient: float = math.inf  # ... at the one before
+    forcing: float = math.inf  # the relative residual the linear solve must reach
+    iterations: int = 0
+    linearizations: int = 0
+    history: list[IterationRecord] = field(default_factory=list)
+
+
+def _build(variables: Variables, groups: list[FactorGroup], config: GBPLMConfig) -> GBPEngine:
+    """An engine over ``groups`` plus one damping group per tangent dimension."""
+    dims = np.asarray(variables.dims, dtype=np.int64)
+    extra = []
+    for d in np.unique(dims).tolist():
+        ids = np.flatnonzero(dims == d)
+        extra.append(
+            FactorGroup(f"{DAMPING_LABEL}-{d}", (d,), ids[:, None], kind=_DampingKind(d), params={})
+        )
+    opts = EngineOptions(
+        damping=config.damping,
+        relinearize="threshold",
+        relinearize_threshold=math.inf,  # relinearized by the outer loop only
+    )
+    return GBPEngine(variables, groups + extra, opts, rng=np.random.default_rng(config.seed))
+
+
+def _hessian_diagonal(out: _Outer) -> list[Array]:
+    """Per class, ``(d, V_c)``: the diagonal of each variable's Hessian block, the sum of
+    its factors' potential diagonals (skipped factors contribute nothing)."""
+    eng = out.engine
+    diag = [np.zeros((cl.d, cl.var.size)) for cl in eng.classes]
+    for gi in out.model_groups:
+        gs = eng.groups[gi]
+        if gs.g.size == 0:
+            continue
+        if gs.rank1:
+            dd = gs.vec**2
+        else:
+            dd = np.einsum("iib->ib", gs.lam)
+        dd = np.where(gs.active[None, :], dd, 0.0)
+        for s, c in enumerate(gs.cls):
+            loc = eng.loc[gs.g.var[:, s]]
+            ix = gs.slot_idx[s]
+            for j in range(ix.size):
+                diag[c][j] += np.bincount(loc, weights=dd[ix[j]], minlength=diag[c].shape[1])
+    return diag
+
+
+def _load_damping(out: _Outer, config: GBPLMConfig) -> None:
+    """Set every variable's damping potential ``λ·D`` centred at ``x_k``."""
+    eng = out.engine
+    for c, gi in enumerate(out.damping_groups):
+        cl = eng.classes[c]
+        w = out.lam * np.maximum(out.diag[c], config.min_diagonal)  # (d, V)
+        lam = np.zeros((cl.d, cl.d, cl.var.size))
+        idx = np.arange(cl.d)
+        lam[idx, idx, :] = w
+        eta = w * out.anchor[c]
+        eng.load_potentials(gi, lam, eta)
+    out.A, out.b = assemble(eng)
+    diag = out.A.diagonal()
+    out.scale = 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0))
+    out.gradient = float(np.linalg.norm(out.scale * (out.b - out.A @ _anchor_vector(out))))
+    if out.hierarchy is not None:
+        out.hierarchy.update(eng, out.A, out.b)
+
+
+def _anchor_vector(out: _Outer) -> Array:
+    """``x_k`` in fine dof order."""
+    return means_vector(out.engine, out.anchor)
+
+
+def _anchor(eng: GBPEngine) -> list[Array]:
+    """Per class, the current estimate in the engine's coordinates: vector means, zero
+    tangents for manifold variables (their charts are at the estimate)."""
+    out = []
+    for cl in eng.classes:
+        a = cl.mean.copy()
+        a[:, cl.man] = 0.0
+        out.append(a)
+    return out
+
+
+def _step_size(out: _Outer) -> float:
+    """Largest component of the current step ``δ`` (means against ``x_k``)."""
+    return max(
+        (float(np.abs(cl.mean - a).max()) if cl.var.size else 0.0)
+        for cl, a in zip(out.engine.classes, out.anchor, strict=True)
+    )
+
+
+def _linearize(out: _Outer, config: GBPLMConfig) -> None:
+    """Linearize at the current estimate and load the damping there."""
+    eng = out.engine
+    eng.relinearize(out.model_groups)
+    out.linearizations += 1
+    out.anchor = _anchor(eng)
+    out.diag = _hessian_diagonal(out)
+    out.previous_gradient = out.gradient
+    _load_damping(out, config)
+    ratio = out.gradient / out.previous_gradient if math.isfinite(out.previous_gradient) else 1.0
+    out.forcing = min(config.inner_tolerance, 0.9 * ratio**2)
+
+
+def _inner_solve(out: _Outer, config: GBPLMConfig, t0: float) -> tuple[float, bool]:
+    """GBP on the current linear model until it is solved well enough or
+    ``inner_iterations``; returns ``(largest step component, settled)``.
+
+    Settled (inexact Newton): the precisions have stopped changing and the residual
+    ``|b − A μ|`` (scaled by ``diag(A)^{-1/2}``) is below ``forcing`` times its value at
+    ``x_k`` (Eisenstat and Walker's second choice, ``0.9 (|g_k| / |g_{k−1}|)²`` at most
+    ``inner_tolerance``: tight when the outer loop converges fast, loose when it cannot,
+    e.g. on a large-residual problem), or the step has settled below ``tolerance``. The multigrid correction, when there is one, is added every
+    ``multigrid_every`` iterations, from the same residual.
+    """
+    eng = out.engine
+    assert out.A is not None
+    forcing = out.forcing
+    for k in range(1, config.inner_iterations + 1):
+        if out.iterations >= config.max_iterations:
+            break
+        change = eng.iterate(recentre=False)
+        assert change is not None
+        out.iterations += 1
+        if k % config.multigrid_every:
+            continue
+        if eng.lam_change > PRECISION_SETTLED:
+            continue  # the precisions are still being passed on
+        r = out.b - out.A @ means_vector(eng)
+        if out.hierarchy is not None:
+            inject(eng, out.hierarchy.correction(r), out.model_groups)
+            r = out.b - out.A @ means_vector(eng)
+        res = float(np.linalg.norm(out.scale * r))
+        if res <= forcing * out.gradient or change <= config.tolerance:
+            return _step_size(out), True
+    return _step_size(out), False
+
+
+def solve_gbp_lm(
+    graph: gtsam.NonlinearFactorGraph,
+    initial: gtsam.Values,
+    config: GBPLMConfig | None = None,
+) -> SolveResult:
+    """Minimise ``graph.error`` from ``initial`` by Levenberg–Marquardt with GBP as its
+    linear solver (see the module docstring).
+
+    Returns:
+        A :class:`SolveResult` (``solver="gbp-lm"``): the estimate, the GBP beliefs'
+        covariances of the last linear solve (tangent space at the estimate, damping
+        included), one :class:`IterationRecord` per GBP iteration (``error`` at the
+        step's candidate), ``converged`` True when a linear solve settled on a step
+        below ``tolerance`` (a stationary point), and ``reason``.
+
+    Raises:
+        ValueError: bad input, as :func:`~gbp_gtsam.solvers.solve_gbp`.
+    """
+    config = config or GBPLMConfig()
+    t0 = time.perf_counter()
+    if graph.size() == 0 or graph.nrFactors() == 0:
+        raise ValueError("the graph has no factors: nothing to solve")
+    variables, groups = analyse(graph, initial)
+    if config.check_information:
+        check_identifiable(graph, initial, variables, groups)
+    if config.check_jacobians:
+        check_jacobians(graph, initial, config.seed)
+    if config.initialise:
+        start, report, used = initialised_values(
+            graph.error, initial, variables, groups, config.init_iterations
+        )
+        if used:
+            variables = Variables.from_values(start, [int(k) for k in variables.keys])
+        if config.verbose:
+            print(f"[gbp-lm] initialisation: {report} used {used}")
+    engine = _build(variables, groups, config)
+    n = len(groups)
+    out = _Outer(
+        engine,
+        damping_groups=list(range(n, len(engine.groups))),
+        model_groups=list(range(n)),
+        lam=config.lambda_initial,
+        error=engine.total_error(),
+    )
+    if config.multigrid is not None:
+        out.hierarchy = Hierarchy.build(engine, out.model_groups, config.multigrid, config.seed)
+    for gi in out.damping_groups:  # zero damping until the first linearization
+        gs = engine.groups[gi]
+        engine.load_potentials(gi, np.zeros((gs.D, gs.D, gs.g.size)), np.zeros((gs.D, gs.g.size)))
+    converged, reason = _outer_loop(out, config, t0)
+    return _result(out, converged, reason, t0)
+
+
+def _outer_loop(out: _Outer, config: GBPLMConfig, t0: float) -> tuple[bool, str]:
+    """Linearize, solve, accept or reject until converged or a budget runs out."""
+    eng = out.engine
+    _linearize(out, config)
+    while True:
+        if out.iterations >= config.max_iterations:
+            return False, f"max_iterations ({config.max_iterations}) GBP iterations reached"
+        try:
+            step, settled = _inner_solve(out, config, t0)
+        except GBPDivergenceError:
+            return False, "diverged"
+        new_error = eng.total_error()
+        out.history.append(IterationRecord(out.iterations, new_error, step))
+        if config.verbose:
+            print(
+                f"[gbp-lm] its {out.iterations:5d} lin {out.linearizations:3d} "
+                f"λ {out.lam:.1e} step {step:.3e} settled {settled} lamchg {eng.lam_change:.1e} "
+                f"error {out.error:.6e} -> {new_error:.6e}"
+            )
+        if settled and step <= config.tolerance and eng.lam_change <= 1e-6:
+            return True, (
+                f"converged after {out.iterations} GBP iterations, "
+                f"{out.linearizations} linearizations"
+            )
+        if math.isfinite(new_error) and new_error < out.error:
+            decrease = out.error - new_error
+            out.error = new_error
+            eng.recentre()
+            out.lam = max(out.lam / config.lambda_factor, config.lambda_min)
+            if decrease <= config.relative_tolerance * new_error and settled and step < 1e3 * config.tolerance:
+                return True, "converged (negligible decrease)"
+            if out.linearizations >= config.max_linearizations:
+                return False, f"max_linearizations ({config.max_linearizations}) reached"
+            _linearize(out, config)
+        else:
+            out.lam *= config.lambda_factor
+            if out.lam > config.lambda_max:
+                return False, f"no step decreased the error, even at λ = {config.lambda_max:g}"
+            _load_damping(out, config)
+
+
+def _back_to_estimate(out: _Outer) -> None:
+    """Set the means to the last accepted estimate ``x_k`` (a rejected or unfinished
+    step is not returned)."""
+    for cl, a in zip(out.engine.classes, out.anchor, strict=True):
+        cl.pending[:] = False
+        cl.mean = a.copy()
+    out.engine._values_cache = None
+
+
+def _result(out: _Outer, converged: bool, reason: str, t0: float) -> SolveResult:
+    eng = out.engine
+    if not converged or eng.total_error() > out.error:
+        _back_to_estimate(out)
+    return SolveResult(
+        values=eng.values(),
+        history=out.history,
+        iterations=out.iterations,
+        wall_time=time.perf_counter() - t0,
+        converged=converged,
+        solver="gbp-lm",
+        covariances={},
+        reason=reason,
+    )
