@@ -42,6 +42,10 @@ Array = np.ndarray
 
 #: solve a level exactly when it has at most this many variables
 COARSEST = 8
+#: the precisions have settled when no belief precision changed by more than this
+#: (relative) in an iteration: before, means are too far off for a residual to mean much
+#: (a multigrid correction of them diverges, measured on w100)
+PRECISION_SETTLED = 1e-3
 #: stop coarsening when a level keeps more than this fraction of its variables
 STALL = 0.85
 
@@ -164,6 +168,9 @@ class Hierarchy:
     omega: list[float] = field(default_factory=list)
     b: Array = field(default_factory=lambda: np.zeros(0))
     exact: object | None = None
+    #: per fine variable, an orthogonal frame ``F_i`` ``(V, d, d)`` of vector variables:
+    #: a member of a vector root then moves as ``δ_i = F_i F_rᵀ δ_r`` (default: ``I``)
+    frames: Array | None = None
 
     @classmethod
     def build(
@@ -204,6 +211,8 @@ class Hierarchy:
         after every change of the potentials: a linearization, a new damping)."""
         self.b = b
         poses = _values(engine)
+        if self.frames is not None:
+            poses["frames"] = self.frames
         self.P, self.A, self.Dinv, self.omega = [], [A], [None], [0.0]
         for ell, lv in enumerate(self.levels[:-1]):
             P = _prolongation(lv, self.aggs[ell], self.roots[ell], self.levels[ell + 1], poses)
@@ -395,6 +404,9 @@ def _blocks(
         X = values[ms]
         return np.asarray(G.adjoint(G.between(X[src], X[rsrc])))
     if ms == lie.VECTOR and rs == lie.VECTOR:
+        F = values.get("frames")
+        if F is not None and d == dr:
+            return np.asarray(np.einsum("kij,klj->kil", F[src], F[rsrc]))
         return np.broadcast_to(np.eye(d), (k, d, d)).copy()
     if ms == lie.VECTOR and rs == "Pose2":
         T = values["Pose2"][rsrc]

@@ -25,6 +25,7 @@ are known).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -38,7 +39,13 @@ from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngin
 from gbp_gtsam.solvers.graph import FactorGroup, Variables, analyse
 from gbp_gtsam.solvers.identifiability import check_identifiable
 from gbp_gtsam.solvers.jacobian_check import check_jacobians
-from gbp_gtsam.solvers.multigrid import Hierarchy, assemble, inject, means_vector
+from gbp_gtsam.solvers.multigrid import (
+    PRECISION_SETTLED,
+    Hierarchy,
+    assemble,
+    inject,
+    means_vector,
+)
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
 from gbp_gtsam.solvers.rotation_init import initialised_values
 
@@ -46,10 +53,6 @@ Array = np.ndarray
 
 #: label prefix of the damping groups (one per tangent dimension)
 DAMPING_LABEL = "lm-damping"
-#: the precisions have settled when no belief precision changed by more than this
-#: (relative) in an iteration: before, means are too far off for a residual to mean much
-#: (a multigrid correction of them diverges, measured on w100)
-PRECISION_SETTLED = 1e-3
 
 
 @dataclass(frozen=True)
@@ -98,7 +101,8 @@ class GBPLMConfig:
     multigrid: str | None = "exact"
     multigrid_every: int = 2
     initialise: bool = True
-    init_iterations: int = 2000
+    init_iterations: int = 500
+    init_tolerance: float = 1e-5
     check_information: bool = True
     check_jacobians: bool = True
     verbose: bool = False
@@ -163,8 +167,10 @@ class _Outer:
     gradient: float = math.inf  # scaled |b - A x_k| at the current linearization
     previous_gradient: float = math.inf  # ... at the one before
     forcing: float = math.inf  # the relative residual the linear solve must reach
+    rounding: float = 0.0  # a residual this small is rounding (1e-12 of |b|, scaled)
     iterations: int = 0
     linearizations: int = 0
+    restarts: int = 0  # linear solves that diverged
     history: list[IterationRecord] = field(default_factory=list)
 
 
@@ -181,6 +187,10 @@ def _build(variables: Variables, groups: list[FactorGroup], config: GBPLMConfig)
         damping=config.damping,
         relinearize="threshold",
         relinearize_threshold=math.inf,  # relinearized by the outer loop only
+        # the damping makes every belief positive definite: no rank test (a belief whose
+        # information spans 1e-9 of its largest entry is still information here: an IMU
+        # pose's 1e7 in position next to 1 in a bias direction)
+        rank_tolerance=0.0,
     )
     return GBPEngine(variables, groups + extra, opts, rng=np.random.default_rng(config.seed))
 
@@ -222,6 +232,7 @@ def _load_damping(out: _Outer, config: GBPLMConfig) -> None:
     diag = out.A.diagonal()
     out.scale = 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0))
     out.gradient = float(np.linalg.norm(out.scale * (out.b - out.A @ _anchor_vector(out))))
+    out.rounding = 1e-12 * float(np.linalg.norm(out.scale * out.b))
     if out.hierarchy is not None:
         out.hierarchy.update(eng, out.A, out.b)
 
@@ -263,7 +274,23 @@ def _linearize(out: _Outer, config: GBPLMConfig) -> None:
     out.forcing = min(config.inner_tolerance, 0.9 * ratio**2)
 
 
-def _inner_solve(out: _Outer, config: GBPLMConfig, t0: float) -> tuple[float, bool]:
+def _inner_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
+    """See :func:`_linear_solve`; a diverging solve raises :class:`_InnerDivergence`."""
+    return _linear_solve(out, config)
+
+
+class _InnerDivergence(Exception):
+    """GBP on the current linear model diverged (its residual grew past ``DIVERGED``
+    times the gradient, or a mean went non-finite)."""
+
+
+#: a linear solve has diverged when its scaled residual exceeds this multiple of the
+#: gradient it started from (GBP on a model that is not walk-summable: the damping is
+#: raised and the messages restarted)
+DIVERGED = 1e3
+
+
+def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
     """GBP on the current linear model until it is solved well enough or
     ``inner_iterations``; returns ``(largest step component, settled)``.
 
@@ -271,8 +298,10 @@ def _inner_solve(out: _Outer, config: GBPLMConfig, t0: float) -> tuple[float, bo
     ``|b − A μ|`` (scaled by ``diag(A)^{-1/2}``) is below ``forcing`` times its value at
     ``x_k`` (Eisenstat and Walker's second choice, ``0.9 (|g_k| / |g_{k−1}|)²`` at most
     ``inner_tolerance``: tight when the outer loop converges fast, loose when it cannot,
-    e.g. on a large-residual problem), or the step has settled below ``tolerance``. The multigrid correction, when there is one, is added every
-    ``multigrid_every`` iterations, from the same residual.
+    e.g. on a large-residual problem), or it is rounding (1e-12 of ``|b|``). The
+    multigrid correction, when there is one, is added every ``multigrid_every``
+    iterations, from the same residual. A residual past ``DIVERGED`` times the gradient
+    or a non-finite belief raises :class:`_InnerDivergence`.
     """
     eng = out.engine
     assert out.A is not None
@@ -280,9 +309,12 @@ def _inner_solve(out: _Outer, config: GBPLMConfig, t0: float) -> tuple[float, bo
     for k in range(1, config.inner_iterations + 1):
         if out.iterations >= config.max_iterations:
             break
-        change = eng.iterate(recentre=False)
+        with np.errstate(over="ignore", invalid="ignore"):  # (checked below: divergence)
+            change = eng.iterate(recentre=False)
         assert change is not None
         out.iterations += 1
+        if not (math.isfinite(change) and all(np.isfinite(cl.bel).all() for cl in eng.classes)):
+            raise _InnerDivergence(f"a belief went non-finite (mean change {change:.3g})")
         if k % config.multigrid_every:
             continue
         if eng.lam_change > PRECISION_SETTLED:
@@ -292,7 +324,9 @@ def _inner_solve(out: _Outer, config: GBPLMConfig, t0: float) -> tuple[float, bo
             inject(eng, out.hierarchy.correction(r), out.model_groups)
             r = out.b - out.A @ means_vector(eng)
         res = float(np.linalg.norm(out.scale * r))
-        if res <= forcing * out.gradient or change <= config.tolerance:
+        if not math.isfinite(res) or res > DIVERGED * max(out.gradient, 1e-300):
+            raise _InnerDivergence(f"residual {res:.3g} from a gradient of {out.gradient:.3g}")
+        if res <= max(forcing * out.gradient, out.rounding):
             return _step_size(out), True
     return _step_size(out), False
 
@@ -306,11 +340,11 @@ def solve_gbp_lm(
     linear solver (see the module docstring).
 
     Returns:
-        A :class:`SolveResult` (``solver="gbp-lm"``): the estimate, the GBP beliefs'
-        covariances of the last linear solve (tangent space at the estimate, damping
-        included), one :class:`IterationRecord` per GBP iteration (``error`` at the
-        step's candidate), ``converged`` True when a linear solve settled on a step
-        below ``tolerance`` (a stationary point), and ``reason``.
+        A :class:`SolveResult` (``solver="gbp-lm"``): the estimate, one
+        :class:`IterationRecord` per linear solve (``iteration``: GBP iterations so far,
+        ``error`` at the step's candidate), ``iterations`` (GBP iterations in all),
+        ``converged`` True when a linear solve settled on a step below ``tolerance`` (a
+        stationary point), and ``reason``.
 
     Raises:
         ValueError: bad input, as :func:`~gbp_gtsam.solvers.solve_gbp`.
@@ -326,12 +360,25 @@ def solve_gbp_lm(
         check_jacobians(graph, initial, config.seed)
     if config.initialise:
         start, report, used = initialised_values(
-            graph.error, initial, variables, groups, config.init_iterations
+            graph.error, initial, variables, groups, lambda v, g, f: solve_linear(v, g, config, f)
         )
         if used:
             variables = Variables.from_values(start, [int(k) for k in variables.keys])
         if config.verbose:
             print(f"[gbp-lm] initialisation: {report} used {used}")
+    out, converged, reason = run(variables, groups, config)
+    return _result(out, converged, reason, t0)
+
+
+def run(
+    variables: Variables,
+    groups: list[FactorGroup],
+    config: GBPLMConfig,
+    frames: Array | None = None,
+) -> tuple[_Outer, bool, str]:
+    """The outer loop on ``groups`` from the values in ``variables``: its final state,
+    whether it converged, and how it ended (``frames``: see
+    :attr:`~gbp_gtsam.solvers.multigrid.Hierarchy.frames`)."""
     engine = _build(variables, groups, config)
     n = len(groups)
     out = _Outer(
@@ -343,24 +390,61 @@ def solve_gbp_lm(
     )
     if config.multigrid is not None:
         out.hierarchy = Hierarchy.build(engine, out.model_groups, config.multigrid, config.seed)
+        if out.hierarchy is not None:
+            out.hierarchy.frames = frames
     for gi in out.damping_groups:  # zero damping until the first linearization
         gs = engine.groups[gi]
         engine.load_potentials(gi, np.zeros((gs.D, gs.D, gs.g.size)), np.zeros((gs.D, gs.g.size)))
-    converged, reason = _outer_loop(out, config, t0)
-    return _result(out, converged, reason, t0)
+    converged, reason = _outer_loop(out, config)
+    if not converged or engine.total_error() > out.error:
+        _back_to_estimate(out)
+    return out, converged, reason
 
 
-def _outer_loop(out: _Outer, config: GBPLMConfig, t0: float) -> tuple[bool, str]:
+def solve_linear(
+    variables: Variables,
+    groups: list[FactorGroup],
+    config: GBPLMConfig,
+    frames: Array | None = None,
+) -> tuple[Array, int, bool]:
+    """The outer loop on a graph of linear factors on vector variables (one class), to
+    ``init_tolerance``: its means ``(V, d)``, GBP iterations and whether it converged
+    (the rotation-first initialisation's linear systems)."""
+    lin = dataclasses.replace(
+        config,
+        initialise=False,
+        verbose=False,
+        tolerance=config.init_tolerance,
+        max_iterations=config.init_iterations,
+    )
+    out, converged, _ = run(variables, groups, lin, frames)
+    cl = out.engine.classes[0]
+    means = np.empty((len(variables.dims), cl.d))
+    means[cl.var] = cl.mean.T
+    return means, out.iterations, converged
+
+
+def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
     """Linearize, solve, accept or reject until converged or a budget runs out."""
     eng = out.engine
     _linearize(out, config)
+    _prime(out)
     while True:
         if out.iterations >= config.max_iterations:
             return False, f"max_iterations ({config.max_iterations}) GBP iterations reached"
         try:
-            step, settled = _inner_solve(out, config, t0)
-        except GBPDivergenceError:
-            return False, "diverged"
+            step, settled = _inner_solve(out, config)
+        except (GBPDivergenceError, _InnerDivergence) as exc:
+            out.restarts += 1
+            out.lam *= config.lambda_factor
+            if out.lam > config.lambda_max:
+                return False, (
+                    f"diverged: GBP on the linearised system diverged even with damping "
+                    f"λ = {config.lambda_max:g} ({exc})"
+                )
+            _load_damping(out, config)
+            _restart_messages(out)
+            continue
         new_error = eng.total_error()
         out.history.append(IterationRecord(out.iterations, new_error, step))
         if config.verbose:
@@ -379,7 +463,11 @@ def _outer_loop(out: _Outer, config: GBPLMConfig, t0: float) -> tuple[bool, str]
             out.error = new_error
             eng.recentre()
             out.lam = max(out.lam / config.lambda_factor, config.lambda_min)
-            if decrease <= config.relative_tolerance * new_error and settled and step < 1e3 * config.tolerance:
+            if (
+                decrease <= config.relative_tolerance * new_error
+                and settled
+                and step < 1e3 * config.tolerance
+            ):
                 return True, "converged (negligible decrease)"
             if out.linearizations >= config.max_linearizations:
                 return False, f"max_linearizations ({config.max_linearizations}) reached"
@@ -389,6 +477,28 @@ def _outer_loop(out: _Outer, config: GBPLMConfig, t0: float) -> tuple[bool, str]
             if out.lam > config.lambda_max:
                 return False, f"no step decreased the error, even at λ = {config.lambda_max:g}"
             _load_damping(out, config)
+
+
+def _restart_messages(out: _Outer) -> None:
+    """Zero every message (a diverged linear solve leaves nothing worth keeping), then
+    :func:`_prime` the beliefs."""
+    for cl in out.engine.classes:
+        cl.msg[:] = 0.0
+        cl.inc[:] = 0.0
+    out.engine.refresh_beliefs(means=False)
+    _prime(out)
+
+
+def _prime(out: _Outer) -> None:
+    """One pass of the unary factors alone (priors and the damping): every belief is
+    then positive definite before a factor on several variables first receives (from
+    beliefs of zero information a joint Schur complement is all rounding: measured on
+    the IMU graph, messages of 1e232 in one iteration)."""
+    eng = out.engine
+    masks = {
+        gi: np.full(gs.g.size, len(gs.g.dims) == 1, dtype=bool) for gi, gs in enumerate(eng.groups)
+    }
+    eng.iterate(update=masks, recentre=False)
 
 
 def _back_to_estimate(out: _Outer) -> None:
@@ -402,8 +512,6 @@ def _back_to_estimate(out: _Outer) -> None:
 
 def _result(out: _Outer, converged: bool, reason: str, t0: float) -> SolveResult:
     eng = out.engine
-    if not converged or eng.total_error() > out.error:
-        _back_to_estimate(out)
     return SolveResult(
         values=eng.values(),
         history=out.history,

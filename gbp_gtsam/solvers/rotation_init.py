@@ -33,7 +33,6 @@ import numpy as np
 from gbp_gtsam import lie
 from gbp_gtsam.factors.builtin import BearingRangeKind, BetweenKind, PriorKind
 from gbp_gtsam.factors.kind import FactorKind, Params
-from gbp_gtsam.solvers.engine import GBPEngine
 from gbp_gtsam.solvers.graph import FactorGroup, Variables
 
 Array = np.ndarray
@@ -156,25 +155,10 @@ def _rotations(pg: _PoseGraph) -> tuple[Array, Array]:
     return np.swapaxes(Rz, 1, 2), pg.prior_z[:, :3, :3]
 
 
-def _solve_linear(
-    variables: Variables, groups: list[FactorGroup], iterations: int, tol: float
-) -> tuple[Array, Array, int, bool]:
-    """GBP (flooding) on a linear vector graph: ``(means (V, d), informed (V,), iterations,
-    settled)``."""
-    engine = GBPEngine(variables, groups)
-    t, settled = 0, False
-    for t in range(1, iterations + 1):
-        change = engine.iterate()
-        assert change is not None
-        if t > 2 and change < tol and engine.lam_change < 1e-9:
-            settled = True
-            break
-    cl = engine.classes[0]
-    informed = np.zeros(len(variables.dims), dtype=bool)
-    informed[cl.var] = ~cl.deficient
-    means = np.empty((len(variables.dims), cl.d))
-    means[cl.var] = cl.mean.T
-    return means, informed, t, settled
+#: ``(variables, groups, frames) -> (means (V, d), GBP iterations, converged)``: how a
+#: linear vector system is solved (:func:`gbp_gtsam.solvers.outer.solve_linear`;
+#: ``frames`` ``(V, d, d)`` or None, see :attr:`gbp_gtsam.solvers.multigrid.Hierarchy.frames`)
+LinearSolver = Callable[[Variables, list[FactorGroup], Array | None], tuple[Array, int, bool]]
 
 
 def _vector_variables(n: int, d: int, start: Array) -> Variables:
@@ -185,9 +169,10 @@ def _vector_variables(n: int, d: int, start: Array) -> Variables:
 
 
 def _chordal_rotations(
-    pg: _PoseGraph, origins: Array, iterations: int, tol: float, report: InitReport
-) -> tuple[Array, Array]:
-    """Rotations ``(n, k, k)`` from the chordal system, projected; and ``(n,)`` informed."""
+    pg: _PoseGraph, origins: Array, solve: LinearSolver, report: InitReport
+) -> Array:
+    """Rotations from the chordal system, projected: Pose2 angles ``(n,)``, Pose3
+    ``(n, 3, 3)``."""
     n = pg.poses.size
     rot, _ = _rot_trans_blocks(pg)
     M, anchors = _rotations(pg)
@@ -212,11 +197,13 @@ def _chordal_rotations(
         params={"z": anchors.reshape(-1, k), "R": np.repeat(prior_R, rows, axis=0)},
     )
     start = _rotation_rows(pg.space, origins).reshape(n * rows, k)
-    means, informed, its, settled = _solve_linear(
-        _vector_variables(n * rows, k, start), [between, prior], iterations, tol
-    )
+    # a smooth turn of the whole graph moves a pose's rotation variables as its own
+    # rotation turns them: Pose2's column by R_i, Pose3's rows by R_iᵀ (multigrid frames)
+    R0 = _rotation_matrices(pg.space, origins[:, 2] if pg.space == "Pose2" else origins[:, :3, :3])
+    frames = np.repeat(R0 if pg.space == "Pose2" else np.swapaxes(R0, 1, 2), rows, axis=0)
+    means, its, settled = solve(_vector_variables(n * rows, k, start), [between, prior], frames)
     report.rotation_iterations, report.settled = its, report.settled and settled
-    return _project(pg.space, means.reshape(n, rows, k)), informed.reshape(n, rows).all(axis=1)
+    return _project(pg.space, means.reshape(n, rows, k))
 
 
 def _rotation_rows(space: str, origins: Array) -> Array:
@@ -247,14 +234,9 @@ def _rotation_matrices(space: str, rot: Array) -> Array:
 
 
 def _translations(
-    pg: _PoseGraph,
-    rot: Array,
-    origins: Array,
-    iterations: int,
-    tol: float,
-    report: InitReport,
-) -> tuple[Array, Array]:
-    """Translations ``(n, k)`` given the rotations, and ``(n,)`` informed."""
+    pg: _PoseGraph, rot: Array, origins: Array, solve: LinearSolver, report: InitReport
+) -> Array:
+    """Translations ``(n, k)`` given the rotations."""
     n = pg.poses.size
     _, trans = _rot_trans_blocks(pg)
     k = trans.stop - trans.start
@@ -279,11 +261,9 @@ def _translations(
         params={"z": pz, "R": np.sqrt(pw)[:, None, None] * np.eye(k)},
     )
     start = origins[:, :2] if pg.space == "Pose2" else origins[:, :3, 3]
-    means, informed, its, settled = _solve_linear(
-        _vector_variables(n, k, start), [between, prior], iterations, tol
-    )
+    means, its, settled = solve(_vector_variables(n, k, start), [between, prior], None)
     report.translation_iterations, report.settled = its, report.settled and settled
-    return means, informed
+    return means
 
 
 def _poses(space: str, rot: Array, t: Array) -> Array:
@@ -299,20 +279,18 @@ def initial_poses(
     variables: Variables,
     groups: list[FactorGroup],
     origins: dict[str, Array],
-    iterations: int = 2000,
-    tol: float = 1e-6,
+    solve: LinearSolver,
 ) -> tuple[dict[str, tuple[Array, Array]], InitReport]:
     """Rotation-first estimates of the Pose2/Pose3 variables of ``groups``.
 
     Args:
-        origins: per space, the current values ``(V_space, *shape)`` of all variables
-            of ``variables`` (rows by variable index; other rows unused).
-        iterations: GBP iterations per linear solve at most.
-        tol: a solve has settled when no mean moves by more than this in an iteration.
+        origins: per space, the current values ``(V, *shape)`` of the variables of
+            ``variables`` (rows by variable index; other rows unused).
+        solve: how the two linear systems are solved (by GBP).
 
     Returns:
-        Per space, ``(variable indices (n,), new values (n, *shape))`` of the poses both
-        systems informed, and a report.
+        Per space, ``(variable indices (n,), new values (n, *shape))`` of its poses, and
+        a report.
     """
     t0 = time.perf_counter()
     report = InitReport()
@@ -322,11 +300,10 @@ def initial_poses(
         if pg is None or pg.prior.size == 0:
             continue
         start = origins[space][pg.poses]
-        rot, ok_r = _chordal_rotations(pg, start, iterations, tol, report)
-        t, ok_t = _translations(pg, rot, start, iterations, tol, report)
-        ok = ok_r & ok_t
-        out[space] = (pg.poses[ok], _poses(space, rot, t)[ok])
-        report.placed += int(ok.sum())
+        rot = _chordal_rotations(pg, start, solve, report)
+        t = _translations(pg, rot, start, solve, report)
+        out[space] = (pg.poses, _poses(space, rot, t))
+        report.placed += int(pg.poses.size)
     report.seconds = time.perf_counter() - t0
     return out, report
 
@@ -358,14 +335,12 @@ def landmarks_from_bearing_range(
     return first, all_pos[at]
 
 
-
-
 def initialised_values(
     graph_error: Callable[[gtsam.Values], float],
     initial: gtsam.Values,
     variables: Variables,
     groups: list[FactorGroup],
-    iterations: int = 2000,
+    solve: LinearSolver,
 ) -> tuple[gtsam.Values, InitReport, bool]:
     """``initial`` with its poses (and bearing-range landmarks) replaced by the
     rotation-first estimates, if that lowers ``graph_error``; returns ``(values, report,
@@ -380,7 +355,7 @@ def initialised_values(
         if ids.size:
             rows[ids] = G.read(variables.origins, variables.keys[ids].tolist())
         origins[name] = rows
-    found, report = initial_poses(variables, groups, origins, iterations)
+    found, report = initial_poses(variables, groups, origins, solve)
     if not found:
         return initial, report, False
     out = gtsam.Values(initial)
