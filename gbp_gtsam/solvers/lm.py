@@ -24,7 +24,7 @@ import math
 import re
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal, Protocol, SupportsFloat, SupportsIndex, SupportsInt
 
 import gtsam
@@ -45,6 +45,11 @@ class LMConfig:
 
     max_iterations: int = 100
     """Maximum number of outer iterations (each ends in an accepted step or a stop)."""
+
+    stop: Literal["tight", "gtsam"] = "tight"
+    """``"tight"``: the three tolerances below (a reference solve that pins the optimum);
+    ``"gtsam"``: GTSAM's defaults in their place (relative and absolute error decrease
+    1e-5, no step tolerance), to stop where GTSAM's optimiser stops."""
 
     relative_tolerance: float = 1e-10
     """Stop when an accepted step lowers the error by at most this fraction of it."""
@@ -113,6 +118,8 @@ class LMConfig:
     factor; other factors go through GTSAM."""
 
     def __post_init__(self) -> None:
+        if self.stop not in ("tight", "gtsam"):
+            raise ValueError(f"stop must be 'tight' or 'gtsam', got {self.stop!r}")
         if self.method not in ("python", "gtsam"):
             raise ValueError(f"method must be 'python' or 'gtsam', got {self.method!r}")
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int):
@@ -822,6 +829,10 @@ def solve_lm(
             or (``check_information``) a variable has no information.
     """
     config = LMConfig() if config is None else config
+    if config.stop == "gtsam":  # GTSAM's LevenbergMarquardtParams defaults
+        config = replace(
+            config, relative_tolerance=1e-5, absolute_tolerance=1e-5, step_tolerance=1e300
+        )
     keys, initial_error = _check_inputs(graph, initial, config)
     suspects = check_jacobians(graph, initial) if config.check_jacobians else []
     dims = {int(k): int(d) for k, d in initial.dims().items()}
