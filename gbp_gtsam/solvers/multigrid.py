@@ -417,7 +417,8 @@ def _blocks(
         local = np.zeros((k, 2, 3))
         local[:, 0, 0] = local[:, 1, 1] = 1.0
         local[:, 0, 2], local[:, 1, 2] = -q[:, 1], q[:, 0]
-        return np.einsum("kij,kjl->kil", Rr, local)
+        block: Array = np.einsum("kij,kjl->kil", Rr, local)
+        return block
     if ms == lie.VECTOR and rs == "Pose3":
         T = values["Pose3"][rsrc]
         Rr, t = T[:, :3, :3], T[:, :3, 3]
@@ -427,7 +428,8 @@ def _blocks(
         local[:, 0, 1], local[:, 0, 2] = q[:, 2], -q[:, 1]
         local[:, 1, 0], local[:, 1, 2] = -q[:, 2], q[:, 0]
         local[:, 2, 0], local[:, 2, 1] = q[:, 1], -q[:, 0]
-        return np.einsum("kij,kjl->kil", Rr, local)
+        block3: Array = np.einsum("kij,kjl->kil", Rr, local)
+        return block3
     if ms == rs and d == dr:  # a singleton of another space: itself
         return np.broadcast_to(np.eye(d), (k, d, d)).copy()
     raise ValueError(f"no prolongation of a {ms} member of a {rs} root")

@@ -59,15 +59,16 @@ class _RotatedBetween(FactorKind):
         return {"M": (self.d, self.d), "w": ()}
 
     def error(self, xs: object, params: Params) -> tuple[Array, tuple[Array, ...]]:
-        x1, x2 = xs  # type: ignore[misc]
-        M = params["M"]
-        e = x2 - np.einsum("bij,bj->bi", M, x1)
+        x1, x2 = (np.asarray(x) for x in xs)  # type: ignore[attr-defined]
+        M = np.asarray(params["M"])
+        e: Array = x2 - np.einsum("bij,bj->bi", M, x1)
         eye = np.broadcast_to(np.eye(self.d), M.shape).copy()
         return e, (-M, eye)
 
     def information(self, params: Params, batch: int) -> Array:
         w = np.asarray(params["w"], dtype=float).reshape(batch, 1, 1)
-        return w * np.eye(self.d)
+        info: Array = w * np.eye(self.d)
+        return info
 
 
 @dataclass
@@ -139,7 +140,8 @@ def _rot_trans_blocks(pg: _PoseGraph) -> tuple[slice, slice]:
 def _mean_info(info: Array, block: slice) -> Array:
     """``(B,)`` mean diagonal information of a tangent block."""
     sub = info[:, block, block]
-    return np.einsum("bii->b", sub) / sub.shape[1]
+    mean: Array = np.einsum("bii->b", sub) / sub.shape[1]
+    return mean
 
 
 def _rotations(pg: _PoseGraph) -> tuple[Array, Array]:
@@ -218,11 +220,13 @@ def _project(space: str, x: Array) -> Array:
     """Nearest rotations: Pose2 ``(n, 1, 2)`` → angles ``(n,)``; Pose3 ``(n, 3, 3)`` →
     ``(n, 3, 3)`` by SVD (determinant +1)."""
     if space == "Pose2":
-        return np.arctan2(x[:, 0, 1], x[:, 0, 0])
+        angles: Array = np.arctan2(x[:, 0, 1], x[:, 0, 0])
+        return angles
     U, _, Vt = np.linalg.svd(x)
     flip = np.linalg.det(U @ Vt) < 0
     U[flip, :, -1] *= -1.0
-    return U @ Vt
+    rot: Array = U @ Vt
+    return rot
 
 
 def _rotation_matrices(space: str, rot: Array) -> Array:
@@ -363,7 +367,7 @@ def initialised_values(
         G = lie.GROUPS[name]
         origins[name][ids] = x
         for i, xi in zip(ids, x, strict=True):
-            out.update(int(variables.keys[i]), G.to_gtsam(xi))
+            out.update(int(variables.keys[i]), G.to_gtsam(xi))  # type: ignore[call-overload]
     lm_ids, lm_pos = landmarks_from_bearing_range(groups, origins["Pose2"], np.zeros(0))
     for i, p in zip(lm_ids, lm_pos, strict=True):
         key = int(variables.keys[i])  # (a fixed-size Point2 of load2D: re-inserted)
