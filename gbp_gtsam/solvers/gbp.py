@@ -11,8 +11,15 @@ import gtsam
 import numpy as np
 
 from gbp_gtsam.gaussian import PIVOT_TOL, RANK_TOL
+from gbp_gtsam.solvers import endings
 from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngine
-from gbp_gtsam.solvers.graph import FactorGroup, Variables, analyse, key_name
+from gbp_gtsam.solvers.graph import (
+    FactorGroup,
+    Variables,
+    analyse,
+    key_name,
+    restore_fixed_points,
+)
 from gbp_gtsam.solvers.identifiability import check_identifiable
 from gbp_gtsam.solvers.jacobian_check import Mismatch, check_jacobians
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
@@ -195,15 +202,26 @@ def solve_gbp(
     engine = _engine(variables, groups, config)
     history: list[IterationRecord] = []
     converged, reason = _iterate_to_fixed_point(engine, config, history, t0)
-    if not converged:
+    if converged and config.relinearize == "never" and any(not g.linear for g in groups):
+        reason = endings.never_relinearized(len(history), history[-1].error)
+    if reason.startswith("fixed point after") and engine.deficient_keys():
+        stalled = endings.cannot_start(engine, engine.deficient_keys(), config.check_information)
+        if stalled is not None:
+            reason = f"{reason.split(' with ')[0]}: {stalled}"
+    if not converged and not reason.startswith("diverged"):
         reason += _diagnosis(history, suspects)
+    elif not converged:
+        reason += (
+            "; try message damping or solve_gbp_lm (GBP inside a damped Gauss-Newton loop), "
+            "or check the factors' Jacobians" + _diagnosis([], suspects)
+        )
     engine.recentre()
     singular = tuple(int(k) for k in engine.deficient_keys())
     covs = engine.covariances()
     for k in singular:
         covs.pop(k, None)
     return SolveResult(
-        values=engine.values(),
+        values=restore_fixed_points(engine.values(), initial, variables.fixed),
         history=history,
         iterations=len(history),
         wall_time=time.perf_counter() - t0,
@@ -246,7 +264,9 @@ def _iteration(
     divergence the error's ``partial`` is the result up to the last finite iteration."""
     masks = None if config.schedule is None else _schedule_masks(engine, config.schedule, t)
     try:
-        change = engine.iterate(update=masks, relinearize_all=relinearize_all)
+        # overflow is not warned about but found: divergence() reads the beliefs after
+        with np.errstate(over="ignore", invalid="ignore"):
+            change = engine.iterate(update=masks, relinearize_all=relinearize_all)
         assert change is not None  # (means=True: the largest change of a mean)
     except GBPDivergenceError as exc:
         exc.partial = SolveResult(
@@ -274,6 +294,9 @@ def _iterate_to_fixed_point(
     for t in range(1, config.max_iterations + 1):
         change = _iteration(engine, config, t, refresh_all, history, t0)
         refresh_all = False
+        diverging = endings.divergence(engine, history)
+        if diverging is not None:
+            return False, f"diverged at iteration {t}: {diverging}"
         if not (change < config.tolerance and engine.lam_change < config.precision_tolerance):
             for w in window:
                 w[:] = False  # something moved: a new window starts

@@ -55,6 +55,10 @@ class Variables:
     origins: gtsam.Values = field(default_factory=gtsam.Values)
     space: Array | None = None
 
+    #: keys stored as fixed-size ``Point2``/``Point3`` in the values they came from
+    #: (results are handed back in that type, :func:`restore_fixed_points`)
+    fixed: tuple[int, ...] = ()
+
     def __post_init__(self) -> None:
         self.index = {int(k): i for i, k in enumerate(self.keys)}
         if self.space is None:
@@ -101,6 +105,7 @@ class Variables:
             start,
             origins,
             np.asarray(spaces, dtype=object),
+            tuple(fixed),
         )
 
 
@@ -115,6 +120,28 @@ def fixed_point(values: gtsam.Values, key: int, dim: int) -> Array | None:
         return np.array(reader(key), dtype=float).reshape(dim)
     except RuntimeError:
         return None
+
+
+def restore_fixed_points(
+    values: gtsam.Values, initial: gtsam.Values, fixed: tuple[int, ...]
+) -> gtsam.Values:
+    """``values`` with the keys ``fixed`` in the fixed-size ``Point2``/``Point3`` type they
+    have in ``initial`` (``values`` holds them as vectors; GTSAM's ``localCoordinates``
+    between the two types is garbage): ``initial``'s points retracted by the change."""
+    if not fixed:
+        return values
+    delta = gtsam.VectorValues()
+    for k in fixed:
+        x = np.asarray(values.atVector(k), dtype=float)
+        x0 = fixed_point(initial, k, x.size)
+        assert x0 is not None
+        delta.insert(k, x - x0)
+    moved = _subset(initial, list(fixed)).retract(delta)
+    out = gtsam.Values(values)
+    for k in fixed:
+        out.erase(k)
+    out.insert(moved)
+    return out
 
 
 def _subset(values: gtsam.Values, keys: list[int]) -> gtsam.Values:

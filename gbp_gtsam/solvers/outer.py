@@ -36,7 +36,7 @@ import scipy.sparse as sp
 
 from gbp_gtsam.factors.kind import FactorKind, Params
 from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngine
-from gbp_gtsam.solvers.graph import FactorGroup, Variables, analyse
+from gbp_gtsam.solvers.graph import FactorGroup, Variables, analyse, restore_fixed_points
 from gbp_gtsam.solvers.identifiability import check_identifiable
 from gbp_gtsam.solvers.jacobian_check import check_jacobians
 from gbp_gtsam.solvers.multigrid import (
@@ -81,8 +81,21 @@ class GBPLMConfig:
         seed: seed of the engine's generator.
         check_information: refuse variables no factor can inform before iterating
             (:mod:`~gbp_gtsam.solvers.identifiability`).
+        multigrid: ``"exact"`` (default): a coarse correction from rigid aggregates of
+            variables, the coarse system solved exactly (two-grid); ``"jacobi"``: a
+            V-cycle smoothed by block Jacobi, local down to a few variables; None: GBP
+            alone (:mod:`~gbp_gtsam.solvers.multigrid`).
+        multigrid_every: GBP iterations between coarse corrections (and residual checks).
+        initialise: start Pose2/Pose3 graphs from the rotation-first estimate when it has
+            the lower error (:mod:`~gbp_gtsam.solvers.rotation_init`).
+        init_iterations: GBP iterations per linear system of the initialisation at most.
+        init_tolerance: step size at which those systems count as solved.
+        target_error: stop (``converged=False``, reason says so) once an accepted
+            estimate's error is at most this (e.g. 1.01 times a known optimum).
+        max_seconds: stop once the solve has run this long (wall time).
         check_jacobians: compare user-written factors' Jacobians with finite differences
             first (:mod:`~gbp_gtsam.solvers.jacobian_check`; warns).
+        verbose: print one line per linear solve.
     """
 
     max_iterations: int = 5000
@@ -103,6 +116,8 @@ class GBPLMConfig:
     initialise: bool = True
     init_iterations: int = 500
     init_tolerance: float = 1e-5
+    target_error: float | None = None
+    max_seconds: float | None = None
     check_information: bool = True
     check_jacobians: bool = True
     verbose: bool = False
@@ -171,6 +186,7 @@ class _Outer:
     iterations: int = 0
     linearizations: int = 0
     restarts: int = 0  # linear solves that diverged
+    t0: float = field(default_factory=time.perf_counter)
     history: list[IterationRecord] = field(default_factory=list)
 
 
@@ -363,11 +379,15 @@ def solve_gbp_lm(
             graph.error, initial, variables, groups, lambda v, g, f: solve_linear(v, g, config, f)
         )
         if used:
+            fixed = variables.fixed
             variables = Variables.from_values(start, [int(k) for k in variables.keys])
+            variables.fixed = fixed
         if config.verbose:
             print(f"[gbp-lm] initialisation: {report} used {used}")
-    out, converged, reason = run(variables, groups, config)
-    return _result(out, converged, reason, t0)
+    out, converged, reason = run(variables, groups, config, t0=t0)
+    result = _result(out, converged, reason, t0)
+    result.values = restore_fixed_points(result.values, initial, variables.fixed)
+    return result
 
 
 def run(
@@ -375,6 +395,7 @@ def run(
     groups: list[FactorGroup],
     config: GBPLMConfig,
     frames: Array | None = None,
+    t0: float | None = None,
 ) -> tuple[_Outer, bool, str]:
     """The outer loop on ``groups`` from the values in ``variables``: its final state,
     whether it converged, and how it ended (``frames``: see
@@ -388,6 +409,8 @@ def run(
         lam=config.lambda_initial,
         error=engine.total_error(),
     )
+    if t0 is not None:
+        out.t0 = t0
     if config.multigrid is not None:
         out.hierarchy = Hierarchy.build(engine, out.model_groups, config.multigrid, config.seed)
         if out.hierarchy is not None:
@@ -432,6 +455,8 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
     while True:
         if out.iterations >= config.max_iterations:
             return False, f"max_iterations ({config.max_iterations}) GBP iterations reached"
+        if config.max_seconds is not None and time.perf_counter() - out.t0 > config.max_seconds:
+            return False, f"max_seconds ({config.max_seconds:g} s) reached"
         try:
             step, settled = _inner_solve(out, config)
         except (GBPDivergenceError, _InnerDivergence) as exc:
@@ -446,7 +471,9 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
             _restart_messages(out)
             continue
         new_error = eng.total_error()
-        out.history.append(IterationRecord(out.iterations, new_error, step))
+        out.history.append(
+            IterationRecord(out.iterations, new_error, step, time.perf_counter() - out.t0)
+        )
         if config.verbose:
             print(
                 f"[gbp-lm] its {out.iterations:5d} lin {out.linearizations:3d} "
@@ -469,6 +496,11 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
                 and step < 1e3 * config.tolerance
             ):
                 return True, "converged (negligible decrease)"
+            if config.target_error is not None and new_error <= config.target_error:
+                return False, (
+                    f"reached the target error {config.target_error:.6g} after "
+                    f"{out.iterations} GBP iterations"
+                )
             if out.linearizations >= config.max_linearizations:
                 return False, f"max_linearizations ({config.max_linearizations}) reached"
             _linearize(out, config)

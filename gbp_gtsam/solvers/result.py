@@ -17,11 +17,14 @@ class IterationRecord:
         iteration: 1-based iteration number.
         error: total factor-graph error ``sum 0.5 |e|^2_Σ`` at the means after it.
         max_change: largest tangent-space change of any variable's mean in it.
+        seconds: wall time since the solve started, when the solver records it
+            (:func:`~gbp_gtsam.solvers.outer.solve_gbp_lm`), else ``nan``.
     """
 
     iteration: int
     error: float
     max_change: float
+    seconds: float = float("nan")
 
 
 @dataclass
