@@ -1,0 +1,338 @@
+"""GBP on GTSAM's shipped graphs and examples, from their own initial values, against LM.
+
+Per graph, in one run: GTSAM's ``LevenbergMarquardtOptimizer`` (default parameters) and
+``solve_lm`` (GTSAM's default tolerances, ``LMConfig(stop="gtsam")``, and the tight
+reference ones): wall time, iterations, final error; ``f*`` is the smallest final error
+of the three. Then ``solve_gbp_lm`` (GBP as the linear solver of a damped Gauss–Newton
+loop, :mod:`gbp_gtsam.solvers.outer`) with its defaults and a wall-time budget: its
+final error as a multiple of ``f*``, GBP iterations, wall time, when (GBP iteration,
+seconds) it first came within 1 % of ``f*`` (graphs whose ``f*`` is below 1e-9 of their
+initial error, the noise-free SFM examples, count ``f* + 1e-9·f0``), that time's ratio
+to GTSAM LM's, the largest tangent-space distance of its estimate from the tight ``solve_lm``'s, and
+how the solve ended. ``--plain`` also runs ``solve_gbp`` (plain GBP, defaults).
+
+Graphs (built here from GTSAM's data files and its Python examples' logic):
+
+* ``w100``, ``w10000``: ``gtsam.load2D`` of ``w100.graph``, ``w10000.graph`` with a prior
+  (σ = 1e-3) on pose 0 at its initial value; ``example``: ``load2D("example.graph")``
+  (Pose2 odometry, 422 ``BearingRangeFactor2D`` to ``Point2`` landmarks), same prior;
+* ``pose3``, ``pose3grid``: ``readG2o(pose3example.txt / pose3example-grid.txt, True)``
+  with a ``PriorFactorPose3`` (σ = 1e-3) on the first pose; ``sphere``: ``sphere2500.txt``
+  (no vertices: odometry composed from the identity), same prior;
+* ``sfm``: GTSAM's ``SFMExample`` (8 poses of ``SFMdata.createPoses()``, 8 points,
+  ``GenericProjectionFactorCal3_S2``, σ = 1 px, priors on x0 and l0; initial values the
+  truth perturbed by 0.1 with a seeded generator); ``visual_isam2``: the batch graph
+  ``VisualISAM2Example`` feeds to iSAM2 (every frame's factors and initial guesses);
+  ``spherical``: ``SFMExample_SphericalCamera`` (``GeneralSFMFactorSphericalCamera``,
+  Unit3 bearings, σ = 0.01);
+* ``imu``: ``ImuFactorExample`` (sick_twist, 12 s, an ``ImuFactor`` per second, pose and
+  velocity priors at 0 and 11, noisy initial states from a seeded generator): 27
+  variables;
+* ``grid``: a 72 x 72 grid of 4-d vectors (``BetweenFactorVector``, one prior).
+
+    PYTHONPATH=. python benchmarks/bench_slam.py
+    PYTHONPATH=. python benchmarks/bench_slam.py --graphs w100 pose3 sfm --budget 30
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, L, V, X
+
+from gbp_gtsam.solvers import GBPConfig, LMConfig, solve_gbp, solve_lm
+from gbp_gtsam.solvers.outer import GBPLMConfig, solve_gbp_lm
+
+Graph = tuple[gtsam.NonlinearFactorGraph, gtsam.Values]
+
+
+def _prior(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, key: int) -> Graph:
+    """Anchor the gauge: a prior (σ = 1e-3) at the initial value of pose ``key``."""
+    if _is_pose3(values, key):
+        noise = gtsam.noiseModel.Isotropic.Sigma(6, 1e-3)
+        graph.add(gtsam.PriorFactorPose3(key, values.atPose3(key), noise))
+    else:
+        noise = gtsam.noiseModel.Isotropic.Sigma(3, 1e-3)
+        graph.add(gtsam.PriorFactorPose2(key, values.atPose2(key), noise))
+    return graph, values
+
+
+def _is_pose3(values: gtsam.Values, key: int) -> bool:
+    try:
+        values.atPose3(key)
+        return True
+    except RuntimeError:
+        return False
+
+
+def load_2d(name: str) -> Graph:
+    graph, values = gtsam.load2D(gtsam.findExampleDataFile(name))
+    return _prior(graph, values, 0)
+
+
+def load_3d(name: str) -> Graph:
+    graph, values = gtsam.readG2o(gtsam.findExampleDataFile(name), True)
+    return _prior(graph, values, int(min(values.keys())))
+
+
+def load_sphere() -> Graph:
+    graph, _ = gtsam.readG2o(gtsam.findExampleDataFile("sphere2500.txt"), True)
+    step = {}
+    for i in range(graph.size()):
+        f = graph.at(i)
+        k = f.keys()
+        if k[1] == k[0] + 1:
+            step[int(k[0])] = f.measured()
+    values, pose = gtsam.Values(), gtsam.Pose3()
+    values.insert(0, pose)
+    for i in range(max(step) + 1):
+        pose = pose.compose(step[i])
+        values.insert(i + 1, pose)
+    return _prior(graph, values, 0)
+
+
+def _sfm_truth() -> tuple[list[np.ndarray], list[gtsam.Pose3]]:
+    from gtsam.examples import SFMdata
+
+    return SFMdata.createPoints(), SFMdata.createPoses()
+
+
+def load_sfm(seed: int = 0) -> Graph:
+    """GTSAM's SFMExample: projections of 8 points into 8 cameras on a circle."""
+    K = gtsam.Cal3_S2(50.0, 50.0, 0.0, 50.0, 50.0)
+    points, poses = _sfm_truth()
+    graph = gtsam.NonlinearFactorGraph()
+    pose_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array([0.3, 0.3, 0.3, 0.1, 0.1, 0.1]))
+    graph.add(gtsam.PriorFactorPose3(X(0), poses[0], pose_noise))
+    pixel = gtsam.noiseModel.Isotropic.Sigma(2, 1.0)
+    for i, pose in enumerate(poses):
+        camera = gtsam.PinholeCameraCal3_S2(pose, K)
+        for j, point in enumerate(points):
+            z = camera.project(point)
+            graph.add(gtsam.GenericProjectionFactorCal3_S2(z, pixel, X(i), L(j), K))
+    graph.add(gtsam.PriorFactorPoint3(L(0), points[0], gtsam.noiseModel.Isotropic.Sigma(3, 0.1)))
+    rng = np.random.default_rng(seed)
+    values = gtsam.Values()
+    for i, pose in enumerate(poses):
+        values.insert(X(i), pose.retract(0.1 * rng.standard_normal(6)))
+    for j, point in enumerate(points):
+        values.insert(L(j), point + 0.1 * rng.standard_normal(3))
+    return graph, values
+
+
+def load_visual_isam2() -> Graph:
+    """The whole graph VisualISAM2Example hands to iSAM2 frame by frame."""
+    K = gtsam.Cal3_S2(50.0, 50.0, 0.0, 50.0, 50.0)
+    points, poses = _sfm_truth()
+    pixel = gtsam.noiseModel.Isotropic.Sigma(2, 1.0)
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    offset = gtsam.Pose3(gtsam.Rot3.Rodrigues(-0.1, 0.2, 0.25), np.array([0.05, -0.10, 0.20]))
+    for i, pose in enumerate(poses):
+        camera = gtsam.PinholeCameraCal3_S2(pose, K)
+        for j, point in enumerate(points):
+            z = camera.project(point)
+            graph.add(gtsam.GenericProjectionFactorCal3_S2(z, pixel, X(i), L(j), K))
+        values.insert(X(i), pose.compose(offset))
+    sig = gtsam.noiseModel.Diagonal.Sigmas(np.array([0.1, 0.1, 0.1, 0.3, 0.3, 0.3]))
+    graph.add(gtsam.PriorFactorPose3(X(0), poses[0], sig))
+    graph.add(gtsam.PriorFactorPoint3(L(0), points[0], gtsam.noiseModel.Isotropic.Sigma(3, 0.1)))
+    for j, point in enumerate(points):
+        values.insert(L(j), point + np.array([-0.25, 0.20, 0.15]))
+    return graph, values
+
+
+def load_spherical(seed: int = 42) -> Graph:
+    """GTSAM's SFMExample_SphericalCamera: Unit3 bearings of 8 points from 8 cameras."""
+    points, poses = _sfm_truth()
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    cam_noise = gtsam.noiseModel.Diagonal.Sigmas(np.full(6, 0.1))
+    graph.add(gtsam.PriorFactorSphericalCamera(X(0), gtsam.SphericalCamera(poses[0]), cam_noise))
+    bearing = gtsam.noiseModel.Isotropic.Sigma(2, 0.01)
+    for i, pose in enumerate(poses):
+        camera = gtsam.SphericalCamera(pose)
+        for j, point in enumerate(points):
+            z = camera.project2(point)
+            graph.add(gtsam.GeneralSFMFactorSphericalCamera(z, bearing, X(i), L(j)))
+    graph.add(gtsam.PriorFactorPoint3(L(0), points[0], gtsam.noiseModel.Isotropic.Sigma(3, 0.1)))
+    rng = np.random.default_rng(seed)
+    for i, pose in enumerate(poses):
+        values.insert(X(i), gtsam.SphericalCamera(pose.retract(0.1 * rng.standard_normal(6))))
+    for j, point in enumerate(points):
+        values.insert(L(j), point + 0.1 * rng.standard_normal(3))
+    return graph, values
+
+
+def load_imu(seconds: int = 12, seed: int = 0) -> Graph:
+    """GTSAM's ImuFactorExample ("sick_twist"): one ImuFactor per second, priors at the
+    first and the last-but-one state, noisy initial states."""
+    dt = 1e-2
+    twist = (np.array([np.radians(30), -np.radians(30), 0.0]), np.array([2.0, 0.0, 0.0]))
+    scenario = gtsam.ConstantTwistScenario(*twist)
+    bias = gtsam.imuBias.ConstantBias(np.array([-0.3, 0.1, 0.2]), np.array([0.1, 0.3, -0.1]))
+    params = gtsam.PreintegrationParams.MakeSharedU(9.81)
+    params.setGyroscopeCovariance(1e-3**2 * np.eye(3))
+    params.setAccelerometerCovariance(1e-3**2 * np.eye(3))
+    params.setIntegrationCovariance(1e-7**2 * np.eye(3))
+    runner = gtsam.ScenarioRunner(scenario, params, dt, bias)
+    pose_noise = gtsam.noiseModel.Isotropic.Sigma(6, 0.1)
+    vel_noise = gtsam.noiseModel.Isotropic.Sigma(3, 0.1)
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    rng = np.random.default_rng(seed)
+
+    def prior(i: int, t: float) -> None:
+        state = scenario.navState(t)
+        graph.add(gtsam.PriorFactorPose3(X(i), state.pose(), pose_noise))
+        graph.add(gtsam.PriorFactorVector(V(i), state.velocity(), vel_noise))
+
+    values.insert(B(0), bias)
+    start = scenario.navState(0.0)
+    values.insert(X(0), start.pose())
+    values.insert(V(0), start.velocity())
+    prior(0, 0.0)
+    pim = gtsam.PreintegratedImuMeasurements(params, bias)
+    i = 0
+    for k, t in enumerate(np.arange(0.0, seconds, dt)):
+        pim.integrateMeasurement(
+            runner.measuredSpecificForce(t), runner.measuredAngularVelocity(t), dt
+        )
+        if (k + 1) % int(round(1 / dt)) == 0:
+            graph.add(gtsam.ImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(0), pim))
+            pim.resetIntegration()
+            noise = gtsam.Pose3(
+                gtsam.Rot3.Expmap(0.1 * rng.standard_normal(3)), rng.standard_normal(3)
+            )
+            state = scenario.navState(t + dt)
+            values.insert(X(i + 1), state.pose().compose(noise))
+            values.insert(V(i + 1), state.velocity() + 0.1 * rng.standard_normal(3))
+            i += 1
+    prior(seconds - 1, float(seconds - 1))
+    return graph, values
+
+
+def load_grid(n: int = 72, seed: int = 0) -> Graph:
+    rng = np.random.default_rng(seed)
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    between = gtsam.noiseModel.Isotropic.Sigma(4, 0.3)
+    truth = np.zeros((n, n, 4))
+    truth[:, :, 0], truth[:, :, 1] = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    for r in range(n):
+        for c in range(n):
+            values.insert(r * n + c, truth[r, c] + rng.normal(size=4))
+            for rr, cc in ((r, c + 1), (r + 1, c)):
+                if rr < n and cc < n:
+                    z = truth[rr, cc] - truth[r, c] + 0.1 * rng.normal(size=4)
+                    graph.add(gtsam.BetweenFactorVector(r * n + c, rr * n + cc, z, between))
+    graph.add(gtsam.PriorFactorVector(0, truth[0, 0], gtsam.noiseModel.Isotropic.Sigma(4, 0.1)))
+    return graph, values
+
+
+LOADERS: dict[str, Callable[[], Graph]] = {
+    "w100": lambda: load_2d("w100.graph"),
+    "w10000": lambda: load_2d("w10000.graph"),
+    "example": lambda: load_2d("example.graph"),
+    "pose3": lambda: load_3d("pose3example.txt"),
+    "pose3grid": lambda: load_3d("pose3example-grid.txt"),
+    "sphere": load_sphere,
+    "sfm": load_sfm,
+    "visual_isam2": load_visual_isam2,
+    "spherical": load_spherical,
+    "imu": load_imu,
+    "grid": load_grid,
+}
+
+
+def gtsam_lm(
+    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values
+) -> tuple[float, int, gtsam.Values]:
+    t0 = time.perf_counter()
+    opt = gtsam.LevenbergMarquardtOptimizer(graph, values, gtsam.LevenbergMarquardtParams())
+    out = gtsam.Values(opt.optimize())
+    return time.perf_counter() - t0, int(opt.iterations()), out
+
+
+def distance(a: gtsam.Values, b: gtsam.Values) -> float:
+    """Largest tangent-space component of ``a``'s difference from ``b``."""
+    return float(np.abs(b.localCoordinates(a).vector()).max(initial=0.0))
+
+
+def target(fstar: float, f0: float) -> float:
+    """The error to reach: 1 % above ``f*``, or ``f* + 1e-9 f0`` when ``f*`` is ~0."""
+    return 1.01 * fstar if fstar > 1e-9 * f0 else fstar + 1e-9 * f0
+
+
+def run_graph(name: str, budget: float, plain: bool, options: dict[str, object]) -> None:
+    graph, values = LOADERS[name]()
+    f0 = graph.error(values)
+    print(f"\n== {name}: {values.size()} variables, {graph.size()} factors, initial error {f0:.6g}")
+    t_gt, it_gt, v_gt = gtsam_lm(graph, values)
+    e_gt = graph.error(v_gt)
+    print(f"GTSAM LM          : {t_gt:8.3f} s, {it_gt:3d} iterations, error {e_gt:.6g}")
+    errors, best = [e_gt], v_gt
+    for label, cfg in (
+        ("solve_lm (gtsam) ", LMConfig(marginals=False, stop="gtsam")),
+        ("solve_lm (tight) ", LMConfig(marginals=False)),
+    ):
+        lm = solve_lm(graph, values, cfg)
+        e = graph.error(lm.values)
+        errors.append(e)
+        best = lm.values  # (the tight reference solve comes last)
+        print(
+            f"{label} : {lm.wall_time:8.3f} s, {lm.iterations:3d} iterations, error {e:.6g} "
+            f"({lm.wall_time / t_gt:.2f}x GTSAM)"
+        )
+    fstar = min(errors)
+    goal = target(fstar, f0)
+    res = solve_gbp_lm(graph, values, GBPLMConfig(max_seconds=budget, **options))  # type: ignore[arg-type]
+    e = graph.error(res.values)
+    hit = next((h for h in res.history if h.error <= goal), None)
+    reached = (
+        f"within 1 % at GBP iteration {hit.iteration} ({hit.seconds:.2f} s, "
+        f"{hit.seconds / t_gt:.1f}x GTSAM LM)"
+        if hit is not None
+        else "never within 1 %"
+    )
+    print(
+        f"solve_gbp_lm      : {res.wall_time:8.3f} s, {res.iterations} GBP iterations, error "
+        f"{e:.6g} = {e / fstar if fstar > 0 else float('inf'):.6g} f*; {reached}; "
+        f"max |x - x*| {distance(res.values, best):.2e}; converged {res.converged}: {res.reason}"
+    )
+    if plain:
+        r = solve_gbp(graph, values, GBPConfig(max_iterations=1000))
+        e = graph.error(r.values)
+        print(
+            f"solve_gbp (plain) : {r.wall_time:8.3f} s, {r.iterations} iterations, error "
+            f"{e:.6g} = {e / fstar if fstar > 0 else float('inf'):.4g} f*; {r.reason}"
+        )
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--graphs", nargs="+", default=list(LOADERS), choices=list(LOADERS))
+    ap.add_argument("--budget", type=float, default=60.0, help="seconds per GBP solve")
+    ap.add_argument("--plain", action="store_true", help="also run plain solve_gbp")
+    ap.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="NAME=VALUE",
+        help="GBPLMConfig options, e.g. initialise=False multigrid=None",
+    )
+    args = ap.parse_args(argv)
+    options = {k: eval(v) for k, v in (kv.split("=", 1) for kv in args.set)}  # noqa: S307
+    avg = Path("/proc/loadavg")
+    load = avg.read_text().split()[0] if avg.exists() else "?"
+    print(
+        f"date {time.strftime('%Y-%m-%d %H:%M')}, load average {load}, budget {args.budget:g} s"
+        f", options {options or 'default'}"
+    )
+    for name in args.graphs:
+        run_graph(name, args.budget, args.plain, options)
+
+
+if __name__ == "__main__":
+    main()
