@@ -186,6 +186,8 @@ class _Outer:
     iterations: int = 0
     linearizations: int = 0
     restarts: int = 0  # linear solves that diverged
+    lam_floor: float = 0.0  # λ is not lowered below this (one diverged GBP solve below it)
+    message_damping: float = 0.0  # of the model groups' messages (raised when GBP diverges)
     t0: float = field(default_factory=time.perf_counter)
     history: list[IterationRecord] = field(default_factory=list)
 
@@ -304,6 +306,18 @@ class _InnerDivergence(Exception):
 #: gradient it started from (GBP on a model that is not walk-summable: the damping is
 #: raised and the messages restarted)
 DIVERGED = 1e3
+#: ... or when it has grown past this multiple of the smallest residual of the solve
+#: (GBP diverging slowly: on the IMU graph at λ = 1e-4 the residual doubles every 100
+#: iterations; waiting for DIVERGED costs a thousand iterations)
+GROWN = 10.0
+#: ... or when it grew over each of the last two spans of this many iterations (on a
+#: 12-pose prefix of example.graph at λ = 1e-2 GBP diverges by 0.3 % per iteration)
+SPAN = 20
+#: message damping after the first diverged linear solve, and the most it is raised to
+#: (then λ is raised instead); measured on that prefix: 0.5 turns a growth of 0.3 % per
+#: iteration into a decrease of 1.5 %
+FIRST_DAMPING = 0.5
+MAX_DAMPING = 0.75
 
 
 def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
@@ -322,6 +336,8 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
     eng = out.engine
     assert out.A is not None
     forcing = out.forcing
+    smallest = math.inf
+    trail: dict[int, float] = {}  # GBP iteration of this solve -> residual then
     for k in range(1, config.inner_iterations + 1):
         if out.iterations >= config.max_iterations:
             break
@@ -342,6 +358,15 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
         res = float(np.linalg.norm(out.scale * r))
         if not math.isfinite(res) or res > DIVERGED * max(out.gradient, 1e-300):
             raise _InnerDivergence(f"residual {res:.3g} from a gradient of {out.gradient:.3g}")
+        if res > GROWN * smallest and res > out.rounding:
+            raise _InnerDivergence(f"residual grew from {smallest:.3g} to {res:.3g}")
+        smallest = min(smallest, res)
+        trail[k] = res
+        before, long_before = trail.get(k - SPAN), trail.get(k - 2 * SPAN)
+        if long_before is not None and before is not None and res > before > long_before:
+            raise _InnerDivergence(
+                f"residual grew steadily over {2 * SPAN} iterations, {long_before:.3g} -> {res:.3g}"
+            )
         if res <= max(forcing * out.gradient, out.rounding):
             return _step_size(out), True
     return _step_size(out), False
@@ -408,6 +433,7 @@ def run(
         model_groups=list(range(n)),
         lam=config.lambda_initial,
         error=engine.total_error(),
+        message_damping=config.damping,
     )
     if t0 is not None:
         out.t0 = t0
@@ -461,7 +487,16 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
             step, settled = _inner_solve(out, config)
         except (GBPDivergenceError, _InnerDivergence) as exc:
             out.restarts += 1
+            if out.message_damping < MAX_DAMPING:
+                # a local remedy first: damped messages (GBP's fixed point is unchanged)
+                out.message_damping = max(FIRST_DAMPING, 0.5 * (1.0 + out.message_damping))
+                out.message_damping = min(out.message_damping, MAX_DAMPING)
+                for gi in out.model_groups:
+                    eng.groups[gi].damping = out.message_damping
+                _restart_messages(out)
+                continue
             out.lam *= config.lambda_factor
+            out.lam_floor = max(out.lam_floor, out.lam)
             if out.lam > config.lambda_max:
                 return False, (
                     f"diverged: GBP on the linearised system diverged even with damping "
@@ -489,7 +524,7 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
             decrease = out.error - new_error
             out.error = new_error
             eng.recentre()
-            out.lam = max(out.lam / config.lambda_factor, config.lambda_min)
+            out.lam = max(out.lam / config.lambda_factor, config.lambda_min, out.lam_floor)
             if (
                 decrease <= config.relative_tolerance * new_error
                 and settled

@@ -1,0 +1,187 @@
+"""solve_gbp_lm (GBP inside damped Gauss-Newton) and solve_gbp's named endings on small
+versions of GTSAM's benchmark graphs (slam_graphs.py), against the tight solve_lm."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import gtsam
+import numpy as np
+import pytest
+from slam_graphs import imu, max_gap, pose2_walk, pose3_loop
+
+from gbp_gtsam.factors import FactorKind
+from gbp_gtsam.solvers import GBPConfig, LMConfig, jacobian_check, solve_gbp, solve_lm
+from gbp_gtsam.solvers.jacobian_check import JacobianMismatchWarning, check_jacobians
+from gbp_gtsam.solvers.outer import GBPLMConfig, solve_gbp_lm
+
+TIGHT = LMConfig(marginals=False)
+
+
+def _reference(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> gtsam.Values:
+    lm = solve_lm(graph, values, TIGHT)
+    assert lm.converged, lm.reason
+    return lm.values
+
+
+@pytest.mark.parametrize("multigrid", ["jacobi", "exact", None])
+def test_pose2_walk_reaches_lm_optimum(multigrid: str | None) -> None:
+    g, v = pose2_walk()
+    ref = _reference(g, v)
+    r = solve_gbp_lm(g, v, GBPLMConfig(multigrid=multigrid))
+    assert r.converged, r.reason
+    assert max_gap(r.values, ref) < 1e-6
+    assert g.error(r.values) == pytest.approx(g.error(ref), rel=1e-9)
+
+
+def test_pose3_loop_reaches_lm_optimum_both_solvers() -> None:
+    g, v = pose3_loop()
+    ref = _reference(g, v)
+    for r in (solve_gbp_lm(g, v, GBPLMConfig(multigrid="jacobi")), solve_gbp(g, v)):
+        assert r.converged, r.reason
+        assert max_gap(r.values, ref) < 1e-6
+
+
+@pytest.mark.parametrize("build", [pose2_walk, pose3_loop, imu], ids=["walk", "pose3", "imu"])
+def test_started_at_the_optimum_gbp_lm_returns_it(build) -> None:  # type: ignore[no-untyped-def]
+    g, v = build()
+    ref = _reference(g, v)
+    r = solve_gbp_lm(g, ref, GBPLMConfig(multigrid="jacobi"))
+    assert r.converged, r.reason
+    assert max_gap(r.values, ref) < 1e-6
+    assert g.error(r.values) <= g.error(ref) * (1 + 1e-9)
+
+
+def test_imu_plain_gbp_names_the_variables_messages_cannot_reach() -> None:
+    g, v = imu()
+    r = solve_gbp(g, v)
+    assert not r.converged
+    assert "local messages cannot start" in r.reason
+    assert "fixed point" in r.reason  # (it is one: of the messages that could start)
+    # the bias is uninformed and named as the way out; so is the outer-loop solver
+    for text in ("b0", "a prior on b0", "solve_gbp_lm", "identifiable"):
+        assert text in r.reason, r.reason
+    # the prior-anchored first state is not among the uninformed
+    uninformed = r.reason.split("uninformed (")[1].split(")")[0]
+    assert "x0" not in uninformed.split(", ") and "v0" not in uninformed.split(", ")
+
+
+def test_imu_gbp_lm_descends_and_does_not_claim_convergence() -> None:
+    """Measured limit: GBP on the IMU Gauss-Newton systems diverges below λ ≈ 1e-4, so the
+    outer loop crawls (5 % per linearization); it must say it stopped, not converged."""
+    g, v = imu()
+    f0 = g.error(v)
+    r = solve_gbp_lm(g, v, GBPLMConfig(max_iterations=300, multigrid="jacobi"))
+    assert not r.converged
+    assert r.reason.startswith("max_iterations (300)")
+    assert g.error(r.values) < 1e-4 * f0
+    ref = _reference(g, v)
+    assert g.error(r.values) > g.error(ref)  # (not at the optimum: the test is honest)
+
+
+def test_divergence_is_named_diverged_without_numpy_warnings() -> None:
+    """GTSAM's ImuFactorExample with a prior on the bias: plain GBP's precisions overflow."""
+    g, v = imu(seconds=12, bias_prior=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        r = solve_gbp(g, v, GBPConfig(max_iterations=1000))
+    assert not r.converged
+    assert r.reason.startswith("diverged at iteration"), r.reason
+    assert "overflowing" in r.reason and "fixed point" not in r.reason
+    assert "solve_gbp_lm" in r.reason
+
+
+def test_relinearize_never_says_it_is_the_linearised_models_optimum() -> None:
+    g, v = pose2_walk()
+    r = solve_gbp(g, v, GBPConfig(relinearize="never", max_iterations=2000))
+    assert r.converged
+    assert "linearised once at the initial values" in r.reason
+    assert "not of the nonlinear graph" in r.reason
+    assert g.error(r.values) > g.error(_reference(g, v)) * 1.01  # it really is not
+
+
+def _example_prefix(
+    tmp_path: Path, poses: int = 12
+) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+    """The first poses of GTSAM's example.graph with their BearingRange landmarks, read by
+    load2D (which stores the landmarks as fixed-size Point2), a prior on pose 0."""
+    lines = Path(gtsam.findExampleDataFile("example.graph")).read_text().splitlines()
+    keep = []
+    for line in lines:
+        f = line.split()
+        if f[0] == "VERTEX2" and int(f[1]) < poses:
+            keep.append(line)
+        elif f[0] == "EDGE2" and max(int(f[1]), int(f[2])) < poses:
+            keep.append(line)
+        elif f[0] == "BR" and int(f[1]) < poses:
+            keep.append(line)
+    path = tmp_path / "prefix.graph"
+    path.write_text("\n".join(keep) + "\n")
+    g, v = gtsam.load2D(str(path))
+    g.add(gtsam.PriorFactorPose2(0, v.atPose2(0), gtsam.noiseModel.Isotropic.Sigma(3, 1e-3)))
+    return g, v
+
+
+def test_load2d_point2_landmarks_batched_and_handed_back_as_point2(tmp_path: Path) -> None:
+    from gbp_gtsam.solvers.graph import analyse
+
+    g, v = _example_prefix(tmp_path)
+    variables, groups = analyse(g, v)
+    assert variables.fixed  # the landmarks, stored as fixed-size Point2
+    assert all(gr.kind is not None for gr in groups)  # every factor batched
+    ref = _reference(g, v)
+    r = solve_gbp_lm(g, v, GBPLMConfig(multigrid="jacobi"))
+    assert r.converged, r.reason
+    assert max_gap(r.values, ref) < 1e-6
+    for k in variables.fixed:
+        r.values.atPoint2(k)  # the type they came in
+
+
+def test_lm_stop_rule_gtsam_stops_where_gtsam_does() -> None:
+    g, v = pose2_walk()
+    opt = gtsam.LevenbergMarquardtOptimizer(g, v, gtsam.LevenbergMarquardtParams())
+    gt = opt.optimize()
+    loose = solve_lm(g, v, LMConfig(marginals=False, stop="gtsam"))
+    tight = solve_lm(g, v, TIGHT)
+    assert loose.iterations <= tight.iterations
+    assert loose.iterations == opt.iterations()
+    assert g.error(loose.values) == pytest.approx(g.error(gt), rel=1e-5)
+    with pytest.raises(ValueError, match="stop must be"):
+        LMConfig(stop="loose")  # type: ignore[arg-type]
+
+
+class _Counting(FactorKind):
+    """x - 1 with a wrong-sign Jacobian; counts its error evaluations."""
+
+    name = "counting-test"
+    dims = (1,)
+    residual_dim = 1
+    calls = 0
+
+    def error(self, xs, params):  # type: ignore[no-untyped-def]
+        type(self).calls += 1
+        x = xs[0]
+        return x - 1.0, (-np.ones((x.shape[0], 1, 1)),)
+
+    def information(self, params, batch):  # type: ignore[no-untyped-def]
+        return np.ones((batch, 1, 1))
+
+
+def test_jacobian_check_samples_a_kind_once_per_process(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setattr(jacobian_check, "_CHECKED", {})
+    g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    kind = _Counting()  # (one kind: a plain class hashes by identity)
+    for i in range(50):
+        g.add(kind.custom_factor([i]))
+        v.insert(i, np.zeros(1))
+    _Counting.calls = 0
+    with pytest.warns(JacobianMismatchWarning):
+        first = check_jacobians(g, v)
+    assert len(first) == jacobian_check.PER_KIND  # the sampled ones, all wrong
+    assert 0 < _Counting.calls <= 4 * jacobian_check.PER_KIND  # not 50 factors' worth
+    _Counting.calls = 0
+    with pytest.warns(JacobianMismatchWarning):
+        again = check_jacobians(g, v)
+    assert _Counting.calls == 0  # known from the first check
+    assert [m.index for m in again] == [0]  # reported again, on its first factor
