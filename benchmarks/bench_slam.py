@@ -9,7 +9,12 @@ final error as a multiple of ``f*``, GBP iterations, wall time, when (GBP iterat
 seconds) it first came within 1 % of ``f*`` (graphs whose ``f*`` is below 1e-9 of their
 initial error, the noise-free SFM examples, count ``f* + 1e-9·f0``), that time's ratio
 to GTSAM LM's, the largest tangent-space distance of its estimate from the tight ``solve_lm``'s, and
-how the solve ended. ``--plain`` also runs ``solve_gbp`` (plain GBP, defaults).
+how the solve ended. Two GBP variants (``--modes``): ``local``, ``multigrid="jacobi"``
+(coarse levels smoothed by block Jacobi, every step local but the exact solve of a
+coarsest level of at most 8 variables) and ``twogrid``, ``multigrid="exact"`` (one
+coarse level of about a sixth of the variables factorised and solved exactly: a central
+step, GBP's locality is not intact). A markdown table of both ends the run.
+``--plain`` also runs ``solve_gbp`` (plain GBP, defaults).
 
 Graphs (built here from GTSAM's data files and its Python examples' logic):
 
@@ -265,7 +270,17 @@ def target(fstar: float, f0: float) -> float:
     return 1.01 * fstar if fstar > 1e-9 * f0 else fstar + 1e-9 * f0
 
 
-def run_graph(name: str, budget: float, plain: bool, options: dict[str, object]) -> None:
+#: the GBP variants run per graph: (label, ``GBPLMConfig.multigrid``)
+MODES = {
+    "local": "jacobi",  # V-cycle: block-Jacobi smoothed coarse levels, <= 8 solved exactly
+    "twogrid": "exact",  # one coarse level solved exactly: a central step, not local
+}
+
+
+def run_graph(
+    name: str, budget: float, plain: bool, options: dict[str, object], modes: list[str]
+) -> list[str]:
+    """Run one graph; print its lines and return its summary rows (one per GBP mode)."""
     graph, values = LOADERS[name]()
     f0 = graph.error(values)
     print(f"\n== {name}: {values.size()} variables, {graph.size()} factors, initial error {f0:.6g}")
@@ -273,6 +288,7 @@ def run_graph(name: str, budget: float, plain: bool, options: dict[str, object])
     e_gt = graph.error(v_gt)
     print(f"GTSAM LM          : {t_gt:8.3f} s, {it_gt:3d} iterations, error {e_gt:.6g}")
     errors, best = [e_gt], v_gt
+    lm_times = []
     for label, cfg in (
         ("solve_lm (gtsam) ", LMConfig(marginals=False, stop="gtsam")),
         ("solve_lm (tight) ", LMConfig(marginals=False)),
@@ -280,6 +296,7 @@ def run_graph(name: str, budget: float, plain: bool, options: dict[str, object])
         lm = solve_lm(graph, values, cfg)
         e = graph.error(lm.values)
         errors.append(e)
+        lm_times.append(lm.wall_time)
         best = lm.values  # (the tight reference solve comes last)
         print(
             f"{label} : {lm.wall_time:8.3f} s, {lm.iterations:3d} iterations, error {e:.6g} "
@@ -287,20 +304,32 @@ def run_graph(name: str, budget: float, plain: bool, options: dict[str, object])
         )
     fstar = min(errors)
     goal = target(fstar, f0)
-    res = solve_gbp_lm(graph, values, GBPLMConfig(max_seconds=budget, **options))  # type: ignore[arg-type]
-    e = graph.error(res.values)
-    hit = next((h for h in res.history if h.error <= goal), None)
-    reached = (
-        f"within 1 % at GBP iteration {hit.iteration} ({hit.seconds:.2f} s, "
-        f"{hit.seconds / t_gt:.1f}x GTSAM LM)"
-        if hit is not None
-        else "never within 1 %"
-    )
-    print(
-        f"solve_gbp_lm      : {res.wall_time:8.3f} s, {res.iterations} GBP iterations, error "
-        f"{e:.6g} = {e / fstar if fstar > 0 else float('inf'):.6g} f*; {reached}; "
-        f"max |x - x*| {distance(res.values, best):.2e}; converged {res.converged}: {res.reason}"
-    )
+    rows = []
+    for mode in modes:
+        cfg = GBPLMConfig(max_seconds=budget, **{"multigrid": MODES[mode], **options})  # type: ignore[arg-type]
+        res = solve_gbp_lm(graph, values, cfg)
+        e = graph.error(res.values)
+        hit = next((h for h in res.history if h.error <= goal), None)
+        reached = (
+            f"within 1 % at GBP iteration {hit.iteration} ({hit.seconds:.2f} s, "
+            f"{hit.seconds / t_gt:.1f}x GTSAM LM)"
+            if hit is not None
+            else "never within 1 %"
+        )
+        ratio = e / fstar if fstar > 0 else float("inf")
+        # (f* ~ 0, the noise-free SFM examples: the error itself, the target f* + 1e-9 f0)
+        multiple = f"{ratio:.4g}" if fstar > 1e-9 * f0 else f"error {e:.2g}, f* ≈ 0"
+        print(
+            f"solve_gbp_lm {mode:8s}: {res.wall_time:8.3f} s, {res.iterations} GBP iterations, "
+            f"error {e:.6g} = {ratio:.6g} f*; {reached}; max |x - x*| "
+            f"{distance(res.values, best):.2e}; converged {res.converged}: {res.reason}"
+        )
+        rows.append(
+            f"| {name} | {e_gt:.6g} | {t_gt:.3f} | {lm_times[0]:.3f} | {mode} | "
+            f"{multiple} | {res.iterations} | "
+            f"{res.wall_time:.2f} | {'yes' if hit else 'no'} | "
+            f"{f'{hit.seconds / t_gt:.1f}' if hit else '-'} |"
+        )
     if plain:
         r = solve_gbp(graph, values, GBPConfig(max_iterations=1000))
         e = graph.error(r.values)
@@ -308,6 +337,7 @@ def run_graph(name: str, budget: float, plain: bool, options: dict[str, object])
             f"solve_gbp (plain) : {r.wall_time:8.3f} s, {r.iterations} iterations, error "
             f"{e:.6g} = {e / fstar if fstar > 0 else float('inf'):.4g} f*; {r.reason}"
         )
+    return rows
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -315,6 +345,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--graphs", nargs="+", default=list(LOADERS), choices=list(LOADERS))
     ap.add_argument("--budget", type=float, default=60.0, help="seconds per GBP solve")
     ap.add_argument("--plain", action="store_true", help="also run plain solve_gbp")
+    ap.add_argument("--modes", nargs="+", default=list(MODES), choices=list(MODES))
     ap.add_argument(
         "--set",
         nargs="*",
@@ -330,8 +361,15 @@ def main(argv: list[str] | None = None) -> None:
         f"date {time.strftime('%Y-%m-%d %H:%M')}, load average {load}, budget {args.budget:g} s"
         f", options {options or 'default'}"
     )
+    rows = []
     for name in args.graphs:
-        run_graph(name, args.budget, args.plain, options)
+        rows += run_graph(name, args.budget, args.plain, options, args.modes)
+    print(
+        "\n| graph | GTSAM LM error | GTSAM LM s | solve_lm (gtsam stop) s | GBP variant "
+        "| GBP error / f* | GBP iterations | GBP s | within 1 % | s to 1 % / GTSAM LM s |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("\n".join(rows))
 
 
 if __name__ == "__main__":
