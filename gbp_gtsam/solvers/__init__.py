@@ -5,6 +5,7 @@ from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngin
 from gbp_gtsam.solvers.gbp import GBPConfig, solve_gbp
 from gbp_gtsam.solvers.graph import FactorGroup, Variables, analyse
 from gbp_gtsam.solvers.lm import LMConfig, solve_lm
+from gbp_gtsam.solvers.outer import GBPLMConfig, solve_gbp_lm
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
 from gbp_gtsam.solvers.sweeps import FactorSchedule, ResidualPriority, TreeSweep
 
@@ -16,6 +17,7 @@ __all__ = [
     "GBPConfig",
     "GBPDivergenceError",
     "GBPEngine",
+    "GBPLMConfig",
     "IterationRecord",
     "LMConfig",
     "ResidualPriority",
@@ -25,5 +27,6 @@ __all__ = [
     "analyse",
     "compare",
     "solve_gbp",
+    "solve_gbp_lm",
     "solve_lm",
 ]
