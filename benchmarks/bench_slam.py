@@ -14,7 +14,9 @@ how the solve ended. Two GBP variants (``--modes``): ``local``, ``multigrid="jac
 coarsest level of at most 8 variables) and ``twogrid``, ``multigrid="exact"`` (one
 coarse level of about a sixth of the variables factorised and solved exactly: a central
 step, GBP's locality is not intact). A markdown table of both ends the run.
-``--plain`` also runs ``solve_gbp`` (plain GBP, defaults).
+``--plain`` also runs ``solve_gbp`` (plain GBP, defaults, 1,000 iterations at most);
+``--at-optimum`` starts the GBP solves at the tight ``solve_lm``'s estimate (a solver
+started at the optimum must return it).
 
 Graphs (built here from GTSAM's data files and its Python examples' logic):
 
@@ -278,7 +280,12 @@ MODES = {
 
 
 def run_graph(
-    name: str, budget: float, plain: bool, options: dict[str, object], modes: list[str]
+    name: str,
+    budget: float,
+    plain: bool,
+    options: dict[str, object],
+    modes: list[str],
+    at_optimum: bool = False,
 ) -> list[str]:
     """Run one graph; print its lines and return its summary rows (one per GBP mode)."""
     graph, values = LOADERS[name]()
@@ -304,10 +311,11 @@ def run_graph(
         )
     fstar = min(errors)
     goal = target(fstar, f0)
+    start = best if at_optimum else values  # (--at-optimum: GBP starts at the tight LM's)
     rows = []
     for mode in modes:
         cfg = GBPLMConfig(max_seconds=budget, **{"multigrid": MODES[mode], **options})  # type: ignore[arg-type]
-        res = solve_gbp_lm(graph, values, cfg)
+        res = solve_gbp_lm(graph, start, cfg)
         e = graph.error(res.values)
         hit = next((h for h in res.history if h.error <= goal), None)
         reached = (
@@ -331,7 +339,7 @@ def run_graph(
             f"{f'{hit.seconds / t_gt:.1f}' if hit else '-'} |"
         )
     if plain:
-        r = solve_gbp(graph, values, GBPConfig(max_iterations=1000))
+        r = solve_gbp(graph, start, GBPConfig(max_iterations=1000))
         e = graph.error(r.values)
         print(
             f"solve_gbp (plain) : {r.wall_time:8.3f} s, {r.iterations} iterations, error "
@@ -346,6 +354,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--budget", type=float, default=60.0, help="seconds per GBP solve")
     ap.add_argument("--plain", action="store_true", help="also run plain solve_gbp")
     ap.add_argument("--modes", nargs="+", default=list(MODES), choices=list(MODES))
+    ap.add_argument(
+        "--at-optimum",
+        action="store_true",
+        help="start the GBP solves at the tight solve_lm's estimate instead",
+    )
     ap.add_argument(
         "--set",
         nargs="*",
@@ -363,7 +376,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     rows = []
     for name in args.graphs:
-        rows += run_graph(name, args.budget, args.plain, options, args.modes)
+        rows += run_graph(name, args.budget, args.plain, options, args.modes, args.at_optimum)
     print(
         "\n| graph | GTSAM LM error | GTSAM LM s | solve_lm (gtsam stop) s | GBP variant "
         "| GBP error / f* | GBP iterations | GBP s | within 1 % | s to 1 % / GTSAM LM s |"
