@@ -55,6 +55,10 @@ class Variables:
     origins: gtsam.Values = field(default_factory=gtsam.Values)
     space: Array | None = None
 
+    #: keys stored as fixed-size ``Point2``/``Point3`` in the values they came from
+    #: (results are handed back in that type, :func:`restore_fixed_points`)
+    fixed: tuple[int, ...] = ()
+
     def __post_init__(self) -> None:
         self.index = {int(k): i for i, k in enumerate(self.keys)}
         if self.space is None:
@@ -69,13 +73,19 @@ class Variables:
                 raise ValueError(f"graph key {key_name(k)} has no initial value in `initial`")
         all_dims = initial.dims()
         spaces = lie.space_names(initial, keys)
+        fixed = {}  # fixed-size Point2/Point3 (load2D's, readG2o's landmarks): vectors
+        for i, (k, space) in enumerate(zip(keys, spaces, strict=True)):
+            if space == lie.OTHER:
+                point = fixed_point(initial, k, int(all_dims[k]))
+                if point is not None:
+                    spaces[i], fixed[k] = lie.VECTOR, point
         dims, vector, start = [], [], []
         origins = gtsam.Values()
         for k, space in zip(keys, spaces, strict=True):
             d = int(all_dims[k])
             is_vec = space == lie.VECTOR
             if is_vec:
-                v = np.asarray(initial.atVector(k), dtype=float)
+                v = fixed[k] if k in fixed else np.asarray(initial.atVector(k), dtype=float)
                 if not np.all(np.isfinite(v)):
                     raise ValueError(f"initial value of {key_name(k)} is not finite: {v}")
                 start.append(v.copy())
@@ -95,7 +105,43 @@ class Variables:
             start,
             origins,
             np.asarray(spaces, dtype=object),
+            tuple(fixed),
         )
+
+
+def fixed_point(values: gtsam.Values, key: int, dim: int) -> Array | None:
+    """The value of ``key`` as a ``(dim,)`` array if it is stored as a fixed-size
+    ``Point2``/``Point3`` (``gtsam.load2D`` and ``readG2o`` store landmarks so;
+    ``atVector`` refuses them), else None."""
+    reader = {2: values.atPoint2, 3: values.atPoint3}.get(dim)
+    if reader is None:
+        return None
+    try:
+        return np.array(reader(key), dtype=float).reshape(dim)
+    except RuntimeError:
+        return None
+
+
+def restore_fixed_points(
+    values: gtsam.Values, initial: gtsam.Values, fixed: tuple[int, ...]
+) -> gtsam.Values:
+    """``values`` with the keys ``fixed`` in the fixed-size ``Point2``/``Point3`` type they
+    have in ``initial`` (``values`` holds them as vectors; GTSAM's ``localCoordinates``
+    between the two types is garbage): ``initial``'s points retracted by the change."""
+    if not fixed:
+        return values
+    delta = gtsam.VectorValues()
+    for k in fixed:
+        x = np.asarray(values.atVector(k), dtype=float)
+        x0 = fixed_point(initial, k, x.size)
+        assert x0 is not None
+        delta.insert(k, x - x0)
+    moved = _subset(initial, list(fixed)).retract(delta)
+    out = gtsam.Values(values)
+    for k in fixed:
+        out.erase(k)
+    out.insert(moved)
+    return out
 
 
 def _subset(values: gtsam.Values, keys: list[int]) -> gtsam.Values:
