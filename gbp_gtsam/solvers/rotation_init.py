@@ -367,7 +367,7 @@ def initialised_values(
         G = lie.GROUPS[name]
         origins[name][ids] = x
         for i, xi in zip(ids, x, strict=True):
-            out.update(int(variables.keys[i]), G.to_gtsam(xi))  # type: ignore[call-overload]
+            out.update(int(variables.keys[i]), G.to_gtsam(xi))
     lm_ids, lm_pos = landmarks_from_bearing_range(groups, origins["Pose2"], np.zeros(0))
     for i, p in zip(lm_ids, lm_pos, strict=True):
         key = int(variables.keys[i])  # (a fixed-size Point2 of load2D: re-inserted)
