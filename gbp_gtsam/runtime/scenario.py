@@ -50,31 +50,31 @@ def run_scenario_on(
     """:func:`gbp_gtsam.app.run_scenario` (the run with its pictures) with the robots on
     ``runtime`` ("zenoh" or "per-robot"); returns its report. ``kwargs``: that function's."""
     from gbp_gtsam import app
-    from gbp_gtsam.runtime.local import CoordinatedSimulator, PerRobotSimulator
-    from gbp_gtsam.runtime.network import NetworkedSimulator
+    from gbp_gtsam.runtime.local import per_robot_simulator
+    from gbp_gtsam.runtime.network import networked_simulator
+    from gbp_gtsam.scenarios.simulation.simulator import Simulator
 
     if runtime not in RUNTIMES[1:]:
         raise ValueError(f"runtime must be one of {', '.join(RUNTIMES[1:])}, got {runtime!r}")
-    made: list[CoordinatedSimulator] = []
+    made: list[Simulator] = []
     capacity = scenario.robots.count
 
     def factory(
         config: PlannerConfig,
         field: DistanceField | None = None,
         bounds: tuple[float, float, float, float] | None = None,
-    ) -> CoordinatedSimulator:
-        sim: CoordinatedSimulator
+    ) -> Simulator:
         if runtime == "zenoh":
-            sim = NetworkedSimulator(
+            sim = networked_simulator(
                 config, field, bounds=bounds, capacity=capacity, options=options
             )
         else:
-            sim = PerRobotSimulator(config, field, bounds=bounds)
+            sim = per_robot_simulator(config, field, bounds=bounds)
         made.append(sim)
         return sim
 
     t0 = time.perf_counter()
-    try:  # the simulator adds its outcome and runtime block (World.result_metrics)
+    try:  # the simulator adds its outcome and runtime block (Team.result_metrics: its solver's)
         report = app.run_scenario(scenario, out, simulator=factory, **kwargs)
         timing = _report(runtime, made, time.perf_counter() - t0)
     finally:

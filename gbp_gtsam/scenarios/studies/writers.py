@@ -48,11 +48,25 @@ def cell(v: Any, fmt: str = "{:.2f}") -> str:
     return fmt.format(v)
 
 
+class _Headless:
+    """``pyplot``'s ``subplots`` and ``close`` on figures of their own Agg canvas
+    (:func:`gbp_gtsam.viz.figure`): writing a study's figures leaves the user's matplotlib
+    backend and pyplot's figures alone."""
+
+    @staticmethod
+    def subplots(*args: Any, figsize: tuple[float, float] | None = None,
+                 **kwargs: Any) -> tuple[Any, Any]:
+        from gbp_gtsam.viz import figure
+
+        fig = figure(figsize=figsize)
+        return fig, fig.subplots(*args, **kwargs)
+
+    @staticmethod
+    def close(fig: Any) -> None:
+        """Nothing to close: the figure is not in pyplot."""
+
+
 def pyplot() -> Any:
-    """``matplotlib.pyplot`` on the headless Agg backend."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    """What the report writers draw with: ``subplots`` and ``close`` as in pyplot, headless
+    (the backend untouched)."""
+    return _Headless()
