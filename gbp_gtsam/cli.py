@@ -299,7 +299,7 @@ def _list() -> int:
     return 0
 
 
-def _overrides(items: Sequence[str]) -> dict[str, Any]:
+def set_overrides(items: Sequence[str]) -> dict[str, Any]:
     """``--set section.key=value`` items as :meth:`Scenario.replace` keywords.
 
     The key is checked here (unknown or renamed keys name the new name); the value by the
@@ -403,7 +403,7 @@ def _scenario_of(args: argparse.Namespace) -> Any:
             from gbp_gtsam.scenarios.config.presets import preset_changes
 
             changes.update(preset_changes(args.preset))
-        changes.update(_overrides(args.set))
+        changes.update(set_overrides(args.set))
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", ScenarioWarning)
             scenario = load_scenario(args.scenario, check=not changes)

@@ -19,7 +19,7 @@ import warnings
 import numpy as np
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
-from gbp_gtsam.scenarios.runs import build_world
+from gbp_gtsam.scenarios.runs import build_team
 
 PATH = np.array(
     [
@@ -45,7 +45,7 @@ def main() -> None:
         sc = load_scenario("complex").replace(
             mode="wt", planner="rrtstar", robots__radius=2.0, seed=252, **changes
         )
-        _, _, sim = build_world(sc)
+        _, _, sim = build_team(sc)
         sim.spawn(PATH[0], PATH[-1], path=PATH)
         v = plan = 0.0
         depth = np.inf

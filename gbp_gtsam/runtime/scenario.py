@@ -11,7 +11,7 @@ not answer exactly stops with ``outcome = "failed"`` and the error in ``metrics.
 ``error``.
 
 The runtime's simulator reaches the run through ``run_scenario``'s ``simulator`` factory
-(:func:`gbp_gtsam.scenarios.runs.runner.build_world`).
+(:func:`gbp_gtsam.scenarios.runs.runner.build_team`).
 """
 
 from __future__ import annotations

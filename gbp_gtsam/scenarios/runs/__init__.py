@@ -41,7 +41,7 @@ from gbp_gtsam.scenarios.runs.results import (
 from gbp_gtsam.scenarios.runs.runner import (
     ScenarioRunner,
     SimulatorFactory,
-    build_world,
+    build_team,
     planner_config,
     run_scenario,
     with_planner,
@@ -67,7 +67,7 @@ __all__ = [
     "SpawnLog",
     "SpawnedRobot",
     "atomic_text",
-    "build_world",
+    "build_team",
     "flow_of",
     "not_arrived_reasons",
     "planner_config",
@@ -83,3 +83,17 @@ __all__ = [
     "write_flow_table",
     "write_results",
 ]
+
+
+def __getattr__(name: str) -> object:
+    """``build_world``, :func:`build_team`'s 0.1 name (a DeprecationWarning, until 0.3)."""
+    if name == "build_world":
+        import warnings
+
+        warnings.warn(
+            "gbp_gtsam.scenarios.runs.build_world is now build_team ('world' means the map)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return build_team
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -64,7 +64,7 @@ def with_planner(scenario: Scenario, **planner: Any) -> Scenario:
 SimulatorFactory = Callable[..., Simulator]
 
 
-def build_world(
+def build_team(
     scenario: Scenario, simulator: SimulatorFactory | None = None
 ) -> tuple[Any, DistanceField | None, Team]:
     """The configuration, distance field and world a run of ``scenario`` uses.
@@ -108,7 +108,7 @@ class ScenarioRunner:
         """``solver``, ``record_gap`` (None: the scenario's) and ``planner``:
         :class:`PlannerConfig` fields to override (e.g. ``warm_start=False``); the
         overrides land in :attr:`scenario`, validated like a file. ``simulator``: what
-        the robots run on (see :func:`build_world`; default the batched GBP
+        the robots run on (see :func:`build_team`; default the batched GBP
         :class:`Simulator`)."""
         if solver is not None:
             planner["solver"] = solver
@@ -117,7 +117,7 @@ class ScenarioRunner:
         scenario = with_planner(scenario, **planner)
         self.scenario = scenario
         self.rng = np.random.default_rng(scenario.seed)
-        self.config, self.field, self.sim = build_world(scenario, simulator)
+        self.config, self.field, self.sim = build_team(scenario, simulator)
         #: how the run ended: "completed" (duration or every robot arrived) or
         #: "diverged" (GBP's means went non-finite: the run stopped there)
         self.outcome = "completed"
@@ -264,7 +264,7 @@ def run_scenario(
     (:class:`OutputError`). ``keep_interrupted`` (the CLI): a Ctrl-C during the run stops it
     and the results so far are written with ``outcome = "interrupted"``; otherwise the
     ``KeyboardInterrupt`` propagates. ``simulator``: what the robots run on (see
-    :func:`build_world`). ``artifacts``: writers of the pictures in ``out`` beside the data
+    :func:`build_team`). ``artifacts``: writers of the pictures in ``out`` beside the data
     (:func:`~gbp_gtsam.scenarios.runs.results.write_results`; :func:`gbp_gtsam.app.run_scenario`
     passes the plots and the viewer).
     """

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gbp_gtsam.cli import _overrides, main
+from gbp_gtsam.cli import main, set_overrides
 from gbp_gtsam.scenarios.config.params import (
     SECTIONS,
     SIGMA_MAX,
@@ -149,11 +149,11 @@ def test_old_names_are_refused_naming_the_new_name():
         PlannerConfig(colour="red")
     with pytest.raises(ScenarioError, match=r"--set planning\.T_E: renamed; use planning\."
                        r"external_iterations"):
-        _overrides(["planning.T_E=3"])
+        set_overrides(["planning.T_E=3"])
     with pytest.raises(ScenarioError, match=r"planning\.sigma_tracking: renamed; use tracking\."):
-        _overrides(["planning.sigma_tracking=0.2"])
+        set_overrides(["planning.sigma_tracking=0.2"])
     with pytest.raises(ScenarioError, match="unknown section 'tracker'"):
-        _overrides(["tracker.r_switch=2"])
+        set_overrides(["tracker.r_switch=2"])
 
 
 def _other_value(f: dataclasses.Field):
@@ -182,7 +182,7 @@ def test_every_planner_parameter_is_settable_from_a_file_and_set(name, tmp_path)
         pytest.skip("a list of tables: tests/scenarios/config/test_factors.py")
     value = _other_value(f)
     base = load_scenario("junction").replace(robots__count=2)
-    by_set = _overrides([f"{section + '.' if section else ''}{name}={_toml(value)}"])
+    by_set = set_overrides([f"{section + '.' if section else ''}{name}={_toml(value)}"])
     got = PlannerConfig.from_scenario(base.replace(**by_set)).value(name)
     assert got == value and got != f.default
     text = (DATA / "junction.toml").read_text("utf-8")

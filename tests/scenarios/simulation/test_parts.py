@@ -1,12 +1,12 @@
 """The planner's timestep parts on their own: links and radios, motion, the joint graph, and
-the run's simulator factory (``build_world``), each against a closed form or a brute force."""
+the run's simulator factory (``build_team``), each against a closed form or a brute force."""
 
 import numpy as np
 import pytest
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
 from gbp_gtsam.scenarios.planning.links import PAIR_CODE, draw_radios, find_links
-from gbp_gtsam.scenarios.runs import ScenarioRunner, build_world, run_scenario
+from gbp_gtsam.scenarios.runs import ScenarioRunner, build_team, run_scenario
 from gbp_gtsam.scenarios.simulation.motion import advance_horizons, at_goal, plan_increment
 from gbp_gtsam.scenarios.simulation.simulator import Simulator
 
@@ -97,7 +97,7 @@ def test_build_world_uses_the_given_simulator_factory_and_refuses_it_for_orca():
     def factory(config, field=None, bounds=None):
         return Counting(config, field, bounds=bounds)
 
-    config, field, world = build_world(sc, factory)
+    config, field, world = build_team(sc, factory)
     assert isinstance(world, Counting) and field is None
     m = run_scenario(sc, None, progress=False, simulator=factory)
     assert made == list(range(m.steps)) and m.steps == 10
