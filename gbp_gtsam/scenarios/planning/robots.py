@@ -7,9 +7,12 @@ current state, variable ``K-1`` the horizon state, both anchored by a pose facto
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
 # the horizon's timestep layout is the configuration's (re-exported: the old home)
 from gbp_gtsam.scenarios.config.timesteps import LOOKAHEAD_MULTIPLE as LOOKAHEAD_MULTIPLE
@@ -17,7 +20,10 @@ from gbp_gtsam.scenarios.config.timesteps import horizon_steps as horizon_steps
 from gbp_gtsam.scenarios.config.timesteps import horizon_timesteps as horizon_timesteps
 from gbp_gtsam.scenarios.config.timesteps import time_unit as time_unit
 
-Array = np.ndarray
+#: Positions, states, means and times (m, m/s, s).
+Array: TypeAlias = npt.NDArray[np.float64]
+#: Segment and step indices.
+IntArray: TypeAlias = npt.NDArray[np.int64]
 
 @dataclass
 class Robot:
@@ -47,10 +53,10 @@ class Robot:
     horizon: Array
     mean: Array
     arrived: bool = False
-    history: list = field(default_factory=list)
+    history: list[Any] = field(default_factory=list)
     path: Array | None = None
     waypoint: int = 1
-    segments: Array | None = None
+    segments: IntArray | None = None
     spawned_at: float = 0.0
     arrived_at: float | None = None
     iterations: int = 0
@@ -76,18 +82,18 @@ def initial_horizon(
     return current, horizon
 
 
-def interpolate(current: Array, horizon: Array, steps: Array) -> Array:
+def interpolate(current: Array, horizon: Array, steps: IntArray) -> Array:
     """Means ``(K, 4)`` linearly interpolated from ``current`` to ``horizon`` by step."""
-    w = (steps / steps[-1])[:, None]
+    w = (steps / float(steps[-1]))[:, None]
     return (1.0 - w) * np.asarray(current)[None] + w * np.asarray(horizon)[None]
 
 
-def step_dts(t0: float, steps: Array) -> Array:
+def step_dts(t0: float, steps: IntArray) -> Array:
     """``(K-1,)`` seconds between consecutive variables, ``t0 · gap``."""
-    return t0 * np.diff(steps).astype(float)
+    return t0 * np.diff(steps).astype(np.float64)
 
 
-def arc_points(path: Array, s: Array) -> tuple[Array, Array]:
+def arc_points(path: Array, s: Array) -> tuple[Array, IntArray]:
     """Points at arc lengths ``s`` ``(m,)`` along polyline ``path`` ``(n, 2)``.
 
     Returns the points ``(m, 2)`` and the index ``(m,)`` of the segment each lies on
@@ -104,8 +110,8 @@ def arc_points(path: Array, s: Array) -> tuple[Array, Array]:
 
 
 def initial_on_path(
-    path: Array, v_target: float, T_horizon: float, steps: Array, start_velocity: bool = True
-) -> tuple[Array, Array, Array, int, Array]:
+    path: Array, v_target: float, T_horizon: float, steps: IntArray, start_velocity: bool = True
+) -> tuple[Array, Array, Array, int, IntArray]:
     """Current state, horizon state, means ``(K, 4)``, waypoint, segments along a path.
 
     Variable ``k`` starts at arc length ``min(v T, L) · steps_k / steps_{K-1}`` along the
@@ -130,8 +136,9 @@ def initial_on_path(
     return means[0].copy(), means[-1].copy(), means, waypoint, seg
 
 
-def check_path(path: Array, start: Array, goal: Array) -> Array:
-    """A validated ``(n, 2)`` global path from ``start`` to ``goal``."""
+def check_path(path: Sequence[Sequence[float]] | Array, start: Array, goal: Array) -> Array:
+    """A validated ``(n, 2)`` global path from ``start`` to ``goal`` (``path``: points
+    ``(n, 2)``, any array-like)."""
     path = np.asarray(path, dtype=float)
     if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] < 2:
         raise ValueError(f"a global path must be (n >= 2, 2), got shape {path.shape}")

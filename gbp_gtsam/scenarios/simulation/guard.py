@@ -22,11 +22,17 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
-Array = np.ndarray
+#: States ``(N, 4)`` and horizon means ``(N, K, 4)``.
+Array: TypeAlias = npt.NDArray[np.float64]
+#: Robot ids ``(N,)``.
+IntArray: TypeAlias = npt.NDArray[np.int64]
 
 #: Every flag the guard raises.
 FLAGS = ("diverged", "off_map", "non_finite")
@@ -87,21 +93,28 @@ class Guard:
         if not (math.isfinite(self.margin) and self.margin >= 0):
             raise ValueError(f"guard margin must be >= 0, got {self.margin}")
 
-    def check(self, time: float, rids: Array, states: Array, means: Array, v_target: float):
+    def check(
+        self,
+        time: float,
+        rids: Sequence[int] | IntArray,
+        states: Array,
+        means: Array,
+        v_target: float,
+    ) -> list[GuardEvent]:
         """Check robots ``rids`` ``(N,)`` with ``states`` ``(N, 4)`` and horizon ``means``
         ``(N, K, 4)`` at ``time`` s; returns the new :class:`GuardEvent` s."""
-        rids = np.asarray(rids, dtype=np.int64)
-        if rids.size == 0:
+        ids = np.asarray(rids, dtype=np.int64)
+        if ids.size == 0:
             return []
         states = np.asarray(states, dtype=float)
         speed = np.hypot(states[:, 2], states[:, 3])
         finite = np.isfinite(states).all(axis=1) & np.isfinite(means).all(axis=(1, 2))
         new: list[GuardEvent] = []
         for i in np.flatnonzero(finite):
-            rid = int(rids[i])
+            rid = int(ids[i])
             if speed[i] > self.max_speed.get(rid, -1.0):
                 self.max_speed[rid] = float(speed[i])
-        tests = [("non_finite", ~finite, np.full(rids.size, math.nan))]
+        tests = [("non_finite", ~finite, np.full(ids.size, math.nan))]
         tests.append(("diverged", finite & (speed > self.speed_factor * v_target), speed))
         if self.bounds is not None:
             xmin, xmax, ymin, ymax = self.bounds
@@ -110,7 +123,7 @@ class Guard:
             tests.append(("off_map", finite & (out > self.margin), out))
         for flag, hit, value in tests:
             for i in np.flatnonzero(hit):
-                rid = int(rids[i])
+                rid = int(ids[i])
                 have = self.flags.setdefault(rid, [])
                 if flag in have:
                     continue

@@ -7,9 +7,15 @@ means → **motion** → record).
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TypeAlias
 
-Array = np.ndarray
+import numpy as np
+import numpy.typing as npt
+
+#: A float array (states ``(N, 4)``, plans ``(N, K, 4)``, times ``(K,)``).
+Array: TypeAlias = npt.NDArray[np.float64]
+#: Which robots (``(N,)`` booleans).
+BoolArray: TypeAlias = npt.NDArray[np.bool_]
 
 
 def plan_increment(means: Array, times: Array, dt: float, motion: str) -> Array:
@@ -23,10 +29,11 @@ def plan_increment(means: Array, times: Array, dt: float, motion: str) -> Array:
     times the first increment). ``motion`` "first_step" always extrapolates the first step.
     """
     if motion == "first_step":
-        return (dt / times[1]) * (means[:, 1] - means[:, 0])
+        return (dt / float(times[1])) * (means[:, 1] - means[:, 0])
     K = times.size
     k = int(np.clip(np.searchsorted(times, dt, side="right") - 1, 0, K - 2))
-    w = (dt - times[k]) / (times[k + 1] - times[k])
+    t0, t1 = float(times[k]), float(times[k + 1])
+    w = (dt - t0) / (t1 - t0)
     return (1.0 - w) * means[:, k] + w * means[:, k + 1] - means[:, 0]
 
 
@@ -66,8 +73,9 @@ def advance_horizons(
     return np.concatenate([horizon + step, u * speed[:, None]], 1)
 
 
-def at_goal(state: Array, goal: Array, tol: float | Array) -> Array:
+def at_goal(state: Array, goal: Array, tol: float | Array) -> BoolArray:
     """Which robots ``(N,)`` are within ``tol`` m (a scalar or per robot) of their
     ``goal`` ``(N, 2)``, from ``state`` ``(N, 4)``."""
     g = goal - state[:, :2]
-    return np.sqrt(g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1]) < tol
+    near: BoolArray = np.sqrt(g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1]) < tol
+    return near

@@ -46,9 +46,10 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
 from gbp_gtsam.scenarios.config.timesteps import horizon_timesteps
 from gbp_gtsam.scenarios.simulation.guard import Guard
@@ -58,10 +59,12 @@ if TYPE_CHECKING:
     from gbp_gtsam.scenarios.config.scenario import Scenario
     from gbp_gtsam.scenarios.world import Map
 
-Array = np.ndarray
+#: Positions, states and polygons (m, m/s).
+Array: TypeAlias = npt.NDArray[np.float64]
 
 
 def _import_rvo() -> Any:
+    # Any: pyrvo publishes no type information (pyproject's mypy override)
     try:
         import pyrvo
     except ImportError:  # pragma: no cover - depends on the environment
@@ -256,12 +259,13 @@ class OrcaSimulator(Team):
         c = config
         self._rvo = rvo.RVOSimulator()
         self._rvo.set_time_step(float(c.dt))
-        bounds = None
+        bounds: tuple[float, float, float, float] | None = None
         if world is not None:
             for poly in map_obstacles(world):
                 self._rvo.add_obstacle([tuple(map(float, v)) for v in poly])
             self._rvo.process_obstacles()
-            bounds = tuple(float(v) for v in world.bounds)
+            xmin, xmax, ymin, ymax = (float(v) for v in world.bounds)
+            bounds = (xmin, xmax, ymin, ymax)
         # the GBP-only records (horizons, radio links, LM gaps) stay empty here
         super().__init__(Guard(c.guard_speed_factor, bounds, c.guard_margin))
         self.robots: list[OrcaRobot] = []
@@ -272,10 +276,10 @@ class OrcaSimulator(Team):
     # -- robots ------------------------------------------------------------------------
     def spawn(
         self,
-        start: Sequence[float],
-        goal: Sequence[float],
+        start: Sequence[float] | Array,
+        goal: Sequence[float] | Array,
         radius: float | None = None,
-        path: Array | None = None,
+        path: Sequence[Sequence[float]] | Array | None = None,
     ) -> int:
         """Add a robot at ``start`` (2,) m that follows ``path`` ``(n, 2)`` (default the
         straight line) to ``goal`` (2,); returns its id.

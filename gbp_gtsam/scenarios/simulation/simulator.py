@@ -18,10 +18,11 @@ the rest of the world.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, TypeAlias
 
 import gtsam
 import numpy as np
+import numpy.typing as npt
 
 from gbp_gtsam.factors import DistanceField, FactorKind
 from gbp_gtsam.scenarios.planning.batched import TeamEngine
@@ -49,7 +50,10 @@ from gbp_gtsam.scenarios.simulation.solvers import SOLVERS, TimestepSolver
 from gbp_gtsam.scenarios.simulation.team import Team
 from gbp_gtsam.solvers.engine import GBPDivergenceError, GBPEngine
 
-Array = np.ndarray
+#: States, means and paths (m, m/s).
+Array: TypeAlias = npt.NDArray[np.float64]
+#: Radio states ``(N,)`` (True = on).
+BoolArray: TypeAlias = npt.NDArray[np.bool_]
 
 __all__ = ["Links", "PlannerConfig", "Simulator", "solve_joint"]
 
@@ -74,7 +78,8 @@ class Simulator(Team):
         solver: TimestepSolver | None = None,
     ) -> None:
         if bounds is None and field is not None:
-            bounds = tuple(float(v) for v in field.extent)
+            xmin, xmax, ymin, ymax = (float(v) for v in field.extent)
+            bounds = (xmin, xmax, ymin, ymax)
         # the guard flags robots whose state is not physical (simulation/guard.py)
         p = config.planning
         super().__init__(Guard(p.guard_speed_factor, bounds, p.guard_margin))
@@ -111,10 +116,10 @@ class Simulator(Team):
     # -- robots ------------------------------------------------------------------------
     def spawn(
         self,
-        start: Sequence[float],
-        goal: Sequence[float],
+        start: Sequence[float] | Array,
+        goal: Sequence[float] | Array,
         radius: float | None = None,
-        path: Array | None = None,
+        path: Sequence[Sequence[float]] | Array | None = None,
     ) -> int:
         """Add a robot at ``start`` (2,) heading for ``goal`` (2,); returns its id.
 
@@ -278,7 +283,7 @@ class Simulator(Team):
         )
         rids = [r.rid for r in robots]
         self.guard.check(self.time + p.dt, rids, state, means, cfg.robots.v_target)
-        tol = cfg.robots.arrive_tol
+        tol: float | Array | None = cfg.robots.arrive_tol
         if tol is None:
             tol = np.array([r.radius for r in robots])
         k = cfg.robots.arrive_variable  # 0: the robot's state; else its planned variable k

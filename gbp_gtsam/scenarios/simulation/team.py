@@ -12,9 +12,19 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeAlias
+
+import numpy as np
+import numpy.typing as npt
 
 from gbp_gtsam.scenarios.simulation.guard import Guard
+from gbp_gtsam.scenarios.simulation.recording import LinkSnapshot
+
+#: One recorded timestep's horizons: time s, robot ids ``(N,)``, planned positions
+#: ``(N, K, 2)`` m.
+HorizonRecord: TypeAlias = tuple[float, npt.NDArray[np.int64], npt.NDArray[np.float64]]
+#: One recorded timestep's links and radios: time s and the snapshot.
+LinkRecord: TypeAlias = tuple[float, LinkSnapshot]
 
 
 class Team:
@@ -38,8 +48,8 @@ class Team:
         self.time = 0.0
         self.step_index = 0
         self.trajectory: list[tuple[float, int, float, float, float, float]] = []
-        self.horizons: list[tuple] = []
-        self.links: list[tuple] = []
+        self.horizons: list[HorizonRecord] = []
+        self.links: list[LinkRecord] = []
         self.gaps: list[float] = []
         self.gaps_velocity: list[float] = []
 
@@ -59,7 +69,8 @@ class Team:
         initial state before the first step; every :meth:`step` records its end)."""
         t = round(self.time, 9)
         for r in self.robots:
-            self.trajectory.append((t, r.rid, *map(float, r.state)))
+            x, y, vx, vy = (float(v) for v in r.state)
+            self.trajectory.append((t, r.rid, x, y, vx, vy))
 
     def run(self, steps: int, progress: Callable[[int, int], None] | None = None) -> None:
         """Run ``steps`` timesteps, or until every robot has arrived."""
