@@ -13,9 +13,10 @@ start of a timestep (:class:`RobotCommand`: its state, horizon state and neighbo
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NotRequired, TypeAlias, TypedDict
 
 import numpy as np
+import numpy.typing as npt
 
 from gbp_gtsam.factors import DistanceField
 from gbp_gtsam.runtime.robot import Neighbour, RobotPlanner, check_supported
@@ -23,6 +24,17 @@ from gbp_gtsam.scenarios.planning.config import PlannerConfig
 from gbp_gtsam.scenarios.simulation.simulator import Links, Simulator
 
 Array = np.ndarray
+IntArray: TypeAlias = npt.NDArray[np.int64]
+
+
+class RobotInit(TypedDict):
+    """A new robot's starting point (:attr:`RobotCommand.init`)."""
+
+    mean: Array
+    segments: IntArray
+    iterations: int
+    radius: float
+    path: NotRequired[Array]
 
 
 @dataclass(frozen=True)
@@ -39,7 +51,7 @@ class RobotCommand:
     state: Array
     horizon: Array
     neighbours: tuple[Neighbour, ...]
-    init: dict | None = None
+    init: RobotInit | None = None
 
 
 class CoordinatedGBP:
@@ -102,7 +114,7 @@ def commands(team: Simulator, links: Links, started: set[int]) -> list[RobotComm
         nb[ra.rid].append(Neighbour(rb.rid, bool(up), float(d_safe), seen))
     out = []
     for r in robots:
-        init = None
+        init: RobotInit | None = None
         if r.rid not in started:
             init = {
                 "mean": np.array(r.mean, dtype=float),
@@ -136,24 +148,31 @@ class PerRobotGBP(CoordinatedGBP):
         super().__init__()
         self.planners: dict[int, RobotPlanner] = {}
 
-    def plan_robots(self, team, cmds, gone):
+    def plan_robots(
+        self, team: Simulator, cmds: list[RobotCommand], gone: set[int]
+    ) -> dict[int, tuple[Array, Array, int]]:
         for rid in gone:
             self.planners.pop(rid, None)
         for c in cmds:
             p = self.planners.get(c.rid)
-            if p is None or c.init is not None:
+            init = c.init
+            if p is None or init is not None:
+                if init is None:
+                    raise TypeError(f"robot {c.rid} is new to the runtime: its command needs init")
                 p = self.planners[c.rid] = RobotPlanner(
-                    team.cfg, c.rid, c.init["radius"], team.field, c.init.get("path")
+                    team.cfg, c.rid, init["radius"], team.field, init.get("path")
                 )
-            init = c.init or {}
-            p.begin(
-                c.state,
-                c.horizon,
-                list(c.neighbours),
-                init.get("mean"),
-                init.get("segments"),
-                init.get("iterations"),
-            )
+            if not init:
+                p.begin(c.state, c.horizon, list(c.neighbours))
+            else:
+                p.begin(
+                    c.state,
+                    c.horizon,
+                    list(c.neighbours),
+                    init.get("mean"),
+                    init.get("segments"),
+                    init.get("iterations"),
+                )
         ps = [self.planners[c.rid] for c in cmds]
         internal, external = ps[0].internal, ps[0].external
         for run_i, run_e in zip(internal, external, strict=True):

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import functools
 import operator
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -275,7 +276,7 @@ class RobotPlanner:
         self._inter()
         self._beliefs()
 
-    def plan(self, exchange) -> Array:
+    def plan(self, exchange: Callable[[dict[int, Array]], dict[int, Array]]) -> Array:
         """The timestep's schedule with ``exchange(outgoing) -> received`` at each
         external pass (a synchronous transport); returns the means ``(K, 4)``."""
         for run_i, run_e in zip(self.internal, self.external, strict=True):

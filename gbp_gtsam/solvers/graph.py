@@ -40,7 +40,9 @@ class Variables:
         dims: ``(V,)`` tangent dimensions.
         vector: ``(V,)`` True for vector-valued variables (absolute coordinates);
             False for manifold types (tangent coordinates at an origin in ``origins``).
-        start: initial mean per variable (vector variables) or zeros (manifolds).
+        start: initial mean per variable (vector variables) or zeros (manifolds): a list
+            of ``(d,)`` vectors, or (all variables of one dimension ``d``) a ``(V, d)``
+            array of rows.
         origins: ``gtsam.Values`` holding the manifold variables' origins.
         space: ``(V,)`` per variable ``"vector"``, a group of
             :data:`gbp_gtsam.lie.GROUPS` (``"Pose2"``, …: batched numpy origins in the
@@ -51,7 +53,7 @@ class Variables:
     keys: Array
     dims: Array
     vector: Array
-    start: list[Array]
+    start: list[Array] | Array
     origins: gtsam.Values = field(default_factory=gtsam.Values)
     space: Array | None = None
 

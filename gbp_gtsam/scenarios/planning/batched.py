@@ -45,11 +45,26 @@ from gbp_gtsam.scenarios.planning.slots import (
 )
 from gbp_gtsam.solvers.engine import EngineOptions, GBPEngine, noise_levels
 from gbp_gtsam.solvers.engine.state import GroupState
+from gbp_gtsam.solvers.engine.types import RefreshMap
 from gbp_gtsam.solvers.graph import FactorGroup, Variables
 
 Array = np.ndarray
 #: a snapshot of what every live up copy of a pairs group heard at the last external pass
 Heard = dict[str, Any]
+
+
+def _send(g: FactorGroup) -> Array:
+    """A pairs group's ``send`` table ``(B, 2)`` (every group of copies has one)."""
+    if g.send is None:
+        raise TypeError(f"group {g.label!r} has no send table (not a group of copies)")
+    return g.send
+
+
+def _echo(g: FactorGroup) -> Array:
+    """A pairs group's ``echo`` table ``(B, 2)`` (every group of copies has one)."""
+    if g.echo is None:
+        raise TypeError(f"group {g.label!r} has no echo table (not a group of copies)")
+    return g.echo
 
 
 class TeamEngine:
@@ -187,7 +202,7 @@ class TeamEngine:
         """The copies of pairs term ``j`` in ``slots`` of ``table``: their rows and
         definitions (a free slot's copies send nothing and echo themselves)."""
         m = self.K - 1
-        d = copy_layout(table, slots, self.K)
+        d: dict[str, Any] = copy_layout(table, slots, self.K)
         radii = np.array([r.radius for r in self.robots])
         own = self.model.pairs[j].pair_params(radii[table.a[slots]], radii[table.b[slots]])
         d["params"] = {
@@ -266,6 +281,7 @@ class TeamEngine:
         K, N = self.K, len(self.robots)
         ks = variables(term.on, K)
         base = np.arange(N)[:, None] * K
+        dims: tuple[int, ...]
         if term.unary:
             var, dims = (base + ks).reshape(-1, 1), (4,)
         else:  # steps: (k, k + 1)
@@ -352,7 +368,7 @@ class TeamEngine:
         mean = chain.classes[0].mean
         eng.set_means(var, mean.T)
         for j, slot in enumerate(new):
-            self.robots[slot].mean = np.ascontiguousarray(mean[:, j * K : (j + 1) * K].T)
+            self.robots[int(slot)].mean = np.ascontiguousarray(mean[:, j * K : (j + 1) * K].T)
 
     def _carry_links(
         self,
@@ -434,7 +450,7 @@ class TeamEngine:
         ordered pair of linked robots per horizon step; free slots not counted)."""
         if self.engine is None:
             return 0
-        return int(self.engine.group(name).g.send[:, 0].sum())
+        return int(_send(self.engine.group(name).g)[:, 0].sum())
 
     @property
     def inter_robot_copies(self) -> int:
@@ -568,14 +584,14 @@ class TeamEngine:
                 cand = gi.sent.copy()
                 cand[near[g].within(mean)] = True
             else:
-                cand = gi.g.send[:, 0].copy()  # every live copy
+                cand = _send(gi.g)[:, 0].copy()  # every live copy
             if freeze is not None:  # gbpplanner: a factor across a down link does not update
                 cand &= ~freeze
             out[g] = cand
         return out
 
     def _last_receptions(
-        self, eng: GBPEngine, cand: dict[int, Array], down: Array, refresh_map: dict | None
+        self, eng: GBPEngine, cand: dict[int, Array], down: Array, refresh_map: RefreshMap
     ) -> None:
         """Before the timestep's last external pass, in which every up link receives: a
         non-candidate copy's reception is used only if its link goes down, so it is left
@@ -586,8 +602,8 @@ class TeamEngine:
         bel, mean = cl.bel.copy(), cl.mean.copy()
         for g in self._pair_g:
             gi = eng.groups[g]
-            twin = gi.g.echo[:, 1] // 2  # the copy whose message forms a copy's incoming one
-            lazy = ~cand[g] & ~down & gi.g.send[:, 0]  # (free slots hear nothing)
+            twin = _echo(gi.g)[:, 1] // 2  # the copy whose message forms a copy's incoming one
+            lazy = ~cand[g] & ~down & _send(gi.g)[:, 0]  # (free slots hear nothing)
             eager = lazy & cand[g][twin]
             if eager.any():
                 eng.refresh_incoming(g, np.flatnonzero(eager), refresh_map)
@@ -597,7 +613,7 @@ class TeamEngine:
                 "bel": bel,
                 "mean": mean,
                 "lazy": lazy,
-                "up": ~down & gi.g.send[:, 0],  # the live copies that heard
+                "up": ~down & _send(gi.g)[:, 0],  # the live copies that heard
             }
 
     def _delayed(self, eng: GBPEngine) -> _Delay:

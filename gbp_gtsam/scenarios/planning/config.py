@@ -117,7 +117,9 @@ class PlannerConfig:
             changes[KEYWORDS[k]][k] = v
         try:
             for attr, (cls, _) in PLANNER_SECTIONS.items():
-                spec = given[attr] if given[attr] is not None else cls()
+                spec = given[attr]
+                if spec is None:
+                    spec = cls()
                 if changes[attr]:
                     spec = dataclasses.replace(spec, **changes[attr])  # validated anew
                 object.__setattr__(self, attr, spec)

@@ -39,11 +39,24 @@ UNARY = ("all", "interior", "last")
 
 class HorizonRobot(Protocol):
     """What a term reads of a robot it is built for (a planner's ``Robot``, or one
-    robot's own planner in the runtime)."""
+    robot's own planner in the runtime): read-only members, so any robot whose attributes
+    are of these types (or narrower: a path it always has) is one. A term may write into
+    ``segments`` in place (the tracking factor's current segments), never rebind it."""
 
-    radius: float
-    path: Array | None
-    segments: Array | None
+    @property
+    def radius(self) -> float:
+        """Bounding-circle radius, m."""
+        ...
+
+    @property
+    def path(self) -> Array | None:
+        """``(n, 2)`` global path (m), or None (local mode)."""
+        ...
+
+    @property
+    def segments(self) -> Array | None:
+        """``(K,)`` the tracking factor's current segment per horizon variable, or None."""
+        ...
 
 
 def variables(on: str, K: int) -> Array:

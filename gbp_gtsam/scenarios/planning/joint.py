@@ -59,8 +59,8 @@ def joint_graph(
     if len(robots) > 1:
         pos = np.stack([r.state[:2] for r in robots])
         pairs = list(cKDTree(pos).query_pairs(config.planning.r_comms))
-        for term in model.pairs:
-            _add_pairs(graph, term, term.reference(robots), robots, pairs, K)
+        for pair_term in model.pairs:
+            _add_pairs(graph, pair_term, pair_term.reference(robots), robots, pairs, K)
     return graph, values
 
 
