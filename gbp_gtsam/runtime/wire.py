@@ -20,10 +20,16 @@ from __future__ import annotations
 import struct
 import zlib
 from dataclasses import dataclass, field
+from typing import Any, TypeAlias
 
 import numpy as np
 
 Array = np.ndarray
+#: a field's dimension in a schema: a size, ``"K"`` or ``"m"`` (the receiver's K and
+#: K - 1), or None (free)
+Dim: TypeAlias = int | str | None
+#: a field's schema: its dtype code and shape
+FieldSchema: TypeAlias = tuple[int, tuple[Dim, ...]]
 
 MAGIC = b"GBPZ"
 #: 2: kind FAIL (an exact-mode robot's pass past the hard limit)
@@ -56,12 +62,12 @@ KINDS = {
 }
 REASONS = ("short", "magic", "version", "kind", "length", "crc", "run", "address", "body")
 
-_DTYPES = {0: np.dtype("<f8"), 1: np.dtype("<i8"), 2: np.dtype("u1")}
+_DTYPES: dict[int, np.dtype[Any]] = {0: np.dtype("<f8"), 1: np.dtype("<i8"), 2: np.dtype("u1")}
 _CODES = {v: k for k, v in _DTYPES.items()}
 
 #: per kind: field -> (dtype code, shape with None for a free dimension); K-dependent
 #: dimensions are checked against the receiver's K (see :func:`decode`)
-_SCHEMA: dict[int, dict[str, tuple[int, tuple]]] = {
+_SCHEMA: dict[int, dict[str, FieldSchema]] = {
     MSG: {"block": (0, ("m", 24))},
     STEP: {
         "state": (0, (4,)),
@@ -75,7 +81,7 @@ _SCHEMA: dict[int, dict[str, tuple[int, tuple]]] = {
     FAIL: {"missing": (1, (None,)), "waited": (0, ())},  # senders absent, s waited
 }
 #: optional fields per kind
-_OPTIONAL: dict[int, dict[str, tuple[int, tuple]]] = {
+_OPTIONAL: dict[int, dict[str, FieldSchema]] = {
     STEP: {
         "nb_seen_idx": (1, (None,)),  # which neighbours carry a view (down links)
         "nb_seen": (0, (None, "m", 4)),
@@ -231,6 +237,8 @@ def _check(kind: int, fields: dict[str, Array], K: int | None) -> None:
         idx = fields.get("nb_seen_idx")
         seen = fields.get("nb_seen")
         if (idx is None) != (seen is None) or (
-            idx is not None and (idx.size != seen.shape[0] or np.any((idx < 0) | (idx >= n)))
+            idx is not None
+            and seen is not None
+            and (idx.size != seen.shape[0] or np.any((idx < 0) | (idx >= n)))
         ):
             raise WireError("body", "neighbour views do not match the neighbours")

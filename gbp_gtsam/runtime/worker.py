@@ -27,6 +27,7 @@ import pickle
 import sys
 from collections import Counter
 from pathlib import Path
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
 
@@ -34,7 +35,24 @@ from gbp_gtsam.runtime import wire
 from gbp_gtsam.runtime.options import RuntimeOptions
 from gbp_gtsam.runtime.robot import Neighbour, RobotPlanner
 
+if TYPE_CHECKING:  # imported where used: a worker without Zenoh fails there, clearly
+    import zenoh
+
+    from gbp_gtsam.factors import DistanceField
+    from gbp_gtsam.scenarios.planning.config import PlannerConfig
+
 Array = np.ndarray
+
+
+class WorkerSpec(TypedDict):
+    """The run's spec file a worker reads (written by the launcher, pickled)."""
+
+    config: PlannerConfig
+    field: DistanceField | None
+    run: int
+    K: int
+    options: RuntimeOptions
+    workers: int
 
 #: per-robot counters a worker reports (see docs/runtime.md)
 COUNTERS = (
@@ -58,7 +76,7 @@ def key_prefix(run: int) -> str:
     return f"gbpz/{run:08x}"
 
 
-def zenoh_config(listen: list[str], connect: list[str], multicast: bool):
+def zenoh_config(listen: list[str], connect: list[str], multicast: bool) -> zenoh.Config:
     """A peer-mode Zenoh configuration."""
     import zenoh
 
@@ -73,7 +91,7 @@ def zenoh_config(listen: list[str], connect: list[str], multicast: bool):
 class Inbox:
     """The blocks that arrived for one robot, by sender and stamp ``(step, pass)``."""
 
-    def __init__(self, counts: Counter) -> None:
+    def __init__(self, counts: Counter[str]) -> None:
         self.pending: dict[int, dict[tuple[int, int], Array]] = {}
         self.last: dict[int, tuple[int, int]] = {}
         self.counts = counts
@@ -131,7 +149,7 @@ class Inbox:
 
     def take(self, stamp: tuple[int, int], expected: set[int]) -> dict[int, Array]:
         """Per sender of ``expected`` the newest block up to ``stamp`` not used yet."""
-        out = {}
+        out: dict[int, Array] = {}
         for s in expected:
             box = self.pending.get(s, {})
             usable = [t for t in box if t <= stamp]
@@ -152,7 +170,7 @@ class Inbox:
 class Worker:
     """The robots of one worker process and their transport."""
 
-    def __init__(self, session, spec: dict, wid: int) -> None:
+    def __init__(self, session: zenoh.Session, spec: WorkerSpec, wid: int) -> None:
         self.session = session
         self.cfg = spec["config"]
         self.field = spec["field"]
@@ -165,12 +183,12 @@ class Worker:
         self.prefix = key_prefix(self.run)
         per = self.opt.nodes_per_process
         self.rids = range(wid * per, (wid + 1) * per)
-        self.counts = {rid: Counter() for rid in self.rids}
-        self.dropped: Counter = Counter()  # datagrams dropped by reason
+        self.counts: dict[int, Counter[str]] = {rid: Counter() for rid in self.rids}
+        self.dropped: Counter[str] = Counter()  # datagrams dropped by reason
         self.inboxes = {rid: Inbox(self.counts[rid]) for rid in self.rids}
         self.planners: dict[int, RobotPlanner] = {}
-        self.tasks: dict[int, asyncio.Task] = {}
-        self.pubs: dict[str, object] = {}
+        self.tasks: dict[int, asyncio.Task[None]] = {}
+        self.pubs: dict[str, zenoh.Publisher] = {}
         #: per directed link its fault generator: which blocks are lost or held back does
         #: not depend on how the process interleaves its robots
         self.rngs: dict[tuple[int, int], np.random.Generator] = {}
@@ -178,11 +196,11 @@ class Worker:
         self.mesh_epoch = -1
         self.heard: dict[int, int] = {}
         self.meshing = False
-        self.subs = []
+        self.subs: list[zenoh.Subscriber[None]] = []
 
     # -- transport ---------------------------------------------------------------------
     def start(self, loop: asyncio.AbstractEventLoop) -> None:
-        def cb(sample) -> None:
+        def cb(sample: zenoh.Sample) -> None:
             data = sample.payload.to_bytes()
             loop.call_soon_threadsafe(self.on_data, str(sample.key_expr), data)
 
@@ -201,7 +219,12 @@ class Worker:
         pub.put(data)
 
     def to_coord(
-        self, kind: int, src: int, step: int = 0, fields=None, pass_: int = 0
+        self,
+        kind: int,
+        src: int,
+        step: int = 0,
+        fields: dict[str, Array] | None = None,
+        pass_: int = 0,
     ) -> None:
         self.put(
             f"{self.prefix}/coord",
@@ -334,7 +357,7 @@ class Worker:
         if p is None:  # a robot this (restarted) process never met: no answer
             self.dropped["body"] += 1
             return
-        seen = {}
+        seen: dict[int, Array] = {}
         if "nb_seen_idx" in f:
             seen = {int(i): f["nb_seen"][j] for j, i in enumerate(f["nb_seen_idx"])}
         nbs = [
@@ -390,7 +413,7 @@ class Worker:
         )
 
 
-def _report(task: asyncio.Task) -> None:
+def _report(task: asyncio.Task[None]) -> None:
     """A robot's timestep that raised: print it (the coordinator sees no reply)."""
     if not task.cancelled() and task.exception() is not None:
         import traceback
@@ -402,7 +425,7 @@ def _report(task: asyncio.Task) -> None:
 async def amain(spec_path: str, wid: int, connect: list[str], listen: list[str]) -> None:
     import zenoh
 
-    spec = pickle.loads(Path(spec_path).read_bytes())
+    spec: WorkerSpec = pickle.loads(Path(spec_path).read_bytes())
     opt: RuntimeOptions = spec["options"]
     session = zenoh.open(zenoh_config(listen, connect, opt.multicast))
     try:
