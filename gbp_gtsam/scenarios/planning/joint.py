@@ -9,9 +9,11 @@ user's factor is in the reference too.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TypeAlias
 
 import gtsam
 import numpy as np
+import numpy.typing as npt
 from scipy.spatial import cKDTree
 
 from gbp_gtsam.factors import FactorKind
@@ -19,7 +21,8 @@ from gbp_gtsam.scenarios.planning.config import PlannerConfig
 from gbp_gtsam.scenarios.planning.horizon import HorizonModel, HorizonTerm, variables
 from gbp_gtsam.scenarios.planning.robots import Robot
 
-Array = np.ndarray
+#: Means ``(N, K, 4)`` and gaps ``(K-1,)`` (m, m/s, s).
+Array: TypeAlias = npt.NDArray[np.float64]
 
 
 def variable_key(rid: int, k: int, K: int) -> int:

@@ -10,11 +10,18 @@ built from.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 from scipy.spatial import cKDTree
 
-Array = np.ndarray
+#: Positions (m).
+Array: TypeAlias = npt.NDArray[np.float64]
+#: Slots, robot ids and pair codes.
+IntArray: TypeAlias = npt.NDArray[np.int64]
+#: Radios and links (True = on, up).
+BoolArray: TypeAlias = npt.NDArray[np.bool_]
 
 #: an ordered pair's code is ``rid_a * PAIR_CODE + rid_b`` (robot ids below 2**31)
 PAIR_CODE = 1 << 31
@@ -28,11 +35,11 @@ class Links:
     ``twin``: ``(P,)`` index of the pair ``(b, a)``; ``up``: ``(P,)`` both radios on.
     """
 
-    a: Array
-    b: Array
-    code: Array
-    twin: Array
-    up: Array
+    a: IntArray
+    b: IntArray
+    code: IntArray
+    twin: IntArray
+    up: BoolArray
 
 
 def no_links() -> Links:
@@ -43,10 +50,10 @@ def no_links() -> Links:
 
 def find_links(
     positions: Array,
-    rid: Array,
+    rid: IntArray,
     r_comms: float,
-    radio: Array,
-    existing: Array | None = None,
+    radio: BoolArray,
+    existing: IntArray | None = None,
 ) -> Links:
     """The ordered pairs of robots within ``r_comms`` (m) of each other.
 
@@ -72,7 +79,7 @@ def find_links(
     return Links(a, b, code, twin, radio[a] & radio[b])
 
 
-def draw_radios(rng: np.random.Generator, n: int, gamma: float, model: str) -> Array:
+def draw_radios(rng: np.random.Generator, n: int, gamma: float, model: str) -> BoolArray:
     """This timestep's radios ``(n,)`` (True = on): each off with probability ``gamma``
     (``model`` "bernoulli"), or exactly ``round(gamma n)`` of them, chosen at random
     ("exact"). No draw is taken from ``rng`` when ``gamma <= 0`` or ``n == 0``."""

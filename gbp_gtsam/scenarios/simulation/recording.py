@@ -8,11 +8,17 @@ stays valid after robots despawn (slots move).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
-Array = np.ndarray
+#: Robot ids as recorded (``int32``).
+Int32Array: TypeAlias = npt.NDArray[np.int32]
+#: Slots and robot ids.
+IntArray: TypeAlias = npt.NDArray[np.int64]
+#: Links up, radios on.
+BoolArray: TypeAlias = npt.NDArray[np.bool_]
 
 
 class LinkSnapshot(NamedTuple):
@@ -26,15 +32,17 @@ class LinkSnapshot(NamedTuple):
         radio_off: ``(R,)`` int32 sorted ids of the robots whose radio is off.
     """
 
-    pairs: Array
-    up: Array
-    radio_off: Array
+    pairs: Int32Array
+    up: BoolArray
+    radio_off: Int32Array
 
 
 EMPTY = LinkSnapshot(np.zeros((0, 2), np.int32), np.zeros(0, bool), np.zeros(0, np.int32))
 
 
-def link_snapshot(rid: Array, a: Array, b: Array, up: Array, radio: Array) -> LinkSnapshot:
+def link_snapshot(
+    rid: IntArray, a: IntArray, b: IntArray, up: BoolArray, radio: BoolArray
+) -> LinkSnapshot:
     """Snapshot of ordered slot pairs ``(a, b)`` (both directions present) by robot id.
 
     Args:

@@ -208,7 +208,7 @@ class Simulator(Team):
         self._pair_codes = links.code  # (empty below two robots)
         return links
 
-    def radios(self, n: int) -> Array:
+    def radios(self, n: int) -> BoolArray:
         """This timestep's radios ``(n,)`` (True = on), drawn with the communication failure
         rate γ from the simulator's generator (see :func:`draw_radios`)."""
         p = self.cfg.planning

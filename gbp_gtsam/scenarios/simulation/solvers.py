@@ -19,9 +19,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
 from gbp_gtsam.scenarios.planning.joint import solve_joint
 from gbp_gtsam.scenarios.planning.links import Links
@@ -29,7 +30,8 @@ from gbp_gtsam.scenarios.planning.links import Links
 if TYPE_CHECKING:
     from gbp_gtsam.scenarios.simulation.simulator import Simulator
 
-Array = np.ndarray
+#: The robots' horizon means ``(N, K, 4)`` (m, m/s).
+Array: TypeAlias = npt.NDArray[np.float64]
 
 
 class TimestepSolver(Protocol):
