@@ -392,6 +392,10 @@ def run_meta(metrics: Mapping[str, Any]) -> dict[str, Any]:
         found = {"gamma": planning.get("comms_failure"), "r_comms": planning.get("r_comms"),
                  "v_target": robots.get("v_target")}
         out.update({k: v for k, v in found.items() if v is not None})
+        factors = planning.get("factors") or []
+        if factors:  # a user's own planning factors: shown on the page's summary line
+            out["factors"] = [f"{f.get('name')} on {f.get('on')} ({f.get('kind')})"
+                              for f in factors]
     else:  # a results folder written before the one config block
         old = metrics.get("planner_config") or {}
         out.update({k: old[k] for k in ("gamma", "r_comms", "v_target") if k in old})

@@ -239,3 +239,22 @@ def test_large_run_loads_and_plays(browser, tmp_path):
     browser.wait_for("viewerState.time > 1.0", timeout=30)
     browser.evaluate("viewer.pause()")
     assert browser.evaluate("viewerState.renders") > r0
+
+
+def test_a_users_planning_factors_are_named_on_the_page(browser, tmp_path):
+    """A run with a factor of the user's own (the worked example's speed cap) says so on the
+    page's summary line, from metrics.json's config block."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "examples" / "planner_factor"))
+    from my_factors import SpeedLimitFactor
+
+    from gbp_gtsam.app import run_scenario
+    from gbp_gtsam.scenarios import PlanningFactor, load_scenario
+
+    cap = PlanningFactor(SpeedLimitFactor(sigma=0.05), on="interior", params={"v_max": 3.0})
+    sc = load_scenario("junction").replace(robots__count=3, planning__factors=(cap,))
+    run_scenario(sc, tmp_path, steps=20, progress=False, gif=False)
+    _open(browser, tmp_path / "view.html")
+    summary = browser.evaluate("document.getElementById('summary').textContent")
+    assert "own factors: speed_limit on interior (my_factors:SpeedLimitFactor)" in summary

@@ -640,6 +640,7 @@
     if (s.inter_robot_collisions !== undefined) parts.push(`collisions ${s.inter_robot_collisions} robot / ${s.environment_collisions} env`);
     if (s.ppd_rmse !== undefined && s.ppd_rmse !== null) parts.push(`PPD RMSE ${f2(s.ppd_rmse)} m`);
     if (m.gamma) parts.push(`radio off p = ${m.gamma}`);
+    if (m.factors && m.factors.length) parts.push(`own factors: ${m.factors.join(", ")}`);
     $("summary").textContent = parts.join(" · ");
     const slider = $("slider");
     slider.max = String(R.T - 1);
