@@ -21,7 +21,8 @@ from gbp_gtsam.scenarios.world import (
     lane_graph,
     path_length,
 )
-from tests.scenarios.world.planners.common import (
+
+from .common import (
     CIRCLE,
     COMPLEX,
     JUNCTION,

@@ -14,7 +14,8 @@ from gbp_gtsam.scenarios.world import (
     path_length,
     shortcut,
 )
-from tests.scenarios.world.planners.common import CIRCLE, COMPLEX, dense
+
+from .common import CIRCLE, COMPLEX, dense
 
 BOX = Map.open((-20, 20, -20, 20), boxes=[(-2, 2, -2, 2)])  # a 4 m square at the centre
 

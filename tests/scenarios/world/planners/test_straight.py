@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from gbp_gtsam.scenarios.world import StraightLine
-from tests.scenarios.world.planners.common import CIRCLE
+
+from .common import CIRCLE
 
 
 def test_straight_line():
