@@ -19,6 +19,17 @@ from gbp_gtsam.factors.inter_robot import InterRobotFactor
 from gbp_gtsam.factors.kind import Array, FactorKind, Linearization, Params
 
 
+def seen_other(xs: Sequence[Array], params: Params) -> Array:
+    """The other robot's state ``(B, 4)`` as a robot's copy of a shared factor sees it:
+    ``params["seen"]`` where the link is down (``params["stale"]``), else ``xs[1]``."""
+    stale = np.asarray(params["stale"], dtype=bool).reshape(-1)
+    if stale.all():
+        return np.asarray(params["seen"], dtype=float)
+    if not stale.any():
+        return np.asarray(xs[1], dtype=float)
+    return np.where(stale[:, None], params["seen"], xs[1])
+
+
 @dataclass(frozen=True)
 class SeenInterRobot(FactorKind):
     """The inter-robot kind linearised at the *other* robot's mean as last received.
@@ -45,15 +56,8 @@ class SeenInterRobot(FactorKind):
     def residual_dim(self) -> int:
         return self.base.residual_dim
 
-    @staticmethod
-    def other(xs: Sequence[Array], params: Params) -> Array:
-        """The other robot's state ``(B, 4)`` as this copy sees it."""
-        stale = np.asarray(params["stale"], dtype=bool).reshape(-1)
-        if stale.all():
-            return np.asarray(params["seen"], dtype=float)
-        if not stale.any():
-            return np.asarray(xs[1], dtype=float)
-        return np.where(stale[:, None], params["seen"], xs[1])
+    #: the other robot's state ``(B, 4)`` as this copy sees it (:func:`seen_other`)
+    other = staticmethod(seen_other)
 
     def error(self, xs: Sequence[Array], params: Params) -> tuple[Array, tuple[Array, ...]]:
         return self.base.error((xs[0], self.other(xs, params)), {"d_safe": params["d_safe"]})

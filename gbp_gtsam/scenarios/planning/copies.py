@@ -18,6 +18,7 @@ from typing import ClassVar
 import numpy as np
 
 from gbp_gtsam.factors import FactorKind, Linearization
+from gbp_gtsam.factors.inter_robot_seen import seen_other
 
 Array = np.ndarray
 Params = Mapping[str, Array]
@@ -51,15 +52,8 @@ class SeenCopy(FactorKind):
     def residual_dim(self) -> int:
         return self.base.residual_dim
 
-    @staticmethod
-    def other(xs: Sequence[Array], params: Params) -> Array:
-        """The other robot's state ``(B, 4)`` as this copy sees it."""
-        stale = np.asarray(params["stale"], dtype=bool).reshape(-1)
-        if stale.all():
-            return np.asarray(params["seen"], dtype=float)
-        if not stale.any():
-            return np.asarray(xs[1], dtype=float)
-        return np.where(stale[:, None], params["seen"], xs[1])
+    #: the other robot's state ``(B, 4)`` as this copy sees it
+    other = staticmethod(seen_other)
 
     def _base(self, xs: Sequence[Array], params: Params) -> tuple[tuple[Array, Array], Params]:
         own = {k: v for k, v in params.items() if k not in COPY_PARAMS}
