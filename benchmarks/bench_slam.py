@@ -50,6 +50,7 @@ from pathlib import Path
 
 import gtsam
 import numpy as np
+from bench_gtsam_graphs import load_grid, load_sphere  # the same graphs as that benchmark
 from gtsam.symbol_shorthand import B, L, V, X
 
 from gbp_gtsam.solvers import GBPConfig, LMConfig, solve_gbp, solve_lm
@@ -85,22 +86,6 @@ def load_2d(name: str) -> Graph:
 def load_3d(name: str) -> Graph:
     graph, values = gtsam.readG2o(gtsam.findExampleDataFile(name), True)
     return _prior(graph, values, int(min(values.keys())))
-
-
-def load_sphere() -> Graph:
-    graph, _ = gtsam.readG2o(gtsam.findExampleDataFile("sphere2500.txt"), True)
-    step = {}
-    for i in range(graph.size()):
-        f = graph.at(i)
-        k = f.keys()
-        if k[1] == k[0] + 1:
-            step[int(k[0])] = f.measured()
-    values, pose = gtsam.Values(), gtsam.Pose3()
-    values.insert(0, pose)
-    for i in range(max(step) + 1):
-        pose = pose.compose(step[i])
-        values.insert(i + 1, pose)
-    return _prior(graph, values, 0)
 
 
 def _sfm_truth() -> tuple[list[np.ndarray], list[gtsam.Pose3]]:
@@ -218,23 +203,6 @@ def load_imu(seconds: int = 12, seed: int = 0) -> Graph:
             values.insert(V(i + 1), state.velocity() + 0.1 * rng.standard_normal(3))
             i += 1
     prior(seconds - 1, float(seconds - 1))
-    return graph, values
-
-
-def load_grid(n: int = 72, seed: int = 0) -> Graph:
-    rng = np.random.default_rng(seed)
-    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-    between = gtsam.noiseModel.Isotropic.Sigma(4, 0.3)
-    truth = np.zeros((n, n, 4))
-    truth[:, :, 0], truth[:, :, 1] = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    for r in range(n):
-        for c in range(n):
-            values.insert(r * n + c, truth[r, c] + rng.normal(size=4))
-            for rr, cc in ((r, c + 1), (r + 1, c)):
-                if rr < n and cc < n:
-                    z = truth[rr, cc] - truth[r, c] + 0.1 * rng.normal(size=4)
-                    graph.add(gtsam.BetweenFactorVector(r * n + c, rr * n + cc, z, between))
-    graph.add(gtsam.PriorFactorVector(0, truth[0, 0], gtsam.noiseModel.Isotropic.Sigma(4, 0.1)))
     return graph, values
 
 
