@@ -152,8 +152,7 @@ class PlanningFactor:
     # -- use ------------------------------------------------------------------------------
     def instance_params(self, n: int) -> dict[str, np.ndarray]:
         """The params of ``n`` instances: each value repeated, ``(n, *param_shape)``."""
-        one = self.kind.check_params(self.params)
-        return {k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in one.items()}
+        return repeated_params(self.kind, self.params, n)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data, as the scenario file writes it (``metrics.json``'s ``config``)."""
@@ -221,6 +220,13 @@ class PlanningFactor:
             return cls(kind, value["on"], params, name, source=path, options=options)
         except ScenarioError as exc:
             raise ScenarioError(f"{where}.{exc}") from None
+
+
+def repeated_params(kind: FactorKind, params: Mapping[str, Any], n: int) -> dict[str, np.ndarray]:
+    """``params`` (one instance's, checked by ``kind``) repeated for ``n`` instances:
+    ``(n, *param_shape)`` each; no params give ``{}``."""
+    one = kind.check_params(params) if params else {}
+    return {k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in one.items()}
 
 
 _EXPECT = {

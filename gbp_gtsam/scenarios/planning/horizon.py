@@ -28,7 +28,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from gbp_gtsam.factors import DynamicsFactor, FactorKind, PoseFactor
-from gbp_gtsam.scenarios.config.factors import PLACEMENTS, PlanningFactor
+from gbp_gtsam.scenarios.config.factors import PLACEMENTS, PlanningFactor, repeated_params
 from gbp_gtsam.scenarios.planning.copies import SeenCopy
 
 Array = np.ndarray
@@ -134,8 +134,7 @@ class HorizonTerm:
         robot-major) into ``robots`` for the next timestep (default: nothing)."""
 
     def _repeat(self, n: int) -> dict[str, Array]:
-        one = self.kind.check_params(self.params) if self.params else {}
-        return {k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in one.items()}
+        return repeated_params(self.kind, self.params, n)
 
     @classmethod
     def of(cls, factor: PlanningFactor) -> HorizonTerm:
