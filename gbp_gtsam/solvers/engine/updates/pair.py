@@ -57,16 +57,17 @@ def step(eng: GBPEngine, gs: GroupState) -> None:
     B = gs.g.size
     both = slice(gs.off[0], gs.off[0] + 2 * B)  # slot 0's messages, then slot 1's
     b0, b1 = gs.blocks
+    x = cl.inc[:, both]  # the incoming messages are formed where they are kept
     if b0 is not None and b1 is not None:
         R = cl.bel.shape[0]
-        x = np.empty((R, 2 * B))
         for s, blk in ((0, b0), (1, b1)):  # regular blocks of variables (chains): strided
             n1, n2 = blk[1:3]
-            x[:, s * B : (s + 1) * B].reshape(R, n1, n2)[...] = block_view(cl.bel, blk)
+            dst = x[:, s * B : (s + 1) * B].view()
+            dst.shape = (R, n1, n2)  # (a view: splits the contiguous batch axis)
+            dst[...] = block_view(cl.bel, blk)
+        x -= cl.msg[:, both]
     else:
-        x = np.take(cl.bel, cl.target[both], axis=1)
-    x -= cl.msg[:, both]
-    cl.inc[:, both] = x
+        np.subtract(np.take(cl.bel, cl.target[both], axis=1), cl.msg[:, both], out=x)
     T = cl.T
     inc = [(x[:T, :B], x[T:, :B]), (x[:T, B:], x[T:, B:])]
     (l0, e0), (l1, e1) = pair_messages(eng, gs, slice(0, B), gs.lam, gs.pot_eta, inc)
