@@ -169,6 +169,11 @@ def _grid_engine(**opts):
     return GBPEngine(variables, groups, EngineOptions(**opts))
 
 
+def _chain_engine():
+    variables, groups = analyse(*loopy_grid(1, 7, d=2, rng=np.random.default_rng(6)))
+    return GBPEngine(variables, groups, EngineOptions())
+
+
 def test_pair_messages_equal_two_binary_messages():
     """Both slots in one stacked kernel call give each slot's own Schur complement."""
     eng = _grid_engine()
@@ -274,3 +279,35 @@ def test_fused_rank1_step_equals_the_generic_rank1_update(monkeypatch, damping):
     for i in range(len(fast.vars.dims)):
         a, b = fast.mean_of(i), slow.mean_of(i)
         np.testing.assert_allclose(a, b, rtol=1e-11, atol=1e-11)
+
+
+@pytest.mark.parametrize("strided", [True, False])
+def test_linear_pair_step_receives_beliefs_less_own_messages(monkeypatch, strided):
+    """The pair step forms each slot's incoming message ``belief − own message`` in the
+    class array (a chain: regular blocks of variables, read as strided views; with the
+    blocks dropped: one gather), exactly, and both ways give the same messages."""
+    seen = []
+    orig = pair.step
+
+    def step(eng, gs):
+        if not strided:
+            gs.blocks = [None, None]
+        cl = eng.classes[gs.cls[0]]
+        B = gs.g.size
+        both = slice(gs.off[0], gs.off[0] + 2 * B)
+        want = np.take(cl.bel, cl.target[both], axis=1) - cl.msg[:, both]
+        seen.append(all(b is not None for b in gs.blocks))
+        orig(eng, gs)
+        np.testing.assert_array_equal(cl.inc[:, both], want)
+
+    monkeypatch.setattr(pair, "step", step)
+    eng = _chain_engine()
+    for _ in range(4):
+        eng.iterate()
+    assert seen and all(seen) == strided  # a chain's slots are regular blocks
+    monkeypatch.setattr(pair, "step", orig)
+    ref = _chain_engine()
+    for _ in range(4):
+        ref.iterate()
+    for a, b in zip(_messages(eng), _messages(ref), strict=True):
+        np.testing.assert_array_equal(a, b)
