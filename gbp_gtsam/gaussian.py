@@ -98,14 +98,15 @@ def _chol_rows_solve(
         if scale is not None:
             floor = np.maximum(floor, scale)
         bad = ~(s > floor)
-        if bad.any():
+        any_bad = np.count_nonzero(bad) > 0  # (a C call: ndarray.any costs more at these sizes)
+        if any_bad:
             deficient |= bad
             if singular == "hold":
                 s = np.where(bad, 1.0, s)
             else:
                 s = np.where(bad, np.where(d0 > 0, np.maximum(floor, 1e-300), 1.0), s)
         r = 1.0 / np.sqrt(s)
-        if singular == "hold" and bad.any():
+        if singular == "hold" and any_bad:
             r = np.where(bad, 0.0, r)
         inv.append(r)
         for i in range(j + 1, n):
@@ -302,7 +303,7 @@ def _chol_rows(
         floor = np.abs(d0)
         floor *= tol
         good = s > floor
-        if not good.all():
+        if np.count_nonzero(good) != good.size:
             s = np.where(good, s, np.where(d0 > 0, np.maximum(floor, 1e-300), 1.0))
         np.sqrt(s, out=s)
         r = np.divide(1.0, s, out=s)

@@ -703,7 +703,7 @@ class GBPEngine:
             upd &= self.rng.random(B) >= self.opt.dropout
         if self.track_updates:
             self.last_update[gi] = upd.copy()
-        return upd if upd.any() else None
+        return upd if np.count_nonzero(upd) else None
 
     def _fused_rank1_step(
         self,

@@ -45,7 +45,7 @@ def clean(lam: FloatArray, eta: FloatArray, thr: FloatArray, full: IntArray) -> 
     np.copyto(lam, 0.0, where=np.abs(lam) <= thr)
     d = full.shape[0]
     diag = lam[full[np.arange(d), np.arange(d)]]
-    if not diag.all():  # a row can only be all zero where its diagonal is
+    if np.count_nonzero(diag) != diag.size:  # a row can only be all zero where its diagonal is
         dead = ~np.any(lam[full] != 0.0, axis=1)  # (d, B)
         eta = np.where(dead, 0.0, eta)
     return eta

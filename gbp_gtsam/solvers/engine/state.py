@@ -76,7 +76,7 @@ class VariableClass:
     @property
     def mean(self) -> FloatArray:
         """Means ``(d, V_c)``, solved first where beliefs changed since the last solve."""
-        if self.resolve is not None and self.pending.any():
+        if self.resolve is not None and np.count_nonzero(self.pending):
             engine = self.resolve[0]()
             if engine is not None:
                 engine._solve_means(self.resolve[1])

@@ -77,7 +77,9 @@ def step(
     :meth:`~gbp_gtsam.solvers.engine.GBPEngine.iterate`)."""
     # every factor that holds a message updates: the group's sums are those of the
     # new messages alone
-    covers = not np.any(gs.sent > upd)  # (sent and not updating)
+    # (flags counted with np.count_nonzero: a C call, where ndarray.any/all cost more than
+    # the arithmetic of a pass over a few hundred rows)
+    covers = np.count_nonzero(gs.sent > upd) == 0  # (sent and not updating)
     fresh: Sums | None = {} if covers else None
     rows = np.flatnonzero(upd)
     xs, act, eta, vec = _potentials(eng, gs, rows)
@@ -85,10 +87,11 @@ def step(
     inc: dict[int, Incoming] = {}
     if receive_all:
         inc = refresh_incoming(eng, gs, rows, refresh, keep_incoming)
-    every = bool(act.all())
+    every = np.count_nonzero(act) == act.size
     work = act if every else act | gs.sent[rows]  # rows that compute (or clear)
-    all_work = every or bool(work.all())
-    if not (all_work or work.any()):
+    n_work = work.size if every else np.count_nonzero(work)
+    all_work = n_work == work.size
+    if not (all_work or n_work):
         return False, None
     pos = None  # position of each row in the refreshed rows (None: the same)
     if not receive_all:
@@ -149,7 +152,8 @@ def _send(
     sums are added to ``fresh`` (when not None)."""
     g = gs.g
     eta, vec, a_rows = sd.eta, sd.vec, sd.rows
-    if not (np.isfinite(vec).all() and np.isfinite(eta).all()):
+    finite = np.count_nonzero(np.isfinite(vec)) == vec.size
+    if not (finite and np.count_nonzero(np.isfinite(eta)) == eta.size):
         bad = np.flatnonzero(~(np.isfinite(vec).all(0) & np.isfinite(eta).all(0)))
         raise nonfinite_potential(eng, g, int(a_rows[bad[0]]))
     gs.linearized[a_rows] = True
@@ -177,7 +181,8 @@ def _send(
         noise = sup.slot_noise(vec, starts[s], support[s])
         if store:
             gs.noise[s][a_rows] = noise
-        if not send_s.any():
+        n_send = np.count_nonzero(send_s)
+        if n_send == 0:
             continue
         cl = eng.classes[c]
         C, cv = inc[1 - s]
@@ -186,7 +191,7 @@ def _send(
         lam, eta_s = sup.support_message(
             eta, vec, s, starts, g.dims, (C, cv), support, noise, cl.full, tol
         )
-        if not send_s.all():
+        if n_send != send_s.size:
             lam = np.where(send_s, lam, 0.0)
             eta_s = np.where(send_s, eta_s, 0.0)
         m = gs.off[s] + a_rows

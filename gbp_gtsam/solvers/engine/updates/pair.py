@@ -43,10 +43,10 @@ def applies(gs: GroupState, upd: BoolArray, refresh: RefreshMap) -> bool:
         and all(gs.echo_self)
         and gs.damping == 0.0
         and (refresh is None or gs.cls[0] not in refresh)
-        and bool(upd.all())
-        and bool(gs.linearized.all())
-        and bool(gs.active.all())
-        and bool(gs.send.all())
+        and np.count_nonzero(upd) == upd.size  # (C calls: cheaper than ndarray.all here)
+        and np.count_nonzero(gs.linearized) == gs.linearized.size
+        and np.count_nonzero(gs.active) == gs.active.size
+        and np.count_nonzero(gs.send) == gs.send.size
     )
 
 
