@@ -73,10 +73,10 @@ def solve_means(eng: GBPEngine, c: int) -> float:
     step, deficient = newton_step_packed(
         lam, eta, mean, eng.opt.pivot_tolerance, eng.opt.rank_tolerance
     )
-    if deficient.any():  # a belief without full rank keeps its whole previous mean
+    if np.count_nonzero(deficient):  # a belief without full rank keeps its whole previous mean
         step[:, deficient] = 0.0
     new = mean + step
-    if not np.all(np.isfinite(new)):
+    if np.count_nonzero(np.isfinite(new)) != new.size:
         bad = np.flatnonzero(~np.all(np.isfinite(new), axis=0))
         bad = bad if every else moved[bad]
         keys = tuple(int(eng.vars.keys[cl.var[b]]) for b in bad)
@@ -108,7 +108,7 @@ def group_sum(eng: GBPEngine, c: int, gi: int) -> FloatArray:
             continue
         send = gs.send[:, s]
         idx: IntArray | slice
-        if gs.sent.all() and send.all():
+        if np.count_nonzero(gs.sent) == B and np.count_nonzero(send) == B:
             if B == cl.target.size:  # the whole class: no gather
                 idx, msg = slice(None), cl.msg
             else:
