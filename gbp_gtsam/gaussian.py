@@ -65,7 +65,84 @@ def chol_solve(
         ``X`` ``(n, k, B)`` and ``deficient`` ``(B,)``: True where a pivot was singular.
     """
     n, _, B = A.shape
+    if n >= WIDE:
+        return _chol_wide_solve(A, Y, tol, singular, rank_tol)
     return _chol_rows_solve(A, n, B, [Y[i] for i in range(n)], tol, singular, rank_tol)
+
+
+#: From this matrix size on, :func:`chol_solve` hands the matrices whose pivots all pass
+#: its test to LAPACK and the others to a loop over columns (:func:`_chol_wide_solve`:
+#: ``O(n)`` numpy calls instead of ``O(n³)``; the same pivots, floors and results to
+#: rounding). Below it (every matrix of the planner) the row-at-a-time loop keeps its
+#: exact numbers.
+WIDE = 12
+
+
+def _chol_wide_solve(
+    A: Array, Y: Array, tol: float, singular: str, rank_tol: float
+) -> tuple[Array, BoolArray]:
+    """:func:`chol_solve` for ``n >= WIDE``: ``A`` ``(n, n, B)``, ``Y`` ``(n, k, B)``."""
+    B = A.shape[2]
+    Ab = np.ascontiguousarray(A.transpose(2, 0, 1))
+    try:
+        piv = np.diagonal(np.linalg.cholesky(Ab), axis1=1, axis2=2) ** 2  # (B, n)
+    except np.linalg.LinAlgError:  # some matrix is not positive definite
+        return _chol_cols_solve(A, Y, tol, singular, rank_tol)
+    d0 = np.abs(np.diagonal(Ab, axis1=1, axis2=2))
+    floor = tol * d0
+    if rank_tol > 0.0:
+        floor = np.maximum(floor, rank_tol * d0.max(axis=1, keepdims=True))
+    good = np.all(piv > floor, axis=1)
+    Yb = Y.transpose(2, 0, 1)
+    if good.all():
+        X = np.asarray(np.linalg.solve(Ab, Yb), dtype=np.float64).transpose(1, 2, 0)
+        return X, np.zeros(B, dtype=bool)
+    X = np.empty(Y.shape)
+    deficient = np.zeros(B, dtype=bool)
+    if good.any():
+        X[..., good] = np.linalg.solve(Ab[good], Yb[good]).transpose(1, 2, 0)
+    bad = ~good
+    Ac, Yc = np.ascontiguousarray(A[..., bad]), np.ascontiguousarray(Y[..., bad])
+    X[..., bad], deficient[bad] = _chol_cols_solve(Ac, Yc, tol, singular, rank_tol)
+    return X, deficient
+
+
+def _chol_cols_solve(
+    A: Array, Y: Array, tol: float, singular: str, rank_tol: float
+) -> tuple[Array, BoolArray]:
+    """:func:`chol_solve` with each column of the factor computed in one call: ``A``
+    ``(n, n, B)``, ``Y`` ``(n, k, B)`` (measured on a 24-dimensional ImuFactor's Schur
+    complements, batch of 4: 6 ms a solve row by row)."""
+    n, _, B = A.shape
+    deficient = np.zeros(B, dtype=bool)
+    diag = np.abs(np.einsum("iib->ib", A))
+    scale: Array | None = rank_tol * diag.max(axis=0) if rank_tol > 0.0 else None
+    L = np.zeros((n, n, B))
+    inv = np.empty((n, B))
+    for j in range(n):
+        d0 = A[j, j]
+        s = d0 - np.einsum("qb,qb->b", L[j, :j], L[j, :j])
+        floor = tol * np.abs(d0)
+        if scale is not None:
+            floor = np.maximum(floor, scale)
+        bad = ~(s > floor)
+        if bad.any():
+            deficient |= bad
+            if singular == "hold":
+                s = np.where(bad, 1.0, s)
+            else:
+                s = np.where(bad, np.where(d0 > 0, np.maximum(floor, 1e-300), 1.0), s)
+        r = 1.0 / np.sqrt(s)
+        if singular == "hold":
+            r = np.where(bad, 0.0, r)
+        inv[j] = r
+        L[j + 1 :, j] = (A[j + 1 :, j] - np.einsum("iqb,qb->ib", L[j + 1 :, :j], L[j, :j])) * r
+    X = np.empty(Y.shape)
+    for i in range(n):
+        X[i] = (Y[i] - np.einsum("qb,qkb->kb", L[i, :i], X[:i])) * inv[i]
+    for i in range(n - 1, -1, -1):
+        X[i] = (X[i] - np.einsum("qb,qkb->kb", L[i + 1 :, i], X[i + 1 :])) * inv[i]
+    return X, deficient
 
 
 def _chol_rows_solve(
@@ -166,6 +243,10 @@ def schur_message(
     rhs = np.concatenate([lam[np.ix_(rest, keep)], eta[rest][:, None, :]], axis=1)
     X, _ = chol_solve(np.ascontiguousarray(lam[np.ix_(rest, rest)]), rhs, tol)
     l_kr = lam[np.ix_(keep, rest)]  # (k, r, B)
+    if rest.size >= WIDE:  # one call (the loop below keeps the planner's exact numbers)
+        wide_lam: Array = l_kk - np.einsum("kjb,jlb->klb", l_kr, X[:, :nk])
+        wide_eta: Array = eta[keep] - np.einsum("kjb,jb->kb", l_kr, X[:, nk])
+        return wide_lam, wide_eta
     out_lam = l_kk.copy()
     out_eta = eta[keep].copy()
     for j in range(rest.size):

@@ -217,9 +217,11 @@ def solve_gbp(
             "; try message damping or solve_gbp_lm (GBP inside a damped Gauss-Newton loop), "
             "or check the factors' Jacobians" + _diagnosis([], suspects)
         )
-    engine.recentre()
-    singular = tuple(int(k) for k in engine.deficient_keys())
-    covs = engine.covariances()
+    # (a diverged run's beliefs may be non-finite: its covariances are, without warnings)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        engine.recentre()
+        singular = tuple(int(k) for k in engine.deficient_keys())
+        covs = engine.covariances()
     for k in singular:
         covs.pop(k, None)
     return SolveResult(

@@ -220,3 +220,45 @@ def test_affine_blocks_and_their_sums():
     out = np.zeros((3, V))
     out.reshape(3, n1, stride)[:, :, start : start + n2] += msg.reshape(3, n1, n2)
     np.testing.assert_array_equal(out, _scatter_sum(msg, slot1, V))
+
+
+@pytest.mark.parametrize("singular", ["marginalise", "hold"])
+@pytest.mark.parametrize("rank_tol", [0.0, 1e-9])
+def test_wide_column_cholesky_matches_the_row_loop_and_numpy(singular, rank_tol):
+    """From ``WIDE`` dimensions on, ``chol_solve`` works a column at a time: on full-rank
+    matrices it solves like numpy, and on rank-deficient ones (some of a batch) it flags
+    and floors or holds the same directions as the row loop, to rounding."""
+    from gbp_gtsam.gaussian import WIDE, _chol_rows_solve
+
+    rng = np.random.default_rng(5)
+    n, k, B = WIDE + 6, 3, 7
+    G = rng.normal(size=(n + 3, n, B))
+    G[n // 2 :, :, :2] = 0.0  # two of the batch: rank n // 2 (a free block)
+    G[:, 4, 2] = G[:, 1, 2]  # one with a repeated column: singular at its 5th pivot
+    # one positive definite (LAPACK factorises it) with a 5th pivot of 1e-16 relative
+    G[:, 4, 3] = G[:, 1, 3] + 1e-8 * rng.normal(size=n + 3)
+    A = np.einsum("kib,kjb->ijb", G, G)
+    Y = rng.normal(size=(n, k, B))
+    for batch in (slice(3, B), slice(4, B), slice(0, B)):  # mixed, all regular, all
+        X, bad = chol_solve(A[..., batch], Y[..., batch], singular=singular, rank_tol=rank_tol)
+        Xr, badr = _chol_rows_solve(
+            A[..., batch], n, X.shape[2], [Y[i, :, batch] for i in range(n)], 1e-12, singular,
+            rank_tol,
+        )
+        np.testing.assert_array_equal(bad, badr)
+        regular = ~badr
+        np.testing.assert_allclose(X[..., regular], Xr[..., regular], rtol=1e-9)
+    X, bad = chol_solve(A, Y, singular=singular, rank_tol=rank_tol)
+    rows = [Y[i] for i in range(n)]
+    X_rows, bad_rows = _chol_rows_solve(A, n, B, rows, 1e-12, singular, rank_tol)
+    np.testing.assert_array_equal(bad, bad_rows)
+    assert bad.tolist() == [True] * 4 + [False] * (B - 4)
+    # (floored pivots of "marginalise" amplify rounding by 1e12: only the flags compare)
+    cmp = slice(0, B) if singular == "hold" else slice(4, B)
+    np.testing.assert_allclose(
+        X[..., cmp], X_rows[..., cmp], rtol=1e-9, atol=1e-9 * np.abs(X_rows[..., cmp]).max()
+    )
+    for b in range(4, B):  # full rank: numpy's solve
+        np.testing.assert_allclose(X[..., b], np.linalg.solve(A[..., b], Y[..., b]), rtol=1e-8)
+    if singular == "hold":  # held directions: those components of the step are zero
+        assert np.all(X[n // 2 :, :, :2] == 0.0)
