@@ -116,3 +116,38 @@ def _keys(engine: GBPEngine, ids: np.ndarray, limit: int = 10) -> str:
     names = [key_name(int(engine.vars.keys[v])) for v in ids[:limit]]
     more = f" and {ids.size - limit} more" if ids.size > limit else ""
     return ", ".join(names) + more
+
+
+def budget_note(
+    accepted: list[float],
+    lam_floor: float,
+    restarts: int,
+    message_damping: float,
+    unsettled: int,
+    inner_iterations: int,
+) -> str:
+    """Why :func:`~gbp_gtsam.solvers.outer.solve_gbp_lm` ran out of a budget, in words
+    (appended to its ``max_iterations`` / ``max_seconds`` / ``max_linearizations``
+    reasons): how fast the error was still falling (``accepted``: the error at the start
+    and after each accepted step), whether GBP diverged on the linearised systems
+    (``restarts`` times; ``lam_floor`` > 0: below that λ, then held there) and whether the last ``unsettled`` linear
+    solves ran out of their ``inner_iterations``. "" when there is nothing to say."""
+    notes = []
+    if len(accepted) >= 2 and accepted[-1] > 0:
+        k = min(5, len(accepted) - 1)
+        rate = 1.0 - (accepted[-1] / accepted[-1 - k]) ** (1.0 / k)
+        notes.append(
+            f"the error was falling {100 * rate:.2g} % per linearization over the last {k}"
+        )
+    if restarts:
+        held = f", then λ held at {lam_floor:g} or above" if lam_floor > 0.0 else ""
+        notes.append(
+            f"GBP diverged on the linearised system {restarts} times (messages restarted "
+            f"with message damping up to {message_damping:g}{held})"
+        )
+    if unsettled:
+        notes.append(
+            f"the last {unsettled} linear solves did not settle in {inner_iterations} GBP "
+            "iterations (slow along weak directions: solve_lm, or raise max_iterations)"
+        )
+    return f" ({'; '.join(notes)})" if notes else ""

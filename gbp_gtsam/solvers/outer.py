@@ -23,6 +23,8 @@ where plain GBP cannot (a factor on many variables passes nothing until all but 
 are known).
 """
 
+# long module: the outer loop, its linear solve and its restarts share one _Outer record
+
 from __future__ import annotations
 
 import dataclasses
@@ -35,6 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from gbp_gtsam.factors.kind import FactorKind, Params
+from gbp_gtsam.solvers.endings import budget_note
 from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngine
 from gbp_gtsam.solvers.graph import FactorGroup, Variables, analyse, restore_fixed_points
 from gbp_gtsam.solvers.identifiability import check_identifiable
@@ -190,6 +193,8 @@ class _Outer:
     message_damping: float = 0.0  # of the model groups' messages (raised when GBP diverges)
     t0: float = field(default_factory=time.perf_counter)
     history: list[IterationRecord] = field(default_factory=list)
+    accepted: list[float] = field(default_factory=list)  # the error at x_0 and each accepted step
+    unsettled: int = 0  # linear solves in a row that ran out of inner_iterations
 
 
 def _build(variables: Variables, groups: list[FactorGroup], config: GBPLMConfig) -> GBPEngine:
@@ -368,7 +373,10 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
                 f"residual grew steadily over {2 * SPAN} iterations, {long_before:.3g} -> {res:.3g}"
             )
         if res <= max(forcing * out.gradient, out.rounding):
+            out.unsettled = 0
             return _step_size(out), True
+    else:
+        out.unsettled += 1  # (ran out of inner_iterations, not of max_iterations)
     return _step_size(out), False
 
 
@@ -435,6 +443,7 @@ def run(
         error=engine.total_error(),
         message_damping=config.damping,
     )
+    out.accepted.append(out.error)
     if t0 is not None:
         out.t0 = t0
     if config.multigrid is not None:
@@ -479,10 +488,9 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
     _linearize(out, config)
     _prime(out)
     while True:
-        if out.iterations >= config.max_iterations:
-            return False, f"max_iterations ({config.max_iterations}) GBP iterations reached"
-        if config.max_seconds is not None and time.perf_counter() - out.t0 > config.max_seconds:
-            return False, f"max_seconds ({config.max_seconds:g} s) reached"
+        spent = _spent(out, config)
+        if spent:
+            return False, spent + _budget_note(out, config)
         try:
             step, settled = _inner_solve(out, config)
         except (GBPDivergenceError, _InnerDivergence) as exc:
@@ -523,6 +531,7 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
         if math.isfinite(new_error) and new_error < out.error:
             decrease = out.error - new_error
             out.error = new_error
+            out.accepted.append(new_error)
             eng.recentre()
             out.lam = max(out.lam / config.lambda_factor, config.lambda_min, out.lam_floor)
             if (
@@ -537,13 +546,37 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
                     f"{out.iterations} GBP iterations"
                 )
             if out.linearizations >= config.max_linearizations:
-                return False, f"max_linearizations ({config.max_linearizations}) reached"
+                return False, (
+                    f"max_linearizations ({config.max_linearizations}) reached"
+                    + _budget_note(out, config)
+                )
             _linearize(out, config)
         else:
             out.lam *= config.lambda_factor
             if out.lam > config.lambda_max:
                 return False, f"no step decreased the error, even at λ = {config.lambda_max:g}"
             _load_damping(out, config)
+
+
+def _budget_note(out: _Outer, config: GBPLMConfig) -> str:
+    """:func:`~gbp_gtsam.solvers.endings.budget_note` of the outer loop's record."""
+    return budget_note(
+        out.accepted,
+        out.lam_floor,
+        out.restarts,
+        out.message_damping,
+        out.unsettled,
+        config.inner_iterations,
+    )
+
+
+def _spent(out: _Outer, config: GBPLMConfig) -> str:
+    """Which budget of GBP iterations or seconds has run out ("" for none)."""
+    if out.iterations >= config.max_iterations:
+        return f"max_iterations ({config.max_iterations}) GBP iterations reached"
+    if config.max_seconds is not None and time.perf_counter() - out.t0 > config.max_seconds:
+        return f"max_seconds ({config.max_seconds:g} s) reached"
+    return ""
 
 
 def _restart_messages(out: _Outer) -> None:

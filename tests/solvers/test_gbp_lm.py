@@ -73,9 +73,14 @@ def test_imu_gbp_lm_descends_and_does_not_claim_convergence() -> None:
     outer loop crawls (5 % per linearization); it must say it stopped, not converged."""
     g, v = imu()
     f0 = g.error(v)
-    r = solve_gbp_lm(g, v, GBPLMConfig(max_iterations=300, multigrid="jacobi"))
+    r = solve_gbp_lm(g, v, GBPLMConfig(max_iterations=700, multigrid="jacobi"))
     assert not r.converged
-    assert r.reason.startswith("max_iterations (300)")
+    assert r.reason.startswith("max_iterations (700)")
+    # the reason says why: the rate it was still falling at, and the λ held after GBP
+    # diverged below it (the outer loop's own record, checked against its history)
+    assert "% per linearization over the last" in r.reason, r.reason
+    assert "GBP diverged on the linearised system" in r.reason, r.reason
+    assert "then λ held at 0.0001 or above" in r.reason, r.reason
     assert g.error(r.values) < 1e-4 * f0
     ref = _reference(g, v)
     assert g.error(r.values) > g.error(ref)  # (not at the optimum: the test is honest)
@@ -187,3 +192,16 @@ def test_jacobian_check_samples_a_kind_once_per_process(monkeypatch) -> None:  #
         again = check_jacobians(g, v)
     assert _Counting.calls == 0  # known from the first check
     assert [m.index for m in again] == [0]  # reported again, on its first factor
+
+
+def test_budget_note_reports_the_rate_the_held_lambda_and_unsettled_solves() -> None:
+    """The words appended to a budget-exhausted ending, from a hand-made record: errors
+    100 -> 80 -> 64 fall 20 % per linearization."""
+    from gbp_gtsam.solvers.endings import budget_note
+
+    note = budget_note([100.0, 80.0, 64.0], 1e-4, 3, 0.75, 2, 200)
+    assert "falling 20 % per linearization over the last 2" in note
+    assert "diverged on the linearised system 3 times" in note
+    assert "message damping up to 0.75, then λ held at 0.0001 or above" in note
+    assert "the last 2 linear solves did not settle in 200 GBP iterations" in note
+    assert budget_note([5.0], 0.0, 0, 0.0, 0, 200) == ""  # nothing to say
