@@ -130,8 +130,9 @@ def budget_note(
     (appended to its ``max_iterations`` / ``max_seconds`` / ``max_linearizations``
     reasons): how fast the error was still falling (``accepted``: the error at the start
     and after each accepted step), whether GBP diverged on the linearised systems
-    (``restarts`` times; ``lam_floor`` > 0: below that λ, then held there) and whether the last ``unsettled`` linear
-    solves ran out of their ``inner_iterations``. "" when there is nothing to say."""
+    (``restarts`` times; ``lam_floor`` > 0: below that λ, then held there) and whether
+    the last ``unsettled`` linear solves ran out of their ``inner_iterations``. "" when
+    there is nothing to say."""
     notes = []
     if len(accepted) >= 2 and accepted[-1] > 0:
         k = min(5, len(accepted) - 1)
