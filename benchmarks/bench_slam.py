@@ -4,7 +4,8 @@ Per graph, in one run: GTSAM's ``LevenbergMarquardtOptimizer`` (default paramete
 ``solve_lm`` (GTSAM's default tolerances, ``LMConfig(stop="gtsam")``, and the tight
 reference ones): wall time, iterations, final error; ``f*`` is the smallest final error
 of the three. Then ``solve_gbp_lm`` (GBP as the linear solver of a damped Gauss–Newton
-loop, :mod:`gbp_gtsam.solvers.outer`) with its defaults and a wall-time budget: its
+loop, :mod:`gbp_gtsam.solvers.outer`) with its defaults, a wall-time budget and
+``--max-iterations`` GBP iterations (100,000 by default: the budget binds): its
 final error as a multiple of ``f*``, GBP iterations, wall time, when (GBP iteration,
 seconds) it first came within 1 % of ``f*`` (graphs whose ``f*`` is below 1e-9 of their
 initial error, the noise-free SFM examples, count ``f* + 1e-9·f0``), that time's ratio
@@ -253,6 +254,7 @@ def run_graph(
     options: dict[str, object],
     modes: list[str],
     at_optimum: bool = False,
+    max_iterations: int = 100_000,
 ) -> list[str]:
     """Run one graph; print its lines and return its summary rows (one per GBP mode)."""
     graph, values = LOADERS[name]()
@@ -281,7 +283,8 @@ def run_graph(
     start = best if at_optimum else values  # (--at-optimum: GBP starts at the tight LM's)
     rows = []
     for mode in modes:
-        cfg = GBPLMConfig(max_seconds=budget, **{"multigrid": MODES[mode], **options})  # type: ignore[arg-type]
+        settings = {"multigrid": MODES[mode], "max_iterations": max_iterations, **options}
+        cfg = GBPLMConfig(max_seconds=budget, **settings)  # type: ignore[arg-type]
         res = solve_gbp_lm(graph, start, cfg)
         e = graph.error(res.values)
         hit = next((h for h in res.history if h.error <= goal), None)
@@ -320,6 +323,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--graphs", nargs="+", default=list(LOADERS), choices=list(LOADERS))
     ap.add_argument("--budget", type=float, default=60.0, help="seconds per GBP solve")
     ap.add_argument("--plain", action="store_true", help="also run plain solve_gbp")
+    ap.add_argument(
+        "--max-iterations",
+        type=int,
+        default=100_000,
+        help="GBP iterations per solve at most (the default lets the wall-time budget bind)",
+    )
     ap.add_argument("--modes", nargs="+", default=list(MODES), choices=list(MODES))
     ap.add_argument(
         "--at-optimum",
@@ -339,11 +348,19 @@ def main(argv: list[str] | None = None) -> None:
     load = avg.read_text().split()[0] if avg.exists() else "?"
     print(
         f"date {time.strftime('%Y-%m-%d %H:%M')}, load average {load}, budget {args.budget:g} s"
-        f", options {options or 'default'}"
+        f" and {args.max_iterations} GBP iterations, options {options or 'default'}"
     )
     rows = []
     for name in args.graphs:
-        rows += run_graph(name, args.budget, args.plain, options, args.modes, args.at_optimum)
+        rows += run_graph(
+            name,
+            args.budget,
+            args.plain,
+            options,
+            args.modes,
+            args.at_optimum,
+            args.max_iterations,
+        )
     print(
         "\n| graph | GTSAM LM error | GTSAM LM s | solve_lm (gtsam stop) s | GBP variant "
         "| GBP error / f* | GBP iterations | GBP s | within 1 % | s to 1 % / GTSAM LM s |"
