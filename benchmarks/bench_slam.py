@@ -318,6 +318,33 @@ def run_graph(
     return rows
 
 
+def chol_timing(repeats: int = 50) -> None:
+    """``chol_solve`` on the Schur complements of the 12-second IMU graph's ImuFactors
+    (11 factors, 24 dimensions: 18 or 21 marginalised, 6 or 3 kept plus the vector):
+    the path used from ``WIDE`` dimensions on against the row loop it replaced there,
+    both timed in this run on the same random positive definite matrices."""
+    from gbp_gtsam.gaussian import WIDE, _chol_rows_solve, chol_solve
+
+    rng = np.random.default_rng(0)
+    for n, k in ((18, 7), (21, 4)):
+        B = 11
+        G = rng.normal(size=(n + 2, n, B))
+        A = np.einsum("kib,kjb->ijb", G, G)
+        Y = rng.normal(size=(n, k, B))
+        t = time.perf_counter()
+        for _ in range(repeats):
+            chol_solve(A, Y)
+        wide = (time.perf_counter() - t) / repeats
+        t = time.perf_counter()
+        for _ in range(repeats):
+            _chol_rows_solve(A, n, B, [Y[i] for i in range(n)], 1e-12, "marginalise")
+        rows = (time.perf_counter() - t) / repeats
+        print(
+            f"chol_solve n={n} k={k} B={B} (WIDE={WIDE}): {wide * 1e3:.3f} ms, row loop "
+            f"{rows * 1e3:.3f} ms ({rows / wide:.1f}x)"
+        )
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--graphs", nargs="+", default=list(LOADERS), choices=list(LOADERS))
@@ -342,7 +369,15 @@ def main(argv: list[str] | None = None) -> None:
         metavar="NAME=VALUE",
         help="GBPLMConfig options, e.g. initialise=False multigrid=None",
     )
+    ap.add_argument(
+        "--chol",
+        action="store_true",
+        help="only time chol_solve on the IMU graph's Schur complements against the row loop",
+    )
     args = ap.parse_args(argv)
+    if args.chol:
+        chol_timing()
+        return
     options = {k: eval(v) for k, v in (kv.split("=", 1) for kv in args.set)}  # noqa: S307
     avg = Path("/proc/loadavg")
     load = avg.read_text().split()[0] if avg.exists() else "?"
