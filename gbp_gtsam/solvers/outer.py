@@ -409,7 +409,11 @@ def solve_gbp_lm(
         check_jacobians(graph, initial, config.seed)
     if config.initialise:
         start, report, used = initialised_values(
-            graph.error, initial, variables, groups, lambda v, g, f: solve_linear(v, g, config, f)
+            graph.error,
+            initial,
+            variables,
+            groups,
+            lambda v, g, f: solve_linear(v, g, config, f, t0=t0),
         )
         if used:
             fixed = variables.fixed
@@ -464,10 +468,12 @@ def solve_linear(
     groups: list[FactorGroup],
     config: GBPLMConfig,
     frames: Array | None = None,
+    t0: float | None = None,
 ) -> tuple[Array, int, bool]:
     """The outer loop on a graph of linear factors on vector variables (one class), to
     ``init_tolerance``: its means ``(V, d)``, GBP iterations and whether it converged
-    (the rotation-first initialisation's linear systems)."""
+    (the rotation-first initialisation's linear systems; ``t0``: when the solve that
+    needs them started, for ``max_seconds``, which binds them too)."""
     lin = dataclasses.replace(
         config,
         initialise=False,
@@ -475,7 +481,7 @@ def solve_linear(
         tolerance=config.init_tolerance,
         max_iterations=config.init_iterations,
     )
-    out, converged, _ = run(variables, groups, lin, frames)
+    out, converged, _ = run(variables, groups, lin, frames, t0=t0)
     cl = out.engine.classes[0]
     means = np.empty((len(variables.dims), cl.d))
     means[cl.var] = cl.mean.T

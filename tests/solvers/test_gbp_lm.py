@@ -205,3 +205,28 @@ def test_budget_note_reports_the_rate_the_held_lambda_and_unsettled_solves() -> 
     assert "message damping up to 0.75, then λ held at 0.0001 or above" in note
     assert "the last 2 linear solves did not settle in 200 GBP iterations" in note
     assert budget_note([5.0], 0.0, 0, 0.0, 0, 200) == ""  # nothing to say
+
+
+def test_max_seconds_binds_the_initialisations_linear_solves() -> None:
+    """``solve_linear`` (the rotation-first initialisation's systems) counts the budget
+    from the caller's start ``t0``: with it spent, no GBP iteration; without ``t0`` its
+    own clock, and it solves (on w10000 the initialisation took 139 s of a 60 s budget)."""
+    import time
+
+    from gbp_gtsam.solvers import analyse
+    from gbp_gtsam.solvers.outer import solve_linear
+
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    noise = gtsam.noiseModel.Isotropic.Sigma(2, 0.5)
+    graph.add(gtsam.PriorFactorVector(0, np.zeros(2), noise))
+    for i in range(1, 6):
+        graph.add(gtsam.BetweenFactorVector(i - 1, i, np.array([1.0, 0.5]), noise))
+    for i in range(6):
+        values.insert(i, np.zeros(2))
+    variables, groups = analyse(graph, values)
+    config = GBPLMConfig(max_seconds=5.0, init_tolerance=1e-10)
+    means, its, settled = solve_linear(variables, groups, config, t0=time.perf_counter() - 10)
+    assert its == 0 and not settled
+    means, its, settled = solve_linear(variables, groups, config)
+    assert its > 0 and settled
+    np.testing.assert_allclose(means, np.arange(6)[:, None] * [1.0, 0.5], atol=1e-8)
