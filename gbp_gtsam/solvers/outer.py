@@ -50,7 +50,7 @@ from gbp_gtsam.solvers.multigrid import (
     means_vector,
 )
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
-from gbp_gtsam.solvers.rotation_init import initialised_values
+from gbp_gtsam.solvers.rotation_init import InitReport, initialised_values
 
 Array = np.ndarray
 
@@ -407,6 +407,7 @@ def solve_gbp_lm(
         check_identifiable(graph, initial, variables, groups)
     if config.check_jacobians:
         check_jacobians(graph, initial, config.seed)
+    report, used = InitReport(), False
     if config.initialise:
         start, report, used = initialised_values(
             graph.error,
@@ -422,6 +423,12 @@ def solve_gbp_lm(
         if config.verbose:
             print(f"[gbp-lm] initialisation: {report} used {used}")
     out, converged, reason = run(variables, groups, config, t0=t0)
+    if config.initialise and not report.settled and reason.startswith("max_seconds"):
+        reason += (
+            f"; the rotation-first initialisation did not settle in it ({report.seconds:.3g} s, "
+            f"{report.rotation_iterations} + {report.translation_iterations} GBP iterations, "
+            f"{'used' if used else 'not used'}: initialise=False skips it)"
+        )
     result = _result(out, converged, reason, t0)
     result.values = restore_fixed_points(result.values, initial, variables.fixed)
     return result

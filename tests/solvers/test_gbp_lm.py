@@ -230,3 +230,15 @@ def test_max_seconds_binds_the_initialisations_linear_solves() -> None:
     means, its, settled = solve_linear(variables, groups, config)
     assert its > 0 and settled
     np.testing.assert_allclose(means, np.arange(6)[:, None] * [1.0, 0.5], atol=1e-8)
+
+
+def test_a_budget_spent_in_the_initialisation_is_named() -> None:
+    """With no time for the rotation-first initialisation's linear solves, the ending says
+    so and names the option that skips it; with time, no such words."""
+    g, v = pose2_walk()
+    r = solve_gbp_lm(g, v, GBPLMConfig(max_seconds=0.0))
+    assert r.reason.startswith("max_seconds (0 s) reached"), r.reason
+    assert "the rotation-first initialisation did not settle in it" in r.reason
+    assert "0 + 0 GBP iterations" in r.reason and "initialise=False skips it" in r.reason
+    r = solve_gbp_lm(g, v, GBPLMConfig(max_seconds=0.0, initialise=False))
+    assert "initialisation" not in r.reason
