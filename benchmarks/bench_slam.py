@@ -345,6 +345,34 @@ def chol_timing(repeats: int = 50) -> None:
         )
 
 
+def imu_conditioning(seconds: int = 4) -> None:
+    """The IMU graph's Gauss–Newton system at its initial values, scaled by its diagonal
+    (``D^-1/2 H D^-1/2``, what a local iteration such as GBP sees): its condition number
+    and the variables that carry the weakest eigenvectors."""
+    graph, values = load_imu(seconds)
+    keys = list(values.keys())
+    ordering = gtsam.Ordering()
+    for k in keys:
+        ordering.push_back(k)
+    H, _ = graph.linearize(values).hessian(ordering)
+    d = np.sqrt(np.diag(H))
+    w, U = np.linalg.eigh(H / np.outer(d, d))
+    cols: list[str] = []
+    for k in keys:
+        sym = gtsam.Symbol(k)
+        cols += [sym.string()] * {ord("x"): 6, ord("v"): 3, ord("b"): 6}[sym.chr()]
+    print(
+        f"imu ({seconds} s): {H.shape[0]} dimensions, scaled eigenvalues {w[0]:.3g} .. "
+        f"{w[-1]:.3g}, condition number {w[-1] / w[0]:.3g}"
+    )
+    for j in range(2):
+        mass: dict[str, float] = {}
+        for c, x in zip(cols, U[:, j], strict=True):
+            mass[c] = mass.get(c, 0.0) + float(x * x)
+        share = ", ".join(f"{c} {m:.2f}" for c, m in mass.items() if m >= 0.05)
+        print(f"  eigenvector {j} (eigenvalue {w[j]:.3g}): {share}")
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--graphs", nargs="+", default=list(LOADERS), choices=list(LOADERS))
@@ -374,7 +402,15 @@ def main(argv: list[str] | None = None) -> None:
         action="store_true",
         help="only time chol_solve on the IMU graph's Schur complements against the row loop",
     )
+    ap.add_argument(
+        "--imu-conditioning",
+        action="store_true",
+        help="only print the 4-second IMU graph's scaled Gauss-Newton condition number",
+    )
     args = ap.parse_args(argv)
+    if args.imu_conditioning:
+        imu_conditioning()
+        return
     if args.chol:
         chol_timing()
         return
