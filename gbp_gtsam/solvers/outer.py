@@ -344,7 +344,7 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
     smallest = math.inf
     trail: dict[int, float] = {}  # GBP iteration of this solve -> residual then
     for k in range(1, config.inner_iterations + 1):
-        if out.iterations >= config.max_iterations:
+        if _spent(out, config):  # (a budget binds inside a linear solve too)
             break
         with np.errstate(over="ignore", invalid="ignore"):  # (checked below: divergence)
             change = eng.iterate(recentre=False)

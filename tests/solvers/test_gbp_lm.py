@@ -242,3 +242,23 @@ def test_a_budget_spent_in_the_initialisation_is_named() -> None:
     assert "0 + 0 GBP iterations" in r.reason and "initialise=False skips it" in r.reason
     r = solve_gbp_lm(g, v, GBPLMConfig(max_seconds=0.0, initialise=False))
     assert "initialisation" not in r.reason
+
+
+def test_max_seconds_binds_inside_a_linear_solve(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A clock that advances 10 ms per reading: a 1 s budget stops the solve within about
+    100 GBP iterations, though its first linear solve alone needs more (on w10000 a
+    200-iteration solve ran 12–25 s past a 60 s budget)."""
+    import itertools
+
+    from gbp_gtsam.solvers import outer
+
+    g, v = gtsam.load2D(gtsam.findExampleDataFile("w100.graph"))
+    g.add(gtsam.PriorFactorPose2(0, v.atPose2(0), gtsam.noiseModel.Isotropic.Sigma(3, 1e-3)))
+    base = dict(initialise=False, multigrid=None, inner_iterations=1000)
+    unbounded = solve_gbp_lm(g, v, GBPLMConfig(max_iterations=150, **base))
+    assert unbounded.iterations == 150 and not unbounded.converged  # (it needs more)
+    clock = itertools.count(0.0, 0.01)
+    monkeypatch.setattr(outer.time, "perf_counter", lambda: next(clock))
+    r = solve_gbp_lm(g, v, GBPLMConfig(max_seconds=1.0, **base))
+    assert r.reason.startswith("max_seconds (1 s) reached"), r.reason
+    assert r.iterations <= 100
