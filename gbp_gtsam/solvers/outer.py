@@ -95,7 +95,8 @@ class GBPLMConfig:
         init_tolerance: step size at which those systems count as solved.
         target_error: stop (``converged=False``, reason says so) once an accepted
             estimate's error is at most this (e.g. 1.01 times a known optimum).
-        max_seconds: stop once the solve has run this long (wall time).
+        max_seconds: stop once the solve has run this long (wall time from the call,
+            checked before every GBP iteration, the initialisation's included).
         check_jacobians: compare user-written factors' Jacobians with finite differences
             first (:mod:`~gbp_gtsam.solvers.jacobian_check`; warns).
         verbose: print one line per linear solve.
