@@ -4,7 +4,8 @@ Per graph, in one run: GTSAM's ``LevenbergMarquardtOptimizer`` (default paramete
 ``solve_lm`` (GTSAM's default tolerances, ``LMConfig(stop="gtsam")``, and the tight
 reference ones): wall time, iterations, final error; ``f*`` is the smallest final error
 of the three. Then ``solve_gbp_lm`` (GBP as the linear solver of a damped Gauss–Newton
-loop, :mod:`gbp_gtsam.solvers.outer`) with its defaults and a wall-time budget: its
+loop, :mod:`gbp_gtsam.solvers.outer`) with its defaults, a wall-time budget and
+``--max-iterations`` GBP iterations (100,000 by default: the budget binds): its
 final error as a multiple of ``f*``, GBP iterations, wall time, when (GBP iteration,
 seconds) it first came within 1 % of ``f*`` (graphs whose ``f*`` is below 1e-9 of their
 initial error, the noise-free SFM examples, count ``f* + 1e-9·f0``), that time's ratio
@@ -253,6 +254,7 @@ def run_graph(
     options: dict[str, object],
     modes: list[str],
     at_optimum: bool = False,
+    max_iterations: int = 100_000,
 ) -> list[str]:
     """Run one graph; print its lines and return its summary rows (one per GBP mode)."""
     graph, values = LOADERS[name]()
@@ -281,7 +283,8 @@ def run_graph(
     start = best if at_optimum else values  # (--at-optimum: GBP starts at the tight LM's)
     rows = []
     for mode in modes:
-        cfg = GBPLMConfig(max_seconds=budget, **{"multigrid": MODES[mode], **options})  # type: ignore[arg-type]
+        settings = {"multigrid": MODES[mode], "max_iterations": max_iterations, **options}
+        cfg = GBPLMConfig(max_seconds=budget, **settings)  # type: ignore[arg-type]
         res = solve_gbp_lm(graph, start, cfg)
         e = graph.error(res.values)
         hit = next((h for h in res.history if h.error <= goal), None)
@@ -315,11 +318,72 @@ def run_graph(
     return rows
 
 
+def chol_timing(repeats: int = 50) -> None:
+    """``chol_solve`` on the Schur complements of the 12-second IMU graph's ImuFactors
+    (11 factors, 24 dimensions: 18 or 21 marginalised, 6 or 3 kept plus the vector):
+    the path used from ``WIDE`` dimensions on against the row loop it replaced there,
+    both timed in this run on the same random positive definite matrices."""
+    from gbp_gtsam.gaussian import WIDE, _chol_rows_solve, chol_solve
+
+    rng = np.random.default_rng(0)
+    for n, k in ((18, 7), (21, 4)):
+        B = 11
+        G = rng.normal(size=(n + 2, n, B))
+        A = np.einsum("kib,kjb->ijb", G, G)
+        Y = rng.normal(size=(n, k, B))
+        t = time.perf_counter()
+        for _ in range(repeats):
+            chol_solve(A, Y)
+        wide = (time.perf_counter() - t) / repeats
+        t = time.perf_counter()
+        for _ in range(repeats):
+            _chol_rows_solve(A, n, B, [Y[i] for i in range(n)], 1e-12, "marginalise")
+        rows = (time.perf_counter() - t) / repeats
+        print(
+            f"chol_solve n={n} k={k} B={B} (WIDE={WIDE}): {wide * 1e3:.3f} ms, row loop "
+            f"{rows * 1e3:.3f} ms ({rows / wide:.1f}x)"
+        )
+
+
+def imu_conditioning(seconds: int = 4) -> None:
+    """The IMU graph's Gauss–Newton system at its initial values, scaled by its diagonal
+    (``D^-1/2 H D^-1/2``, what a local iteration such as GBP sees): its condition number
+    and the variables that carry the weakest eigenvectors."""
+    graph, values = load_imu(seconds)
+    keys = list(values.keys())
+    ordering = gtsam.Ordering()
+    for k in keys:
+        ordering.push_back(k)
+    H, _ = graph.linearize(values).hessian(ordering)
+    d = np.sqrt(np.diag(H))
+    w, U = np.linalg.eigh(H / np.outer(d, d))
+    cols: list[str] = []
+    for k in keys:
+        sym = gtsam.Symbol(k)
+        cols += [sym.string()] * {ord("x"): 6, ord("v"): 3, ord("b"): 6}[sym.chr()]
+    print(
+        f"imu ({seconds} s): {H.shape[0]} dimensions, scaled eigenvalues {w[0]:.3g} .. "
+        f"{w[-1]:.3g}, condition number {w[-1] / w[0]:.3g}"
+    )
+    for j in range(2):
+        mass: dict[str, float] = {}
+        for c, x in zip(cols, U[:, j], strict=True):
+            mass[c] = mass.get(c, 0.0) + float(x * x)
+        share = ", ".join(f"{c} {m:.2f}" for c, m in mass.items() if m >= 0.05)
+        print(f"  eigenvector {j} (eigenvalue {w[j]:.3g}): {share}")
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--graphs", nargs="+", default=list(LOADERS), choices=list(LOADERS))
     ap.add_argument("--budget", type=float, default=60.0, help="seconds per GBP solve")
     ap.add_argument("--plain", action="store_true", help="also run plain solve_gbp")
+    ap.add_argument(
+        "--max-iterations",
+        type=int,
+        default=100_000,
+        help="GBP iterations per solve at most (the default lets the wall-time budget bind)",
+    )
     ap.add_argument("--modes", nargs="+", default=list(MODES), choices=list(MODES))
     ap.add_argument(
         "--at-optimum",
@@ -333,17 +397,41 @@ def main(argv: list[str] | None = None) -> None:
         metavar="NAME=VALUE",
         help="GBPLMConfig options, e.g. initialise=False multigrid=None",
     )
+    ap.add_argument(
+        "--chol",
+        action="store_true",
+        help="only time chol_solve on the IMU graph's Schur complements against the row loop",
+    )
+    ap.add_argument(
+        "--imu-conditioning",
+        action="store_true",
+        help="only print the 4-second IMU graph's scaled Gauss-Newton condition number",
+    )
     args = ap.parse_args(argv)
+    if args.imu_conditioning:
+        imu_conditioning()
+        return
+    if args.chol:
+        chol_timing()
+        return
     options = {k: eval(v) for k, v in (kv.split("=", 1) for kv in args.set)}  # noqa: S307
     avg = Path("/proc/loadavg")
     load = avg.read_text().split()[0] if avg.exists() else "?"
     print(
         f"date {time.strftime('%Y-%m-%d %H:%M')}, load average {load}, budget {args.budget:g} s"
-        f", options {options or 'default'}"
+        f" and {args.max_iterations} GBP iterations, options {options or 'default'}"
     )
     rows = []
     for name in args.graphs:
-        rows += run_graph(name, args.budget, args.plain, options, args.modes, args.at_optimum)
+        rows += run_graph(
+            name,
+            args.budget,
+            args.plain,
+            options,
+            args.modes,
+            args.at_optimum,
+            args.max_iterations,
+        )
     print(
         "\n| graph | GTSAM LM error | GTSAM LM s | solve_lm (gtsam stop) s | GBP variant "
         "| GBP error / f* | GBP iterations | GBP s | within 1 % | s to 1 % / GTSAM LM s |"

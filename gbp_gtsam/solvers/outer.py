@@ -23,6 +23,8 @@ where plain GBP cannot (a factor on many variables passes nothing until all but 
 are known).
 """
 
+# long module: the outer loop, its linear solve and its restarts share one _Outer record
+
 from __future__ import annotations
 
 import dataclasses
@@ -35,6 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from gbp_gtsam.factors.kind import FactorKind, Params
+from gbp_gtsam.solvers.endings import budget_note
 from gbp_gtsam.solvers.engine import EngineOptions, GBPDivergenceError, GBPEngine
 from gbp_gtsam.solvers.graph import FactorGroup, Variables, analyse, restore_fixed_points
 from gbp_gtsam.solvers.identifiability import check_identifiable
@@ -47,7 +50,7 @@ from gbp_gtsam.solvers.multigrid import (
     means_vector,
 )
 from gbp_gtsam.solvers.result import IterationRecord, SolveResult
-from gbp_gtsam.solvers.rotation_init import initialised_values
+from gbp_gtsam.solvers.rotation_init import InitReport, initialised_values
 
 Array = np.ndarray
 
@@ -92,7 +95,8 @@ class GBPLMConfig:
         init_tolerance: step size at which those systems count as solved.
         target_error: stop (``converged=False``, reason says so) once an accepted
             estimate's error is at most this (e.g. 1.01 times a known optimum).
-        max_seconds: stop once the solve has run this long (wall time).
+        max_seconds: stop once the solve has run this long (wall time from the call,
+            checked before every GBP iteration, the initialisation's included).
         check_jacobians: compare user-written factors' Jacobians with finite differences
             first (:mod:`~gbp_gtsam.solvers.jacobian_check`; warns).
         verbose: print one line per linear solve.
@@ -190,6 +194,8 @@ class _Outer:
     message_damping: float = 0.0  # of the model groups' messages (raised when GBP diverges)
     t0: float = field(default_factory=time.perf_counter)
     history: list[IterationRecord] = field(default_factory=list)
+    accepted: list[float] = field(default_factory=list)  # the error at x_0 and each accepted step
+    unsettled: int = 0  # linear solves in a row that ran out of inner_iterations
 
 
 def _build(variables: Variables, groups: list[FactorGroup], config: GBPLMConfig) -> GBPEngine:
@@ -339,7 +345,7 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
     smallest = math.inf
     trail: dict[int, float] = {}  # GBP iteration of this solve -> residual then
     for k in range(1, config.inner_iterations + 1):
-        if out.iterations >= config.max_iterations:
+        if _spent(out, config):  # (a budget binds inside a linear solve too)
             break
         with np.errstate(over="ignore", invalid="ignore"):  # (checked below: divergence)
             change = eng.iterate(recentre=False)
@@ -368,7 +374,10 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
                 f"residual grew steadily over {2 * SPAN} iterations, {long_before:.3g} -> {res:.3g}"
             )
         if res <= max(forcing * out.gradient, out.rounding):
+            out.unsettled = 0
             return _step_size(out), True
+    else:
+        out.unsettled += 1  # (ran out of inner_iterations, not of max_iterations)
     return _step_size(out), False
 
 
@@ -399,9 +408,14 @@ def solve_gbp_lm(
         check_identifiable(graph, initial, variables, groups)
     if config.check_jacobians:
         check_jacobians(graph, initial, config.seed)
+    report, used = InitReport(), False
     if config.initialise:
         start, report, used = initialised_values(
-            graph.error, initial, variables, groups, lambda v, g, f: solve_linear(v, g, config, f)
+            graph.error,
+            initial,
+            variables,
+            groups,
+            lambda v, g, f: solve_linear(v, g, config, f, t0=t0),
         )
         if used:
             fixed = variables.fixed
@@ -410,6 +424,12 @@ def solve_gbp_lm(
         if config.verbose:
             print(f"[gbp-lm] initialisation: {report} used {used}")
     out, converged, reason = run(variables, groups, config, t0=t0)
+    if config.initialise and not report.settled and reason.startswith("max_seconds"):
+        reason += (
+            f"; the rotation-first initialisation did not settle in it ({report.seconds:.3g} s, "
+            f"{report.rotation_iterations} + {report.translation_iterations} GBP iterations, "
+            f"{'used' if used else 'not used'}: initialise=False skips it)"
+        )
     result = _result(out, converged, reason, t0)
     result.values = restore_fixed_points(result.values, initial, variables.fixed)
     return result
@@ -435,6 +455,7 @@ def run(
         error=engine.total_error(),
         message_damping=config.damping,
     )
+    out.accepted.append(out.error)
     if t0 is not None:
         out.t0 = t0
     if config.multigrid is not None:
@@ -455,10 +476,12 @@ def solve_linear(
     groups: list[FactorGroup],
     config: GBPLMConfig,
     frames: Array | None = None,
+    t0: float | None = None,
 ) -> tuple[Array, int, bool]:
     """The outer loop on a graph of linear factors on vector variables (one class), to
     ``init_tolerance``: its means ``(V, d)``, GBP iterations and whether it converged
-    (the rotation-first initialisation's linear systems)."""
+    (the rotation-first initialisation's linear systems; ``t0``: when the solve that
+    needs them started, for ``max_seconds``, which binds them too)."""
     lin = dataclasses.replace(
         config,
         initialise=False,
@@ -466,7 +489,7 @@ def solve_linear(
         tolerance=config.init_tolerance,
         max_iterations=config.init_iterations,
     )
-    out, converged, _ = run(variables, groups, lin, frames)
+    out, converged, _ = run(variables, groups, lin, frames, t0=t0)
     cl = out.engine.classes[0]
     means = np.empty((len(variables.dims), cl.d))
     means[cl.var] = cl.mean.T
@@ -479,10 +502,9 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
     _linearize(out, config)
     _prime(out)
     while True:
-        if out.iterations >= config.max_iterations:
-            return False, f"max_iterations ({config.max_iterations}) GBP iterations reached"
-        if config.max_seconds is not None and time.perf_counter() - out.t0 > config.max_seconds:
-            return False, f"max_seconds ({config.max_seconds:g} s) reached"
+        spent = _spent(out, config)
+        if spent:
+            return False, spent + _budget_note(out, config)
         try:
             step, settled = _inner_solve(out, config)
         except (GBPDivergenceError, _InnerDivergence) as exc:
@@ -523,6 +545,7 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
         if math.isfinite(new_error) and new_error < out.error:
             decrease = out.error - new_error
             out.error = new_error
+            out.accepted.append(new_error)
             eng.recentre()
             out.lam = max(out.lam / config.lambda_factor, config.lambda_min, out.lam_floor)
             if (
@@ -537,13 +560,37 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
                     f"{out.iterations} GBP iterations"
                 )
             if out.linearizations >= config.max_linearizations:
-                return False, f"max_linearizations ({config.max_linearizations}) reached"
+                return False, (
+                    f"max_linearizations ({config.max_linearizations}) reached"
+                    + _budget_note(out, config)
+                )
             _linearize(out, config)
         else:
             out.lam *= config.lambda_factor
             if out.lam > config.lambda_max:
                 return False, f"no step decreased the error, even at λ = {config.lambda_max:g}"
             _load_damping(out, config)
+
+
+def _budget_note(out: _Outer, config: GBPLMConfig) -> str:
+    """:func:`~gbp_gtsam.solvers.endings.budget_note` of the outer loop's record."""
+    return budget_note(
+        out.accepted,
+        out.lam_floor,
+        out.restarts,
+        out.message_damping,
+        out.unsettled,
+        config.inner_iterations,
+    )
+
+
+def _spent(out: _Outer, config: GBPLMConfig) -> str:
+    """Which budget of GBP iterations or seconds has run out ("" for none)."""
+    if out.iterations >= config.max_iterations:
+        return f"max_iterations ({config.max_iterations}) GBP iterations reached"
+    if config.max_seconds is not None and time.perf_counter() - out.t0 > config.max_seconds:
+        return f"max_seconds ({config.max_seconds:g} s) reached"
+    return ""
 
 
 def _restart_messages(out: _Outer) -> None:

@@ -73,9 +73,14 @@ def test_imu_gbp_lm_descends_and_does_not_claim_convergence() -> None:
     outer loop crawls (5 % per linearization); it must say it stopped, not converged."""
     g, v = imu()
     f0 = g.error(v)
-    r = solve_gbp_lm(g, v, GBPLMConfig(max_iterations=300, multigrid="jacobi"))
+    r = solve_gbp_lm(g, v, GBPLMConfig(max_iterations=700, multigrid="jacobi"))
     assert not r.converged
-    assert r.reason.startswith("max_iterations (300)")
+    assert r.reason.startswith("max_iterations (700)")
+    # the reason says why: the rate it was still falling at, and the λ held after GBP
+    # diverged below it (the outer loop's own record, checked against its history)
+    assert "% per linearization over the last" in r.reason, r.reason
+    assert "GBP diverged on the linearised system" in r.reason, r.reason
+    assert "then λ held at 0.0001 or above" in r.reason, r.reason
     assert g.error(r.values) < 1e-4 * f0
     ref = _reference(g, v)
     assert g.error(r.values) > g.error(ref)  # (not at the optimum: the test is honest)
@@ -187,3 +192,73 @@ def test_jacobian_check_samples_a_kind_once_per_process(monkeypatch) -> None:  #
         again = check_jacobians(g, v)
     assert _Counting.calls == 0  # known from the first check
     assert [m.index for m in again] == [0]  # reported again, on its first factor
+
+
+def test_budget_note_reports_the_rate_the_held_lambda_and_unsettled_solves() -> None:
+    """The words appended to a budget-exhausted ending, from a hand-made record: errors
+    100 -> 80 -> 64 fall 20 % per linearization."""
+    from gbp_gtsam.solvers.endings import budget_note
+
+    note = budget_note([100.0, 80.0, 64.0], 1e-4, 3, 0.75, 2, 200)
+    assert "falling 20 % per linearization over the last 2" in note
+    assert "diverged on the linearised system 3 times" in note
+    assert "message damping up to 0.75, then λ held at 0.0001 or above" in note
+    assert "the last 2 linear solves did not settle in 200 GBP iterations" in note
+    assert budget_note([5.0], 0.0, 0, 0.0, 0, 200) == ""  # nothing to say
+
+
+def test_max_seconds_binds_the_initialisations_linear_solves() -> None:
+    """``solve_linear`` (the rotation-first initialisation's systems) counts the budget
+    from the caller's start ``t0``: with it spent, no GBP iteration; without ``t0`` its
+    own clock, and it solves (on w10000 the initialisation took 139 s of a 60 s budget)."""
+    import time
+
+    from gbp_gtsam.solvers import analyse
+    from gbp_gtsam.solvers.outer import solve_linear
+
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    noise = gtsam.noiseModel.Isotropic.Sigma(2, 0.5)
+    graph.add(gtsam.PriorFactorVector(0, np.zeros(2), noise))
+    for i in range(1, 6):
+        graph.add(gtsam.BetweenFactorVector(i - 1, i, np.array([1.0, 0.5]), noise))
+    for i in range(6):
+        values.insert(i, np.zeros(2))
+    variables, groups = analyse(graph, values)
+    config = GBPLMConfig(max_seconds=5.0, init_tolerance=1e-10)
+    means, its, settled = solve_linear(variables, groups, config, t0=time.perf_counter() - 10)
+    assert its == 0 and not settled
+    means, its, settled = solve_linear(variables, groups, config)
+    assert its > 0 and settled
+    np.testing.assert_allclose(means, np.arange(6)[:, None] * [1.0, 0.5], atol=1e-8)
+
+
+def test_a_budget_spent_in_the_initialisation_is_named() -> None:
+    """With no time for the rotation-first initialisation's linear solves, the ending says
+    so and names the option that skips it; with time, no such words."""
+    g, v = pose2_walk()
+    r = solve_gbp_lm(g, v, GBPLMConfig(max_seconds=0.0))
+    assert r.reason.startswith("max_seconds (0 s) reached"), r.reason
+    assert "the rotation-first initialisation did not settle in it" in r.reason
+    assert "0 + 0 GBP iterations" in r.reason and "initialise=False skips it" in r.reason
+    r = solve_gbp_lm(g, v, GBPLMConfig(max_seconds=0.0, initialise=False))
+    assert "initialisation" not in r.reason
+
+
+def test_max_seconds_binds_inside_a_linear_solve(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A clock that advances 10 ms per reading: a 1 s budget stops the solve within about
+    100 GBP iterations, though its first linear solve alone needs more (on w10000 a
+    200-iteration solve ran 12–25 s past a 60 s budget)."""
+    import itertools
+
+    from gbp_gtsam.solvers import outer
+
+    g, v = gtsam.load2D(gtsam.findExampleDataFile("w100.graph"))
+    g.add(gtsam.PriorFactorPose2(0, v.atPose2(0), gtsam.noiseModel.Isotropic.Sigma(3, 1e-3)))
+    base = dict(initialise=False, multigrid=None, inner_iterations=1000)
+    unbounded = solve_gbp_lm(g, v, GBPLMConfig(max_iterations=150, **base))
+    assert unbounded.iterations == 150 and not unbounded.converged  # (it needs more)
+    clock = itertools.count(0.0, 0.01)
+    monkeypatch.setattr(outer.time, "perf_counter", lambda: next(clock))
+    r = solve_gbp_lm(g, v, GBPLMConfig(max_seconds=1.0, **base))
+    assert r.reason.startswith("max_seconds (1 s) reached"), r.reason
+    assert r.iterations <= 100
