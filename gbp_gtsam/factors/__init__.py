@@ -1,5 +1,6 @@
 """Factor kinds: each written once, vectorised, yielding a CustomFactor and a GBP kernel."""
 
+from gbp_gtsam.factors.blurred_field import BlurredField
 from gbp_gtsam.factors.builtin import (
     BearingKind,
     BearingRangeKind,
@@ -28,6 +29,7 @@ __all__ = [
     "BearingKind",
     "BearingRangeKind",
     "BetweenKind",
+    "BlurredField",
     "DistanceField",
     "DynamicsFactor",
     "FactorKind",

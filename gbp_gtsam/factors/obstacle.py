@@ -18,6 +18,13 @@ Departures of this mode from the paper's: the image is a blurred occupancy image
 distance, so ``h`` saturates inside obstacles and its scale depends on the blur; the
 Jacobian is a one-pixel finite difference of a piecewise-constant function (it is zero
 inside a flat region and jumps at pixel edges); it never skips.
+
+A :class:`~gbp_gtsam.factors.BlurredField` in place of the distance field (mode ``"sdf"``,
+the smooth version of magics' potential; ``d_o`` and ``offset`` do not apply): ``h =
+b(p)``, the blurred obstacle fraction in ``[0, 1]`` at the robot's centre (bilinear
+between pixel centres, 0 outside the image), ``dh/dp = ∇b(p)`` (the interpolant's exact
+gradient), ``dh/dv = 0``, and the factor is skipped where ``h = 0`` (there the gradient is
+0 too, see the field's docstring). The same ``σ_o``.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from gbp_gtsam.factors.blurred_field import BlurredField
 from gbp_gtsam.factors.distance_field import DistanceField
 from gbp_gtsam.factors.kind import Array, FactorKind, Params, planar_scalar_potentials
 
@@ -39,7 +47,8 @@ class ObstacleFactor(FactorKind):
     """Unary obstacle-avoidance factor on an ``[x, y, vx, vy]`` variable.
 
     Args:
-        field: the map's :class:`DistanceField`.
+        field: the map's :class:`DistanceField`, or a :class:`BlurredField` (mode
+            ``"sdf"`` only; ``d_o`` and ``offset`` then unused).
         d_o: activation distance in metres (mode ``"sdf"``): active where
             ``sdf(p) - offset < d_o``. Default 2.0.
         offset: metres subtracted from the distance before the test and ``h`` (the
@@ -50,7 +59,7 @@ class ObstacleFactor(FactorKind):
     No per-instance params.
     """
 
-    field: DistanceField
+    field: DistanceField | BlurredField
     d_o: float = 2.0
     sigma: float = 0.005
     mode: str = "sdf"
@@ -62,6 +71,11 @@ class ObstacleFactor(FactorKind):
     def __post_init__(self) -> None:
         if self.mode not in _MODES:
             raise ValueError(f"obstacle factor: mode must be one of {_MODES}, got {self.mode!r}")
+        if self.mode != "sdf" and isinstance(self.field, BlurredField):
+            raise ValueError(
+                "obstacle factor: a BlurredField is read in mode 'sdf' only (mode "
+                f"{self.mode!r} reads a DistanceField's grey image)"
+            )
         if not (np.isfinite(self.d_o) and self.d_o > 0):
             raise ValueError(f"obstacle factor: d_o must be positive, got {self.d_o}")
         if not (np.isfinite(self.offset) and self.offset >= 0):
@@ -79,13 +93,19 @@ class ObstacleFactor(FactorKind):
 
     def _image_h(self, p: Array) -> Array:
         """gbpplanner measurement ``1 - image(p)``, 0 outside the image, ``(n,)``."""
-        row, col, inside = self.field.pixel_of(p)
-        return np.where(inside, 1.0 - self.field.image[row, col], 0.0)
+        field = self.field
+        assert isinstance(field, DistanceField)  # (__post_init__: mode gbpplanner)
+        row, col, inside = field.pixel_of(p)
+        return np.where(inside, 1.0 - field.image[row, col], 0.0)
 
     def _sdf_rows(self, p: Array) -> tuple[Array, Array, Array]:
         """Mode ``"sdf"`` at positions ``p`` ``(B, 2)``: ``h`` and its Jacobian on
         position, rows ``(B,)`` ``(∂/∂x, ∂/∂y)`` (the one implementation: :meth:`error`
-        and the engine's fast path both read it)."""
+        and the engine's fast path both read it). On a :class:`BlurredField`: ``h = b(p)``
+        and ``∇b(p)``."""
+        if isinstance(self.field, BlurredField):
+            b, db = self.field._lookup(p)
+            return b, db[:, 0], db[:, 1]
         sdf, grad = self.field._lookup(p)
         c = sdf - self.offset
         active = c < self.d_o
@@ -101,7 +121,7 @@ class ObstacleFactor(FactorKind):
         if self.mode == "sdf":
             h, jac[:, 0, 0], jac[:, 0, 1] = self._sdf_rows(p)
         else:
-            delta = self.field.resolution
+            delta = self.field.resolution  # (a DistanceField: __post_init__)
             h = self._image_h(p)
             for k in range(2):
                 step = np.zeros(2)
@@ -125,9 +145,13 @@ class ObstacleFactor(FactorKind):
         return np.full((batch, 1, 1), 1.0 / self.sigma**2)
 
     def skip(self, xs: Sequence[Array], params: Params) -> Array | None:
-        """Mode ``"sdf"``: True where ``sdf(p) - offset >= d_o``; ``"gbpplanner"``: never."""
+        """Mode ``"sdf"``: True where ``sdf(p) - offset >= d_o`` (on a
+        :class:`BlurredField`: where ``h = 0``); ``"gbpplanner"``: never."""
         if self.mode != "sdf":
             return None
         x = np.asarray(xs[0], dtype=float)
+        if isinstance(self.field, BlurredField):
+            zero: Array = self.field.value(x[:, :2]) <= 0.0
+            return zero
         far: Array = self.field.distance(x[:, :2]) - self.offset >= self.d_o
         return far

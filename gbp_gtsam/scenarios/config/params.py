@@ -420,6 +420,39 @@ class PlanningSpec(_Spec):
         "obstacle_distance counts from the robot's edge or its centre (the references)",
         choices=("edge", "centre"),
     )
+    obstacle_field: str = param(
+        "sdf",
+        "what the obstacle factor reads: the signed distance field, h = max(0, 1 - d / d_o) "
+        "('sdf'), or magics' potential, the map's pixels dilated by obstacle_expansion and "
+        "blurred by a Gaussian of obstacle_blur, h in [0, 1] at the robot's centre, 0 outside "
+        "the image ('blurred_image'; obstacle_distance and obstacle_from then unused)",
+        choices=("sdf", "blurred_image"),
+    )
+    obstacle_blur: float = param(
+        1.0,
+        "obstacle_field 'blurred_image': standard deviation of the Gaussian blur (magics' "
+        "junction: 1 m, blur 0.01 of a 200-pixel 100 m tile)",
+        unit="m",
+        lo=0.0,
+        open_lo=True,
+        hi=1e4,
+    )
+    obstacle_blur_support: float = param(
+        2.0,
+        "obstacle_field 'blurred_image': the blur kernel is cut at this many standard "
+        "deviations (2: the image crate's blur magics calls)",
+        lo=0.0,
+        open_lo=True,
+        hi=10.0,
+    )
+    obstacle_expansion: float = param(
+        0.0,
+        "obstacle_field 'blurred_image': obstacles dilated by this much before the blur "
+        "(magics' junction: 1.25 m, expansion 0.025 of a 100 m tile split over two walls)",
+        unit="m",
+        lo=0.0,
+        hi=1e4,
+    )
     damping: float = param(
         0.0, "message damping α of every factor (0: the paper's, undamped)", lo=0.0, hi=0.99
     )

@@ -17,10 +17,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from gbp_gtsam.factors import (
+    BlurredField,
     DistanceField,
     DynamicsFactor,
     FactorKind,
@@ -30,7 +32,7 @@ from gbp_gtsam.factors import (
     SeenInterRobot,
     TrackingFactor,
 )
-from gbp_gtsam.scenarios.config.params import TrackingSpec
+from gbp_gtsam.scenarios.config.params import PlanningSpec, TrackingSpec
 from gbp_gtsam.scenarios.planning.config import PlannerConfig, tracking_factor
 from gbp_gtsam.scenarios.planning.horizon import HorizonModel, HorizonRobot, HorizonTerm
 
@@ -89,6 +91,28 @@ class InterRobotTerm(HorizonTerm):
         return {"d_safe": np.asarray(kind.safety_distance(radius_a, radius_b, self.multiplier))}
 
 
+@lru_cache(maxsize=8)
+def _blurred(field: DistanceField, blur: float, support: float, expansion: float) -> BlurredField:
+    # (one image per map and setting: every robot of a distributed run builds its model)
+    return BlurredField.from_distance_field(
+        field, blur=blur, support=support, expansion=expansion
+    )
+
+
+def obstacle_potential(
+    field: DistanceField, planning: PlanningSpec
+) -> DistanceField | BlurredField:
+    """What the obstacle factor reads (``planning.obstacle_field``): the map's distance
+    field itself (``"sdf"``) or its blurred image (``"blurred_image"``, from
+    ``obstacle_blur``, ``obstacle_blur_support`` and ``obstacle_expansion``)."""
+    if planning.obstacle_field == "sdf":
+        return field
+    return _blurred(
+        field, planning.obstacle_blur, planning.obstacle_blur_support,
+        planning.obstacle_expansion,
+    )
+
+
 def paper_terms(config: PlannerConfig, field: DistanceField | None) -> tuple[HorizonTerm, ...]:
     """The paper's terms of ``config``: the obstacle factor (with ``field``), the tracking
     factor (mode ``pt``, with interior variables) and the inter-robot factor."""
@@ -96,7 +120,7 @@ def paper_terms(config: PlannerConfig, field: DistanceField | None) -> tuple[Hor
     terms: list[HorizonTerm] = []
     if field is not None:
         obstacle = ObstacleFactor(
-            field,
+            obstacle_potential(field, p),
             d_o=p.obstacle_distance,
             sigma=p.sigma_obstacle,
             offset=r.radius if p.obstacle_from == "edge" else 0.0,

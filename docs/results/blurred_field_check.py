@@ -1,0 +1,120 @@
+"""Environment collisions under radio failure: our obstacle potential against magics'.
+
+The paper sees environment collisions rise above γ = 0.5 in the junction; with our obstacle
+factor (a true signed distance field, ``h = max(0, 1 − d/d_o)`` with ``d`` from the robot's
+edge) there are none at any γ. The candidate: magics reads a blurred image instead. This
+runs the junction of the comms-failure experiment (300 robots at 2 /s, 200 s, structured
+planner) under radio failure with each potential, the same seeds, and counts environment
+and inter-robot collisions per run:
+
+* ``sdf``: ours (the default, ``planning.obstacle_field = "sdf"``);
+* ``blurred``: magics' junction potential, ``planning.obstacle_field = "blurred_image"``
+  with the walls dilated 1.25 m and blurred by a Gaussian of 1 m cut at 2σ (magics'
+  Structured Junction: 200 pixels on a 100 m tile, expansion 0.025, blur 0.01), read at the
+  robot's centre, the same σ_o.
+
+Records go to OUT (resumable).
+
+    python docs/results/blurred_field_check.py --out runs/blurred [--seeds 0 1]
+        [--gammas 0.5 0.6 0.7] [--fields sdf blurred] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import warnings
+from typing import Any
+
+import numpy as np
+
+from gbp_gtsam.scenarios.studies import Case, run_case, run_sweep
+
+#: the potentials compared: name -> scenario overrides
+FIELDS: dict[str, dict[str, Any]] = {
+    "sdf": {"planning__obstacle_field": "sdf"},
+    "blurred": {
+        "planning__obstacle_field": "blurred_image",
+        "planning__obstacle_blur": 1.0,
+        "planning__obstacle_blur_support": 2.0,
+        "planning__obstacle_expansion": 1.25,
+    },
+    "blurred-thin": {  # the same blur on the walls as drawn (no dilation)
+        "planning__obstacle_field": "blurred_image",
+        "planning__obstacle_blur": 1.0,
+        "planning__obstacle_blur_support": 2.0,
+        "planning__obstacle_expansion": 0.0,
+    },
+}
+
+
+def cases(fields: list[str], gammas: list[float], seeds: list[int], robots: int,
+          duration: float) -> list[Case]:
+    out = []
+    for name in fields:
+        for g in gammas:
+            for mode in ("wt", "pt"):
+                p = {
+                    "scenario": "junction", "planner": "sp", "mode": mode,
+                    "robots__count": robots, "duration": duration,
+                    "planning__comms_failure": float(g), **FIELDS[name],
+                }
+                out += [Case(f"field-{name}-{mode}-g{g:.2f}-s{s}", p, s) for s in seeds]
+    return out
+
+
+def field_name(params: dict[str, Any]) -> str:
+    for name, over in FIELDS.items():
+        if all(params.get(k) == v for k, v in over.items()):
+            return name
+    return "?"
+
+
+def table(records: list[dict[str, Any]]) -> str:
+    rows: dict[tuple[str, str, float], list[dict[str, Any]]] = {}
+    for r in records:
+        p = r["case"]["params"]
+        res = r.get("result") or {}
+        key = (field_name(p), p["mode"].upper(), p["planning__comms_failure"])
+        rows.setdefault(key, []).append({"seed": r["case"]["seed"], **res})
+    lines = [
+        "| potential | mode | γ | runs | environment collisions per run | inter-robot per run "
+        "| arrived per run | PPD (mean, m) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for (name, mode, g), rs in sorted(rows.items(), key=lambda kv: (kv[0][2], kv[0][1],
+                                                                     kv[0][0])):
+        rs.sort(key=lambda x: x["seed"])
+        lines.append(
+            f"| {name} | {mode} | {g:g} | {len(rs)} | "
+            f"{', '.join(str(x.get('environment_collisions')) for x in rs)} | "
+            f"{', '.join(str(x.get('inter_robot_collisions')) for x in rs)} | "
+            f"{', '.join(str(x.get('robots_arrived')) for x in rs)} | "
+            f"{np.mean([x.get('ppd_magics_mean', np.nan) for x in rs]):.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    ap.add_argument("--gammas", nargs="+", type=float, default=[0.5, 0.6, 0.7])
+    ap.add_argument("--fields", nargs="+", choices=sorted(FIELDS), default=["sdf", "blurred"])
+    ap.add_argument("--robots", type=int, default=300)
+    ap.add_argument("--duration", type=float, default=200.0)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    warnings.simplefilter("ignore")
+    records = run_sweep(
+        cases(args.fields, args.gammas, args.seeds, args.robots, args.duration),
+        run_case,
+        args.out,
+        workers=args.workers,
+    )
+    print(f"{args.robots} robots, {args.duration:g} s; per run in seed order")
+    print()
+    print(table(records))
+
+
+if __name__ == "__main__":
+    main()
