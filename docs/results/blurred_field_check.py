@@ -49,16 +49,17 @@ FIELDS: dict[str, dict[str, Any]] = {
 
 def cases(fields: list[str], gammas: list[float], seeds: list[int], robots: int,
           duration: float) -> list[Case]:
-    out = []
-    for name in fields:
+    out = []  # (the potentials side by side, so that a stopped sweep still compares them)
+    for s in seeds:
         for g in gammas:
             for mode in ("wt", "pt"):
-                p = {
-                    "scenario": "junction", "planner": "sp", "mode": mode,
-                    "robots__count": robots, "duration": duration,
-                    "planning__comms_failure": float(g), **FIELDS[name],
-                }
-                out += [Case(f"field-{name}-{mode}-g{g:.2f}-s{s}", p, s) for s in seeds]
+                for name in fields:
+                    p = {
+                        "scenario": "junction", "planner": "sp", "mode": mode,
+                        "robots__count": robots, "duration": duration,
+                        "planning__comms_failure": float(g), **FIELDS[name],
+                    }
+                    out.append(Case(f"field-{name}-{mode}-g{g:.2f}-s{s}", p, s))
     return out
 
 
