@@ -7,8 +7,9 @@ potential written as a smooth field the :class:`~gbp_gtsam.factors.ObstacleFacto
 place of the signed distance:
 
 * occupancy: the map's pixels (row 0 at the top, ``True`` = obstacle), dilated by
-  ``expansion`` metres (a pixel is an obstacle where its centre's signed distance, from
-  :class:`~gbp_gtsam.factors.DistanceField`, is below ``expansion``);
+  ``expansion`` metres (a free pixel becomes an obstacle where its centre is less than
+  ``expansion`` from the nearest obstacle pixel's edge, the distance field's half-pixel
+  convention; the image's border is not a wall, as in magics' image);
 * blur: a separable Gaussian of standard deviation ``blur`` metres, truncated at
   ``support`` standard deviations (taps at integer pixel offsets ``|k| ≤ ⌊support · blur /
   s⌋`` for pixel size ``s``, weights ``exp(−k²s²/2 blur²)``); at the image's border the taps
@@ -30,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gbp_gtsam.factors.distance_field import DistanceField
+from gbp_gtsam.factors.distance_field import DistanceField, _transform
 from gbp_gtsam.factors.kind import Array
 
 
@@ -108,8 +109,12 @@ class BlurredField:
             )
         if not (np.isfinite(expansion) and expansion >= 0):
             raise ValueError(f"blurred field: expansion must be >= 0 (m), got {expansion}")
-        centres = field.grid[1:-1, 1:-1]  # signed distance at the image's pixel centres
-        occupied = centres < expansion if expansion > 0 else centres < 0.0
+        occupied = field.grid[1:-1, 1:-1] < 0.0  # the image's own obstacle pixels
+        if expansion > 0 and occupied.any():
+            # distance of a free pixel's centre to the nearest obstacle edge (the distance
+            # field's convention, without its ring beyond the image: the border is no wall)
+            d = _transform(~occupied).astype(float) - 0.5
+            occupied = occupied | (d * field.resolution < expansion)
         img = blur_occupancy(occupied, blur, support, field.resolution)
         img.setflags(write=False)
         return cls(
