@@ -14,20 +14,26 @@ place of the signed distance:
   ``support`` standard deviations (taps at integer pixel offsets ``|k| ≤ ⌊support · blur /
   s⌋`` for pixel size ``s``, weights ``exp(−k²s²/2 blur²)``); at the image's border the taps
   beyond it are left out and the remaining weights renormalised (the image is all there is);
-* ``h`` at pixel centres is the blurred value, in ``[0, 1]`` (1 = deep in an obstacle);
-  between centres ``h`` is bilinear (continuous) and :meth:`BlurredField.gradient` is the
-  exact gradient of that interpolant (one-sided, from the cell of larger index, on cell
-  edges); between the outermost centres and the image's edge the border values are held;
+* ``h(p)``: the uniform cubic B-spline whose control points are the blurred pixel values
+  (1 = deep in an obstacle) at the pixel centres, the edge values repeated beyond the image:
+  ``h = Σ_ab B(v − i_a) B(u − j_b) b[i_a, j_b]`` over the 4 × 4 nearest centres, ``u, v``
+  the point's column and row coordinates. It is twice continuously differentiable (a
+  bilinear interpolant's gradient jumps at every cell edge, and GBP at a frozen junction
+  state then cycled 2.6 mm from the joint optimum), stays in ``[0, 1]`` (a convex
+  combination), and smooths further by a variance of ``s²/3`` per axis (it approximates the
+  pixel values rather than passing through them: for ``blur = 4 s``, 2 % more spread);
+  :meth:`BlurredField.gradient` is its exact gradient;
 * outside the image ``h = 0`` with a zero gradient (magics).
 
-With a truncated kernel ``h`` is exactly 0 farther than ``support · blur`` (plus a pixel)
-from every obstacle, and there, where all four corners of a cell are 0, the gradient is 0
-too: the obstacle factor's skip where ``h = 0`` is exact.
+With a truncated kernel ``h`` is exactly 0 farther than ``support · blur`` (plus two pixels)
+from every obstacle, and there, where the 16 control points are 0, the gradient is 0 too:
+the obstacle factor's skip where ``h = 0`` is exact.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -43,6 +49,18 @@ def gaussian_taps(blur: float, support: float, pixel: float) -> Array:
     w = np.exp(-0.5 * (k / blur) ** 2)
     out: Array = w / w.sum()
     return out
+
+
+_PAD = 2  # control points beyond the image's outermost centres (the edge values repeated)
+
+
+def _bspline_weights(t: Array) -> tuple[Array, Array]:
+    """The uniform cubic B-spline's four weights ``(n, 4)`` at offset ``t`` ``(n,)`` in
+    ``[0, 1)`` past the second control point, and their derivatives in ``t``."""
+    t2, t3, r = t * t, t * t * t, 1.0 - t
+    w = np.stack([r**3, 3 * t3 - 6 * t2 + 4, -3 * t3 + 3 * t2 + 3 * t + 1, t3], axis=1) / 6
+    dw = np.stack([-0.5 * r**2, 1.5 * t2 - 2 * t, -1.5 * t2 + t + 0.5, 0.5 * t2], axis=1)
+    return w, dw
 
 
 def _blur_axis(img: Array, taps: Array, axis: int) -> Array:
@@ -89,6 +107,12 @@ class BlurredField:
     blur: float
     support: float
     expansion: float
+
+    @cached_property
+    def _control(self) -> Array:
+        """The spline's control points: :attr:`image` padded by its edge values."""
+        out: Array = np.pad(self.image, _PAD, mode="edge")
+        return out
 
     @classmethod
     def from_distance_field(
@@ -143,8 +167,9 @@ class BlurredField:
         return float((self.extent[1] - self.extent[0]) / self.image.shape[1])
 
     def _lookup(self, points: Array) -> tuple[Array, Array]:
-        """``h`` ``(n,)`` and its gradient ``(n, 2)`` (1/m) at ``points`` ``(n, 2)`` (m):
-        the one implementation every reader of the field calls."""
+        """``h`` ``(n,)`` and its gradient ``(n, 2)`` (1/m) at ``points`` ``(n, 2)`` (m),
+        the B-spline of the module docstring: the one implementation every reader of the
+        field calls."""
         pts = np.asarray(points, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 2:
             raise ValueError(f"points must have shape (n, 2), got {pts.shape}")
@@ -152,22 +177,19 @@ class BlurredField:
         px, py = pts[:, 0], pts[:, 1]
         inside = (px >= xmin) & (px <= xmax) & (py >= ymin) & (py <= ymax)
         s = self.resolution
-        g = self.image
-        hh, ww = g.shape
-        u_raw = (np.where(inside, px, xmin) - xmin) / s - 0.5  # column coordinate
-        v_raw = (ymax - np.where(inside, py, ymax)) / s - 0.5  # row coordinate
-        u, v = np.clip(u_raw, 0.0, ww - 1.0), np.clip(v_raw, 0.0, hh - 1.0)
-        j = np.clip(np.floor(u).astype(np.intp), 0, max(ww - 2, 0))
-        i = np.clip(np.floor(v).astype(np.intp), 0, max(hh - 2, 0))
-        j1, i1 = np.minimum(j + 1, ww - 1), np.minimum(i + 1, hh - 1)
-        tx, ty = u - j, v - i
-        f00, f01, f10, f11 = g[i, j], g[i, j1], g[i1, j], g[i1, j1]
-        val = (1 - ty) * ((1 - tx) * f00 + tx * f01) + ty * ((1 - tx) * f10 + tx * f11)
-        d_du = (1 - ty) * (f01 - f00) + ty * (f11 - f10)
-        d_dv = (1 - tx) * (f10 - f00) + tx * (f11 - f01)
-        # the border values held between the outermost centres and the edge: no slope
-        d_du = np.where((u_raw < 0.0) | (u_raw > ww - 1.0), 0.0, d_du)
-        d_dv = np.where((v_raw < 0.0) | (v_raw > hh - 1.0), 0.0, d_dv)
+        u = (np.where(inside, px, xmin) - xmin) / s - 0.5  # column coordinate, centres at ints
+        v = (ymax - np.where(inside, py, ymax)) / s - 0.5  # row coordinate
+        j, i = np.floor(u), np.floor(v)
+        wx, dwx = _bspline_weights(u - j)
+        wy, dwy = _bspline_weights(v - i)
+        # control points j-1 .. j+2 (rows i-1 .. i+2), in the array padded by _PAD
+        off = np.arange(-1, 3)
+        cols = j.astype(np.intp)[:, None] + off + _PAD
+        rows = i.astype(np.intp)[:, None] + off + _PAD
+        c = self._control[rows[:, :, None], cols[:, None, :]]  # (n, 4, 4)
+        val = np.einsum("na,nab,nb->n", wy, c, wx)
+        d_du = np.einsum("na,nab,nb->n", wy, c, dwx)
+        d_dv = np.einsum("na,nab,nb->n", dwy, c, wx)
         grad = np.stack([d_du / s, -d_dv / s], axis=1)  # v grows as y decreases
         val = np.where(inside, val, 0.0)
         grad = np.where(inside[:, None], grad, 0.0)

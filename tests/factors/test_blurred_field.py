@@ -57,7 +57,7 @@ def _states(rng, n, lo=-4.5, hi=4.5):
 
 @pytest.mark.parametrize(("blur", "support"), [(0.5, 2.0), (0.8, 3.0), (0.3, 1.0)])
 def test_a_blurred_half_plane_is_the_truncated_gaussian_cdf(blur, support):
-    """At pixel centres and between them (bilinear): within the weight of the kernel's end
+    """At pixel centres and between them (the spline): within the weight of the kernel's end
     tap (the sampled kernel's departure from the continuous one at its cut) plus 1e-3 of the
     closed form, at pixels of blur / 15 to blur / 40; exactly 1 and 0 beyond the kernel's
     reach (plus a pixel)."""
@@ -72,17 +72,18 @@ def test_a_blurred_half_plane_is_the_truncated_gaussian_cdf(blur, support):
     end_tap = gaussian_taps(blur, support, res)[0]
     assert end_tap < 0.025
     np.testing.assert_allclose(h, want, atol=end_tap + 1e-3)
-    reach = support * blur + res
-    assert np.all(h[x > reach] == 0.0) and np.all(h[x < -reach] == 1.0)
+    reach = support * blur + 2 * res  # (the kernel's cut plus the spline's two pixels)
+    assert np.all(h[x > reach] == 0.0)
+    np.testing.assert_allclose(h[x < -reach], 1.0, rtol=0, atol=1e-12)
     # the slope: the truncated density, -w(-x) (h falls as x grows)
     g = fld.gradient(p)
     inner = np.abs(x) < support * blur - 2 * res
     dens = np.exp(-0.5 * (x / blur) ** 2) / (blur * math.sqrt(2 * math.pi))
     dens /= 2.0 * _phi(np.array(support)) - 1.0
-    # (a bilinear slope is a one-pixel difference; the sampled kernel's sum differs from
-    # its integral by about the end tap's weight: 2 % at a 1σ cut, 30 taps)
+    # (the sampled kernel's sum differs from its integral by about the end tap's weight:
+    # 2 % at a 1σ cut, 30 taps; the spline smooths the kink at the cut over two pixels)
     np.testing.assert_allclose(g[inner, 0], -dens[inner], atol=0.05 * dens.max())
-    np.testing.assert_array_equal(g[:, 1], 0.0)
+    np.testing.assert_allclose(g[:, 1], 0.0, atol=1e-12)  # (rounding: the weights sum to 1)
 
 
 def test_expansion_moves_the_edge_by_its_length():
@@ -101,7 +102,7 @@ def test_outside_the_image_h_is_zero_and_flat(disc):
     h, g = disc._lookup(pts)
     np.testing.assert_array_equal(h[:4], 0.0)
     np.testing.assert_array_equal(g[:4], 0.0)
-    assert h[4] == pytest.approx(1.0)  # the disc's centre
+    assert h[4] > 0.9999  # the disc's centre (the separable kernel's square reaches out)
     assert np.all((disc.image >= 0) & (disc.image <= 1))
 
 
