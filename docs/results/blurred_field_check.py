@@ -17,6 +17,7 @@ Records go to OUT (resumable).
 
     python docs/results/blurred_field_check.py --out runs/blurred [--seeds 0 1]
         [--gammas 0.5 0.6 0.7] [--fields sdf blurred] [--workers 2]
+    python docs/results/blurred_field_check.py --out - --profile [--fields ...]
 """
 
 from __future__ import annotations
@@ -95,6 +96,38 @@ def table(records: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def profile(fields: list[str]) -> str:
+    """The potentials across a wall of the junction's east arm (the planner's own kinds):
+    per distance of the robot's centre from the wall, ``h`` and the pull ``h·|∂h/∂p|/σ_o²``
+    (the size of the obstacle factor's gradient step, the cost being ``h²/2σ_o²``)."""
+    from gbp_gtsam.scenarios.config.scenario import load_scenario
+    from gbp_gtsam.scenarios.planning.config import PlannerConfig
+    from gbp_gtsam.scenarios.planning.terms import paper_terms
+
+    base = load_scenario("junction")
+    field = base.map.distance_field(base.map_spec.resolution)
+    ys = np.linspace(0.0, 12.0, 12001)  # the wall: where the signed distance crosses 0
+    d = field.distance(np.stack([np.full_like(ys, 30.0), ys], axis=1))
+    wall = 30.0, float(ys[np.argmax(d <= 0.0)])
+    dist = np.array([4.0, 3.5, 3.0, 2.5, 2.0, 1.5, 1.25, 1.0, 0.75, 0.5, 0.0, -0.5, -1.0])
+    x = np.zeros((dist.size, 4))
+    x[:, 0], x[:, 1] = wall[0], wall[1] - dist
+    cols = {}
+    for name in fields:
+        sc = base.replace(**FIELDS[name])
+        (kind,) = [t.kind for t in paper_terms(PlannerConfig.from_scenario(sc), field)
+                   if t.name == "obstacle"]
+        e, (j,) = kind.error((x,), {})
+        pull = e[:, 0] * np.linalg.norm(j[:, 0, :2], axis=1) * kind.information({}, 1)[0, 0, 0]
+        cols[name] = (e[:, 0], pull)
+    head = " | ".join(f"h {n} | pull {n} (1/m)" for n in fields)
+    lines = [f"| centre to wall (m) | {head} |", "|---" * (1 + 2 * len(fields)) + "|"]
+    for k, d in enumerate(dist):
+        vals = " | ".join(f"{cols[n][0][k]:.3f} | {cols[n][1][k]:.3g}" for n in fields)
+        lines.append(f"| {d:g} | {vals} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True)
@@ -104,8 +137,13 @@ def main() -> None:
     ap.add_argument("--robots", type=int, default=300)
     ap.add_argument("--duration", type=float, default=200.0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--profile", action="store_true",
+                    help="print the potentials across a wall and stop (no runs)")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
+    if args.profile:
+        print(profile(args.fields))
+        return
     records = run_sweep(
         cases(args.fields, args.gammas, args.seeds, args.robots, args.duration),
         run_case,
