@@ -18,6 +18,7 @@ Records go to OUT (resumable).
     python docs/results/blurred_field_check.py --out runs/blurred [--seeds 0 1]
         [--gammas 0.5 0.6 0.7] [--fields sdf blurred] [--workers 2]
     python docs/results/blurred_field_check.py --out - --profile [--fields ...]
+    python docs/results/blurred_field_check.py --out - --report DIR [DIR ...]
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from gbp_gtsam.scenarios.studies import Case, run_case, run_sweep
+from gbp_gtsam.scenarios.studies import Case, load_results, run_case, run_sweep
 
 #: the potentials compared: name -> scenario overrides
 FIELDS: dict[str, dict[str, Any]] = {
@@ -137,12 +138,18 @@ def main() -> None:
     ap.add_argument("--robots", type=int, default=300)
     ap.add_argument("--duration", type=float, default=200.0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--report", nargs="+", metavar="DIR",
+                    help="print the table of the records already in these folders (no runs)")
     ap.add_argument("--profile", action="store_true",
                     help="print the potentials across a wall and stop (no runs)")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     if args.profile:
         print(profile(args.fields))
+        return
+    if args.report:
+        recs = [r for d in args.report for r in load_results(d) if r.get("status") == "ok"]
+        print(table(recs))
         return
     records = run_sweep(
         cases(args.fields, args.gammas, args.seeds, args.robots, args.duration),
