@@ -340,6 +340,14 @@ class RobotsSpec(_Spec):
     arrive_tol: float | None = optional_length(
         "a robot within this distance of its goal has arrived (left out: its radius)"
     )
+    arrive_rule: str = param(
+        "goal",
+        "when a robot has arrived: within arrive_tol of its goal ('goal'), or on crossing its "
+        "exit's cross-section ('exit_line': the line through its goal across the whole width "
+        "of the exit corridor, perpendicular to it, crossed heading out; junction layout on "
+        "a map with border entries, as magics despawns robots past the map's edge)",
+        choices=("goal", "exit_line"),
+    )
     arrive_variable: int = param(
         0,
         "which of the robot's planned variables must come within arrive_tol of its goal: "

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from gbp_gtsam.scenarios.config.errors import ScenarioError, did_you_mean
+from gbp_gtsam.scenarios.config.exit_rule import check_exit_rule
 from gbp_gtsam.scenarios.config.limits import (
     MAX_NESTING,
     check_edge_checks,
@@ -289,7 +290,7 @@ class Scenario:
                 f"{len(self.map.entries()[0])} border entries (corridors running into the "
                 "grid's edge), expected at least 2"
             )
-        self._check_lane_spread()
+        self._check_lanes()
         starts, goals = self.spawn_candidates()
         key = {"circle": "robots.circle_radius" if r.circle_rule == "radius"
                else "robots.circle_rule"}.get(r.layout, "robots.layout")
@@ -369,8 +370,10 @@ class Scenario:
             check_edge_checks(self.rrtstar.check_spacing, math.hypot(xmax - xmin, ymax - ymin))
         self._check_field_size()
 
-    def _check_lane_spread(self) -> None:
-        """A lane spread needs the junction layout's lanes and must keep robots in them."""
+    def _check_lanes(self) -> None:
+        """A lane spread needs the junction layout's lanes and must keep robots in them;
+        the exit rule needs the map's exits (:func:`check_exit_rule`)."""
+        check_exit_rule(self)
         r = self.robots
         if r.lane_spread == 0.0:
             return

@@ -3,7 +3,8 @@
 :class:`PlannerConfig` declares nothing of its own: it is composed of the sections of a
 scenario the planner reads, :class:`~gbp_gtsam.scenarios.config.params.RunSpec` (``seed``,
 ``mode``, ``solver``, ``record_gap``), :class:`~gbp_gtsam.scenarios.config.params.RobotsSpec`
-(``radius``, ``v_target``, ``despawn``, ``arrive_tol``, ``arrive_variable``),
+(``radius``, ``v_target``, ``despawn``, ``arrive_tol``, ``arrive_rule``,
+``arrive_variable``),
 :class:`~gbp_gtsam.scenarios.config.params.PlanningSpec` and
 :class:`~gbp_gtsam.scenarios.config.params.TrackingSpec`, each validated by the scenario
 files' validator, and components read the section they need (``config.planning.dt``,
@@ -55,7 +56,10 @@ GBPPLANNER_CIRCLE: dict[str, Any] = {
 #: section attribute -> (its spec class, the names the planner reads from it; None: every field)
 PLANNER_SECTIONS: dict[str, tuple[type, tuple[str, ...] | None]] = {
     "run": (RunSpec, ("seed", "mode", "solver", "record_gap")),
-    "robots": (RobotsSpec, ("radius", "v_target", "despawn", "arrive_tol", "arrive_variable")),
+    "robots": (
+        RobotsSpec,
+        ("radius", "v_target", "despawn", "arrive_tol", "arrive_rule", "arrive_variable"),
+    ),
     "planning": (PlanningSpec, None),
     "tracking": (TrackingSpec, None),
 }

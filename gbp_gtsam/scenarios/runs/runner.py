@@ -134,7 +134,10 @@ def build_team(
         world.distance_field(scenario.map_spec.resolution) if scenario.has_obstacles() else None
     )
     factory: SimulatorFactory = Simulator if simulator is None else simulator
-    return config, field, factory(config, field, bounds=tuple(world.bounds))
+    sim = factory(config, field, bounds=tuple(world.bounds))
+    if config.robots.arrive_rule == "exit_line":  # robots leave across their exit's section
+        sim.set_exits(world.exit_lines())
+    return config, field, sim
 
 
 class ScenarioRunner:

@@ -25,7 +25,9 @@ The stepping uses the ``pyrvo`` bindings of the RVO2 C++ library (optional extra
    left out), as in the GBP simulator; where the GBP rule reads a planned variable
    (``robots.arrive_variable`` = k), ORCA reads its own prediction of that moment: its
    position plus its velocity times variable k's time ahead (``arrive_lead``). With
-   ``despawn`` it leaves, else it stays at its goal as an agent.
+   ``despawn`` it leaves, else it stays at its goal as an agent. With ``robots.arrive_rule
+   = "exit_line"`` it has arrived when it crosses its goal's exit cross-section instead,
+   its path going on to the exit's run-out point (the GBP simulator's rule);
 
 Obstacles are the map's exact geometry as RVO2 polygons: every obstacle box
 (:attr:`Map.obstacle_boxes`: tile walls merged, plus extra boxes) and polygon
@@ -54,6 +56,7 @@ import numpy.typing as npt
 from gbp_gtsam.scenarios.config.timesteps import horizon_timesteps
 from gbp_gtsam.scenarios.simulation.guard import Guard
 from gbp_gtsam.scenarios.simulation.team import Team
+from gbp_gtsam.scenarios.world.exits import ExitLines
 
 if TYPE_CHECKING:
     from gbp_gtsam.scenarios.config.scenario import Scenario
@@ -100,6 +103,9 @@ class OrcaConfig:
         arrive_lead: arrival is read at the position predicted this far ahead (s) at
             the current velocity (0: the current position).
         on_arrival: ``"despawn"`` or ``"stop"``.
+        arrive_rule: ``"goal"`` (within ``arrive_tol``) or ``"exit_line"`` (on crossing the
+            goal's exit cross-section, the map's :meth:`~Map.exit_lines`), as
+            ``robots.arrive_rule``.
         guard_speed_factor: the guard flags a robot faster than this many times v_target.
         guard_margin: the guard flags a robot this far outside the map (m).
         seed: seeds the perturbation's Generator (the run is deterministic given it).
@@ -119,6 +125,7 @@ class OrcaConfig:
     arrive_tol: float | None = None
     arrive_lead: float = 0.0
     on_arrival: str = "despawn"
+    arrive_rule: str = "goal"
     guard_speed_factor: float = 3.0
     guard_margin: float = 10.0
     seed: int = 0
@@ -145,6 +152,10 @@ class OrcaConfig:
         if self.on_arrival not in ("despawn", "stop"):
             raise ValueError(
                 f"OrcaConfig.on_arrival = {self.on_arrival!r}: expected 'despawn' or 'stop'"
+            )
+        if self.arrive_rule not in ("goal", "exit_line"):
+            raise ValueError(
+                f"OrcaConfig.arrive_rule = {self.arrive_rule!r}: expected 'goal' or 'exit_line'"
             )
         if not (math.isfinite(self.perturbation) and self.perturbation >= 0):
             raise ValueError(f"OrcaConfig.perturbation = {self.perturbation!r}: expected >= 0")
@@ -183,6 +194,7 @@ def orca_config(scenario: Scenario, **changes: Any) -> OrcaConfig:
         arrive_tol=r.arrive_tol,
         arrive_lead=_arrive_lead(r.radius, r.v_target, p.horizon, r.arrive_variable),
         on_arrival="despawn" if r.despawn else "stop",
+        arrive_rule=r.arrive_rule,
         guard_speed_factor=p.guard_speed_factor,
         seed=scenario.seed,
     )
@@ -225,7 +237,8 @@ class OrcaRobot:
         radius: robot radius (m).
         goal: ``(2,)`` m.
         state: ``(4,)`` position (m) and velocity (m/s).
-        path: ``(n, 2)`` global path, first point the start, last the goal.
+        path: ``(n, 2)`` global path, first point the start, last the goal (with
+            ``arrive_rule = "exit_line"``: the run-out point past it).
         waypoint: index into ``path`` of the waypoint it heads for.
         spawned_at, arrived_at: simulation times (s); ``arrived_at`` None until it arrives.
     """
@@ -272,6 +285,9 @@ class OrcaSimulator(Team):
         self.finished: list[OrcaRobot] = []
         self._parked = 0
         self.rng = np.random.default_rng(c.seed)
+        #: the exits' cross-sections (``arrive_rule = "exit_line"``): the map's
+        self.exits = world.exit_lines() if world is not None else ExitLines.empty()
+        self._exit_of: dict[int, int] = {}  # robot id -> its exit's row in :attr:`exits`
 
     # -- robots ------------------------------------------------------------------------
     def spawn(
@@ -311,6 +327,10 @@ class OrcaSimulator(Team):
                     f"{other.state[:2].tolist()} (distance {d:.3g} m < {r + other.radius:.3g} m)"
                 )
         c = self.cfg
+        exit_row = -1
+        if c.arrive_rule == "exit_line":  # it drives on past its exit's line (as GBP's)
+            exit_row = self.exits.index_of(goal)
+            path = np.concatenate([path, self.exits.run_out(exit_row, goal)[None]])
         rid = self._rvo.add_agent(
             (float(start[0]), float(start[1])),
             float(c.neighbor_dist),
@@ -330,6 +350,8 @@ class OrcaSimulator(Team):
             path,
             spawned_at=self.time,
         )
+        if exit_row >= 0:
+            self._exit_of[rob.rid] = exit_row
         self.robots.append(rob)
         return rob.rid
 
@@ -389,6 +411,7 @@ class OrcaSimulator(Team):
         sim.do_step()
         t_new = self.time + c.dt
         keep = []
+        before = np.stack([r.state[:2] for r in self.robots]) if n else np.zeros((0, 2))
         for rob in self.robots:
             p, v = sim.get_agent_position(rob.rid), sim.get_agent_velocity(rob.rid)
             rob.state = np.array([p.x, p.y, v.x, v.y], float)
@@ -401,10 +424,16 @@ class OrcaSimulator(Team):
                 states[:, None, :],
                 c.v_target,
             )
-        for rob in self.robots:
+        crossed = np.zeros(n, dtype=bool)
+        if c.arrive_rule == "exit_line" and n:
+            which = np.array([self._exit_of[r.rid] for r in self.robots], dtype=np.int64)
+            after = np.stack([r.state[:2] for r in self.robots])
+            crossed = self.exits.crossed(which, before, after)
+        for i, rob in enumerate(self.robots):
             tol = rob.radius if c.arrive_tol is None else c.arrive_tol
             ahead = rob.state[:2] + c.arrive_lead * rob.state[2:]
-            if not rob.arrived and float(np.linalg.norm(rob.goal - ahead)) < tol:
+            near = float(np.linalg.norm(rob.goal - ahead)) < tol
+            if not rob.arrived and (crossed[i] if c.arrive_rule == "exit_line" else near):
                 rob.arrived = True
                 rob.arrived_at = round(t_new, 9)
             if rob.arrived and c.on_arrival == "despawn":

@@ -48,6 +48,7 @@ from gbp_gtsam.scenarios.simulation.motion import advance_horizons, at_goal, pla
 from gbp_gtsam.scenarios.simulation.recording import EMPTY, link_snapshot
 from gbp_gtsam.scenarios.simulation.solvers import SOLVERS, TimestepSolver
 from gbp_gtsam.scenarios.simulation.team import Team
+from gbp_gtsam.scenarios.world.exits import ExitLines
 from gbp_gtsam.solvers.engine import GBPDivergenceError, GBPEngine
 
 #: States, means and paths (m, m/s).
@@ -56,6 +57,7 @@ Array: TypeAlias = npt.NDArray[np.float64]
 BoolArray: TypeAlias = npt.NDArray[np.bool_]
 
 __all__ = ["Links", "PlannerConfig", "Simulator", "solve_joint"]
+
 
 
 class Simulator(Team):
@@ -102,6 +104,10 @@ class Simulator(Team):
         self.team = TeamEngine(config, self.model, self.dts)
         #: what solves a timestep (simulation/solvers.py)
         self.solver: TimestepSolver = solver if solver is not None else SOLVERS[config.run.solver]()
+        #: the exits' cross-sections (``robots.arrive_rule = "exit_line"``, :meth:`set_exits`)
+        self.exits = ExitLines.empty()
+        self._exit_of: dict[int, int] = {}  # robot id -> its exit's row in :attr:`exits`
+        self._aim: dict[int, Array] = {}  # local mode, exit_line: robot id -> its run-out
 
     @property
     def engine(self) -> GBPEngine | None:
@@ -114,6 +120,13 @@ class Simulator(Team):
         return self.team.tracking
 
     # -- robots ------------------------------------------------------------------------
+    def set_exits(self, exits: ExitLines) -> None:
+        """The exits' cross-sections the robots leave by with ``robots.arrive_rule =
+        "exit_line"`` (e.g. :meth:`Map.exit_lines`); set before the first spawn."""
+        if self._next_rid:
+            raise ValueError("Simulator.set_exits: set the exits before the first spawn")
+        self.exits = exits
+
     def spawn(
         self,
         start: Sequence[float] | Array,
@@ -127,9 +140,12 @@ class Simulator(Team):
         ``wt``/``pt`` mode without one the path is the straight line. In ``local`` mode a
         path is ignored.
 
+        With ``robots.arrive_rule = "exit_line"`` its goal must lie on one of :attr:`exits`'
+        cross-sections: it arrives when it crosses that one.
+
         Raises:
-            ValueError: non-finite input, a malformed path, or bounding circles
-                overlapping another robot.
+            ValueError: non-finite input, a malformed path, bounding circles overlapping
+                another robot, or (exit_line) a goal on no exit's cross-section.
         """
         r = self.cfg.robots.radius if radius is None else float(radius)
         start = np.asarray(start, dtype=float).reshape(-1)
@@ -147,15 +163,40 @@ class Simulator(Team):
                     f"robot spawned at {start.tolist()} overlaps robot {other.rid} at "
                     f"{other.state[:2].tolist()} (distance {d:.3g} m < {r + other.radius:.3g} m)"
                 )
-        if self.cfg.run.mode == "local":
+        exit_row = -1
+        if self.cfg.robots.arrive_rule == "exit_line":  # it drives on past its exit's line
+            exit_row = self.exits.index_of(goal)
+        rob = self._new_robot(r, start, goal, path, exit_row)
+        if exit_row >= 0:
+            self._exit_of[rob.rid] = exit_row
+        self._next_rid += 1
+        self.robots.append(rob)
+        return rob.rid
+
+    def _new_robot(
+        self,
+        r: float,
+        start: Array,
+        goal: Array,
+        path: Sequence[Sequence[float]] | Array | None,
+        exit_row: int,
+    ) -> Robot:
+        """The robot :meth:`spawn` adds; with an exit (``exit_row >= 0``) its route goes on
+        past ``goal`` to the exit's run-out point (:meth:`ExitLines.run_out`), so that it
+        crosses the exit's line at speed instead of slowing onto it."""
+        cfg = self.cfg
+        if cfg.run.mode == "local":
+            aim = goal if exit_row < 0 else self.exits.run_out(exit_row, goal)
             current, horizon = initial_horizon(
                 start,
-                goal,
-                self.cfg.robots.v_target,
-                self.cfg.planning.horizon,
-                start_velocity=not self.cfg.planning.start_at_rest,
+                aim,
+                cfg.robots.v_target,
+                cfg.planning.horizon,
+                start_velocity=not cfg.planning.start_at_rest,
             )
-            rob = Robot(
+            if exit_row >= 0:
+                self._aim[self._next_rid] = aim
+            return Robot(
                 self._next_rid,
                 r,
                 goal,
@@ -164,30 +205,28 @@ class Simulator(Team):
                 interpolate(current, horizon, self.steps),
                 spawned_at=self.time,
             )
-        else:
-            path = check_path(np.stack([start, goal]) if path is None else path, start, goal)
-            current, horizon, means, waypoint, seg = initial_on_path(
-                path,
-                self.cfg.robots.v_target,
-                self.cfg.planning.horizon,
-                self.steps,
-                start_velocity=not self.cfg.planning.start_at_rest,
-            )
-            rob = Robot(
-                self._next_rid,
-                r,
-                goal,
-                current,
-                horizon,
-                means,
-                path=path,
-                waypoint=waypoint,
-                segments=seg.astype(np.int64),
-                spawned_at=self.time,
-            )
-        self._next_rid += 1
-        self.robots.append(rob)
-        return rob.rid
+        path = check_path(np.stack([start, goal]) if path is None else path, start, goal)
+        if exit_row >= 0:
+            path = np.concatenate([path, self.exits.run_out(exit_row, goal)[None]])
+        current, horizon, means, waypoint, seg = initial_on_path(
+            path,
+            cfg.robots.v_target,
+            cfg.planning.horizon,
+            self.steps,
+            start_velocity=not cfg.planning.start_at_rest,
+        )
+        return Robot(
+            self._next_rid,
+            r,
+            goal,
+            current,
+            horizon,
+            means,
+            path=path,
+            waypoint=waypoint,
+            segments=seg.astype(np.int64),
+            spawned_at=self.time,
+        )
 
     # -- one timestep ------------------------------------------------------------------
     def step(self) -> None:
@@ -270,7 +309,10 @@ class Simulator(Team):
         increment = plan_increment(means, self.t0 * self.steps, p.dt, p.motion)
         state = np.stack([r.state for r in robots]) + increment
         hor = np.stack([r.horizon[:2] for r in robots])
-        target = np.stack([r.goal if r.path is None else r.path[r.waypoint] for r in robots])
+        target = np.stack([
+            self._aim.get(r.rid, r.goal) if r.path is None else r.path[r.waypoint]
+            for r in robots
+        ])
         new_hor = advance_horizons(
             hor,
             target,
@@ -283,12 +325,7 @@ class Simulator(Team):
         )
         rids = [r.rid for r in robots]
         self.guard.check(self.time + p.dt, rids, state, means, cfg.robots.v_target)
-        tol: float | Array | None = cfg.robots.arrive_tol
-        if tol is None:
-            tol = np.array([r.radius for r in robots])
-        k = cfg.robots.arrive_variable  # 0: the robot's state; else its planned variable k
-        where = state if k == 0 else means[:, k]
-        arrived = at_goal(where, np.stack([r.goal for r in robots]), tol)
+        arrived = self._arrivals(state, means)
         keep = []
         for i, r in enumerate(robots):
             r.state = state[i]
@@ -305,6 +342,22 @@ class Simulator(Team):
             else:
                 keep.append(r)
         self.robots = keep
+
+    def _arrivals(self, state: Array, means: Array) -> BoolArray:
+        """Which robots ``(N,)`` arrive in this timestep's motion to ``state`` ``(N, 4)``
+        (``robots.arrive_rule``; ``means`` ``(N, K, 4)``: the plans they moved along)."""
+        robots, rb = self.robots, self.cfg.robots
+        if rb.arrive_rule == "exit_line":
+            before = np.stack([r.state[:2] for r in robots])
+            which = np.array([self._exit_of[r.rid] for r in robots], dtype=np.int64)
+            crossed: BoolArray = self.exits.crossed(which, before, state[:, :2])
+            return crossed
+        tol: float | Array | None = rb.arrive_tol
+        if tol is None:
+            tol = np.array([r.radius for r in robots])
+        k = rb.arrive_variable  # 0: the robot's state; else its planned variable k
+        where = state if k == 0 else means[:, k]
+        return at_goal(where, np.stack([r.goal for r in robots]), tol)
 
     def record(self) -> None:
         """Record the robots' states, and their horizons and links for animations and the

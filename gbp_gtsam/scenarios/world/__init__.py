@@ -1,15 +1,16 @@
 """The world the robots move in: map geometry (tiles, boxes, polygons, occupancy images), its
 occupancy and distance field, exact colliders, corridor centre lines, and the global planners.
 
-Modules: :mod:`~.geometry` (distance primitives), :mod:`~.tiles` (corridor tiles and their
-centre lines), :mod:`~.map` (:class:`Map`), :mod:`~.raster` (images, occupancy, the thin-wall
-check), :mod:`~.parse` (reading a map from plain data), :mod:`~.image` and
-:mod:`~.parse_image` (maps from image files), :mod:`~.ros_map` (ROS ``map_server`` files),
-:mod:`~.planners` (global planners).
+Modules: :mod:`~.geometry` (distance primitives), :mod:`~.exits` (exit cross-sections),
+:mod:`~.tiles` (corridor tiles and their centre lines), :mod:`~.map` (:class:`Map`),
+:mod:`~.raster` (images, occupancy, the thin-wall check), :mod:`~.parse` (reading a map from
+plain data), :mod:`~.image` and :mod:`~.parse_image` (maps from image files),
+:mod:`~.ros_map` (ROS ``map_server`` files), :mod:`~.planners` (global planners).
 This package is also what the old path ``gbp_gtsam.scenarios.maps`` reads.
 """
 
 # the old gbp_gtsam.scenarios.maps.Array (np.ndarray), kept importable from there
+from gbp_gtsam.scenarios.world.exits import ExitLines
 from gbp_gtsam.scenarios.world.geometry import Array as Array
 from gbp_gtsam.scenarios.world.geometry import (
     box_depth,
@@ -66,6 +67,7 @@ __all__ = [
     "SIDE_VECTORS",
     "TILE_OPENINGS",
     "Centerlines",
+    "ExitLines",
     "GlobalPlanner",
     "ImageError",
     "ImageObstacles",

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from gbp_gtsam.scenarios.world import raster
+from gbp_gtsam.scenarios.world.exits import ExitLines
 from gbp_gtsam.scenarios.world.geometry import (
     Array,
     as_points,
@@ -482,6 +483,20 @@ class Map:
         """Unit vectors ``(k, 2)`` along each border entry's corridor, pointing out of the map
         (rows as in :meth:`entries`); empty for maps without border entries."""
         return self._centerlines.outward(self._centerlines.entries)
+
+    def exit_lines(self) -> ExitLines:
+        """The border entries' cross-sections (:mod:`~gbp_gtsam.scenarios.world.exits`): the
+        segment through each entry's centre-line point, perpendicular to its corridor and as
+        wide as it (rows as in :meth:`entries`); empty for maps without border entries."""
+        if self.tiles is None:
+            return ExitLines.empty()
+        c = self._centerlines
+        k = len(c.entries)
+        return ExitLines(
+            c.nodes[c.entries].reshape(k, 2),
+            c.outward(c.entries).reshape(k, 2),
+            np.full(k, self.tiles.width_m / 2),
+        )
 
 
 def map_from_dict(d: Mapping[str, Any], source: str = "<map>") -> Map:

@@ -200,6 +200,8 @@ def test_every_planner_parameter_is_settable_from_a_file_and_set(name, tmp_path)
         pytest.skip("a list of tables: tests/scenarios/config/test_factors.py")
     value = _other_value(f)
     base = load_scenario("junction").replace(robots__count=2)
+    if name == "arrive_variable":  # a planned variable arrives by the goal rule only
+        base = base.replace(robots__arrive_rule="goal")
     by_set = set_overrides([f"{section + '.' if section else ''}{name}={_toml(value)}"])
     got = PlannerConfig.from_scenario(base.replace(**by_set)).value(name)
     assert got == value and got != f.default
@@ -213,6 +215,8 @@ def test_every_planner_parameter_is_settable_from_a_file_and_set(name, tmp_path)
         text = text.replace(f"[{section}]\n", f"[{section}]\n{line}\n", 1)
     else:
         text += f"\n[{section}]\n{line}\n"
+    if name == "arrive_variable":
+        text = text.replace('arrive_rule = "exit_line"', 'arrive_rule = "goal"')
     path = tmp_path / "one.toml"
     path.write_text(text, encoding="utf-8")
     assert getattr(getattr(PlannerConfig.from_scenario(load_scenario(path)), attr), name) == value

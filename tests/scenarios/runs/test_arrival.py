@@ -91,7 +91,9 @@ def test_orca_reads_the_same_rule_at_its_predicted_position():
     assert c.arrive_lead == pytest.approx(0.5, abs=1e-12)
     solo = orca_config(load_scenario("complex_solo"))
     assert (solo.arrive_tol, solo.arrive_lead) == (None, 0.0)
-    # the junction's exit distance reaches ORCA too (before, ORCA used its radius there)
-    assert orca_config(load_scenario("junction")).arrive_tol == 4.0
+    # the junction's exit rule reaches ORCA too: its robots leave across their exit's line
+    junction = orca_config(load_scenario("junction"))
+    assert (junction.arrive_rule, junction.arrive_tol) == ("exit_line", None)
+    assert orca_config(load_scenario("complex")).arrive_rule == "goal"
     with pytest.raises(ValueError, match="arrive_lead = -1"):
         type(c)(radius=1.0, agent_radius=1.0, v_target=1.0, arrive_lead=-1.0)
