@@ -16,6 +16,8 @@ def runner(name, robots, sim_cls=None, tracking_jacobian=None, **sim_kw):
     r = ScenarioRunner(sc)
     if sim_cls is not None:
         r.sim = sim_cls(r.config, r.field, bounds=tuple(sc.map.bounds), **sim_kw)
+        if sc.robots.arrive_rule == "exit_line":  # as build_team gives the batched one
+            r.sim.set_exits(sc.map.exit_lines())
     return r
 
 
