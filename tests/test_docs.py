@@ -134,8 +134,6 @@ SAMPLE_RTOL = 5e-3
 SAMPLE_TINY = 1e-6
 #: documented commands that do not exit 0, and why (each is explained where it is shown)
 DOCUMENTED_EXIT = {
-    # docs/guide.md: two robots sent to one exit point, neither within arrive_tol (issue 29)
-    "gbp-gtsam run junction --mode wt --robots 10 --comms-failure 0.3 --out runs/j-wt": 3,
     # docs/guide.md: the summary samples, both exit code 3
     "gbp-gtsam run circle --robots 2 --no-gif": 3,
     "gbp-gtsam run junction_solo --mode pt --planner straight --seed 1 --duration 20 --no-gif": 3,

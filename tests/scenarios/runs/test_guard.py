@@ -52,7 +52,8 @@ def _drive(scenario, steps, **planner):
 
 #: the junction as these failures were found (before the two-way entries of 2026-12-18):
 #: each side's dead end both spawn and goal point, arrival within the robot's radius
-OLD_JUNCTION = {"robots__layout": "dead-ends", "robots__arrive_tol": None, "robots__two_way": False}
+OLD_JUNCTION = {"robots__layout": "dead-ends", "robots__arrive_tol": None, "robots__two_way": False,
+                "robots__arrive_rule": "goal"}
 
 
 def test_rounding_noise_in_beliefs_no_longer_drives_spawning_robots():

@@ -245,7 +245,8 @@ def test_real_head_on_pair_and_straight_path_through_a_wall():
     # the two-way entries (since 2026-12-18) it holds the robot where it is
     sc = load_scenario("junction_solo").replace(mode="pt", planner="straight", seed=1,
                                                 duration=20.0)
-    before = sc.replace(robots__layout="dead-ends", robots__two_way=False, robots__arrive_tol=1.0)
+    before = sc.replace(robots__layout="dead-ends", robots__two_way=False, robots__arrive_tol=1.0,
+                        robots__arrive_rule="goal")
     m = run_scenario(before, None, progress=False)
     assert m.robots_driven_backwards == 1 and "driven backwards" in m.summary
     assert m.robot_status[0].reason == "driven_backwards"
