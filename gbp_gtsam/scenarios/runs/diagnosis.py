@@ -5,7 +5,9 @@ did not arrive.
 largest speed, the guard's flags); :func:`stall_warnings` finds, from the run's record alone,
 what went wrong without the guard noticing (deadlocks, robots driven backwards);
 :func:`not_arrived_reasons` names, for every robot that did not arrive, the first of
-:data:`REASONS` that applies and how far it still had to go.
+:data:`REASONS` that applies and how far it still had to go. Whether a robot arrived is the
+simulator's (``robots.arrive_rule``): a junction robot that crossed its exit's line has
+arrived however far from its exit point it crossed, so it is never ``stuck_near_goal``.
 """
 
 from __future__ import annotations

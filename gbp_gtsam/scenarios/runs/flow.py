@@ -5,8 +5,10 @@ the first timestep at or after that at which its start point is free (no robot's
 circle within 0.5 m of its own, see :meth:`ScenarioRunner.spawn_due
 <gbp_gtsam.scenarios.runs.runner.ScenarioRunner.spawn_due>`); until then it waits in the spawn
 queue. It *arrives* when it comes within ``robots.arrive_tol`` of its goal (its radius when
-that is left out; the horizon variable ``robots.arrive_variable`` when set; with ``despawn``
-it then leaves). From these three times per robot and the queue length per timestep:
+that is left out; the horizon variable ``robots.arrive_variable`` when set), or with
+``robots.arrive_rule = "exit_line"`` when it crosses its exit's line (the junction); with
+``despawn`` it then leaves. The simulator decides (its robots' ``arrived_at``). From these
+three times per robot and the queue length per timestep:
 
 * **inflow** and **outflow** per time bin: robots spawned / arrived in the bin divided by the
   bin's length (robots/s);
