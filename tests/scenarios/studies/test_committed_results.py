@@ -24,10 +24,13 @@ from gbp_gtsam.scenarios.studies import BASE_COLUMNS, Case, run_experiment
 
 RESULTS = Path(__file__).parents[3] / "docs" / "results"
 
+#: runs per setting of the 300-robot sweep committed with the exit rule (docs/results/README.md)
+SEEDS_300 = 1
+
 #: folder -> (experiment, the options it was run with: docs/results/README.md)
 FOLDERS = {
     "table1": ("table1", {"full": True}),
-    "comms_failure": ("comms-failure", {"robots": 300, "duration": 200.0, "seeds": 5}),
+    "comms_failure": ("comms-failure", {"robots": 300, "duration": 200.0, "seeds": SEEDS_300}),
     "comms_failure_600": ("comms-failure", {"robots": 600, "duration": 350.0, "seeds": 5}),
 }
 
@@ -97,7 +100,9 @@ def _rebuild(src: Path, dst: Path) -> dict[str, Any]:
 def test_committed_sweeps_resume_and_their_reports_regenerate(folder, tmp_path):
     name, options = FOLDERS[folder]
     manifest = _rebuild(RESULTS / folder, tmp_path)
-    assert manifest["fn"] == "gbp_gtsam.experiments:run_case"  # the pre-0.2 module path
+    # the pre-0.2 module path, or today's (the 300-robot sweep, rerun with the exit rule)
+    assert manifest["fn"] in ("gbp_gtsam.experiments:run_case",
+                              "gbp_gtsam.scenarios.studies.cases:run_case")
     rep = run_experiment(name, tmp_path, executor="serial", progress=False, **options)
     assert rep["ran"] == 0 and len(rep["records"]) == manifest["total"]
     assert rep["flagged"] == manifest["counts"].get("flagged", 0) and rep["failed"] == 0
