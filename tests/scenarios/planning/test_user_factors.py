@@ -131,6 +131,7 @@ def test_the_per_robot_runtime_runs_own_factors_as_the_batched_planner(on, steps
     sc = _scenario(_factor(on))
     a, b = ScenarioRunner(sc), ScenarioRunner(sc)
     b.sim = PerRobotSimulator(b.config, b.field, bounds=tuple(sc.map.bounds))
+    b.sim.set_exits(sc.map.exit_lines())  # the junction's exit rule, as build_team gives a's
     a.start(), b.start()
     for _ in range(steps):
         a.step(), b.step()

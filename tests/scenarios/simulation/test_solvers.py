@@ -16,6 +16,7 @@ def _run(scenario, steps=25, solver=None):
     if solver is not None:  # the same world, solved by ``solver``
         runner.sim = Simulator(runner.config, runner.field, bounds=tuple(scenario.map.bounds),
                                solver=solver)
+        runner.sim.set_exits(scenario.map.exit_lines())  # as build_team gives its own
     runner.start()
     for _ in range(steps):
         runner.step()
