@@ -45,6 +45,8 @@ from gbp_gtsam.scenarios.config.limits import (
     longest_horizon,
     too_big,
 )
+from gbp_gtsam.scenarios.config.streams import ACCEPTED as STREAMS_ACCEPTED
+from gbp_gtsam.scenarios.config.streams import Stream
 from gbp_gtsam.scenarios.config.timesteps import time_unit
 from gbp_gtsam.solvers.schedule import SCHEDULES, schedule
 
@@ -124,6 +126,8 @@ def accepted(f: dataclasses.Field[Any]) -> str:
         return "one of " + ", ".join(m["choices"])
     if m.get("items") is PlanningFactor:
         return "a list of tables {kind, on, options, params} (docs/adding-a-factor.md)"
+    if m.get("items") is Stream:
+        return STREAMS_ACCEPTED
     if kind is bool:
         return "true or false"
     if kind is str:
@@ -319,8 +323,10 @@ class RobotsSpec(_Spec):
     SECTION = "robots"
     layout: str = param(
         "circle",
-        "spawn layout: a circle (antipodal goals), the map's entries/dead ends, or explicit",
-        choices=("circle", "junction", "dead-ends", "explicit"),
+        "spawn layout: a circle (antipodal goals), the map's entries/dead ends, explicit, or "
+        "streams ([[robots.streams]]: hand-written routes, each robot's path its stream's "
+        "polyline)",
+        choices=("circle", "junction", "dead-ends", "explicit", "streams"),
     )
     count: int = param(10, "number of robots in the run", lo=1, hi=100_000)
     radius: float = param(2.0, "robot radius r_R", unit="m", lo=0.0, open_lo=True)
@@ -366,6 +372,21 @@ class RobotsSpec(_Spec):
     )
     goals: tuple[tuple[float, float], ...] = param(
         (), "explicit layout: goal points [[x, y], ...]", unit="m"
+    )
+    streams: tuple[Stream, ...] = param(
+        (),
+        "streams layout: [[robots.streams]] tables, each a start, waypoints, a period (s), "
+        "a count and a delay (s); robot k of a stream is due at delay + k · period, its "
+        "global path the polyline start → waypoints (no global planner), its goal the last "
+        "waypoint; robots.count must be the streams' total",
+        items=Stream,
+    )
+    streams_unit: str = param(
+        "m",
+        "streams layout: the streams' points in metres ('m') or map-normalised "
+        "('normalised': (u, v) in [0, 1]² over the map's bounds, u east, v north; magics' "
+        "formation files)",
+        choices=("m", "normalised"),
     )
 
 

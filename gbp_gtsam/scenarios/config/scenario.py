@@ -58,6 +58,7 @@ from gbp_gtsam.scenarios.config.params import (
     unknown_key,
 )
 from gbp_gtsam.scenarios.config.presets import gbpplanner_circle_radius
+from gbp_gtsam.scenarios.config.streams import check_layout, stream_paths
 from gbp_gtsam.scenarios.world import Map
 
 __all__ = [
@@ -219,12 +220,19 @@ class Scenario:
             return np.asarray(r.starts, float).reshape(-1, 2), np.asarray(r.goals, float).reshape(
                 -1, 2
             )
+        if r.layout == "streams":  # each stream's start, and its last waypoint as the goal
+            paths = self.stream_paths()
+            return np.array([p[0] for p in paths]), np.array([p[-1] for p in paths])
         if r.layout == "junction":  # two-way entries: in on the inbound lane, out on the outbound
             return self.map.entries()
         if r.two_way:  # leave by the outbound half of a dead end, arrive on the inbound half
             return self.map.two_way_ends(self.wall_clearance())
         ends = self.map.dead_ends()
         return ends, ends
+
+    def stream_paths(self) -> list[np.ndarray]:
+        """The streams layout: each ``[[robots.streams]]`` route ``(n_i, 2)`` in metres."""
+        return stream_paths(self.robots.streams, self.robots.streams_unit, self.map.bounds)
 
     def circle_radius(self) -> float:
         """The circle layout's start radius (m): ``robots.circle_radius``, or with
@@ -290,6 +298,11 @@ class Scenario:
                 "grid's edge), expected at least 2"
             )
         self._check_lane_spread()
+        late = check_layout(r, self.map, self.map_spec.resolution, self.duration)  # streams
+        if late:
+            warnings.warn(f"{self.source}: robots.streams: {late} robot(s) are due after "
+                          f"duration = {self.duration:g} s and never spawn", ScenarioWarning,
+                          stacklevel=3)
         starts, goals = self.spawn_candidates()
         key = {"circle": "robots.circle_radius" if r.circle_rule == "radius"
                else "robots.circle_rule"}.get(r.layout, "robots.layout")
@@ -329,8 +342,8 @@ class Scenario:
                 self.map.check_resolution(self.map_spec.resolution)
             except ThinWallError as exc:
                 raise ScenarioError(f"map.resolution: {exc}") from None
-        if self.mode != "local" or self.planner != "straight":
-            self._check_reachable(starts, goals)
+        if (self.mode != "local" or self.planner != "straight") and r.layout != "streams":
+            self._check_reachable(starts, goals)  # (streams: their polylines, checked above)
         if r.spawn_rate > 0 and (r.count - 1) / r.spawn_rate >= self.duration:
             never = r.count - math.ceil(self.duration * r.spawn_rate - 1e-9)
             warnings.warn(
@@ -513,10 +526,12 @@ class Scenario:
             out: dict[str, Any] = {}
             for f in dataclasses.fields(spec):
                 v = getattr(spec, f.name)
-                if f.name == "factors":  # a user's factor kinds, as the file writes them
+                if f.name in ("factors", "streams"):  # tables, as the file writes them
                     if v:  # (left out when there are none: the planner's own factors only)
-                        out[f.name] = [factor.to_dict() for factor in v]
+                        out[f.name] = [x.to_dict() for x in v]
                     continue
+                if f.name == "streams_unit" and not spec.streams:
+                    continue  # (no streams: nothing in that unit)
                 out[f.name] = list(map(list, v)) if isinstance(v, tuple) else v
             return out
 

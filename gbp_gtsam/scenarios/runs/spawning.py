@@ -38,6 +38,7 @@ class PendingSpawn:
     offset: float = 0.0  # m, right of travel: its place across its lane (robots.lane_spread)
     lane_start: Array | None = None  # m, the lane-centre points the route is planned between
     lane_goal: Array | None = None
+    path: Array | None = None  # m, (n, 2): its global path as given (a stream's), not planned
 
 
 @dataclass(frozen=True)
@@ -79,12 +80,15 @@ class SpawnLog:
 def spawn_schedule(scenario: Scenario, rng: np.random.Generator) -> list[PendingSpawn]:
     """Every robot of ``scenario`` with its start, goal and due time, in due order.
 
-    Layouts ``circle`` and ``explicit`` take their points in order; the junction layout draws
+    Layouts ``circle`` and ``explicit`` take their points in order; ``streams``
+    :func:`stream_schedule`; the junction layout draws
     a random entry and a different one as the goal per robot from ``rng``, and with
     ``robots.lane_spread`` a place across the lane (drawn only then, so that a run without
     spread keeps its draws).
     """
     s, r = scenario, scenario.robots
+    if r.layout == "streams":
+        return stream_schedule(scenario)
     starts, goals = s.spawn_candidates()
     rate = r.spawn_rate
     due = (np.arange(r.count) / rate) if rate > 0 else np.zeros(r.count)
@@ -106,6 +110,17 @@ def spawn_schedule(scenario: Scenario, rng: np.random.Generator) -> list[Pending
                              p.start, p.goal)
         out.append(p)
     return out
+
+
+def stream_schedule(scenario: Scenario) -> list[PendingSpawn]:
+    """The streams layout: robot ``k`` of stream ``i`` due at ``delay_i + k · period_i``,
+    on its stream's polyline (start → waypoints, metres), in due order (ties: stream order,
+    then ``k``). No random draw."""
+    out = []
+    for stream, path in zip(scenario.robots.streams, scenario.stream_paths(), strict=True):
+        for t in stream.due_times():
+            out.append(PendingSpawn(path[0].copy(), path[-1].copy(), t, path=path.copy()))
+    return sorted(out, key=lambda p: p.due)  # (a stable sort: ties keep stream order)
 
 
 def _free(robots: list[Any], point: Array, radius: float) -> bool:
@@ -150,7 +165,7 @@ def spawn_pass(
         if not ok:
             still.append(p)
             continue
-        path = route(p)
+        path = route(p) if p.path is None else p.path
         rid = sim.spawn(p.start, p.goal, path=path)
         line = np.stack([p.start, p.goal]) if path is None else np.asarray(path)
         log.spawned[rid] = SpawnedRobot(p.start, p.goal, p.due, sim.time, line)
