@@ -270,9 +270,8 @@ class Scenario:
 
     def _check(self) -> None:
         r = self.robots
-        check_combinations(
-            r.radius, r.v_target, self.planning.horizon, arrive_variable=r.arrive_variable
-        )
+        check_combinations(r.radius, r.v_target, self.planning.horizon,
+                           arrive_variable=r.arrive_variable)
         self._check_sizes()
         self._check_orca()
         if r.layout == "explicit":
@@ -298,11 +297,7 @@ class Scenario:
                 "grid's edge), expected at least 2"
             )
         self._check_lane_spread()
-        late = check_layout(r, self.map, self.map_spec.resolution, self.duration)  # streams
-        if late:
-            warnings.warn(f"{self.source}: robots.streams: {late} robot(s) are due after "
-                          f"duration = {self.duration:g} s and never spawn", ScenarioWarning,
-                          stacklevel=3)
+        check_layout(r, self.map, self.map_spec, self.duration, self.source, ScenarioWarning)
         starts, goals = self.spawn_candidates()
         key = {"circle": "robots.circle_radius" if r.circle_rule == "radius"
                else "robots.circle_rule"}.get(r.layout, "robots.layout")

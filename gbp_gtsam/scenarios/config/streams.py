@@ -25,6 +25,7 @@ points in *map-normalised* coordinates, ``(u, v)`` in ``[0, 1]²`` over the map'
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -221,12 +222,13 @@ def check_streams(
                 )
 
 
-def check_layout(robots: Any, world: Any, resolution: float, duration: float) -> int:
+def check_layout(robots: Any, world: Any, map_spec: Any, duration: float, source: str,
+                 warning: type[Warning]) -> None:
     """The streams layout's rules on a ``[robots]`` section (a ``RobotsSpec``): streams
     given, and only with ``layout = "streams"``; no other layout's keys (starts, goals,
     spawn_rate, lane_spread); ``robots.count`` the streams' total; every point and leg on
-    the map and clear (:func:`check_streams`). Returns how many robots are due at or after
-    ``duration`` s.
+    the map and clear (:func:`check_streams`, sampled at ``map_spec.resolution``). Robots
+    due at or after ``duration`` s give a ``warning`` naming ``source``.
 
     Raises:
         ScenarioError: naming the key, its value and what was expected.
@@ -238,7 +240,7 @@ def check_layout(robots: Any, world: Any, resolution: float, duration: float) ->
                 f"robots.streams: {len(r.streams)} stream(s) given with robots.layout = "
                 f"{r.layout!r}; expected robots.layout = 'streams' (or no streams)"
             )
-        return 0
+        return
     if not r.streams:
         raise ScenarioError("robots.streams: none given; expected at least one "
                             "[[robots.streams]] table with robots.layout = 'streams'")
@@ -257,5 +259,8 @@ def check_layout(robots: Any, world: Any, resolution: float, duration: float) ->
             f"robots.count = {r.count}: expected {total}, the streams' total "
             f"({' + '.join(str(s.count) for s in r.streams)})"
         )
-    check_streams(r.streams, r.streams_unit, world, r.radius, resolution)
-    return sum(t >= duration for s in r.streams for t in s.due_times())
+    check_streams(r.streams, r.streams_unit, world, r.radius, map_spec.resolution)
+    late = sum(t >= duration for s in r.streams for t in s.due_times())
+    if late:
+        warnings.warn(f"{source}: robots.streams: {late} robot(s) are due at or after "
+                      f"duration = {duration:g} s and never spawn", warning, stacklevel=5)
