@@ -24,10 +24,22 @@ import numpy as np
 
 from gbp_gtsam.scenarios.studies import Case, run_case, run_sweep
 
+#: the streams' scenario, and Table I's collaborative SP case on our lanes (``complex``,
+#: ``experiment table1 --full``: 190 robots of 1 m at 1 /s)
+STREAMS = {"scenario": "complex_streams"}
+LANES = {"scenario": "complex", "planner": "sp", "robots__count": 190, "robots__radius": 1.0,
+         "robots__spawn_rate": 1.0}
+SIGMA_1E3 = {"planning__sigma_inter_robot": 1e-3, "planning__sigma_obstacle": 1e-3}
+SIGMA_5E3 = {"planning__sigma_inter_robot": 5e-3, "planning__sigma_obstacle": 5e-3}
 VARIANTS: dict[str, dict[str, object]] = {
-    "streams": {},
-    "streams_sigma_1e-3": {"planning__sigma_inter_robot": 1e-3, "planning__sigma_obstacle": 1e-3},
-    "streams_magics_config": {"robots__v_target": 5.0, "planning__safety_multiplier": 3.0},
+    "streams": STREAMS,  # σ_i = σ_o = 0.005 (the file's)
+    "streams_sigma_1e-3": {**STREAMS, **SIGMA_1E3},
+    "streams_v5": {**STREAMS, "robots__v_target": 5.0},
+    "streams_magics_config": {**STREAMS, "robots__v_target": 5.0,
+                              "planning__safety_multiplier": 3.0},
+    "lanes": {**LANES, **SIGMA_1E3},  # Table I's SP rows as they are
+    "lanes_sigma_0.005": {**LANES, **SIGMA_5E3},
+    "lanes_v5": {**LANES, **SIGMA_1E3, "robots__v_target": 5.0},
 }
 
 
@@ -36,7 +48,6 @@ def cases(variants: list[str], seeds: list[int], modes: list[str]) -> list[Case]
     for v in variants:
         for mode in modes:
             params = {
-                "scenario": "complex_streams",
                 "mode": mode,
                 "duration": 300.0,
                 **VARIANTS[v],
