@@ -5,11 +5,13 @@ the paper's 0.64)?
 
 The scenario is the shipped ``complex_streams`` (magics' map for that scenario, its 19
 streams of 10 robots of radius 1 m, due at delay + k · period, finishing by magics' rule;
-v_target 7 m/s as Table I). Variants: ``streams`` (σ_i = σ_o = 0.005, magics' config
-file), ``streams_sigma_1e-3`` (the paper's printed 10⁻³, Table I's value), and
-``streams_magics_config`` (also magics' v_target 5 m/s and safety multiplier 3). 300 s,
-WT and PT, the paper's five seeds; records go to OUT (resumable: a second start skips the
-finished runs).
+v_target 7 m/s as Table I). Variants on the streams: ``streams`` (σ_i = σ_o = 0.005,
+magics' config file), ``streams_sigma_1e-3`` (the paper's printed 10⁻³, Table I's value),
+``streams_v5`` (magics' config's v_target 5 m/s) and ``streams_magics_config`` (also its
+safety multiplier 3); on our lanes (Table I's SP case): ``lanes`` (as Table I),
+``lanes_sigma_0.005`` and ``lanes_v5``. 300 s, WT and PT, the paper's five seeds (the
+streams draw nothing at random: their five seeds give one run five times); records go to
+OUT (resumable: a second start skips the finished runs).
 
     python docs/results/streams_sp_check.py --out runs/streams-sp [--variants streams]
         [--modes wt pt] [--seeds 0 31 227 252 805] [--workers 2]
