@@ -58,7 +58,7 @@ UNBOUNDED_OK = ("planning.r_comms", "planning.guard_margin", "robots.spawn_rate"
                 "planning.horizon_leash", "tracking.s_v", "tracking.d_a", "tracking.r_switch",
                 "tracking.waypoint_threshold", "robots.arrive_tol", "planning.obstacle_distance",
                 "planning.guard_speed_factor", "rrtstar.margin")
-SKIP = {"planning.factors"}  # a list of tables (tests/scenarios/config/test_factors.py)
+SKIP = {"planning.factors", "robots.streams"}  # lists of tables (test_factors.py, test_streams.py)
 RESULTS = ("metrics.json", "trajectories.csv", "paths.json", "view_data.json", "view.html",
            "run_complete.json")
 
