@@ -8,7 +8,8 @@ streams of 10 robots of radius 1 m, due at delay + k · period, finishing by mag
 v_target 7 m/s as Table I). Variants on the streams: ``streams`` (σ_i = σ_o = 0.005,
 magics' config file), ``streams_sigma_1e-3`` (the paper's printed 10⁻³, Table I's value),
 ``streams_v5`` (magics' config's v_target 5 m/s) and ``streams_magics_config`` (also its
-safety multiplier 3), ``streams_no_leash`` (the horizon state never waits, as magics'); on
+safety multiplier 3), ``streams_no_leash`` (the horizon state never waits, as magics'),
+``streams_moving_start`` (robots spawn at v_target toward their first waypoint); on
 our lanes (Table I's SP case): ``lanes`` (as Table I),
 ``lanes_sigma_0.005`` and ``lanes_v5``. 300 s, WT and PT, the paper's five seeds (the
 streams draw nothing at random: their five seeds give one run five times); records go to
@@ -41,6 +42,8 @@ VARIANTS: dict[str, dict[str, object]] = {
     "streams_magics_config": {**STREAMS, "robots__v_target": 5.0,
                               "planning__safety_multiplier": 3.0},
     "streams_no_leash": {**STREAMS, "planning__horizon_leash": 0.0},  # magics: no leash
+    # magics' spawner gives a robot v_target toward its first waypoint (ours: at rest)
+    "streams_moving_start": {**STREAMS, "planning__start_at_rest": False},
     "lanes": {**LANES, **SIGMA_1E3},  # Table I's SP rows as they are
     "lanes_sigma_0.005": {**LANES, **SIGMA_5E3},
     "lanes_v5": {**LANES, **SIGMA_1E3, "robots__v_target": 5.0},
