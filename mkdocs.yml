@@ -45,6 +45,9 @@ nav:
       - RRT* variants: results/rrt_variants/README.md
       - RRT* options: results/rrt_variants/rrt_options.md
       - Factor strengths: results/rrt_variants/config_strengths.md
+      - Table I SP on magics' streams: results/streams_sp/streams_sp.md
+      - Blurred obstacle potential: results/blurred_field/table.md
+      - Blurred potential across a wall: results/blurred_field/profile.md
   - API reference:
       - api/index.md
       - Factors: api/factors.md
