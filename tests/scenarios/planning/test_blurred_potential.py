@@ -85,6 +85,7 @@ def test_batched_gbp_reaches_the_joint_lm_optimum_with_the_blurred_potential(blu
     assert np.abs(run.optimum - other).max() > 1e-3
 
 
+@pytest.mark.slow
 def test_the_joint_lm_solver_in_the_loop_runs_with_it():
     """solver = 'lm' (the centralised reference in the loop) and GBP both plan the
     junction with the blurred potential, without an environment collision."""

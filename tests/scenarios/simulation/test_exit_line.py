@@ -176,9 +176,11 @@ def test_gbp_and_orca_arrive_where_their_trajectories_cross(mode):
         assert got.get(i) == first_crossing(rec, i), i
 
 
-def test_the_per_robot_runtime_and_the_lm_solver_keep_the_rule():
+@pytest.mark.slow
+def test_the_per_robot_runtime_keeps_the_rule():
     """The per-robot runtime arrives exactly as the batched simulator does (the same
-    arithmetic); the joint LM solver's robots arrive where their own trajectories cross."""
+    arithmetic). Slow (about 25 s); the Zenoh runtime's test, in the default run, runs the
+    same per-robot simulators in processes."""
     from gbp_gtsam.runtime.local import per_robot_simulator
 
     batched = ScenarioRunner(small_junction())
@@ -186,6 +188,10 @@ def test_the_per_robot_runtime_and_the_lm_solver_keep_the_rule():
     local = ScenarioRunner(small_junction(), simulator=per_robot_simulator)
     local.run(None, None, False)
     assert arrivals(local) == arrivals(batched) and len(arrivals(batched)) >= 2
+
+
+def test_the_lm_solver_keeps_the_rule():
+    """The joint LM solver's robots arrive where their own trajectories cross."""
     lm = ScenarioRunner(small_junction(robots__count=2), solver="lm")
     rec = lm.run(None, None, False)
     got = arrivals(lm)
