@@ -107,6 +107,29 @@ def _chol_wide_solve(
     return X, deficient
 
 
+def _pivot_inverse(
+    s: Array, d0: Array, tol: float, scale: Array | None, singular: str, deficient: BoolArray
+) -> Array:
+    """``1 / L_jj`` ``(B,)`` from the pivots ``s`` of column j (``d0``: the matrix's own
+    diagonal entries): a pivot at or below ``tol |d0|`` (or ``scale``) marks its matrix in
+    ``deficient`` (edited in place) and is held (``1 / L_jj = 0``) or floored."""
+    floor = tol * np.abs(d0)
+    if scale is not None:
+        floor = np.maximum(floor, scale)
+    bad = ~(s > floor)
+    any_bad = np.count_nonzero(bad) > 0  # (a C call: ndarray.any costs more at these sizes)
+    if any_bad:
+        deficient |= bad
+        if singular == "hold":
+            s = np.where(bad, 1.0, s)
+        else:
+            s = np.where(bad, np.where(d0 > 0, np.maximum(floor, 1e-300), 1.0), s)
+    r: Array = 1.0 / np.sqrt(s)
+    if singular == "hold" and any_bad:
+        r = np.where(bad, 0.0, r)
+    return r
+
+
 def _chol_cols_solve(
     A: Array, Y: Array, tol: float, singular: str, rank_tol: float
 ) -> tuple[Array, BoolArray]:
@@ -122,19 +145,7 @@ def _chol_cols_solve(
     for j in range(n):
         d0 = A[j, j]
         s = d0 - np.einsum("qb,qb->b", L[j, :j], L[j, :j])
-        floor = tol * np.abs(d0)
-        if scale is not None:
-            floor = np.maximum(floor, scale)
-        bad = ~(s > floor)
-        if bad.any():
-            deficient |= bad
-            if singular == "hold":
-                s = np.where(bad, 1.0, s)
-            else:
-                s = np.where(bad, np.where(d0 > 0, np.maximum(floor, 1e-300), 1.0), s)
-        r = 1.0 / np.sqrt(s)
-        if singular == "hold":
-            r = np.where(bad, 0.0, r)
+        r = _pivot_inverse(s, d0, tol, scale, singular, deficient)
         inv[j] = r
         L[j + 1 :, j] = (A[j + 1 :, j] - np.einsum("iqb,qb->ib", L[j + 1 :, :j], L[j, :j])) * r
     X = np.empty(Y.shape)
@@ -171,20 +182,7 @@ def _chol_rows_solve(
         s = d0.copy()
         for q in range(j):
             s -= L[j][q] * L[j][q]
-        floor = tol * np.abs(d0)
-        if scale is not None:
-            floor = np.maximum(floor, scale)
-        bad = ~(s > floor)
-        any_bad = np.count_nonzero(bad) > 0  # (a C call: ndarray.any costs more at these sizes)
-        if any_bad:
-            deficient |= bad
-            if singular == "hold":
-                s = np.where(bad, 1.0, s)
-            else:
-                s = np.where(bad, np.where(d0 > 0, np.maximum(floor, 1e-300), 1.0), s)
-        r = 1.0 / np.sqrt(s)
-        if singular == "hold" and any_bad:
-            r = np.where(bad, 0.0, r)
+        r = _pivot_inverse(s, d0, tol, scale, singular, deficient)
         inv.append(r)
         for i in range(j + 1, n):
             t = A[i][j].copy()

@@ -37,7 +37,7 @@ from functools import cached_property
 
 import numpy as np
 
-from gbp_gtsam.factors.distance_field import DistanceField, _transform
+from gbp_gtsam.factors.distance_field import DistanceField, _transform, points_in_extent
 from gbp_gtsam.factors.kind import Array
 
 
@@ -170,12 +170,8 @@ class BlurredField:
         """``h`` ``(n,)`` and its gradient ``(n, 2)`` (1/m) at ``points`` ``(n, 2)`` (m),
         the B-spline of the module docstring: the one implementation every reader of the
         field calls."""
-        pts = np.asarray(points, dtype=float)
-        if pts.ndim != 2 or pts.shape[1] != 2:
-            raise ValueError(f"points must have shape (n, 2), got {pts.shape}")
+        px, py, inside = points_in_extent(points, self.extent)
         xmin, xmax, ymin, ymax = self.extent
-        px, py = pts[:, 0], pts[:, 1]
-        inside = (px >= xmin) & (px <= xmax) & (py >= ymin) & (py <= ymax)
         s = self.resolution
         u = (np.where(inside, px, xmin) - xmin) / s - 0.5  # column coordinate, centres at ints
         v = (ymax - np.where(inside, py, ymax)) / s - 0.5  # row coordinate

@@ -63,6 +63,19 @@ def _signed_pixels(occupied: Array) -> Array:
     return sdf
 
 
+
+def points_in_extent(
+    points: Array, extent: tuple[float, float, float, float]
+) -> tuple[Array, Array, Array]:
+    """``points`` ``(n, 2)`` (m) checked for shape, as ``x`` ``(n,)``, ``y`` ``(n,)`` and
+    whether each lies in ``extent`` = (xmin, xmax, ymin, ymax) (m), edges included."""
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise ValueError(f"points must have shape (n, 2), got {pts.shape}")
+    xmin, xmax, ymin, ymax = extent
+    px, py = pts[:, 0], pts[:, 1]
+    return px, py, (px >= xmin) & (px <= xmax) & (py >= ymin) & (py <= ymax)
+
 @dataclass(frozen=True, eq=False)
 class DistanceField:
     """Signed distance field on a square-pixel grid (build with :meth:`from_occupancy`).
@@ -190,11 +203,8 @@ class DistanceField:
         """The field's bilinear interpolation at ``points`` ``(n, 2)``: the distance
         ``(n,)`` and, with ``gradient``, its gradient ``(n, 2)`` (else None)."""
         pts = np.asarray(points, dtype=float)
-        if pts.ndim != 2 or pts.shape[1] != 2:
-            raise ValueError(f"points must have shape (n, 2), got {pts.shape}")
+        px, py, inside = points_in_extent(pts, self.extent)
         xmin, xmax, ymin, ymax = self.extent
-        px, py = pts[:, 0], pts[:, 1]
-        inside = (px >= xmin) & (px <= xmax) & (py >= ymin) & (py <= ymax)
         qx, qy = np.clip(px, xmin, xmax), np.clip(py, ymin, ymax)
         s = self.resolution
         g = self.grid
