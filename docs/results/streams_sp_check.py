@@ -9,11 +9,14 @@ v_target 7 m/s as Table I). Variants on the streams: ``streams`` (σ_i = σ_o = 
 magics' config file), ``streams_sigma_1e-3`` (the paper's printed 10⁻³, Table I's value),
 ``streams_v5`` (magics' config's v_target 5 m/s) and ``streams_magics_config`` (also its
 safety multiplier 3), ``streams_no_leash`` (the horizon state never waits, as magics'),
-``streams_moving_start`` (robots spawn at v_target toward their first waypoint); on
-our lanes (Table I's SP case): ``lanes`` (as Table I),
-``lanes_sigma_0.005`` and ``lanes_v5``. 300 s, WT and PT, the paper's five seeds (the
-streams draw nothing at random: their five seeds give one run five times); records go to
-OUT (resumable: a second start skips the finished runs).
+``streams_moving_start`` (robots spawn at v_target toward their first waypoint),
+``streams_magics_horizon`` (magics' horizon: ``floor(v_target · T)`` time units of
+``t0 = r / (2 v_target)``, i.e. ``T · r / 2`` = 2.5 s for these 1 m robots, where ours is
+``floor(T / t0)`` units, 5 s) and ``streams_magics_horizon_v5`` (that horizon at magics'
+config speed, 5 m/s: its config as it runs); on our lanes (Table I's SP case): ``lanes``
+(as Table I), ``lanes_sigma_0.005``, ``lanes_v5`` and ``lanes_magics_horizon``. 300 s,
+WT and PT, the paper's five seeds (the streams draw nothing at random: their five seeds
+give one run five times); records go to OUT (resumable: a second start skips the finished runs).
 
     python docs/results/streams_sp_check.py --out runs/streams-sp [--variants streams]
         [--modes wt pt] [--seeds 0 31 227 252 805] [--workers 2]
@@ -44,9 +47,14 @@ VARIANTS: dict[str, dict[str, object]] = {
     "streams_no_leash": {**STREAMS, "planning__horizon_leash": 0.0},  # magics: no leash
     # magics' spawner gives a robot v_target toward its first waypoint (ours: at rest)
     "streams_moving_start": {**STREAMS, "planning__start_at_rest": False},
+    # magics counts the horizon as floor(v_target · T) units of t0 = r / (2 v_target):
+    # T · r / 2 seconds, 2.5 s for 1 m robots (ours: floor(T / t0) units, T = 5 s)
+    "streams_magics_horizon": {**STREAMS, "planning__horizon": 2.5},
+    "streams_magics_horizon_v5": {**STREAMS, "planning__horizon": 2.5, "robots__v_target": 5.0},
     "lanes": {**LANES, **SIGMA_1E3},  # Table I's SP rows as they are
     "lanes_sigma_0.005": {**LANES, **SIGMA_5E3},
     "lanes_v5": {**LANES, **SIGMA_1E3, "robots__v_target": 5.0},
+    "lanes_magics_horizon": {**LANES, **SIGMA_1E3, "planning__horizon": 2.5},
 }
 
 
