@@ -114,6 +114,17 @@ class LMConfig:
     verbose: bool = False
     """Print one line per iteration."""
 
+    native_iterations: bool = True
+    """``"python"`` method, ``stop="gtsam"``, on a graph without any ``CustomFactor``
+    (GTSAM's own factors only): each iteration is GTSAM's
+    ``LevenbergMarquardtOptimizer.iterate()`` (linearise, λ search, retract, all in
+    C++; no ``extrapolate``), the stop rule applied after it in Python; an iteration in
+    which GTSAM's search finds no decrease is redone by the Python search (its
+    Gauss–Newton test and named endings decide). The tight rule keeps the Python loop:
+    its extrapolation is what reaches the step tolerance on slowly converging graphs
+    (sphere2500: 76 iterations, against 100 unconverged with GTSAM's iterations).
+    ``False``: the Python loop on every graph."""
+
     batched_kinds: bool = True
     """``"python"`` method: linearise and evaluate factors made from a
     :class:`~gbp_gtsam.factors.FactorKind` with the kind's batched kernel (the same math
@@ -172,6 +183,8 @@ def _graph_keys(graph: gtsam.NonlinearFactorGraph) -> list[int]:
 def _nonfinite_keys(values: gtsam.Values, keys: Iterable[int]) -> list[int]:
     """Keys whose value is not finite (NaN/inf propagate through ``localCoordinates``)."""
     local = values.localCoordinates(values)
+    if np.all(np.isfinite(local.vector())):  # one C++ call; the per-key walk only on failure
+        return []
     return [k for k in keys if not np.all(np.isfinite(local.at(k)))]
 
 
@@ -408,22 +421,35 @@ class _BatchedGraph:
     """
 
     def __init__(self, graph: gtsam.NonlinearFactorGraph) -> None:
-        self.rest = gtsam.NonlinearFactorGraph()
+        #: whether any factor is a ``CustomFactor`` (a kind's or a user's own)
+        self.custom = False
         #: group key -> (kind, keys of each factor, params of each factor)
         buckets: dict[tuple[object, ...], tuple[FactorKind, list[list[int]], list[_Params]]] = {}
+        rest: list[gtsam.NonlinearFactor] = []
+        custom = gtsam.CustomFactor
         for i in range(graph.size()):
             f = graph.at(i)
             if f is None:
                 continue
+            if not isinstance(f, custom):  # GTSAM's own factors: no probe needed
+                rest.append(f)
+                continue
+            self.custom = True
             found = kind_of(f)
             if found is None or len(found[0].dims) > 3:
-                self.rest.add(f)
+                rest.append(f)
                 continue
             kind, params = found
             bkey = group_key(kind)
             buckets.setdefault(bkey, (kind, [], []))
             buckets[bkey][1].append([int(k) for k in f.keys()])
             buckets[bkey][2].append(params)
+        if buckets:
+            self.rest = gtsam.NonlinearFactorGraph()
+            for f in rest:
+                self.rest.add(f)
+        else:  # nothing batched: the graph itself (no copy of its factors)
+            self.rest = graph
         self.groups: list[tuple[FactorKind, np.ndarray, _Params]] = []
         for kind, keys, plist in buckets.values():
             params = {n: np.stack([np.asarray(p[n]) for p in plist]) for n in kind.param_shapes}
@@ -543,7 +569,11 @@ def _solve_python(
 ]:
     """The Python-driven LM loop. Returns values, history, iterations, converged, lin and
     how it ended in words."""
-    objective: _Objective = _BatchedGraph(graph) if config.batched_kinds else graph
+    batched = _BatchedGraph(graph) if config.batched_kinds or config.native_iterations else None
+    native = config.native_iterations and config.stop == "gtsam"
+    if native and batched is not None and not batched.custom:
+        return _solve_native(graph, initial, config, keys, dims, initial_error)
+    objective: _Objective = batched if batched is not None and config.batched_kinds else graph
     values = gtsam.Values(initial)
     error = initial_error
     zero = values.zeroVectors()
@@ -735,6 +765,100 @@ def _gauss_newton_step(
     return delta, new_values, new_error
 
 
+def _gtsam_params(config: LMConfig, lam: float) -> gtsam.LevenbergMarquardtParams:
+    """GTSAM's LM parameters matching ``config``, starting at damping ``lam``."""
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(config.max_iterations)
+    params.setRelativeErrorTol(config.relative_tolerance)
+    params.setAbsoluteErrorTol(config.absolute_tolerance)
+    params.setErrorTol(0.0)
+    params.setlambdaInitial(lam)
+    params.setlambdaFactor(config.lambda_factor)
+    params.setlambdaUpperBound(config.lambda_max)
+    params.setlambdaLowerBound(config.lambda_min)
+    params.setDiagonalDamping(config.diagonal_damping)
+    if config.ordering is not None:
+        params.setOrdering(config.ordering)
+    return params
+
+
+def _native_step(
+    optimizer: gtsam.LevenbergMarquardtOptimizer, values: gtsam.Values, error: float
+) -> tuple[gtsam.Values, float, np.ndarray] | None:
+    """One ``iterate()`` of GTSAM's optimiser (linearise, λ search, retract, in C++) from
+    ``values`` (its state): the new values, error and tangent step if it lowered the error,
+    else None (its search found no decrease, or its linear solve failed)."""
+    try:
+        optimizer.iterate()
+    except RuntimeError:  # e.g. "Indeterminate linear system": the Python search names it
+        return None
+    new_error = float(optimizer.error())
+    if not (math.isfinite(new_error) and new_error < error):
+        return None
+    # values() is a view into the optimiser's state that the next iterate() frees: copy
+    new_values = gtsam.Values(optimizer.values())
+    return new_values, new_error, values.localCoordinates(new_values).vector()
+
+
+def _solve_native(
+    graph: gtsam.NonlinearFactorGraph,
+    initial: gtsam.Values,
+    config: LMConfig,
+    keys: list[int],
+    dims: dict[int, int],
+    initial_error: float,
+) -> tuple[
+    gtsam.Values, list[IterationRecord], int, bool, gtsam.GaussianFactorGraph | None, str
+]:
+    """:func:`_solve_python`'s loop with each iteration done by GTSAM's ``iterate()``
+    (graphs of GTSAM's own factors: nothing of ours to evaluate). The stop rule is this
+    config's; an iteration GTSAM cannot improve on is redone by :func:`_search_lambda`,
+    whose endings (or accepted step) decide, the optimiser restarted after such a step."""
+    optimizer = gtsam.LevenbergMarquardtOptimizer(
+        graph, initial, _gtsam_params(config, config.lambda_initial)
+    )
+    values, error = gtsam.Values(initial), initial_error
+    history: list[IterationRecord] = []
+    converged, iterations = False, 0
+    reason = f"max_iterations ({config.max_iterations}) reached"
+    lin: gtsam.GaussianFactorGraph | None = None
+    for iteration in range(1, config.max_iterations + 1):
+        if error <= 0.0:
+            converged, reason = True, "converged: zero error"
+            break
+        iterations = iteration
+        step = _native_step(optimizer, values, error)
+        if step is None:  # the Python search decides at `values`
+            lin = graph.linearize(values)
+            damping = _Damping(config.lambda_initial, config.ordering)
+            zero = values.zeroVectors()
+            out = _search_lambda(
+                graph, lin, values, error, zero, damping, keys, dims, config, iteration
+            )
+            if out.reason is not None:
+                converged, reason = out.converged, out.reason
+            if not out.accepted or out.values is None:
+                break
+            step = (out.values, out.error, out.step)
+            optimizer = gtsam.LevenbergMarquardtOptimizer(
+                graph, out.values, _gtsam_params(config, damping.lam)
+            )
+        new_values, new_error, delta = step
+        max_change = float(np.max(np.abs(delta), initial=0.0))
+        if config.verbose:
+            print(
+                f"[lm] iteration {iteration:3d}  error {new_error:.6e}  "
+                f"max|δ| {max_change:.3e}  accepted (GTSAM iterate)"
+            )
+        history.append(IterationRecord(iteration, new_error, max_change))
+        done = _converged(error, new_error, config) and max_change <= config.step_tolerance
+        values, error, lin = new_values, new_error, None
+        if done:
+            converged, reason = True, f"converged after {iteration} iterations"
+            break
+    return values, history, iterations, converged, lin, reason
+
+
 @dataclass
 class _HookState:
     """What :func:`_solve_gtsam`'s iteration hook keeps between calls."""
@@ -748,18 +872,7 @@ def _solve_gtsam(
     graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, config: LMConfig
 ) -> tuple[gtsam.Values, list[IterationRecord], int, bool]:
     """GTSAM's ``LevenbergMarquardtOptimizer`` with the same settings."""
-    params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(config.max_iterations)
-    params.setRelativeErrorTol(config.relative_tolerance)
-    params.setAbsoluteErrorTol(config.absolute_tolerance)
-    params.setErrorTol(0.0)
-    params.setlambdaInitial(config.lambda_initial)
-    params.setlambdaFactor(config.lambda_factor)
-    params.setlambdaUpperBound(config.lambda_max)
-    params.setlambdaLowerBound(config.lambda_min)
-    params.setDiagonalDamping(config.diagonal_damping)
-    if config.ordering is not None:
-        params.setOrdering(config.ordering)
+    params = _gtsam_params(config, config.lambda_initial)
     history: list[IterationRecord] = []
     state = _HookState(previous=gtsam.Values(initial))
 
