@@ -40,6 +40,7 @@ Graphs (built here from GTSAM's data files and its Python examples' logic):
 
     PYTHONPATH=. python benchmarks/bench_slam.py
     PYTHONPATH=. python benchmarks/bench_slam.py --graphs w100 pose3 sfm --budget 30
+    PYTHONPATH=. python benchmarks/bench_slam.py --lm 5   # GTSAM's LM against solve_lm only
 """
 
 from __future__ import annotations
@@ -318,6 +319,58 @@ def run_graph(
     return rows
 
 
+def _best_of(run: Callable[[], tuple[float, int, float]], repeats: int) -> tuple[float, int, float]:
+    """The fastest of ``repeats`` runs of ``run() -> (seconds, iterations, error)``."""
+    return min((run() for _ in range(repeats)), key=lambda r: r[0])
+
+
+def lm_timing(names: list[str], repeats: int) -> None:
+    """GTSAM's ``LevenbergMarquardtOptimizer`` against ``solve_lm`` on each graph, each
+    timed as the fastest of ``repeats`` runs in this process: ``stop="gtsam"`` with
+    GTSAM's iterations (the default on graphs of GTSAM's own factors) and with the
+    Python loop (``native_iterations=False``, the baseline measured in the same run),
+    and the tight rule. ``wall`` is ``SolveResult.wall_time`` (the optimisation),
+    ``total`` the call with its input and information checks."""
+
+    def gtsam_run(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values):
+        def run() -> tuple[float, int, float]:
+            t, it, out = gtsam_lm(graph, values)
+            return t, it, graph.error(out)
+
+        return run
+
+    def ours(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, cfg: LMConfig, total: bool):
+        def run() -> tuple[float, int, float]:
+            t0 = time.perf_counter()
+            r = solve_lm(graph, values, cfg)
+            t = time.perf_counter() - t0 if total else r.wall_time
+            return t, r.iterations, graph.error(r.values)
+
+        return run
+
+    print(
+        "\n| graph | GTSAM LM s | its | error | solve_lm gtsam stop s (x GTSAM) | total s | its "
+        "| error | Python loop s (x GTSAM) | tight s (x GTSAM) | its | error |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for name in names:
+        graph, values = LOADERS[name]()
+        t_gt, it_gt, e_gt = _best_of(gtsam_run(graph, values), repeats)
+        native = LMConfig(marginals=False, stop="gtsam")
+        t_n, it_n, e_n = _best_of(ours(graph, values, native, False), repeats)
+        t_tot = _best_of(ours(graph, values, native, True), repeats)[0]
+        loop = LMConfig(marginals=False, stop="gtsam", native_iterations=False)
+        t_p = _best_of(ours(graph, values, loop, False), repeats)[0]
+        tight = LMConfig(marginals=False)
+        t_t, it_t, e_t = _best_of(ours(graph, values, tight, False), repeats)
+        print(
+            f"| {name} | {t_gt:.4f} | {it_gt} | {e_gt:.6g} | {t_n:.4f} ({t_n / t_gt:.2f}) | "
+            f"{t_tot:.4f} | {it_n} | {e_n:.6g} | {t_p:.4f} ({t_p / t_gt:.2f}) | "
+            f"{t_t:.4f} ({t_t / t_gt:.2f}) | {it_t} | {e_t:.6g} |",
+            flush=True,
+        )
+
+
 def chol_timing(repeats: int = 50) -> None:
     """``chol_solve`` on the Schur complements of the 12-second IMU graph's ImuFactors
     (11 factors, 24 dimensions: 18 or 21 marginalised, 6 or 3 kept plus the vector):
@@ -407,7 +460,19 @@ def main(argv: list[str] | None = None) -> None:
         action="store_true",
         help="only print the 4-second IMU graph's scaled Gauss-Newton condition number",
     )
+    ap.add_argument(
+        "--lm",
+        type=int,
+        metavar="REPEATS",
+        help="only time GTSAM's LM against solve_lm on --graphs, fastest of REPEATS runs each",
+    )
     args = ap.parse_args(argv)
+    if args.lm is not None:
+        avg = Path("/proc/loadavg")
+        load = avg.read_text().split()[0] if avg.exists() else "?"
+        print(f"date {time.strftime('%Y-%m-%d %H:%M')}, load average {load}")
+        lm_timing(args.graphs, args.lm)
+        return
     if args.imu_conditioning:
         imu_conditioning()
         return
