@@ -30,6 +30,7 @@ GTSAM factor                               kind                              res
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, cast
@@ -67,6 +68,18 @@ def _whitened_errors(kind: FactorKind, xs: Sequence[Array], params: Params) -> A
     return _robust_rho(kind.robust, np.sqrt(sq))
 
 
+@functools.cache
+def _off_diagonal(D: int) -> tuple[tuple[Array, Array], tuple[Array, Array]]:
+    """Index arrays of the strict upper triangle of a ``(D, D)`` matrix and its mirror."""
+    i, j = np.triu_indices(D, 1)
+    return (i, j), (j, i)
+
+
+#: batches up to this size form their potentials with einsum (measured on Pose3 betweens,
+#: D = 12, m = 6: 7-50x faster than the row loop at B = 8-64, about even at 512)
+_SMALL_BATCH = 256
+
+
 def potentials_from_whitened(
     A: Array, b: Array, x0: Array | None, robust: tuple[str, float] | None
 ) -> tuple[Array, Array, Array]:
@@ -89,6 +102,13 @@ def potentials_from_whitened(
         scale = np.sqrt(_robust_weight(robust, r))
         A = A * scale
         b = b * scale
+    if B <= _SMALL_BATCH:  # a few factors: one einsum, not D(D+1)/2·m calls on (B,) rows
+        lam = np.einsum("kib,kjb->ijb", A, A)
+        upper, lower = _off_diagonal(D)
+        lam[lower] = lam[upper]  # exactly symmetric, as the row loop's
+        if x0 is not None and np.any(x0):
+            b = b + np.einsum("kjb,jb->kb", A, x0)
+        return np.einsum("kib,kb->ib", A, b), lam, err
     lam = np.empty((D, D, B))
     tmp = np.empty(B)
     for i in range(D):

@@ -262,3 +262,53 @@ def test_wide_column_cholesky_matches_the_row_loop_and_numpy(singular, rank_tol)
         np.testing.assert_allclose(X[..., b], np.linalg.solve(A[..., b], Y[..., b]), rtol=1e-8)
     if singular == "hold":  # held directions: those components of the step are zero
         assert np.all(X[n // 2 :, :, :2] == 0.0)
+
+
+@pytest.mark.parametrize("D, m", [(12, 6), (6, 3), (3, 1)])
+@pytest.mark.parametrize("shifted", [False, True])
+def test_small_batch_potentials_match_the_row_loop_and_numpy(D, m, shifted):
+    """Up to ``_SMALL_BATCH`` factors the potentials come from einsum, beyond it from the
+    row loop: the same numbers (against a dense ``AᵀA``, ``Aᵀ(A x0 + b)`` too)."""
+    from gbp_gtsam.factors.builtin import _SMALL_BATCH, potentials_from_whitened
+
+    rng = np.random.default_rng(D + m)
+    B = _SMALL_BATCH + 5
+    A, b = rng.normal(size=(m, D, B)), rng.normal(size=(m, B))
+    x0 = rng.normal(size=(D, B)) if shifted else None
+    eta_big, lam_big, err_big = potentials_from_whitened(A, b, x0, None)
+    few = slice(0, 5)
+    eta, lam, err = potentials_from_whitened(
+        A[:, :, few].copy(), b[:, few].copy(), None if x0 is None else x0[:, few].copy(), None
+    )
+    np.testing.assert_allclose(lam, lam_big[:, :, few], rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(eta, eta_big[:, few], rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(err, err_big[few])
+    assert np.array_equal(lam, np.swapaxes(lam, 0, 1))  # exactly symmetric
+    for r in range(5):
+        a = A[:, :, r]
+        rhs = b[:, r] + (a @ x0[:, r] if x0 is not None else 0.0)
+        np.testing.assert_allclose(lam[:, :, r], a.T @ a, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(eta[:, r], a.T @ rhs, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("d", [1, 3, 6])
+def test_shift_packed_small_and_large_agree_with_the_unpacked_shift(d):
+    """``η -= Λ dx`` on packed columns: the einsum path (few columns), the row loop
+    (many) and the unpacked matrix product give the same numbers."""
+    from gbp_gtsam.solvers.engine.recentre import _SMALL, shift_packed
+
+    rng = np.random.default_rng(d)
+    iu, ju, full = tri_index(d)
+    n = _SMALL + 3
+    G = rng.normal(size=(n, d, d))
+    lam = G @ np.swapaxes(G, 1, 2)  # (n, d, d)
+    a = np.concatenate([lam[:, iu, ju].T, rng.normal(size=(d, n))])  # (T + d, n)
+    dx = rng.normal(size=(d, n))
+    want = a[-d:] - np.einsum("nij,jn->in", lam, dx)
+    big = a.copy()
+    shift_packed(big, dx, full)
+    small = a[:, :4].copy()
+    shift_packed(small, dx[:, :4], full)
+    np.testing.assert_allclose(big[-d:], want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(small[-d:], want[:, :4], rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(small[:-d], a[:-d, :4])  # precisions untouched

@@ -150,10 +150,18 @@ def shift_packed(a: FloatArray, dx: FloatArray, full: IntArray) -> None:
     change of chart of re-centring. Row by row, without unpacking ``Λ``."""
     d = full.shape[0]
     T = a.shape[0] - d
+    if a.shape[1] <= _SMALL:  # a few columns: one gather and einsum, not d² row updates
+        a[T:] -= np.einsum("ijn,jn->in", a[full], dx)
+        return
     for i in range(d):
         row = a[T + i]
         for j in range(d):
             row -= a[full[i, j]] * dx[j]
+
+
+#: up to this many columns :func:`shift_packed` gathers ``Λ`` ``(d, d, n)`` and uses one
+#: einsum (a Pose3 class of 5 variables: d² = 36 row updates were 1/5 of an iteration)
+_SMALL = 256
 
 
 def shift_columns(a: FloatArray, cols: IntArray, dx: FloatArray, full: IntArray) -> None:
