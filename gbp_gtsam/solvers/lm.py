@@ -52,7 +52,8 @@ class LMConfig:
     stop: Literal["tight", "gtsam"] = "tight"
     """``"tight"``: the three tolerances below (a reference solve that pins the optimum);
     ``"gtsam"``: GTSAM's defaults in their place (relative and absolute error decrease
-    1e-5, no step tolerance), to stop where GTSAM's optimiser stops."""
+    1e-5, no step tolerance) and GTSAM's test of an accepted step's decrease, to stop
+    where GTSAM's optimiser stops."""
 
     relative_tolerance: float = 1e-10
     """Stop when an accepted step lowers the error by at most this fraction of it."""
@@ -380,9 +381,16 @@ def _negligible(decrease: float, error: float, config: LMConfig) -> bool:
 
 
 def _converged(before: float, after: float, config: LMConfig) -> bool:
-    """Stop when the decrease of an accepted step is negligible (:func:`_negligible`)."""
+    """Stop when the decrease of an accepted step is negligible (:func:`_negligible`);
+    ``stop="gtsam"``: by GTSAM's own rule (a decrease at most the relative or the absolute
+    tolerance), so that the solve stops where GTSAM's optimiser does (the noise-free SFM
+    examples: after 4 iterations at 1e-17, not 6 at 1e-27)."""
     if after <= 0.0:
         return True
+    if config.stop == "gtsam":
+        decrease = before - after
+        tolerance = max(config.absolute_tolerance, config.relative_tolerance * before)
+        return decrease <= tolerance
     return _negligible(before - after, before, config)
 
 

@@ -42,10 +42,12 @@ def _gtsam_iterates(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> 
     return errors
 
 
-@pytest.mark.parametrize("problem", ["pose2-loop", "pose3example"])
+@pytest.mark.parametrize("problem", ["pose2-loop", "noise-free-loop", "pose3example"])
 def test_gtsam_stop_follows_gtsams_iterates_to_its_optimum(lm_builders, problem: str) -> None:
-    if problem == "pose2-loop":
-        p = lm_builders.pose2_loop()
+    """(The noise-free loop's optimum is 0: GTSAM stops once a step gains at most 1e-5,
+    where the tight rule's "and less than half the error" would go on.)"""
+    if problem != "pose3example":
+        p = lm_builders.pose2_loop(noise=0.0 if problem == "noise-free-loop" else 0.05)
         graph, initial = p.graph, p.initial
     else:
         graph, initial = _pose3_example()
