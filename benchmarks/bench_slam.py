@@ -41,6 +41,7 @@ Graphs (built here from GTSAM's data files and its Python examples' logic):
     PYTHONPATH=. python benchmarks/bench_slam.py
     PYTHONPATH=. python benchmarks/bench_slam.py --graphs w100 pose3 sfm --budget 30
     PYTHONPATH=. python benchmarks/bench_slam.py --lm 5   # GTSAM's LM against solve_lm only
+    PYTHONPATH=. python benchmarks/bench_slam.py --fixed-cost 7 --graphs pose3 w100
 """
 
 from __future__ import annotations
@@ -371,6 +372,65 @@ def lm_timing(names: list[str], repeats: int) -> None:
         )
 
 
+def _phases(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, repeats: int) -> dict:
+    """CPU ms of each phase of a plain ``solve_gbp`` (median of ``repeats``)."""
+    from gbp_gtsam.solvers import analyse
+    from gbp_gtsam.solvers.gbp import _engine
+    from gbp_gtsam.solvers.identifiability import check_identifiable
+    from gbp_gtsam.solvers.jacobian_check import check_jacobians
+
+    rows: dict[str, list[float]] = {}
+    clock = time.process_time
+
+    def mark(label: str, since: float, per: int = 1) -> float:
+        now = clock()
+        rows.setdefault(label, []).append(1e3 * (now - since) / per)
+        return clock()
+
+    for _ in range(repeats):
+        t = clock()
+        variables, groups = analyse(graph, values)
+        t = mark("analyse", t)
+        check_identifiable(graph, values, variables, groups)
+        t = mark("identifiable", t)
+        check_jacobians(graph, values)
+        t = mark("jacobians", t)
+        engine = _engine(variables, groups, GBPConfig())
+        t = mark("engine", t)
+        engine.iterate()
+        t = mark("iteration 1", t)
+        for _ in range(10):
+            engine.iterate()
+        t = mark("iterations 2-11", t, per=10)
+        engine.total_error()
+        t = mark("error", t)
+        engine.covariances()
+        mark("covariances", t)
+    return {k: float(np.median(v)) for k, v in rows.items()}
+
+
+def fixed_cost(names: list[str], repeats: int) -> None:
+    """The fixed and per-iteration cost of a plain GBP solve on each graph, CPU ms per
+    phase (median of ``repeats``), with the small-batch paths (one einsum for the
+    built-ins' potentials and the re-centring shift, up to 256 factors / columns) and,
+    as the same run's baseline, with the row loops they replace on small batches."""
+    from gbp_gtsam.factors import builtin
+    from gbp_gtsam.solvers.engine import recentre
+
+    small = (builtin._SMALL_BATCH, recentre._SMALL)
+    for name in names:
+        graph, values = LOADERS[name]()
+        builtin._SMALL_BATCH, recentre._SMALL = 0, 0
+        try:
+            loops = _phases(graph, values, repeats)
+        finally:
+            builtin._SMALL_BATCH, recentre._SMALL = small
+        fast = _phases(graph, values, repeats)
+        print(f"{name} ({values.size()} variables, {graph.size()} factors), CPU ms:")
+        for k, v in fast.items():
+            print(f"  {k:<16} {v:8.3f}  (row loops {loops[k]:8.3f}, {loops[k] / v:.2f}x)")
+
+
 def chol_timing(repeats: int = 50) -> None:
     """``chol_solve`` on the Schur complements of the 12-second IMU graph's ImuFactors
     (11 factors, 24 dimensions: 18 or 21 marginalised, 6 or 3 kept plus the vector):
@@ -466,7 +526,16 @@ def main(argv: list[str] | None = None) -> None:
         metavar="REPEATS",
         help="only time GTSAM's LM against solve_lm on --graphs, fastest of REPEATS runs each",
     )
+    ap.add_argument(
+        "--fixed-cost",
+        type=int,
+        metavar="REPEATS",
+        help="only the CPU ms of each phase of a plain GBP solve on --graphs (median of REPEATS)",
+    )
     args = ap.parse_args(argv)
+    if args.fixed_cost is not None:
+        fixed_cost(args.graphs, args.fixed_cost)
+        return
     if args.lm is not None:
         avg = Path("/proc/loadavg")
         load = avg.read_text().split()[0] if avg.exists() else "?"
