@@ -241,7 +241,9 @@ class NumericBetweenPose2(FactorKind):
 class GenericBetweenPose2(BetweenKind):
     """The translated kind without its batch-last kernel (``FactorKind.linearize``)."""
 
-    linearize_batch_last = None
+    # the base class's default: the engine then takes the generic path (setting it to
+    # None, as this did, made the engine call None)
+    linearize_batch_last = FactorKind.linearize_batch_last
 
 
 def kit_cost(graph, values, iterations: int = 3) -> dict[str, float]:
