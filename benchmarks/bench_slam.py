@@ -223,6 +223,22 @@ LOADERS: dict[str, Callable[[], Graph]] = {
 }
 
 
+def _chain(hinges: bool) -> Graph:
+    """bench_lm.py's 1,000-variable chain of kinds (4-d dynamics-like drift factors, a weak
+    measurement on every 20th variable; ``hinges``: a one-sided factor on every 10th)."""
+    from bench_lm import build_chain
+
+    graph, values = build_chain(1000, factor="kind", hinges=hinges)
+    return graph, values
+
+
+#: ``--lm`` only: graphs of CustomFactors (kinds), where GTSAM's optimiser calls Python
+CHAINS: dict[str, Callable[[], Graph]] = {
+    "chain": lambda: _chain(False),
+    "hinge_chain": lambda: _chain(True),
+}
+
+
 def gtsam_lm(
     graph: gtsam.NonlinearFactorGraph, values: gtsam.Values
 ) -> tuple[float, int, gtsam.Values]:
@@ -330,8 +346,10 @@ def lm_timing(names: list[str], repeats: int) -> None:
     timed as the fastest of ``repeats`` runs in this process: ``stop="gtsam"`` with
     GTSAM's iterations (the default on graphs of GTSAM's own factors) and with the
     Python loop (``native_iterations=False``, the baseline measured in the same run),
-    and the tight rule. ``wall`` is ``SolveResult.wall_time`` (the optimisation),
-    ``total`` the call with its input and information checks."""
+    and the tight rule; ``chain``/``hinge_chain`` are bench_lm.py's chains of kinds
+    (``CustomFactor``s: the Python loop, kinds in batches). ``wall`` is
+    ``SolveResult.wall_time`` (the optimisation), ``total`` the call with its input and
+    information checks."""
 
     def gtsam_run(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values):
         def run() -> tuple[float, int, float]:
@@ -355,7 +373,7 @@ def lm_timing(names: list[str], repeats: int) -> None:
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in names:
-        graph, values = LOADERS[name]()
+        graph, values = {**LOADERS, **CHAINS}[name]()
         t_gt, it_gt, e_gt = _best_of(gtsam_run(graph, values), repeats)
         native = LMConfig(marginals=False, stop="gtsam")
         t_n, it_n, e_n = _best_of(ours(graph, values, native, False), repeats)
@@ -488,7 +506,13 @@ def imu_conditioning(seconds: int = 4) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--graphs", nargs="+", default=list(LOADERS), choices=list(LOADERS))
+    ap.add_argument(
+        "--graphs",
+        nargs="+",
+        default=list(LOADERS),
+        choices=[*LOADERS, *CHAINS],
+        help=f"graphs to run; {', '.join(CHAINS)} (bench_lm.py's chains of kinds) with --lm only",
+    )
     ap.add_argument("--budget", type=float, default=60.0, help="seconds per GBP solve")
     ap.add_argument("--plain", action="store_true", help="also run plain solve_gbp")
     ap.add_argument(
@@ -533,6 +557,8 @@ def main(argv: list[str] | None = None) -> None:
         help="only the CPU ms of each phase of a plain GBP solve on --graphs (median of REPEATS)",
     )
     args = ap.parse_args(argv)
+    if args.lm is None and any(g in CHAINS for g in args.graphs):
+        ap.error(f"--graphs {' '.join(CHAINS)}: with --lm only (no GBP run on them here)")
     if args.fixed_cost is not None:
         fixed_cost(args.graphs, args.fixed_cost)
         return
