@@ -35,6 +35,7 @@ with σ = 1e-3 at the initial value of the first pose is added to each.
     PYTHONPATH=. python benchmarks/bench_gtsam_graphs.py
     PYTHONPATH=. python benchmarks/bench_gtsam_graphs.py --graphs pose2 --max-iterations 600
     PYTHONPATH=. python benchmarks/bench_gtsam_graphs.py --quick   # pose3, grid 24 x 24
+    PYTHONPATH=. python benchmarks/bench_gtsam_graphs.py --kit     # the kit's cost only
 """
 
 from __future__ import annotations
@@ -279,7 +280,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--damping", type=float, default=0.0)
     ap.add_argument("--schedules", nargs="+", default=["flooding", "tree", "residual"])
     ap.add_argument("--quick", action="store_true", help="pose3 and a 24 x 24 grid, 300 its")
+    ap.add_argument(
+        "--kit", action="store_true", help="only the prototyping kit's cost on the Pose2 graph"
+    )
     args = ap.parse_args(argv)
+    if args.kit:
+        graph, values = load_pose2()
+        for label, dt in kit_cost(graph, values).items():
+            print(f"kit: {label:<42}: {1e3 * dt:8.1f} ms/iteration")
+        return
     if args.quick:
         args.graphs, args.max_iterations = ["pose3", "grid24"], 300
     loaders = dict(LOADERS, grid24=lambda: load_grid(24))
