@@ -123,7 +123,8 @@ class LMConfig:
     which GTSAM's search finds no decrease is redone by the Python search (its
     Gauss–Newton test and named endings decide). The tight rule keeps the Python loop:
     its extrapolation is what reaches the step tolerance on slowly converging graphs
-    (sphere2500: 76 iterations, against 100 unconverged with GTSAM's iterations).
+    (sphere2500: 76 iterations, against 100 unconverged with GTSAM's iterations); so
+    does ``diagonal_damping`` with other clamps than GTSAM's fixed 1e-6 and 1e32.
     ``False``: the Python loop on every graph."""
 
     batched_kinds: bool = True
@@ -578,7 +579,10 @@ def _solve_python(
     """The Python-driven LM loop. Returns values, history, iterations, converged, lin and
     how it ended in words."""
     batched = _BatchedGraph(graph) if config.batched_kinds or config.native_iterations else None
+    # (GTSAM's parameters have no setter for the diagonal clamps: other clamps keep ours)
+    clamps = (config.min_diagonal, config.max_diagonal) == (1e-6, 1e32)
     native = config.native_iterations and config.stop == "gtsam"
+    native = native and (clamps or not config.diagonal_damping)
     if native and batched is not None and not batched.custom:
         return _solve_native(graph, initial, config, keys, dims, initial_error)
     objective: _Objective = batched if batched is not None and config.batched_kinds else graph

@@ -9,6 +9,8 @@ non-finite.
 
 from __future__ import annotations
 
+import dataclasses
+
 import gtsam
 import numpy as np
 import pytest
@@ -119,3 +121,19 @@ def test_a_linearisation_gone_non_finite_is_named_on_the_native_path() -> None:
     else:
         assert np.all(np.isfinite(result.values.atVector(2)))
         assert result.final_error <= graph.error(values)
+
+
+def test_diagonal_damping_with_other_clamps_keeps_the_python_loop(
+    lm_builders, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """GTSAM's parameters fix the diagonal clamps at 1e-6 and 1e32: other clamps cannot be
+    handed to its iterate(), so the Python loop (which applies them) must run, to the
+    same optimum as GTSAM's own diagonal damping reaches."""
+    p = lm_builders.pose2_loop()
+    gtsam_clamps = LMConfig(stop="gtsam", diagonal_damping=True, verbose=True, marginals=False)
+    native = solve_lm(p.graph, p.initial, gtsam_clamps)
+    assert "(GTSAM iterate)" in capsys.readouterr().out
+    other = dataclasses.replace(gtsam_clamps, min_diagonal=1e-3)
+    python = solve_lm(p.graph, p.initial, other)
+    assert "(GTSAM iterate)" not in capsys.readouterr().out
+    assert python.final_error == pytest.approx(native.final_error, rel=1e-5)
