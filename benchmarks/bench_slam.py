@@ -40,6 +40,8 @@ Graphs (built here from GTSAM's data files and its Python examples' logic):
 
     PYTHONPATH=. python benchmarks/bench_slam.py
     PYTHONPATH=. python benchmarks/bench_slam.py --graphs w100 pose3 sfm --budget 30
+    PYTHONPATH=. python benchmarks/bench_slam.py --lm 5   # GTSAM's LM against solve_lm only
+    PYTHONPATH=. python benchmarks/bench_slam.py --fixed-cost 7 --graphs pose3 w100
 """
 
 from __future__ import annotations
@@ -221,6 +223,22 @@ LOADERS: dict[str, Callable[[], Graph]] = {
 }
 
 
+def _chain(hinges: bool) -> Graph:
+    """bench_lm.py's 1,000-variable chain of kinds (4-d dynamics-like drift factors, a weak
+    measurement on every 20th variable; ``hinges``: a one-sided factor on every 10th)."""
+    from bench_lm import build_chain
+
+    graph, values = build_chain(1000, factor="kind", hinges=hinges)
+    return graph, values
+
+
+#: ``--lm`` only: graphs of CustomFactors (kinds), where GTSAM's optimiser calls Python
+CHAINS: dict[str, Callable[[], Graph]] = {
+    "chain": lambda: _chain(False),
+    "hinge_chain": lambda: _chain(True),
+}
+
+
 def gtsam_lm(
     graph: gtsam.NonlinearFactorGraph, values: gtsam.Values
 ) -> tuple[float, int, gtsam.Values]:
@@ -318,6 +336,119 @@ def run_graph(
     return rows
 
 
+def _best_of(run: Callable[[], tuple[float, int, float]], repeats: int) -> tuple[float, int, float]:
+    """The fastest of ``repeats`` runs of ``run() -> (seconds, iterations, error)``."""
+    return min((run() for _ in range(repeats)), key=lambda r: r[0])
+
+
+def lm_timing(names: list[str], repeats: int) -> None:
+    """GTSAM's ``LevenbergMarquardtOptimizer`` against ``solve_lm`` on each graph, each
+    timed as the fastest of ``repeats`` runs in this process: ``stop="gtsam"`` with
+    GTSAM's iterations (the default on graphs of GTSAM's own factors) and with the
+    Python loop (``native_iterations=False``, the baseline measured in the same run),
+    and the tight rule; ``chain``/``hinge_chain`` are bench_lm.py's chains of kinds
+    (``CustomFactor``s: the Python loop, kinds in batches). ``wall`` is
+    ``SolveResult.wall_time`` (the optimisation), ``total`` the call with its input and
+    information checks."""
+
+    def gtsam_run(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values):
+        def run() -> tuple[float, int, float]:
+            t, it, out = gtsam_lm(graph, values)
+            return t, it, graph.error(out)
+
+        return run
+
+    def ours(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, cfg: LMConfig, total: bool):
+        def run() -> tuple[float, int, float]:
+            t0 = time.perf_counter()
+            r = solve_lm(graph, values, cfg)
+            t = time.perf_counter() - t0 if total else r.wall_time
+            return t, r.iterations, graph.error(r.values)
+
+        return run
+
+    print(
+        "\n| graph | GTSAM LM s | its | error | solve_lm gtsam stop s (x GTSAM) | total s | its "
+        "| error | Python loop s (x GTSAM) | tight s (x GTSAM) | its | error |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for name in names:
+        graph, values = {**LOADERS, **CHAINS}[name]()
+        t_gt, it_gt, e_gt = _best_of(gtsam_run(graph, values), repeats)
+        native = LMConfig(marginals=False, stop="gtsam")
+        t_n, it_n, e_n = _best_of(ours(graph, values, native, False), repeats)
+        t_tot = _best_of(ours(graph, values, native, True), repeats)[0]
+        loop = LMConfig(marginals=False, stop="gtsam", native_iterations=False)
+        t_p = _best_of(ours(graph, values, loop, False), repeats)[0]
+        tight = LMConfig(marginals=False)
+        t_t, it_t, e_t = _best_of(ours(graph, values, tight, False), repeats)
+        print(
+            f"| {name} | {t_gt:.4f} | {it_gt} | {e_gt:.6g} | {t_n:.4f} ({t_n / t_gt:.2f}) | "
+            f"{t_tot:.4f} | {it_n} | {e_n:.6g} | {t_p:.4f} ({t_p / t_gt:.2f}) | "
+            f"{t_t:.4f} ({t_t / t_gt:.2f}) | {it_t} | {e_t:.6g} |",
+            flush=True,
+        )
+
+
+def _phases(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, repeats: int) -> dict:
+    """CPU ms of each phase of a plain ``solve_gbp`` (median of ``repeats``)."""
+    from gbp_gtsam.solvers import analyse
+    from gbp_gtsam.solvers.gbp import _engine
+    from gbp_gtsam.solvers.identifiability import check_identifiable
+    from gbp_gtsam.solvers.jacobian_check import check_jacobians
+
+    rows: dict[str, list[float]] = {}
+    clock = time.process_time
+
+    def mark(label: str, since: float, per: int = 1) -> float:
+        now = clock()
+        rows.setdefault(label, []).append(1e3 * (now - since) / per)
+        return clock()
+
+    for _ in range(repeats):
+        t = clock()
+        variables, groups = analyse(graph, values)
+        t = mark("analyse", t)
+        check_identifiable(graph, values, variables, groups)
+        t = mark("identifiable", t)
+        check_jacobians(graph, values)
+        t = mark("jacobians", t)
+        engine = _engine(variables, groups, GBPConfig())
+        t = mark("engine", t)
+        engine.iterate()
+        t = mark("iteration 1", t)
+        for _ in range(10):
+            engine.iterate()
+        t = mark("iterations 2-11", t, per=10)
+        engine.total_error()
+        t = mark("error", t)
+        engine.covariances()
+        mark("covariances", t)
+    return {k: float(np.median(v)) for k, v in rows.items()}
+
+
+def fixed_cost(names: list[str], repeats: int) -> None:
+    """The fixed and per-iteration cost of a plain GBP solve on each graph, CPU ms per
+    phase (median of ``repeats``), with the small-batch paths (one einsum for the
+    built-ins' potentials and the re-centring shift, up to 256 factors / columns) and,
+    as the same run's baseline, with the row loops they replace on small batches."""
+    from gbp_gtsam.factors import builtin
+    from gbp_gtsam.solvers.engine import recentre
+
+    small = (builtin._SMALL_BATCH, recentre._SMALL)
+    for name in names:
+        graph, values = LOADERS[name]()
+        builtin._SMALL_BATCH, recentre._SMALL = 0, 0
+        try:
+            loops = _phases(graph, values, repeats)
+        finally:
+            builtin._SMALL_BATCH, recentre._SMALL = small
+        fast = _phases(graph, values, repeats)
+        print(f"{name} ({values.size()} variables, {graph.size()} factors), CPU ms:")
+        for k, v in fast.items():
+            print(f"  {k:<16} {v:8.3f}  (row loops {loops[k]:8.3f}, {loops[k] / v:.2f}x)")
+
+
 def chol_timing(repeats: int = 50) -> None:
     """``chol_solve`` on the Schur complements of the 12-second IMU graph's ImuFactors
     (11 factors, 24 dimensions: 18 or 21 marginalised, 6 or 3 kept plus the vector):
@@ -375,7 +506,13 @@ def imu_conditioning(seconds: int = 4) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--graphs", nargs="+", default=list(LOADERS), choices=list(LOADERS))
+    ap.add_argument(
+        "--graphs",
+        nargs="+",
+        default=list(LOADERS),
+        choices=[*LOADERS, *CHAINS],
+        help=f"graphs to run; {', '.join(CHAINS)} (bench_lm.py's chains of kinds) with --lm only",
+    )
     ap.add_argument("--budget", type=float, default=60.0, help="seconds per GBP solve")
     ap.add_argument("--plain", action="store_true", help="also run plain solve_gbp")
     ap.add_argument(
@@ -407,7 +544,30 @@ def main(argv: list[str] | None = None) -> None:
         action="store_true",
         help="only print the 4-second IMU graph's scaled Gauss-Newton condition number",
     )
+    ap.add_argument(
+        "--lm",
+        type=int,
+        metavar="REPEATS",
+        help="only time GTSAM's LM against solve_lm on --graphs, fastest of REPEATS runs each",
+    )
+    ap.add_argument(
+        "--fixed-cost",
+        type=int,
+        metavar="REPEATS",
+        help="only the CPU ms of each phase of a plain GBP solve on --graphs (median of REPEATS)",
+    )
     args = ap.parse_args(argv)
+    if args.lm is None and any(g in CHAINS for g in args.graphs):
+        ap.error(f"--graphs {' '.join(CHAINS)}: with --lm only (no GBP run on them here)")
+    if args.fixed_cost is not None:
+        fixed_cost(args.graphs, args.fixed_cost)
+        return
+    if args.lm is not None:
+        avg = Path("/proc/loadavg")
+        load = avg.read_text().split()[0] if avg.exists() else "?"
+        print(f"date {time.strftime('%Y-%m-%d %H:%M')}, load average {load}")
+        lm_timing(args.graphs, args.lm)
+        return
     if args.imu_conditioning:
         imu_conditioning()
         return
