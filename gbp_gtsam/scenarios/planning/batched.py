@@ -44,6 +44,7 @@ from gbp_gtsam.scenarios.planning.slots import (
     fit_slots,
     fresh_slots,
 )
+from gbp_gtsam.scenarios.planning.warm import WarmChains
 from gbp_gtsam.solvers.engine import EngineOptions, GBPEngine, noise_levels
 from gbp_gtsam.solvers.engine.state import GroupState
 from gbp_gtsam.solvers.engine.types import RefreshMap
@@ -119,6 +120,14 @@ class TeamEngine:
             damping=config.planning.damping,
             relinearize="always",
             rank_tolerance=config.planning.rank_tolerance,
+        )
+        self._chains = WarmChains(
+            self.K,
+            self._chain_groups,
+            self._load_linear,
+            self._reset_anchors,
+            self._options,
+            self._engine_rng,
         )
 
     def solve(self, robots: Sequence[Robot], links: Links) -> Array:
@@ -364,8 +373,9 @@ class TeamEngine:
         one iteration, robots at 100+ m/s one timestep after spawning). So, as a robot
         would on its own hardware before it starts planning, its linear chain (the two
         pose anchors and the dynamics factors) is solved first: ``K - 1`` iterations of
-        GBP on that tree give its exact marginals. Those dynamics messages and means
-        are loaded for the new robots; every other factor starts as before.
+        GBP on that tree give its exact marginals (:class:`WarmChains`, which keeps the
+        chain engines). Those dynamics messages and means are loaded for the new robots;
+        every other factor starts as before.
         """
         if self.K < 2:
             return
@@ -374,25 +384,13 @@ class TeamEngine:
         if new.size == 0:
             return
         K, n = self.K, new.size
-        V = n * K
         var = (new[:, None] * K + np.arange(K)).ravel()
         start = np.ascontiguousarray(eng.classes[0].mean[:, var].T)
         targets = eng.group_params("pose")["target"].reshape(-1, 2, 4)[new].reshape(2 * n, 4)
-        chain = GBPEngine(
-            Variables(np.arange(V, dtype=np.int64), np.full(V, 4), np.ones(V, bool), start),
-            self._chain_groups(n, targets),
-            self._options,
-            rng=self._engine_rng,
-        )
-        self._load_linear(chain, n)
-        self._reset_anchors(chain)
-        chain.refresh_beliefs(means=False)
-        for _ in range(K - 1):  # the chain's diameter: exact on a tree
-            chain.iterate(means=False)
+        msg0, msg1, mean = self._chains.solve(start, targets)
         rows = (new[:, None] * (K - 1) + np.arange(K - 1)).ravel()
-        for s in (0, 1):
-            eng.set_messages(1, s, rows, chain.messages(1, s))
-        mean = chain.classes[0].mean
+        for s, msgs in enumerate((msg0, msg1)):
+            eng.set_messages(1, s, rows, msgs)
         eng.set_means(var, mean.T)
         for j, slot in enumerate(new):
             self.robots[int(slot)].mean = np.ascontiguousarray(mean[:, j * K : (j + 1) * K].T)
