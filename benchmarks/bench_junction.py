@@ -27,14 +27,29 @@ CPU ms per timestep of each (the trajectories are the same: checked at every tim
 
     PYTHONPATH=. python benchmarks/bench_junction.py --robots 1200 --duration 330 --window 300 \
         --set planning__comms_failure=0.2 seed=1 planner=sp --compare-reach
+
+``--against DIR`` steps the same scenario in two child processes in lockstep, one on this
+checkout's package and one on ``DIR``'s (e.g. ``git worktree add --detach DIR main``), a
+chunk of ``--chunk`` timesteps of each in turn (both see the same load on a shared
+machine), and prints per window the robots alive, the copies and the active ones (within
+``d_safe``, sending) and each side's solve CPU ms per timestep; the robots' states are
+checked equal (bytes) after every chunk:
+
+    PYTHONPATH=. python benchmarks/bench_junction.py --robots 1200 --duration 700 --window 1000 \
+        --set planning__comms_failure=0.2 seed=1 planner=sp --against /work/before-slots
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import hashlib
 import io
+import json
+import os
 import pstats
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -274,6 +289,106 @@ def run(
     }
 
 
+def serve(robots: int, duration: float, mode: str) -> None:
+    """The child of ``--against``: reads a number of timesteps per line on stdin, steps
+    them and answers one JSON line per timestep (its solve CPU, robots alive, copies,
+    active copies), then one with the digest of the robots' states and whether the run
+    is done."""
+    runner = ScenarioRunner(_scenario(robots, duration, mode))
+    sim = runner.sim
+    clock = _Clock()
+    clock.wrap(sim, "plan", "plan")
+    n = int(np.ceil(duration / runner.config.planning.dt - 1e-9))
+    runner.start()
+    for line in sys.stdin:
+        for _ in range(int(line)):
+            if sim.step_index >= n or runner.done():
+                break
+            before = clock.spent.get("plan", 0.0)
+            runner.step()
+            eng = sim.engine
+            copies = sim.inter_robot_copies
+            active = int(eng.group("inter_robot").active.sum()) if eng and copies else 0
+            step = {"plan": clock.spent["plan"] - before, "alive": len(sim.robots)}
+            print(json.dumps({**step, "copies": copies, "active": active, "t": sim.time}))
+        digest = hashlib.sha256(b"".join(r.state.tobytes() for r in sim.robots)).hexdigest()
+        done = sim.step_index >= n or runner.done()
+        print(json.dumps({"digest": digest, "done": done, "steps": sim.step_index}), flush=True)
+
+
+def _child(tree: str, argv: list[str]) -> subprocess.Popen[str]:
+    """A ``--serve`` child of this file on the package of checkout ``tree``."""
+    env = {**os.environ, "PYTHONPATH": os.path.abspath(tree)}
+    return subprocess.Popen(
+        [sys.executable, os.path.abspath(__file__), "--serve", *argv],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
+    )
+
+
+def _chunk(p: subprocess.Popen[str], k: int) -> tuple[list[dict], dict]:
+    """Step child ``p`` by ``k`` timesteps: its per-timestep records and its digest."""
+    assert p.stdin is not None and p.stdout is not None
+    p.stdin.write(f"{k}\n")
+    p.stdin.flush()
+    rows = []
+    while True:
+        rec = json.loads(p.stdout.readline())
+        if "digest" in rec:
+            return rows, rec
+        rows.append(rec)
+
+
+def against(other: str, argv: list[str], window: int, chunk: int) -> None:
+    """This checkout and ``other`` in lockstep (module docstring); prints the windows."""
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    kids = [_child(here, argv), _child(other, argv)]
+    win: list[dict] = []
+    tot = [0.0, 0.0]
+    steps = 0
+
+    def flush() -> None:
+        if not win:
+            return
+        k = len(win)
+        mean = {key: sum(r[key] for r in win) / k for key in ("alive", "copies", "active")}
+        a = 1e3 * sum(r["plan"] for r in win) / k
+        b = 1e3 * sum(r["plan_other"] for r in win) / k
+        print(
+            f"t {win[-1]['t']:7.1f} s  alive {mean['alive']:6.1f}  copies {mean['copies']:8.0f}"
+            f"  active {mean['active']:7.0f}  solve ms/step: this {a:7.1f}, {other} {b:7.1f}"
+            f"  ({b / max(a, 1e-12):.2f}x)",
+            flush=True,
+        )
+        win.clear()
+
+    try:
+        while True:
+            (ra, da), (rb, db) = _chunk(kids[0], chunk), _chunk(kids[1], chunk)
+            if da["digest"] != db["digest"] or len(ra) != len(rb):
+                raise SystemExit(f"the two checkouts' runs differ at timestep {da['steps']}")
+            for x, y in zip(ra, rb, strict=True):
+                win.append({**x, "plan_other": y["plan"]})
+                tot[0] += x["plan"]
+                tot[1] += y["plan"]
+                steps += 1
+                if len(win) == window:
+                    flush()
+            if da["done"]:
+                break
+        flush()
+    finally:
+        for p in kids:
+            if p.stdin is not None:
+                p.stdin.close()
+            p.wait()
+    print(
+        f"{_SCENARIO['name']} {' '.join(argv)}: {steps} timesteps in lockstep, solve CPU: "
+        f"this {tot[0]:.1f} s ({1e3 * tot[0] / max(steps, 1):.1f} ms/step), {other} "
+        f"{tot[1]:.1f} s ({1e3 * tot[1] / max(steps, 1):.1f} ms/step): "
+        f"{tot[1] / max(tot[0], 1e-12):.2f}x"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--robots", type=int, default=400)
@@ -289,12 +404,24 @@ def main() -> None:
                     help="the planner's reach watch on and off, in lockstep")
     ap.add_argument("--no-reach", action="store_true",
                     help="run without the reach watch (the baseline of --compare-reach)")
+    ap.add_argument("--against", metavar="DIR",
+                    help="another checkout, stepped in lockstep in a child process")
+    ap.add_argument("--chunk", type=int, default=10, help="timesteps per turn (--against)")
+    ap.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--scenario", default="junction", help="a shipped scenario (junction)")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                     help="Scenario.replace changes, e.g. planner=sp robots__radius=1")
     args = ap.parse_args()
     _SCENARIO["name"] = args.scenario
     _SCENARIO["changes"] = {k: _value(v) for k, v in (kv.split("=", 1) for kv in args.set)}
+    if args.serve:
+        serve(args.robots, args.duration, args.mode)
+        return
+    if args.against:
+        argv = ["--robots", str(args.robots), "--duration", str(args.duration), "--mode",
+                args.mode, "--scenario", args.scenario, "--set", *args.set]
+        against(args.against, argv, args.window, args.chunk)
+        return
     if args.compare_reach:
         compare_reach(args.robots, args.duration, args.mode, args.window)
         return
