@@ -143,6 +143,9 @@ def test_sigint_of_a_cli_run_saves_it_and_exits_130(tmp_path):
         stderr=subprocess.PIPE,
         stdout=subprocess.PIPE,
         text=True,
+        # a suite started as a background job (`cmd &`, nohup) passes SIGINT on ignored, and
+        # Python keeps an ignored SIGINT ignored: give the child the default, as a terminal does
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     line = proc.stderr.readline()  # the first progress line: the run is under way
     assert "(10 %)" in line, line
