@@ -25,7 +25,7 @@ from gbp_gtsam.scenarios.studies import BASE_COLUMNS, Case, run_experiment
 RESULTS = Path(__file__).parents[3] / "docs" / "results"
 
 #: runs per setting of the 300-robot sweep committed with the exit rule (docs/results/README.md)
-SEEDS_300 = 1
+SEEDS_300 = 3
 
 #: folder -> (experiment, the options it was run with: docs/results/README.md)
 FOLDERS = {
