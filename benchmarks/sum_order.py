@@ -20,6 +20,7 @@ import argparse
 import warnings
 
 import numpy as np
+from bench_junction import _value  # the same --set parsing as that benchmark
 
 from gbp_gtsam.scenarios.config.scenario import load_scenario
 from gbp_gtsam.scenarios.planning import batched, slots
@@ -44,15 +45,6 @@ def _positions(name: str, changes: dict, steps: int, reverse: bool) -> np.ndarra
     finally:
         batched.fresh_slots = _FRESH  # type: ignore[attr-defined]
     return np.asarray(rec.positions)
-
-
-def _value(text: str):
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return text
 
 
 def main() -> None:
