@@ -48,6 +48,7 @@ nav:
       - Table I SP on magics' streams: results/streams_sp/streams_sp.md
       - Blurred obstacle potential: results/blurred_field/table.md
       - Blurred potential across a wall: results/blurred_field/profile.md
+      - The junction with magics' horizon: results/junction_horizon/table.md
   - API reference:
       - api/index.md
       - Factors: api/factors.md
