@@ -89,18 +89,6 @@ class WarmChains:
             if len(self._kept) < KEEP:
                 self._kept[n] = chain
             return chain
-        cl = chain.classes[0]
-        cl.msg[:] = 0.0
-        cl.inc[:] = 0.0
-        cl.set_bel(np.zeros_like(cl.bel))
-        cl.mean = np.ascontiguousarray(start.T, dtype=float)
-        cl.deficient = np.ones(cl.var.size, dtype=bool)
-        cl.pending = np.zeros(cl.var.size, dtype=bool)
-        cl.dirty = False
-        for gs in chain.groups:  # as built: every factor may hold a message, none silent
-            gs.sent[:] = True
-            gs.silent[:] = 0
+        chain.restart(start)
         chain.set_group_params(0, target=targets)
-        chain.iteration = 0
-        chain.lam_change = 0.0
         return chain

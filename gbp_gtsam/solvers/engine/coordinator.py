@@ -782,6 +782,28 @@ class GBPEngine:
         :func:`~gbp_gtsam.solvers.engine.beliefs.solve_means`."""
         return beliefs.solve_means(self, c)
 
+    def restart(self, start: FloatArray) -> None:
+        """Put a single-class engine back to the state it was built in, at means ``start``
+        ``(V, d)``: zero messages and beliefs, every belief without information, every
+        factor as built (may hold a message, none silent), the iteration count at 0. The
+        potentials and group parameters are kept (set them again if they change)."""
+        if len(self.classes) != 1:
+            n = len(self.classes)
+            raise ValueError(f"restart needs one variable class; this engine has {n}")
+        cl = self.classes[0]
+        cl.msg[:] = 0.0
+        cl.inc[:] = 0.0
+        cl.set_bel(np.zeros_like(cl.bel))
+        cl.mean = np.ascontiguousarray(start.T, dtype=float)
+        cl.deficient = np.ones(cl.var.size, dtype=bool)
+        cl.pending = np.zeros(cl.var.size, dtype=bool)
+        cl.dirty = False
+        for gs in self.groups:
+            gs.sent[:] = True
+            gs.silent[:] = 0
+        self.iteration = 0
+        self.lam_change = 0.0
+
     def refresh_beliefs(self, means: bool = True, groups: list[int] | None = None) -> float | None:
         """Recompute the beliefs from the stored messages and update the means.
 
