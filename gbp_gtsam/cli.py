@@ -240,6 +240,12 @@ def _add_view_and_experiment(sub: Any) -> None:
     )
     exp.add_argument("--workers", type=int, help="worker processes (default: the CPU count)")
     exp.add_argument("--full", action="store_true", help="the paper's sizes (seeds, robots); hours")
+    exp.add_argument(
+        "--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+        help="a scenario setting for every run, as gbp-gtsam run's (repeatable), e.g. --set "
+        "planning.horizon=2.5; not a key the experiment sweeps or sets (its axes, mode, "
+        "duration, robots.count)",
+    )
     exp.add_argument("--no-progress", action="store_true", help="no progress on stderr")
 
 
@@ -257,7 +263,10 @@ def _experiment(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
     from gbp_gtsam.scenarios.runs import OutputError, signals_interrupt
 
     out = Path(args.out) if args.out else Path("runs") / "experiments" / args.name
+    from gbp_gtsam.scenarios.config.overrides import set_overrides
+
     try:
+        settings = set_overrides(args.set)
         with signals_interrupt():  # SIGTERM/SIGHUP stop the sweep as Ctrl-C does
             rep = run_experiment(
                 args.name,
@@ -270,6 +279,7 @@ def _experiment(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
                 scheduler=args.scheduler,
                 progress=not args.no_progress,
                 duration=args.duration,
+                settings=settings,
             )
     except (ValueError, OutputError, ConnectionError) as exc:  # a bad option, case setting,
         print(f"gbp-gtsam: error: {exc}", file=sys.stderr)  # --out folder or Dask scheduler
@@ -320,56 +330,6 @@ def _list() -> int:
         if text:  # the scenario's description, indented under its row
             print(f"    {text}")
     return 0
-
-
-def set_overrides(items: Sequence[str]) -> dict[str, Any]:
-    """``--set section.key=value`` items as :meth:`Scenario.replace` keywords.
-
-    The key is checked here (unknown or renamed keys name the new name); the value by the
-    scenario's validator in :meth:`Scenario.replace`, as a file's would be.
-    """
-    import dataclasses
-    import tomllib
-
-    from gbp_gtsam.scenarios.config.errors import ScenarioError
-    from gbp_gtsam.scenarios.config.params import SECTIONS, unknown_key
-
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise ScenarioError(f"--set {item!r}: expected SECTION.KEY=VALUE")
-        if any(c in item for c in "\n\r\x00"):  # TOML would read the rest as other keys
-            raise ScenarioError(
-                f"--set {item!r}: a line break (or NUL) in {key}'s value; expected one line "
-                "SECTION.KEY=VALUE (one --set per key)"
-            )
-        try:
-            value = tomllib.loads(f"v = {raw.strip()}")["v"]
-        except tomllib.TOMLDecodeError:
-            value = raw.strip()  # a bare word: a string
-        except RecursionError:
-            raise ScenarioError(f"--set {key}: its value is nested too deep") from None
-        section, dot, name = key.partition(".")
-        if not dot:
-            section, name = "", key
-        if section not in SECTIONS or not section and dot:
-            from gbp_gtsam.scenarios.config.errors import did_you_mean
-
-            raise ScenarioError(
-                f"--set {key}: unknown section {section!r}"
-                f"{did_you_mean(section, [s for s in SECTIONS if s])}; expected "
-                + ", ".join(f"{s}.KEY" for s in SECTIONS if s)
-                + " or a top-level key (mode, planner, seed, duration, ...)"
-            )
-        names = [f.name for f in dataclasses.fields(SECTIONS[section])]
-        if name not in names:
-            where = f"{section}." if section else ""
-            hint = " (the map's geometry is set in the file)" if section == "map" else ""
-            raise ScenarioError(f"--set {unknown_key(where, name, names)}{hint}")
-        out[f"{section}__{name}" if section else name] = value
-    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -446,6 +406,8 @@ def _scenario_of(args: argparse.Namespace) -> Any:
             from gbp_gtsam.scenarios.config.presets import preset_changes
 
             changes.update(preset_changes(args.preset))
+        from gbp_gtsam.scenarios.config.overrides import set_overrides
+
         changes.update(set_overrides(args.set))
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", ScenarioWarning)

@@ -8,7 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gbp_gtsam.cli import main, set_overrides
+from gbp_gtsam.cli import main
+from gbp_gtsam.scenarios.config.overrides import set_overrides
 from gbp_gtsam.scenarios.config.scenario import ScenarioError, load_scenario
 from gbp_gtsam.scenarios.runs import run_scenario
 

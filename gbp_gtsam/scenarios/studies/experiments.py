@@ -29,10 +29,11 @@ from gbp_gtsam.scenarios.studies.cases import check_cases, run_case
 from gbp_gtsam.scenarios.studies.comms_failure import CommsFailure
 from gbp_gtsam.scenarios.studies.distributed_vs_centralised import DistributedVsCentralised
 from gbp_gtsam.scenarios.studies.junction_flow import JunctionFlow
+from gbp_gtsam.scenarios.studies.sweep.case import Case
 from gbp_gtsam.scenarios.studies.sweep.runner import Executor, run_sweep
 from gbp_gtsam.scenarios.studies.table1 import Table1
 
-__all__ = ["EXPERIMENTS", "MAX_CASES", "Experiment", "run_experiment"]
+__all__ = ["EXPERIMENTS", "MAX_CASES", "Experiment", "run_experiment", "with_settings"]
 
 #: A sweep of at most this many cases (each a run of seconds to minutes; the largest
 #: shipped experiment, distributed-vs-centralised with --full, has 85):
@@ -86,6 +87,33 @@ def _check_count(exp: Experiment, seeds: int | None, robots: int | None, full: b
         )
 
 
+def with_settings(cases: Sequence[Case], settings: Mapping[str, Any], name: str) -> list[Case]:
+    """``cases`` with the scenario overrides ``settings`` (``--set``: ``section__key`` ->
+    value) added to every case's params; a case's id changes with them, so a folder resumed
+    with other settings runs its cases anew beside the old ones.
+
+    Raises:
+        ValueError: a key the experiment itself sets per case (an axis such as
+            ``planning__comms_failure``, or ``mode``, ``duration``, ``robots__count``), or
+            ``seed`` (the cases' seeds are the sweep's: ``--seeds``).
+    """
+    if not settings:
+        return list(cases)
+    if "seed" in settings:
+        raise ValueError("--set seed: an experiment's runs take their seeds from the sweep "
+                         "(0 .. --seeds - 1); expected --seeds N")
+    for c in cases:
+        both = sorted(set(settings) & set(c.params))
+        if both:
+            key = both[0].replace("__", ".", 1)
+            raise ValueError(
+                f"--set {key}: experiment {name!r} sets {key} itself in its cases (case "
+                f"{c.name}: {key} = {c.params[both[0]]!r}); expected a key it does not sweep "
+                "or set (e.g. planning.horizon, tracking.sigma_tracking)"
+            )
+    return [Case(c.name, {**c.params, **settings}, c.seed) for c in cases]
+
+
 def _summary(text: str, records: Sequence[Mapping[str, Any]]) -> str:
     """The report's text, then the failed cases (one named) and the flagged ones."""
     failed = [r for r in records if r["status"] == "failed"]
@@ -119,13 +147,15 @@ def run_experiment(
     scheduler: str | None = None,
     progress: bool = True,
     duration: float | None = None,
+    settings: Mapping[str, Any] | None = None,
     **changes: Any,
 ) -> dict[str, Any]:
     """Run (or resume) an experiment's sweep into ``out_dir`` and write its report files.
 
     ``changes`` replace fields of the experiment first (e.g. ``gammas=(0.0, 0.5)``);
     ``duration`` (s) the simulated time of its runs (``full_duration`` with ``full``), for
-    the experiments that have one (Table I, communication failure).
+    the experiments that have one (Table I, communication failure); ``settings`` scenario
+    overrides for every case (:func:`with_settings`; the CLI's ``--set``).
 
     Returns:
         ``{"records", "paths" (name -> file), "text" (a printable summary), "ran" (how many
@@ -134,7 +164,8 @@ def run_experiment(
     exp = _with_changes(experiment, full, duration, changes)
     out = Path(out_dir)
     _check_count(exp, seeds, robots, full)
-    cases = exp.cases(seeds=seeds, robots=robots, full=full)
+    cases = with_settings(exp.cases(seeds=seeds, robots=robots, full=full), settings or {},
+                          exp.name)
     check_cases(cases)  # every setting valid before anything runs (ScenarioError)
     prepare_output(out)  # a folder that can be written (OutputError)
     started = datetime.now(UTC).isoformat(timespec="milliseconds")

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gbp_gtsam.cli import main, set_overrides
+from gbp_gtsam.cli import main
+from gbp_gtsam.scenarios.config.overrides import set_overrides
 from gbp_gtsam.scenarios.config.params import (
     SECTIONS,
     SIGMA_MAX,

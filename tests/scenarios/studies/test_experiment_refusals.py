@@ -87,3 +87,23 @@ def test_check_cases_names_the_case_and_key_and_passes_the_shipped_ones():
         check_cases([good, bad])
     for exp in EXPERIMENTS.values():  # every shipped setting is valid
         check_cases(exp.cases())
+
+
+@pytest.mark.parametrize(
+    ("item", "expected"),
+    [
+        ("planning.comms_failure=0.5", "--set planning.comms_failure: experiment "
+         "'comms-failure' sets planning.comms_failure itself in its cases"),
+        ("robots.count=3", "--set robots.count: experiment 'comms-failure' sets robots.count"),
+        ("mode=pt", "--set mode: experiment 'comms-failure' sets mode itself"),
+        ("seed=3", "--set seed: an experiment's runs take their seeds from the sweep"),
+        ("planning.horizn=2", "planning.horizn"),
+        ("planning.horizon=-1", "planning.horizon = -1"),
+        ("planning.horizon", "expected SECTION.KEY=VALUE"),
+    ],
+)
+def test_experiment_set_is_refused_before_any_case_runs(tmp_path, capsys, item, expected):
+    out = tmp_path / "o"
+    err = _refused(capsys, "comms-failure", "--out", str(out), "--set", item)
+    assert expected in err, err
+    assert not out.exists()

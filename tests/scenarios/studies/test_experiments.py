@@ -199,3 +199,29 @@ def test_experiment_duration_sets_the_runs_simulated_time(tiny, tmp_path, capsys
            "--no-progress", "--executor", "serial", "--duration", "3"]
     assert cli.main(bad) == cli.EXIT_BAD_INPUT
     assert "has no duration" in capsys.readouterr().err
+
+
+def test_experiment_set_applies_a_setting_to_every_run(tiny, tmp_path, capsys):
+    """``--set`` reaches every case: each record's result is what ``run_case`` returns for
+    the hand-built case with the setting, and its scenario has the setting; a folder
+    resumed without it runs its cases anew beside the first ones (other case ids)."""
+    from gbp_gtsam.scenarios.studies.cases import case_scenario, run_case
+    from gbp_gtsam.scenarios.studies.sweep import Case
+
+    out = tmp_path / "cf"
+    args = ["experiment", "comms-failure", "--out", str(out), "--no-progress",
+            "--executor", "serial", "--duration", "0.7"]
+    assert cli.main([*args, "--set", "planning.horizon=2.5"]) == 0
+    assert "4 of 4 cases ran" in capsys.readouterr().err
+    records = [json.loads(p.read_text()) for p in (out / "cases").glob("*.json")]
+    assert len(records) == 4
+    for r in records:
+        c = Case.from_dict(r["case"])
+        assert c.params["planning__horizon"] == 2.5
+        assert case_scenario(c).planning.horizon == 2.5
+        again = run_case(Case(c.name, {k: v for k, v in c.params.items()}, c.seed))
+        assert _numbers([{"case": r["case"], "result": again}]) == _numbers([r])
+    assert {row["planning__horizon"] for row in _csv(out / "results.csv")} == {"2.5"}
+    assert cli.main(args) == 0  # without the setting: other cases, run anew
+    assert "4 of 4 cases ran" in capsys.readouterr().err
+    assert len(list((out / "cases").glob("*.json"))) == 8
