@@ -256,7 +256,7 @@ def test_sigterm_and_sighup_stop_a_sweep_as_ctrl_c_does(tmp_path, sig):
     this attempt written (as after a Ctrl-C), and no worker left."""
     out = tmp_path / "sweep"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gbp_gtsam", "experiment", "table1", "--seeds", "1",
+        [sys.executable, "-m", "gbp_gtsam", "experiment", "comms-failure", "--seeds", "1",
          "--robots", "2", "--duration", "5", "--workers", "2", "--no-progress",
          "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -276,7 +276,7 @@ def test_sigterm_and_sighup_stop_a_sweep_as_ctrl_c_does(tmp_path, sig):
         assert proc.returncode == EXIT_INTERRUPTED, err
         assert f"interrupted ({signal.Signals(sig).name})" in err and "Traceback" not in err
         done = list((out / "cases").glob("*.json"))
-        assert 1 <= len(done) < 9
+        assert 1 <= len(done) < 16  # of its 16 cases
         assert all(json.loads(p.read_text()) for p in done)  # whole files, not half-written
         assert (out / "manifest.json").exists()
         assert not survivors(family, 5.0)

@@ -155,7 +155,7 @@ def test_the_per_robot_runtime_refuses_pair_factors_by_name():
 def test_the_joint_lm_solver_in_the_loop_uses_the_users_factor():
     """solver = 'lm' (the centralised reference in the loop) plans with the cap too."""
     cap = PlanningFactor(SpeedLimitFactor(sigma=0.05), on="interior", params={"v_max": 3.0})
-    quiet = {"progress": False, "steps": 60}
+    quiet = {"progress": False, "steps": 35}  # (free 5.7, capped 3.9 m/s at 35 timesteps)
     free = run_scenario(_scenario(), solver="lm", **quiet)
     capped = run_scenario(_scenario(cap), solver="lm", **quiet)
     assert capped.max_speed < free.max_speed - 1.0

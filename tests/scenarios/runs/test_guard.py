@@ -68,6 +68,7 @@ def test_rounding_noise_in_beliefs_no_longer_drives_spawning_robots():
     assert plan_fixed < 2 * v
 
 
+@pytest.mark.slow  # (a root cause of 2026-12; 30-55 s: the slow run)
 def test_new_robots_solve_their_own_chain_before_planning():
     """Complex map, collaborative RRT* with PT, the references' loop (horizon not leashed,
     first-step motion): a robot spawned at t = 16 s with zero messages let its tracking
@@ -99,6 +100,7 @@ def test_long_timesteps_follow_the_plan():
     assert state_plan < 4 * v
 
 
+@pytest.mark.slow  # (a root cause of 2026-12; 30-55 s: the slow run)
 def test_the_horizon_waits_for_a_slowed_robot():
     """Junction PT at γ = 0.7: robots slowed by others fell 45 m behind their horizon state
     and then raced at 2.2 v to catch it (the references' horizon never waits)."""
