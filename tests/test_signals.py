@@ -283,3 +283,57 @@ def test_sigterm_and_sighup_stop_a_sweep_as_ctrl_c_does(tmp_path, sig):
     finally:
         proc.kill()
         kill_all(family)
+
+
+SLOW_SWEEP = '''
+import sys
+import time
+
+from gbp_gtsam.scenarios.runs import signals_interrupt
+from gbp_gtsam.scenarios.studies.sweep import Case, run_sweep
+
+
+def case_fn(case):
+    if case.seed == 0:
+        return {"x": 0.0}
+    time.sleep(600)  # a case of minutes (a 1,200-robot run)
+    return {"x": 1.0}
+
+
+if __name__ == "__main__":
+    with signals_interrupt():
+        try:
+            run_sweep([Case("quick", {}, 0), Case("long", {}, 1), Case("long", {}, 2)], case_fn,
+                      sys.argv[1], workers=2, progress=False)
+        except KeyboardInterrupt:
+            sys.exit(130)
+'''
+
+
+def test_a_sweep_stopped_while_its_cases_run_for_minutes_stops_its_workers_at_once(tmp_path):
+    """SIGTERM while two workers are in cases that would run for 10 minutes: the sweep
+    ends within seconds and takes its workers along (they are not left to finish their
+    cases, nor does the sweep wait for them), the finished case kept."""
+    script = tmp_path / "slow_sweep.py"
+    script.write_text(SLOW_SWEEP)
+    out = tmp_path / "sweep"
+    proc = subprocess.Popen([sys.executable, str(script), str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    family: set[int] = set()
+    try:
+        end = time.monotonic() + 120
+        while not list((out / "cases").glob("*.json")):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < end, "the quick case did not finish within 120 s"
+            family |= descendants(proc.pid)
+            time.sleep(0.1)
+        time.sleep(1.0)  # the second worker into its long case
+        family |= descendants(proc.pid)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)  # not the 600 s of the running cases
+        assert proc.returncode == 130, err
+        assert not survivors(family, 5.0)
+        assert len(list((out / "cases").glob("*.json"))) == 1
+    finally:
+        proc.kill()
+        kill_all(family)

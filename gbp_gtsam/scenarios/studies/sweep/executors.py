@@ -81,9 +81,12 @@ def run_process(state: SweepState, retries: int, n_workers: int) -> None:
         if clean:
             pool.shutdown(wait=True)
         else:  # interrupted or broken: don't wait for running cases
+            # ProcessPoolExecutor has no public way to stop running workers, and shutdown()
+            # drops its table of them (Python 3.11: ``_processes = None``): take it first,
+            # or the workers run their cases to the end and the interpreter's exit waits.
+            workers = list((getattr(pool, "_processes", None) or {}).values())
             pool.shutdown(wait=False, cancel_futures=True)
-            # ProcessPoolExecutor has no public way to stop running workers.
-            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            for proc in workers:
                 if proc.is_alive():
                     proc.terminate()
 
