@@ -30,7 +30,7 @@ from gbp_gtsam.scenarios.studies.comms_failure import CommsFailure
 from gbp_gtsam.scenarios.studies.distributed_vs_centralised import DistributedVsCentralised
 from gbp_gtsam.scenarios.studies.junction_flow import JunctionFlow
 from gbp_gtsam.scenarios.studies.sweep.case import Case
-from gbp_gtsam.scenarios.studies.sweep.runner import Executor, run_sweep
+from gbp_gtsam.scenarios.studies.sweep.runner import Executor, check_workers, run_sweep
 from gbp_gtsam.scenarios.studies.table1 import Table1
 
 __all__ = ["EXPERIMENTS", "MAX_CASES", "Experiment", "run_experiment", "with_settings"]
@@ -167,6 +167,7 @@ def run_experiment(
     cases = with_settings(exp.cases(seeds=seeds, robots=robots, full=full), settings or {},
                           exp.name)
     check_cases(cases)  # every setting valid before anything runs (ScenarioError)
+    check_workers(executor, workers, scheduler)
     prepare_output(out)  # a folder that can be written (OutputError)
     started = datetime.now(UTC).isoformat(timespec="milliseconds")
     records = run_sweep(

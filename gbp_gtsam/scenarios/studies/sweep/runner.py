@@ -18,12 +18,39 @@ from gbp_gtsam.scenarios.studies.sweep.executors import (
 from gbp_gtsam.scenarios.studies.sweep.store import SweepState
 from gbp_gtsam.scenarios.studies.sweep.worker import CaseFn
 
+#: At most this many worker processes on this machine (``executor="process"``, or ``"dask"``'s
+#: local cluster): each is a Python with gtsam and numpy (0.1-1 GB at the paper's sizes), and
+#: ``--workers 100000`` on a sweep of as many cases started as many processes.
+MAX_LOCAL_WORKERS = 256
+
 #: Where the cases run (see :func:`run_sweep`).
 Executor = Literal["process", "serial", "dask"]
 
 
+def check_workers(executor: str, workers: int | None, scheduler: str | None = None) -> None:
+    """Raise ValueError unless ``workers`` is None or an integer in ``[1,``
+    :data:`MAX_LOCAL_WORKERS` ``]`` (the bound when the workers are local: the process
+    executor, or dask's local cluster)."""
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise ValueError(f"workers = {workers!r}: expected an integer >= 1")
+    local = executor == "process" or executor == "dask" and scheduler is None
+    if local and workers is not None and workers > MAX_LOCAL_WORKERS:
+        raise ValueError(
+            f"workers = {workers}: expected at most {MAX_LOCAL_WORKERS} worker processes on "
+            f"one machine (this one has {os.cpu_count()} CPUs; MAX_LOCAL_WORKERS of "
+            f"{__name__}); for more, a Dask cluster (executor='dask' with a scheduler)"
+        )
+
+
 def _check_sweep(
-    cases: list[Case], fn: CaseFn, executor: str, workers: int | None, retries: int
+    cases: list[Case],
+    fn: CaseFn,
+    executor: str,
+    workers: int | None,
+    retries: int,
+    scheduler: str | None = None,
 ) -> None:
     """Raise on arguments :func:`run_sweep` cannot run: non-cases, duplicate cases, an
     unknown executor, bad ``retries``/``workers``, an ``fn`` worker processes cannot
@@ -43,8 +70,7 @@ def _check_sweep(
         raise ValueError(f"executor = {executor!r}: expected 'process', 'serial' or 'dask'")
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise ValueError(f"retries = {retries!r}: expected an integer >= 0")
-    if workers is not None and (not isinstance(workers, int) or workers < 1):
-        raise ValueError(f"workers = {workers!r}: expected an integer >= 1")
+    check_workers(executor, workers, scheduler)
     if executor == "process":
         try:
             pickle.dumps(fn)
@@ -76,8 +102,9 @@ def run_sweep(
             resumes the sweep (valid finished records are kept, the rest re-run).
         executor: ``"process"`` (a spawn-context ``ProcessPoolExecutor``), ``"serial"`` (in
             this process) or ``"dask"`` (``distributed``; needs the ``dask`` extra).
-        workers: processes (default ``min(cases to run, os.cpu_count())``); for dask, the
-            ``LocalCluster`` size when ``scheduler`` is None.
+        workers: processes (default ``min(cases to run, os.cpu_count())``; at most
+            :data:`MAX_LOCAL_WORKERS`); for dask, the ``LocalCluster`` size when
+            ``scheduler`` is None.
         scheduler: dask scheduler address, e.g. ``"tcp://127.0.0.1:8786"``; None starts a
             ``LocalCluster`` on loopback.
         progress: a progress bar on stderr (on a non-TTY, a line at most every 5 s).
@@ -96,7 +123,7 @@ def run_sweep(
         ImportError: ``executor="dask"`` without ``dask``/``distributed`` installed.
     """
     cases = list(cases)
-    _check_sweep(cases, fn, executor, workers, retries)
+    _check_sweep(cases, fn, executor, workers, retries, scheduler)
     if executor == "dask":
         dist = import_distributed()
 

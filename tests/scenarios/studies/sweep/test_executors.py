@@ -106,3 +106,26 @@ def test_dask_missing_names_the_extra(tmp_path, monkeypatch):
     with pytest.raises(ImportError, match=r"gbp_gtsam\[dask\]"):
         run_sweep(sweep_cases.make_cases(1), sweep_cases.draw, tmp_path, executor="dask")
     assert not Path(tmp_path, "manifest.json").exists()
+
+
+@pytest.mark.parametrize("executor", ["process", "dask"])
+def test_more_local_workers_than_a_machine_takes_are_refused_before_anything(tmp_path, executor):
+    from gbp_gtsam.scenarios.studies.sweep.runner import MAX_LOCAL_WORKERS
+
+    out = tmp_path / "o"
+    with pytest.raises(ValueError, match=rf"workers = 100000: expected at most "
+                                         rf"{MAX_LOCAL_WORKERS} worker processes on one machine"):
+        run_sweep(sweep_cases.make_cases(2), sweep_cases.draw, out, executor=executor,
+                  workers=100_000, progress=False)
+    assert not out.exists()
+
+
+def test_the_cli_refuses_workers_beyond_the_bound(tmp_path, capsys):
+    from gbp_gtsam import cli
+
+    out = tmp_path / "o"
+    code = cli.main(["experiment", "comms-failure", "--out", str(out), "--workers", "100000",
+                     "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_BAD_INPUT and "workers = 100000: expected at most" in err, err
+    assert not out.exists()
