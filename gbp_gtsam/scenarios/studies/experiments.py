@@ -114,6 +114,14 @@ def with_settings(cases: Sequence[Case], settings: Mapping[str, Any], name: str)
     return [Case(c.name, {**c.params, **settings}, c.seed) for c in cases]
 
 
+def _settings_line(settings: Mapping[str, Any]) -> str:
+    """The report's first line when every run had ``settings`` (``--set``), else ""."""
+    if not settings:
+        return ""
+    items = ", ".join(f"{k.replace('__', '.', 1)} = {v!r}" for k, v in sorted(settings.items()))
+    return f"settings of every run: {items}\n"
+
+
 def _summary(text: str, records: Sequence[Mapping[str, Any]]) -> str:
     """The report's text, then the failed cases (one named) and the flagged ones."""
     failed = [r for r in records if r["status"] == "failed"]
@@ -185,7 +193,7 @@ def run_experiment(
     return {
         "records": records,
         "paths": rep["paths"],
-        "text": _summary(rep["text"], records),
+        "text": _settings_line(settings or {}) + _summary(rep["text"], records),
         "ran": ran,
         "failed": sum(r["status"] == "failed" for r in records),
         "flagged": sum(r["status"] == "flagged" for r in records),

@@ -212,7 +212,9 @@ def test_experiment_set_applies_a_setting_to_every_run(tiny, tmp_path, capsys):
     args = ["experiment", "comms-failure", "--out", str(out), "--no-progress",
             "--executor", "serial", "--duration", "0.7"]
     assert cli.main([*args, "--set", "planning.horizon=2.5"]) == 0
-    assert "4 of 4 cases ran" in capsys.readouterr().err
+    printed = capsys.readouterr()
+    assert "4 of 4 cases ran" in printed.err
+    assert printed.out.startswith("settings of every run: planning.horizon = 2.5\n")
     records = [json.loads(p.read_text()) for p in (out / "cases").glob("*.json")]
     assert len(records) == 4
     for r in records:
@@ -223,5 +225,6 @@ def test_experiment_set_applies_a_setting_to_every_run(tiny, tmp_path, capsys):
         assert _numbers([{"case": r["case"], "result": again}]) == _numbers([r])
     assert {row["planning__horizon"] for row in _csv(out / "results.csv")} == {"2.5"}
     assert cli.main(args) == 0  # without the setting: other cases, run anew
-    assert "4 of 4 cases ran" in capsys.readouterr().err
+    printed = capsys.readouterr()
+    assert "4 of 4 cases ran" in printed.err and "settings" not in printed.out
     assert len(list((out / "cases").glob("*.json"))) == 8
