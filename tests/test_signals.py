@@ -244,6 +244,19 @@ def test_signals_interrupt_raises_interrupted_inside_and_restores_the_handlers()
     assert {s: signal.getsignal(s) for s in before} == before
 
 
+def _first_case(proc: subprocess.Popen[str], out: Path, limit: float) -> set[int]:
+    """Wait (at most ``limit`` s) for a sweep's first finished case in ``out``; the sweep's
+    processes seen meanwhile."""
+    family: set[int] = set()
+    end = time.monotonic() + limit
+    while not list((out / "cases").glob("*.json")):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < end, f"no case finished within {limit:g} s"
+        family |= descendants(proc.pid)
+        time.sleep(0.1)
+    return family | descendants(proc.pid)
+
+
 @pytest.mark.parametrize(
     "sig",
     # SIGHUP takes the same handler (runner.STOP_SIGNALS): its case is in the slow run only
@@ -263,13 +276,7 @@ def test_sigterm_and_sighup_stop_a_sweep_as_ctrl_c_does(tmp_path, sig):
     )
     family: set[int] = set()
     try:
-        end = time.monotonic() + 240
-        while not list((out / "cases").glob("*.json")):
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < end, "no case finished within 240 s"
-            family |= descendants(proc.pid)
-            time.sleep(0.1)
-        family |= descendants(proc.pid)
+        family |= _first_case(proc, out, 240.0)
         assert family, "the sweep ran no worker process"
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=60)
@@ -321,12 +328,7 @@ def test_a_sweep_stopped_while_its_cases_run_for_minutes_stops_its_workers_at_on
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     family: set[int] = set()
     try:
-        end = time.monotonic() + 120
-        while not list((out / "cases").glob("*.json")):
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < end, "the quick case did not finish within 120 s"
-            family |= descendants(proc.pid)
-            time.sleep(0.1)
+        family |= _first_case(proc, out, 120.0)
         time.sleep(1.0)  # the second worker into its long case
         family |= descendants(proc.pid)
         proc.send_signal(signal.SIGTERM)
