@@ -1,0 +1,158 @@
+"""Environment collisions under radio failure in magics' own comms-failure scenario.
+
+magics' "Communications Failure Experiment" is not the junction but 21 robots crossing a 50 m
+circle among six obstacles (the shipped ``comms_failure_circle`` scenario: its file says how
+each obstacle, the radius and the horizon were taken from magics' config). This sweeps the
+radio failure probability γ with each obstacle potential, the same seeds, and counts per run
+the environment and inter-robot collisions, the robots arrived (within their radius of the
+antipode) and the PPD:
+
+* ``sdf``: ours (the scenario as shipped, ``planning.obstacle_field = "sdf"``);
+* ``blurred``: magics' potential for this map, ``planning.obstacle_field = "blurred_image"``:
+  a Gaussian blur of σ = 1 m cut at 2σ (blur 0.005 of the 200 m tile: 2.5 pixels of its
+  500-pixel image) on the obstacles dilated by 1.3 m (magics' expansion 0.01 of the tile
+  moves the sides of its squares out by 1.41 m, of its rectangle by 1 m and of its triangles
+  by 1.05–1.56 m; 1.3 m is the mean over the 22 sides), read at the robot's centre.
+
+Records go to OUT (resumable); ``--report`` prints the table and ``--csv`` writes one line
+per run, from records already made.
+
+    python docs/results/magics_comms_check.py --out runs/magics-comms [--seeds 0 1 2]
+        [--gammas 0 0.1 ... 0.7] [--fields sdf blurred] [--workers 2]
+    python docs/results/magics_comms_check.py --out - --report DIR [DIR ...] [--csv FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gbp_gtsam.scenarios.studies import Case, load_results, run_case, run_sweep
+
+SCENARIO = "comms_failure_circle"
+
+#: the potentials compared: name -> scenario overrides
+FIELDS: dict[str, dict[str, Any]] = {
+    "sdf": {"planning__obstacle_field": "sdf"},
+    "blurred": {
+        "planning__obstacle_field": "blurred_image",
+        "planning__obstacle_blur": 1.0,
+        "planning__obstacle_blur_support": 2.0,
+        "planning__obstacle_expansion": 1.3,
+    },
+}
+
+GAMMAS = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
+
+#: the per-run columns of the CSV: (header, result key)
+COLUMNS = [
+    ("environment_collisions", "environment_collisions"),
+    ("inter_robot_collisions", "inter_robot_collisions"),
+    ("robots_arrived", "robots_arrived"),
+    ("ppd_magics_mean_m", "ppd_magics_mean"),
+    ("steps", "steps"),
+    ("wall_time_per_step_s", "wall_time_per_step_s"),
+]
+
+
+def cases(fields: list[str], gammas: list[float], seeds: list[int]) -> list[Case]:
+    out = []  # (seed by seed, the potentials side by side: a stopped sweep still compares)
+    for s in seeds:
+        for g in gammas:
+            for name in fields:
+                p = {"scenario": SCENARIO, "planning__comms_failure": float(g), **FIELDS[name]}
+                out.append(Case(f"circle-{name}-g{g:.2f}-s{s}", p, s))
+    return out
+
+
+def field_name(params: dict[str, Any]) -> str:
+    for name, over in FIELDS.items():
+        if all(params.get(k) == v for k, v in over.items()):
+            return name
+    return "?"
+
+
+def rows(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One dict per run: potential, γ, seed and the result's metrics, sorted."""
+    out = []
+    for r in records:
+        p, res = r["case"]["params"], r.get("result") or {}
+        row = {"potential": field_name(p), "gamma": p["planning__comms_failure"],
+               "seed": r["case"]["seed"], "flagged": "flagged" in res}
+        row.update({h: res.get(k) for h, k in COLUMNS})
+        reasons = res.get("reasons") or {}
+        row["deadlocked_or_stalled"] = reasons.get("deadlocked", 0) + reasons.get("stalled", 0)
+        out.append(row)
+    return sorted(out, key=lambda x: (x["potential"], x["gamma"], x["seed"]))
+
+
+def _ms(vals: list[float]) -> str:
+    a = np.asarray(vals, float)
+    return f"{a.mean():.1f} ± {a.std(ddof=1) if a.size > 1 else 0.0:.1f}"
+
+
+def table(runs: list[dict[str, Any]]) -> str:
+    groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
+    for x in runs:
+        groups.setdefault((x["potential"], x["gamma"]), []).append(x)
+    lines = [
+        "| potential | γ | runs | environment collisions per run | mean ± std "
+        "| inter-robot per run | arrived per run (of 21) | deadlocked + stalled "
+        "| PPD (mean, m) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (name, g), rs in sorted(groups.items()):
+        env = [x["environment_collisions"] for x in rs]
+        lines.append(
+            f"| {name} | {g:g} | {len(rs)} | {', '.join(str(v) for v in env)} | {_ms(env)} | "
+            f"{', '.join(str(x['inter_robot_collisions']) for x in rs)} | "
+            f"{', '.join(str(x['robots_arrived']) for x in rs)} | "
+            f"{', '.join(str(x['deadlocked_or_stalled']) for x in rs)} | "
+            f"{np.nanmean([x['ppd_magics_mean_m'] or np.nan for x in rs]):.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def write_csv(runs: list[dict[str, Any]], path: Path) -> None:
+    head = ["potential", "gamma", "seed", *[h for h, _ in COLUMNS], "deadlocked_or_stalled",
+            "flagged"]
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=head, lineterminator="\n")
+        w.writeheader()
+        for x in runs:
+            w.writerow({k: x[k] for k in head})
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    ap.add_argument("--gammas", nargs="+", type=float, default=GAMMAS)
+    ap.add_argument("--fields", nargs="+", choices=sorted(FIELDS), default=["sdf", "blurred"])
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--report", nargs="+", metavar="DIR",
+                    help="print the table of the records already in these folders (no runs)")
+    ap.add_argument("--csv", type=Path, help="with --report: also write one line per run here")
+    args = ap.parse_args()
+    warnings.simplefilter("ignore")
+    if args.report:
+        recs = [r for d in args.report for r in load_results(d) if r.get("status") == "ok"]
+        runs = rows(recs)
+        if args.csv:
+            write_csv(runs, args.csv)
+        print(table(runs))
+        return
+    records = run_sweep(cases(args.fields, args.gammas, args.seeds), run_case, args.out,
+                        workers=args.workers)
+    print(f"{SCENARIO}: 21 robots, 40 s; per run in seed order")
+    print()
+    print(table(rows([r for r in records if r.get("status") == "ok"])))
+
+
+if __name__ == "__main__":
+    main()
