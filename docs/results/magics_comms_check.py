@@ -15,7 +15,8 @@ antipode) and the PPD:
   by 1.05–1.56 m; 1.3 m is the mean over the 22 sides), read at the robot's centre.
 
 Records go to OUT (resumable); ``--report`` prints the table and ``--csv`` writes one line
-per run, from records already made.
+per run, from records already made. A run the simulator flagged (a robot's state not
+physical, e.g. faster than 3 v_target) is listed by its seed and left out of the columns.
 
     python docs/results/magics_comms_check.py --out runs/magics-comms [--seeds 0 1 2]
         [--gammas 0 0.1 ... 0.7] [--fields sdf blurred] [--workers 2]
@@ -93,7 +94,14 @@ def rows(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def _ms(vals: list[float]) -> str:
     a = np.asarray(vals, float)
+    if a.size == 0:
+        return "-"
     return f"{a.mean():.1f} ± {a.std(ddof=1) if a.size > 1 else 0.0:.1f}"
+
+
+def _ppd(rs: list[dict[str, Any]]) -> str:
+    vals = [x["ppd_magics_mean_m"] for x in rs if x["ppd_magics_mean_m"] is not None]
+    return f"{np.mean(vals):.2f}" if vals else "-"
 
 
 def table(runs: list[dict[str, Any]]) -> str:
@@ -101,19 +109,22 @@ def table(runs: list[dict[str, Any]]) -> str:
     for x in runs:
         groups.setdefault((x["potential"], x["gamma"]), []).append(x)
     lines = [
-        "| potential | γ | runs | environment collisions per run | mean ± std "
+        "| potential | γ | runs | flagged (seeds) | environment collisions per run | mean ± std "
         "| inter-robot per run | arrived per run (of 21) | deadlocked + stalled "
         "| PPD (mean, m) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for (name, g), rs in sorted(groups.items()):
+    for (name, g), every in sorted(groups.items()):
+        rs = [x for x in every if not x["flagged"]]  # a flagged run is listed, not counted
+        flagged = [str(x["seed"]) for x in every if x["flagged"]]
         env = [x["environment_collisions"] for x in rs]
         lines.append(
-            f"| {name} | {g:g} | {len(rs)} | {', '.join(str(v) for v in env)} | {_ms(env)} | "
+            f"| {name} | {g:g} | {len(rs)} | {', '.join(flagged) or '-'} | "
+            f"{', '.join(str(v) for v in env)} | {_ms(env)} | "
             f"{', '.join(str(x['inter_robot_collisions']) for x in rs)} | "
             f"{', '.join(str(x['robots_arrived']) for x in rs)} | "
             f"{', '.join(str(x['deadlocked_or_stalled']) for x in rs)} | "
-            f"{np.nanmean([x['ppd_magics_mean_m'] or np.nan for x in rs]):.2f} |"
+            f"{_ppd(rs)} |"
         )
     return "\n".join(lines)
 
@@ -141,7 +152,8 @@ def main() -> None:
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     if args.report:
-        recs = [r for d in args.report for r in load_results(d) if r.get("status") == "ok"]
+        recs = [r for d in args.report for r in load_results(d)
+                if r.get("status") in ("ok", "flagged")]
         runs = rows(recs)
         if args.csv:
             write_csv(runs, args.csv)
@@ -151,7 +163,7 @@ def main() -> None:
                         workers=args.workers)
     print(f"{SCENARIO}: 21 robots, 40 s; per run in seed order")
     print()
-    print(table(rows([r for r in records if r.get("status") == "ok"])))
+    print(table(rows([r for r in records if r.get("status") in ("ok", "flagged")])))
 
 
 if __name__ == "__main__":
