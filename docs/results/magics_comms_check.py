@@ -21,6 +21,7 @@ physical, e.g. faster than 3 v_target) is listed by its seed and left out of the
     python docs/results/magics_comms_check.py --out runs/magics-comms [--seeds 0 1 2]
         [--gammas 0 0.1 ... 0.7] [--fields sdf blurred] [--workers 2]
     python docs/results/magics_comms_check.py --out - --report DIR [DIR ...] [--csv FILE]
+    python docs/results/magics_comms_check.py --out - --profile
 """
 
 from __future__ import annotations
@@ -139,6 +140,35 @@ def write_csv(runs: list[dict[str, Any]], path: Path) -> None:
             w.writerow({k: x[k] for k in head})
 
 
+def profile(fields: list[str]) -> str:
+    """The potentials across the west side of the largest square (x = 21.288 m, y = -20.25
+    m): per distance of the robot's centre from it, ``h`` and the pull ``h·|∂h/∂p|/σ_o²``
+    (the size of the obstacle factor's gradient step; the cost is ``h²/2σ_o²``)."""
+    from gbp_gtsam.scenarios.config.scenario import load_scenario
+    from gbp_gtsam.scenarios.planning.config import PlannerConfig
+    from gbp_gtsam.scenarios.planning.terms import paper_terms
+
+    base = load_scenario(SCENARIO)
+    field = base.map.distance_field(base.map_spec.resolution)
+    dist = np.array([6.0, 5.0, 4.5, 4.0, 3.5, 3.0, 2.5, 2.0, 1.5, 1.0, 0.5, 0.0, -1.0])
+    x = np.zeros((dist.size, 4))
+    x[:, 0], x[:, 1] = 21.288 - dist, -20.25
+    cols = {}
+    for name in fields:
+        sc = base.replace(**FIELDS[name])
+        (kind,) = [t.kind for t in paper_terms(PlannerConfig.from_scenario(sc), field)
+                   if t.name == "obstacle"]
+        e, (j,) = kind.error((x,), {})
+        pull = e[:, 0] * np.linalg.norm(j[:, 0, :2], axis=1) * kind.information({}, 1)[0, 0, 0]
+        cols[name] = (e[:, 0], pull)
+    head = " | ".join(f"h {n} | pull {n} (1/m)" for n in fields)
+    lines = [f"| centre to side (m) | {head} |", "|---" * (1 + 2 * len(fields)) + "|"]
+    for k, d in enumerate(dist):
+        vals = " | ".join(f"{cols[n][0][k]:.3f} | {cols[n][1][k]:.3g}" for n in fields)
+        lines.append(f"| {d:g} | {vals} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True)
@@ -148,9 +178,14 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--report", nargs="+", metavar="DIR",
                     help="print the table of the records already in these folders (no runs)")
+    ap.add_argument("--profile", action="store_true",
+                    help="print the potentials across an obstacle's side and stop (no runs)")
     ap.add_argument("--csv", type=Path, help="with --report: also write one line per run here")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
+    if args.profile:
+        print(profile(args.fields))
+        return
     if args.report:
         recs = [r for d in args.report for r in load_results(d)
                 if r.get("status") in ("ok", "flagged")]
