@@ -49,6 +49,7 @@ nav:
       - Blurred obstacle potential: results/blurred_field/table.md
       - Blurred potential across a wall: results/blurred_field/profile.md
       - The junction with magics' horizon: results/junction_horizon/table.md
+      - magics' comms-failure circle: results/magics_comms/README.md
   - API reference:
       - api/index.md
       - Factors: api/factors.md
