@@ -50,6 +50,7 @@ nav:
       - Blurred potential across a wall: results/blurred_field/profile.md
       - The junction with magics' horizon: results/junction_horizon/table.md
       - magics' comms-failure circle: results/magics_comms/README.md
+      - magics' comms-failure circle, tables: results/magics_comms/table.md
   - API reference:
       - api/index.md
       - Factors: api/factors.md
