@@ -112,7 +112,7 @@ def table(runs: list[dict[str, Any]]) -> str:
     lines = [
         "| potential | γ | runs | flagged (seeds) | environment collisions per run | mean ± std "
         "| inter-robot per run | arrived per run (of 21) | deadlocked + stalled "
-        "| PPD (mean, m) |",
+        "| PPD (magics' formula, mean) |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (name, g), every in sorted(groups.items()):
