@@ -73,10 +73,9 @@ def cases(fields: list[str], gammas: list[float], seeds: list[int]) -> list[Case
 
 
 def field_name(params: dict[str, Any]) -> str:
-    for name, over in FIELDS.items():
-        if all(params.get(k) == v for k, v in over.items()):
-            return name
-    return "?"
+    from potential_profile import potential_of
+
+    return potential_of(params, FIELDS)
 
 
 def rows(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -144,29 +143,16 @@ def profile(fields: list[str]) -> str:
     """The potentials across the west side of the largest square (x = 21.288 m, y = -20.25
     m): per distance of the robot's centre from it, ``h`` and the pull ``h·|∂h/∂p|/σ_o²``
     (the size of the obstacle factor's gradient step; the cost is ``h²/2σ_o²``)."""
+    from potential_profile import profile_table
+
     from gbp_gtsam.scenarios.config.scenario import load_scenario
-    from gbp_gtsam.scenarios.planning.config import PlannerConfig
-    from gbp_gtsam.scenarios.planning.terms import paper_terms
 
     base = load_scenario(SCENARIO)
     field = base.map.distance_field(base.map_spec.resolution)
     dist = np.array([6.0, 5.0, 4.5, 4.0, 3.5, 3.0, 2.5, 2.0, 1.5, 1.0, 0.5, 0.0, -1.0])
     x = np.zeros((dist.size, 4))
     x[:, 0], x[:, 1] = 21.288 - dist, -20.25
-    cols = {}
-    for name in fields:
-        sc = base.replace(**FIELDS[name])
-        (kind,) = [t.kind for t in paper_terms(PlannerConfig.from_scenario(sc), field)
-                   if t.name == "obstacle"]
-        e, (j,) = kind.error((x,), {})
-        pull = e[:, 0] * np.linalg.norm(j[:, 0, :2], axis=1) * kind.information({}, 1)[0, 0, 0]
-        cols[name] = (e[:, 0], pull)
-    head = " | ".join(f"h {n} | pull {n} (1/m)" for n in fields)
-    lines = [f"| centre to side (m) | {head} |", "|---" * (1 + 2 * len(fields)) + "|"]
-    for k, d in enumerate(dist):
-        vals = " | ".join(f"{cols[n][0][k]:.3f} | {cols[n][1][k]:.3g}" for n in fields)
-        lines.append(f"| {d:g} | {vals} |")
-    return "\n".join(lines)
+    return profile_table(base, field, fields, FIELDS, x, dist, "side")
 
 
 def main() -> None:
