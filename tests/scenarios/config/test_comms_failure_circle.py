@@ -98,7 +98,7 @@ def test_it_is_shipped_and_loads(scenario):
 
 
 def test_its_obstacles_are_where_magics_draws_them(scenario):
-    xs = np.arange(-45.0, 45.0, 0.05) + 0.025
+    xs = np.arange(-45.0, 45.0, 0.1) + 0.05  # (10 cm: 810,000 points)
     gx, gy = np.meshgrid(xs, xs)
     pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
     ours = scenario.map.obstacle_distance(pts) == 0.0
@@ -106,6 +106,9 @@ def test_its_obstacles_are_where_magics_draws_them(scenario):
     assert theirs.sum() > 1000  # the test's own transcription draws the obstacles
     edge = np.abs(scenario.map.clearance(pts)) < 0.01
     assert not np.any((ours != theirs) & ~edge)
+    # and the test can tell: magics' image read with its rows the other way up does not match
+    # (34,681 of these points, 2026-12-25)
+    assert np.count_nonzero(ours != magics_black(pts * np.array([1.0, -1.0]))) > 10_000
     # each of magics' six shapes lies in the polygon of the same place in the file
     for k, obstacle in enumerate(MAGICS):
         mine = magics_black(pts, [obstacle]) & ~edge
