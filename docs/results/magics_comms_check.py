@@ -27,7 +27,6 @@ physical, e.g. faster than 3 v_target) is listed by its seed and left out of the
 from __future__ import annotations
 
 import argparse
-import csv
 import warnings
 from pathlib import Path
 from typing import Any
@@ -35,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from gbp_gtsam.scenarios.studies import Case, load_results, run_case, run_sweep
+from gbp_gtsam.scenarios.studies.writers import write_csv as write_csv_rows
 
 SCENARIO = "comms_failure_circle"
 
@@ -132,11 +132,7 @@ def table(runs: list[dict[str, Any]]) -> str:
 def write_csv(runs: list[dict[str, Any]], path: Path) -> None:
     head = ["potential", "gamma", "seed", *[h for h, _ in COLUMNS], "deadlocked_or_stalled",
             "flagged"]
-    with path.open("w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=head, lineterminator="\n")
-        w.writeheader()
-        for x in runs:
-            w.writerow({k: x[k] for k in head})
+    write_csv_rows(path, [{k: x[k] for k in head} for x in runs])
 
 
 def profile(fields: list[str]) -> str:
