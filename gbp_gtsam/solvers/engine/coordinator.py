@@ -791,6 +791,11 @@ class GBPEngine:
             n = len(self.classes)
             raise ValueError(f"restart needs one variable class; this engine has {n}")
         cl = self.classes[0]
+        if np.shape(start) != (cl.var.size, cl.d):
+            raise ValueError(
+                f"restart: start has shape {np.shape(start)}; expected ({cl.var.size}, {cl.d}) "
+                "(one row per variable)"
+            )
         cl.msg[:] = 0.0
         cl.inc[:] = 0.0
         cl.set_bel(np.zeros_like(cl.bel))

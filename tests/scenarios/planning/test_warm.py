@@ -56,6 +56,18 @@ def test_kept_chain_engine_gives_a_new_engines_numbers(damping):
     assert sorted(t._chains._kept) == [1, 2, 3]
 
 
+def test_restart_refuses_a_start_of_the_wrong_shape_and_keeps_the_engine():
+    t = team(0.0)
+    start, targets = case(np.random.default_rng(1), 2, t.K)
+    t._chains.solve(start, targets)
+    chain = t._chains._kept[2]
+    before = chain.classes[0].msg.copy()
+    for bad in (start.T, start[:-1], start[:, :3]):
+        with pytest.raises(ValueError, match=r"restart: start has shape .* expected \("):
+            chain.restart(bad)
+    assert np.array_equal(chain.classes[0].msg, before)  # nothing reset
+
+
 def test_warm_start_means_are_the_chains_posterior():
     """The means after ``K - 1`` iterations are the dense solve of the anchored chain: the
     dynamics potentials plus ``λ_p I`` at both ends (information ``λ_p`` times the
