@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gbp_gtsam.scenarios.studies.statistics import mean_std, number, over_runs
+from gbp_gtsam.scenarios.studies.statistics import count_or_default, mean_std, number, over_runs
 from gbp_gtsam.scenarios.studies.sweep.case import Case
 from gbp_gtsam.scenarios.studies.writers import cell, ok_records, pyplot, write_csv
 
@@ -42,8 +42,8 @@ class CommsFailure:
     ) -> list[Case]:
         """``seeds`` runs (None: ``runs``, ``full_runs`` with ``full``) of ``robots`` robots
         per (γ, mode)."""
-        n_seeds = seeds or (self.full_runs if full else self.runs)
-        n = robots or (self.full_robots if full else self.robots)
+        n_seeds = count_or_default(seeds, self.full_runs if full else self.runs, "seeds", self.name)
+        n = count_or_default(robots, self.full_robots if full else self.robots, "robots", self.name)
         out = []
         for g in self.gammas:
             for mode in self.modes:

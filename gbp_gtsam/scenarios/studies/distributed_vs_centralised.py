@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from gbp_gtsam.scenarios.studies.statistics import mean_std, number
+from gbp_gtsam.scenarios.studies.statistics import count_or_default, mean_std, number
 from gbp_gtsam.scenarios.studies.sweep.case import Case
 from gbp_gtsam.scenarios.studies.writers import ok_records, pyplot, write_csv
 
@@ -119,8 +119,9 @@ class DistributedVsCentralised:
         """The frozen-state cases, then per seed (``seeds``; None: the experiment's) every
         setting's recorded-gap and timing runs and an LM run per r_comms, ``robots`` robots
         each (None: the experiment's)."""
-        n_seeds = seeds or (self.full_seeds if full else self.seeds)
-        n = robots or (self.full_robots if full else self.robots)
+        default = self.full_seeds if full else self.seeds
+        n_seeds = count_or_default(seeds, default, "seeds", self.name)
+        n = count_or_default(robots, self.full_robots if full else self.robots, "robots", self.name)
         steps = self.full_steps if full else self.steps
         common = {
             "scenario": self.scenario,

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gbp_gtsam.scenarios.studies.statistics import mean_std, number
+from gbp_gtsam.scenarios.studies.statistics import count_or_default, mean_std, number
 from gbp_gtsam.scenarios.studies.sweep.case import Case
 from gbp_gtsam.scenarios.studies.writers import ok_records, pyplot, write_csv
 
@@ -47,7 +47,8 @@ class JunctionFlow:
         self, seeds: int | None = None, robots: int | None = None, full: bool = False
     ) -> list[Case]:
         """``seeds`` runs (None: ``runs``, ``full_runs`` with ``full``) per spawn rate."""
-        n_seeds = seeds or (self.full_runs if full else self.runs)
+        n_seeds = count_or_default(seeds, self.full_runs if full else self.runs, "seeds", self.name)
+        count_or_default(robots, 1, "robots", self.name)  # refused here if not a count
         entry = ""
         extra: dict[str, Any] = {}
         if self.start_at_rest is not None:

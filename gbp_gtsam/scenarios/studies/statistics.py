@@ -36,6 +36,29 @@ def over_runs(values: Sequence[float]) -> tuple[float, float, float]:
     return mean, sd, float(student_t.ppf(0.975, n - 1) * sd / math.sqrt(n))
 
 
+#: the most seeds (runs per setting) a study's ``cases`` builds: beyond it a typo such as
+#: ``seeds=10**9`` would build billions of cases before anything could refuse them
+MAX_SEEDS = 10_000
+
+
+def count_or_default(value: int | None, default: int, what: str, study: str) -> int:
+    """``value`` (None: ``default``) as a count of seeds or robots: an integer >= 1, seeds
+    at most :data:`MAX_SEEDS`.
+
+    Raises:
+        ValueError: naming the study, the argument and its accepted range (``0``, a negative
+            count, a bool or a float are refused, not read as "the default").
+    """
+    if value is None:
+        return default
+    upper = MAX_SEEDS if what == "seeds" else None
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1
+    if not ok or (upper is not None and value > upper):
+        bound = f" and <= {upper:,} (MAX_SEEDS)" if upper is not None else ""
+        raise ValueError(f"{study}: {what} = {value!r}: expected an integer >= 1{bound}")
+    return int(value)
+
+
 def seed_list(n: int, paper: Sequence[int] | None = None) -> list[int]:
     """``n`` seeds: the paper's list first (if given), then 0, 1, 2, ... not yet used."""
     out = list(paper or [])[:n]

@@ -11,7 +11,13 @@ from typing import Any
 
 import numpy as np
 
-from gbp_gtsam.scenarios.studies.statistics import mean_std, number, over_runs, seed_list
+from gbp_gtsam.scenarios.studies.statistics import (
+    count_or_default,
+    mean_std,
+    number,
+    over_runs,
+    seed_list,
+)
 from gbp_gtsam.scenarios.studies.sweep.case import Case
 from gbp_gtsam.scenarios.studies.writers import cell, is_nan, is_ok, write_csv
 
@@ -80,7 +86,9 @@ class Table1:
     ) -> list[Case]:
         """Every row's runs: ``seeds`` per row (None: ``seeds``, ``full_seeds`` with
         ``full``), ``robots`` per collaborative run (None: the experiment's)."""
-        n_seeds = seeds or (self.full_seeds if full else self.seeds)
+        default = self.full_seeds if full else self.seeds
+        n_seeds = count_or_default(seeds, default, "seeds", self.name)
+        count_or_default(robots, 1, "robots", self.name)  # refused here if not a count
         out = []
         for modality, mode, planner in self.rows:
             solo = modality == "solo"

@@ -107,3 +107,34 @@ def test_experiment_set_is_refused_before_any_case_runs(tmp_path, capsys, item, 
     err = _refused(capsys, "comms-failure", "--out", str(out), "--set", item)
     assert expected in err, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("name", sorted(EXPERIMENTS))
+@pytest.mark.parametrize(
+    ("kw", "value"),
+    [
+        ("seeds", 0),
+        ("seeds", -1),
+        ("seeds", 10**9),
+        ("seeds", True),
+        ("seeds", 2.5),
+        ("robots", 0),
+        ("robots", -5),
+        ("robots", 1.5),
+    ],
+)
+def test_a_study_s_cases_refuse_a_count_that_is_not_one(name, kw, value):
+    # From Python as from the CLI: 0 is not read as "the default" and a huge seed count is
+    # refused before billions of cases are built (it used to run range(10**9)).
+    exp = EXPERIMENTS[name]
+    expected = rf"{exp.name}: {kw} = {value!r}: expected an integer >= 1"
+    with pytest.raises(ValueError, match=expected):
+        exp.cases(**{kw: value})
+
+
+@pytest.mark.parametrize("name", sorted(EXPERIMENTS))
+def test_a_study_s_cases_take_the_default_for_none_and_scale_with_seeds(name):
+    exp = EXPERIMENTS[name]
+    assert exp.cases(seeds=None) == exp.cases()
+    one, two = len(exp.cases(seeds=1)), len(exp.cases(seeds=2))
+    assert two > one >= 1
