@@ -239,18 +239,28 @@ def test_wide_column_cholesky_matches_the_row_loop_and_numpy(singular, rank_tol)
     G[:, 4, 3] = G[:, 1, 3] + 1e-8 * rng.normal(size=n + 3)
     A = np.einsum("kib,kjb->ijb", G, G)
     Y = rng.normal(size=(n, k, B))
+    # "marginalise" floors each of the free block's n // 2 pivots to 1e-12 of its diagonal,
+    # and the floors compound down the block past 1e308 in both kernels, in the flagged
+    # matrices only: numpy's overflow warnings are expected here. (No solver was seen to
+    # reach such a block: plain solve_gbp on GTSAM's IMU graph, 23 of its 27 variables
+    # uninformed, runs without a warning under warnings-as-errors.)
+    def quiet():
+        return np.errstate(over="ignore", invalid="ignore")
+
     for batch in (slice(3, B), slice(4, B), slice(0, B)):  # mixed, all regular, all
-        X, bad = chol_solve(A[..., batch], Y[..., batch], singular=singular, rank_tol=rank_tol)
-        Xr, badr = _chol_rows_solve(
-            A[..., batch], n, X.shape[2], [Y[i, :, batch] for i in range(n)], 1e-12, singular,
-            rank_tol,
-        )
+        with quiet():
+            X, bad = chol_solve(A[..., batch], Y[..., batch], singular=singular, rank_tol=rank_tol)
+            Xr, badr = _chol_rows_solve(
+                A[..., batch], n, X.shape[2], [Y[i, :, batch] for i in range(n)], 1e-12,
+                singular, rank_tol,
+            )
         np.testing.assert_array_equal(bad, badr)
         regular = ~badr
         np.testing.assert_allclose(X[..., regular], Xr[..., regular], rtol=1e-9)
-    X, bad = chol_solve(A, Y, singular=singular, rank_tol=rank_tol)
-    rows = [Y[i] for i in range(n)]
-    X_rows, bad_rows = _chol_rows_solve(A, n, B, rows, 1e-12, singular, rank_tol)
+    with quiet():
+        X, bad = chol_solve(A, Y, singular=singular, rank_tol=rank_tol)
+        rows = [Y[i] for i in range(n)]
+        X_rows, bad_rows = _chol_rows_solve(A, n, B, rows, 1e-12, singular, rank_tol)
     np.testing.assert_array_equal(bad, bad_rows)
     assert bad.tolist() == [True] * 4 + [False] * (B - 4)
     # (floored pivots of "marginalise" amplify rounding by 1e12: only the flags compare)
