@@ -10,8 +10,11 @@ and inter-robot collisions per run:
 * ``sdf``: ours (the default, ``planning.obstacle_field = "sdf"``);
 * ``blurred``: magics' junction potential, ``planning.obstacle_field = "blurred_image"``
   with the walls dilated 1.25 m and blurred by a Gaussian of 1 m cut at 2σ (magics'
-  Structured Junction: 200 pixels on a 100 m tile, expansion 0.025, blur 0.01), read at the
-  robot's centre, the same σ_o.
+  Structured Junction, the one-way junction of 2.5 m robots at 15 m/s: 200 pixels on a
+  100 m tile, expansion 0.025, blur 0.01), read at the robot's centre, the same σ_o;
+* ``blurred-twoway``: the same with the walls dilated 0.5 m, magics' Structured Junction
+  Twoway (1 m robots at 5 m/s, the scenario ours is: expansion 0.01; magics' env_to_png
+  narrows the corridor by the expansion times the tile, half on each wall).
 
 Records go to OUT (resumable).
 
@@ -39,6 +42,13 @@ FIELDS: dict[str, dict[str, Any]] = {
         "planning__obstacle_blur": 1.0,
         "planning__obstacle_blur_support": 2.0,
         "planning__obstacle_expansion": 1.25,
+    },
+    "blurred-twoway": {  # magics' Structured Junction Twoway (r = 1 m, 5 m/s, as ours):
+        # expansion 0.01 of the 100 m tile narrows the corridor by 1 m, 0.5 m per wall
+        "planning__obstacle_field": "blurred_image",
+        "planning__obstacle_blur": 1.0,
+        "planning__obstacle_blur_support": 2.0,
+        "planning__obstacle_expansion": 0.5,
     },
     "blurred-thin": {  # the same blur on the walls as drawn (no dilation)
         "planning__obstacle_field": "blurred_image",
