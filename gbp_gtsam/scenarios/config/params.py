@@ -477,7 +477,8 @@ class PlanningSpec(_Spec):
     obstacle_expansion: float = param(
         0.0,
         "obstacle_field 'blurred_image': obstacles dilated by this much before the blur "
-        "(magics' junction: 1.25 m, expansion 0.025 of a 100 m tile split over two walls)",
+        "(magics' Structured Junction Twoway, ours: 0.5 m, expansion 0.01 of a 100 m tile "
+        "split over two walls; its one-way Structured Junction: 1.25 m, expansion 0.025)",
         unit="m",
         lo=0.0,
         hi=1e4,
