@@ -39,7 +39,8 @@ nav:
       - results/README.md
       - Table I: results/table1/table1.md
       - Communication failure: results/comms_failure/comms_failure.md
-      - Communication failure, 600 robots: results/comms_failure_600/comms_failure.md
+      - Communication failure, 600 robots: results/comms_failure_600_exit/comms_failure.md
+      - Communication failure, 600 robots, before the exit rule: results/comms_failure_600/comms_failure.md
       - Communication failure, 1,200 robots: results/comms_failure_1200/comms_failure.md
       - Jams under radio failure: results/comms_jam/comms_jam.md
       - RRT* variants: results/rrt_variants/README.md
