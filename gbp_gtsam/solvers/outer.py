@@ -99,6 +99,11 @@ class GBPLMConfig:
             checked before every GBP iteration, the initialisation's included).
         check_jacobians: compare user-written factors' Jacobians with finite differences
             first (:mod:`~gbp_gtsam.solvers.jacobian_check`; warns).
+        subspace: accelerate each linear solve by a two-term subspace step at every
+            residual check (:class:`_Subspace`: a flexible conjugate-gradient step with
+            GBP as the preconditioner). Measured on GTSAM's spherical-camera SFM: without
+            it a linear solve lowers its residual by 10 % in 200 GBP iterations and the
+            outer loop converges linearly (19 % of the error per linearization).
         verbose: print one line per linear solve.
     """
 
@@ -124,6 +129,7 @@ class GBPLMConfig:
     max_seconds: float | None = None
     check_information: bool = True
     check_jacobians: bool = True
+    subspace: bool = True
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -326,6 +332,62 @@ FIRST_DAMPING = 0.5
 MAX_DAMPING = 0.75
 
 
+class _Subspace:
+    """Two-term subspace acceleration of a linear solve (a flexible conjugate-gradient
+    step with GBP and the coarse correction as its preconditioner): at each residual
+    check the means move to the point of ``span{Δ, p}`` that minimises the quadratic
+    model ``½ xᵀAx − bᵀx``, ``Δ`` what GBP did since the last check and ``p`` the
+    previous direction; the move is injected into the messages as the coarse correction
+    is. Its global part is a 2 × 2 system of inner products (scalar sums of local terms,
+    like the residual norm); the products with ``A`` are local."""
+
+    def __init__(self) -> None:
+        self.x: Array | None = None  # the means at the last check (fine dofs)
+        self.r: Array | None = None  # their residual b − A x
+        self.p: Array | None = None  # the previous direction and ...
+        self.Ap: Array | None = None  # ... A times it
+
+    def step(self, out: _Outer, r: Array) -> Array:
+        """Accelerate from the means whose residual is ``r``; the residual after."""
+        eng = out.engine
+        assert out.A is not None
+        x = means_vector(eng)
+        if self.x is None or self.r is None:
+            self.x, self.r = x, r
+            return r
+        d, Ad = x - self.x, self.r - r  # (A d = r_prev − r: no product needed)
+        dirs, Adirs = [d], [Ad]
+        if self.p is not None and self.Ap is not None:
+            dirs.append(self.p)
+            Adirs.append(self.Ap)
+        G = np.array([[u @ Av for Av in Adirs] for u in dirs])
+        rhs = np.array([u @ self.r for u in dirs])
+        try:
+            coef = np.linalg.solve(G, rhs)
+        except np.linalg.LinAlgError:
+            coef = np.zeros(len(dirs))
+        if not np.isfinite(coef).all() or G[0, 0] <= 0.0:
+            self.x, self.r, self.p, self.Ap = x, r, None, None
+            return r
+        move = sum(c * u for c, u in zip(coef, dirs, strict=True)) - d
+        inject(eng, move, out.model_groups)
+        x_new = means_vector(eng)
+        r_new = out.b - out.A @ x_new
+        self.p, self.Ap = x_new - self.x, self.r - r_new
+        self.x, self.r = x_new, r_new
+        return np.asarray(r_new)
+
+
+def _check_divergence(out: _Outer, res: float, smallest: float) -> None:
+    """Raise :class:`_InnerDivergence` when the scaled residual ``res`` of GBP's means
+    is not finite, past ``DIVERGED`` times the gradient, or past ``GROWN`` times the
+    ``smallest`` residual of the solve so far (and above rounding)."""
+    if not math.isfinite(res) or res > DIVERGED * max(out.gradient, 1e-300):
+        raise _InnerDivergence(f"residual {res:.3g} from a gradient of {out.gradient:.3g}")
+    if res > GROWN * smallest and res > out.rounding:
+        raise _InnerDivergence(f"residual grew from {smallest:.3g} to {res:.3g}")
+
+
 def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
     """GBP on the current linear model until it is solved well enough or
     ``inner_iterations``; returns ``(largest step component, settled)``.
@@ -336,12 +398,14 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
     ``inner_tolerance``: tight when the outer loop converges fast, loose when it cannot,
     e.g. on a large-residual problem), or it is rounding (1e-12 of ``|b|``). The
     multigrid correction, when there is one, is added every ``multigrid_every``
-    iterations, from the same residual. A residual past ``DIVERGED`` times the gradient
-    or a non-finite belief raises :class:`_InnerDivergence`.
+    iterations, from the same residual, then the subspace step (``config.subspace``). A
+    residual of GBP's means past ``DIVERGED`` times the gradient or ``GROWN`` times the
+    smallest so far, or a non-finite belief, raises :class:`_InnerDivergence`.
     """
     eng = out.engine
     assert out.A is not None
     forcing = out.forcing
+    subspace = _Subspace()
     smallest = math.inf
     trail: dict[int, float] = {}  # GBP iteration of this solve -> residual then
     for k in range(1, config.inner_iterations + 1):
@@ -361,15 +425,21 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
         if out.hierarchy is not None:
             inject(eng, out.hierarchy.correction(r), out.model_groups)
             r = out.b - out.A @ means_vector(eng)
+        # the divergence tests judge GBP's own residual (before the subspace step, whose
+        # energy minimisation lets the residual norm rise and fall)
+        _check_divergence(out, float(np.linalg.norm(out.scale * r)), smallest)
+        if config.subspace:
+            r = subspace.step(out, r)
         res = float(np.linalg.norm(out.scale * r))
-        if not math.isfinite(res) or res > DIVERGED * max(out.gradient, 1e-300):
-            raise _InnerDivergence(f"residual {res:.3g} from a gradient of {out.gradient:.3g}")
-        if res > GROWN * smallest and res > out.rounding:
-            raise _InnerDivergence(f"residual grew from {smallest:.3g} to {res:.3g}")
         smallest = min(smallest, res)
         trail[k] = res
         before, long_before = trail.get(k - SPAN), trail.get(k - 2 * SPAN)
-        if long_before is not None and before is not None and res > before > long_before:
+        if (
+            not config.subspace  # (steady growth: of GBP's residual, not of an accelerated one)
+            and long_before is not None
+            and before is not None
+            and res > before > long_before
+        ):
             raise _InnerDivergence(
                 f"residual grew steadily over {2 * SPAN} iterations, {long_before:.3g} -> {res:.3g}"
             )

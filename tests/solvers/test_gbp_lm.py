@@ -68,19 +68,26 @@ def test_imu_plain_gbp_names_the_variables_messages_cannot_reach() -> None:
     assert "x0" not in uninformed.split(", ") and "v0" not in uninformed.split(", ")
 
 
-def test_imu_gbp_lm_descends_and_does_not_claim_convergence() -> None:
+@pytest.mark.parametrize("subspace", [False, True])
+def test_imu_gbp_lm_descends_and_does_not_claim_convergence(subspace: bool) -> None:
     """Measured limit: GBP on the IMU Gauss-Newton systems diverges below λ ≈ 1e-4, so the
-    outer loop crawls (5 % per linearization); it must say it stopped, not converged."""
+    outer loop crawls (5 % per linearization); it must say it stopped, not converged.
+    With the subspace step (the default) the first 700 iterations diverge once, under
+    message damping 0.5, and λ is not yet held (it is later in the solve)."""
     g, v = imu()
     f0 = g.error(v)
-    r = solve_gbp_lm(g, v, GBPLMConfig(max_iterations=700, multigrid="jacobi"))
+    cfg = GBPLMConfig(max_iterations=700, multigrid="jacobi", subspace=subspace)
+    r = solve_gbp_lm(g, v, cfg)
     assert not r.converged
     assert r.reason.startswith("max_iterations (700)")
     # the reason says why: the rate it was still falling at, and the λ held after GBP
     # diverged below it (the outer loop's own record, checked against its history)
     assert "% per linearization over the last" in r.reason, r.reason
     assert "GBP diverged on the linearised system" in r.reason, r.reason
-    assert "then λ held at 0.0001 or above" in r.reason, r.reason
+    if subspace:
+        assert "message damping up to 0.5)" in r.reason, r.reason
+    else:
+        assert "then λ held at 0.0001 or above" in r.reason, r.reason
     assert g.error(r.values) < 1e-4 * f0
     ref = _reference(g, v)
     assert g.error(r.values) > g.error(ref)  # (not at the optimum: the test is honest)
