@@ -99,11 +99,13 @@ class GBPLMConfig:
             checked before every GBP iteration, the initialisation's included).
         check_jacobians: compare user-written factors' Jacobians with finite differences
             first (:mod:`~gbp_gtsam.solvers.jacobian_check`; warns).
-        subspace: accelerate each linear solve by a two-term subspace step at every
-            residual check (:class:`_Subspace`: a flexible conjugate-gradient step with
-            GBP as the preconditioner). Measured on GTSAM's spherical-camera SFM: without
-            it a linear solve lowers its residual by 10 % in 200 GBP iterations and the
-            outer loop converges linearly (19 % of the error per linearization).
+        subspace: accelerate each linear solve by a subspace step at every residual
+            check (:class:`_Subspace`: flexible GCR with GBP as the preconditioner),
+            keeping this many earlier directions (1: a flexible conjugate-gradient step;
+            0: no subspace step, GBP and the coarse correction alone). Measured on
+            GTSAM's spherical-camera SFM: without it a linear solve lowers its residual
+            by 10 % in 200 GBP iterations and the outer loop converges linearly (19 % of
+            the error per linearization, 12,600 GBP iterations to ``f* + 1e-9 f0``).
         verbose: print one line per linear solve.
     """
 
@@ -129,7 +131,7 @@ class GBPLMConfig:
     max_seconds: float | None = None
     check_information: bool = True
     check_jacobians: bool = True
-    subspace: bool = True
+    subspace: int = 4
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -137,6 +139,9 @@ class GBPLMConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name}={v!r}; expected an integer >= 1")
+        v = self.subspace
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ValueError(f"subspace={v!r}; expected an integer >= 0 (0: off)")
         for name in ("inner_tolerance", "tolerance", "relative_tolerance", "min_diagonal"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
@@ -202,6 +207,7 @@ class _Outer:
     history: list[IterationRecord] = field(default_factory=list)
     accepted: list[float] = field(default_factory=list)  # the error at x_0 and each accepted step
     unsettled: int = 0  # linear solves in a row that ran out of inner_iterations
+    reached: float = math.nan  # the last linear solve's scaled residual / the gradient
 
 
 def _build(variables: Variables, groups: list[FactorGroup], config: GBPLMConfig) -> GBPEngine:
@@ -333,19 +339,23 @@ MAX_DAMPING = 0.75
 
 
 class _Subspace:
-    """Two-term subspace acceleration of a linear solve (a flexible conjugate-gradient
-    step with GBP and the coarse correction as its preconditioner): at each residual
-    check the means move to the point of ``span{Δ, p}`` that minimises the quadratic
-    model ``½ xᵀAx − bᵀx``, ``Δ`` what GBP did since the last check and ``p`` the
-    previous direction; the move is injected into the messages as the coarse correction
-    is. Its global part is a 2 × 2 system of inner products (scalar sums of local terms,
-    like the residual norm); the products with ``A`` are local."""
+    """Subspace acceleration of a linear solve (flexible GCR, GBP and the coarse
+    correction its preconditioner): at each residual check the means move from the
+    last check's ``x`` to the point of ``x + span{Δ, p_1 .. p_depth}`` that minimises
+    the quadratic model ``½ yᵀAy − bᵀy``, ``Δ`` what GBP did since the last check and
+    ``p_i`` the moves of the ``depth`` checks before; the move is injected into the
+    messages as the coarse correction is. The minimum is never above the model at
+    ``x`` (the span holds ``0``), so the step cannot undo GBP's progress. Its global
+    part is a ``(depth + 1)²`` system of inner products (scalar sums of local terms,
+    like the residual norm); the products with ``A`` are local (one per check: ``AΔ``
+    is the change of the residual)."""
 
-    def __init__(self) -> None:
+    def __init__(self, depth: int = 1) -> None:
+        self.depth = depth  # previous directions kept
         self.x: Array | None = None  # the means at the last check (fine dofs)
         self.r: Array | None = None  # their residual b − A x
-        self.p: Array | None = None  # the previous direction and ...
-        self.Ap: Array | None = None  # ... A times it
+        self.P: list[Array] = []  # the previous directions and ...
+        self.AP: list[Array] = []  # ... A times them
 
     def step(self, out: _Outer, r: Array) -> Array:
         """Accelerate from the means whose residual is ``r``; the residual after."""
@@ -356,24 +366,19 @@ class _Subspace:
             self.x, self.r = x, r
             return r
         d, Ad = x - self.x, self.r - r  # (A d = r_prev − r: no product needed)
-        dirs, Adirs = [d], [Ad]
-        if self.p is not None and self.Ap is not None:
-            dirs.append(self.p)
-            Adirs.append(self.Ap)
+        dirs, Adirs = [d, *self.P], [Ad, *self.AP]
         G = np.array([[u @ Av for Av in Adirs] for u in dirs])
         rhs = np.array([u @ self.r for u in dirs])
-        try:
-            coef = np.linalg.solve(G, rhs)
-        except np.linalg.LinAlgError:
-            coef = np.zeros(len(dirs))
-        if not np.isfinite(coef).all() or G[0, 0] <= 0.0:
-            self.x, self.r, self.p, self.Ap = x, r, None, None
+        coef = np.linalg.lstsq(G, rhs, rcond=1e-12)[0] if np.isfinite(G).all() else None
+        if coef is None or not np.isfinite(coef).all() or G[0, 0] <= 0.0:
+            self.x, self.r, self.P, self.AP = x, r, [], []
             return r
         move = sum(c * u for c, u in zip(coef, dirs, strict=True)) - d
         inject(eng, move, out.model_groups)
         x_new = means_vector(eng)
         r_new = out.b - out.A @ x_new
-        self.p, self.Ap = x_new - self.x, self.r - r_new
+        self.P = [x_new - self.x, *self.P][: self.depth]
+        self.AP = [self.r - r_new, *self.AP][: self.depth]
         self.x, self.r = x_new, r_new
         return np.asarray(r_new)
 
@@ -405,7 +410,8 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
     eng = out.engine
     assert out.A is not None
     forcing = out.forcing
-    subspace = _Subspace()
+    out.reached = math.nan
+    subspace = _Subspace(config.subspace)
     smallest = math.inf
     trail: dict[int, float] = {}  # GBP iteration of this solve -> residual then
     for k in range(1, config.inner_iterations + 1):
@@ -428,14 +434,15 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
         # the divergence tests judge GBP's own residual (before the subspace step, whose
         # energy minimisation lets the residual norm rise and fall)
         _check_divergence(out, float(np.linalg.norm(out.scale * r)), smallest)
-        if config.subspace:
+        if config.subspace > 0:
             r = subspace.step(out, r)
         res = float(np.linalg.norm(out.scale * r))
+        out.reached = res / max(out.gradient, 1e-300)
         smallest = min(smallest, res)
         trail[k] = res
         before, long_before = trail.get(k - SPAN), trail.get(k - 2 * SPAN)
         if (
-            not config.subspace  # (steady growth: of GBP's residual, not of an accelerated one)
+            config.subspace == 0  # (steady growth: of GBP's residual, not of an accelerated one)
             and long_before is not None
             and before is not None
             and res > before > long_before
@@ -575,10 +582,13 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
         spent = _spent(out, config)
         if spent:
             return False, spent + _budget_note(out, config)
+        start, lam, forcing = out.iterations, out.lam, out.forcing
         try:
             step, settled = _inner_solve(out, config)
         except (GBPDivergenceError, _InnerDivergence) as exc:
             out.restarts += 1
+            if config.verbose:
+                print(f"[gbp-lm] lin {out.linearizations:3d} λ {lam:.1e}: diverged ({exc})")
             if out.message_damping < MAX_DAMPING:
                 # a local remedy first: damped messages (GBP's fixed point is unchanged)
                 out.message_damping = max(FIRST_DAMPING, 0.5 * (1.0 + out.message_damping))
@@ -603,9 +613,11 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
         )
         if config.verbose:
             print(
-                f"[gbp-lm] its {out.iterations:5d} lin {out.linearizations:3d} "
-                f"λ {out.lam:.1e} step {step:.3e} settled {settled} lamchg {eng.lam_change:.1e} "
-                f"error {out.error:.6e} -> {new_error:.6e}"
+                f"[gbp-lm] lin {out.linearizations:3d} λ {lam:.1e} forcing {forcing:.1e} "
+                f"GBP its {out.iterations - start:4d} (total {out.iterations:5d}) residual "
+                f"{out.reached:.2e} of the gradient (asked {forcing:.1e}) settled {settled} "
+                f"step {step:.3e} error {out.error:.6e} -> {new_error:.6e} "
+                f"{'accepted' if new_error < out.error else 'rejected'}"
             )
         if settled and step <= config.tolerance and eng.lam_change <= 1e-6:
             return True, (

@@ -68,8 +68,8 @@ def test_imu_plain_gbp_names_the_variables_messages_cannot_reach() -> None:
     assert "x0" not in uninformed.split(", ") and "v0" not in uninformed.split(", ")
 
 
-@pytest.mark.parametrize("subspace", [False, True])
-def test_imu_gbp_lm_descends_and_does_not_claim_convergence(subspace: bool) -> None:
+@pytest.mark.parametrize("subspace", [0, 4])
+def test_imu_gbp_lm_descends_and_does_not_claim_convergence(subspace: int) -> None:
     """Measured limit: GBP on the IMU Gauss-Newton systems diverges below λ ≈ 1e-4, so the
     outer loop crawls (5 % per linearization); it must say it stopped, not converged.
     With the subspace step (the default) the first 700 iterations diverge once, under
