@@ -412,7 +412,7 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
     forcing = out.forcing
     out.reached = math.nan
     subspace = _Subspace(config.subspace)
-    smallest = math.inf
+    smallest_raw = math.inf  # GBP's smallest residual in this solve
     trail: dict[int, float] = {}  # GBP iteration of this solve -> residual then
     for k in range(1, config.inner_iterations + 1):
         if _spent(out, config):  # (a budget binds inside a linear solve too)
@@ -431,14 +431,16 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
         if out.hierarchy is not None:
             inject(eng, out.hierarchy.correction(r), out.model_groups)
             r = out.b - out.A @ means_vector(eng)
-        # the divergence tests judge GBP's own residual (before the subspace step, whose
-        # energy minimisation lets the residual norm rise and fall)
-        _check_divergence(out, float(np.linalg.norm(out.scale * r)), smallest)
+        # the divergence tests judge GBP's own residual, against GBP's own smallest
+        # (before the subspace step: its energy minimisation lets the residual norm rise
+        # and fall, and GBP's next iterations from a state it reached start above it)
+        raw = float(np.linalg.norm(out.scale * r))
+        _check_divergence(out, raw, smallest_raw)
+        smallest_raw = min(smallest_raw, raw)
         if config.subspace > 0:
             r = subspace.step(out, r)
         res = float(np.linalg.norm(out.scale * r))
         out.reached = res / max(out.gradient, 1e-300)
-        smallest = min(smallest, res)
         trail[k] = res
         before, long_before = trail.get(k - SPAN), trail.get(k - 2 * SPAN)
         if (
