@@ -357,30 +357,46 @@ class _Subspace:
         self.P: list[Array] = []  # the previous directions and ...
         self.AP: list[Array] = []  # ... A times them
 
-    def step(self, out: _Outer, r: Array) -> Array:
-        """Accelerate from the means whose residual is ``r``; the residual after."""
+    def step(self, out: _Outer, r: Array, pending: Array | None = None) -> Array:
+        """Accelerate from the means plus ``pending`` (a coarse correction not yet
+        injected: both go into the messages in one injection), whose residual is ``r``;
+        the residual after."""
         eng = out.engine
         assert out.A is not None
-        x = means_vector(eng)
+        x = means_vector(eng) if pending is None else means_vector(eng) + pending
+        move = self._move(x, r)
+        if move is None and pending is None:
+            return r
+        total = np.zeros_like(x)
+        for part in (pending, move):
+            if part is not None:
+                total += part
+        inject(eng, total, out.model_groups)
+        x_new = means_vector(eng)
+        r_new = np.asarray(out.b - out.A @ x_new)
+        if move is not None and self.x is not None and self.r is not None:
+            self.P = [x_new - self.x, *self.P][: self.depth]
+            self.AP = [self.r - r_new, *self.AP][: self.depth]
+        self.x, self.r = x_new, r_new
+        return r_new
+
+    def _move(self, x: Array, r: Array) -> Array | None:
+        """The move from ``x`` (residual ``r``) to the subspace minimum, or None (the
+        first check, or a degenerate system: the directions are then forgotten)."""
         if self.x is None or self.r is None:
             self.x, self.r = x, r
-            return r
+            return None
         d, Ad = x - self.x, self.r - r  # (A d = r_prev − r: no product needed)
-        dirs, Adirs = [d, *self.P], [Ad, *self.AP]
-        G = np.array([[u @ Av for Av in Adirs] for u in dirs])
-        rhs = np.array([u @ self.r for u in dirs])
+        D, AD = np.stack([d, *self.P]), np.stack([Ad, *self.AP])
+        # (einsum, not BLAS: OpenBLAS threads its dot products of long vectors, and on
+        # a loaded machine their synchronisation cost ms each, measured on w10000)
+        G = np.einsum("in,jn->ij", D, AD)
+        rhs = np.einsum("in,n->i", D, self.r)
         coef = np.linalg.lstsq(G, rhs, rcond=1e-12)[0] if np.isfinite(G).all() else None
         if coef is None or not np.isfinite(coef).all() or G[0, 0] <= 0.0:
             self.x, self.r, self.P, self.AP = x, r, [], []
-            return r
-        move = sum(c * u for c, u in zip(coef, dirs, strict=True)) - d
-        inject(eng, move, out.model_groups)
-        x_new = means_vector(eng)
-        r_new = out.b - out.A @ x_new
-        self.P = [x_new - self.x, *self.P][: self.depth]
-        self.AP = [self.r - r_new, *self.AP][: self.depth]
-        self.x, self.r = x_new, r_new
-        return np.asarray(r_new)
+            return None
+        return np.asarray(np.einsum("i,in->n", coef, D) - d)
 
 
 def _check_divergence(out: _Outer, res: float, smallest: float) -> None:
@@ -428,9 +444,14 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
         if eng.lam_change > PRECISION_SETTLED:
             continue  # the precisions are still being passed on
         r = out.b - out.A @ means_vector(eng)
+        pending = None  # (with the subspace step: injected with its move, in one pass)
         if out.hierarchy is not None:
-            inject(eng, out.hierarchy.correction(r), out.model_groups)
-            r = out.b - out.A @ means_vector(eng)
+            pending = out.hierarchy.correction(r)
+            if config.subspace == 0:
+                inject(eng, pending, out.model_groups)
+                r, pending = out.b - out.A @ means_vector(eng), None
+            else:
+                r = r - out.A @ pending
         # the divergence tests judge GBP's own residual, against GBP's own smallest
         # (before the subspace step: its energy minimisation lets the residual norm rise
         # and fall, and GBP's next iterations from a state it reached start above it)
@@ -438,7 +459,7 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
         _check_divergence(out, raw, smallest_raw)
         smallest_raw = min(smallest_raw, raw)
         if config.subspace > 0:
-            r = subspace.step(out, r)
+            r = subspace.step(out, r, pending)
         res = float(np.linalg.norm(out.scale * r))
         out.reached = res / max(out.gradient, 1e-300)
         trail[k] = res
