@@ -42,7 +42,7 @@ def test_spherical_sfm_reaches_lm_optimum_superlinearly() -> None:
     r = solve_gbp_lm(g, v)
     assert r.converged, r.reason
     assert max_gap(r.values, lm.values) < 1e-6
-    assert r.iterations <= 2000  # (measured 996)
+    assert r.iterations <= 2000  # (measured 970)
     ratios = _ratios(_accepted(f0, r), floor=1e-12 * f0)
     assert len(ratios) >= 5, ratios
     assert max(ratios[1:]) < 0.05, ratios
