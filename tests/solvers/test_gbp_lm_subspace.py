@@ -98,3 +98,21 @@ def test_linear_grid_exact_solution_in_fewer_iterations(multigrid: str | None) -
 def test_a_bad_subspace_depth_is_refused(bad: object) -> None:
     with pytest.raises(ValueError, match="subspace="):
         GBPLMConfig(subspace=bad)  # type: ignore[arg-type]
+
+
+def test_verbose_prints_the_per_linear_solve_log(capsys) -> None:  # type: ignore[no-untyped-def]
+    """One line per linear solve with what decides the outer loop's rate: λ, the forcing
+    term, the GBP iterations of that solve, the residual reached against the one asked,
+    the error before and after, accepted or rejected (the history agrees)."""
+    g, v = spherical_sfm()
+    r = solve_gbp_lm(g, v, GBPLMConfig(verbose=True, max_iterations=300, initialise=False))
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if " lin " in ln]
+    solves = [ln for ln in lines if "diverged" not in ln]
+    assert len(solves) == len(r.history) >= 2
+    for ln, h in zip(solves, r.history, strict=True):
+        for word in ("λ", "forcing", "GBP its", "of the gradient (asked", "error"):
+            assert word in ln, ln
+        assert ln.endswith(("accepted", "rejected")), ln
+        assert f"-> {h.error:.6e}" in ln, (ln, h.error)
+    its = [int(ln.split("GBP its")[1].split("(")[0]) for ln in solves]
+    assert sum(its) == r.iterations
