@@ -7,7 +7,9 @@ One outer iteration at the estimate ``x_k``:
    diagonal of its Hessian block, ``Σ_f diag Λ_f[s, s]``, clamped; Marquardt's scaling);
 3. GBP solves the damped linear Gaussian system, its messages warm-started from the last
    solve; the charts do not move during it (``iterate(recentre=False)``), so the
-   potentials are an exact linear model and a fixed point is its exact solution;
+   potentials are an exact linear model and a fixed point is its exact solution; at each
+   residual check a subspace step (:class:`_Subspace`, flexible GCR with GBP as the
+   preconditioner) moves the means to the model's minimum over GBP's recent moves;
 4. the graph error at ``x_k ⊕ δ`` decides: a decrease is accepted (``λ`` shrinks, the
    charts move to ``x_{k+1}`` and the messages are shifted into them), an increase
    rejected (``λ`` grows, the same linear model is solved on from the current messages).
