@@ -7,7 +7,9 @@ One outer iteration at the estimate ``x_k``:
    diagonal of its Hessian block, ``Σ_f diag Λ_f[s, s]``, clamped; Marquardt's scaling);
 3. GBP solves the damped linear Gaussian system, its messages warm-started from the last
    solve; the charts do not move during it (``iterate(recentre=False)``), so the
-   potentials are an exact linear model and a fixed point is its exact solution;
+   potentials are an exact linear model and a fixed point is its exact solution; at each
+   residual check a subspace step (:class:`_Subspace`, flexible GCR with GBP as the
+   preconditioner) moves the means to the model's minimum over GBP's recent moves;
 4. the graph error at ``x_k ⊕ δ`` decides: a decrease is accepted (``λ`` shrinks, the
    charts move to ``x_{k+1}`` and the messages are shifted into them), an increase
    rejected (``λ`` grows, the same linear model is solved on from the current messages).
@@ -99,6 +101,13 @@ class GBPLMConfig:
             checked before every GBP iteration, the initialisation's included).
         check_jacobians: compare user-written factors' Jacobians with finite differences
             first (:mod:`~gbp_gtsam.solvers.jacobian_check`; warns).
+        subspace: accelerate each linear solve by a subspace step at every residual
+            check (:class:`_Subspace`: flexible GCR with GBP as the preconditioner),
+            keeping this many earlier directions (1: a flexible conjugate-gradient step;
+            0: no subspace step, GBP and the coarse correction alone). Measured on
+            GTSAM's spherical-camera SFM: without it a linear solve lowers its residual
+            by 10 % in 200 GBP iterations and the outer loop converges linearly (19 % of
+            the error per linearization, 12,600 GBP iterations to ``f* + 1e-9 f0``).
         verbose: print one line per linear solve.
     """
 
@@ -124,6 +133,7 @@ class GBPLMConfig:
     max_seconds: float | None = None
     check_information: bool = True
     check_jacobians: bool = True
+    subspace: int = 4
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -131,6 +141,9 @@ class GBPLMConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name}={v!r}; expected an integer >= 1")
+        v = self.subspace
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ValueError(f"subspace={v!r}; expected an integer >= 0 (0: off)")
         for name in ("inner_tolerance", "tolerance", "relative_tolerance", "min_diagonal"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
@@ -196,6 +209,7 @@ class _Outer:
     history: list[IterationRecord] = field(default_factory=list)
     accepted: list[float] = field(default_factory=list)  # the error at x_0 and each accepted step
     unsettled: int = 0  # linear solves in a row that ran out of inner_iterations
+    reached: float = math.nan  # the last linear solve's scaled residual / the gradient
 
 
 def _build(variables: Variables, groups: list[FactorGroup], config: GBPLMConfig) -> GBPEngine:
@@ -326,6 +340,77 @@ FIRST_DAMPING = 0.5
 MAX_DAMPING = 0.75
 
 
+class _Subspace:
+    """Subspace acceleration of a linear solve (flexible GCR, GBP and the coarse
+    correction its preconditioner): at each residual check the means move from the
+    last check's ``x`` to the point of ``x + span{Δ, p_1 .. p_depth}`` that minimises
+    the quadratic model ``½ yᵀAy − bᵀy``, ``Δ`` what GBP did since the last check and
+    ``p_i`` the moves of the ``depth`` checks before; the move is injected into the
+    messages as the coarse correction is. The minimum is never above the model at
+    ``x`` (the span holds ``0``), so the step cannot undo GBP's progress. Its global
+    part is a ``(depth + 1)²`` system of inner products (scalar sums of local terms,
+    like the residual norm); the products with ``A`` are local (one per check: ``AΔ``
+    is the change of the residual)."""
+
+    def __init__(self, depth: int = 1) -> None:
+        self.depth = depth  # previous directions kept
+        self.x: Array | None = None  # the means at the last check (fine dofs)
+        self.r: Array | None = None  # their residual b − A x
+        self.P: list[Array] = []  # the previous directions and ...
+        self.AP: list[Array] = []  # ... A times them
+
+    def step(self, out: _Outer, r: Array, pending: Array | None = None) -> Array:
+        """Accelerate from the means plus ``pending`` (a coarse correction not yet
+        injected: both go into the messages in one injection), whose residual is ``r``;
+        the residual after."""
+        eng = out.engine
+        assert out.A is not None
+        x = means_vector(eng) if pending is None else means_vector(eng) + pending
+        move = self._move(x, r)
+        if move is None and pending is None:
+            return r
+        total = np.zeros_like(x)
+        for part in (pending, move):
+            if part is not None:
+                total += part
+        inject(eng, total, out.model_groups)
+        x_new = means_vector(eng)
+        r_new = np.asarray(out.b - out.A @ x_new)
+        if move is not None and self.x is not None and self.r is not None:
+            self.P = [x_new - self.x, *self.P][: self.depth]
+            self.AP = [self.r - r_new, *self.AP][: self.depth]
+        self.x, self.r = x_new, r_new
+        return r_new
+
+    def _move(self, x: Array, r: Array) -> Array | None:
+        """The move from ``x`` (residual ``r``) to the subspace minimum, or None (the
+        first check, or a degenerate system: the directions are then forgotten)."""
+        if self.x is None or self.r is None:
+            self.x, self.r = x, r
+            return None
+        d, Ad = x - self.x, self.r - r  # (A d = r_prev − r: no product needed)
+        D, AD = np.stack([d, *self.P]), np.stack([Ad, *self.AP])
+        # (einsum, not BLAS: OpenBLAS threads its dot products of long vectors, and on
+        # a loaded machine their synchronisation cost ms each, measured on w10000)
+        G = np.einsum("in,jn->ij", D, AD)
+        rhs = np.einsum("in,n->i", D, self.r)
+        coef = np.linalg.lstsq(G, rhs, rcond=1e-12)[0] if np.isfinite(G).all() else None
+        if coef is None or not np.isfinite(coef).all() or G[0, 0] <= 0.0:
+            self.x, self.r, self.P, self.AP = x, r, [], []
+            return None
+        return np.asarray(np.einsum("i,in->n", coef, D) - d)
+
+
+def _check_divergence(out: _Outer, res: float, smallest: float) -> None:
+    """Raise :class:`_InnerDivergence` when the scaled residual ``res`` of GBP's means
+    is not finite, past ``DIVERGED`` times the gradient, or past ``GROWN`` times the
+    ``smallest`` residual of the solve so far (and above rounding)."""
+    if not math.isfinite(res) or res > DIVERGED * max(out.gradient, 1e-300):
+        raise _InnerDivergence(f"residual {res:.3g} from a gradient of {out.gradient:.3g}")
+    if res > GROWN * smallest and res > out.rounding:
+        raise _InnerDivergence(f"residual grew from {smallest:.3g} to {res:.3g}")
+
+
 def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
     """GBP on the current linear model until it is solved well enough or
     ``inner_iterations``; returns ``(largest step component, settled)``.
@@ -336,13 +421,16 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
     ``inner_tolerance``: tight when the outer loop converges fast, loose when it cannot,
     e.g. on a large-residual problem), or it is rounding (1e-12 of ``|b|``). The
     multigrid correction, when there is one, is added every ``multigrid_every``
-    iterations, from the same residual. A residual past ``DIVERGED`` times the gradient
-    or a non-finite belief raises :class:`_InnerDivergence`.
+    iterations, from the same residual, then the subspace step (``config.subspace``). A
+    residual of GBP's means past ``DIVERGED`` times the gradient or ``GROWN`` times the
+    smallest so far, or a non-finite belief, raises :class:`_InnerDivergence`.
     """
     eng = out.engine
     assert out.A is not None
     forcing = out.forcing
-    smallest = math.inf
+    out.reached = math.nan
+    subspace = _Subspace(config.subspace)
+    smallest_raw = math.inf  # GBP's smallest residual in this solve
     trail: dict[int, float] = {}  # GBP iteration of this solve -> residual then
     for k in range(1, config.inner_iterations + 1):
         if _spent(out, config):  # (a budget binds inside a linear solve too)
@@ -358,18 +446,32 @@ def _linear_solve(out: _Outer, config: GBPLMConfig) -> tuple[float, bool]:
         if eng.lam_change > PRECISION_SETTLED:
             continue  # the precisions are still being passed on
         r = out.b - out.A @ means_vector(eng)
+        pending = None  # (with the subspace step: injected with its move, in one pass)
         if out.hierarchy is not None:
-            inject(eng, out.hierarchy.correction(r), out.model_groups)
-            r = out.b - out.A @ means_vector(eng)
+            pending = out.hierarchy.correction(r)
+            if config.subspace == 0:
+                inject(eng, pending, out.model_groups)
+                r, pending = out.b - out.A @ means_vector(eng), None
+            else:
+                r = r - out.A @ pending
+        # the divergence tests judge GBP's own residual, against GBP's own smallest
+        # (before the subspace step: its energy minimisation lets the residual norm rise
+        # and fall, and GBP's next iterations from a state it reached start above it)
+        raw = float(np.linalg.norm(out.scale * r))
+        _check_divergence(out, raw, smallest_raw)
+        smallest_raw = min(smallest_raw, raw)
+        if config.subspace > 0:
+            r = subspace.step(out, r, pending)
         res = float(np.linalg.norm(out.scale * r))
-        if not math.isfinite(res) or res > DIVERGED * max(out.gradient, 1e-300):
-            raise _InnerDivergence(f"residual {res:.3g} from a gradient of {out.gradient:.3g}")
-        if res > GROWN * smallest and res > out.rounding:
-            raise _InnerDivergence(f"residual grew from {smallest:.3g} to {res:.3g}")
-        smallest = min(smallest, res)
+        out.reached = res / max(out.gradient, 1e-300)
         trail[k] = res
         before, long_before = trail.get(k - SPAN), trail.get(k - 2 * SPAN)
-        if long_before is not None and before is not None and res > before > long_before:
+        if (
+            config.subspace == 0  # (steady growth: of GBP's residual, not of an accelerated one)
+            and long_before is not None
+            and before is not None
+            and res > before > long_before
+        ):
             raise _InnerDivergence(
                 f"residual grew steadily over {2 * SPAN} iterations, {long_before:.3g} -> {res:.3g}"
             )
@@ -505,10 +607,13 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
         spent = _spent(out, config)
         if spent:
             return False, spent + _budget_note(out, config)
+        start, lam, forcing = out.iterations, out.lam, out.forcing
         try:
             step, settled = _inner_solve(out, config)
         except (GBPDivergenceError, _InnerDivergence) as exc:
             out.restarts += 1
+            if config.verbose:
+                print(f"[gbp-lm] lin {out.linearizations:3d} λ {lam:.1e}: diverged ({exc})")
             if out.message_damping < MAX_DAMPING:
                 # a local remedy first: damped messages (GBP's fixed point is unchanged)
                 out.message_damping = max(FIRST_DAMPING, 0.5 * (1.0 + out.message_damping))
@@ -533,9 +638,11 @@ def _outer_loop(out: _Outer, config: GBPLMConfig) -> tuple[bool, str]:
         )
         if config.verbose:
             print(
-                f"[gbp-lm] its {out.iterations:5d} lin {out.linearizations:3d} "
-                f"λ {out.lam:.1e} step {step:.3e} settled {settled} lamchg {eng.lam_change:.1e} "
-                f"error {out.error:.6e} -> {new_error:.6e}"
+                f"[gbp-lm] lin {out.linearizations:3d} λ {lam:.1e} forcing {forcing:.1e} "
+                f"GBP its {out.iterations - start:4d} (total {out.iterations:5d}) residual "
+                f"{out.reached:.2e} of the gradient (asked {forcing:.1e}) settled {settled} "
+                f"step {step:.3e} error {out.error:.6e} -> {new_error:.6e} "
+                f"{'accepted' if new_error < out.error else 'rejected'}"
             )
         if settled and step <= config.tolerance and eng.lam_change <= 1e-6:
             return True, (
