@@ -121,24 +121,18 @@ def max_gap(a: gtsam.Values, b: gtsam.Values) -> float:
 def spherical_sfm(seed: int = 42) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
     """GTSAM's SFMExample_SphericalCamera: Unit3 bearings (σ = 0.01) of 8 points from 8
     spherical cameras on a circle, priors (σ = 0.1) on camera 0 and point 0; noise-free
-    measurements (f* ≈ 0); initial values the truth perturbed by 0.1 (seeded)."""
-    from gtsam.examples import SFMdata
-    from gtsam.symbol_shorthand import L
+    measurements (f* ≈ 0); initial values the truth perturbed by 0.1 (seeded). The graph
+    ``benchmarks/bench_slam.py`` measures (its ``load_spherical``, imported from there)."""
+    import importlib.util
+    import sys
+    from pathlib import Path
 
-    points, poses = SFMdata.createPoints(), SFMdata.createPoses()
-    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-    cam_noise = gtsam.noiseModel.Diagonal.Sigmas(np.full(6, 0.1))
-    graph.add(gtsam.PriorFactorSphericalCamera(X(0), gtsam.SphericalCamera(poses[0]), cam_noise))
-    bearing = gtsam.noiseModel.Isotropic.Sigma(2, 0.01)
-    for i, pose in enumerate(poses):
-        camera = gtsam.SphericalCamera(pose)
-        for j, point in enumerate(points):
-            z = camera.project2(point)
-            graph.add(gtsam.GeneralSFMFactorSphericalCamera(z, bearing, X(i), L(j)))
-    graph.add(gtsam.PriorFactorPoint3(L(0), points[0], gtsam.noiseModel.Isotropic.Sigma(3, 0.1)))
-    rng = np.random.default_rng(seed)
-    for i, pose in enumerate(poses):
-        values.insert(X(i), gtsam.SphericalCamera(pose.retract(0.1 * rng.standard_normal(6))))
-    for j, point in enumerate(points):
-        values.insert(L(j), point + 0.1 * rng.standard_normal(3))
+    bench = Path(__file__).resolve().parents[2] / "benchmarks"
+    if str(bench) not in sys.path:  # (bench_slam imports its sibling bench_gtsam_graphs)
+        sys.path.insert(0, str(bench))
+    spec = importlib.util.spec_from_file_location("bench_slam", bench / "bench_slam.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    graph, values = module.load_spherical(seed)
     return graph, values
