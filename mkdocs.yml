@@ -49,6 +49,8 @@ nav:
       - Table I SP on magics' streams: results/streams_sp/streams_sp.md
       - Blurred obstacle potential: results/blurred_field/table.md
       - Blurred potential across a wall: results/blurred_field/profile.md
+      - Blurred potential, exit rule and magics' twoway dilation: results/blurred_field/exit_rule/table.md
+      - Blurred potentials across a wall (twoway dilation): results/blurred_field/exit_rule/profile.md
       - The junction with magics' horizon: results/junction_horizon/table.md
       - magics' comms-failure circle: results/magics_comms/README.md
       - magics' comms-failure circle, tables: results/magics_comms/table.md
