@@ -99,6 +99,15 @@ class _AggCanvas(Protocol):
     def buffer_rgba(self) -> memoryview: ...
 
 
+def plain_text(text: str) -> str:
+    """``text`` as matplotlib draws it literally: characters that are not printable as
+    their escapes (``\\x01``: no font has a glyph for them) and ``$`` escaped (an even
+    count would start mathtext, which refuses malformed input at draw time). For titles
+    made from user data (scenario names)."""
+    out = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return out.replace("$", r"\$")
+
+
 def figure(**kwargs: Any) -> Figure:
     """A :class:`~matplotlib.figure.Figure` (``kwargs``: its ``figsize``, ``dpi``, …) on
     its own Agg canvas: headless, not registered with pyplot (nothing to close), the
@@ -280,7 +289,7 @@ def run_figure(
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     if title:
-        ax.set_title(title, fontsize=8)
+        ax.set_title(plain_text(title), fontsize=8)
     fig.tight_layout()
     return fig
 
@@ -370,7 +379,7 @@ def _gif_background(world: MapLike, rec: Record, title: str) -> tuple[Figure, Ax
     ax.set_xlabel("x (m)", fontsize=7)
     ax.set_ylabel("y (m)", fontsize=7)
     ax.tick_params(labelsize=6)
-    head = title or "run"
+    head = plain_text(title) or "run"
     ax.set_title(f"{head}: {n_all} robot{'s' if n_all != 1 else ''}", fontsize=8)
     fig.tight_layout()
     return fig, ax
@@ -492,7 +501,7 @@ def flow_figure(flow: Any, title: str = "") -> Figure:
         a.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     sm = flow.summary()
     fig.suptitle(
-        (title + ": " if title else "")
+        (plain_text(title) + ": " if title else "")
         + f"in {_rate_text(sm['in_rate'])}/s, out {_rate_text(sm['out_rate'])}/s (steady "
         f"window); {sm['spawned']}/{sm['robots']} spawned, {sm['arrived']} arrived",
         fontsize=9,

@@ -170,3 +170,34 @@ def test_flow_png_legends_beside_the_data_and_windows_told_apart():
     looks = [(tuple(np.round(p.get_facecolor(), 3)), p.get_hatch()) for p in (a, b)]
     assert looks[0] != looks[1]
     assert looks[0][0][:3] != looks[1][0][:3] or looks[0][1] != looks[1][1]
+
+
+HOSTILE_TITLES = ["x\x01y", r"$\frac$", "a $b$ c", "tab\there", "naïve – ünïcode"]
+
+
+@pytest.mark.parametrize("title", HOSTILE_TITLES, ids=range(len(HOSTILE_TITLES)))
+def test_a_title_from_user_data_is_drawn_as_written(junction, tmp_path, title):
+    """A scenario name becomes the plots' titles: a control character used to draw a
+    missing-glyph box (with matplotlib's warning) and ``$\\frac$`` made the PNG's draw raise
+    (mathtext). Now each is drawn literally, its escapes visible, with no warning."""
+    import warnings
+
+    from gbp_gtsam.scenarios.runs.flow import Flow
+
+    s, rec = junction
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = viz.run_figure(s.map, rec, title=title)
+        fig.savefig(tmp_path / "t.png")
+        drawn = fig.axes[0].get_title()
+        fig, _ = viz._gif_background(s.map, rec, title)
+        fig.savefig(tmp_path / "g.png")
+        due = np.arange(4) / 2.0
+        flow = Flow(rate=2.0, due=due, spawned=due, arrived=due + 5.0,
+                    queue_times=np.arange(0, 10, 0.5), queue=np.zeros(20), end=10.0)
+        viz.flow_figure(flow, title).savefig(tmp_path / "f.png")
+    assert drawn == viz.plain_text(title)
+    assert drawn.replace("\\$", "$") == "".join(
+        c if c.isprintable() else repr(c)[1:-1] for c in title
+    )
+    assert "$" not in drawn.replace("\\$", "")  # every $ escaped: no mathtext
