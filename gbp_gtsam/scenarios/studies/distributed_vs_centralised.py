@@ -15,6 +15,7 @@ import numpy as np
 from gbp_gtsam.scenarios.studies.statistics import count_or_default, mean_std, number
 from gbp_gtsam.scenarios.studies.sweep.case import Case
 from gbp_gtsam.scenarios.studies.writers import ok_records, pyplot, write_csv
+from gbp_gtsam.viz import plain_text
 
 
 @dataclass(frozen=True)
@@ -268,7 +269,8 @@ class DistributedVsCentralised:
             ax.set_ylabel("max |GBP − LM| of positions [m]")
             ax.grid(alpha=0.3)
             ax.legend()
-        fig.suptitle(f"Distributed GBP vs the joint LM optimum in operation ({self.scenario})")
+        where = plain_text(self.scenario)
+        fig.suptitle(f"Distributed GBP vs the joint LM optimum in operation ({where})")
         fig.tight_layout()
         fig.savefig(path, dpi=110)
         plt.close(fig)

@@ -11,6 +11,7 @@ from typing import Any
 from gbp_gtsam.scenarios.studies.statistics import count_or_default, mean_std, number
 from gbp_gtsam.scenarios.studies.sweep.case import Case
 from gbp_gtsam.scenarios.studies.writers import ok_records, pyplot, write_csv
+from gbp_gtsam.viz import plain_text
 
 
 @dataclass(frozen=True)
@@ -124,7 +125,7 @@ class JunctionFlow:
         a2.set_xlabel("requested spawn rate λ [robots/s]")
         a2.set_ylabel("mean wait in the spawn queue [s]")
         a2.grid(alpha=0.3)
-        fig.suptitle(f"{self.scenario}: flow vs spawn rate ({self.mode.upper()}, "
+        fig.suptitle(f"{plain_text(self.scenario)}: flow vs spawn rate ({self.mode.upper()}, "
                      f"γ = {self.comms_failure:g})")
         fig.tight_layout()
         fig.savefig(path, dpi=110)
