@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 from pathlib import Path
 
 from gbp_gtsam.scenarios.studies import EXPERIMENTS
+from gbp_gtsam.scenarios.studies.sweep.store import read_record
 
 
 def main() -> None:
@@ -29,8 +29,8 @@ def main() -> None:
     ap.add_argument("out", type=Path, help="where the report files go (made if missing)")
     ap.add_argument("--seeds", type=int, help="only the runs of seeds 0 .. SEEDS - 1")
     args = ap.parse_args()
-    files = sorted((args.folder / "cases").glob("*.json"))
-    records = [r for f in files if (r := json.loads(f.read_text("utf-8"))).get("status") == "ok"]
+    found = [read_record(f) for f in sorted((args.folder / "cases").glob("*.json"))]
+    records = [r for r in found if r is not None and r.get("status") == "ok"]
     if args.seeds is not None:
         records = [r for r in records if r["case"]["seed"] < args.seeds]
     records.sort(key=lambda r: r["case"]["name"])

@@ -123,16 +123,13 @@ def spherical_sfm(seed: int = 42) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Val
     spherical cameras on a circle, priors (σ = 0.1) on camera 0 and point 0; noise-free
     measurements (f* ≈ 0); initial values the truth perturbed by 0.1 (seeded). The graph
     ``benchmarks/bench_slam.py`` measures (its ``load_spherical``, imported from there)."""
-    import importlib.util
     import sys
     from pathlib import Path
 
-    bench = Path(__file__).resolve().parents[2] / "benchmarks"
-    if str(bench) not in sys.path:  # (bench_slam imports its sibling bench_gtsam_graphs)
-        sys.path.insert(0, str(bench))
-    spec = importlib.util.spec_from_file_location("bench_slam", bench / "bench_slam.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    graph, values = module.load_spherical(seed)
+    bench = str(Path(__file__).resolve().parents[2] / "benchmarks")
+    if bench not in sys.path:  # (bench_slam imports its sibling bench_gtsam_graphs)
+        sys.path.insert(0, bench)
+    import bench_slam
+
+    graph, values = bench_slam.load_spherical(seed)
     return graph, values
